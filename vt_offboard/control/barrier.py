@@ -65,7 +65,9 @@ class BarrierVTheta:
         _positive("V_θ gain k", self.k)
         _positive("barrier ε", self.eps)
         if self.eps > 2.0:
-            raise ConfigError(f"the barrier V_θ is for ε ≤ 2 (21), got ε = {self.eps!r}; use LinearVTheta")
+            raise ConfigError(
+                f"the barrier V_θ is for ε ≤ 2 (21), got ε = {self.eps!r}; use LinearVTheta"
+            )
         if not (math.isfinite(self.alpha) and self.alpha >= 1.0):
             raise ConfigError(f"barrier exponent α must be ≥ 1 (21), got {self.alpha!r}")
 

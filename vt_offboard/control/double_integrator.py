@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,10 +32,25 @@ from vt_offboard.errors import ConfigError
 class DIJet(Protocol):
     """A double-integrator law and its Lyapunov pair, with derivatives, at one point (p, v)."""
 
-    u: Vec
-    V: Scalar
-    grad_p: Vec
-    grad_v: Vec
+    @property
+    def u(self) -> Vec:
+        """The law ``u(p, v)`` (m/s²)."""
+        ...
+
+    @property
+    def V(self) -> Scalar:
+        """``V_di(p, v)``."""
+        ...
+
+    @property
+    def grad_p(self) -> Vec:
+        """``∂V_di/∂p``."""
+        ...
+
+    @property
+    def grad_v(self) -> Vec:
+        """``∂V_di/∂v``."""
+        ...
 
     def du(self, dp: Vec, dv: Vec) -> Vec:
         """``J_p u · dp + J_v u · dv`` (m/s² per unit of the direction)."""
@@ -71,18 +86,18 @@ def W_di(jet: DIJet, v: Vec) -> Scalar:
 def jacobians(jet: DIJet) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The 3×3 Jacobians ``(J_p u, J_v u)`` of a single-state jet, built from ``du``."""
     zero = (0.0, 0.0, 0.0)
-    basis = [tuple(float(i == j) for j in range(3)) for i in range(3)]
-    Jp = np.array([jet.du(e, zero) for e in basis], dtype=float).T  # type: ignore[arg-type]
-    Jv = np.array([jet.du(zero, e) for e in basis], dtype=float).T  # type: ignore[arg-type]
+    basis = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    Jp = np.array([jet.du(e, zero) for e in basis], dtype=np.float64).T
+    Jv = np.array([jet.du(zero, e) for e in basis], dtype=np.float64).T
     return Jp, Jv
 
 
-@dataclass(frozen=True, slots=True)
-class SeparableJet:
+class SeparableJet(NamedTuple):
     """Jet of a law whose axis ``i`` depends on ``(p_i, v_i)`` only: all Jacobians are diagonal.
 
     Coefficients per axis: ``u_p = ∂u_i/∂p_i``, ``u_v = ∂u_i/∂v_i``, ``u_pp``, ``u_vv`` (the mixed
     ``∂²u/∂p∂v`` is zero for the laws here), ``gv_p = ∂²V/∂v_i∂p_i``, ``gv_v = ∂²V/∂v_i²``.
+    Immutable; a NamedTuple because it is built once per evaluation on the hot path.
     """
 
     u: Vec
@@ -99,7 +114,11 @@ class SeparableJet:
     def du(self, dp: Vec, dv: Vec) -> Vec:
         """``J_p u · dp + J_v u · dv`` with diagonal Jacobians."""
         a, b = self.u_p, self.u_v
-        return (a[0] * dp[0] + b[0] * dv[0], a[1] * dp[1] + b[1] * dv[1], a[2] * dp[2] + b[2] * dv[2])
+        return (
+            a[0] * dp[0] + b[0] * dv[0],
+            a[1] * dp[1] + b[1] * dv[1],
+            a[2] * dp[2] + b[2] * dv[2],
+        )
 
     def d2u(self, dp: Vec, dv: Vec) -> Vec:
         """``D²u[(dp, dv), (dp, dv)]`` for a law with no mixed p–v second derivative."""
@@ -113,7 +132,11 @@ class SeparableJet:
     def dgrad_v(self, dp: Vec, dv: Vec) -> Vec:
         """``D(∂V_di/∂v)[(dp, dv)]`` with a diagonal Hessian per block."""
         a, b = self.gv_p, self.gv_v
-        return (a[0] * dp[0] + b[0] * dv[0], a[1] * dp[1] + b[1] * dv[1], a[2] * dp[2] + b[2] * dv[2])
+        return (
+            a[0] * dp[0] + b[0] * dv[0],
+            a[1] * dp[1] + b[1] * dv[1],
+            a[2] * dp[2] + b[2] * dv[2],
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,7 +155,9 @@ class AxisGains:
         for name in ("k_p", "k_v", "sigma_p", "sigma_v"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"saturated PD gain {name} must be a finite number > 0, got {value!r}")
+                raise ConfigError(
+                    f"saturated PD gain {name} must be a finite number > 0, got {value!r}"
+                )
 
     @property
     def u_inf(self) -> float:
@@ -143,15 +168,6 @@ class AxisGains:
     def beta_B_max(self) -> float:
         """Upper bound of ``β`` for Lyapunov version B: ``k_v / (1 + k_v² / (4 k_p))``."""
         return self.k_v / (1.0 + self.k_v**2 / (4.0 * self.k_p))
-
-
-def _sat(x: Scalar, s: float) -> tuple[Scalar, Scalar, Scalar]:
-    """``σ(x; s)``, ``σ'`` and ``σ''`` of the saturation ``s x / sqrt(s² + x²)``."""
-    q = s * s + x * x
-    r = q**0.5
-    s3 = s * s * s
-    d1 = s3 / (q * r)  # s³ / (s² + x²)^(3/2)
-    return s * x / r, d1, -3.0 * x * d1 / q  # σ'' = −3 s³ x / (s² + x²)^(5/2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,7 +203,9 @@ class SaturatedPD:
         """``(u∞_xy, u∞_z)`` in m/s²."""
         return self.xy.u_inf, self.z.u_inf
 
-    def _betas(self) -> tuple[float, float]:
+    @property
+    def betas(self) -> tuple[float, float]:
+        """``(β_xy, β_z)`` of the Lyapunov function in use."""
         if self.lyapunov == "A":
             return 1.0 / (2.0 * self.xy.k_p), 1.0 / (2.0 * self.z.k_p)
         if self.beta_B is not None:
@@ -196,51 +214,73 @@ class SaturatedPD:
 
     def jet(self, p: Vec, v: Vec) -> SeparableJet:
         """The law, ``V_di``, its gradient and second derivatives at ``(p, v)``."""
-        beta_xy, beta_z = self._betas()
-        axis = self._axis_A if self.lyapunov == "A" else self._axis_B
-        x = axis(p[0], v[0], self.xy, beta_xy)
-        y = axis(p[1], v[1], self.xy, beta_xy)
-        z = axis(p[2], v[2], self.z, beta_z)
-        return SeparableJet(
-            u=(x[0], y[0], z[0]),
-            V=x[1] + y[1] + z[1],
-            grad_p=(x[2], y[2], z[2]),
-            grad_v=(x[3], y[3], z[3]),
-            u_p=(x[4], y[4], z[4]),
-            u_v=(x[5], y[5], z[5]),
-            u_pp=(x[6], y[6], z[6]),
-            u_vv=(x[7], y[7], z[7]),
-            gv_p=(x[8], y[8], z[8]),
-            gv_v=(x[9], y[9], z[9]),
-        )
+        b_xy, b_z = self.betas
+        xy, z = self.xy, self.z
+        axis = _axis_A if self.lyapunov == "A" else _axis_B
+        ax = axis(p[0], v[0], xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy)
+        ay = axis(p[1], v[1], xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy)
+        az = axis(p[2], v[2], z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z)
+        u, V, gp, gv, up, uv, upp, uvv, gvp, gvv = zip(ax, ay, az, strict=True)
+        return SeparableJet(u, V[0] + V[1] + V[2], gp, gv, up, uv, upp, uvv, gvp, gvv)
 
-    @staticmethod
-    def _axis_A(p: Scalar, v: Scalar, k: AxisGains, beta: float) -> tuple[Scalar, ...]:
-        """One axis of version A: ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv, gv_p, gv_v)``."""
-        kp, kv, sp = k.k_p, k.k_v, k.sigma_p
-        sp0, sp1, sp2 = _sat(p, sp)
-        sv0, sv1, sv2 = _sat(v, k.sigma_v)
-        h1, h1d, h1dd = kp * sp0, kp * sp1, kp * sp2
-        h2, h2d, h2dd = kv * sv0, kv * sv1, kv * sv2
-        H1 = kp * sp * ((sp * sp + p * p) ** 0.5 - sp)  # ∫₀^p h1
-        c = 1.0 + beta * kv * kv
-        V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv * kv * v * v - h2 * h2)
-        Vp = c * h1 + beta * h1d * h2
-        Vv = beta * h1 * h2d + v + beta * (kv * kv * v - h2 * h2d)
-        gv_p = beta * h1d * h2d
-        gv_v = beta * h1 * h2dd + 1.0 + beta * (kv * kv - h2d * h2d - h2 * h2dd)
-        return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
 
-    @staticmethod
-    def _axis_B(p: Scalar, v: Scalar, k: AxisGains, beta: float) -> tuple[Scalar, ...]:
-        """One axis of version B: same tuple as :meth:`_axis_A`."""
-        kp, kv, sp = k.k_p, k.k_v, k.sigma_p
-        sp0, sp1, sp2 = _sat(p, sp)
-        sv0, sv1, sv2 = _sat(v, k.sigma_v)
-        H1 = kp * sp * ((sp * sp + p * p) ** 0.5 - sp)
-        V = H1 + beta * sp0 * sv0 + 0.5 * v * v
-        Vp = kp * sp0 + beta * sp1 * sv0
-        Vv = beta * sp0 * sv1 + v
-        gv_p = beta * sp1 * sv1
-        gv_v = beta * sp0 * sv2 + 1.0
-        return (-kp * sp0 - kv * sv0, V, Vp, Vv, -kp * sp1, -kv * sv1, -kp * sp2, -kv * sv2, gv_p, gv_v)
+def _axis_A(
+    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float
+) -> tuple[Scalar, ...]:
+    """One axis of version A: ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv, gv_p, gv_v)``.
+
+    ``h1 = k_p σ(p)``, ``h2 = k_v σ(v)``, ``H1 = ∫₀^p h1``, ``β = 1/(2 k_p)`` (equations.md).
+    """
+    qp = sp * sp + p * p
+    rp = qp**0.5
+    qv = sv * sv + v * v
+    rv = qv**0.5
+    h1 = kp * sp * p / rp
+    h1d = kp * sp * sp * sp / (qp * rp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
+    h1dd = -3.0 * p * h1d / qp  # k_p σ''(p)
+    h2 = kv * sv * v / rv
+    h2d = kv * sv * sv * sv / (qv * rv)
+    h2dd = -3.0 * v * h2d / qv
+    H1 = kp * sp * (rp - sp)
+    kv2 = kv * kv
+    c = 1.0 + beta * kv2
+    V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv2 * v * v - h2 * h2)
+    Vp = c * h1 + beta * h1d * h2
+    Vv = beta * h1 * h2d + v + beta * (kv2 * v - h2 * h2d)
+    gv_p = beta * h1d * h2d
+    gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
+    return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
+
+
+def _axis_B(
+    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float
+) -> tuple[Scalar, ...]:
+    """One axis of version B, ``V = H1 + β σ(p) σ(v) + v²/2``: same tuple as :func:`_axis_A`."""
+    qp = sp * sp + p * p
+    rp = qp**0.5
+    qv = sv * sv + v * v
+    rv = qv**0.5
+    s_p = sp * p / rp
+    s_pd = sp * sp * sp / (qp * rp)
+    s_pdd = -3.0 * p * s_pd / qp
+    s_v = sv * v / rv
+    s_vd = sv * sv * sv / (qv * rv)
+    s_vdd = -3.0 * v * s_vd / qv
+    H1 = kp * sp * (rp - sp)
+    V = H1 + beta * s_p * s_v + 0.5 * v * v
+    Vp = kp * s_p + beta * s_pd * s_v
+    Vv = beta * s_p * s_vd + v
+    gv_p = beta * s_pd * s_vd
+    gv_v = beta * s_p * s_vdd + 1.0
+    return (
+        -kp * s_p - kv * s_v,
+        V,
+        Vp,
+        Vv,
+        -kp * s_pd,
+        -kv * s_vd,
+        -kp * s_pdd,
+        -kv * s_vdd,
+        gv_p,
+        gv_v,
+    )

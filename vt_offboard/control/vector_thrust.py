@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, W_di
-from vt_offboard.control.geometry import Scalar, Vec, axpy, cross, dot, norm, proj, scale, sub
+from vt_offboard.control.geometry import Vec, axpy, cross, dot, norm, proj, scale, sub
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -34,13 +34,13 @@ _BLOCK = 4096
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True, slots=True)
-class LawOutput:
+class LawOutput(NamedTuple):
     """The law at one state, paper frame (z-up).
 
     ``thrust`` is ``T^cl`` (19) in m/s²; ``omega_cl`` is ``ω^cl`` (25) and ``tau`` is ``τ^cl`` (31);
     ``V``/``W`` are ``V_x``/``W_x`` (32); ``xi`` is ``ξ`` (22); ``n_cl`` (14), ``n_star`` (15),
     ``omega_star`` (18), ``omega_n_cl`` (17), ``e_omega`` (28), ``tau_omega_cl`` (30).
+    Immutable (a NamedTuple: built on every control cycle, it must be cheap).
     """
 
     thrust: float
@@ -80,7 +80,7 @@ class LawOutputBatch:
     valid: NDArray[np.bool_]
 
 
-_FIELDS = LawOutput.__slots__
+_FIELDS = LawOutput._fields
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,10 +106,12 @@ class VectorThrustController:
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         r_xy, r_z = self.g_box
         if not (math.isfinite(r_xy) and math.isfinite(r_z) and r_xy >= 0 and r_z >= 0):
-            raise ConfigError(f"gravity box radii (r_xy, r_z) must be finite and ≥ 0, got {self.g_box}")
+            raise ConfigError(
+                f"gravity box radii (r_xy, r_z) must be finite and ≥ 0, got {self.g_box}"
+            )
         if not r_z < self.g:
             raise ConfigError(f"assumption (2) needs r_z < g, got r_z = {r_z} ≥ g = {self.g}")
-        u_xy, u_z = self.law.u_inf
+        u_z = self.law.u_inf[1]
         if not u_z < self.g - r_z:
             raise ConfigError(
                 f"assumption (9) needs u∞_z < g − r_z so that thrust never vanishes: "
@@ -118,7 +120,7 @@ class VectorThrustController:
 
     @property
     def alpha_star(self) -> float:
-        """Cone angle ``α⋆`` of Proposition 2 (rad): ``e3ᵀ n_cl ≥ cos α⋆`` whenever g is in the box."""
+        """Cone angle ``α⋆`` of Proposition 2 (rad): ``e3ᵀ n_cl ≥ cos α⋆`` for g in the box."""
         r_xy, r_z = self.g_box
         u_xy, u_z = self.law.u_inf
         a = self.g - r_z - u_z
@@ -126,7 +128,9 @@ class VectorThrustController:
         return math.acos(a / math.sqrt(a * a + 2.0 * b * b))
 
     # ------------------------------------------------------------------------------------------
-    def _kernel(self, p: Vec, v: Vec, n: Vec, w: Vec, g: Vec, gd: Vec, gdd: Vec) -> tuple[object, ...]:
+    def _kernel(
+        self, p: Vec, v: Vec, n: Vec, w: Vec, g: Vec, gd: Vec, gdd: Vec
+    ) -> tuple[object, ...]:
         """The whole law on components (floats or arrays); returns the fields of LawOutput."""
         k_theta, k_omega, v_omega = self.k_theta, self.k_omega, self.v_omega
         jet = self.law.jet(p, v)
@@ -176,7 +180,9 @@ class VectorThrustController:
         )
         e2 = dot(e_w, e_w)
         V = jet.V + Vth + 0.5 * v_omega * e2  # (23), (32)
-        W = W_di(jet, v) + k_theta * Vth1 * dot(n_x_ncl, n_x_ncl) + k_omega * v_omega * e2  # (24), (32)
+        W = (
+            W_di(jet, v) + k_theta * Vth1 * dot(n_x_ncl, n_x_ncl) + k_omega * v_omega * e2
+        )  # (24), (32)
 
         ig = 1.0 / norm(g)
         n_star = scale(ig, g)  # (15)
@@ -188,7 +194,8 @@ class VectorThrustController:
             raise InvalidStateError("‖g + u‖ is zero: g(t) is outside every admissible box (2)")
         if not xi < self.v_theta.eps:
             raise InvalidStateError(
-                f"state outside the admissible set: ξ = 1 − nᵀn_cl = {xi:.6g} ≥ ε = {self.v_theta.eps:.6g} (22)"
+                f"state outside the admissible set: ξ = 1 − nᵀn_cl = {xi:.6g} "
+                f"≥ ε = {self.v_theta.eps:.6g} (22)"
             )
 
     def evaluate(
@@ -206,26 +213,24 @@ class VectorThrustController:
         ``ω`` is used as given (the paper's state has ``nᵀω = 0``; the bridge passes ``Π(n) R Ω``).
         Raises :class:`InvalidStateError` on a non-finite input, ``|‖n‖ − 1| > 1e-6`` or ``ξ ≥ ε``.
         """
-        vals = [_as3(name, x) for name, x in zip(_INPUTS, (p, v, n, omega, g, g_dot, g_ddot), strict=True)]
-        if not math.isfinite(math.fsum(abs(c) for x in vals for c in x)):
-            bad = [name for name, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
-            raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
-        nn = math.sqrt(dot(vals[2], vals[2]))
-        if abs(nn - 1.0) > UNIT_TOL:
-            raise InvalidStateError(f"n must be a unit vector (|‖n‖ − 1| ≤ {UNIT_TOL:g}), got ‖n‖ = {nn!r}")
-        if dot(vals[4], vals[4]) == 0.0:
-            raise InvalidStateError("g(t) is zero: no reference gravity")
+        vals = _validated(p, v, n, omega, g, g_dot, g_ddot)
         r = self._kernel(*vals)
         xi = float(r[5])  # type: ignore[arg-type]
         self._check_result(xi, math.isfinite(xi))
+        m = np.array((*r[6:], r[1], r[2]))  # one allocation; the fields are row views
         return LawOutput(
             float(r[0]),  # type: ignore[arg-type]
-            np.array(r[1]),
-            np.array(r[2]),
+            m[6],
+            m[7],
             float(r[3]),  # type: ignore[arg-type]
             float(r[4]),  # type: ignore[arg-type]
             xi,
-            *(np.array(x) for x in r[6:]),
+            m[0],
+            m[1],
+            m[2],
+            m[3],
+            m[4],
+            m[5],
         )
 
     def evaluate_batch(
@@ -245,7 +250,10 @@ class VectorThrustController:
         Same numbers as :meth:`evaluate` row by row. With ``invalid="mask"`` an invalid row gives
         NaN outputs and ``valid[i] = False`` instead of raising (log replay keeps what it can).
         """
-        cols = [_as_n3(name, x) for name, x in zip(_INPUTS, (p, v, n, omega, g, g_dot, g_ddot), strict=True)]
+        cols = [
+            _as_n3(name, x)
+            for name, x in zip(_INPUTS, (p, v, n, omega, g, g_dot, g_ddot), strict=True)
+        ]
         N = {c.shape[0] for c in cols}
         if len(N) != 1:
             raise InvalidStateError(f"batch inputs have different lengths: {sorted(N)}")
@@ -261,17 +269,22 @@ class VectorThrustController:
         safe = _safe_inputs(self.g)
         for col, s in zip(cols, safe, strict=True):
             col[~ok] = s
-        out = {name: np.empty((count, 3) if name not in _SCALARS else count) for name in _FIELDS}
+        rows = [np.ascontiguousarray(c.T) for c in cols]  # (3, N): each component contiguous
+        out = {name: np.empty(count if name in _SCALARS else (3, count)) for name in _FIELDS}
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for lo in range(0, count, _BLOCK):
                 hi = min(lo + _BLOCK, count)
-                vecs = [tuple(np.ascontiguousarray(c[lo:hi, j]) for j in range(3)) for c in cols]
-                r = self._kernel(*vecs)  # type: ignore[arg-type]
-                for name, val in zip(_FIELDS, r, strict=True):
+                vecs = [(r[0, lo:hi], r[1, lo:hi], r[2, lo:hi]) for r in rows]
+                res = self._kernel(*vecs)
+                for name, val in zip(_FIELDS, res, strict=True):
+                    dst = out[name]
                     if name in _SCALARS:
-                        out[name][lo:hi] = val
+                        dst[lo:hi] = val
                     else:
-                        out[name][lo:hi] = np.stack(val, axis=1)  # type: ignore[call-overload]
+                        dst[0, lo:hi], dst[1, lo:hi], dst[2, lo:hi] = val  # type: ignore[misc]
+        for name in _FIELDS:
+            if name not in _SCALARS:
+                out[name] = out[name].T
         xi = out["xi"]
         inside = np.isfinite(xi) & (xi < self.v_theta.eps)
         if invalid == "raise" and not inside.all():
@@ -293,19 +306,34 @@ def _safe_inputs(g: float) -> tuple[tuple[float, float, float], ...]:
     return (z, z, (0.0, 0.0, 1.0), z, (0.0, 0.0, g), z, z)
 
 
-def _as3(name: str, x: ArrayLike) -> tuple[float, float, float]:
+def _as3(name: str, x: ArrayLike) -> Vec:
     """A (3,) input as three floats, or a clear error."""
-    if type(x) is np.ndarray and x.shape == (3,):
-        a, b, c = x.tolist()
-        return (float(a), float(b), float(c))
+    if type(x) is np.ndarray and x.shape == (3,) and x.dtype == np.float64:
+        return tuple(x.tolist())
     try:
         arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidStateError(f"{name} must be a 3-vector of numbers: {exc}") from exc
     if arr.shape != (3,):
         raise InvalidStateError(f"{name} must have shape (3,), got {arr.shape}")
-    a, b, c = arr.tolist()
-    return (a, b, c)
+    return tuple(arr.tolist())
+
+
+def _validated(*args: ArrayLike) -> list[Vec]:
+    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-tuples, checked."""
+    vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
+    # One sum catches any NaN or inf (they propagate); the slow path only names the culprit.
+    if not math.isfinite(sum(map(sum, vals))):
+        bad = [n for n, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
+        raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
+    nn = math.sqrt(dot(vals[2], vals[2]))
+    if abs(nn - 1.0) > UNIT_TOL:
+        raise InvalidStateError(
+            f"n must be a unit vector (|‖n‖ − 1| ≤ {UNIT_TOL:g}), got ‖n‖ = {nn!r}"
+        )
+    if dot(vals[4], vals[4]) == 0.0:
+        raise InvalidStateError("g(t) is zero: no reference gravity")
+    return vals
 
 
 def _as_n3(name: str, x: ArrayLike) -> Array:

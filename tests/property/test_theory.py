@@ -1,0 +1,145 @@
+"""Proposition 2, Corollary 8 and the input validation, as properties over random states."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from vt_offboard.control import (
+    AxisGains,
+    BarrierVTheta,
+    LinearVTheta,
+    SaturatedPD,
+    VectorThrustController,
+    paper_controller,
+)
+from vt_offboard.errors import ConfigError, InvalidStateError
+
+finite = st.floats(-50, 50, allow_nan=False)
+vec3 = st.tuples(finite, finite, finite).map(np.array)
+unit01 = st.floats(0, 1)
+box = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+
+
+def _g_in_box(ctrl: VectorThrustController, b: tuple[float, float, float]) -> np.ndarray:
+    r_xy, r_z = ctrl.g_box
+    return np.array([b[0] * r_xy, b[1] * r_xy, ctrl.g + b[2] * r_z])
+
+
+def _tilted(tilt: float, az: float) -> np.ndarray:
+    return np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt)])
+
+
+GAIN_SETS = [
+    paper_controller(),
+    VectorThrustController(
+        law=SaturatedPD(xy=AxisGains(2.0, 1.0, 0.7, 1.0), z=AxisGains(1.0, 2.0, 1.0, 1.0)),
+        g_box=(1.0, 3.0),
+    ),
+]
+
+
+@pytest.mark.parametrize("ctrl", GAIN_SETS)
+@given(p=vec3, v=vec3, b=box)
+def test_prop2_n_cl_stays_in_the_cone(
+    ctrl: VectorThrustController, p: np.ndarray, v: np.ndarray, b: tuple
+) -> None:
+    z = np.zeros(3)
+    out = ctrl.evaluate(p, v, [0, 0, 1.0], z, _g_in_box(ctrl, b), z, z)
+    assert out.n_cl[2] >= math.cos(ctrl.alpha_star) - 1e-12
+
+
+@given(
+    eps=st.floats(1.01, 2.0),
+    frac=unit01,
+    az=st.floats(0, 2 * math.pi),
+    p=vec3,
+    v=vec3,
+    b=box,
+)
+def test_cor8_cone_of_initial_thrust_axes_is_admissible(
+    eps: float, frac: float, az: float, p: np.ndarray, v: np.ndarray, b: tuple
+) -> None:
+    """For ε ∈ (1, 2], every n(0) in C(arccos(1 − ε) − α⋆, e3) gives ξ(0) < ε."""
+    ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=eps))
+    half = math.acos(1 - eps) - ctrl.alpha_star
+    n = _tilted(frac * half * (1 - 1e-9), az)
+    z = np.zeros(3)
+    out = ctrl.evaluate(p, v, n, z, _g_in_box(ctrl, b), z, z)
+    assert out.xi < eps
+
+
+def test_inadmissible_state_is_refused_with_the_reason() -> None:
+    ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=0.5))
+    z = np.zeros(3)
+    with pytest.raises(InvalidStateError, match=r"admissible set: ξ .* ≥ ε"):
+        ctrl.evaluate(z, z, _tilted(1.2, 0.0), z, [0, 0, 9.81], z, z)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("p", [np.nan, 0, 0], "non-finite input to the law: p"),
+        ("omega", [0, np.inf, 0], "non-finite input to the law: omega"),
+        ("g_ddot", [0, 0, -np.inf], "non-finite input to the law: g_ddot"),
+        ("n", [0, 0, 1.01], "unit vector"),
+        ("n", [0, 0, 0], "unit vector"),
+        ("v", [0, 0], "shape"),
+        ("g", "abc", "3-vector of numbers"),
+        ("g", [0, 0, 0], "g\\(t\\) is zero"),
+    ],
+)
+def test_bad_inputs_raise_clear_errors(field: str, value: object, message: str) -> None:
+    args = {
+        "p": [0.1, 0, 0],
+        "v": [0, 0, 0],
+        "n": [0, 0, 1.0],
+        "omega": [0, 0, 0],
+        "g": [0, 0, 9.81],
+        "g_dot": [0, 0, 0],
+        "g_ddot": [0, 0, 0],
+    }
+    args[field] = value
+    with pytest.raises(InvalidStateError, match=message):
+        paper_controller().evaluate(**args)  # type: ignore[arg-type]
+
+
+@given(p=vec3, v=vec3, n=vec3, w=vec3, g=vec3)
+def test_law_never_returns_nan(p, v, n, w, g) -> None:  # type: ignore[no-untyped-def]
+    """Any finite input either raises a clear error or gives finite outputs."""
+    nn = np.linalg.norm(n)
+    n = n / nn if nn > 1e-3 else np.array([0.0, 0.0, 1.0])
+    try:
+        out = paper_controller().evaluate(p, v, n, w, g, w, p)
+    except InvalidStateError:
+        return
+    for field in out._fields:
+        assert np.all(np.isfinite(getattr(out, field))), field
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (
+            lambda: VectorThrustController(law=SaturatedPD(z=AxisGains(5.0, 5.0, 1.0, 1.0))),
+            r"assumption \(9\)",
+        ),
+        (lambda: VectorThrustController(g_box=(2.5, 9.5)), r"assumption \(9\)"),
+        (lambda: VectorThrustController(g_box=(2.5, 10.0)), r"assumption \(2\)"),
+        (lambda: AxisGains(k_p=-1.0), "k_p must be a finite number > 0"),
+        (lambda: AxisGains(sigma_v=math.nan), "sigma_v"),
+        (lambda: LinearVTheta(eps=1.5), r"ε > 2"),
+        (lambda: BarrierVTheta(eps=2.5), r"ε ≤ 2"),
+        (lambda: BarrierVTheta(alpha=0.5), r"α must be ≥ 1"),
+        (lambda: SaturatedPD(lyapunov="C"), "version must be"),  # type: ignore[arg-type]
+        (lambda: SaturatedPD(lyapunov="B", beta_B=(10.0, 0.1)), "β_xy must lie"),
+        (lambda: VectorThrustController(k_theta=0.0), "k_theta"),
+    ],
+)
+def test_config_errors_name_the_assumption(build, message: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match=message):
+        build()

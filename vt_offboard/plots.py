@@ -1,0 +1,87 @@
+"""Figures of a run: the paper's Fig. 2 panels and the Lyapunov pair (PNG, headless)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: CI and SSH sessions have no display
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from numpy.typing import NDArray
+
+from vt_offboard.simulate import SimResult
+
+Array = NDArray[np.float64]
+_AXES = ("x", "y", "z")
+_COLORS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def _components(
+    ax: Axes, t: Array, x: Array, label: str, ref: Array | None = None, ref_label: str = ""
+) -> None:
+    for i in range(3):
+        ax.plot(t, x[:, i], color=_COLORS[i], label=f"{label}$_{_AXES[i]}$")
+        if ref is not None:
+            ax.plot(
+                t, ref[:, i], color=_COLORS[i], ls="--", lw=1, label=f"{ref_label}$_{_AXES[i]}$"
+            )
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_xlabel("t (s)")
+
+
+def plot_fig2(run: SimResult, path: Path, title: str = "") -> Path:
+    """The six panels of the paper's Fig. 2: trajectory, p, v, n vs n⋆, ω vs ω⋆, T and τ."""
+    fig = plt.figure(figsize=(14, 8.5))
+    ax3 = fig.add_subplot(2, 3, 1, projection="3d")
+    pos, ref = run.position, run.p_ref
+    ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], label="vehicle $p_Q$")
+    ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", label="reference $p_d$")
+    ax3.scatter(*pos[0], color="k", s=12, label="start")
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("y (m)")
+    ax3.set_zlabel("z (m, up)")
+    ax3.set_title("(a) trajectory")
+    ax3.legend(fontsize=7)
+    panels = [
+        ("(b) position error p (m)", run.p, "p", None, ""),
+        ("(c) velocity error v (m/s)", run.v, "v", None, ""),
+        ("(d) thrust axis n and n⋆", run.n, "n", run.n_star, "n⋆"),
+        ("(e) angular velocity ω and ω⋆ (rad/s)", run.omega, "ω", run.omega_star, "ω⋆"),
+    ]
+    for k, (ttl, x, lbl, r, rl) in enumerate(panels, start=2):
+        ax = fig.add_subplot(2, 3, k)
+        _components(ax, run.t, x, lbl, r, rl)
+        ax.set_title(ttl)
+    ax = fig.add_subplot(2, 3, 6)
+    ax.plot(run.t, run.T, color="k", label="$T^{cl}$ (m/s²)")
+    _components(ax, run.t, run.tau, "τ")
+    ax.set_title("(f) thrust $T^{cl}$ and $τ^{cl}$ (rad/s²)")
+    ax.legend(fontsize=7, ncol=2)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_lyapunov(run: SimResult, path: Path) -> Path:
+    """``V_x`` (log scale), ``W_x`` and ``ξ`` against time."""
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    axes[0].semilogy(run.t, np.maximum(run.V, 1e-300))
+    axes[0].set_title("$V_x$ (32), log scale")
+    axes[1].semilogy(run.t, np.maximum(run.W, 1e-300), color="tab:red")
+    axes[1].set_title("$W_x = -dV_x/dt$ (32), log scale")
+    axes[2].plot(run.t, run.xi, color="tab:purple")
+    axes[2].set_title("ξ = 1 − nᵀn_cl (22)")
+    for ax in axes:
+        ax.set_xlabel("t (s)")
+        ax.grid(True, alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
