@@ -1,0 +1,482 @@
+"""The mock autopilot's logic: modes, arming, offboard rules, failsafes, ACK results.
+
+Pure of sockets and clocks: time is the simulated time handed to :meth:`Autopilot.step`; what it
+has to say goes to an outbox of STATUSTEXT lines that the endpoint sends. PX4 flavour rules follow
+PX4 v1.16 as measured on its SITL (see the module's tests); the ArduPilot flavour follows
+ArduCopter's GUIDED mode.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+from dataclasses import dataclass, field
+from enum import Enum, StrEnum
+
+from sitl_mock.dynamics import BodyState, Quadrotor, euler_from_q
+from sitl_mock.flight_control import PositionController, attitude_rates, heading, q_from_thrust_dir
+from sitl_mock.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
+from sitl_mock.rate_loop import RateController
+from sitl_mock.vehicle import GRAVITY, VehicleParams
+
+log = logging.getLogger("sitl_mock")
+
+# MAV_RESULT
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+# MAV_SEVERITY
+SEV_CRITICAL, SEV_ERROR, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 3, 4, 5, 6
+
+PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
+PX4_MAIN_ACRO, PX4_MAIN_OFFBOARD, PX4_MAIN_STABILIZED = 5, 6, 7
+PX4_SUB_TAKEOFF, PX4_SUB_LOITER, PX4_SUB_LAND = 2, 3, 6
+
+AP_STABILIZE, AP_ALT_HOLD, AP_GUIDED, AP_LOITER, AP_RTL, AP_LAND, AP_BRAKE = 0, 2, 4, 5, 6, 9, 17
+
+TYPE_MASK_ROLL_RATE_IGNORE, TYPE_MASK_PITCH_RATE_IGNORE, TYPE_MASK_YAW_RATE_IGNORE = 1, 2, 4
+TYPE_MASK_THRUST_IGNORE, TYPE_MASK_ATTITUDE_IGNORE = 64, 128
+
+GUID_OPTION_THRUST_AS_THRUST = 8
+
+
+class Flavour(StrEnum):
+    """Which autopilot the mock plays."""
+
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+
+
+class Behaviour(Enum):
+    """What the mock flies in a mode."""
+
+    IDLE = "idle"  # modes that need a pilot: hold the last attitude level, thrust at hover
+    HOLD = "hold"
+    LAND = "land"
+    TAKEOFF = "takeoff"
+    OFFBOARD = "offboard"
+
+
+@dataclass(frozen=True, slots=True)
+class Mode:
+    """A flight mode: its MAVLink custom_mode, its name, and what the mock does in it."""
+
+    custom_mode: int
+    name: str
+    behaviour: Behaviour
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """PX4's custom_mode: main mode in bits 16–23, sub mode in bits 24–31."""
+    return (main << 16) | (sub << 24)
+
+
+PX4_MODES: dict[tuple[int, int], Mode] = {
+    (PX4_MAIN_POSCTL, 0): Mode(px4_custom_mode(3), "POSCTL", Behaviour.HOLD),
+    (PX4_MAIN_ALTCTL, 0): Mode(px4_custom_mode(2), "ALTCTL", Behaviour.HOLD),
+    (PX4_MAIN_AUTO, PX4_SUB_LOITER): Mode(px4_custom_mode(4, 3), "AUTO.LOITER", Behaviour.HOLD),
+    (PX4_MAIN_AUTO, PX4_SUB_LAND): Mode(px4_custom_mode(4, 6), "AUTO.LAND", Behaviour.LAND),
+    (PX4_MAIN_AUTO, PX4_SUB_TAKEOFF): Mode(
+        px4_custom_mode(4, 2), "AUTO.TAKEOFF", Behaviour.TAKEOFF
+    ),
+    (PX4_MAIN_OFFBOARD, 0): Mode(px4_custom_mode(6), "OFFBOARD", Behaviour.OFFBOARD),
+}
+AP_MODES: dict[int, Mode] = {
+    AP_STABILIZE: Mode(AP_STABILIZE, "STABILIZE", Behaviour.HOLD),
+    AP_ALT_HOLD: Mode(AP_ALT_HOLD, "ALT_HOLD", Behaviour.HOLD),
+    AP_GUIDED: Mode(AP_GUIDED, "GUIDED", Behaviour.OFFBOARD),
+    AP_LOITER: Mode(AP_LOITER, "LOITER", Behaviour.HOLD),
+    AP_LAND: Mode(AP_LAND, "LAND", Behaviour.LAND),
+    AP_BRAKE: Mode(AP_BRAKE, "BRAKE", Behaviour.HOLD),
+}
+
+
+@dataclass(slots=True)
+class AttitudeSetpoint:
+    """The last accepted SET_ATTITUDE_TARGET, FRD/NED, at simulated time ``t_s``."""
+
+    t_s: float
+    type_mask: int
+    q_wxyz: tuple[float, float, float, float]
+    rates_frd: tuple[float, float, float]
+    thrust: float
+
+
+@dataclass
+class Autopilot:
+    """Modes, arming, offboard, failsafes and the flying of each mode around a Quadrotor."""
+
+    vehicle: VehicleParams
+    flavour: Flavour = Flavour.PX4
+    initial_yaw_rad: float = 0.0
+    t_s: float = 0.0
+    armed: bool = False
+    outbox: list[tuple[int, str]] = field(default_factory=list)
+    mode_changed: bool = False
+    body: Quadrotor = field(init=False)
+    params: ParamStore = field(init=False)
+    mode: Mode = field(init=False)
+    setpoint: AttitudeSetpoint | None = None
+    _sp_times: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=64)
+    )
+    _rates: RateController = field(init=False)
+    _pos: PositionController = field(init=False)
+    _hold_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    _hold_yaw: float = 0.0
+    _armed_at: float = 0.0
+    _took_off: bool = False
+    _landed_since: float | None = None
+    _thrust_cmd: float = 0.0
+    _failsafe: bool = False
+    _guided_timed_out: bool = False
+    last_rates_sp: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    last_q_sp: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        self.body = Quadrotor(self.vehicle, yaw_rad=self.initial_yaw_rad)
+        self.params = ParamStore(PX4_PARAMS if self.flavour is Flavour.PX4 else ARDUPILOT_PARAMS)
+        hover = self.vehicle.hover_thrust
+        self.params.values["MPC_THR_HOVER" if self.flavour is Flavour.PX4 else "MOT_THST_HOVER"] = (
+            hover
+        )
+        self._rates = RateController(self.vehicle)
+        self._pos = PositionController(hover_thrust=hover)
+        self.mode = self._initial_mode()
+        self._hold_yaw = self.initial_yaw_rad
+
+    def _initial_mode(self) -> Mode:
+        if self.flavour is Flavour.PX4:
+            return PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)]  # PX4 SITL boots in Hold without RC
+        return AP_MODES[AP_STABILIZE]
+
+    # -- what the endpoint asks -----------------------------------------------------------------
+    def say(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (and log it)."""
+        log.info("mock: %s", text)
+        self.outbox.append((severity, text[:50]))
+
+    @property
+    def state(self) -> BodyState:
+        """Ground truth."""
+        return self.body.state()
+
+    @property
+    def landed(self) -> bool:
+        """On the ground (MAV_LANDED_STATE_ON_GROUND)."""
+        return self.body.on_ground
+
+    @property
+    def position_valid(self) -> bool:
+        """Whether the (simulated) estimator has a position estimate yet."""
+        return self.t_s >= self.params["MOCK_EKF_INIT_S"]
+
+    @property
+    def in_failsafe(self) -> bool:
+        """A failsafe is active (reported as MAV_STATE_CRITICAL)."""
+        return self._failsafe
+
+    def offboard_signal_ok(self) -> bool:
+        """PX4's rule: setpoints at ≥ 2 Hz over the last second, the last within the timeout."""
+        recent = [t for t in self._sp_times if self.t_s - t <= 1.0]
+        if len(recent) < 2:
+            return False
+        return self.t_s - recent[-1] <= self.params["COM_OF_LOSS_T"]
+
+    # -- commands -------------------------------------------------------------------------------
+    def arm(self, arm: bool, force: bool = False) -> int:
+        """MAV_CMD_COMPONENT_ARM_DISARM; returns a MAV_RESULT and says why on refusal."""
+        if not arm:
+            if not self.armed:
+                return ACCEPTED
+            if not self.landed and not force:
+                self.say(SEV_CRITICAL, "Disarming denied: not landed")
+                return TEMPORARILY_REJECTED
+            self._disarm("Disarmed by command")
+            return ACCEPTED
+        if self.armed:
+            return ACCEPTED
+        reason = self._prearm_failure()
+        if reason:
+            self.say(SEV_CRITICAL, f"Arming denied: {reason}")
+            return TEMPORARILY_REJECTED
+        self.armed = True
+        self._armed_at = self.t_s
+        self._took_off = False
+        self._failsafe = False
+        self._guided_timed_out = False
+        self._rates.reset()
+        self._pos.reset()
+        self._capture_hold()
+        self.mode_changed = True
+        self.say(SEV_INFO, "Armed by external command")
+        return ACCEPTED
+
+    def _prearm_failure(self) -> str | None:
+        if self.params["MOCK_PREARM_FAIL"] >= 1:
+            return "pre-arm check failed (MOCK_PREARM_FAIL)"
+        if not self.position_valid:
+            return "estimator not ready, no position"
+        if self.mode.behaviour is Behaviour.LAND:
+            return f"not in an armable mode ({self.mode.name})"
+        if (
+            self.flavour is Flavour.PX4
+            and self.mode.behaviour is Behaviour.OFFBOARD
+            and not self.offboard_signal_ok()
+        ):
+            return "offboard signal not available"
+        return None
+
+    def set_mode_px4(self, base_mode: float, main: float, sub: float) -> int:
+        """MAV_CMD_DO_SET_MODE in PX4's form: param1 has the custom flag, param2/3 main/sub."""
+        if not math.isfinite(base_mode) or not (int(base_mode) & 1):
+            self.say(SEV_WARNING, "Mode change rejected: custom mode flag not set")
+            return UNSUPPORTED
+        main_i = int(main) if math.isfinite(main) else -1
+        sub_i = int(sub) if math.isfinite(sub) else 0
+        if main_i != PX4_MAIN_AUTO:
+            sub_i = 0
+        mode = PX4_MODES.get((main_i, sub_i))
+        if mode is None:
+            self.say(SEV_CRITICAL, f"Mode change rejected: mode {main_i}.{sub_i} unsupported")
+            return TEMPORARILY_REJECTED
+        return self._switch(mode)
+
+    def set_mode_ardupilot(self, custom_mode: float) -> int:
+        """ArduPilot: DO_SET_MODE param2 (or SET_MODE) is the mode number."""
+        mode = AP_MODES.get(int(custom_mode)) if math.isfinite(custom_mode) else None
+        if mode is None:
+            self.say(SEV_WARNING, f"Mode change to {custom_mode} failed: unsupported")
+            return UNSUPPORTED
+        return self._switch(mode)
+
+    def set_mode_raw(self, custom_mode: int) -> int:
+        """SET_MODE (the message): a whole custom_mode value."""
+        if self.flavour is Flavour.ARDUPILOT:
+            return self.set_mode_ardupilot(custom_mode)
+        return self.set_mode_px4(1, (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
+    def _switch(self, mode: Mode) -> int:
+        if mode == self.mode:
+            return ACCEPTED
+        if (
+            self.flavour is Flavour.PX4
+            and mode.behaviour is Behaviour.OFFBOARD
+            and self.armed
+            and not self.offboard_signal_ok()
+        ):
+            self.say(SEV_CRITICAL, "Switching to Offboard is currently not available")
+            return TEMPORARILY_REJECTED
+        self._enter(mode)
+        return ACCEPTED
+
+    def _enter(self, mode: Mode, reason: str = "") -> None:
+        self.mode = mode
+        self.mode_changed = True
+        self._failsafe = bool(reason)
+        self._guided_timed_out = False
+        self._pos.reset()
+        self._capture_hold()
+        self.say(SEV_WARNING if reason else SEV_INFO, reason or f"Mode: {mode.name}")
+
+    def _capture_hold(self) -> None:
+        s = self.state
+        self._hold_pos = s.position_ned
+        self._hold_yaw = heading(s)
+
+    def land(self) -> int:
+        """MAV_CMD_NAV_LAND."""
+        if self.flavour is Flavour.PX4:
+            return self._switch(PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LAND)])
+        return self._switch(AP_MODES[AP_LAND])
+
+    def takeoff(self, altitude_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF (PX4 flavour): climb to the altitude, then Hold."""
+        if self.flavour is not Flavour.PX4:
+            return UNSUPPORTED
+        if not self.armed:
+            self.say(SEV_CRITICAL, "Takeoff denied: disarmed")
+            return TEMPORARILY_REJECTED
+        if math.isfinite(altitude_m) and altitude_m > 0:
+            self.params.set("MIS_TAKEOFF_ALT", altitude_m)
+        return self._switch(PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF)])
+
+    def attitude_target(
+        self,
+        type_mask: int,
+        q_wxyz: tuple[float, float, float, float],
+        rates_frd: tuple[float, float, float],
+        thrust: float,
+    ) -> str | None:
+        """A SET_ATTITUDE_TARGET for us; returns why it was rejected, or None."""
+        use_att = not (type_mask & TYPE_MASK_ATTITUDE_IGNORE)
+        fields = list(rates_frd) + [thrust] + (list(q_wxyz) if use_att else [])
+        if not all(math.isfinite(x) for x in fields):
+            return "non-finite field"
+        if not (type_mask & TYPE_MASK_THRUST_IGNORE) and not 0.0 <= thrust <= 1.0:
+            return f"thrust {thrust:.3g} outside [0, 1]"
+        if use_att and abs(math.sqrt(sum(c * c for c in q_wxyz)) - 1.0) > 1e-3:
+            return "attitude quaternion not unit"
+        prev = self.setpoint
+        if type_mask & TYPE_MASK_THRUST_IGNORE:
+            thrust = prev.thrust if prev else self.vehicle.hover_thrust
+        self.setpoint = AttitudeSetpoint(self.t_s, type_mask, q_wxyz, rates_frd, thrust)
+        self._sp_times.append(self.t_s)
+        return None
+
+    # -- the step -------------------------------------------------------------------------------
+    def step(self, dt_s: float, wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Fly the current mode for ``dt_s`` of simulated time, then check the rules."""
+        s = self.state
+        rates_sp, thrust = self._control(dt_s, s)
+        self.last_rates_sp = rates_sp
+        self._thrust_cmd = thrust if self.armed else 0.0
+        if self.armed:
+            integrate = not s.on_ground or thrust > 0.8 * self.vehicle.hover_thrust
+            cmd = self._rates.update(dt_s, rates_sp, thrust, s.rates_frd, integrate)
+            if s.on_ground and not integrate:
+                self._rates.reset()
+        else:
+            cmd = (0.0, 0.0, 0.0, 0.0)
+        self.body.step(dt_s, cmd, wind_ned)
+        self.t_s += dt_s
+        self._rules()
+
+    def _control(self, dt_s: float, s: BodyState) -> tuple[tuple[float, float, float], float]:
+        """(rates_sp_frd, thrust_norm) for the current mode."""
+        if not self.armed:
+            return (0.0, 0.0, 0.0), 0.0
+        b = self.mode.behaviour
+        if b is Behaviour.OFFBOARD:
+            return self._offboard(dt_s, s)
+        if b is Behaviour.LAND:
+            sp = (self._hold_pos[0], self._hold_pos[1], math.nan)
+            speed = (
+                self.params["MPC_LAND_SPEED"]
+                if self.flavour is Flavour.PX4
+                else self.params["LAND_SPEED"] / 100
+            )
+            q_sp, thrust = self._pos.update(dt_s, s, sp, (0.0, 0.0, speed), self._hold_yaw)
+        elif b is Behaviour.TAKEOFF:
+            alt = self.params["MIS_TAKEOFF_ALT"]
+            target = (self._hold_pos[0], self._hold_pos[1], -alt)
+            q_sp, thrust = self._pos.update(dt_s, s, target, (0.0, 0.0, 0.0), self._hold_yaw)
+            if -s.position_ned[2] >= alt - 0.1:
+                self._enter(PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)])
+        else:
+            q_sp, thrust = self._pos.update(
+                dt_s, s, self._hold_pos, (0.0, 0.0, 0.0), self._hold_yaw
+            )
+        self.last_q_sp = q_sp
+        return attitude_rates(s.q_wxyz, q_sp), thrust
+
+    def _offboard(self, dt_s: float, s: BodyState) -> tuple[tuple[float, float, float], float]:
+        sp = self.setpoint
+        if self.flavour is Flavour.ARDUPILOT:
+            if sp is None or self.t_s - sp.t_s > self.params["GUID_TIMEOUT"]:
+                if not self._guided_timed_out and sp is not None:
+                    self.say(SEV_WARNING, "Guided: setpoint timeout, levelling")
+                self._guided_timed_out = True
+                q_sp = q_from_thrust_dir((0.0, 0.0, 1.0), heading(s))
+                _, thrust = self._pos.update(dt_s, s, (math.nan,) * 3, (0.0, 0.0, 0.0), heading(s))
+                return attitude_rates(s.q_wxyz, q_sp), thrust
+            self._guided_timed_out = False
+        if sp is None:
+            return (0.0, 0.0, 0.0), 0.0
+        thrust = sp.thrust
+        if self.flavour is Flavour.ARDUPILOT and not (
+            int(self.params["GUID_OPTIONS"]) & GUID_OPTION_THRUST_AS_THRUST
+        ):
+            # ArduCopter: thrust is a climb rate, 0.5 = hold altitude, 0/1 = full descent/climb
+            up = self.params["WPNAV_SPEED_UP"] / 100
+            dn = self.params["WPNAV_SPEED_DN"] / 100
+            climb = (sp.thrust - 0.5) * 2 * (up if sp.thrust >= 0.5 else dn)
+            _, thrust = self._pos.update(dt_s, s, (math.nan,) * 3, (0.0, 0.0, -climb), heading(s))
+        if sp.type_mask & TYPE_MASK_ATTITUDE_IGNORE:
+            rates = tuple(
+                0.0 if sp.type_mask & bit else r
+                for r, bit in zip(
+                    sp.rates_frd,
+                    (
+                        TYPE_MASK_ROLL_RATE_IGNORE,
+                        TYPE_MASK_PITCH_RATE_IGNORE,
+                        TYPE_MASK_YAW_RATE_IGNORE,
+                    ),
+                    strict=True,
+                )
+            )
+            return rates, thrust  # type: ignore[return-value]
+        att = attitude_rates(s.q_wxyz, sp.q_wxyz)
+        ff = [
+            0.0 if sp.type_mask & bit else r for r, bit in zip(sp.rates_frd, (1, 2, 4), strict=True)
+        ]
+        self.last_q_sp = sp.q_wxyz
+        return (att[0] + ff[0], att[1] + ff[1], att[2] + ff[2]), thrust
+
+    def _rules(self) -> None:
+        """Offboard loss, landing and auto-disarm, as the real autopilots apply them."""
+        s = self.state
+        if not s.on_ground:
+            self._took_off = True
+            self._landed_since = None
+        if not self.armed:
+            return
+        if self.flavour is Flavour.PX4 and self.mode.behaviour is Behaviour.OFFBOARD:
+            sp = self.setpoint
+            last = sp.t_s if sp else self._armed_at
+            if self.t_s - last > self.params["COM_OF_LOSS_T"]:
+                act = int(self.params["COM_OBL_RC_ACT"])
+                if act == 4:
+                    self._enter(
+                        PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LAND)], "Failsafe: no offboard, landing"
+                    )
+                else:
+                    self._enter(
+                        PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)], "Failsafe: no offboard, holding"
+                    )
+                return
+        low_thrust = (
+            self._thrust_cmd < 0.9 * self.vehicle.hover_thrust
+            or self.mode.behaviour is Behaviour.LAND
+        )
+        if s.on_ground and low_thrust:
+            if self._landed_since is None:
+                self._landed_since = self.t_s
+        else:
+            self._landed_since = None
+        if self._took_off:
+            delay = self.params["COM_DISARM_LAND"] if self.flavour is Flavour.PX4 else 2.0
+            if (
+                delay >= 0
+                and self._landed_since is not None
+                and self.t_s - self._landed_since >= delay
+            ):
+                self._disarm("Landing detected, disarmed")
+        else:
+            delay = (
+                self.params["COM_DISARM_PRFLT"]
+                if self.flavour is Flavour.PX4
+                else self.params["DISARM_DELAY"]
+            )
+            if delay > 0 and self.t_s - self._armed_at >= delay:
+                self._disarm("Disarmed: no takeoff")
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self._rates.reset()
+        self.mode_changed = True
+        self._landed_since = None
+        if (
+            self.mode.behaviour in (Behaviour.LAND, Behaviour.TAKEOFF)
+            and self.flavour is Flavour.PX4
+        ):
+            self.mode = PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)]
+        self._failsafe = False
+        self.say(SEV_INFO, why)
+
+    def euler(self) -> tuple[float, float, float]:
+        """Roll, pitch, yaw (rad) of the truth."""
+        return euler_from_q(self.state.q_wxyz)
+
+    def specific_force_ned_up(self) -> float:
+        """For tests: commanded collective acceleration (m/s²) at the current thrust."""
+        return self._thrust_cmd / self.vehicle.hover_thrust * GRAVITY

@@ -1,0 +1,139 @@
+"""``sitl-mock``: run the mock autopilot from the command line (Ctrl-C stops it)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from sitl_mock.autopilot import Flavour
+from sitl_mock.endpoint import MockConfig, NoiseConfig, WindConfig
+from sitl_mock.mock import SitlMock
+from sitl_mock.vehicle import VehicleConfigError, VehicleParams
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    try:
+        return host or "127.0.0.1", int(port)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from exc
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        a, b, c = (float(x) for x in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected three comma-separated numbers, got {text!r}"
+        ) from exc
+    return a, b, c
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    ap = argparse.ArgumentParser(
+        prog="sitl-mock",
+        description="A mock PX4-like (or ArduPilot-like) autopilot: MAVLink 2 over UDP in front of "
+        "a "
+        "rigid-body quadrotor simulation. By default it behaves like PX4 SITL's onboard link: it "
+        "binds 127.0.0.1:14580 and sends to 127.0.0.1:14540, so 'udpin:0.0.0.0:14540' (pymavlink) "
+        "or 'udp://:14540' (MAVSDK) connect with no options.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument(
+        "--autopilot", choices=[f.value for f in Flavour], default="px4", help="flavour to play"
+    )
+    ap.add_argument(
+        "--bind", type=_hostport, default=("127.0.0.1", 14580), help="local HOST:PORT (port 0: any)"
+    )
+    ap.add_argument(
+        "--target",
+        type=_hostport,
+        default=("127.0.0.1", 14540),
+        help="HOST:PORT to send to before anyone talks to the mock",
+    )
+    ap.add_argument("--no-target", action="store_true", help="send only to peers that talk first")
+    ap.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
+    ap.add_argument(
+        "--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second"
+    )
+    ap.add_argument("--physics-hz", type=float, default=400.0, help="RK4 rate (≥ 400 Hz)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of wind gusts and sensor noise")
+    ap.add_argument(
+        "--vehicle", type=Path, help="TOML vehicle parameter file (default: PX4 SIH quadrotor)"
+    )
+    ap.add_argument("--yaw-deg", type=float, default=0.0, help="initial heading (deg, from north)")
+    ap.add_argument(
+        "--wind",
+        type=_triple,
+        default=(0.0, 0.0, 0.0),
+        metavar="N,E,D",
+        help="mean wind (m/s, NED)",
+    )
+    ap.add_argument("--gusts", type=float, default=0.0, help="gust standard deviation (m/s)")
+    ap.add_argument(
+        "--noise", action="store_true", help="add typical estimator noise to the telemetry"
+    )
+    ap.add_argument("--latency-ms", type=float, default=0.0, help="telemetry latency (ms)")
+    ap.add_argument("--truth-log", type=Path, help="write the ground truth to this CSV (50 Hz)")
+    ap.add_argument(
+        "--duration", type=float, default=0.0, help="stop after this many wall seconds (0: never)"
+    )
+    ap.add_argument("-v", "--verbose", action="store_true", help="log every STATUSTEXT")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``sitl-mock``."""
+    args = parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s"
+    )
+    try:
+        vehicle = VehicleParams.from_file(args.vehicle) if args.vehicle else VehicleParams()
+        cfg = MockConfig(
+            flavour=Flavour(args.autopilot),
+            bind=args.bind,
+            target=None if args.no_target else args.target,
+            system_id=args.sysid,
+            speedup=args.speedup,
+            physics_hz=args.physics_hz,
+            seed=args.seed,
+            vehicle=vehicle,
+            initial_yaw_deg=args.yaw_deg,
+            wind=WindConfig(mean_ned=args.wind, gust_std_m_s=args.gusts),
+            noise=NoiseConfig(0.002, 0.005, 0.01, 0.02) if args.noise else NoiseConfig(),
+            latency_s=args.latency_ms / 1000.0,
+            truth_log=args.truth_log,
+        )
+    except (VehicleConfigError, ValueError) as exc:
+        print(f"sitl-mock: {exc}", file=sys.stderr)
+        return 2
+    try:
+        mock = SitlMock(cfg)
+        mock.start()
+    except OSError as exc:
+        print(f"sitl-mock: cannot bind {args.bind[0]}:{args.bind[1]}: {exc}", file=sys.stderr)
+        return 1
+    host, port = mock.address
+    print(
+        f"sitl-mock ({args.autopilot}) on udp {host}:{port} -> {cfg.target}, "
+        f"speedup {args.speedup}x; Ctrl-C stops"
+    )
+    t_end = time.monotonic() + args.duration if args.duration > 0 else None
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        mock.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

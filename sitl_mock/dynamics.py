@@ -1,0 +1,225 @@
+"""Rigid-body quadrotor dynamics, integrated natively in NED (inertial) and FRD (body).
+
+Conventions (PX4's): position/velocity in local NED (m, m/s, z down, ground at z = 0);
+attitude as the quaternion ``q_wxyz`` rotating body FRD into NED (``v_ned = R(q) v_frd``);
+body rates ``rates_frd`` (rad/s: roll, pitch, yaw). Thrust acts along body −z (up).
+
+Model: 6-DOF rigid body with the gyroscopic term ``Ω × IΩ``; four rotors in PX4's quad-X layout
+(1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW); per-rotor thrust
+``T_max s²`` and drag torque ``Q_max s²`` of the normalised rotor speed ``s ∈ [0, 1]``, which
+follows its command with a first-order lag; linear drag on the air-relative velocity; angular
+damping; ground contact at z = 0 (no sinking, no bouncing). Fixed-step classical RK4 with the
+quaternion re-normalised after each step. Plain floats: a 17-element state is far faster in
+scalar Python than in small numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl_mock.vehicle import GRAVITY, VehicleParams
+
+#: Rotor positions (x forward, y right, in units of arm/√2) and yaw-torque signs (+ for CCW).
+ROTORS: tuple[tuple[float, float, float], ...] = (
+    (1.0, 1.0, 1.0),
+    (-1.0, -1.0, 1.0),
+    (1.0, -1.0, -1.0),
+    (-1.0, 1.0, -1.0),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class BodyState:
+    """A snapshot of the ground truth, NED/FRD, SI."""
+
+    position_ned: tuple[float, float, float]
+    velocity_ned: tuple[float, float, float]
+    q_wxyz: tuple[float, float, float, float]
+    rates_frd: tuple[float, float, float]
+    rotor_speed: tuple[float, float, float, float]
+    accel_frd: tuple[float, float, float]
+    on_ground: bool
+
+
+def rotation_ned_frd(
+    q: tuple[float, float, float, float],
+) -> tuple[tuple[float, float, float], ...]:
+    """``R`` with ``v_ned = R v_frd`` for the unit quaternion ``q_wxyz``."""
+    w, x, y, z = q
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def euler_from_q(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad, ZYX, as MAVLink's ATTITUDE) of ``q_wxyz``."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def q_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """``q_wxyz`` of ZYX Euler angles (rad)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+class Quadrotor:
+    """The integrator of the rigid body, the rotors and the ground contact."""
+
+    def __init__(self, params: VehicleParams, yaw_rad: float = 0.0) -> None:
+        self.params = params
+        # Layout of the flat state: p(0:3) v(3:6) q(6:10) Ω(10:13) s(13:17).
+        self._x: list[float] = [0.0] * 6 + list(q_from_euler(0.0, 0.0, yaw_rad)) + [0.0] * 7
+        self._accel_frd = (0.0, 0.0, -GRAVITY)
+        self.on_ground = True
+        d = params.arm_length_m / math.sqrt(2.0)
+        self._rotor_xy = tuple((rx * d, ry * d, sgn) for rx, ry, sgn in ROTORS)
+
+    # -- ground truth ---------------------------------------------------------------------------
+    def state(self) -> BodyState:
+        """A snapshot of the ground truth."""
+        x = self._x
+        return BodyState(
+            (x[0], x[1], x[2]),
+            (x[3], x[4], x[5]),
+            (x[6], x[7], x[8], x[9]),
+            (x[10], x[11], x[12]),
+            (x[13], x[14], x[15], x[16]),
+            self._accel_frd,
+            self.on_ground,
+        )
+
+    def set_pose(
+        self, position_ned: tuple[float, float, float], q_wxyz: tuple[float, float, float, float]
+    ) -> None:
+        """Place the vehicle at rest (tests and initial conditions)."""
+        self._x[0:3] = position_ned
+        self._x[3:6] = (0.0, 0.0, 0.0)
+        n = math.sqrt(sum(c * c for c in q_wxyz))
+        self._x[6:10] = [c / n for c in q_wxyz]
+        self._x[10:13] = (0.0, 0.0, 0.0)
+        self.on_ground = position_ned[2] >= 0.0
+
+    def set_rates(self, rates_frd: tuple[float, float, float]) -> None:
+        """Set the body rates directly (tests: torque-free spin)."""
+        self._x[10:13] = rates_frd
+
+    # -- dynamics -------------------------------------------------------------------------------
+    def _deriv(
+        self, x: list[float], s_cmd: tuple[float, ...], wind: tuple[float, float, float]
+    ) -> list[float]:
+        P = self.params
+        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        p, q, r = x[10], x[11], x[12]
+        Tmax, Qmax, tau_m = (
+            P.max_thrust_per_rotor_n,
+            P.max_torque_per_rotor_nm,
+            P.motor_time_constant_s,
+        )
+        F = tx = ty = tz = 0.0
+        ds = []
+        for i, (rx, ry, sgn) in enumerate(self._rotor_xy):
+            s = x[13 + i]
+            s2 = s * s
+            Ti = Tmax * s2
+            F += Ti
+            tx -= ry * Ti
+            ty += rx * Ti
+            tz += sgn * Qmax * s2
+            ds.append((s_cmd[i] - s) / tau_m)
+        m = P.mass_kg
+        # third column of R: body z (down) in NED; thrust is along −z_body
+        r13 = 2 * (qx * qz + w * qy)
+        r23 = 2 * (qy * qz - w * qx)
+        r33 = 1 - 2 * (qx * qx + qy * qy)
+        kd = P.linear_drag_n_per_m_s / m
+        ax = -F * r13 / m - kd * (x[3] - wind[0])
+        ay = -F * r23 / m - kd * (x[4] - wind[1])
+        az = -F * r33 / m + GRAVITY - kd * (x[5] - wind[2])
+        Ix, Iy, Iz = P.inertia_kg_m2
+        kw = P.angular_damping_nm_per_rad_s
+        dp = (tx - kw * p - (Iz - Iy) * q * r) / Ix  # I Ω̇ = τ − Ω × IΩ − k_w Ω
+        dq = (ty - kw * q - (Ix - Iz) * r * p) / Iy
+        dr = (tz - kw * r - (Iy - Ix) * p * q) / Iz
+        return [
+            x[3],
+            x[4],
+            x[5],
+            ax,
+            ay,
+            az,
+            0.5 * (-qx * p - qy * q - qz * r),  # q̇ = ½ q ⊗ (0, Ω)
+            0.5 * (w * p + qy * r - qz * q),
+            0.5 * (w * q + qz * p - qx * r),
+            0.5 * (w * r + qx * q - qy * p),
+            dp,
+            dq,
+            dr,
+            *ds,
+        ]
+
+    def step(
+        self,
+        dt_s: float,
+        rotor_cmd: tuple[float, ...],
+        wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Advance by ``dt_s`` with normalised rotor-speed commands (clipped to [0, 1])."""
+        s_cmd = tuple(min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0 for c in rotor_cmd)
+        x = self._x
+        f = self._deriv
+        k1 = f(x, s_cmd, wind_ned)
+        k2 = f([a + 0.5 * dt_s * b for a, b in zip(x, k1, strict=True)], s_cmd, wind_ned)
+        k3 = f([a + 0.5 * dt_s * b for a, b in zip(x, k2, strict=True)], s_cmd, wind_ned)
+        k4 = f([a + dt_s * b for a, b in zip(x, k3, strict=True)], s_cmd, wind_ned)
+        h6 = dt_s / 6.0
+        xn = [
+            a + h6 * (b + 2 * c + 2 * d + e)
+            for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
+        ]
+        qn = math.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
+        xn[6:10] = [c / qn for c in xn[6:10]]
+        for i in range(13, 17):
+            xn[i] = min(1.0, max(0.0, xn[i]))
+        # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
+        acc_ned = [(xn[3 + i] - x[3 + i]) / dt_s for i in range(3)]
+        acc_ned[2] -= GRAVITY
+        was_on_ground = self.on_ground
+        self._x = xn
+        self._ground_contact()
+        if was_on_ground and self.on_ground:
+            xn[0], xn[1] = x[0], x[1]  # static friction: a landed vehicle does not slide
+        R = rotation_ned_frd((xn[6], xn[7], xn[8], xn[9]))
+        if self.on_ground:
+            acc_ned = [0.0, 0.0, -GRAVITY]
+        self._accel_frd = (
+            R[0][0] * acc_ned[0] + R[1][0] * acc_ned[1] + R[2][0] * acc_ned[2],
+            R[0][1] * acc_ned[0] + R[1][1] * acc_ned[1] + R[2][1] * acc_ned[2],
+            R[0][2] * acc_ned[0] + R[1][2] * acc_ned[1] + R[2][2] * acc_ned[2],
+        )
+
+    def _ground_contact(self) -> None:
+        """At or below z = 0 moving down: sit on the ground, level, still (no sink, no bounce)."""
+        x = self._x
+        if x[2] < 0.0 or (x[2] == 0.0 and x[5] < 0.0):
+            self.on_ground = False
+            return
+        _, _, yaw = euler_from_q((x[6], x[7], x[8], x[9]))
+        x[2] = 0.0
+        x[3:6] = (0.0, 0.0, 0.0)
+        x[6:10] = q_from_euler(0.0, 0.0, yaw)
+        x[10:13] = (0.0, 0.0, 0.0)
+        self.on_ground = True

@@ -1,0 +1,706 @@
+"""The mock's MAVLink 2 endpoint over UDP: streams, commands, parameters, time.
+
+Network like PX4 SITL's onboard link: it binds a local port (PX4: 14580) and sends to a target
+(PX4: 127.0.0.1:14540), and it also answers whoever talks to it. Every message is encoded and
+parsed by pymavlink's generated codec. Time: simulated, fixed-step physics; ``speedup`` N runs N×
+faster than real time, and every timestamp (``time_boot_ms``, ``time_usec``) is simulated time so
+a client that keys its loop to telemetry stays in step.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import logging
+import math
+import random
+import select
+import socket
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_mock.autopilot import (
+    ACCEPTED,
+    DENIED,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    Autopilot,
+    Behaviour,
+    Flavour,
+)
+from sitl_mock.dynamics import BodyState, euler_from_q, q_from_euler, rotation_ned_frd
+from sitl_mock.vehicle import GRAVITY, VehicleParams
+
+log = logging.getLogger("sitl_mock")
+
+#: PX4's onboard-link default rates (Hz) for what the mock streams.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    mavlink.MAVLINK_MSG_ID_ODOMETRY: 30.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 30.0,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+}
+
+#: Sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK reads these).
+_SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+)
+_CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0  # PX4 SITL's default home
+_EARTH_R = 6_378_137.0
+
+
+@dataclass(frozen=True, slots=True)
+class WindConfig:
+    """Mean wind (NED, m/s) plus gusts: a first-order Gauss–Markov process per axis."""
+
+    mean_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_std_m_s: float = 0.0
+    gust_tau_s: float = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseConfig:
+    """Gaussian noise on the telemetry (not on the physics); standard deviations in SI."""
+
+    attitude_rad: float = 0.0
+    rates_rad_s: float = 0.0
+    position_m: float = 0.0
+    velocity_m_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class MockConfig:
+    """Everything the mock can be told. Defaults: PX4 SITL's network and PX4's SIH quadrotor."""
+
+    flavour: Flavour = Flavour.PX4
+    bind: tuple[str, int] = ("127.0.0.1", 14580)
+    #: Where telemetry goes before anyone talks to us (PX4 SITL: 127.0.0.1:14540); None: nowhere.
+    target: tuple[str, int] | None = ("127.0.0.1", 14540)
+    system_id: int = 1
+    component_id: int = 1
+    speedup: float = 1.0
+    physics_hz: float = 400.0
+    seed: int = 0
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    initial_yaw_deg: float = 0.0
+    #: The local position frame's origin is not the take-off point on a real autopilot (PX4 SITL
+    #: reports z between −0.1 and −0.7 m on the ground): this offset is added to what is reported.
+    local_origin_offset_ned: tuple[float, float, float] = (0.0, 0.0, -0.3)
+    wind: WindConfig = field(default_factory=WindConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    latency_s: float = 0.0
+    truth_log: Path | None = None
+    stream_rates_hz: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise ValueError(f"speedup must be > 0, got {self.speedup}")
+        if self.physics_hz < 400:
+            raise ValueError(f"physics rate must be ≥ 400 Hz, got {self.physics_hz}")
+        if self.latency_s < 0:
+            raise ValueError("latency must be ≥ 0 s")
+
+
+class MockEndpoint:
+    """Sockets, codec and scheduling around one :class:`Autopilot`. Runs in its own thread."""
+
+    def __init__(self, config: MockConfig) -> None:
+        self.cfg = config
+        self._rng = random.Random(config.seed)
+        self.ap = self._new_autopilot()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(config.bind)
+        self.sock.setblocking(False)
+        self.peers: list[tuple[str, int]] = [config.target] if config.target else []
+        self._tx = mavlink.MAVLink(
+            None, srcSystem=config.system_id, srcComponent=config.component_id
+        )
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
+        self.lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.counters: collections.Counter[str] = collections.Counter()
+        self.received: collections.Counter[str] = collections.Counter()
+        self._intervals = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        for k, v in config.stream_rates_hz.items():
+            self._intervals[k] = 1.0 / v if v > 0 else math.inf
+        self._next_due = dict.fromkeys(self._intervals, 0.0)
+        self._wind_gust = [0.0, 0.0, 0.0]
+        self._history: collections.deque[tuple[float, BodyState]] = collections.deque()
+        self._rebooting_until: float | None = None
+        self._truth_fh: TextIO | None = None
+        self._truth_csv: Any = None
+        self._statustext_budget: dict[str, float] = {}
+        self.wall_start = 0.0
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    @property
+    def address(self) -> tuple[str, int]:
+        """The (host, port) the mock listens on."""
+        host, port = self.sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def start(self) -> None:
+        """Start the simulation thread."""
+        if self.cfg.truth_log:
+            self._truth_fh = open(self.cfg.truth_log, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            self._truth_csv = csv.writer(self._truth_fh)
+            self._truth_csv.writerow(
+                [
+                    "t_s",
+                    "x_ned",
+                    "y_ned",
+                    "z_ned",
+                    "vx_ned",
+                    "vy_ned",
+                    "vz_ned",
+                    "qw",
+                    "qx",
+                    "qy",
+                    "qz",
+                    "p_frd",
+                    "q_frd",
+                    "r_frd",
+                    "armed",
+                    "custom_mode",
+                    "on_ground",
+                ]
+            )
+        self._thread = threading.Thread(target=self._run, name="sitl_mock", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and close the socket and the truth log."""
+        self._stop.set()
+        if self._thread:
+            self._thread.join(timeout=5.0)
+        self.sock.close()
+        if self._truth_fh:
+            self._truth_fh.close()
+
+    def _new_autopilot(self) -> Autopilot:
+        return Autopilot(
+            self.cfg.vehicle,
+            self.cfg.flavour,
+            initial_yaw_rad=math.radians(self.cfg.initial_yaw_deg),
+        )
+
+    # -- the loop -------------------------------------------------------------------------------
+    def _run(self) -> None:
+        dt = 1.0 / self.cfg.physics_hz
+        speed = self.cfg.speedup
+        wall0 = time.monotonic()
+        self.wall_start = wall0
+        sim0 = 0.0  # simulated seconds since wall0 (independent of reboots)
+        steps = 0
+        try:
+            while not self._stop.is_set():
+                due = (time.monotonic() - wall0) * speed
+                burst = 0
+                while sim0 + dt <= due and not self._stop.is_set():
+                    self._drain_socket()
+                    with self.lock:
+                        self._step(dt)
+                    sim0 += dt
+                    steps += 1
+                    burst += 1
+                    if burst > 2000:  # cannot keep up: stop chasing the wall clock
+                        self.counters["overruns"] += 1
+                        wall0 = time.monotonic() - sim0 / speed
+                        break
+                wait = wall0 + (sim0 + dt) / speed - time.monotonic()
+                if wait > 0:
+                    try:
+                        select.select([self.sock], [], [], wait)
+                    except (OSError, ValueError):
+                        return
+                self._drain_socket()
+        except Exception:
+            log.exception("sitl_mock: simulation thread crashed")
+            self.counters["crashes"] += 1
+            raise
+
+    def _step(self, dt: float) -> None:
+        ap = self.ap
+        if self._rebooting_until is not None:
+            if ap.t_s < self._rebooting_until:
+                ap.t_s += dt  # silent while "rebooting"
+                return
+            self.ap = ap = self._new_autopilot()
+            self._rebooting_until = None
+            self._next_due = dict.fromkeys(self._intervals, 0.0)
+            self._history.clear()
+        ap.step(dt, self._wind(dt))
+        self._history.append((ap.t_s, ap.state))
+        while self._history and self._history[0][0] < ap.t_s - self.cfg.latency_s - 0.05:
+            self._history.popleft()
+        if ap.mode_changed:
+            ap.mode_changed = False
+            self._send_heartbeat()
+            self._next_due[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = ap.t_s + 1.0
+        while ap.outbox:
+            sev, text = ap.outbox.pop(0)
+            self._send(self._tx.statustext_encode(sev, text.encode()))
+        self._streams()
+        if self._truth_csv is not None and round(ap.t_s * self.cfg.physics_hz) % 8 == 0:
+            s = ap.state
+            self._truth_csv.writerow(
+                [
+                    f"{ap.t_s:.4f}",
+                    *s.position_ned,
+                    *s.velocity_ned,
+                    *s.q_wxyz,
+                    *s.rates_frd,
+                    int(ap.armed),
+                    ap.mode.custom_mode,
+                    int(s.on_ground),
+                ]
+            )
+
+    def _wind(self, dt: float) -> tuple[float, float, float]:
+        w = self.cfg.wind
+        if w.gust_std_m_s > 0:
+            a = math.exp(-dt / w.gust_tau_s)
+            k = w.gust_std_m_s * math.sqrt(1 - a * a)
+            self._wind_gust = [a * g + k * self._rng.gauss(0.0, 1.0) for g in self._wind_gust]
+        return (
+            w.mean_ned[0] + self._wind_gust[0],
+            w.mean_ned[1] + self._wind_gust[1],
+            w.mean_ned[2] + self._wind_gust[2],
+        )
+
+    # -- sending --------------------------------------------------------------------------------
+    def _send(self, msg: Any) -> None:
+        buf = msg.pack(self._tx)
+        for peer in self.peers:
+            try:
+                self.sock.sendto(buf, peer)
+                self.counters["tx"] += 1
+            except OSError as exc:  # a peer that went away: count it, keep flying
+                self.counters["tx_errors"] += 1
+                log.debug("sitl_mock: send to %s failed: %s", peer, exc)
+
+    def _observed(self) -> BodyState:
+        """What the estimator reports: truth delayed by the latency, plus noise."""
+        ap = self.ap
+        s = ap.state
+        if self.cfg.latency_s > 0 and self._history:
+            t_want = ap.t_s - self.cfg.latency_s
+            for t, st in self._history:
+                if t >= t_want:
+                    s = st
+                    break
+        n = self.cfg.noise
+        if n.attitude_rad == n.rates_rad_s == n.position_m == n.velocity_m_s == 0.0:
+            return s
+        g = self._rng.gauss
+        r, p, y = euler_from_q(s.q_wxyz)
+        return BodyState(
+            tuple(c + g(0, n.position_m) for c in s.position_ned),  # type: ignore[arg-type]
+            tuple(c + g(0, n.velocity_m_s) for c in s.velocity_ned),  # type: ignore[arg-type]
+            q_from_euler(
+                r + g(0, n.attitude_rad), p + g(0, n.attitude_rad), y + g(0, n.attitude_rad)
+            ),
+            tuple(c + g(0, n.rates_rad_s) for c in s.rates_frd),  # type: ignore[arg-type]
+            s.rotor_speed,
+            s.accel_frd,
+            s.on_ground,
+        )
+
+    def _heartbeat_fields(self) -> tuple[int, int, int, int]:
+        ap = self.ap
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if ap.flavour is Flavour.PX4:
+            autopilot = mavlink.MAV_AUTOPILOT_PX4
+            base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+            if ap.mode.behaviour is not Behaviour.IDLE:
+                base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+        else:
+            autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if ap.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if ap.in_failsafe:
+            status = mavlink.MAV_STATE_CRITICAL
+        else:
+            status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
+        return autopilot, base, ap.mode.custom_mode, status
+
+    def _send_heartbeat(self) -> None:
+        autopilot, base, custom, status = self._heartbeat_fields()
+        self._send(
+            self._tx.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, autopilot, base, custom, status)
+        )
+
+    def _streams(self) -> None:
+        t = self.ap.t_s
+        for msg_id, interval in self._intervals.items():
+            if t + 1e-9 >= self._next_due[msg_id]:
+                self._next_due[msg_id] = max(self._next_due[msg_id] + interval, t)
+                self._emit(msg_id)
+
+    def _emit(self, msg_id: int) -> None:
+        ap = self.ap
+        tx = self._tx
+        t_ms = int(ap.t_s * 1000.0)
+        t_us = int(ap.t_s * 1e6)
+        M = mavlink
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            self._send_heartbeat()
+            return
+        s = self._observed()
+        ofs = self.cfg.local_origin_offset_ned
+        pos = tuple(a + b for a, b in zip(s.position_ned, ofs, strict=True))
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
+            r, p, y = euler_from_q(s.q_wxyz)
+            self._send(tx.attitude_encode(t_ms, r, p, y, *s.rates_frd))
+        elif msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            self._send(tx.attitude_quaternion_encode(t_ms, *s.q_wxyz, *s.rates_frd))
+        elif msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            if ap.position_valid:
+                self._send(tx.local_position_ned_encode(t_ms, *pos, *s.velocity_ned))
+        elif msg_id == M.MAVLINK_MSG_ID_ODOMETRY:
+            if ap.position_valid:
+                R = rotation_ned_frd(s.q_wxyz)
+                v = s.velocity_ned
+                v_frd = tuple(R[0][i] * v[0] + R[1][i] * v[1] + R[2][i] * v[2] for i in range(3))
+                nan_cov = [math.nan] + [0.0] * 20
+                self._send(
+                    tx.odometry_encode(
+                        t_us,
+                        M.MAV_FRAME_LOCAL_NED,
+                        M.MAV_FRAME_BODY_FRD,
+                        *pos,
+                        list(s.q_wxyz),
+                        *v_frd,
+                        *s.rates_frd,
+                        nan_cov,
+                        nan_cov,
+                        0,
+                        M.MAV_ESTIMATOR_TYPE_VIO,
+                        100,
+                    )
+                )
+        elif msg_id == M.MAVLINK_MSG_ID_HIGHRES_IMU:
+            a = s.accel_frd
+            self._send(
+                tx.highres_imu_encode(
+                    t_us, *a, *s.rates_frd, 0.21, 0.0, 0.42, 954.0, 0.0, -pos[2], 25.0, 0x1FFF
+                )
+            )
+        elif msg_id == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE if self._rate_mode() else 0
+            thrust = (
+                ap.setpoint.thrust
+                if ap.setpoint and ap.mode.behaviour is Behaviour.OFFBOARD
+                else 0.0
+            )
+            self._send(
+                tx.attitude_target_encode(t_ms, mask, list(ap.last_q_sp), *ap.last_rates_sp, thrust)
+            )
+        elif msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
+            if ap.armed and ap.mode.behaviour is Behaviour.LAND and not ap.landed:
+                landed = M.MAV_LANDED_STATE_LANDING
+            self._send(tx.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed))
+        elif msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            health = _SENSORS
+            if ap.position_valid and ap.params["MOCK_PREARM_FAIL"] < 1:
+                health |= M.MAV_SYS_STATUS_PREARM_CHECK
+            present = _SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+            drop = min(10000, self.counters["rx_bad"])
+            self._send(
+                tx.sys_status_encode(
+                    present, present, health, 250, 16200, 500, 90, drop, 0, 0, 0, 0, 0
+                )
+            )
+        elif msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
+            epoch_us = 1_765_584_000_000_000  # a fixed simulated epoch: deterministic runs
+            self._send(
+                tx.system_time_encode(
+                    epoch_us + int((time.monotonic() - self.wall_start) * 1e6), t_ms
+                )
+            )
+        elif msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            if ap.position_valid:
+                lat = HOME_LAT_DEG + math.degrees(pos[0] / _EARTH_R)
+                lon = HOME_LON_DEG + math.degrees(
+                    pos[1] / (_EARTH_R * math.cos(math.radians(HOME_LAT_DEG)))
+                )
+                v = s.velocity_ned
+                hdg = int((math.degrees(euler_from_q(s.q_wxyz)[2]) % 360) * 100)
+                self._send(
+                    tx.global_position_int_encode(
+                        t_ms,
+                        int(lat * 1e7),
+                        int(lon * 1e7),
+                        int((HOME_ALT_M - pos[2]) * 1000),
+                        int(-pos[2] * 1000),
+                        int(v[0] * 100),
+                        int(v[1] * 100),
+                        int(v[2] * 100),
+                        hdg,
+                    )
+                )
+        elif msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            if ap.position_valid:
+                self._send(
+                    tx.home_position_encode(
+                        int(HOME_LAT_DEG * 1e7),
+                        int(HOME_LON_DEG * 1e7),
+                        int(HOME_ALT_M * 1000),
+                        ofs[0],
+                        ofs[1],
+                        ofs[2],
+                        [1.0, 0.0, 0.0, 0.0],
+                        0.0,
+                        0.0,
+                        0.0,
+                        t_us,
+                    )
+                )
+        elif msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._send(
+                tx.autopilot_version_encode(
+                    _CAPABILITIES,
+                    0x010F0000 if ap.flavour is Flavour.PX4 else 0x04050000,
+                    0,
+                    0,
+                    0,
+                    [0] * 8,
+                    [0] * 8,
+                    [0] * 8,
+                    0x26AC,
+                    0x11,
+                    0x4D4F434B,
+                )
+            )
+
+    def _rate_mode(self) -> bool:
+        sp = self.ap.setpoint
+        return bool(sp and sp.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
+
+    # -- receiving ------------------------------------------------------------------------------
+    def _drain_socket(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                return
+            except OSError as exc:
+                self.counters["rx_errors"] += 1
+                log.debug("sitl_mock: receive failed: %s", exc)
+                return
+            self.counters["rx_packets"] += 1
+            try:
+                msgs = self._rx.parse_buffer(data) or []
+            except Exception as exc:  # pymavlink raises on some malformed frames
+                self.counters["rx_bad"] += 1
+                log.debug("sitl_mock: unparsable packet from %s: %s", addr, exc)
+                continue
+            good = False
+            for msg in msgs:
+                kind = msg.get_type()
+                if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
+                    self.counters["rx_bad" if kind == "BAD_DATA" else "rx_unknown"] += 1
+                    continue
+                good = True
+                self.received[kind] += 1
+                with self.lock:
+                    try:
+                        self._handle(msg)
+                    except (ValueError, TypeError, OverflowError) as exc:
+                        self.counters["rx_rejected"] += 1
+                        log.debug("sitl_mock: rejected %s: %s", kind, exc)
+            if good and addr not in self.peers:
+                self.peers.append(addr)
+
+    def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
+        if target_system not in (0, self.cfg.system_id):
+            return False
+        return target_component is None or target_component in (0, self.cfg.component_id)
+
+    def _handle(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if self._rebooting_until is not None:
+            return
+        ap = self.ap
+        if kind == "COMMAND_LONG":
+            if self._for_us(msg.target_system, msg.target_component):
+                self._command(msg)
+        elif kind == "SET_ATTITUDE_TARGET":
+            if self._for_us(msg.target_system, msg.target_component):
+                why = ap.attitude_target(
+                    msg.type_mask,
+                    tuple(msg.q),
+                    (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+                    msg.thrust,
+                )
+                if why:
+                    self.counters["setpoints_rejected"] += 1
+                    self._say_limited("sp", f"Setpoint rejected: {why}")
+        elif kind == "SET_MODE":
+            if self._for_us(msg.target_system):
+                ap.set_mode_raw(msg.custom_mode)
+        elif kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                self._send(self._tx.timesync_encode(int(ap.t_s * 1e9), msg.ts1))
+        elif kind == "PARAM_REQUEST_LIST":
+            if self._for_us(msg.target_system):
+                for i in range(len(ap.params.names)):
+                    self._send_param(i)
+        elif kind == "PARAM_REQUEST_READ":
+            if self._for_us(msg.target_system):
+                idx = msg.param_index
+                if idx < 0:
+                    name = _param_name(msg.param_id)
+                    if name not in ap.params.values:
+                        self._say_limited("param", f"Unknown parameter {name}")
+                        return
+                    idx = ap.params.names.index(name)
+                if 0 <= idx < len(ap.params.names):
+                    self._send_param(idx)
+        elif kind == "PARAM_SET" and self._for_us(msg.target_system):
+            name = _param_name(msg.param_id)
+            value = float(msg.param_value)
+            if msg.param_type == mavlink.MAV_PARAM_TYPE_INT32:  # bytewise, as PX4 clients send it
+                value = float(struct.unpack("<i", struct.pack("<f", value))[0])
+            why = ap.params.set(name, value)
+            if why:
+                self._say_limited("param", f"Param set rejected: {why}")
+            if name in ap.params.values:
+                self._send_param(ap.params.names.index(name))
+
+    def _say_limited(self, key: str, text: str) -> None:
+        """A STATUSTEXT at most once a second per kind, so a flood of bad input cannot flood us."""
+        now = self.ap.t_s
+        if now >= self._statustext_budget.get(key, -1.0):
+            self._statustext_budget[key] = now + 1.0
+            self.ap.say(mavlink.MAV_SEVERITY_WARNING, text)
+
+    def _send_param(self, idx: int) -> None:
+        ap = self.ap
+        name = ap.params.names[idx]
+        spec = ap.params.specs[name]
+        ptype = mavlink.MAV_PARAM_TYPE_INT32 if spec.is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        value = ap.params.values[name]
+        if spec.is_int:  # PX4 sends int32 params bytewise in the float field
+            value = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        self._send(
+            self._tx.param_value_encode(name.encode(), value, ptype, len(ap.params.names), idx)
+        )
+
+    def _ack(self, command: int, result: int, msg: Any) -> None:
+        self._send(
+            self._tx.command_ack_encode(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
+
+    def _command(self, msg: Any) -> None:
+        ap = self.ap
+        M = mavlink
+        c = msg.command
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = ap.arm(p[0] >= 0.5, force=p[1] == 21196) if math.isfinite(p[0]) else DENIED
+        elif c == M.MAV_CMD_DO_SET_MODE:
+            if ap.flavour is Flavour.PX4:
+                result = ap.set_mode_px4(p[0], p[1], p[2])
+            else:
+                result = ap.set_mode_ardupilot(p[1])
+        elif c == M.MAV_CMD_NAV_LAND:
+            result = ap.land()
+        elif c == M.MAV_CMD_NAV_TAKEOFF:
+            result = ap.takeoff(p[6] if math.isfinite(p[6]) else math.nan)
+        elif c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(p[0], p[1])
+        elif c == M.MAV_CMD_REQUEST_MESSAGE:
+            mid = int(p[0]) if math.isfinite(p[0]) else -1
+            if mid in self._intervals or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                self._ack(c, ACCEPTED, msg)
+                self._emit(mid)
+                return
+            result = UNSUPPORTED
+        elif c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._ack(c, ACCEPTED, msg)
+            self._emit(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            return
+        elif c == M.MAV_CMD_GET_HOME_POSITION:
+            self._ack(c, ACCEPTED, msg)
+            self._emit(M.MAVLINK_MSG_ID_HOME_POSITION)
+            return
+        elif c == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if ap.armed:
+                ap.say(M.MAV_SEVERITY_CRITICAL, "Reboot denied: armed")
+                result = TEMPORARILY_REJECTED
+            elif p[0] == 1:
+                self._ack(c, ACCEPTED, msg)
+                ap.say(M.MAV_SEVERITY_INFO, "Rebooting")
+                self._rebooting_until = ap.t_s + 1.0
+                return
+            else:
+                result = UNSUPPORTED
+        else:
+            result = UNSUPPORTED
+        self._ack(c, result, msg)
+
+    def _set_interval(self, msg_id_f: float, interval_us: float) -> int:
+        if not (math.isfinite(msg_id_f) and math.isfinite(interval_us)):
+            return DENIED
+        mid = int(msg_id_f)
+        if mid not in DEFAULT_RATES_HZ:
+            self._say_limited("interval", f"Message {mid} cannot be streamed")
+            return UNSUPPORTED
+        if interval_us == -1:
+            self._intervals[mid] = math.inf
+        elif interval_us == 0:
+            self._intervals[mid] = 1.0 / DEFAULT_RATES_HZ[mid]
+        elif interval_us > 0:
+            self._intervals[mid] = max(interval_us * 1e-6, 1.0 / self.cfg.physics_hz)
+        else:
+            return DENIED
+        self._next_due[mid] = self.ap.t_s
+        return ACCEPTED
+
+
+def _param_name(raw: object) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).rstrip("\x00")
+
+
+def analytic_hover_thrust(params: VehicleParams) -> float:
+    """``m g / (4 T_max)``, for tests and documentation."""
+    return params.mass_kg * GRAVITY / (4.0 * params.max_thrust_per_rotor_n)

@@ -1,0 +1,85 @@
+"""Vehicle parameters of the mock quadrotor (SI units, body FRD).
+
+The default is PX4's SIH quadrotor: 1 kg, inertia 0.025 / 0.025 / 0.03 kg m², 5 N maximum thrust
+and 0.1 N m maximum drag torque per rotor, arm 0.2 m, motor time constant 0.05 s. Hover thrust is
+then ``m g / (4 T_max) = 0.4905``. Other vehicles load from a TOML parameter file whose keys are
+the field names below.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+GRAVITY = 9.80665  # m/s², as in PX4's CONSTANTS_ONE_G
+
+
+class VehicleConfigError(ValueError):
+    """A vehicle parameter is missing, unknown or out of range."""
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """Physical parameters of a quad-X multicopter, body FRD, SI."""
+
+    mass_kg: float = 1.0
+    inertia_kg_m2: tuple[float, float, float] = (0.025, 0.025, 0.03)
+    arm_length_m: float = 0.2
+    max_thrust_per_rotor_n: float = 5.0
+    max_torque_per_rotor_nm: float = 0.1
+    motor_time_constant_s: float = 0.05
+    #: Linear aerodynamic drag on the air-relative velocity (N per m/s).
+    linear_drag_n_per_m_s: float = 0.0
+    #: Angular damping on the body rates (N m per rad/s).
+    angular_damping_nm_per_rad_s: float = 0.0
+    #: Body-rate limit of the inner loop (rad/s): PX4's MC_*RATE_MAX order of magnitude.
+    max_rate_rad_s: float = 3.5
+
+    def __post_init__(self) -> None:
+        positive = (
+            "mass_kg",
+            "arm_length_m",
+            "max_thrust_per_rotor_n",
+            "max_torque_per_rotor_nm",
+            "motor_time_constant_s",
+            "max_rate_rad_s",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise VehicleConfigError(f"vehicle parameter {name} must be > 0, got {v!r}")
+        for name in ("linear_drag_n_per_m_s", "angular_damping_nm_per_rad_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise VehicleConfigError(f"vehicle parameter {name} must be ≥ 0, got {v!r}")
+        if len(self.inertia_kg_m2) != 3 or not all(x > 0 for x in self.inertia_kg_m2):
+            raise VehicleConfigError(
+                f"inertia_kg_m2 must be three values > 0, got {self.inertia_kg_m2!r}"
+            )
+        if 4 * self.max_thrust_per_rotor_n <= self.mass_kg * GRAVITY:
+            raise VehicleConfigError("the vehicle cannot hover: 4 × max_thrust_per_rotor_n ≤ m g")
+
+    @property
+    def hover_thrust(self) -> float:
+        """Normalised collective thrust (0..1) that balances gravity: ``m g / (4 T_max)``."""
+        return self.mass_kg * GRAVITY / (4.0 * self.max_thrust_per_rotor_n)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> VehicleParams:
+        """Load a TOML file of field = value pairs over the defaults (unknown keys are errors)."""
+        try:
+            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise VehicleConfigError(f"cannot read vehicle file {path}: {exc}") from exc
+        data = data.get("vehicle", data)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise VehicleConfigError(
+                f"{path}: unknown vehicle parameters {unknown}; known: {sorted(known)}"
+            )
+        if "inertia_kg_m2" in data:
+            data["inertia_kg_m2"] = tuple(float(x) for x in data["inertia_kg_m2"])
+        return replace(cls(), **data)
