@@ -201,7 +201,9 @@ class Quadrotor:
         self._x = xn
         self._ground_contact()
         if was_on_ground and self.on_ground:
-            xn[0], xn[1] = x[0], x[1]  # static friction: a landed vehicle does not slide
+            # static friction: a landed vehicle neither slides nor turns
+            xn[0], xn[1] = x[0], x[1]
+            xn[6:10] = x[6:10]
         R = rotation_ned_frd((xn[6], xn[7], xn[8], xn[9]))
         if self.on_ground:
             acc_ned = [0.0, 0.0, -GRAVITY]

@@ -47,10 +47,7 @@ def q_from_thrust_dir(body_z_ned: Vec3, yaw: float) -> Quat:
     yc = (-math.sin(yaw), math.cos(yaw), 0.0)
     xb = _cross(yc, zb)
     nx = math.sqrt(sum(c * c for c in xb))
-    if nx < 1e-6:
-        xb = (math.cos(yaw), math.sin(yaw), 0.0)
-    else:
-        xb = (xb[0] / nx, xb[1] / nx, xb[2] / nx)
+    xb = (math.cos(yaw), math.sin(yaw), 0.0) if nx < 1e-6 else (xb[0] / nx, xb[1] / nx, xb[2] / nx)
     yb = _cross(zb, xb)
     # rotation matrix columns xb, yb, zb → quaternion
     m00, m01, m02 = xb[0], yb[0], zb[0]

@@ -21,7 +21,7 @@ class RateGains:
     """PID gains on angular acceleration (1/s, 1/s², dimensionless) per axis roll, pitch, yaw."""
 
     kp: tuple[float, float, float] = (18.0, 18.0, 6.0)
-    ki: tuple[float, float, float] = (2.0, 2.0, 1.0)
+    ki: tuple[float, float, float] = (2.0, 2.0, 0.5)
     kd: tuple[float, float, float] = (0.25, 0.25, 0.0)
     #: Integrator limit (rad/s²).
     i_limit: float = 8.0

@@ -1,0 +1,58 @@
+"""Fixtures: a mock on an ephemeral port and a pymavlink client talking to it."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from sitl_mock.autopilot import Flavour
+from sitl_mock.endpoint import MockConfig
+from sitl_mock.mock import SitlMock
+from tests.mock.client import Client
+
+SPEEDUP = 5.0
+
+
+def make_mock(flavour: Flavour = Flavour.PX4, **kw: object) -> SitlMock:
+    cfg = MockConfig(flavour=flavour, bind=("127.0.0.1", 0), target=None, speedup=SPEEDUP, **kw)  # type: ignore[arg-type]
+    return SitlMock(cfg)
+
+
+def wait_sim(mock: SitlMock, seconds: float) -> None:
+    """Wait until ``seconds`` of simulated time have passed."""
+    end = mock.sim_time_s + seconds
+    deadline = time.monotonic() + seconds / SPEEDUP * 3 + 2
+    while mock.sim_time_s < end:
+        if time.monotonic() > deadline:
+            raise TimeoutError("the mock's clock does not advance")
+        time.sleep(0.005)
+
+
+def wait_ready(mock: SitlMock) -> None:
+    """Past the simulated estimator start-up (position estimate available)."""
+    while not mock.autopilot.position_valid:
+        time.sleep(0.01)
+
+
+@pytest.fixture
+def px4() -> Iterator[tuple[SitlMock, Client]]:
+    with make_mock() as mock:
+        client = Client(mock.address)
+        wait_ready(mock)
+        try:
+            yield mock, client
+        finally:
+            client.close()
+
+
+@pytest.fixture
+def ardupilot() -> Iterator[tuple[SitlMock, Client]]:
+    with make_mock(Flavour.ARDUPILOT) as mock:
+        client = Client(mock.address)
+        wait_ready(mock)
+        try:
+            yield mock, client
+        finally:
+            client.close()

@@ -1,0 +1,460 @@
+"""sitl_mock's MAVLink behaviour, rule by rule, over real UDP sockets (PX4 flavour by default)."""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from sitl_mock.autopilot import Flavour
+from sitl_mock.mock import SitlMock
+from tests.mock.client import Client
+from tests.mock.conftest import SPEEDUP, make_mock, wait_ready, wait_sim
+
+M = mavutil.mavlink
+OFFBOARD, AUTO, LOITER, LAND = 6, 4, 3, 6
+
+
+def _main_sub(custom_mode: int) -> tuple[int, int]:
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def _prestream(client: Client, mock: SitlMock, thrust: float = 0.5) -> None:
+    client.sp_thrust = thrust
+    client.start_setpoints()
+    wait_sim(mock, 1.2)
+
+
+def test_heartbeat_px4_identity_and_custom_mode(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    hb = c.heartbeat()
+    assert hb.autopilot == M.MAV_AUTOPILOT_PX4
+    assert hb.type == M.MAV_TYPE_QUADROTOR
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert _main_sub(hb.custom_mode) == (AUTO, LOITER)  # Hold
+    assert hb.system_status == M.MAV_STATE_STANDBY
+    assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+    beats = c.of_type("HEARTBEAT")
+    wait_sim(mock, 3.0)
+    n = len(c.of_type("HEARTBEAT")) - len(beats)
+    assert 2 <= n <= 4, f"{n} heartbeats in 3 simulated seconds"
+
+
+def test_heartbeat_ardupilot_identity_and_guided_custom_mode(ardupilot) -> None:  # type: ignore[no-untyped-def]
+    _, c = ardupilot
+    hb = c.heartbeat()
+    assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED
+    t0 = time.monotonic()
+    hb = c.wait_for("HEARTBEAT", lambda m: m.custom_mode == 4, since=t0, timeout=2)
+    assert hb.custom_mode == 4
+
+
+def test_disarmed_may_select_offboard_without_setpoints_but_not_arm(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    t0 = time.monotonic()
+    hb = c.wait_for("HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, timeout=1.0)
+    assert hb is not None
+    assert c.arm() == M.MAV_RESULT_TEMPORARILY_REJECTED
+    c.wait_for(
+        "STATUSTEXT",
+        lambda m: "offboard" in m.text.lower() and "denied" in m.text.lower(),
+        since=t0,
+    )
+    assert not mock.autopilot.armed
+
+
+def test_arming_in_offboard_with_setpoint_stream_is_accepted(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    _prestream(c, mock)
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    hb = c.wait_for("HEARTBEAT", lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=1.0)
+    assert hb.system_status == M.MAV_STATE_ACTIVE
+
+
+def test_switching_to_offboard_while_armed_needs_the_stream(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.arm() == M.MAV_RESULT_ACCEPTED  # in Hold
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert mock.autopilot.mode.name == "AUTO.LOITER"
+    _prestream(c, mock)
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+
+
+def test_one_setpoint_is_not_a_stream(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    c.setpoint(0.5)
+    wait_sim(mock, 0.2)
+    assert c.arm() == M.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+@pytest.mark.parametrize(("action", "expected"), [(5, "AUTO.LOITER"), (4, "AUTO.LAND")])
+def test_failsafe_after_the_offboard_loss_timeout(action: int, expected: str) -> None:
+    with make_mock() as mock:
+        c = Client(mock.address)
+        try:
+            wait_ready(mock)
+            c.conn.mav.param_set_send(
+                1,
+                1,
+                b"COM_OBL_RC_ACT",
+                struct.unpack("<f", struct.pack("<i", action))[0],
+                M.MAV_PARAM_TYPE_INT32,
+            )
+            c.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT")
+            assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+            _prestream(c, mock, thrust=0.6)
+            assert c.arm() == M.MAV_RESULT_ACCEPTED
+            wait_sim(mock, 1.5)  # airborne
+            c.stop_setpoints()
+            t_last = mock.autopilot.setpoint.t_s  # type: ignore[union-attr]
+            while mock.autopilot.mode.name == "OFFBOARD":
+                time.sleep(0.002)
+            left_after = mock.sim_time_s - t_last
+            assert 1.0 < left_after < 1.0 + 0.1, (
+                f"left OFFBOARD {left_after:.3f} s after the last setpoint"
+            )
+            assert mock.autopilot.mode.name == expected
+            c.wait_for("STATUSTEXT", lambda m: "failsafe" in m.text.lower())
+            hb = c.wait_for(
+                "HEARTBEAT", lambda m: m.system_status == M.MAV_STATE_CRITICAL, timeout=2
+            )
+            assert _main_sub(hb.custom_mode) == (AUTO, LOITER if action == 5 else LAND)
+        finally:
+            c.close()
+
+
+def test_auto_disarm_when_armed_on_the_ground_without_takeoff(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    t_arm = mock.sim_time_s
+    while mock.autopilot.armed:
+        time.sleep(0.01)
+    assert mock.sim_time_s - t_arm == pytest.approx(10.0, abs=0.1)
+    c.wait_for("STATUSTEXT", lambda m: "disarmed" in m.text.lower())
+
+
+def test_prearm_failure_is_refused_with_a_reason(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    c.conn.mav.param_set_send(
+        1,
+        1,
+        b"MOCK_PREARM_FAIL",
+        struct.unpack("<f", struct.pack("<i", 1))[0],
+        M.MAV_PARAM_TYPE_INT32,
+    )
+    c.wait_for("PARAM_VALUE", lambda m: m.param_id == "MOCK_PREARM_FAIL")
+    t0 = time.monotonic()
+    assert c.arm() == M.MAV_RESULT_TEMPORARILY_REJECTED
+    c.wait_for("STATUSTEXT", lambda m: m.text.startswith("Arming denied"), since=t0)
+    status = c.wait_for("SYS_STATUS", since=time.monotonic())
+    assert not status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def test_land_mode_lands_then_disarms(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 5.0)
+    assert mock.truth().position_ned[2] == pytest.approx(-2.0, abs=0.3)
+    assert mock.autopilot.mode.name == "AUTO.LOITER"
+    assert c.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    c.wait_for("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING)
+    deadline = time.monotonic() + 20
+    while mock.autopilot.armed and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not mock.autopilot.armed
+    assert mock.truth().on_ground
+    c.wait_for(
+        "EXTENDED_SYS_STATE",
+        lambda m: m.landed_state == M.MAV_LANDED_STATE_ON_GROUND,
+        since=time.monotonic(),
+    )
+
+
+def test_hold_keeps_position_in_the_air(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 8.0)
+    a = mock.truth().position_ned
+    wait_sim(mock, 3.0)
+    b = mock.truth().position_ned
+    assert math.dist(a, b) < 0.05
+    assert b[2] == pytest.approx(-3.0, abs=0.15)
+
+
+def _rate(c: Client, mock: SitlMock, kind: str, sim_s: float = 2.0) -> float:
+    t0 = time.monotonic()
+    wait_sim(mock, sim_s)
+    msgs = c.of_type(kind, since=t0)
+    stamps = [m.time_boot_ms if hasattr(m, "time_boot_ms") else m.time_usec / 1000 for m in msgs]
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
+
+
+@pytest.mark.parametrize(
+    ("kind", "msg_id", "default_hz"),
+    [
+        ("ATTITUDE", 30, 100.0),
+        ("ATTITUDE_QUATERNION", 31, 50.0),
+        ("LOCAL_POSITION_NED", 32, 30.0),
+        ("ODOMETRY", 331, 30.0),
+        ("HIGHRES_IMU", 105, 50.0),
+    ],
+)
+def test_stream_rates_before_and_after_set_message_interval(
+    px4, kind: str, msg_id: int, default_hz: float
+) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.05)
+    assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0) == M.MAV_RESULT_ACCEPTED
+    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.05)
+    assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0) == M.MAV_RESULT_ACCEPTED  # default
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.05)
+    assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1) == M.MAV_RESULT_ACCEPTED  # off
+    t0 = time.monotonic()
+    wait_sim(mock, 0.5)
+    assert len(c.of_type(kind, since=t0 + 0.1)) == 0
+
+
+def test_set_message_interval_of_an_unknown_stream_is_unsupported(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1e5) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_request_message_autopilot_version_and_home(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    t0 = time.monotonic()
+    assert (
+        c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        == M.MAV_RESULT_ACCEPTED
+    )
+    v = c.wait_for("AUTOPILOT_VERSION", since=t0)
+    assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert (
+        c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
+        == M.MAV_RESULT_ACCEPTED
+    )
+    c.wait_for("HOME_POSITION", since=t0)
+    assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 12345) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_unknown_command_is_unsupported(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    assert c.command(M.MAV_CMD_DO_SET_SERVO, 1, 1500) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_timesync_is_answered(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    t0 = time.monotonic()
+    c.conn.mav.timesync_send(0, 123456789)
+    ts = c.wait_for("TIMESYNC", lambda m: m.ts1 == 123456789, since=t0)
+    assert ts.tc1 > 0
+
+
+def test_parameters_list_read_set(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    t0 = time.monotonic()
+    c.conn.mav.param_request_list_send(1, 1)
+    wait_sim(mock, 0.5)
+    names = {m.param_id for m in c.of_type("PARAM_VALUE", since=t0)}
+    assert {"MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"} <= names
+    t0 = time.monotonic()
+    c.conn.mav.param_request_read_send(1, 1, b"MPC_THR_HOVER", -1)
+    pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "MPC_THR_HOVER", since=t0)
+    assert pv.param_value == pytest.approx(mock.config.vehicle.hover_thrust, rel=1e-6)
+    t0 = time.monotonic()
+    c.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 2.5, M.MAV_PARAM_TYPE_REAL32)
+    pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T", since=t0)
+    assert pv.param_value == pytest.approx(2.5)
+    t0 = time.monotonic()
+    c.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 1e6, M.MAV_PARAM_TYPE_REAL32)
+    c.wait_for("STATUSTEXT", lambda m: "COM_OF_LOSS_T" in m.text, since=t0)
+    assert mock.autopilot.params["COM_OF_LOSS_T"] == 2.5
+
+
+def test_statustext_on_mode_change(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    t0 = time.monotonic()
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    c.wait_for("STATUSTEXT", lambda m: "OFFBOARD" in m.text, since=t0)
+
+
+def test_mode_change_is_visible_in_a_heartbeat_at_once(px4) -> None:  # type: ignore[no-untyped-def]
+    _, c = px4
+    t0 = time.monotonic()
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    c.wait_for(
+        "HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, since=t0, timeout=0.5
+    )
+
+
+def test_rate_setpoint_type_mask_128_is_flown_as_body_rates(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    _prestream(c, mock, thrust=0.6)
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 1.5)
+    c.sp_thrust = mock.config.vehicle.hover_thrust
+    c.sp_rates = (0.0, 0.0, 0.5)  # yaw right at 0.5 rad/s
+    wait_sim(mock, 1.0)
+    att = c.wait_for("ATTITUDE", since=time.monotonic())
+    assert att.yawspeed == pytest.approx(0.5, abs=0.05)
+
+
+def test_attitude_setpoint_is_honoured_when_attitude_is_not_ignored(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    _prestream(c, mock, thrust=0.6)
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 1.0)
+    c.stop_setpoints()
+    roll = 0.2
+    q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    end = time.monotonic() + 1.5 / SPEEDUP * 2
+    while time.monotonic() < end:
+        c.conn.mav.set_attitude_target_send(0, 1, 1, 7, q, 0, 0, 0, 0.55)
+        time.sleep(0.01)
+    att = c.wait_for("ATTITUDE", since=time.monotonic())
+    assert att.roll == pytest.approx(roll, abs=0.02)
+
+
+def test_ardupilot_thrust_is_a_climb_rate_unless_guid_options_bit3(ardupilot) -> None:  # type: ignore[no-untyped-def]
+    mock, c = ardupilot
+    assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED
+    c.sp_thrust = 0.8  # climb at (0.8 − 0.5)·2·2.5 = 1.5 m/s
+    c.start_setpoints()
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 4.0)
+    assert -mock.truth().velocity_ned[2] == pytest.approx(1.5, abs=0.1)
+    c.sp_thrust = 0.5  # hold altitude
+    wait_sim(mock, 3.0)
+    assert mock.truth().velocity_ned[2] == pytest.approx(0.0, abs=0.05)
+    c.conn.mav.param_set_send(
+        1, 1, b"GUID_OPTIONS", struct.unpack("<f", struct.pack("<i", 8))[0], M.MAV_PARAM_TYPE_INT32
+    )
+    c.wait_for("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS")
+    c.sp_thrust = mock.config.vehicle.hover_thrust * 1.2  # thrust as thrust: accelerates up
+    v0 = mock.truth().velocity_ned[2]
+    wait_sim(mock, 1.0)
+    assert mock.truth().velocity_ned[2] < v0 - 1.0
+
+
+def test_ardupilot_guided_timeout_levels_and_holds_altitude(ardupilot) -> None:  # type: ignore[no-untyped-def]
+    mock, c = ardupilot
+    assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED
+    c.sp_thrust = 0.8
+    c.start_setpoints()
+    assert c.arm() == M.MAV_RESULT_ACCEPTED
+    wait_sim(mock, 2.0)
+    c.stop_setpoints()
+    wait_sim(mock, 3.5)
+    assert mock.autopilot.mode.name == "GUIDED"
+    c.wait_for("STATUSTEXT", lambda m: "timeout" in m.text.lower())
+    wait_sim(mock, 2.0)
+    assert abs(mock.truth().velocity_ned[2]) < 0.1
+
+
+def test_reboot_restarts_the_clock(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    wait_sim(mock, 1.0)
+    assert c.command(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == M.MAV_RESULT_ACCEPTED
+    t0 = time.monotonic()
+    att = c.wait_for("ATTITUDE", lambda m: m.time_boot_ms < 500, since=t0, timeout=3)
+    assert att.time_boot_ms < 500
+
+
+# -- bad input -----------------------------------------------------------------------------------
+def _still_alive(mock: SitlMock, c: Client) -> None:
+    t0 = time.monotonic()
+    c.wait_for("ATTITUDE", since=t0, timeout=2)
+    s = mock.truth()
+    assert all(
+        math.isfinite(x) for x in (*s.position_ned, *s.velocity_ned, *s.q_wxyz, *s.rates_frd)
+    )
+    assert mock.endpoint.counters["crashes"] == 0
+
+
+def test_random_bytes_and_corrupt_frames_are_ignored(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    import random
+    import socket
+
+    rng = random.Random(7)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    good = c.conn.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(c.conn.mav)
+    for i in range(300):
+        kind = i % 4
+        if kind == 0:
+            data = os.urandom(rng.randint(1, 300))
+        elif kind == 1:
+            data = good[: rng.randint(1, len(good) - 1)]  # truncated
+        elif kind == 2:
+            b = bytearray(good)
+            b[rng.randint(10, len(b) - 3)] ^= 0xFF  # corrupt: CRC fails
+            data = bytes(b)
+        else:
+            data = b"\xfd\x05\x00\x00\x00\x01\x01\x39\x30\x00" + os.urandom(7)  # unknown id 12345
+        sock.sendto(data, mock.address)
+    sock.close()
+    wait_sim(mock, 0.5)
+    _still_alive(mock, c)
+    assert not mock.autopilot.armed, "a corrupted arm command must not arm"
+    assert mock.endpoint.counters["rx_bad"] > 0
+
+
+def test_commands_for_another_system_are_ignored(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    with pytest.raises(TimeoutError):
+        c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0, target=42, timeout=1.0)
+    assert not mock.autopilot.armed
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    for _ in range(20):
+        c.setpoint(0.9, target=42)
+        time.sleep(0.01)
+    assert mock.autopilot.setpoint is None
+
+
+@pytest.mark.parametrize(
+    ("thrust", "rates", "reason"),
+    [
+        (math.nan, (0, 0, 0), "non-finite"),
+        (0.5, (math.inf, 0, 0), "non-finite"),
+        (1.5, (0, 0, 0), "thrust"),
+    ],
+)
+def test_invalid_setpoints_are_rejected_with_a_statustext(px4, thrust, rates, reason) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    t0 = time.monotonic()
+    for _ in range(10):
+        c.setpoint(thrust, rates)
+        time.sleep(0.01)
+    c.wait_for(
+        "STATUSTEXT", lambda m: "rejected" in m.text.lower() and reason in m.text.lower(), since=t0
+    )
+    assert mock.autopilot.setpoint is None
+    assert c.arm() == M.MAV_RESULT_TEMPORARILY_REJECTED
+    _still_alive(mock, c)
+
+
+def test_nan_command_params_are_handled(px4) -> None:  # type: ignore[no-untyped-def]
+    mock, c = px4
+    assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == M.MAV_RESULT_DENIED
+    assert (
+        c.command(M.MAV_CMD_DO_SET_MODE, 1, OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    )  # param3 NaN → sub 0
+    _still_alive(mock, c)
+
+
+def test_flavour_enum_round_trip() -> None:
+    assert Flavour("ardupilot") is Flavour.ARDUPILOT
