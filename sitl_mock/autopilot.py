@@ -331,9 +331,9 @@ class Autopilot:
         self.last_rates_sp = rates_sp
         self._thrust_cmd = thrust if self.armed else 0.0
         if self.armed:
-            integrate = not s.on_ground or thrust > 0.8 * self.vehicle.hover_thrust
-            cmd = self._rates.update(dt_s, rates_sp, thrust, s.rates_frd, integrate)
-            if s.on_ground and not integrate:
+            # PX4 resets the rate integrators while landed: nothing to integrate against
+            cmd = self._rates.update(dt_s, rates_sp, thrust, s.rates_frd, not s.on_ground)
+            if s.on_ground:
                 self._rates.reset()
         else:
             cmd = (0.0, 0.0, 0.0, 0.0)

@@ -11,3 +11,35 @@ class ConfigError(VtOffboardError, ValueError):
 
 class InvalidStateError(VtOffboardError, ValueError):
     """A state or reference handed to the law is not admissible (non-finite, |n| != 1, ξ ≥ ε)."""
+
+
+class LinkError(VtOffboardError, OSError):
+    """The MAVLink connection cannot be opened or has failed."""
+
+
+class LinkTimeout(VtOffboardError, TimeoutError):
+    """Nothing (or not the expected message) arrived within the timeout."""
+
+
+class CommandRejected(VtOffboardError, RuntimeError):
+    """The autopilot answered a command with a MAV_RESULT other than ACCEPTED."""
+
+    def __init__(self, command: str, result: int, result_name: str, detail: str = "") -> None:
+        self.command = command
+        self.result = result
+        self.result_name = result_name
+        super().__init__(
+            f"{command} rejected: {result_name} ({result}){': ' + detail if detail else ''}"
+        )
+
+
+class FlightRefused(VtOffboardError, RuntimeError):
+    """The bridge will not fly: a precondition (armed, mode, position estimate, …) is not met."""
+
+
+class FlightAborted(VtOffboardError, RuntimeError):
+    """The safety supervisor or the link ended the flight; the vehicle was told to land or hold."""
+
+
+class UnknownLogFormat(VtOffboardError, ValueError):
+    """A log file is not in any format the replay can read."""

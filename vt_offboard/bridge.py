@@ -1,0 +1,545 @@
+"""The offboard bridge: telemetry in, the paper's law, SET_ATTITUDE_TARGET out, safely.
+
+Flow: discover the autopilot from its HEARTBEAT, request the streams, read the hover thrust,
+wait for a position estimate, pre-stream setpoints, enter OFFBOARD (PX4) or GUIDED (ArduPilot),
+arm when asked, start the trajectory clock (anchored at the vehicle), fly until the duration is
+over, then hand the vehicle to the autopilot's land (or hold) mode. The loop is event-driven on
+new attitude samples with a minimum output rate, in the autopilot's clock. The supervisor decides
+each cycle whether the law may run; a stale or invalid state never produces a setpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.control import VectorThrustController
+from vt_offboard.errors import (
+    CommandRejected,
+    ConfigError,
+    FlightAborted,
+    FlightRefused,
+    InvalidStateError,
+    LinkError,
+    LinkTimeout,
+)
+from vt_offboard.flight import Cycle, FlightConfig, FlightLaw
+from vt_offboard.flightlog import FlightLogWriter
+from vt_offboard.frames import q_wxyz_level, yaw_ned_from_q
+from vt_offboard.mavlink import offboard
+from vt_offboard.mavlink.link import Link, open_transport
+from vt_offboard.mavlink.session import Session
+from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
+from vt_offboard.trajectory import Trajectory
+
+log = logging.getLogger("vt_offboard.bridge")
+
+TYPE_MASK_RATES = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # 128: body rates + thrust
+TYPE_MASK_ATTITUDE = (
+    mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+
+
+@dataclass(frozen=True)
+class FlyConfig:
+    """Everything ``vt-offboard fly`` is told (units in the names; see ``--help``)."""
+
+    connect: str = "udpin:0.0.0.0:14540"
+    autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
+    duration_s: float = 20.0
+    rate_hz: float = 100.0
+    arm: bool = False
+    on_exit: Literal["land", "hold"] = "land"
+    wait_landed: bool = False
+    log_dir: Path | None = None
+    hover_thrust: float | None = None
+    fix_guid_options: bool = False
+    system_id: int = 245
+    discover_timeout_s: float = 10.0
+    position_timeout_s: float = 5.0
+    heartbeat_timeout_s: float = 3.0
+    prestream_s: float = 1.0
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self) -> None:
+        if not 20.0 <= self.rate_hz <= 500.0:
+            raise ConfigError(
+                f"--rate-hz must be in [20, 500] (MAVSDK resends at ≥ 20 Hz), got {self.rate_hz}"
+            )
+        if not self.duration_s > 0:
+            raise ConfigError(f"--duration must be > 0 s, got {self.duration_s}")
+        if self.autopilot not in ("auto", "px4", "ardupilot"):
+            raise ConfigError(f"--autopilot must be auto, px4 or ardupilot, got {self.autopilot!r}")
+        if self.on_exit not in ("land", "hold"):
+            raise ConfigError(f"--on-exit must be land or hold, got {self.on_exit!r}")
+        if self.hover_thrust is not None and not 0.05 < self.hover_thrust < 0.95:
+            raise ConfigError(f"--hover-thrust must be in (0.05, 0.95), got {self.hover_thrust}")
+
+
+@dataclass
+class FlightReport:
+    """What happened: why the flight ended, and the figures."""
+
+    outcome: str = ""
+    reason: str = ""
+    autopilot: str = ""
+    cycles: int = 0
+    fallback_cycles: int = 0
+    flight_time_s: float = 0.0
+    output_rate_hz: float = 0.0
+    latency_p50_ms: float = math.nan
+    latency_p99_ms: float = math.nan
+    rms_error_m: float = math.nan
+    rms_error_last_5s_m: float = math.nan
+    hover_thrust: float = math.nan
+    log_path: str = ""
+    tlog_path: str = ""
+    link_counters: dict[str, int] = field(default_factory=dict)
+    rejected_samples: dict[str, int] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly."""
+        return asdict(self)
+
+
+class Bridge:
+    """One flight of the law through one autopilot."""
+
+    def __init__(
+        self,
+        config: FlyConfig,
+        controller: VectorThrustController,
+        trajectory: Trajectory,
+        meta: dict[str, Any] | None = None,
+        link: Link | None = None,
+    ) -> None:
+        self.cfg = config
+        self.ctrl = controller
+        self.traj = trajectory
+        self.meta = meta or {}
+        self._link = link
+        self.report = FlightReport()
+        self.session: Session | None = None
+        self.law: FlightLaw | None = None
+        self.supervisor = Supervisor(config.limits)
+        self.logw: FlightLogWriter | None = None
+        self.phase = "idle"
+        self._next_out_ap = -math.inf
+        self._latencies: list[float] = []
+        self._abort: str | None = None
+        self._t_fly0: float | None = None
+        self._wall_fly0 = 0.0
+        self._last_save = 0.0
+        self._errors: list[float] = []
+        self._err_t: list[float] = []
+        self.stop_requested = False
+
+    # -- public ---------------------------------------------------------------------------------
+    def run(self) -> FlightReport:
+        """Fly; raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted on failure."""
+        link = self._link or self._open_link()
+        self.session = s = Session(link)
+        try:
+            self._fly(s)
+        finally:
+            self._finish_report()
+            if self._link is None:
+                link.close()
+        return self.report
+
+    # -- setup ----------------------------------------------------------------------------------
+    def _open_link(self) -> Link:
+        tlog = None
+        if self.cfg.log_dir:
+            self.cfg.log_dir.mkdir(parents=True, exist_ok=True)
+            tlog = self.cfg.log_dir / "flight.tlog"
+            self.report.tlog_path = str(tlog)
+        try:
+            return Link(open_transport(self.cfg.connect), system_id=self.cfg.system_id, tlog=tlog)
+        except OSError as exc:
+            raise LinkError(f"cannot open {self.cfg.connect}: {exc}") from exc
+
+    def _fly(self, s: Session) -> None:
+        cfg = self.cfg
+        info = s.discover(cfg.discover_timeout_s)
+        kind = info.kind
+        self.report.autopilot = kind
+        if kind == "other":
+            raise FlightRefused(f"autopilot type {info.autopilot} is neither PX4 nor ArduPilot")
+        if cfg.autopilot not in ("auto", kind):
+            raise FlightRefused(f"--autopilot {cfg.autopilot} but the HEARTBEAT says {kind}")
+        log.info("autopilot: %s (system %d, component %d)", kind, info.system_id, info.component_id)
+        s.on_pass = self._on_pass
+        for msg_id, hz in (
+            (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, cfg.rate_hz),
+            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50.0),
+            (mavlink.MAVLINK_MSG_ID_ODOMETRY, 50.0),
+            (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
+            (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
+        ):
+            s.set_interval(msg_id, hz)
+        hover = cfg.hover_thrust
+        if hover is None:
+            name = "MPC_THR_HOVER" if kind == "px4" else "MOT_THST_HOVER"
+            hover = s.read_param(name)
+            if hover is None or not 0.05 < hover < 0.95:
+                log.warning("no usable %s (%s): starting the hover estimate at 0.5", name, hover)
+                hover = 0.5
+            log.info("hover thrust from %s: %.4f", name, hover)
+        fc = cfg.flight
+        lo, hi = fc.hover_bounds
+        fc = FlightConfig(**{**asdict(fc), "hover_thrust": float(min(max(hover, lo), hi))})
+        self.law = FlightLaw(self.ctrl, self.traj, fc)
+        self._wait_position(s)
+        assert s.telem is not None
+        hb = s.telem.heartbeat
+        if not cfg.arm and not (hb and hb.armed):
+            raise FlightRefused(
+                "the vehicle is not armed: arm it from the ground station or pass --arm"
+            )
+        if kind == "ardupilot":
+            offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
+        self._open_log(kind)
+        self.phase = "prestream"
+        end = time.monotonic() + cfg.prestream_s / max(s.telem.clock.rate, 1e-3)
+        while time.monotonic() < end:
+            s.spin(0.005)
+        try:
+            offboard.set_offboard_mode(s, kind)
+            if cfg.arm and not (s.telem.heartbeat and s.telem.heartbeat.armed):
+                offboard.arm(s)
+        except (CommandRejected, LinkTimeout):
+            self.phase = "idle"  # nothing is sent after a refusal
+            raise
+        self._start_flight(s)
+        self._loop(s, kind)
+
+    def _wait_position(self, s: Session) -> None:
+        assert s.telem is not None
+        end = time.monotonic() + self.cfg.position_timeout_s
+        while time.monotonic() < end:
+            s.spin(0.02)
+            if s.telem.est.has_position and s.telem.est.has_attitude:
+                return
+        raise FlightRefused(
+            "no position estimate (LOCAL_POSITION_NED or ODOMETRY) within "
+            f"{self.cfg.position_timeout_s:g} s"
+        )
+
+    def _open_log(self, kind: str) -> None:
+        if not self.cfg.log_dir:
+            return
+        self.cfg.log_dir.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "source": "fly",
+            "autopilot": kind,
+            "connect": self.cfg.connect,
+            "rate_hz": self.cfg.rate_hz,
+            "flight": asdict(self.cfg.flight),
+            "limits": asdict(self.cfg.limits),
+            **self.meta,
+        }
+        self.logw = FlightLogWriter(self.cfg.log_dir / "flight.npz", meta)
+        self.report.log_path = str(self.logw.path)
+
+    def _start_flight(self, s: Session) -> None:
+        assert s.telem is not None
+        assert self.law is not None
+        e = s.telem.est
+        now = s.telem.clock.now(time.monotonic())
+        anchor = self.law.start(now, e.position_ned, e.q_wxyz)
+        self.supervisor.arm_fence(e.position_ned)
+        self._t_fly0 = now
+        self._wall_fly0 = time.monotonic()
+        if self.logw:
+            self.logw.meta["anchor"] = asdict(anchor)
+        self.phase = "flying"
+        log.info(
+            "trajectory started at autopilot time %.3f s, anchored at %s, yaw %.1f°",
+            now,
+            anchor.origin_enu,
+            math.degrees(anchor.yaw_enu),
+        )
+
+    @property
+    def law_takeoff_s(self) -> float:
+        """Length of the run-up before the route (s)."""
+        return self.law.cfg.takeoff_s if self.law else 0.0
+
+    # -- the loop -------------------------------------------------------------------------------
+    def _loop(self, s: Session, kind: str) -> None:
+        assert s.telem is not None
+        assert self._t_fly0 is not None
+        reboots = s.telem.reboots
+        try:
+            while True:
+                s.spin(0.002)
+                wall = time.monotonic()
+                now = s.telem.clock.now(wall)
+                if s.telem.reboots != reboots:
+                    self._abort = "the autopilot rebooted (its clock went back)"
+                    self.report.outcome = "link"
+                    break
+                hb = s.telem.heartbeat
+                if (
+                    hb is None
+                    or (wall - hb.wall_s) * s.telem.clock.rate > self.cfg.heartbeat_timeout_s
+                ):
+                    self._abort = f"no HEARTBEAT for {self.cfg.heartbeat_timeout_s:g} s: link lost"
+                    self.report.outcome = "link"
+                    break
+                if not offboard.is_offboard(kind, hb.custom_mode) and now - self._t_fly0 > 1.0:
+                    mode = offboard.mode_name(kind, hb.custom_mode)
+                    self._abort = f"the autopilot left offboard control (mode {mode})"
+                    self.report.outcome = "aborted"
+                    break
+                if self._abort:
+                    break
+                if self.stop_requested:
+                    self.report.outcome, self.report.reason = "interrupted", "stopped by the user"
+                    break
+                if now - self._t_fly0 >= self.cfg.duration_s + self.law_takeoff_s:
+                    self.report.outcome, self.report.reason = (
+                        "completed",
+                        f"flew {self.cfg.duration_s:g} s",
+                    )
+                    break
+                if self.logw and wall - self._last_save > 5.0:
+                    self._last_save = wall
+                    self.logw.save()
+        except KeyboardInterrupt:
+            self.report.outcome, self.report.reason = "interrupted", "Ctrl-C"
+        self.phase = "ending"
+        self._end(s, kind)
+        if self._abort:
+            self.report.reason = self._abort
+            if self.report.outcome == "link":
+                raise LinkTimeout(self._abort)
+            raise FlightAborted(self._abort)
+
+    def _end(self, s: Session, kind: str) -> None:
+        """Hand the vehicle to the autopilot: land (default) or hold."""
+        if self.report.outcome == "link":
+            self.phase = "idle"
+            return
+        try:
+            if self.cfg.on_exit == "hold" and not self._abort:
+                offboard.hold(s, kind)
+            else:
+                offboard.land(s, kind)
+        except (CommandRejected, LinkTimeout) as exc:
+            log.error("could not hand the vehicle over: %s", exc)
+            self.report.reason += f"; handover failed: {exc}"
+        self.phase = "idle"
+        if self.cfg.wait_landed and (self.cfg.on_exit == "land" or self._abort):
+            assert s.telem is not None
+            end = time.monotonic() + 60.0 / max(s.telem.clock.rate, 1e-3)
+            while time.monotonic() < end:
+                s.spin(0.02)
+                hb = s.telem.heartbeat
+                if hb and not hb.armed:
+                    break
+
+    # -- every pass of the receive loop -----------------------------------------------------------
+    def _on_pass(self, new_att: bool, recv_wall: float, wall: float) -> None:
+        s = self.session
+        if s is None or s.telem is None or self.phase in ("idle", "ending"):
+            return
+        now = s.telem.clock.now(wall)
+        if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
+            return
+        self._next_out_ap = now + 1.0 / self.cfg.rate_hz
+        if self.phase == "prestream":
+            self._send_idle()
+            return
+        self._cycle(now, recv_wall if new_att else wall)
+
+    def _send_idle(self) -> None:
+        """Pre-stream: level, idle thrust on the ground; level, hover thrust aloft."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.law is not None
+        e = s.telem.est
+        on_ground = s.landed_state in (0, mavlink.MAV_LANDED_STATE_ON_GROUND)
+        hb = s.telem.heartbeat
+        if on_ground or not (hb and hb.armed):
+            self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], np.zeros(3), 0.0)
+        else:
+            self._send_level(float(yaw_ned_from_q(e.q_wxyz)))
+
+    def _send_level(self, yaw_ned: float) -> None:
+        assert self.law is not None
+        assert self.session is not None
+        assert self.session.info is not None
+        thrust = (
+            0.5
+            if self.report.autopilot == "ardupilot" and not self.cfg.fix_guid_options
+            else self.law.hover
+        )
+        self._send(TYPE_MASK_ATTITUDE, list(q_wxyz_level(yaw_ned)), np.zeros(3), thrust)
+
+    def _send(self, type_mask: int, q: list[float], rates_frd: np.ndarray, thrust: float) -> None:
+        s = self.session
+        assert s is not None
+        assert s.info is not None
+        assert s.telem is not None
+        t_ms = max(0, int(s.telem.clock.now(time.monotonic()) * 1000)) & 0xFFFFFFFF
+        s.link.send(
+            s.link.mav.set_attitude_target_encode(
+                t_ms,
+                s.info.system_id,
+                s.info.component_id,
+                type_mask,
+                q,
+                float(rates_frd[0]),
+                float(rates_frd[1]),
+                float(rates_frd[2]),
+                float(thrust),
+            )
+        )
+
+    def _cycle(self, now: float, recv_wall: float) -> None:
+        s, law = self.session, self.law
+        assert s is not None
+        assert s.telem is not None
+        assert law is not None
+        e = s.telem.est
+        verdict = self.supervisor.check(e, now)
+        cyc: Cycle | None = None
+        action = verdict.action
+        if action is Action.FLY:
+            try:
+                imu = e.accel_frd if now - e.t_imu_s < 0.2 else None
+                start = self.supervisor.start_enu
+                height = -e.position_ned[2] - (start[2] if start is not None else 0.0)
+                airborne = s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR or height > 0.3
+                cyc = law.step(
+                    now, e.position_ned, e.velocity_ned, e.q_wxyz, e.rates_frd, imu, airborne
+                )
+            except InvalidStateError as exc:
+                action, verdict = (
+                    Action.FALLBACK,
+                    type(verdict)(Action.FALLBACK, f"law refused the state: {exc}"),
+                )
+        if action is Action.FLY and cyc is not None:
+            self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], cyc.rates_frd, cyc.thrust_norm)
+        elif action is Action.FALLBACK:
+            self._send_level(float(yaw_ned_from_q(e.q_wxyz)))
+            self.report.fallback_cycles += 1
+            if self.report.fallback_cycles == 1 or self.report.fallback_cycles % 50 == 0:
+                log.warning("fallback (level, hover thrust): %s", verdict.reason)
+        else:
+            log.error("abort: %s", verdict.reason)
+            self._abort = verdict.reason
+            self.phase = "ending"
+        sent = time.monotonic()
+        self._latencies.append(sent - recv_wall)
+        self.report.cycles += 1
+        if cyc is not None:
+            err = float(np.linalg.norm(cyc.p))
+            self._errors.append(err)
+            self._err_t.append(cyc.t_traj_s)
+        self._log(now, sent, recv_wall, e, cyc, action, s)
+
+    def _log(
+        self,
+        now: float,
+        sent: float,
+        recv_wall: float,
+        e: Any,
+        cyc: Cycle | None,
+        action: Action,
+        s: Session,
+    ) -> None:
+        if self.logw is None:
+            return
+        hb = s.telem.heartbeat if s.telem else None
+        row: dict[str, Any] = {
+            "t_s": now,
+            "t_traj_s": now - (self._t_fly0 or now) - self.law_takeoff_s,
+            "wall_s": sent,
+            "latency_s": sent - recv_wall,
+            "x_ned": e.position_ned[0],
+            "y_ned": e.position_ned[1],
+            "z_ned": e.position_ned[2],
+            "vx_ned": e.velocity_ned[0],
+            "vy_ned": e.velocity_ned[1],
+            "vz_ned": e.velocity_ned[2],
+            "qw": e.q_wxyz[0],
+            "qx": e.q_wxyz[1],
+            "qy": e.q_wxyz[2],
+            "qz": e.q_wxyz[3],
+            "rollspeed": e.rates_frd[0],
+            "pitchspeed": e.rates_frd[1],
+            "yawspeed": e.rates_frd[2],
+            "action": {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2}[action],
+            "armed": float(hb.armed) if hb else math.nan,
+            "custom_mode": float(hb.custom_mode) if hb else math.nan,
+        }
+        if cyc is not None:
+            o = cyc.law
+            row.update(
+                p=cyc.p,
+                v=cyc.v,
+                n=cyc.n,
+                omega=cyc.omega,
+                g=cyc.g,
+                g_dot=cyc.g_dot,
+                g_ddot=cyc.g_ddot,
+                T=o.thrust,
+                omega_cl=o.omega_cl,
+                tau=o.tau,
+                V=o.V,
+                W=o.W,
+                xi=o.xi,
+                p_ref=cyc.p_ref_enu,
+                pos=cyc.position_enu,
+                thrust_norm=cyc.thrust_norm,
+                rate_cmd=cyc.rates_frd,
+                yaw_rate_up=cyc.yaw_rate_up,
+                hover_thrust=cyc.hover_thrust,
+            )
+        self.logw.append(row)
+
+    # -- the report -----------------------------------------------------------------------------
+    def _finish_report(self) -> None:
+        r = self.report
+        s = self.session
+        if s is not None:
+            r.link_counters = dict(s.link.counters)
+            if s.telem is not None:
+                r.rejected_samples = dict(s.telem.rejected)
+        if self._latencies:
+            lat = np.array(self._latencies) * 1000
+            r.latency_p50_ms = float(np.percentile(lat, 50))
+            r.latency_p99_ms = float(np.percentile(lat, 99))
+        if self._t_fly0 is not None and s is not None and s.telem is not None:
+            r.flight_time_s = float(s.telem.clock.now(time.monotonic()) - self._t_fly0)
+            wall = time.monotonic() - self._wall_fly0
+            r.output_rate_hz = r.cycles / max(r.flight_time_s, 1e-9) if wall > 0 else 0.0
+        if self._errors:
+            err, t = np.array(self._errors), np.array(self._err_t)
+            on_route = t >= 0
+            r.rms_error_m = (
+                float(np.sqrt(np.mean(err[on_route] ** 2))) if on_route.any() else math.nan
+            )
+            last = t >= t[-1] - 5.0
+            r.rms_error_last_5s_m = float(np.sqrt(np.mean(err[last] ** 2)))
+        if self.law is not None:
+            r.hover_thrust = self.law.hover
+        if self.logw is not None:
+            self.logw.meta["report"] = {
+                k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
+            }
+            self.logw.save()

@@ -1,0 +1,157 @@
+"""THE frame boundary: MAVLink's NED (world) / FRD (body) ↔ the paper's z-up frame.
+
+This is the only module that knows both conventions. The paper's frame here is **ENU** (x east,
+y north, z up: ROS REP-103, what MAVROS uses) with the **FLU** body (x forward, y left, z up, the
+thrust axis). ``C`` maps NED to ENU and ``B`` maps FRD to FLU; both are proper rotations and
+their own inverses:
+
+    C = [[0, 1, 0], [1, 0, 0], [0, 0, −1]]        B = diag(1, −1, −1)
+    p_enu = C p_ned        R_enu_flu = C R_ned_frd B        Ω_flu = B Ω_frd
+
+Then ``n = R_enu_flu e3`` (the paper's thrust axis) and the paper's angular velocity is
+``ω = Π(n) R_enu_flu Ω_flu`` (Section V). A body-rate command is ``Ω_flu = R_enu_fluᵀ Π(n) ω_cmd``
+plus a yaw rate about the thrust axis (body z), then back to FRD with ``B``.
+
+Quaternions are ``q_wxyz`` (MAVLink's order) rotating FRD into NED. Yaw: MAVLink's ``yaw_ned``
+is from north, clockwise seen from above; the paper frame's ``yaw_enu`` is from east,
+counter-clockwise: ``yaw_enu = π/2 − yaw_ned``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+C_NED_ENU: Array = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+B_FRD_FLU: Array = np.diag([1.0, -1.0, -1.0])
+
+
+def ned_to_enu(v_ned: ArrayLike) -> Array:
+    """A world vector (position, velocity, acceleration) from NED to ENU; (3,) or (N, 3)."""
+    v = np.asarray(v_ned, dtype=float)
+    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+
+
+def enu_to_ned(v_enu: ArrayLike) -> Array:
+    """A world vector from ENU to NED (the same swap: C is its own inverse)."""
+    return ned_to_enu(v_enu)
+
+
+def frd_to_flu(v_frd: ArrayLike) -> Array:
+    """A body vector (rates, forces) from FRD to FLU; (3,) or (N, 3)."""
+    v = np.asarray(v_frd, dtype=float)
+    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
+
+
+def flu_to_frd(v_flu: ArrayLike) -> Array:
+    """A body vector from FLU to FRD."""
+    return frd_to_flu(v_flu)
+
+
+def rotation_ned_frd(q_wxyz: ArrayLike) -> Array:
+    """``R_ned_frd`` (``v_ned = R v_frd``) of unit q: (4,) → (3, 3), (N, 4) → (N, 3, 3)."""
+    q = np.asarray(q_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def rotation_enu_flu(q_wxyz_ned_frd: ArrayLike) -> Array:
+    """``R_enu_flu = C R_ned_frd B`` (body FLU → world ENU) of a MAVLink attitude quaternion."""
+    R = rotation_ned_frd(q_wxyz_ned_frd)
+    return C_NED_ENU @ R @ B_FRD_FLU
+
+
+def q_wxyz_from_euler_ned(roll: float, pitch: float, yaw: float) -> Array:
+    """MAVLink ``q_wxyz`` (FRD → NED) of ZYX Euler angles (rad), as in ATTITUDE."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def yaw_ned_from_q(q_wxyz: ArrayLike) -> float | Array:
+    """Heading (rad, from north, clockwise) of MAVLink attitude quaternions."""
+    q = np.asarray(q_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return float(yaw) if yaw.ndim == 0 else yaw
+
+
+def yaw_enu_from_ned(yaw_ned: float | Array) -> float | Array:
+    """``yaw_enu = π/2 − yaw_ned``, wrapped to (−π, π]."""
+    return (
+        wrap_pi(np.pi / 2 - np.asarray(yaw_ned))
+        if np.ndim(yaw_ned)
+        else wrap_pi(math.pi / 2 - yaw_ned)
+    )
+
+
+def wrap_pi(a: float | Array) -> float | Array:
+    """An angle wrapped to (−π, π]."""
+    if np.ndim(a):
+        return -((np.pi - np.asarray(a)) % (2 * np.pi)) + np.pi
+    return -((math.pi - float(a)) % (2 * math.pi)) + math.pi
+
+
+class PaperAttitude(NamedTuple):
+    """The paper's attitude variables of a MAVLink attitude (ENU/FLU).
+
+    ``n`` is the thrust axis ``R e3``, ``omega`` the paper's ``Π(n) R Ω`` (rad/s, world ENU),
+    ``omega_world`` the full ``R Ω``, ``R`` is ``R_enu_flu``, ``yaw`` the ENU heading of body x.
+    """
+
+    n: Array
+    omega: Array
+    omega_world: Array
+    R: Array
+    yaw: float
+
+
+def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
+    """``n = R e3`` and ``ω = Π(n) R Ω`` (Section V) of a MAVLink quaternion and FRD body rates."""
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q)
+    R = rotation_enu_flu(q)
+    n = R[:, 2].copy()
+    w_world = R @ frd_to_flu(rates_frd)
+    omega = w_world - n * (n @ w_world)
+    return PaperAttitude(n, omega, w_world, R, float(math.atan2(R[1, 0], R[0, 0])))
+
+
+def body_rates_command_frd(R_enu_flu: Array, omega_cmd: ArrayLike, yaw_rate_up: float) -> Array:
+    """FRD body-rate command (rad/s) for the paper's ``ω_cmd`` (world ENU) and a yaw rate.
+
+    ``Ω_flu = Rᵀ Π(n) ω_cmd + yaw_rate_up e3``: only ``Π(n) ω_cmd`` moves the thrust axis (the
+    paper's note under (25)); the rate about the thrust axis is the separate yaw law
+    (``yaw_rate_up`` > 0 turns counter-clockwise seen from above). Then ``Ω_frd = B Ω_flu``.
+    """
+    n = R_enu_flu[:, 2]
+    w = np.asarray(omega_cmd, dtype=float)
+    w_perp = w - n * (n @ w)
+    body = R_enu_flu.T @ w_perp
+    body[2] = yaw_rate_up
+    return frd_to_flu(body)
+
+
+def q_wxyz_level(yaw_ned: float) -> Array:
+    """MAVLink quaternion of a level attitude at a heading (fallback setpoints)."""
+    return q_wxyz_from_euler_ned(0.0, 0.0, yaw_ned)

@@ -1,0 +1,248 @@
+"""MAVLink transport and codec: pymavlink's generated codec over UDP, TCP or serial.
+
+Connection strings as pymavlink users write them: ``udpin:0.0.0.0:14540`` (listen; answer the
+sender, as PX4 SITL's offboard port expects), ``udpout:127.0.0.1:14580`` (send first),
+``tcp:127.0.0.1:5760`` and serial ``/dev/ttyACM0,921600`` (needs pyserial). Every receive has a
+timeout; socket errors are counted and surfaced (``counters``, :class:`LinkError`), never
+swallowed. Optionally every packet in both directions goes to a ``.tlog`` (pymavlink's format: a
+big-endian 64-bit UNIX time in µs before each frame), which QGroundControl, MAVExplorer and
+PlotJuggler open.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import select
+import socket
+import struct
+import time
+from pathlib import Path
+from typing import Any, BinaryIO, Protocol
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.errors import ConfigError, LinkError
+
+log = logging.getLogger("vt_offboard.link")
+
+
+class Transport(Protocol):
+    """Bytes in and out; ``recv`` waits at most ``timeout_s``."""
+
+    def send(self, data: bytes) -> None:
+        """Send one frame (raises OSError)."""
+        ...
+
+    def recv(self, timeout_s: float) -> bytes:
+        """Bytes that arrived within ``timeout_s`` (b"" on timeout; raises OSError)."""
+        ...
+
+    def close(self) -> None:
+        """Release the socket or port."""
+        ...
+
+
+class UdpIn:
+    """Listen on a local port; send to whoever spoke last (pymavlink's ``udpin``)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.peer: tuple[str, int] | None = None
+
+    def send(self, data: bytes) -> None:
+        if self.peer is None:
+            raise OSError("udpin: no peer yet (nothing received)")
+        self.sock.sendto(data, self.peer)
+
+    def recv(self, timeout_s: float) -> bytes:
+        chunks: list[bytes] = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                if chunks or timeout_s <= 0:
+                    return b"".join(chunks)
+                r, _, _ = select.select([self.sock], [], [], timeout_s)
+                if not r:
+                    return b""
+                timeout_s = 0.0
+                continue
+            self.peer = (str(addr[0]), int(addr[1]))
+            chunks.append(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class UdpOut(UdpIn):
+    """Send to a fixed address from an ephemeral port (pymavlink's ``udpout``)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        super().__init__("0.0.0.0", 0)
+        self.target = (host, port)
+        self.peer = self.target
+
+    def recv(self, timeout_s: float) -> bytes:
+        data = super().recv(timeout_s)
+        self.peer = self.target
+        return data
+
+
+class Tcp:
+    """A TCP client (ArduPilot SITL's 5760)."""
+
+    def __init__(self, host: str, port: int, connect_timeout_s: float = 5.0) -> None:
+        self.sock = socket.create_connection((host, port), timeout=connect_timeout_s)
+        self.sock.setblocking(False)
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
+    def recv(self, timeout_s: float) -> bytes:
+        r, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+        if not r:
+            return b""
+        data = self.sock.recv(65535)
+        if not data:
+            raise OSError("tcp: connection closed by the peer")
+        return data
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Serial:
+    """A serial port (``/dev/ttyACM0,921600``) through pyserial."""
+
+    def __init__(self, device: str, baud: int) -> None:
+        try:
+            import serial  # type: ignore[import-untyped]  # noqa: PLC0415 (optional dependency)
+        except ImportError as exc:
+            raise LinkError("serial links need pyserial: pip install pyserial") from exc
+        self.port = serial.Serial(device, baud, timeout=0)
+
+    def send(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def recv(self, timeout_s: float) -> bytes:
+        end = time.monotonic() + timeout_s
+        while True:
+            data: bytes = self.port.read(4096)
+            if data or time.monotonic() >= end:
+                return data
+            time.sleep(0.0005)
+
+    def close(self) -> None:
+        self.port.close()
+
+
+def open_transport(connection: str) -> Transport:
+    """A transport from a pymavlink-style connection string (see the module docstring)."""
+    try:
+        if connection.startswith(("udpin:", "udp:")):
+            host, port = connection.split(":", 1)[1].rsplit(":", 1)
+            return UdpIn(host or "0.0.0.0", int(port))
+        if connection.startswith("udpout:"):
+            host, port = connection.split(":", 1)[1].rsplit(":", 1)
+            return UdpOut(host, int(port))
+        if connection.startswith("tcp:"):
+            host, port = connection.split(":", 1)[1].rsplit(":", 1)
+            return Tcp(host, int(port))
+        if connection.startswith(("/dev/", "COM")):
+            device, _, baud = connection.partition(",")
+            return Serial(device, int(baud or 57600))
+    except ValueError as exc:
+        raise ConfigError(f"malformed connection string {connection!r}: {exc}") from exc
+    except OSError as exc:
+        raise LinkError(f"cannot open {connection}: {exc}") from exc
+    raise ConfigError(
+        f"unknown connection string {connection!r}: use udpin:HOST:PORT, udpout:HOST:PORT, "
+        "tcp:HOST:PORT or /dev/ttyXXX,BAUD"
+    )
+
+
+class Link:
+    """The codec over a transport, with counters and an optional ``.tlog``."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        system_id: int = 245,
+        component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER,
+        tlog: Path | None = None,
+    ) -> None:
+        self.transport = transport
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
+        self.counters: collections.Counter[str] = collections.Counter()
+        self.last_error: str = ""
+        self._tlog: BinaryIO | None = open(tlog, "wb") if tlog else None  # noqa: SIM115
+        self._pending: collections.deque[Any] = collections.deque()
+
+    def _log_frame(self, data: bytes) -> None:
+        if self._tlog is not None:
+            self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+
+    def send(self, msg: Any) -> bool:
+        """Encode and send; a socket error is counted and remembered, and False returned."""
+        data = msg.pack(self.mav)
+        try:
+            self.transport.send(data)
+        except OSError as exc:
+            self.counters["tx_errors"] += 1
+            self.last_error = f"send: {exc}"
+            log.debug("link: %s", self.last_error)
+            return False
+        self.counters["tx"] += 1
+        self._log_frame(data)
+        return True
+
+    def recv(self, timeout_s: float) -> list[Any]:
+        """Messages that arrived within ``timeout_s``; malformed input is counted, not returned."""
+        if self._pending:
+            out = list(self._pending)
+            self._pending.clear()
+            return out
+        try:
+            data = self.transport.recv(timeout_s)
+        except OSError as exc:
+            self.counters["rx_errors"] += 1
+            self.last_error = f"receive: {exc}"
+            log.debug("link: %s", self.last_error)
+            time.sleep(min(timeout_s, 0.01))  # a dead socket must not spin the loop
+            return []
+        if not data:
+            return []
+        self.counters["rx_bytes"] += len(data)
+        try:
+            msgs = self._rx.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
+            self.counters["rx_bad"] += 1
+            self.last_error = f"parse: {exc}"
+            return []
+        out = []
+        for m in msgs:
+            kind = m.get_type()
+            if kind == "BAD_DATA":
+                self.counters["rx_bad"] += 1
+                continue
+            if kind.startswith("UNKNOWN"):
+                self.counters["rx_unknown"] += 1
+                continue
+            self.counters["rx"] += 1
+            self._log_frame(m.get_msgbuf())
+            out.append(m)
+        return out
+
+    def close(self) -> None:
+        """Close the transport and the tlog."""
+        self.transport.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None

@@ -1,0 +1,225 @@
+"""A MAVLink session with one autopilot: discovery, the receive loop, commands with ACKs,
+parameters and stream rates. The receive loop calls a hook on every pass, so whatever the caller
+streams (setpoints) keeps flowing while a command waits for its ACK.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.errors import CommandRejected, LinkTimeout
+from vt_offboard.mavlink.link import Link
+from vt_offboard.mavlink.telemetry import Telemetry
+
+log = logging.getLogger("vt_offboard.session")
+
+RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
+_RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
+_NOT_AUTOPILOTS = (
+    mavlink.MAV_TYPE_GCS,
+    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    mavlink.MAV_TYPE_GIMBAL,
+    mavlink.MAV_TYPE_CAMERA,
+    mavlink.MAV_TYPE_ADSB,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotInfo:
+    """Who answered: system/component ids and the MAV_AUTOPILOT kind."""
+
+    system_id: int
+    component_id: int
+    autopilot: int
+    vehicle_type: int
+
+    @property
+    def kind(self) -> str:
+        """``px4``, ``ardupilot`` or ``other``."""
+        if self.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            return "px4"
+        if self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return "ardupilot"
+        return "other"
+
+
+class Session:
+    """The link plus the state of the conversation with one autopilot."""
+
+    def __init__(self, link: Link) -> None:
+        self.link = link
+        self.info: AutopilotInfo | None = None
+        self.telem: Telemetry | None = None
+        self.on_pass: Callable[[bool, float, float], None] | None = None
+        self.acks: dict[int, tuple[int, float]] = {}
+        self.params: dict[str, float] = {}
+        self.texts: list[tuple[float, int, str]] = []
+        self.landed_state = 0
+        self._last_hb_sent = -math.inf
+
+    # -- the loop -------------------------------------------------------------------------------
+    def spin(self, timeout_s: float) -> bool:
+        """Receive for at most ``timeout_s``, dispatch, send our heartbeat; True on new attitude."""
+        msgs = self.link.recv(timeout_s)
+        wall = time.monotonic()
+        recv_wall = wall
+        new_att = False
+        while msgs:
+            for m in msgs:
+                new_att |= self._dispatch(m, wall)
+            msgs = self.link.recv(0.0)  # drain: a backlog would turn fresh data stale
+        if wall - self._last_hb_sent >= 1.0:
+            self._last_hb_sent = wall
+            self.link.send(
+                self.link.mav.heartbeat_encode(
+                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink.MAV_STATE_ACTIVE,
+                )
+            )
+        if self.on_pass is not None:
+            self.on_pass(new_att, recv_wall, time.monotonic())
+        return new_att
+
+    def _dispatch(self, m: Any, wall: float) -> bool:
+        kind = m.get_type()
+        if self.telem is None:
+            return False
+        mine = m.get_srcSystem() == self.telem.target_system
+        if kind == "COMMAND_ACK" and mine:
+            self.acks[m.command] = (m.result, wall)
+        elif kind == "STATUSTEXT" and mine:
+            text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
+            self.texts.append((wall, m.severity, text))
+            log.info("autopilot: %s", text)
+        elif kind == "PARAM_VALUE" and mine:
+            value = float(m.param_value)
+            if m.param_type == mavlink.MAV_PARAM_TYPE_INT32:
+                value = float(struct.unpack("<i", struct.pack("<f", m.param_value))[0])
+            self.params[str(m.param_id).rstrip("\x00")] = value
+        elif kind == "EXTENDED_SYS_STATE" and mine:
+            self.landed_state = m.landed_state
+        return self.telem.update(m, wall) is not None
+
+    # -- discovery ------------------------------------------------------------------------------
+    def discover(self, timeout_s: float) -> AutopilotInfo:
+        """Wait for the first autopilot HEARTBEAT (not a GCS, camera or companion)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for m in self.link.recv(min(0.2, max(0.0, end - time.monotonic()))):
+                if m.get_type() != "HEARTBEAT" or m.type in _NOT_AUTOPILOTS:
+                    continue
+                if m.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                    continue
+                info = AutopilotInfo(m.get_srcSystem(), m.get_srcComponent(), m.autopilot, m.type)
+                self.info = info
+                self.telem = Telemetry(info.system_id, info.component_id)
+                self.telem.update(m, time.monotonic())
+                return info
+            if time.monotonic() - self._last_hb_sent >= 1.0:  # udpout peers hear us first
+                self._last_hb_sent = time.monotonic()
+                self.link.send(
+                    self.link.mav.heartbeat_encode(
+                        mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+                    )
+                )
+        extra = f" (last link error: {self.link.last_error})" if self.link.last_error else ""
+        raise LinkTimeout(f"no autopilot HEARTBEAT within {timeout_s:g} s{extra}")
+
+    # -- commands -------------------------------------------------------------------------------
+    def command(
+        self,
+        name: str,
+        cmd: int,
+        params: tuple[float, ...],
+        timeout_s: float = 1.5,
+        retries: int = 2,
+    ) -> int:
+        """COMMAND_LONG and its ACK (retried); raises CommandRejected unless ACCEPTED."""
+        assert self.info is not None
+        p = list(params) + [math.nan] * (7 - len(params))
+        for attempt in range(retries + 1):
+            self.acks.pop(cmd, None)
+            self.link.send(
+                self.link.mav.command_long_encode(
+                    self.info.system_id, self.info.component_id, cmd, attempt, *p
+                )
+            )
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end:
+                self.spin(0.01)
+                if cmd in self.acks:
+                    result = self.acks[cmd][0]
+                    if result == mavlink.MAV_RESULT_IN_PROGRESS:
+                        continue
+                    if result != mavlink.MAV_RESULT_ACCEPTED:
+                        raise CommandRejected(
+                            name, result, _RESULT_BY_VALUE.get(result, "?"), self.last_text()
+                        )
+                    return result
+        raise LinkTimeout(f"{name}: no COMMAND_ACK after {retries + 1} tries")
+
+    def last_text(self, within_s: float = 1.0) -> str:
+        """The autopilot's last STATUSTEXT if recent (the reason behind a refusal)."""
+        if self.texts and time.monotonic() - self.texts[-1][0] <= within_s:
+            return self.texts[-1][2]
+        return ""
+
+    def set_interval(self, msg_id: int, rate_hz: float) -> bool:
+        """SET_MESSAGE_INTERVAL; False (and a log line) when the autopilot refuses it."""
+        try:
+            self.command(
+                f"SET_MESSAGE_INTERVAL({msg_id})",
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                (msg_id, 1e6 / rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0),
+                timeout_s=0.5,
+            )
+        except (CommandRejected, LinkTimeout) as exc:
+            log.warning("stream rate not set: %s", exc)
+            return False
+        return True
+
+    def read_param(self, name: str, timeout_s: float = 1.0) -> float | None:
+        """PARAM_REQUEST_READ; None when it does not come."""
+        assert self.info is not None
+        self.params.pop(name, None)
+        for _ in range(2):
+            self.link.send(
+                self.link.mav.param_request_read_encode(
+                    self.info.system_id, self.info.component_id, name.encode(), -1
+                )
+            )
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end:
+                self.spin(0.01)
+                if name in self.params:
+                    return self.params[name]
+        return None
+
+    def set_param(self, name: str, value: float, is_int: bool, timeout_s: float = 1.0) -> bool:
+        """PARAM_SET, confirmed by the echoed PARAM_VALUE."""
+        assert self.info is not None
+        raw = struct.unpack("<f", struct.pack("<i", int(value)))[0] if is_int else float(value)
+        ptype = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        self.params.pop(name, None)
+        self.link.send(
+            self.link.mav.param_set_encode(
+                self.info.system_id, self.info.component_id, name.encode(), raw, ptype
+            )
+        )
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.spin(0.01)
+            if name in self.params:
+                return abs(self.params[name] - value) < 1e-6
+        return False

@@ -1,0 +1,245 @@
+"""MAVLink telemetry → one timestamped state estimate, in the autopilot's clock (NED/FRD).
+
+Sources: ATTITUDE_QUATERNION (attitude and body rates), ATTITUDE (rates; attitude when no
+quaternion stream), LOCAL_POSITION_NED, ODOMETRY (preferred when present; PX4 sends its velocity
+in the body frame FRD, which is rotated to NED here), HIGHRES_IMU (specific force, for the hover
+thrust estimator), HEARTBEAT (mode, armed). Times are the autopilot's ``time_boot_ms`` /
+``time_usec`` in seconds; :class:`ClockModel` maps the local monotonic clock onto it, so staleness
+and the trajectory clock follow a simulator's speed-up.
+
+A sample that is non-finite, has a non-unit quaternion, or is older than the one held is refused
+and counted (``rejected``); a jump of the clock backwards by more than a second is a reboot.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vt_offboard.frames import q_wxyz_from_euler_ned, rotation_ned_frd
+
+Array = NDArray[np.float64]
+_UNIX_US = 1e15  # time_usec above this is UNIX time, not time since boot
+
+
+@dataclass
+class ClockModel:
+    """``t_autopilot ≈ t_last + rate · (wall − wall_last)``; ``rate`` is the simulator speed-up."""
+
+    t_last_s: float | None = None
+    wall_last_s: float = 0.0
+    rate: float = 1.0
+    _anchor: tuple[float, float] | None = None
+
+    def observe(self, t_ap_s: float, wall_s: float) -> None:
+        """A fresh autopilot timestamp received at the local time ``wall_s``."""
+        if self._anchor is None:
+            self._anchor = (t_ap_s, wall_s)
+        else:
+            dt_ap, dt_wall = t_ap_s - self._anchor[0], wall_s - self._anchor[1]
+            if dt_wall >= 0.25:
+                r = dt_ap / dt_wall
+                if 0.05 < r < 1000:
+                    self.rate = 0.7 * self.rate + 0.3 * r if self.t_last_s is not None else r
+                self._anchor = (t_ap_s, wall_s)
+        if self.t_last_s is None or t_ap_s >= self.t_last_s:
+            self.t_last_s, self.wall_last_s = t_ap_s, wall_s
+
+    def now(self, wall_s: float) -> float:
+        """The autopilot's time now (s since its boot); −inf before any timestamp."""
+        if self.t_last_s is None:
+            return -math.inf
+        return self.t_last_s + self.rate * (wall_s - self.wall_last_s)
+
+    def reset(self) -> None:
+        """Forget everything (after an autopilot reboot)."""
+        self.t_last_s, self._anchor, self.rate = None, None, 1.0
+
+
+@dataclass
+class Estimate:
+    """The latest accepted samples, NED/FRD, each with its autopilot time (s)."""
+
+    t_att_s: float = -math.inf
+    q_wxyz: Array = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    t_rates_s: float = -math.inf
+    rates_frd: Array = field(default_factory=lambda: np.zeros(3))
+    t_pos_s: float = -math.inf
+    position_ned: Array = field(default_factory=lambda: np.zeros(3))
+    velocity_ned: Array = field(default_factory=lambda: np.zeros(3))
+    position_source: str = ""
+    t_imu_s: float = -math.inf
+    accel_frd: Array = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def has_attitude(self) -> bool:
+        """At least one attitude sample."""
+        return math.isfinite(self.t_att_s)
+
+    @property
+    def has_position(self) -> bool:
+        """At least one position sample."""
+        return math.isfinite(self.t_pos_s)
+
+
+@dataclass
+class Heartbeat:
+    """The autopilot's last HEARTBEAT."""
+
+    wall_s: float
+    autopilot: int
+    vehicle_type: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        """MAV_MODE_FLAG_SAFETY_ARMED."""
+        return bool(self.base_mode & 128)
+
+
+class Telemetry:
+    """Feeds on messages from one autopilot (system/component) and keeps the estimate."""
+
+    def __init__(self, target_system: int, target_component: int = 1) -> None:
+        self.target_system = target_system
+        self.target_component = target_component
+        self.est = Estimate()
+        self.clock = ClockModel()
+        self.heartbeat: Heartbeat | None = None
+        self.rejected: collections.Counter[str] = collections.Counter()
+        self.foreign = 0
+        self.reboots = 0
+        self.last_reject_reason = ""
+        self._seen_quaternion_wall = -math.inf
+        self._max_t = -math.inf
+
+    def _reject(self, kind: str, why: str) -> bool:
+        self.rejected[kind] += 1
+        self.last_reject_reason = f"{kind}: {why}"
+        return False
+
+    def _time(self, kind: str, t_s: float, wall_s: float, held_s: float) -> bool:
+        """Accept a sample time: not older than what is held; a big jump back is a reboot."""
+        if not math.isfinite(t_s):
+            return self._reject(kind, "non-finite time")
+        if t_s < self._max_t - 1.0:
+            self.reboots += 1
+            self.last_reject_reason = (
+                f"{kind}: autopilot clock went back {self._max_t - t_s:.1f} s (reboot)"
+            )
+            self.est = Estimate()
+            self.clock.reset()
+            self._max_t = -math.inf
+            held_s = -math.inf
+        if t_s <= held_s:
+            return self._reject(kind, "out of order or repeated")
+        self._max_t = max(self._max_t, t_s)
+        self.clock.observe(t_s, wall_s)
+        return True
+
+    def update(self, msg: Any, wall_s: float) -> str | None:
+        """Take one message; returns its kind when it brought a new attitude sample."""
+        if (
+            msg.get_srcSystem() != self.target_system
+            or msg.get_srcComponent() != self.target_component
+        ):
+            self.foreign += 1
+            return None
+        kind = msg.get_type()
+        e = self.est
+        if kind == "ATTITUDE_QUATERNION":
+            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
+            rates = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(rates))):
+                self._reject(kind, "non-finite")
+                return None
+            if abs(np.linalg.norm(q) - 1.0) > 1e-2:
+                self._reject(kind, f"quaternion norm {np.linalg.norm(q):.3f}")
+                return None
+            t = msg.time_boot_ms * 1e-3
+            if not self._time(kind, t, wall_s, self.est.t_att_s):
+                return None
+            e = self.est
+            e.t_att_s, e.q_wxyz = t, q / np.linalg.norm(q)
+            e.t_rates_s, e.rates_frd = t, rates
+            self._seen_quaternion_wall = wall_s
+            return "ATTITUDE_QUATERNION"
+        if kind == "ATTITUDE":
+            vals = np.array(
+                [msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed]
+            )
+            if not np.all(np.isfinite(vals)):
+                self._reject(kind, "non-finite")
+                return None
+            t = msg.time_boot_ms * 1e-3
+            use_att = wall_s - self._seen_quaternion_wall > 0.5  # no quaternion stream: use Euler
+            if not self._time(kind, t, wall_s, self.est.t_rates_s):
+                return None
+            e = self.est
+            e.t_rates_s, e.rates_frd = t, vals[3:]
+            if use_att:
+                e.t_att_s, e.q_wxyz = t, q_wxyz_from_euler_ned(*vals[:3])
+                return "ATTITUDE"
+            return None
+        if kind == "LOCAL_POSITION_NED":
+            if e.position_source == "ODOMETRY" and e.t_pos_s > -math.inf:
+                return None  # ODOMETRY is preferred once seen
+            vals = np.array([msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz], dtype=float)
+            if not np.all(np.isfinite(vals)):
+                self._reject(kind, "non-finite")
+                return None
+            t = msg.time_boot_ms * 1e-3
+            if not self._time(kind, t, wall_s, e.t_pos_s):
+                return None
+            e = self.est
+            e.t_pos_s, e.position_ned, e.velocity_ned = t, vals[:3], vals[3:]
+            e.position_source = kind
+            return None
+        if kind == "ODOMETRY":
+            self._odometry(msg, wall_s)
+            return None
+        if kind == "HIGHRES_IMU":
+            acc = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=float)
+            if np.all(np.isfinite(acc)) and msg.time_usec < _UNIX_US:
+                e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, acc
+            return None
+        if kind == "HEARTBEAT":
+            self.heartbeat = Heartbeat(
+                wall_s, msg.autopilot, msg.type, msg.base_mode, msg.custom_mode, msg.system_status
+            )
+        return None
+
+    def _odometry(self, msg: Any, wall_s: float) -> None:
+        kind = "ODOMETRY"
+        if msg.frame_id not in (1, 20):  # MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD
+            self._reject(kind, f"frame_id {msg.frame_id} not local NED")
+            return
+        if msg.time_usec >= _UNIX_US:
+            self._reject(kind, "UNIX time stamps: using LOCAL_POSITION_NED")
+            return
+        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        q = np.array(msg.q, dtype=float)
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            self._reject(kind, "non-finite")
+            return
+        if msg.child_frame_id in (12, 8):  # MAV_FRAME_BODY_FRD / BODY_NED: velocity in the body
+            if not (np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1) < 1e-2):
+                self._reject(kind, "body velocity without a valid quaternion")
+                return
+            vel = rotation_ned_frd(q / np.linalg.norm(q)) @ vel
+        t = msg.time_usec * 1e-6
+        if not self._time(
+            kind, t, wall_s, self.est.t_pos_s if self.est.position_source == kind else -math.inf
+        ):
+            return
+        e = self.est
+        e.t_pos_s, e.position_ned, e.velocity_ned, e.position_source = t, pos, vel, kind
+        return

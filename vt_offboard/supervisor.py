@@ -1,0 +1,124 @@
+"""The safety supervisor, outside the law: decides whether a setpoint may be computed at all.
+
+Rules, in order: no attitude or position yet, stale telemetry (older than ``stale_s`` in the
+autopilot's clock), invalid state (rejected samples are never held; the law's own checks raise
+and are caught by the bridge), the tilt cone and the geofence box around the start. Stale data
+gives a fallback (level, hover thrust) and, if it lasts ``fallback_s``, a land; the tilt cone and
+the geofence abort to land at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vt_offboard.errors import ConfigError
+from vt_offboard.frames import ned_to_enu, paper_attitude
+from vt_offboard.mavlink.telemetry import Estimate
+
+Array = NDArray[np.float64]
+
+
+class Action(Enum):
+    """What the bridge must do this cycle."""
+
+    FLY = "fly"
+    FALLBACK = "fallback"  # level, hover thrust; land if it lasts
+    LAND = "land"  # abort: switch the autopilot to its land mode now
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyLimits:
+    """Limits: staleness (s, autopilot clock), tilt cone (deg from vertical), geofence box (m
+    around the start: ± ``fence_xy_m`` horizontally, ``fence_down_m`` below and ``fence_up_m``
+    above), and how long a fallback may last before landing (s)."""
+
+    stale_s: float = 0.2
+    tilt_max_deg: float = 45.0
+    fence_xy_m: float = 15.0
+    fence_up_m: float = 10.0
+    fence_down_m: float = 2.0
+    fallback_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.stale_s <= 2.0:
+            raise ConfigError(f"stale limit must be in (0, 2] s, got {self.stale_s}")
+        if not 5 <= self.tilt_max_deg <= 90:
+            raise ConfigError(f"tilt limit must be in [5, 90] deg, got {self.tilt_max_deg}")
+        if min(self.fence_xy_m, self.fence_up_m, self.fence_down_m) <= 0:
+            raise ConfigError("geofence sizes must be > 0 m")
+        if self.fallback_s < 0:
+            raise ConfigError("fallback duration must be ≥ 0 s")
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """The supervisor's decision and why."""
+
+    action: Action
+    reason: str = ""
+
+
+class Supervisor:
+    """Applies :class:`SafetyLimits` to an estimate at an autopilot time."""
+
+    def __init__(self, limits: SafetyLimits) -> None:
+        self.limits = limits
+        self.start_enu: Array | None = None
+        self._fallback_since: float | None = None
+
+    def arm_fence(self, position_ned: Array) -> None:
+        """Centre the geofence on the start position."""
+        self.start_enu = ned_to_enu(position_ned)
+
+    def check(self, est: Estimate, now_s: float) -> Verdict:
+        """The verdict for this cycle."""
+        lim = self.limits
+        v = self._data_verdict(est, now_s)
+        if v is not None:
+            if self._fallback_since is None:
+                self._fallback_since = now_s
+            if now_s - self._fallback_since >= lim.fallback_s:
+                return Verdict(Action.LAND, f"{v} for {now_s - self._fallback_since:.2f} s")
+            return Verdict(Action.FALLBACK, v)
+        self._fallback_since = None
+        att = paper_attitude(est.q_wxyz, est.rates_frd)
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(att.n[2])))))
+        if tilt > lim.tilt_max_deg:
+            return Verdict(Action.LAND, f"tilt {tilt:.1f}° beyond the {lim.tilt_max_deg:g}° cone")
+        if self.start_enu is not None:
+            d = ned_to_enu(est.position_ned) - self.start_enu
+            if (
+                abs(d[0]) > lim.fence_xy_m
+                or abs(d[1]) > lim.fence_xy_m
+                or not -lim.fence_down_m <= d[2] <= lim.fence_up_m
+            ):
+                return Verdict(
+                    Action.LAND,
+                    f"geofence: {d[0]:+.1f}, {d[1]:+.1f}, {d[2]:+.1f} m from the start (ENU)",
+                )
+        return Verdict(Action.FLY)
+
+    def _data_verdict(self, est: Estimate, now_s: float) -> str | None:
+        if not est.has_attitude:
+            return "no attitude yet"
+        if not est.has_position:
+            return "no position estimate"
+        age_att = now_s - est.t_att_s
+        age_rates = now_s - est.t_rates_s
+        age_pos = now_s - est.t_pos_s
+        worst = max(age_att, age_rates, age_pos)
+        if not math.isfinite(worst) or worst > self.limits.stale_s:
+            which = (
+                "attitude"
+                if age_att == worst
+                else "body rates"
+                if age_rates == worst
+                else "position"
+            )
+            return f"stale {which} ({worst:.3f} s old > {self.limits.stale_s:g} s)"
+        return None
