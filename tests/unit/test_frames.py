@@ -32,7 +32,8 @@ def test_hover_thrust_axis_is_up_and_omega_zero() -> None:
 def test_position_north_east_down_maps_to_enu() -> None:
     np.testing.assert_allclose(ned_to_enu([1.0, 2.0, -3.0]), [2.0, 1.0, 3.0])  # 3 m up
     np.testing.assert_allclose(enu_to_ned(ned_to_enu([1.0, 2.0, -3.0])), [1.0, 2.0, -3.0])
-    np.testing.assert_allclose(ned_to_enu(np.array([[0, 0, 1.0], [1, 0, 0]])), [[0, 0, -1.0], [0, 1, 0]])
+    batch = ned_to_enu(np.array([[0, 0, 1.0], [1, 0, 0]]))
+    np.testing.assert_allclose(batch, [[0, 0, -1.0], [0, 1, 0]])
 
 
 @pytest.mark.parametrize("sign", [1, -1])
@@ -78,7 +79,8 @@ def test_body_rate_command_round_trips_the_paper_omega() -> None:
         cmd = body_rates_command_frd(att.R, att.omega, 0.0)
         back = paper_attitude(q, cmd)
         np.testing.assert_allclose(back.omega, att.omega, atol=1e-12)
-        assert att.R[:, 2] @ (att.R @ frd_to_flu(cmd)) == pytest.approx(0.0, abs=1e-12)  # no yaw added
+        spin = att.R[:, 2] @ (att.R @ frd_to_flu(cmd))
+        assert spin == pytest.approx(0.0, abs=1e-12)  # no yaw added
 
 
 @pytest.mark.parametrize("sign", [1, -1])

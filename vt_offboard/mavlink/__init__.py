@@ -1,1 +1,1 @@
-"""The MAVLink side of the bridge: transport and codec (link), telemetry assembly, offboard entry."""
+"""The bridge's MAVLink side: link (transport, codec), telemetry, session, offboard entry."""
