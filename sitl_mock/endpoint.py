@@ -163,6 +163,21 @@ class MockEndpoint:
         self._truth_csv: Any = None
         self._statustext_budget: dict[str, float] = {}
         self.wall_start = 0.0
+        self._mute_until = -math.inf
+        self._mute_all = False
+
+    # -- fault injection (tests) ----------------------------------------------------------------
+    def mute(self, seconds: float, heartbeat: bool = False) -> None:
+        """Stop the telemetry streams (and with ``heartbeat`` every message) for ``seconds`` of
+        simulated time: a radio dropout, for the bridge's fault tests."""
+        with self.lock:
+            self._mute_until = self.ap.t_s + seconds
+            self._mute_all = heartbeat
+
+    def reboot(self) -> None:
+        """Reboot now, armed or not (a brown-out): silent for 1 s, then a fresh boot at t = 0."""
+        with self.lock:
+            self._rebooting_until = self.ap.t_s + 1.0
 
     # -- lifecycle ------------------------------------------------------------------------------
     @property
@@ -302,6 +317,8 @@ class MockEndpoint:
 
     # -- sending --------------------------------------------------------------------------------
     def _send(self, msg: Any) -> None:
+        if self._mute_all and self.ap.t_s < self._mute_until:
+            return
         buf = msg.pack(self._tx)
         for peer in self.peers:
             try:
@@ -365,7 +382,10 @@ class MockEndpoint:
 
     def _streams(self) -> None:
         t = self.ap.t_s
+        muted = t < self._mute_until
         for msg_id, interval in self._intervals.items():
+            if muted and msg_id != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                continue
             if t + 1e-9 >= self._next_due[msg_id]:
                 self._next_due[msg_id] = max(self._next_due[msg_id] + interval, t)
                 self._emit(msg_id)

@@ -138,6 +138,7 @@ class Bridge:
         self._latencies: list[float] = []
         self._abort: str | None = None
         self._t_fly0: float | None = None
+        self._t_fly_end: float | None = None
         self._wall_fly0 = 0.0
         self._last_save = 0.0
         self._errors: list[float] = []
@@ -320,6 +321,7 @@ class Bridge:
         except KeyboardInterrupt:
             self.report.outcome, self.report.reason = "interrupted", "Ctrl-C"
         self.phase = "ending"
+        self._t_fly_end = s.telem.clock.now(time.monotonic())
         self._end(s, kind)
         if self._abort:
             self.report.reason = self._abort
@@ -524,10 +526,9 @@ class Bridge:
             lat = np.array(self._latencies) * 1000
             r.latency_p50_ms = float(np.percentile(lat, 50))
             r.latency_p99_ms = float(np.percentile(lat, 99))
-        if self._t_fly0 is not None and s is not None and s.telem is not None:
-            r.flight_time_s = float(s.telem.clock.now(time.monotonic()) - self._t_fly0)
-            wall = time.monotonic() - self._wall_fly0
-            r.output_rate_hz = r.cycles / max(r.flight_time_s, 1e-9) if wall > 0 else 0.0
+        if self._t_fly0 is not None and self._t_fly_end is not None:
+            r.flight_time_s = float(self._t_fly_end - self._t_fly0)
+            r.output_rate_hz = r.cycles / max(r.flight_time_s, 1e-9)
         if self._errors:
             err, t = np.array(self._errors), np.array(self._err_t)
             on_route = t >= 0

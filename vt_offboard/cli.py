@@ -1,7 +1,16 @@
 """``vt-offboard``: a thin command line over the library. Parses, calls, maps errors to exit codes.
 
-Exit codes: 0 success, 1 unexpected error, 2 bad usage or configuration (argparse's and
-:class:`~vt_offboard.errors.ConfigError`), 3 the state left the admissible set during a run.
+Commands: ``simulate`` (system (1) in-process), ``fly`` (the bridge, against any MAVLink
+autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``.
+
+Exit codes:
+  0  success (a flight that completed, or was stopped with Ctrl-C and handed to the land mode)
+  1  unexpected error
+  2  bad usage or configuration (argparse's and ConfigError)
+  3  the state left the admissible set during a simulation
+  4  link: no autopilot HEARTBEAT, a command unanswered, the link lost or the autopilot rebooted
+  5  refused: mode change or arming refused, not armed, no position estimate, GUID_OPTIONS
+  6  aborted by the safety supervisor (tilt cone, geofence, stale telemetry); land commanded
 """
 
 from __future__ import annotations
@@ -15,14 +24,25 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from vt_offboard.config import TRAJECTORIES, build_controller, build_trajectory, parse_floats
-from vt_offboard.errors import ConfigError, InvalidStateError
+from vt_offboard.errors import (
+    CommandRejected,
+    ConfigError,
+    FlightAborted,
+    FlightRefused,
+    InvalidStateError,
+    LinkError,
+    LinkTimeout,
+    UnknownLogFormat,
+)
 from vt_offboard.simulate import InitialState, SimResult, simulate
 
 EXIT_OK, EXIT_ERROR, EXIT_CONFIG, EXIT_INADMISSIBLE = 0, 1, 2, 3
+EXIT_LINK, EXIT_REFUSED, EXIT_ABORTED = 4, 5, 6
 
 RUN_COLUMNS = [
     "t",
@@ -50,7 +70,7 @@ RUN_COLUMNS = [
 log = logging.getLogger("vt_offboard")
 
 
-def _add_law_options(ap: argparse.ArgumentParser) -> None:
+def _add_law_options(ap: argparse.ArgumentParser, gravity: float = 9.81) -> None:
     g = ap.add_argument_group("control law (defaults: the paper's Section V)")
     g.add_argument(
         "--gains-xy",
@@ -90,6 +110,13 @@ def _add_law_options(ap: argparse.ArgumentParser) -> None:
     g.add_argument("--v-omega", type=float, default=10.0, help="v_ω of (31)-(32)")
     g.add_argument("--k-omega", type=float, default=2.0, help="k_ω of (31)")
     g.add_argument(
+        "--gravity",
+        type=float,
+        default=gravity,
+        help="g of the law (m/s²): the paper's 9.81 in simulate; standard gravity "
+        "9.80665 (PX4's) in flight, so hover needs no feedback offset",
+    )
+    g.add_argument(
         "--g-box",
         default="2.5,0",
         metavar="R_XY,R_Z",
@@ -101,9 +128,11 @@ def _add_trajectory_options(ap: argparse.ArgumentParser) -> None:
     g = ap.add_argument_group("reference trajectory (z-up, metres)")
     g.add_argument(
         "--trajectory",
-        choices=TRAJECTORIES,
+        nargs="+",
+        metavar="NAME [FILE]",
         default=None,
-        help="reference: the paper's p_d, hover, circle, lissajous (figure-eight) or "
+        help=f"reference ({', '.join(TRAJECTORIES)}): the paper's p_d, hover, circle, "
+        "lissajous (figure-eight) or 'waypoints FILE'; "
         "waypoints (needs --waypoints FILE); default: the scenario's",
     )
     g.add_argument(
@@ -167,24 +196,98 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-plots", action="store_true", help="write run.csv only")
     _add_law_options(sim)
     _add_trajectory_options(sim)
+
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fly = sub.add_parser(
+        "fly",
+        help="fly the law through a MAVLink autopilot (PX4 OFFBOARD / ArduPilot GUIDED)",
+        description="Connect to an autopilot, stream SET_ATTITUDE_TARGET (normalised thrust + FRD "
+        "body rates, type_mask 128) computed by the paper's law from its telemetry, and hand the "
+        "vehicle back to its land or hold mode at the end. Ctrl-C lands and exits 0. "
+        "Exit codes: 0 ok, 2 configuration, 4 link, 5 refused, 6 aborted by the supervisor.",
+        formatter_class=fmt,
+    )
+    _add_fly_options(fly)
+    _add_law_options(fly, gravity=9.80665)
+    _add_trajectory_options(fly)
+
+    demo = sub.add_parser(
+        "demo",
+        help="start the built-in mock autopilot and fly the paper trajectory against it, with plots",
+        description="Start sitl_mock in-process (PX4 flavour by default), fly the route over real "
+        "UDP sockets exactly as 'fly' would against PX4 SITL, then plot the flight.",
+        formatter_class=fmt,
+    )
+    demo.add_argument(
+        "--speedup", type=float, default=2.0, help="mock simulated seconds per wall second"
+    )
+    demo.add_argument(
+        "--yaw-deg", type=float, default=30.0, help="mock's initial heading (deg from north)"
+    )
+    _add_fly_options(demo, demo=True)
+    _add_law_options(demo, gravity=9.80665)
+    _add_trajectory_options(demo)
+
+    rep = sub.add_parser(
+        "replay",
+        help="replay a recorded flight (our .npz, MAVLink .tlog, PX4 .ulg, ArduPilot .bin) through the law",
+        description="Rebuild the paper's state along a recorded flight, evaluate the law at every "
+        "sample and report metrics (JSON and a table), plots and an HTML report.",
+        formatter_class=fmt,
+    )
+    rep.add_argument("log", help="the log file (format detected from its content)")
+    rep.add_argument("--out", default="out/replay", help="output directory")
+    rep.add_argument("--rate-hz", type=float, default=50.0, help="common clock for resampling (Hz)")
+    rep.add_argument("--no-plots", action="store_true", help="metrics only")
+    _add_law_options(rep)
+    _add_trajectory_options(rep)
     return ap
 
 
-def _controller_from(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def _law_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`build_controller` (also stored in every log's metadata)."""
     g_box = parse_floats(args.g_box, 2, "--g-box")
-    return build_controller(
-        gains_xy=parse_floats(args.gains_xy, 4, "--gains-xy"),
-        gains_z=parse_floats(args.gains_z, 4, "--gains-z"),
-        lyapunov=args.lyapunov,
-        v_theta=args.vtheta,
-        v_theta_k=args.vtheta_k,
-        eps=args.eps,
-        alpha=args.alpha,
-        k_theta=args.k_theta,
-        v_omega=args.v_omega,
-        k_omega=args.k_omega,
-        g_box=(g_box[0], g_box[1]),
-    )
+    return {
+        "gains_xy": list(parse_floats(args.gains_xy, 4, "--gains-xy")),
+        "gains_z": list(parse_floats(args.gains_z, 4, "--gains-z")),
+        "lyapunov": args.lyapunov,
+        "v_theta": args.vtheta,
+        "v_theta_k": args.vtheta_k,
+        "eps": args.eps,
+        "alpha": args.alpha,
+        "k_theta": args.k_theta,
+        "v_omega": args.v_omega,
+        "k_omega": args.k_omega,
+        "g_box": [g_box[0], g_box[1]],
+        "g": args.gravity,
+    }
+
+
+def _trajectory_settings(args: argparse.Namespace, default: str = "paper") -> dict[str, Any]:
+    """The keyword arguments of :func:`build_trajectory` (stored in the logs too)."""
+    name = args.trajectory or default
+    waypoints = args.waypoints
+    if isinstance(name, list):  # --trajectory waypoints FILE
+        if len(name) > 2 or (len(name) == 2 and name[0] != "waypoints"):
+            raise ConfigError("--trajectory takes a name, or 'waypoints FILE'")
+        if len(name) == 2:
+            waypoints = name[1]
+        name = name[0]
+    if name not in TRAJECTORIES:
+        raise ConfigError(f"unknown trajectory {name!r}; choose one of {', '.join(TRAJECTORIES)}")
+    return {
+        "name": name,
+        "waypoints_file": waypoints,
+        "altitude_m": args.altitude,
+        "radius_m": args.radius,
+        "period_s": args.period,
+        "speed_m_s": args.speed,
+    }
+
+
+def _controller_from(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    settings = _law_settings(args)
+    return build_controller(**{**settings, "g_box": tuple(settings["g_box"])})
 
 
 def write_run_csv(run: SimResult, path: Path) -> None:
@@ -200,14 +303,8 @@ def write_run_csv(run: SimResult, path: Path) -> None:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     ctrl = _controller_from(args)
-    traj = build_trajectory(
-        args.trajectory or "paper",
-        waypoints_file=args.waypoints,
-        altitude_m=args.altitude,
-        radius_m=args.radius,
-        period_s=args.period,
-        speed_m_s=args.speed,
-    )
+    tsettings = _trajectory_settings(args)
+    traj = build_trajectory(**tsettings)
     tilt, az = (math.radians(x) for x in parse_floats(args.initial_tilt, 2, "--initial-tilt"))
     n0 = (math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt))
     init = InitialState(
@@ -224,6 +321,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - t0
     write_run_csv(run, out / "run.csv")
+    write_sim_log(
+        run, out / "run.npz", ctrl, {"controller": _law_settings(args), "trajectory": tsettings}
+    )
     err = np.linalg.norm(run.p, axis=1)
     last = run.t >= run.t[-1] - min(5.0, run.t[-1] / 2)
     summary = {
@@ -256,9 +356,279 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def write_sim_log(run: SimResult, path: Path, ctrl: Any, meta: dict[str, Any]) -> Path:
+    """``run.npz``: the run as a flight log that ``replay`` reads."""
+    from vt_offboard.flightlog import write_flight_log  # noqa: PLC0415
+    from vt_offboard.simulate import flight_log_columns  # noqa: PLC0415
+
+    return write_flight_log(path, flight_log_columns(run), {"source": "simulate", **meta})
+
+
+def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
+    g = ap.add_argument_group("flight")
+    if not demo:
+        g.add_argument(
+            "--connect",
+            default="udpin:0.0.0.0:14540",
+            help="pymavlink-style connection: udpin:HOST:PORT, udpout:HOST:PORT, "
+            "tcp:HOST:PORT or /dev/ttyACM0,921600",
+        )
+        g.add_argument(
+            "--arm", action="store_true", help="arm the vehicle (otherwise it must be armed)"
+        )
+    g.add_argument(
+        "--autopilot",
+        choices=("auto", "px4", "ardupilot"),
+        default="auto" if not demo else "px4",
+        help="autopilot flavour (auto: from the HEARTBEAT)" if not demo else "mock's flavour",
+    )
+    g.add_argument(
+        "--duration",
+        type=float,
+        default=20.0,
+        help="time on the route after the run-up (s, autopilot clock)",
+    )
+    g.add_argument(
+        "--rate-hz",
+        type=float,
+        default=100.0,
+        help="minimum setpoint rate (Hz, 20..500); setpoints also follow each attitude sample",
+    )
+    g.add_argument(
+        "--log",
+        dest="log_dir",
+        default=None if not demo else "out/demo",
+        help="directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic)",
+    )
+    g.add_argument(
+        "--on-exit",
+        choices=("land", "hold"),
+        default="land",
+        help="what the autopilot does when the flight ends",
+    )
+    g.add_argument(
+        "--wait-landed",
+        action="store_true",
+        default=demo,
+        help="after --on-exit land, wait until the autopilot disarms",
+    )
+    g.add_argument(
+        "--hover-thrust",
+        type=float,
+        default=None,
+        help="normalised hover thrust (default: MPC_THR_HOVER / MOT_THST_HOVER, else 0.5)",
+    )
+    g.add_argument(
+        "--no-hover-estimate", action="store_true", help="do not adapt the hover thrust in flight"
+    )
+    g.add_argument(
+        "--rate-source",
+        choices=("omega-cl", "tau-cl"),
+        default="omega-cl",
+        help="body rates from ω^cl (25) directly, or from τ^cl (31) integrated",
+    )
+    g.add_argument(
+        "--yaw",
+        choices=("hold", "follow"),
+        default="hold",
+        help="hold the start heading, or face along the reference velocity",
+    )
+    g.add_argument(
+        "--frame",
+        choices=("start", "local"),
+        default="start",
+        help="route relative to the vehicle at the start (x along its heading), or in the "
+        "autopilot's local frame (ENU of its NED origin)",
+    )
+    g.add_argument(
+        "--takeoff-s",
+        type=float,
+        default=5.0,
+        help="transfer from the start to the route's first point, rest to rest, C⁴ (s)",
+    )
+    g.add_argument(
+        "--ramp-s",
+        type=float,
+        default=4.0,
+        help="gentle start along the route: its clock speeds up from 0 to 1 over this (s)",
+    )
+    g.add_argument(
+        "--fix-guid-options",
+        action="store_true",
+        help="ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust",
+    )
+    s = ap.add_argument_group("safety supervisor")
+    s.add_argument(
+        "--stale-s", type=float, default=0.2, help="telemetry older than this is stale (s)"
+    )
+    s.add_argument(
+        "--tilt-max-deg", type=float, default=45.0, help="tilt cone: abort to land beyond (deg)"
+    )
+    s.add_argument(
+        "--fence-xy", type=float, default=15.0, help="geofence half-width around the start (m)"
+    )
+    s.add_argument(
+        "--fence-up", type=float, default=10.0, help="geofence height above the start (m)"
+    )
+    s.add_argument(
+        "--fallback-s",
+        type=float,
+        default=1.0,
+        help="how long a fallback (level, hover thrust) may last before landing (s)",
+    )
+    ap.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="settings file: the long options as keys (e.g. duration = 20, gains_xy = "
+        '"0.5,0.5,0.5,0.5"); the command line overrides it',
+    )
+
+
+def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
+    from vt_offboard.bridge import FlyConfig  # noqa: PLC0415
+    from vt_offboard.flight import FlightConfig  # noqa: PLC0415
+    from vt_offboard.supervisor import SafetyLimits  # noqa: PLC0415
+
+    return FlyConfig(
+        connect=connect or args.connect,
+        autopilot=args.autopilot,
+        duration_s=args.duration,
+        rate_hz=args.rate_hz,
+        arm=getattr(args, "arm", True),
+        on_exit=args.on_exit,
+        wait_landed=args.wait_landed,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+        hover_thrust=args.hover_thrust,
+        fix_guid_options=args.fix_guid_options,
+        flight=FlightConfig(
+            estimate_hover=not args.no_hover_estimate,
+            rate_source=args.rate_source,
+            yaw=args.yaw,
+            frame=args.frame,
+            takeoff_s=args.takeoff_s,
+            ramp_s=args.ramp_s,
+        ),
+        limits=SafetyLimits(
+            stale_s=args.stale_s,
+            tilt_max_deg=args.tilt_max_deg,
+            fence_xy_m=args.fence_xy,
+            fence_up_m=args.fence_up,
+            fallback_s=args.fallback_s,
+        ),
+    )
+
+
+def _print_report(rep: Any) -> None:
+    print(f"flight {rep.outcome or 'ended'}: {rep.reason}")
+    print(
+        f"  cycles {rep.cycles} ({rep.output_rate_hz:.0f} Hz), fallback cycles {rep.fallback_cycles}, "
+        f"latency p50 {rep.latency_p50_ms:.2f} ms / p99 {rep.latency_p99_ms:.2f} ms"
+    )
+    print(
+        f"  tracking error RMS on the route {rep.rms_error_m * 100:.2f} cm "
+        f"(last 5 s: {rep.rms_error_last_5s_m * 100:.2f} cm), hover thrust {rep.hover_thrust:.4f}"
+    )
+    if rep.log_path:
+        print(f"  log: {rep.log_path}  tlog: {rep.tlog_path}")
+
+
+def _run_bridge(args: argparse.Namespace, connect: str | None = None) -> Any:
+    from vt_offboard.bridge import Bridge  # noqa: PLC0415
+
+    cfg = _fly_config(args, connect)
+    law = _law_settings(args)
+    tsettings = _trajectory_settings(args)
+    ctrl = build_controller(**{**law, "g_box": tuple(law["g_box"])})
+    traj = build_trajectory(**tsettings)
+    bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings})
+    return bridge.run()
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    rep = _run_bridge(args)
+    _print_report(rep)
+    return EXIT_OK
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from sitl_mock.autopilot import Flavour  # noqa: PLC0415
+    from sitl_mock.endpoint import MockConfig  # noqa: PLC0415
+    from sitl_mock.mock import SitlMock  # noqa: PLC0415
+
+    args.fix_guid_options = args.fix_guid_options or args.autopilot == "ardupilot"
+    cfg = MockConfig(
+        flavour=Flavour(args.autopilot),
+        bind=("127.0.0.1", 0),
+        target=None,
+        speedup=args.speedup,
+        initial_yaw_deg=args.yaw_deg,
+    )
+    out = Path(args.log_dir)
+    print(
+        f"demo: sitl_mock ({args.autopilot}, {args.speedup:g}x real time) in-process; "
+        f"flying '{(args.trajectory or ['paper'])[0]}' over UDP ..."
+    )
+    with SitlMock(cfg) as mock:
+        host, port = mock.address
+        rep = _run_bridge(args, connect=f"udpout:{host}:{port}")
+    _print_report(rep)
+    from vt_offboard.flightlog import read_flight_log  # noqa: PLC0415
+    from vt_offboard.plots import plot_flight  # noqa: PLC0415
+
+    paths = plot_flight(read_flight_log(Path(rep.log_path)), out)
+    print("  plots: " + ", ".join(str(p) for p in paths))
+    return EXIT_OK
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from vt_offboard.replay.report import run_replay  # noqa: PLC0415
+
+    return run_replay(args)
+
+
+def _load_toml_defaults(ap: argparse.ArgumentParser, argv: Sequence[str] | None) -> None:
+    """Apply a ``--config FILE.toml`` as the subcommand's defaults (the command line wins)."""
+    import tomllib  # noqa: PLC0415
+
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--config")
+    known, _ = pre.parse_known_args(argv)
+    if not known.config:
+        return
+    try:
+        data = tomllib.loads(Path(known.config).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot read {known.config}: {exc}") from exc
+    sub = ap._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    for parser in sub.values():
+        dests = {a.dest for a in parser._actions}
+        flat = {
+            k.replace("-", "_"): (
+                ",".join(map(str, v)) if isinstance(v, list) and k != "trajectory" else v
+            )
+            for k, v in data.items()
+        }
+        unknown = sorted(set(flat) - dests)
+        if unknown and parser.prog.endswith(("fly", "demo")):
+            raise ConfigError(f"{known.config}: unknown settings {unknown}")
+        parser.set_defaults(
+            **{
+                k: ([v] if k == "trajectory" and isinstance(v, str) else v)
+                for k, v in flat.items()
+                if k in dests
+            }
+        )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vt-offboard`` console script."""
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    try:
+        _load_toml_defaults(ap, argv)
+    except ConfigError as exc:
+        print(f"vt-offboard: configuration error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    args = ap.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
@@ -266,6 +636,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "fly":
+            return _cmd_fly(args)
+        if args.command == "demo":
+            return _cmd_demo(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
+    except KeyboardInterrupt:
+        print("vt-offboard: interrupted", file=sys.stderr)
+        return EXIT_OK
+    except (FlightRefused, CommandRejected) as exc:
+        print(f"vt-offboard: refused: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    except FlightAborted as exc:
+        print(f"vt-offboard: aborted (land commanded): {exc}", file=sys.stderr)
+        return EXIT_ABORTED
+    except (LinkTimeout, LinkError) as exc:
+        print(f"vt-offboard: link: {exc}", file=sys.stderr)
+        return EXIT_LINK
+    except UnknownLogFormat as exc:
+        print(f"vt-offboard: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
     except ConfigError as exc:
         print(f"vt-offboard: configuration error: {exc}", file=sys.stderr)
         return EXIT_CONFIG

@@ -34,8 +34,8 @@ class FlightConfig:
     ``ω^cl`` (25); ``tau-cl`` integrates ``τ^cl`` (31) into a rate reference. ``yaw``: ``hold`` the
     start heading or ``follow`` the reference velocity, with a P law (``yaw_gain``, 1/s) and a rate
     limit (rad/s). ``frame``: ``start`` anchors the trajectory at the vehicle; ``local`` reads it
-    in the autopilot's local frame (ENU of its NED origin). ``takeoff_s``: the route is preceded
-    by a :class:`RunUp` of that length from rest at the start point (0: none).
+    in the autopilot's local frame (ENU of its NED origin). ``takeoff_s`` and ``ramp_s``: the
+    :class:`StartSegment` (a transfer to the route's first point, then a gentle start along it).
     """
 
     hover_thrust: float = 0.5
@@ -49,7 +49,8 @@ class FlightConfig:
     max_yaw_rate: float = 1.0
     max_rate: float = 3.0
     frame: Literal["start", "local"] = "start"
-    takeoff_s: float = 6.0
+    takeoff_s: float = 5.0
+    ramp_s: float = 4.0
 
     def __post_init__(self) -> None:
         lo, hi = self.hover_bounds
@@ -69,8 +70,10 @@ class FlightConfig:
             raise ConfigError(f"yaw mode must be hold or follow, got {self.yaw!r}")
         if self.frame not in ("start", "local"):
             raise ConfigError(f"trajectory frame must be start or local, got {self.frame!r}")
-        if not (math.isfinite(self.takeoff_s) and self.takeoff_s >= 0):
-            raise ConfigError(f"takeoff duration must be ≥ 0 s, got {self.takeoff_s}")
+        if not (math.isfinite(self.takeoff_s) and self.takeoff_s > 0):
+            raise ConfigError(f"takeoff (transfer) duration must be > 0 s, got {self.takeoff_s}")
+        if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
+            raise ConfigError(f"ramp duration must be ≥ 0 s, got {self.ramp_s}")
         if not (
             self.yaw_gain >= 0
             and self.max_yaw_rate > 0
@@ -114,37 +117,74 @@ class Cycle(NamedTuple):
     hover_thrust: float
 
 
-class RunUp:
-    """A C⁴ run-up from rest at the anchor into the route's initial state.
+_SMOOTH = (126.0, -420.0, 540.0, -315.0, 70.0)  # s(x) = Σ c_k x^(k+5): s⁽¹⁻⁴⁾ = 0 at 0 and 1
 
-    One degree-9 polynomial per axis on ``[0, T]`` with value and derivatives 1..4 zero at 0 and
-    equal to ``p_d⁽ᵏ⁾(0)``, k = 0..4, at ``T``: the reference is C⁴ everywhere, so neither the
-    take-off nor the hand-over to a route that starts moving (the paper's ``ṗ_d(0) = [2, 0, 0]``)
-    asks for a jump in velocity (which ``ω^cl`` would turn into a burst of body rate).
+
+def _smoothstep(x: float, order: int) -> float:
+    """The ``order``-th derivative (in x) of the degree-9 smoothstep, for x ∈ [0, 1]."""
+    return sum(
+        c * math.perm(k + 5, order) * x ** (k + 5 - order)
+        for k, c in enumerate(_SMOOTH)
+        if k + 5 >= order
+    )
+
+
+def _smoothstep_integral(x: float) -> float:
+    """``∫₀ˣ s``."""
+    return sum(c * x ** (k + 6) / (k + 6) for k, c in enumerate(_SMOOTH))
+
+
+class StartSegment:
+    """How a flight joins its route: a transfer, then a gentle start along the route.
+
+    1. ``transfer_s``: rest-to-rest from the anchor to the route's first point ``p_d(0)``,
+       ``p = s(t/T) p_d(0)`` with the degree-9 smoothstep ``s`` (velocity..snap zero at both ends).
+    2. ``ramp_s``: the route itself, on a warped clock ``σ(t)`` whose rate ``σ̇`` rises from 0 to 1
+       as ``s``: the vehicle starts at rest at ``p_d(0)`` and follows the route's path while it
+       speeds up (a route such as the paper's, with ``ṗ_d(0) = [2, 0, 0]``, never asks for a jump
+       in velocity, which ``ω^cl`` would turn into a burst of body rate). Derivatives of
+       ``p_d(σ(t))`` by Faà di Bruno's formula, to the 4th.
+
+    Both joins are C⁴. After them the route runs on ``σ = t − transfer_s − ramp_s + σ(ramp_s)``.
     """
 
-    def __init__(self, traj: Trajectory, duration_s: float) -> None:
-        self.T = duration_s
-        ref0 = traj.sample(0.0)
-        end = np.stack(
-            [ref0.position, ref0.velocity, ref0.acceleration, ref0.jerk, ref0.snap]
-        )  # (5, 3)
-        A = np.zeros((10, 10))
-        for d in range(5):  # rows: derivative d at 0 and at T of Σ c_k t^k
-            for k in range(10):
-                A[d, k] = math.perm(k, d) * (0.0 ** (k - d) if k >= d else 0.0)
-                A[5 + d, k] = math.perm(k, d) * duration_s ** (k - d) if k >= d else 0.0
-        rhs = np.vstack([np.zeros((5, 3)), end])
-        self.coef = np.linalg.solve(A, rhs)  # (10, 3)
+    def __init__(self, traj: Trajectory, transfer_s: float, ramp_s: float) -> None:
+        self.traj = traj
+        self.T1 = transfer_s
+        self.T2 = ramp_s
+        self.p0 = traj.sample(0.0).position
+        self.sigma_end = ramp_s * _smoothstep_integral(1.0) if ramp_s > 0 else 0.0
+
+    def route_time(self, t_s: float) -> float:
+        """``σ``: where on the route the reference is, ``t_s`` after the anchor."""
+        t = t_s - self.T1
+        if t <= 0:
+            return 0.0
+        if t < self.T2:
+            return self.T2 * _smoothstep_integral(t / self.T2)
+        return self.sigma_end + (t - self.T2)
 
     def sample(self, t_s: float) -> Reference:
-        """Position and derivatives at ``t_s ∈ [0, T]`` (clamped)."""
-        t = min(max(t_s, 0.0), self.T)
-        out = []
-        for d in range(5):
-            w = np.array([math.perm(k, d) * t ** (k - d) if k >= d else 0.0 for k in range(10)])
-            out.append(w @ self.coef)
-        return Reference(*out)
+        """The reference ``t_s`` after the anchor (relative to it, before rotation)."""
+        if t_s < self.T1:
+            x = max(t_s, 0.0) / self.T1
+            return Reference(*(self.p0 * (_smoothstep(x, d) / self.T1**d) for d in range(5)))
+        t = t_s - self.T1
+        if t >= self.T2:
+            return self.traj.sample(self.route_time(t_s))
+        x = t / self.T2
+        s1 = self.T2 * _smoothstep_integral(x)
+        # σ⁽ᵏ⁾ = s⁽ᵏ⁻¹⁾(x) / T2^(k−1) for k ≥ 1
+        d1, d2, d3, d4 = (_smoothstep(x, k - 1) / self.T2 ** (k - 1) for k in range(1, 5))
+        f = self.traj.sample(s1)
+        f1, f2, f3, f4 = f.velocity, f.acceleration, f.jerk, f.snap
+        return Reference(
+            f.position,
+            f1 * d1,
+            f2 * d1**2 + f1 * d2,
+            f3 * d1**3 + 3 * f2 * d1 * d2 + f1 * d3,
+            f4 * d1**4 + 6 * f3 * d1**2 * d2 + f2 * (4 * d1 * d3 + 3 * d2**2) + f1 * d4,
+        )
 
 
 class FlightLaw:
@@ -157,12 +197,12 @@ class FlightLaw:
         self.traj = trajectory
         self.cfg = config
         self.anchor: Anchor | None = None
-        self.hover = config.hover_thrust
+        self._k = config.hover_thrust / controller.g  # normalised thrust per m/s² of thrust
         self._omega_ref: Array | None = None
         self._t_prev: float | None = None
         self._thrust_lag = config.hover_thrust
         self._last_thrust = config.hover_thrust
-        self._runup = RunUp(trajectory, config.takeoff_s) if config.takeoff_s > 0 else None
+        self._start = StartSegment(trajectory, config.takeoff_s, config.ramp_s)
 
     def start(self, t_s: float, position_ned: Array, q_wxyz: Array) -> Anchor:
         """Start the trajectory clock at autopilot time ``t_s`` and anchor the trajectory."""
@@ -181,11 +221,7 @@ class FlightLaw:
         a = self.anchor
         if a is None:
             raise RuntimeError("FlightLaw.start() must be called before step()")
-        tt = t_s - a.t0_s - self.cfg.takeoff_s
-        if tt >= 0 or self._runup is None:
-            ref = self.traj.sample(max(0.0, tt))
-        else:
-            ref = self._runup.sample(tt + self.cfg.takeoff_s)
+        ref = self._start.sample(t_s - a.t0_s)
         c, s = math.cos(a.yaw_enu), math.sin(a.yaw_enu)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         return Reference(
@@ -220,7 +256,7 @@ class FlightLaw:
         self._t_prev = t_s
         self._update_hover(dt, att.n, accel_frd if airborne else None)
         lo, hi = self.cfg.thrust_limits
-        thrust = float(np.clip(out.thrust / g0 * self.hover, lo, hi))
+        thrust = float(np.clip(out.thrust * self._k, lo, hi))
         self._last_thrust = thrust
         if self.cfg.rate_source == "tau-cl":
             if self._omega_ref is None:
@@ -264,8 +300,18 @@ class FlightLaw:
         r = self.cfg.yaw_gain * float(wrap_pi(target - yaw)) + ff
         return max(-self.cfg.max_yaw_rate, min(self.cfg.max_yaw_rate, r))
 
+    @property
+    def hover(self) -> float:
+        """The hover thrust in use (normalised, at the law's ``g``)."""
+        return self._k * self.ctrl.g
+
     def _update_hover(self, dt: float, n: Array, accel_frd: Array | None) -> None:
-        """Hover-thrust estimate from the IMU: ``h ≈ thrust_norm · g / f_thrust`` (low-passed)."""
+        """Thrust-model estimate from the IMU: ``k ≈ thrust_norm / f`` (low-passed, bounded).
+
+        ``f`` is the specific force along the thrust axis the IMU measures; estimating
+        ``k = thrust_norm / f`` (not ``h = k g``) keeps the estimate unbiased when the law's ``g``
+        differs from the local gravity.
+        """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
         self._thrust_lag += min(1.0, dt / 0.05) * (self._last_thrust - self._thrust_lag)
         if not self.cfg.estimate_hover or accel_frd is None or dt <= 0:
@@ -273,8 +319,7 @@ class FlightLaw:
         f = -float(accel_frd[2])  # specific force along the thrust axis, m/s²
         if f < 0.5 * self.ctrl.g or n[2] < math.cos(math.radians(35)):
             return  # on the ground, in free fall or steeply tilted: no information
-        h_meas = self._thrust_lag * self.ctrl.g / f
-        lo, hi = self.cfg.hover_bounds
-        self.hover = float(
-            np.clip(self.hover + dt / self.cfg.hover_tau_s * (h_meas - self.hover), lo, hi)
-        )
+        k_meas = self._thrust_lag / f
+        g0 = self.ctrl.g
+        lo, hi = self.cfg.hover_bounds[0] / g0, self.cfg.hover_bounds[1] / g0
+        self._k = float(np.clip(self._k + dt / self.cfg.hover_tau_s * (k_meas - self._k), lo, hi))

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from numpy.typing import NDArray
 
+from vt_offboard.flightlog import FlightLog
 from vt_offboard.simulate import SimResult
 
 Array = NDArray[np.float64]
@@ -85,3 +86,84 @@ def plot_lyapunov(run: SimResult, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def sim_result_from_log(log: FlightLog, law_rows_only: bool = True) -> SimResult:
+    """A flight log's law rows in the form the Fig. 2 panels take."""
+    c = log.columns
+    keep = np.isfinite(c["T"]) if law_rows_only and "T" in c else np.ones(len(log), bool)
+    g = log.vec("g")[keep]
+    gn = np.linalg.norm(g, axis=1)[:, None]
+    n_star = g / gn
+    omega_star = np.cross(n_star, log.vec("g_dot")[keep]) / gn
+    return SimResult(
+        t=c["t_traj_s"][keep],
+        p=log.vec("p")[keep],
+        v=log.vec("v")[keep],
+        n=log.vec("n")[keep],
+        omega=log.vec("omega")[keep],
+        T=c["T"][keep],
+        tau=log.vec("tau")[keep],
+        V=c["V"][keep],
+        W=c["W"][keep],
+        xi=c["xi"][keep],
+        p_ref=log.vec("p_ref")[keep],
+        n_star=n_star,
+        omega_star=omega_star,
+        omega_cl=log.vec("omega_cl")[keep],
+        g=g,
+        g_dot=log.vec("g_dot")[keep],
+        g_ddot=log.vec("g_ddot")[keep],
+    )
+
+
+def plot_tracking(log: FlightLog, path: Path) -> Path:
+    """Vehicle vs reference per axis (ENU), the error, thrust and hover estimate; fallback shaded."""
+    c = log.columns
+    t = c["t_traj_s"]
+    pos, ref = log.vec("pos"), log.vec("p_ref")
+    fig, axes = plt.subplots(2, 2, figsize=(14, 7), sharex=True)
+    for i, ax in enumerate(axes.flat[:3]):
+        ax.plot(t, ref[:, i], "--", color="k", lw=1, label="reference")
+        ax.plot(t, pos[:, i], color=_COLORS[i], label="vehicle")
+        ax.set_ylabel(f"{'ENU'[i]} (m)")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+    ax = axes.flat[3]
+    err = np.linalg.norm(log.vec("p"), axis=1) * 100
+    ax.plot(t, err, color="tab:red", label="|p| (cm)")
+    ax.set_ylabel("tracking error (cm)")
+    ax2 = ax.twinx()
+    if "thrust_norm" in c:
+        ax2.plot(t, c["thrust_norm"], color="tab:gray", lw=0.8, label="thrust sent")
+        ax2.plot(t, c["hover_thrust"], color="tab:purple", lw=1, label="hover estimate")
+        ax2.set_ylabel("normalised thrust")
+        ax2.legend(fontsize=7, loc="upper center")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3, which="both")
+    if "action" in c:
+        fb = c["action"] > 0
+        for a in axes.flat:
+            a.fill_between(
+                t, 0, 1, where=fb, color="tab:red", alpha=0.15, transform=a.get_xaxis_transform()
+            )
+            a.axvspan(t[0], 0.0, color="tab:blue", alpha=0.05) if t[0] < 0 else None
+    for a in axes[1]:
+        a.set_xlabel("route time (s; < 0: run-up)")
+    fig.suptitle("flight: vehicle vs reference (red: fallback, blue: run-up)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_flight(log: FlightLog, out: Path) -> list[Path]:
+    """Fig. 2 panels, V/W/ξ and the tracking plot of a flown log into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    run = sim_result_from_log(log)
+    return [
+        plot_fig2(run, out / "fig2.png", title="vt-offboard flight (paper frame, ENU)"),
+        plot_lyapunov(run, out / "lyapunov.png"),
+        plot_tracking(log, out / "tracking.png"),
+    ]

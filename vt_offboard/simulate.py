@@ -68,6 +68,9 @@ class SimResult:
     n_star: Array
     omega_star: Array
     omega_cl: Array
+    g: Array
+    g_dot: Array
+    g_ddot: Array
 
     @property
     def position(self) -> Array:
@@ -182,7 +185,33 @@ def simulate(
         n_star=out.n_star,
         omega_star=out.omega_star,
         omega_cl=out.omega_cl,
+        g=gs,
+        g_dot=gds,
+        g_ddot=gdds,
     )
+
+
+def flight_log_columns(run: SimResult) -> dict[str, Array]:
+    """The run as flight-log columns (:mod:`vt_offboard.flightlog`), so ``replay`` reads it."""
+    cols: dict[str, Array] = {"t_s": run.t, "t_traj_s": run.t, "action": np.zeros_like(run.t)}
+    vecs = {
+        "p": run.p,
+        "v": run.v,
+        "n": run.n,
+        "omega": run.omega,
+        "g": run.g,
+        "g_dot": run.g_dot,
+        "g_ddot": run.g_ddot,
+        "omega_cl": run.omega_cl,
+        "tau": run.tau,
+        "p_ref": run.p_ref,
+        "pos": run.position,
+    }
+    for name, v in vecs.items():
+        for i, ax in enumerate("xyz"):
+            cols[f"{name}_{ax}"] = v[:, i]
+    cols.update(T=run.T, V=run.V, W=run.W, xi=run.xi)
+    return cols
 
 
 def _proj_list(

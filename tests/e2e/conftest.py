@@ -1,0 +1,32 @@
+"""Fixtures for end-to-end flights of the bridge against sitl_mock over real UDP sockets."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from sitl_mock.autopilot import Flavour
+from sitl_mock.endpoint import MockConfig
+from sitl_mock.mock import SitlMock
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.config import build_controller
+from vt_offboard.flight import FlightConfig
+from vt_offboard.trajectory import Trajectory, paper_trajectory
+
+
+def mock_config(speedup: float, flavour: Flavour = Flavour.PX4, **kw: Any) -> MockConfig:
+    return MockConfig(flavour=flavour, bind=("127.0.0.1", 0), target=None, speedup=speedup,
+                      initial_yaw_deg=kw.pop("initial_yaw_deg", 30.0), **kw)
+
+
+def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) -> tuple[Bridge, Any]:
+    host, port = mock.address
+    flight = kw.pop("flight", FlightConfig())
+    cfg = FlyConfig(connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp, duration_s=kw.pop("duration_s", 15.0),
+                    flight=flight, **kw)
+    bridge = Bridge(cfg, build_controller(g=9.80665), traj or paper_trajectory())
+    return bridge, bridge.run()
+
+
+__all__ = ["SitlMock", "fly", "mock_config", "replace"]

@@ -1,0 +1,76 @@
+"""The bridge flies sitl_mock end to end over UDP: take-off, tracking, hand-over to land."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl_mock.autopilot import Flavour
+from sitl_mock.mock import SitlMock
+from tests.e2e.conftest import fly, mock_config
+from vt_offboard.flightlog import read_flight_log
+from vt_offboard.trajectory import WaypointRoute, circle
+
+pytestmark = pytest.mark.e2e
+
+
+def _route_rms(log_path: str, after_s: float = 0.0) -> float:
+    log = read_flight_log(Path(log_path))
+    t = log.columns["t_traj_s"]
+    p = log.vec("p")
+    keep = (t >= after_s) & np.isfinite(p[:, 0])
+    return float(np.sqrt(np.mean(np.sum(p[keep] ** 2, axis=1))))
+
+
+def _V_decreases_once_converged(log_path: str) -> None:
+    log = read_flight_log(Path(log_path))
+    t, V = log.columns["t_traj_s"], log.columns["V"]
+    end = t.max()
+    windows = [(0.0, 3.0), (end / 2 - 1.5, end / 2 + 1.5), (end - 3.0, end)]
+    means = [float(np.nanmean(V[(t >= a) & (t <= b)])) for a, b in windows]
+    assert means[0] > means[1] > means[2], f"V_x window means {means}"
+
+
+@pytest.mark.parametrize("speedup", [1.0, 4.0])
+def test_px4_paper_trajectory_tracked_to_2cm(tmp_path: Path, speedup: float) -> None:
+    with SitlMock(mock_config(speedup)) as mock:
+        _, rep = fly(mock, tmp_path, duration_s=15.0)
+        assert rep.outcome == "completed"
+        assert rep.fallback_cycles == 0
+        assert rep.rms_error_m < 0.02, f"RMS {rep.rms_error_m * 100:.2f} cm"
+        assert _route_rms(rep.log_path) == pytest.approx(rep.rms_error_m, rel=1e-6)
+        _V_decreases_once_converged(rep.log_path)
+        assert mock.autopilot.mode.name == "AUTO.LAND"
+        truth = mock.truth()
+        assert -truth.position_ned[2] > 0.5, "still flying when handed over"
+    assert Path(rep.tlog_path).stat().st_size > 10_000
+
+
+def test_px4_circle_tracked(tmp_path: Path) -> None:
+    with SitlMock(mock_config(4.0, initial_yaw_deg=-75.0)) as mock:
+        _, rep = fly(mock, tmp_path, traj=circle(radius_m=1.5, period_s=10.0), duration_s=15.0)
+        assert rep.outcome == "completed"
+        assert rep.rms_error_m < 0.02
+
+
+def test_px4_waypoint_route_tracked(tmp_path: Path) -> None:
+    route = WaypointRoute([[0, 0, 1.0], [2.0, 0, 1.5], [2.0, 2.0, 1.0], [0, 0, 1.0]], speed_m_s=0.6)
+    with SitlMock(mock_config(4.0)) as mock:
+        _, rep = fly(mock, tmp_path, traj=route, duration_s=route.duration_s + 2.0)
+        assert rep.outcome == "completed"
+        assert rep.rms_error_m < 0.02
+        log = read_flight_log(Path(rep.log_path))
+        pos, ref = log.vec("pos"), log.vec("p_ref")
+        assert np.linalg.norm(pos[-1] - ref[-1]) < 0.03  # arrived at the last waypoint
+
+
+def test_ardupilot_guided_paper_trajectory(tmp_path: Path) -> None:
+    with SitlMock(mock_config(4.0, Flavour.ARDUPILOT)) as mock:
+        _, rep = fly(mock, tmp_path, duration_s=15.0, fix_guid_options=True)
+        assert rep.autopilot == "ardupilot"
+        assert rep.outcome == "completed"
+        assert rep.rms_error_m < 0.02
+        assert int(mock.autopilot.params["GUID_OPTIONS"]) & 8
+        assert mock.autopilot.mode.name == "LAND"

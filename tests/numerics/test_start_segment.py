@@ -1,0 +1,47 @@
+"""The flight's start segment (transfer + warped-clock ramp): derivatives and C⁴ joins."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.helpers import assert_close, central_diff
+from vt_offboard.flight import StartSegment
+from vt_offboard.trajectory import circle, paper_trajectory
+
+FIELDS = ("position", "velocity", "acceleration", "jerk", "snap")
+
+
+@pytest.mark.parametrize("traj", [paper_trajectory(), circle(radius_m=1.5, period_s=7.0)])
+def test_start_segment_derivatives_match_numerical(traj) -> None:  # type: ignore[no-untyped-def]
+    seg = StartSegment(traj, transfer_s=5.0, ramp_s=4.0)
+    for t in (0.3, 2.0, 4.7, 5.4, 7.0, 8.8, 10.0, 14.0):
+        ref = seg.sample(t)
+        for k in range(1, 5):
+            num = central_diff(lambda h, t=t, k=k: getattr(seg.sample(t + h), FIELDS[k - 1]), 1e-4)
+            assert_close(getattr(ref, FIELDS[k]), num, 1e-6, 1e-6, f"{FIELDS[k]} at t={t}")
+
+
+@pytest.mark.parametrize("t_join", [0.0, 5.0, 9.0])
+def test_start_segment_is_c4_at_the_joins(t_join: float) -> None:
+    seg = StartSegment(paper_trajectory(), transfer_s=5.0, ramp_s=4.0)
+    a, b = seg.sample(t_join - 1e-7), seg.sample(t_join + 1e-7)
+    for f in FIELDS:
+        assert_close(getattr(a, f), getattr(b, f), 0, 1e-4, f"{f} at {t_join}")
+
+
+def test_start_segment_starts_at_rest_and_joins_the_route() -> None:
+    traj = paper_trajectory()
+    seg = StartSegment(traj, transfer_s=5.0, ramp_s=4.0)
+    start = seg.sample(0.0)
+    assert_close(start.position, np.zeros(3), 0, 1e-15, "starts at the anchor")
+    for f in FIELDS[1:]:
+        assert_close(getattr(start, f), np.zeros(3), 0, 1e-12, f)
+    assert_close(seg.sample(5.0).position, traj.sample(0.0).position, 0, 1e-12, "reaches p_d(0)")
+    late = 20.0
+    route = traj.sample(seg.route_time(late))
+    for f in FIELDS:
+        assert_close(
+            getattr(seg.sample(late), f), getattr(route, f), 0, 1e-12, f"on the route: {f}"
+        )
+    assert seg.route_time(late) == pytest.approx(late - 5.0 - 4.0 + 2.0)  # σ(ramp) = T/2
