@@ -642,6 +642,9 @@ class MockEndpoint:
         )
 
     def _ack(self, command: int, result: int, msg: Any) -> None:
+        while self.ap.outbox:  # the reason first, as PX4's commander logs before it acks
+            sev, text = self.ap.outbox.pop(0)
+            self._send(self._tx.statustext_encode(sev, text.encode()))
         self._send(
             self._tx.command_ack_encode(
                 command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()

@@ -341,7 +341,14 @@ class Bridge:
                 offboard.land(s, kind)
         except (CommandRejected, LinkTimeout) as exc:
             log.error("could not hand the vehicle over: %s", exc)
-            self.report.reason += f"; handover failed: {exc}"
+            assert s.telem is not None
+            hb = s.telem.heartbeat
+            age = (time.monotonic() - hb.wall_s) * s.telem.clock.rate if hb else math.inf
+            if isinstance(exc, LinkTimeout) and age > 1.0:
+                self.report.outcome = "link"
+                self._abort = f"{self._abort or self.report.reason}; no HEARTBEAT for {age:.1f} s: link lost"
+            else:
+                self.report.reason += f"; handover failed: {exc}"
         self.phase = "idle"
         if self.cfg.wait_landed and (self.cfg.on_exit == "land" or self._abort):
             assert s.telem is not None

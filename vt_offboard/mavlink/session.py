@@ -148,6 +148,7 @@ class Session:
         """COMMAND_LONG and its ACK (retried); raises CommandRejected unless ACCEPTED."""
         assert self.info is not None
         p = list(params) + [math.nan] * (7 - len(params))
+        sent_at = time.monotonic()
         for attempt in range(retries + 1):
             self.acks.pop(cmd, None)
             self.link.send(
@@ -163,11 +164,19 @@ class Session:
                     if result == mavlink.MAV_RESULT_IN_PROGRESS:
                         continue
                     if result != mavlink.MAV_RESULT_ACCEPTED:
-                        raise CommandRejected(
-                            name, result, _RESULT_BY_VALUE.get(result, "?"), self.last_text()
-                        )
+                        why = self._reason_since(sent_at)
+                        raise CommandRejected(name, result, _RESULT_BY_VALUE.get(result, "?"), why)
                     return result
         raise LinkTimeout(f"{name}: no COMMAND_ACK after {retries + 1} tries")
+
+    def _reason_since(self, t0: float, wait_s: float = 0.3) -> str:
+        """The autopilot's STATUSTEXT explaining a refusal: sent before or just after the ACK."""
+        end = time.monotonic() + wait_s
+        while True:
+            texts = [txt for wall, sev, txt in self.texts if wall >= t0 and sev <= mavlink.MAV_SEVERITY_WARNING]
+            if texts or time.monotonic() >= end:
+                return texts[-1] if texts else ""
+            self.spin(0.01)
 
     def last_text(self, within_s: float = 1.0) -> str:
         """The autopilot's last STATUSTEXT if recent (the reason behind a refusal)."""
