@@ -346,7 +346,9 @@ class Bridge:
             age = (time.monotonic() - hb.wall_s) * s.telem.clock.rate if hb else math.inf
             if isinstance(exc, LinkTimeout) and age > 1.0:
                 self.report.outcome = "link"
-                self._abort = f"{self._abort or self.report.reason}; no HEARTBEAT for {age:.1f} s: link lost"
+                self._abort = (
+                    f"{self._abort or self.report.reason}; no HEARTBEAT for {age:.1f} s: link lost"
+                )
             else:
                 self.report.reason += f"; handover failed: {exc}"
         self.phase = "idle"

@@ -263,6 +263,12 @@ def _law_settings(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def law_options_given(args: argparse.Namespace) -> bool:
+    """Whether any law option differs from its default (replay then overrides the log's law)."""
+    defaults = _parser().parse_args(["replay", "x"])
+    return bool(_law_settings(args) != _law_settings(defaults))
+
+
 def _trajectory_settings(args: argparse.Namespace, default: str = "paper") -> dict[str, Any]:
     """The keyword arguments of :func:`build_trajectory` (stored in the logs too)."""
     name = args.trajectory or default

@@ -128,13 +128,30 @@ class PaperAttitude(NamedTuple):
 
 def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
     """``n = R e3`` and ``ω = Π(n) R Ω`` (Section V) of a MAVLink quaternion and FRD body rates."""
-    q = np.asarray(q_wxyz, dtype=float)
-    q = q / np.linalg.norm(q)
-    R = rotation_enu_flu(q)
-    n = R[:, 2].copy()
-    w_world = R @ frd_to_flu(rates_frd)
-    omega = w_world - n * (n @ w_world)
-    return PaperAttitude(n, omega, w_world, R, float(math.atan2(R[1, 0], R[0, 0])))
+    # Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate.
+    w, x, y, z = (float(c) for c in np.asarray(q_wxyz, dtype=float))
+    k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * k, x * k, y * k, z * k
+    r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    # R_enu_flu = C R_ned_frd B: rows 0 and 1 swapped, row 2 negated; columns 1 and 2 negated
+    R = np.array([[r10, -r11, -r12], [r00, -r01, -r02], [-r20, r21, r22]])
+    p, q, r = (float(c) for c in np.asarray(rates_frd, dtype=float))
+    wx, wy, wz = (
+        r10 * p + r11 * q + r12 * r,
+        r00 * p + r01 * q + r02 * r,
+        -(r20 * p + r21 * q + r22 * r),
+    )
+    nx, ny, nz = -r12, -r02, r22
+    d = nx * wx + ny * wy + nz * wz
+    return PaperAttitude(
+        np.array([nx, ny, nz]),
+        np.array([wx - d * nx, wy - d * ny, wz - d * nz]),
+        np.array([wx, wy, wz]),
+        R,
+        math.atan2(r00, r10),
+    )
 
 
 def body_rates_command_frd(R_enu_flu: Array, omega_cmd: ArrayLike, yaw_rate_up: float) -> Array:
@@ -155,3 +172,24 @@ def body_rates_command_frd(R_enu_flu: Array, omega_cmd: ArrayLike, yaw_rate_up: 
 def q_wxyz_level(yaw_ned: float) -> Array:
     """MAVLink quaternion of a level attitude at a heading (fallback setpoints)."""
     return q_wxyz_from_euler_ned(0.0, 0.0, yaw_ned)
+
+
+def paper_attitude_batch(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> tuple[Array, Array, Array]:
+    """Vectorised :func:`paper_attitude`: ``(n, ω, R_enu_flu)`` for (N, 4) and (N, 3) inputs."""
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    R = C_NED_ENU @ rotation_ned_frd(q) @ B_FRD_FLU
+    n = R[:, :, 2]
+    w = np.einsum("nij,nj->ni", R, frd_to_flu(rates_frd))
+    omega = w - n * np.einsum("ni,ni->n", n, w)[:, None]
+    return n, omega, R
+
+
+def body_rates_command_frd_batch(R_enu_flu: Array, omega_cmd: ArrayLike) -> Array:
+    """Vectorised :func:`body_rates_command_frd` without the yaw term (roll/pitch rates, FRD)."""
+    n = R_enu_flu[:, :, 2]
+    w = np.asarray(omega_cmd, dtype=float)
+    w_perp = w - n * np.einsum("ni,ni->n", n, w)[:, None]
+    body = np.einsum("nji,nj->ni", R_enu_flu, w_perp)
+    body[:, 2] = 0.0
+    return frd_to_flu(body)

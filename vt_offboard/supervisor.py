@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vt_offboard.errors import ConfigError
-from vt_offboard.frames import ned_to_enu, paper_attitude
+from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink.telemetry import Estimate
 
 Array = NDArray[np.float64]
@@ -86,8 +86,9 @@ class Supervisor:
                 return Verdict(Action.LAND, f"{v} for {now_s - self._fallback_since:.2f} s")
             return Verdict(Action.FALLBACK, v)
         self._fallback_since = None
-        att = paper_attitude(est.q_wxyz, est.rates_frd)
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(att.n[2])))))
+        qw, qx, qy, qz = (float(c) for c in est.q_wxyz)
+        n_up = 1.0 - 2.0 * (qx * qx + qy * qy)  # e3ᵀ n = the NED z of body z (Section V's n)
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, n_up))))
         if tilt > lim.tilt_max_deg:
             return Verdict(Action.LAND, f"tilt {tilt:.1f}° beyond the {lim.tilt_max_deg:g}° cone")
         if self.start_enu is not None:

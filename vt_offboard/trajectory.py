@@ -82,6 +82,9 @@ class Setpoint:
         return _pack(d, scalar)
 
 
+_COMB = tuple(tuple(math.comb(n, k) for k in range(n + 1)) for n in range(5))
+
+
 @dataclass(frozen=True, slots=True)
 class RampedHarmonic:
     """Per axis ``c_i + A_i r(t) cos(ω_i t + φ_i)`` with the ramp ``r(t) = 1 − e^(−t/τ)``.
@@ -106,6 +109,8 @@ class RampedHarmonic:
 
     def sample(self, t_s: ArrayLike) -> Reference:
         """Exact ``p_d``..``p_d⁽⁴⁾``."""
+        if isinstance(t_s, float | int) and math.isfinite(t_s):
+            return self._sample_scalar(float(t_s))
         t, scalar = _times(t_s)
         tt = t[:, None]
         A, w, ph = np.array(self.amplitude), np.array(self.omega), np.array(self.phase)
@@ -125,6 +130,29 @@ class RampedHarmonic:
         d = A * d
         d[0] += self.offset
         return _pack(d, scalar)
+
+    def _sample_scalar(self, t: float) -> Reference:
+        """The same numbers as the vectorised path, for one time (the control loop's case)."""
+        tau = self.ramp_s
+        if tau > 0:
+            e = math.exp(-t / tau)
+            k = -1.0 / tau
+            r = [1.0 - e] + [-(k**j) * e for j in range(1, 5)]
+        else:
+            r = [1.0, 0.0, 0.0, 0.0, 0.0]
+        out = [[0.0] * 3 for _ in range(5)]
+        for i in range(3):
+            A, w, ph = self.amplitude[i], self.omega[i], self.phase[i]
+            if A == 0.0:
+                out[0][i] = self.offset[i]
+                continue
+            h = [w**m * math.cos(w * t + ph + m * math.pi / 2) for m in range(5)]
+            for order in range(5):
+                out[order][i] = A * sum(
+                    _COMB[order][j] * r[j] * h[order - j] for j in range(order + 1)
+                )
+            out[0][i] += self.offset[i]
+        return Reference(*(np.array(v) for v in out))
 
 
 def paper_trajectory() -> RampedHarmonic:

@@ -16,15 +16,27 @@ from vt_offboard.trajectory import Trajectory, paper_trajectory
 
 
 def mock_config(speedup: float, flavour: Flavour = Flavour.PX4, **kw: Any) -> MockConfig:
-    return MockConfig(flavour=flavour, bind=("127.0.0.1", 0), target=None, speedup=speedup,
-                      initial_yaw_deg=kw.pop("initial_yaw_deg", 30.0), **kw)
+    return MockConfig(
+        flavour=flavour,
+        bind=("127.0.0.1", 0),
+        target=None,
+        speedup=speedup,
+        initial_yaw_deg=kw.pop("initial_yaw_deg", 30.0),
+        **kw,
+    )
 
 
 def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) -> tuple[Bridge, Any]:
     host, port = mock.address
     flight = kw.pop("flight", FlightConfig())
-    cfg = FlyConfig(connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp, duration_s=kw.pop("duration_s", 15.0),
-                    flight=flight, **kw)
+    cfg = FlyConfig(
+        connect=f"udpout:{host}:{port}",
+        arm=True,
+        log_dir=tmp,
+        duration_s=kw.pop("duration_s", 15.0),
+        flight=flight,
+        **kw,
+    )
     bridge = Bridge(cfg, build_controller(g=9.80665), traj or paper_trajectory())
     return bridge, bridge.run()
 

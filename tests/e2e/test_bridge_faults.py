@@ -58,12 +58,18 @@ def test_stale_telemetry_never_feeds_the_law_and_falls_back_within_0_2s(tmp_path
         t_mute = mute_at[0]
         law_rows = c["action"] == 0
         # the last sample of fresh data came at most one stream period before the mute
-        assert c["t_s"][law_rows].max() <= t_mute + 0.2 + 1e-3, "a setpoint was computed from stale data"
+        assert c["t_s"][law_rows].max() <= t_mute + 0.2 + 1e-3, (
+            "a setpoint was computed from stale data"
+        )
         first_fallback = c["t_s"][c["action"] == 1].min()
         assert first_fallback - t_mute <= 0.2 + 0.02
-        assert mock.autopilot.mode.name == "AUTO.LAND", "after the fallback the bridge hands over to Land"
+        assert mock.autopilot.mode.name == "AUTO.LAND", (
+            "after the fallback the bridge hands over to Land"
+        )
         sp = mock.autopilot.setpoint
-        assert sp is not None and not sp.type_mask & 128, "fallback setpoints are level attitude, not rates"
+        assert sp is not None and not sp.type_mask & 128, (
+            "fallback setpoints are level attitude, not rates"
+        )
 
 
 def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path: Path) -> None:
@@ -75,7 +81,9 @@ def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path
             return TEMPORARILY_REJECTED
 
         ap.set_mode_px4 = refuse  # type: ignore[method-assign]
-        with pytest.raises(CommandRejected, match="OFFBOARD rejected: MAV_RESULT_TEMPORARILY_REJECTED") as exc:
+        with pytest.raises(
+            CommandRejected, match="OFFBOARD rejected: MAV_RESULT_TEMPORARILY_REJECTED"
+        ) as exc:
             fly(mock, tmp_path)
         assert "not available" in str(exc.value)
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
@@ -118,7 +126,9 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
         assert time.monotonic() - t0 < 30
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
         time.sleep(0.3)
-        assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n, "the bridge still streams after the loss"
+        assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n, (
+            "the bridge still streams after the loss"
+        )
 
 
 def test_autopilot_reboot_stops_safely(tmp_path: Path) -> None:
@@ -146,8 +156,12 @@ def test_malformed_and_foreign_packets_are_ignored(tmp_path: Path) -> None:
             while not stop.is_set():
                 k += 1
                 sock.sendto(os.urandom(40), ("127.0.0.1", bridge_port))
-                bad = foreign.attitude_quaternion_encode(k, 0.0, 1.0, 0.0, 0.0, 9.0, 9.0, 9.0).pack(foreign)
-                sock.sendto(bad, ("127.0.0.1", bridge_port))  # another system's upside-down attitude
+                bad = foreign.attitude_quaternion_encode(k, 0.0, 1.0, 0.0, 0.0, 9.0, 9.0, 9.0).pack(
+                    foreign
+                )
+                sock.sendto(
+                    bad, ("127.0.0.1", bridge_port)
+                )  # another system's upside-down attitude
                 time.sleep(0.005)
             sock.close()
 
@@ -174,8 +188,18 @@ def test_ctrl_c_lands_then_exits_0(tmp_path: Path) -> None:
         main_thread = threading.main_thread().ident
         assert main_thread is not None
         _after(mock, 7.0, lambda: signal.pthread_kill(main_thread, signal.SIGINT))
-        rc = main(["fly", "--connect", f"udpout:{host}:{port}", "--arm", "--duration", "30",
-                   "--log", str(tmp_path)])
+        rc = main(
+            [
+                "fly",
+                "--connect",
+                f"udpout:{host}:{port}",
+                "--arm",
+                "--duration",
+                "30",
+                "--log",
+                str(tmp_path),
+            ]
+        )
         assert rc == 0
         assert mock.autopilot.mode.name == "AUTO.LAND"
         log = read_flight_log(tmp_path / "flight.npz")

@@ -173,7 +173,11 @@ class Session:
         """The autopilot's STATUSTEXT explaining a refusal: sent before or just after the ACK."""
         end = time.monotonic() + wait_s
         while True:
-            texts = [txt for wall, sev, txt in self.texts if wall >= t0 and sev <= mavlink.MAV_SEVERITY_WARNING]
+            texts = [
+                txt
+                for wall, sev, txt in self.texts
+                if wall >= t0 and sev <= mavlink.MAV_SEVERITY_WARNING
+            ]
             if texts or time.monotonic() >= end:
                 return texts[-1] if texts else ""
             self.spin(0.01)

@@ -1,0 +1,230 @@
+"""Replay: resample a recorded flight to one clock, rebuild the paper's state through
+:mod:`vt_offboard.frames` (the bridge's boundary), evaluate the law vectorised, and compute the
+metrics a control engineer checks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vt_offboard.control import LawOutputBatch, VectorThrustController
+from vt_offboard.frames import body_rates_command_frd_batch, ned_to_enu, paper_attitude_batch
+from vt_offboard.replay.readers import FlightData, Topic
+from vt_offboard.trajectory import Trajectory
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Replay:
+    """The resampled flight, the paper-frame state, the reference and the law along it."""
+
+    t_s: Array
+    p: Array
+    v: Array
+    n: Array
+    omega: Array
+    g: Array
+    g_dot: Array
+    g_ddot: Array
+    position_enu: Array
+    reference_enu: Array
+    law: LawOutputBatch
+    R: Array | None
+    command: dict[str, Array] = field(default_factory=dict)  # recorded, resampled
+    law_command_frd: Array | None = None
+    reference_source: str = ""
+    notes: list[str] = field(default_factory=list)
+
+
+def _interp(t: Array, topic: Topic, key: str) -> Array:
+    x = topic.cols[key]
+    order = np.argsort(topic.t_s, kind="stable")
+    ts, xs = topic.t_s[order], x[order]
+    keep = np.isfinite(ts)
+    if xs.ndim == 1:
+        return np.interp(t, ts[keep], xs[keep])
+    return np.column_stack([np.interp(t, ts[keep], xs[keep, i]) for i in range(xs.shape[1])])
+
+
+def _interp_quaternion(t: Array, topic: Topic) -> Array:
+    """Normalised linear interpolation with sign continuity (q and −q are the same attitude)."""
+    order = np.argsort(topic.t_s, kind="stable")
+    ts, q = topic.t_s[order], topic.cols["q_wxyz"][order].copy()
+    dots = np.einsum("ij,ij->i", q[1:], q[:-1])
+    flips = np.cumsum(np.concatenate([[0], dots < 0])) % 2 == 1
+    q[flips] *= -1
+    out = np.column_stack([np.interp(t, ts, q[:, i]) for i in range(4)])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
+    """Our own logs: the law's logged inputs, re-evaluated (reproduces the logged outputs)."""
+    lg = data.own
+    assert lg is not None
+    c = lg.columns
+    rows = np.isfinite(c["T"]) if "T" in c else np.zeros(len(lg), bool)
+    vec = lg.vec
+    law = ctrl.evaluate_batch(vec("p")[rows], vec("v")[rows], vec("n")[rows], vec("omega")[rows],
+                              vec("g")[rows], vec("g_dot")[rows], vec("g_ddot")[rows], invalid="mask")
+    rep = Replay(
+        t_s=c["t_traj_s"][rows], p=vec("p")[rows], v=vec("v")[rows], n=vec("n")[rows],
+        omega=vec("omega")[rows], g=vec("g")[rows], g_dot=vec("g_dot")[rows], g_ddot=vec("g_ddot")[rows],
+        position_enu=vec("pos")[rows], reference_enu=vec("p_ref")[rows], law=law, R=None,
+        reference_source="logged by the flight",
+    )
+    if "thrust_norm" in c and np.isfinite(c["thrust_norm"][rows]).any():
+        rep.command = {"rates_frd": vec("rate_cmd")[rows], "thrust": c["thrust_norm"][rows]}
+    return rep
+
+
+def foreign_replay(
+    data: FlightData,
+    ctrl: VectorThrustController,
+    rate_hz: float,
+    trajectory: Trajectory | None = None,
+) -> Replay:
+    """A foreign log: resample, build the paper state, a reference, and evaluate the law."""
+    if data.attitude is None or data.position is None:
+        raise ValueError("replay needs attitude and position samples")
+    t0 = max(data.attitude.t_s.min(), data.position.t_s.min())
+    t1 = min(data.attitude.t_s.max(), data.position.t_s.max())
+    if not t1 > t0:
+        raise ValueError("attitude and position samples do not overlap in time")
+    t = np.arange(t0, t1, 1.0 / rate_hz)
+    notes: list[str] = []
+    q = _interp_quaternion(t, data.attitude)
+    if data.rates is not None:
+        rates = _interp(t, data.rates, "rates_frd")
+    else:
+        rates = np.zeros((len(t), 3))
+        notes.append("body rates unknown: the law is evaluated with ω = 0 (τ^cl and V_x affected)")
+    pos_ned = _interp(t, data.position, "position_ned")
+    vel_ned = _interp(t, data.position, "velocity_ned")
+    n, omega, R = paper_attitude_batch(q, rates)
+    pos = ned_to_enu(pos_ned)
+    vel = ned_to_enu(vel_ned)
+    zeros = np.zeros_like(pos)
+    if trajectory is not None:
+        yaw0 = math.atan2(R[0, 1, 0], R[0, 0, 0])
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        ref = trajectory.sample(t - t[0])
+        ref_pos = ref.position @ Rz.T + pos[0]
+        ref_vel, ref_acc, ref_jerk, ref_snap = (x @ Rz.T for x in ref[1:])
+        source = "the given trajectory, anchored at the first sample (position, heading)"
+    elif data.setpoint is not None and len(data.setpoint) > 1:
+        ref_pos = ned_to_enu(_sample_and_hold(t, data.setpoint, "position_ned"))
+        ref_vel = ref_acc = ref_jerk = ref_snap = zeros
+        source = "the log's local-position setpoints (held between samples; derivatives zero)"
+    else:
+        ref_pos = np.repeat(pos[:1], len(t), axis=0)
+        ref_vel = ref_acc = ref_jerk = ref_snap = zeros
+        source = "the hold point: the first position (no setpoints in the log)"
+    bad = ~np.all(np.isfinite(ref_pos), axis=1)
+    if bad.any():
+        ref_pos[bad] = pos[bad]  # NaN setpoints (a mode without position control): no error there
+        notes.append(f"{int(bad.sum())} samples without a position setpoint: error taken as zero there")
+    g = ref_acc + np.array([0.0, 0.0, ctrl.g])
+    p, v = pos - ref_pos, vel - ref_vel
+    law = ctrl.evaluate_batch(p, v, n, omega, g, ref_jerk, ref_snap, invalid="mask")
+    if not law.valid.all():
+        notes.append(f"{int((~law.valid).sum())} samples outside the law's admissible set or invalid")
+    rep = Replay(t, p, v, n, omega, g, ref_jerk, ref_snap, pos, ref_pos, law, R,
+                 reference_source=source, notes=notes)
+    if data.command is not None and len(data.command) > 1:
+        rep.command = {"rates_frd": _interp(t, data.command, "rates_frd"), "thrust": _interp(t, data.command, "thrust")}
+        rep.law_command_frd = body_rates_command_frd_batch(R, law.omega_cl)
+    return rep
+
+
+def _sample_and_hold(t: Array, topic: Topic, key: str) -> Array:
+    order = np.argsort(topic.t_s, kind="stable")
+    ts, x = topic.t_s[order], topic.cols[key][order]
+    idx = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1)
+    return x[idx]
+
+
+# -- metrics ---------------------------------------------------------------------------------------
+def _rate_stats(topic: Topic | None) -> dict[str, Any] | None:
+    if topic is None or len(topic) < 2:
+        return None
+    dt = np.diff(np.sort(topic.t_s))
+    dt = dt[dt > 0]
+    if not len(dt):
+        return None
+    med = float(np.median(dt))
+    gaps = dt > 3 * med
+    return {"samples": len(topic), "rate_hz": 1.0 / med, "max_gap_s": float(dt.max()), "gaps_over_3x": int(gaps.sum())}
+
+
+def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict[str, Any]:
+    """The numbers of the report (JSON-friendly)."""
+    ok = rep.law.valid
+    err = rep.p
+    m: dict[str, Any] = {"format": data.fmt, "file": str(data.path), "samples": int(len(rep.t_s)),
+                         "reference": rep.reference_source}
+    if ok.any():
+        e = err[ok]
+        m["tracking_rms_m"] = dict(zip("xyz", np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True))
+        m["tracking_max_m"] = dict(zip("xyz", np.abs(e).max(axis=0).tolist(), strict=True))
+        m["tracking_rms_norm_m"] = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+    tilt = np.degrees(np.arccos(np.clip(rep.n[:, 2], -1, 1)))
+    m["max_tilt_deg"] = float(tilt.max()) if len(tilt) else math.nan
+    m["alpha_star_deg"] = math.degrees(ctrl.alpha_star)
+    m["tilt_beyond_alpha_star_fraction"] = float(np.mean(tilt > m["alpha_star_deg"])) if len(tilt) else 0.0
+    T = rep.law.thrust[ok]
+    m["thrust_cl_range_m_s2"] = [float(T.min()), float(T.max())] if len(T) else None
+    V = rep.law.V
+    dV = np.diff(V)
+    tol = 1e-9 * max(1.0, float(np.nanmax(np.abs(V)))) if ok.any() else 0.0
+    viol = np.flatnonzero((dV > tol) & ok[1:] & ok[:-1])
+    m["V_increases"] = {"count": int(len(viol)), "fraction": float(len(viol) / max(1, len(dV))),
+                        "first_times_s": rep.t_s[viol[:10] + 1].tolist()}
+    xi = rep.law.xi[ok]
+    m["xi_max"] = float(xi.max()) if len(xi) else math.nan
+    m["eps"] = ctrl.v_theta.eps
+    m["telemetry"] = {k: _rate_stats(getattr(data, k)) for k in ("attitude", "rates", "position")}
+    m["setpoint_rate"] = _rate_stats(data.command)
+    if data.own is not None:
+        c = data.own.columns
+        if "latency_s" in c and np.isfinite(c["latency_s"]).any():
+            lat = c["latency_s"][np.isfinite(c["latency_s"])] * 1000
+            m["latency_ms"] = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99))}
+        if "hover_thrust" in c and np.isfinite(c["hover_thrust"]).any():
+            h = c["hover_thrust"][np.isfinite(c["hover_thrust"])]
+            m["hover_thrust"] = {"first": float(h[0]), "last": float(h[-1])}
+    elif rep.command and np.isfinite(rep.command["thrust"]).any():
+        level = (rep.n[:, 2] > math.cos(math.radians(5))) & (np.linalg.norm(rep.v, axis=1) < 0.3)
+        thr = rep.command["thrust"][level & np.isfinite(rep.command["thrust"])]
+        if len(thr):
+            m["hover_thrust"] = {"median_level_slow": float(np.median(thr))}
+    if rep.law_command_frd is not None:
+        rec = rep.command["rates_frd"]
+        d = (rep.law_command_frd - rec)[:, :2][ok]
+        m["command_vs_law_rms_rad_s"] = {"roll": float(np.sqrt(np.mean(d[:, 0] ** 2))),
+                                         "pitch": float(np.sqrt(np.mean(d[:, 1] ** 2)))}
+    m["phases"] = _phase_metrics(data, rep)
+    m["notes"] = data.notes + rep.notes
+    return m
+
+
+def _phase_metrics(data: FlightData, rep: Replay) -> list[dict[str, Any]]:
+    out = []
+    modes = data.modes
+    if data.own is not None:
+        return out
+    for i, (t0, name) in enumerate(modes):
+        t1 = modes[i + 1][0] if i + 1 < len(modes) else math.inf
+        sel = (rep.t_s >= t0) & (rep.t_s < t1) & rep.law.valid
+        if sel.sum() < 2:
+            continue
+        e = rep.p[sel]
+        out.append({"mode": name, "t0_s": float(t0), "t1_s": float(min(t1, rep.t_s[-1])),
+                    "rms_m": dict(zip("xyz", np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True)),
+                    "max_m": dict(zip("xyz", np.abs(e).max(axis=0).tolist(), strict=True))})
+    return out

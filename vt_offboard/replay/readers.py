@@ -1,0 +1,334 @@
+"""Readers of recorded flights into one columnar form (:class:`FlightData`), NED/FRD, seconds.
+
+Formats, detected from the content (not the suffix): our flight log (``.npz`` with ``__meta__``),
+MAVLink telemetry logs (``.tlog``: 8-byte big-endian UNIX µs, then a MAVLink frame), PX4 ULog
+(magic ``ULog``) through pyulog, ArduPilot dataflash (``.bin``: ``0xA3 0x95`` headers) through
+pymavlink's DFReader. A missing topic leaves its field None and a note; a corrupt or truncated
+file gives what could be read, with a note; anything else raises :class:`UnknownLogFormat`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vt_offboard.errors import UnknownLogFormat
+from vt_offboard.flightlog import FlightLog, is_flight_log, read_flight_log
+from vt_offboard.frames import q_wxyz_from_euler_ned
+
+log = logging.getLogger("vt_offboard.replay")
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Topic:
+    """One signal group: ``t_s`` (N,) and named columns (N,) or (N, k)."""
+
+    t_s: Array
+    cols: dict[str, Array]
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass
+class FlightData:
+    """A recorded flight in one form. Frames: NED (world), FRD (body); times in seconds."""
+
+    fmt: str
+    path: Path
+    attitude: Topic | None = None  # q_wxyz (N, 4)
+    rates: Topic | None = None  # rates_frd (N, 3)
+    position: Topic | None = None  # position_ned, velocity_ned (N, 3)
+    setpoint: Topic | None = None  # position_ned (N, 3), optional velocity_ned / accel_ned
+    command: Topic | None = None  # rates_frd (N, 3), thrust (N,) as sent/recorded
+    modes: list[tuple[float, str]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    own: FlightLog | None = None
+
+
+def detect_format(path: Path) -> str:
+    """``own``, ``tlog``, ``ulog`` or ``bin`` from the first bytes; UnknownLogFormat otherwise."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(64)
+    except OSError as exc:
+        raise UnknownLogFormat(f"cannot read {path}: {exc}") from exc
+    if head.startswith(b"ULog"):
+        return "ulog"
+    if head.startswith(b"PK\x03\x04"):
+        if is_flight_log(path):
+            return "own"
+        raise UnknownLogFormat(f"{path}: a zip/npz file but not a vt-offboard flight log")
+    if len(head) >= 3 and head[0] == 0xA3 and head[1] == 0x95:
+        return "bin"
+    if len(head) >= 9 and head[8] in (0xFD, 0xFE):
+        t_us = int.from_bytes(head[:8], "big")
+        if 946_684_800_000_000 < t_us < 4_102_444_800_000_000:  # a plausible UNIX time (2000–2100)
+            return "tlog"
+    raise UnknownLogFormat(
+        f"{path}: not a known log format (expected a vt-offboard .npz, a MAVLink .tlog, a PX4 .ulg "
+        "or an ArduPilot .bin)"
+    )
+
+
+def read_log(path: Path) -> FlightData:
+    """Read any supported log."""
+    fmt = detect_format(path)
+    reader = {"own": read_own, "tlog": read_tlog, "ulog": read_ulog, "bin": read_bin}[fmt]
+    data = reader(path)
+    for name in ("attitude", "rates", "position"):
+        if getattr(data, name) is None:
+            data.notes.append(f"no {name} samples: the parts of the report that need them are skipped")
+    return data
+
+
+def _arr(rows: list[list[float]], k: int) -> Array:
+    return np.array(rows, dtype=float).reshape(-1, k)
+
+
+# -- our own logs ---------------------------------------------------------------------------------
+def read_own(path: Path) -> FlightData:
+    """Our flight logs (``fly``, ``demo``, ``simulate``)."""
+    lg = read_flight_log(path)
+    c = lg.columns
+    d = FlightData("own", path, own=lg)
+    t = c["t_s"]
+    if "qw" in c and np.isfinite(c["qw"]).any():
+        d.attitude = Topic(t, {"q_wxyz": np.column_stack([c["qw"], c["qx"], c["qy"], c["qz"]])})
+        d.rates = Topic(t, {"rates_frd": np.column_stack([c["rollspeed"], c["pitchspeed"], c["yawspeed"]])})
+        d.position = Topic(t, {
+            "position_ned": np.column_stack([c["x_ned"], c["y_ned"], c["z_ned"]]),
+            "velocity_ned": np.column_stack([c["vx_ned"], c["vy_ned"], c["vz_ned"]]),
+        })
+    else:
+        d.notes.append("simulated run: the paper-frame state is taken from the log directly")
+    if "thrust_norm" in c and np.isfinite(c["thrust_norm"]).any():
+        d.command = Topic(t, {"rates_frd": lg.vec("rate_cmd"), "thrust": c["thrust_norm"]})
+    if "custom_mode" in c:
+        d.modes = _segments_from_values(t, c["action"], {0: "law", 1: "fallback", 2: "land"})
+    return d
+
+
+def _segments_from_values(t: Array, values: Array, names: dict[int, str]) -> list[tuple[float, str]]:
+    out: list[tuple[float, str]] = []
+    last = None
+    for ti, v in zip(t, values, strict=True):
+        if not np.isfinite(v):
+            continue
+        name = names.get(int(v), str(int(v)))
+        if name != last:
+            out.append((float(ti), name))
+            last = name
+    return out
+
+
+# -- MAVLink .tlog ---------------------------------------------------------------------------------
+def read_tlog(path: Path) -> FlightData:
+    """A MAVLink telemetry log (QGroundControl, MAVProxy, our ``flight.tlog``)."""
+    from pymavlink import mavutil  # noqa: PLC0415 (mavutil's import is slow and only needed here)
+
+    d = FlightData("tlog", path)
+    try:
+        mlog = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    except Exception as exc:
+        raise UnknownLogFormat(f"{path}: pymavlink cannot open it: {exc}") from exc
+    att: list[list[float]] = []
+    eul: list[list[float]] = []
+    pos: list[list[float]] = []
+    sp: list[list[float]] = []
+    cmd: list[list[float]] = []
+    modes: list[tuple[float, str]] = []
+    target: int | None = None
+    bad = 0
+    t_first_boot: float | None = None
+    while True:
+        try:
+            m = mlog.recv_match()
+        except Exception as exc:  # a corrupt tail: keep what was read
+            d.notes.append(f"stopped reading at a corrupt frame: {exc}")
+            break
+        if m is None:
+            break
+        kind = m.get_type()
+        if kind == "BAD_DATA":
+            bad += 1
+            continue
+        src = m.get_srcSystem()
+        if kind == "HEARTBEAT" and m.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID and m.type not in (6, 18):
+            if target is None:
+                target = src
+            if src == target:
+                name = mavutil.mode_string_v10(m)
+                if not modes or modes[-1][1] != name:
+                    modes.append((getattr(m, "_timestamp", 0.0), name))
+            continue
+        if target is not None and src != target and kind not in ("SET_ATTITUDE_TARGET",):
+            continue
+        tb = getattr(m, "time_boot_ms", None)
+        if tb is None and hasattr(m, "time_usec"):
+            tb = m.time_usec / 1000.0 if m.time_usec < 1e15 else None
+        t = tb / 1000.0 if tb is not None else None
+        if t is not None and t_first_boot is None:
+            t_first_boot = t - getattr(m, "_timestamp", 0.0)  # boot time ↔ log time, for HEARTBEATs
+        if kind == "ATTITUDE_QUATERNION" and t is not None:
+            att.append([t, m.q1, m.q2, m.q3, m.q4, m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif kind == "ATTITUDE" and t is not None:
+            eul.append([t, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif kind == "LOCAL_POSITION_NED" and t is not None:
+            pos.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
+        elif kind == "POSITION_TARGET_LOCAL_NED" and t is not None:
+            sp.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
+        elif kind in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET") and t is not None and (m.type_mask & 128):
+            cmd.append([t, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust])
+    if bad:
+        d.notes.append(f"{bad} corrupt frames skipped")
+    if att:
+        a = _arr(att, 8)
+        d.attitude = Topic(a[:, 0], {"q_wxyz": a[:, 1:5]})
+        d.rates = Topic(a[:, 0], {"rates_frd": a[:, 5:8]})
+    elif eul:
+        e = _arr(eul, 7)
+        q = np.array([q_wxyz_from_euler_ned(*row) for row in e[:, 1:4]])
+        d.attitude = Topic(e[:, 0], {"q_wxyz": q})
+        d.notes.append("attitude from ATTITUDE (Euler angles): no ATTITUDE_QUATERNION in the log")
+    if eul and d.rates is None:
+        e = _arr(eul, 7)
+        d.rates = Topic(e[:, 0], {"rates_frd": e[:, 4:7]})
+    if pos:
+        p = _arr(pos, 7)
+        d.position = Topic(p[:, 0], {"position_ned": p[:, 1:4], "velocity_ned": p[:, 4:7]})
+    if sp:
+        s = _arr(sp, 7)
+        d.setpoint = Topic(s[:, 0], {"position_ned": s[:, 1:4]})
+    if cmd:
+        c = _arr(cmd, 5)
+        d.command = Topic(c[:, 0], {"rates_frd": c[:, 1:4], "thrust": c[:, 4]})
+    if modes and t_first_boot is not None:
+        d.modes = [(t0 + t_first_boot, name) for t0, name in modes]
+    return d
+
+
+# -- PX4 ULog ---------------------------------------------------------------------------------------
+_PX4_NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER", 5: "AUTO_RTL",
+                   10: "ACRO", 12: "DESCEND", 14: "OFFBOARD", 15: "STAB", 17: "AUTO_TAKEOFF", 18: "AUTO_LAND"}
+
+
+def read_ulog(path: Path) -> FlightData:
+    """A PX4 ULog through pyulog (the PX4 project's own parser)."""
+    try:
+        from pyulog import ULog  # noqa: PLC0415
+    except ImportError as exc:  # pragma: no cover - a dependency
+        raise UnknownLogFormat("reading .ulg needs pyulog (pip install pyulog)") from exc
+    topics = ["vehicle_attitude", "vehicle_local_position", "vehicle_angular_velocity", "vehicle_rates_setpoint",
+              "vehicle_thrust_setpoint", "vehicle_status", "vehicle_local_position_setpoint", "trajectory_setpoint"]
+    try:
+        u = ULog(str(path), topics, disable_str_exceptions=True)
+    except Exception as exc:
+        raise UnknownLogFormat(f"{path}: pyulog cannot parse it: {exc}") from exc
+    d = FlightData("ulog", path)
+    if getattr(u, "file_corruption", False):
+        d.notes.append("the file is corrupt in places: pyulog skipped what it could not read")
+
+    def ds(name: str) -> dict[str, Array] | None:
+        try:
+            found = u.get_dataset(name)
+        except (KeyError, IndexError, ValueError):
+            d.notes.append(f"topic {name} missing")
+            return None
+        return {k: np.asarray(v, dtype=float) for k, v in found.data.items()}
+
+    att = ds("vehicle_attitude")
+    if att is not None and len(att["timestamp"]):
+        q = np.column_stack([att[f"q[{i}]"] for i in range(4)])
+        d.attitude = Topic(att["timestamp"] * 1e-6, {"q_wxyz": q})
+    av = ds("vehicle_angular_velocity")
+    if av is not None and len(av["timestamp"]):
+        d.rates = Topic(av["timestamp"] * 1e-6, {"rates_frd": np.column_stack([av[f"xyz[{i}]"] for i in range(3)])})
+    lp = ds("vehicle_local_position")
+    if lp is not None and len(lp["timestamp"]):
+        d.position = Topic(lp["timestamp"] * 1e-6, {
+            "position_ned": np.column_stack([lp["x"], lp["y"], lp["z"]]),
+            "velocity_ned": np.column_stack([lp["vx"], lp["vy"], lp["vz"]]),
+        })
+    for name in ("trajectory_setpoint", "vehicle_local_position_setpoint"):
+        sp = ds(name)
+        if sp is None or not len(sp["timestamp"]):
+            continue
+        keys = ("position[0]", "position[1]", "position[2]") if "position[0]" in sp else ("x", "y", "z")
+        if all(k in sp for k in keys):
+            d.setpoint = Topic(sp["timestamp"] * 1e-6, {"position_ned": np.column_stack([sp[k] for k in keys])})
+            break
+    rs = ds("vehicle_rates_setpoint")
+    if rs is not None and len(rs["timestamp"]):
+        thrust = -rs["thrust_body[2]"] if "thrust_body[2]" in rs else np.full(len(rs["timestamp"]), np.nan)
+        d.command = Topic(rs["timestamp"] * 1e-6, {"rates_frd": np.column_stack([rs["roll"], rs["pitch"], rs["yaw"]]),
+                                                   "thrust": thrust})
+    st = ds("vehicle_status")
+    if st is not None and "nav_state" in st:
+        d.modes = _segments_from_values(st["timestamp"] * 1e-6, st["nav_state"], _PX4_NAV_STATES)
+    return d
+
+
+# -- ArduPilot dataflash ------------------------------------------------------------------------------
+def read_bin(path: Path) -> FlightData:
+    """An ArduPilot dataflash log through pymavlink's DFReader (ATT, RATE, XKF1/NKF1, MODE)."""
+    from pymavlink import mavutil  # noqa: PLC0415
+
+    d = FlightData("bin", path)
+    try:
+        mlog = mavutil.mavlink_connection(str(path))
+    except Exception as exc:
+        raise UnknownLogFormat(f"{path}: not a readable dataflash log: {exc}") from exc
+    att: list[list[float]] = []
+    rate: list[list[float]] = []
+    kf: list[list[float]] = []
+    modes: list[tuple[float, str]] = []
+    while True:
+        try:
+            m = mlog.recv_match(type=["ATT", "RATE", "XKF1", "NKF1", "MODE"])
+        except Exception as exc:
+            d.notes.append(f"truncated or corrupt after what was read: {exc}")
+            break
+        if m is None:
+            break
+        kind = m.get_type()
+        t = getattr(m, "TimeUS", None)
+        if t is None:
+            continue
+        t *= 1e-6
+        if kind == "ATT":
+            att.append([t, math.radians(m.Roll), math.radians(m.Pitch), math.radians(m.Yaw)])
+        elif kind == "RATE":
+            rate.append([t, math.radians(m.R), math.radians(m.P), math.radians(m.Y),
+                         math.radians(m.RDes), math.radians(m.PDes), math.radians(m.YDes)])
+        elif kind in ("XKF1", "NKF1") and getattr(m, "C", 0) == 0:
+            kf.append([t, m.PN, m.PE, m.PD, m.VN, m.VE, m.VD])
+        elif kind == "MODE":
+            modes.append((t, str(getattr(m, "Mode", "?"))))
+    if path.stat().st_size % 4096 == 0 and not d.notes:
+        d.notes.append("the file ends on a block boundary: it may be truncated")
+    if att:
+        a = _arr(att, 4)
+        d.attitude = Topic(a[:, 0], {"q_wxyz": np.array([q_wxyz_from_euler_ned(*r) for r in a[:, 1:4]])})
+    if rate:
+        r = _arr(rate, 7)
+        d.rates = Topic(r[:, 0], {"rates_frd": r[:, 1:4]})
+        d.command = Topic(r[:, 0], {"rates_frd": r[:, 4:7], "thrust": np.full(len(r), np.nan)})
+    else:
+        d.notes.append("no RATE messages: body rates unknown")
+    if kf:
+        k = _arr(kf, 7)
+        d.position = Topic(k[:, 0], {"position_ned": k[:, 1:4], "velocity_ned": k[:, 4:7]})
+    d.modes = modes
+    return d
+
+
+def _unused(*_: Any) -> None:  # pragma: no cover
+    return None
