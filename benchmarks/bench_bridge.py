@@ -62,11 +62,12 @@ def main(duration_s: float = 10.0, rate_hz: float = 250.0) -> None:
         f"{rep.flight_time_s:.1f} s of flight"
     )
     print(
-        f"receive-to-send latency: p50 {rep.latency_p50_ms:.3f} ms, p99 {rep.latency_p99_ms:.3f} ms "
-        "(target p99 < 1 ms)"
+        f"receive-to-send latency: p50 {rep.latency_p50_ms:.3f} ms, "
+        f"p99 {rep.latency_p99_ms:.3f} ms (target p99 < 1 ms)"
     )
     print(
-        f"sustained output rate: {rep.output_rate_hz:.1f} Hz; tracking RMS {rep.rms_error_m * 100:.2f} cm"
+        f"sustained output rate: {rep.output_rate_hz:.1f} Hz; "
+        f"tracking RMS {rep.rms_error_m * 100:.2f} cm"
     )
 
 

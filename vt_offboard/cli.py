@@ -213,7 +213,7 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
-        help="start the built-in mock autopilot and fly the paper trajectory against it, with plots",
+        help="start the built-in mock autopilot, fly the paper trajectory against it, plot it",
         description="Start sitl_mock in-process (PX4 flavour by default), fly the route over real "
         "UDP sockets exactly as 'fly' would against PX4 SITL, then plot the flight.",
         formatter_class=fmt,
@@ -230,7 +230,7 @@ def _parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser(
         "replay",
-        help="replay a recorded flight (our .npz, MAVLink .tlog, PX4 .ulg, ArduPilot .bin) through the law",
+        help="replay a recorded flight (our .npz, .tlog, .ulg, ArduPilot .bin) through the law",
         description="Rebuild the paper's state along a recorded flight, evaluate the law at every "
         "sample and report metrics (JSON and a table), plots and an HTML report.",
         formatter_class=fmt,
@@ -328,7 +328,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     write_run_csv(run, out / "run.csv")
     write_sim_log(
-        run, out / "run.npz", ctrl, {"controller": _law_settings(args), "trajectory": tsettings}
+        run, out / "run.npz", {"controller": _law_settings(args), "trajectory": tsettings}
     )
     err = np.linalg.norm(run.p, axis=1)
     last = run.t >= run.t[-1] - min(5.0, run.t[-1] / 2)
@@ -362,7 +362,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def write_sim_log(run: SimResult, path: Path, ctrl: Any, meta: dict[str, Any]) -> Path:
+def write_sim_log(run: SimResult, path: Path, meta: dict[str, Any]) -> Path:
     """``run.npz``: the run as a flight log that ``replay`` reads."""
     from vt_offboard.flightlog import write_flight_log  # noqa: PLC0415
     from vt_offboard.simulate import flight_log_columns  # noqa: PLC0415
@@ -527,7 +527,8 @@ def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
 def _print_report(rep: Any) -> None:
     print(f"flight {rep.outcome or 'ended'}: {rep.reason}")
     print(
-        f"  cycles {rep.cycles} ({rep.output_rate_hz:.0f} Hz), fallback cycles {rep.fallback_cycles}, "
+        f"  cycles {rep.cycles} ({rep.output_rate_hz:.0f} Hz), "
+        f"fallback cycles {rep.fallback_cycles}, "
         f"latency p50 {rep.latency_p50_ms:.2f} ms / p99 {rep.latency_p99_ms:.2f} ms"
     )
     print(
@@ -605,8 +606,8 @@ def _load_toml_defaults(ap: argparse.ArgumentParser, argv: Sequence[str] | None)
         data = tomllib.loads(Path(known.config).read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"cannot read {known.config}: {exc}") from exc
-    sub = ap._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    for parser in sub.values():
+    subs: Any = ap._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    for parser in subs.values():
         dests = {a.dest for a in parser._actions}
         flat = {
             k.replace("-", "_"): (

@@ -118,7 +118,7 @@ def sim_result_from_log(log: FlightLog, law_rows_only: bool = True) -> SimResult
 
 
 def plot_tracking(log: FlightLog, path: Path) -> Path:
-    """Vehicle vs reference per axis (ENU), the error, thrust and hover estimate; fallback shaded."""
+    """Vehicle vs reference per axis (ENU), error, thrust and hover estimate; fallback shaded."""
     c = log.columns
     t = c["t_traj_s"]
     pos, ref = log.vec("pos"), log.vec("p_ref")

@@ -86,7 +86,7 @@ class Supervisor:
                 return Verdict(Action.LAND, f"{v} for {now_s - self._fallback_since:.2f} s")
             return Verdict(Action.FALLBACK, v)
         self._fallback_since = None
-        qw, qx, qy, qz = (float(c) for c in est.q_wxyz)
+        qx, qy = float(est.q_wxyz[1]), float(est.q_wxyz[2])
         n_up = 1.0 - 2.0 * (qx * qx + qy * qy)  # e3ᵀ n = the NED z of body z (Section V's n)
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, n_up))))
         if tilt > lim.tilt_max_deg:

@@ -1,4 +1,4 @@
-"""Faults, each a test that can fail: stale telemetry, refusals, link loss, reboot, bad packets, Ctrl-C."""
+"""Faults, each a test that can fail: stale data, refusals, link loss, reboot, bad input, Ctrl-C."""
 
 from __future__ import annotations
 
@@ -134,7 +134,7 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
 def test_autopilot_reboot_stops_safely(tmp_path: Path) -> None:
     with SitlMock(mock_config(SPEED)) as mock:
         _after(mock, 8.0, mock.endpoint.reboot)
-        with pytest.raises(LinkTimeout, match="reboot|HEARTBEAT"):
+        with pytest.raises(LinkTimeout, match=r"reboot|HEARTBEAT"):
             fly(mock, tmp_path, duration_s=20.0)
 
 

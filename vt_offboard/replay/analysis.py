@@ -59,7 +59,8 @@ def _interp_quaternion(t: Array, topic: Topic) -> Array:
     flips = np.cumsum(np.concatenate([[0], dots < 0])) % 2 == 1
     q[flips] *= -1
     out = np.column_stack([np.interp(t, ts, q[:, i]) for i in range(4)])
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    unit: Array = out / np.linalg.norm(out, axis=1, keepdims=True)
+    return unit
 
 
 def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
@@ -69,12 +70,29 @@ def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
     c = lg.columns
     rows = np.isfinite(c["T"]) if "T" in c else np.zeros(len(lg), bool)
     vec = lg.vec
-    law = ctrl.evaluate_batch(vec("p")[rows], vec("v")[rows], vec("n")[rows], vec("omega")[rows],
-                              vec("g")[rows], vec("g_dot")[rows], vec("g_ddot")[rows], invalid="mask")
+    law = ctrl.evaluate_batch(
+        vec("p")[rows],
+        vec("v")[rows],
+        vec("n")[rows],
+        vec("omega")[rows],
+        vec("g")[rows],
+        vec("g_dot")[rows],
+        vec("g_ddot")[rows],
+        invalid="mask",
+    )
     rep = Replay(
-        t_s=c["t_traj_s"][rows], p=vec("p")[rows], v=vec("v")[rows], n=vec("n")[rows],
-        omega=vec("omega")[rows], g=vec("g")[rows], g_dot=vec("g_dot")[rows], g_ddot=vec("g_ddot")[rows],
-        position_enu=vec("pos")[rows], reference_enu=vec("p_ref")[rows], law=law, R=None,
+        t_s=c["t_traj_s"][rows],
+        p=vec("p")[rows],
+        v=vec("v")[rows],
+        n=vec("n")[rows],
+        omega=vec("omega")[rows],
+        g=vec("g")[rows],
+        g_dot=vec("g_dot")[rows],
+        g_ddot=vec("g_ddot")[rows],
+        position_enu=vec("pos")[rows],
+        reference_enu=vec("p_ref")[rows],
+        law=law,
+        R=None,
         reference_source="logged by the flight",
     )
     if "thrust_norm" in c and np.isfinite(c["thrust_norm"][rows]).any():
@@ -128,16 +146,37 @@ def foreign_replay(
     bad = ~np.all(np.isfinite(ref_pos), axis=1)
     if bad.any():
         ref_pos[bad] = pos[bad]  # NaN setpoints (a mode without position control): no error there
-        notes.append(f"{int(bad.sum())} samples without a position setpoint: error taken as zero there")
+        notes.append(
+            f"{int(bad.sum())} samples without a position setpoint: error taken as zero there"
+        )
     g = ref_acc + np.array([0.0, 0.0, ctrl.g])
     p, v = pos - ref_pos, vel - ref_vel
     law = ctrl.evaluate_batch(p, v, n, omega, g, ref_jerk, ref_snap, invalid="mask")
     if not law.valid.all():
-        notes.append(f"{int((~law.valid).sum())} samples outside the law's admissible set or invalid")
-    rep = Replay(t, p, v, n, omega, g, ref_jerk, ref_snap, pos, ref_pos, law, R,
-                 reference_source=source, notes=notes)
+        notes.append(
+            f"{int((~law.valid).sum())} samples outside the law's admissible set or invalid"
+        )
+    rep = Replay(
+        t,
+        p,
+        v,
+        n,
+        omega,
+        g,
+        ref_jerk,
+        ref_snap,
+        pos,
+        ref_pos,
+        law,
+        R,
+        reference_source=source,
+        notes=notes,
+    )
     if data.command is not None and len(data.command) > 1:
-        rep.command = {"rates_frd": _interp(t, data.command, "rates_frd"), "thrust": _interp(t, data.command, "thrust")}
+        rep.command = {
+            "rates_frd": _interp(t, data.command, "rates_frd"),
+            "thrust": _interp(t, data.command, "thrust"),
+        }
         rep.law_command_frd = body_rates_command_frd_batch(R, law.omega_cl)
     return rep
 
@@ -159,15 +198,24 @@ def _rate_stats(topic: Topic | None) -> dict[str, Any] | None:
         return None
     med = float(np.median(dt))
     gaps = dt > 3 * med
-    return {"samples": len(topic), "rate_hz": 1.0 / med, "max_gap_s": float(dt.max()), "gaps_over_3x": int(gaps.sum())}
+    return {
+        "samples": len(topic),
+        "rate_hz": 1.0 / med,
+        "max_gap_s": float(dt.max()),
+        "gaps_over_3x": int(gaps.sum()),
+    }
 
 
 def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict[str, Any]:
     """The numbers of the report (JSON-friendly)."""
     ok = rep.law.valid
     err = rep.p
-    m: dict[str, Any] = {"format": data.fmt, "file": str(data.path), "samples": int(len(rep.t_s)),
-                         "reference": rep.reference_source}
+    m: dict[str, Any] = {
+        "format": data.fmt,
+        "file": str(data.path),
+        "samples": len(rep.t_s),
+        "reference": rep.reference_source,
+    }
     if ok.any():
         e = err[ok]
         m["tracking_rms_m"] = dict(zip("xyz", np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True))
@@ -176,15 +224,20 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
     tilt = np.degrees(np.arccos(np.clip(rep.n[:, 2], -1, 1)))
     m["max_tilt_deg"] = float(tilt.max()) if len(tilt) else math.nan
     m["alpha_star_deg"] = math.degrees(ctrl.alpha_star)
-    m["tilt_beyond_alpha_star_fraction"] = float(np.mean(tilt > m["alpha_star_deg"])) if len(tilt) else 0.0
+    m["tilt_beyond_alpha_star_fraction"] = (
+        float(np.mean(tilt > m["alpha_star_deg"])) if len(tilt) else 0.0
+    )
     T = rep.law.thrust[ok]
     m["thrust_cl_range_m_s2"] = [float(T.min()), float(T.max())] if len(T) else None
     V = rep.law.V
     dV = np.diff(V)
     tol = 1e-9 * max(1.0, float(np.nanmax(np.abs(V)))) if ok.any() else 0.0
     viol = np.flatnonzero((dV > tol) & ok[1:] & ok[:-1])
-    m["V_increases"] = {"count": int(len(viol)), "fraction": float(len(viol) / max(1, len(dV))),
-                        "first_times_s": rep.t_s[viol[:10] + 1].tolist()}
+    m["V_increases"] = {
+        "count": len(viol),
+        "fraction": float(len(viol) / max(1, len(dV))),
+        "first_times_s": rep.t_s[viol[:10] + 1].tolist(),
+    }
     xi = rep.law.xi[ok]
     m["xi_max"] = float(xi.max()) if len(xi) else math.nan
     m["eps"] = ctrl.v_theta.eps
@@ -194,7 +247,10 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
         c = data.own.columns
         if "latency_s" in c and np.isfinite(c["latency_s"]).any():
             lat = c["latency_s"][np.isfinite(c["latency_s"])] * 1000
-            m["latency_ms"] = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99))}
+            m["latency_ms"] = {
+                "p50": float(np.percentile(lat, 50)),
+                "p99": float(np.percentile(lat, 99)),
+            }
         if "hover_thrust" in c and np.isfinite(c["hover_thrust"]).any():
             h = c["hover_thrust"][np.isfinite(c["hover_thrust"])]
             m["hover_thrust"] = {"first": float(h[0]), "last": float(h[-1])}
@@ -206,15 +262,17 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
     if rep.law_command_frd is not None:
         rec = rep.command["rates_frd"]
         d = (rep.law_command_frd - rec)[:, :2][ok]
-        m["command_vs_law_rms_rad_s"] = {"roll": float(np.sqrt(np.mean(d[:, 0] ** 2))),
-                                         "pitch": float(np.sqrt(np.mean(d[:, 1] ** 2)))}
+        m["command_vs_law_rms_rad_s"] = {
+            "roll": float(np.sqrt(np.mean(d[:, 0] ** 2))),
+            "pitch": float(np.sqrt(np.mean(d[:, 1] ** 2))),
+        }
     m["phases"] = _phase_metrics(data, rep)
     m["notes"] = data.notes + rep.notes
     return m
 
 
 def _phase_metrics(data: FlightData, rep: Replay) -> list[dict[str, Any]]:
-    out = []
+    out: list[dict[str, Any]] = []
     modes = data.modes
     if data.own is not None:
         return out
@@ -224,7 +282,13 @@ def _phase_metrics(data: FlightData, rep: Replay) -> list[dict[str, Any]]:
         if sel.sum() < 2:
             continue
         e = rep.p[sel]
-        out.append({"mode": name, "t0_s": float(t0), "t1_s": float(min(t1, rep.t_s[-1])),
-                    "rms_m": dict(zip("xyz", np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True)),
-                    "max_m": dict(zip("xyz", np.abs(e).max(axis=0).tolist(), strict=True))})
+        out.append(
+            {
+                "mode": name,
+                "t0_s": float(t0),
+                "t1_s": float(min(t1, rep.t_s[-1])),
+                "rms_m": dict(zip("xyz", np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True)),
+                "max_m": dict(zip("xyz", np.abs(e).max(axis=0).tolist(), strict=True)),
+            }
+        )
     return out

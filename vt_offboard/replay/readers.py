@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -85,7 +86,9 @@ def read_log(path: Path) -> FlightData:
     data = reader(path)
     for name in ("attitude", "rates", "position"):
         if getattr(data, name) is None:
-            data.notes.append(f"no {name} samples: the parts of the report that need them are skipped")
+            data.notes.append(
+                f"no {name} samples: the parts of the report that need them are skipped"
+            )
     return data
 
 
@@ -102,11 +105,16 @@ def read_own(path: Path) -> FlightData:
     t = c["t_s"]
     if "qw" in c and np.isfinite(c["qw"]).any():
         d.attitude = Topic(t, {"q_wxyz": np.column_stack([c["qw"], c["qx"], c["qy"], c["qz"]])})
-        d.rates = Topic(t, {"rates_frd": np.column_stack([c["rollspeed"], c["pitchspeed"], c["yawspeed"]])})
-        d.position = Topic(t, {
-            "position_ned": np.column_stack([c["x_ned"], c["y_ned"], c["z_ned"]]),
-            "velocity_ned": np.column_stack([c["vx_ned"], c["vy_ned"], c["vz_ned"]]),
-        })
+        d.rates = Topic(
+            t, {"rates_frd": np.column_stack([c["rollspeed"], c["pitchspeed"], c["yawspeed"]])}
+        )
+        d.position = Topic(
+            t,
+            {
+                "position_ned": np.column_stack([c["x_ned"], c["y_ned"], c["z_ned"]]),
+                "velocity_ned": np.column_stack([c["vx_ned"], c["vy_ned"], c["vz_ned"]]),
+            },
+        )
     else:
         d.notes.append("simulated run: the paper-frame state is taken from the log directly")
     if "thrust_norm" in c and np.isfinite(c["thrust_norm"]).any():
@@ -116,7 +124,9 @@ def read_own(path: Path) -> FlightData:
     return d
 
 
-def _segments_from_values(t: Array, values: Array, names: dict[int, str]) -> list[tuple[float, str]]:
+def _segments_from_values(
+    t: Array, values: Array, names: dict[int, str]
+) -> list[tuple[float, str]]:
     out: list[tuple[float, str]] = []
     last = None
     for ti, v in zip(t, values, strict=True):
@@ -135,8 +145,8 @@ def read_tlog(path: Path) -> FlightData:
     from pymavlink import mavutil  # noqa: PLC0415 (mavutil's import is slow and only needed here)
 
     d = FlightData("tlog", path)
-    try:
-        mlog = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:  # by class, not by mavutil's guess from the file name: the content decided the format
+        mlog = mavutil.mavlogfile(str(path), robust_parsing=True)
     except Exception as exc:
         raise UnknownLogFormat(f"{path}: pymavlink cannot open it: {exc}") from exc
     att: list[list[float]] = []
@@ -148,20 +158,17 @@ def read_tlog(path: Path) -> FlightData:
     target: int | None = None
     bad = 0
     t_first_boot: float | None = None
-    while True:
-        try:
-            m = mlog.recv_match()
-        except Exception as exc:  # a corrupt tail: keep what was read
-            d.notes.append(f"stopped reading at a corrupt frame: {exc}")
-            break
-        if m is None:
-            break
+    for m in _messages(mlog, d, "stopped reading at a corrupt frame"):
         kind = m.get_type()
         if kind == "BAD_DATA":
             bad += 1
             continue
         src = m.get_srcSystem()
-        if kind == "HEARTBEAT" and m.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID and m.type not in (6, 18):
+        if (
+            kind == "HEARTBEAT"
+            and m.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID
+            and m.type not in (6, 18)
+        ):
             if target is None:
                 target = src
             if src == target:
@@ -185,7 +192,11 @@ def read_tlog(path: Path) -> FlightData:
             pos.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
         elif kind == "POSITION_TARGET_LOCAL_NED" and t is not None:
             sp.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
-        elif kind in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET") and t is not None and (m.type_mask & 128):
+        elif (
+            kind in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET")
+            and t is not None
+            and (m.type_mask & 128)
+        ):
             cmd.append([t, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust])
     if bad:
         d.notes.append(f"{bad} corrupt frames skipped")
@@ -215,19 +226,39 @@ def read_tlog(path: Path) -> FlightData:
     return d
 
 
-# -- PX4 ULog ---------------------------------------------------------------------------------------
-_PX4_NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER", 5: "AUTO_RTL",
-                   10: "ACRO", 12: "DESCEND", 14: "OFFBOARD", 15: "STAB", 17: "AUTO_TAKEOFF", 18: "AUTO_LAND"}
+# -- PX4 ULog ------------------------------------------------------------------------------
+_PX4_NAV_STATES = {
+    0: "MANUAL",
+    1: "ALTCTL",
+    2: "POSCTL",
+    3: "AUTO_MISSION",
+    4: "AUTO_LOITER",
+    5: "AUTO_RTL",
+    10: "ACRO",
+    12: "DESCEND",
+    14: "OFFBOARD",
+    15: "STAB",
+    17: "AUTO_TAKEOFF",
+    18: "AUTO_LAND",
+}
 
 
 def read_ulog(path: Path) -> FlightData:
     """A PX4 ULog through pyulog (the PX4 project's own parser)."""
     try:
-        from pyulog import ULog  # noqa: PLC0415
+        from pyulog import ULog  # type: ignore[import-untyped]  # noqa: PLC0415
     except ImportError as exc:  # pragma: no cover - a dependency
         raise UnknownLogFormat("reading .ulg needs pyulog (pip install pyulog)") from exc
-    topics = ["vehicle_attitude", "vehicle_local_position", "vehicle_angular_velocity", "vehicle_rates_setpoint",
-              "vehicle_thrust_setpoint", "vehicle_status", "vehicle_local_position_setpoint", "trajectory_setpoint"]
+    topics = [
+        "vehicle_attitude",
+        "vehicle_local_position",
+        "vehicle_angular_velocity",
+        "vehicle_rates_setpoint",
+        "vehicle_thrust_setpoint",
+        "vehicle_status",
+        "vehicle_local_position_setpoint",
+        "trajectory_setpoint",
+    ]
     try:
         u = ULog(str(path), topics, disable_str_exceptions=True)
     except Exception as exc:
@@ -250,54 +281,66 @@ def read_ulog(path: Path) -> FlightData:
         d.attitude = Topic(att["timestamp"] * 1e-6, {"q_wxyz": q})
     av = ds("vehicle_angular_velocity")
     if av is not None and len(av["timestamp"]):
-        d.rates = Topic(av["timestamp"] * 1e-6, {"rates_frd": np.column_stack([av[f"xyz[{i}]"] for i in range(3)])})
+        d.rates = Topic(
+            av["timestamp"] * 1e-6,
+            {"rates_frd": np.column_stack([av[f"xyz[{i}]"] for i in range(3)])},
+        )
     lp = ds("vehicle_local_position")
     if lp is not None and len(lp["timestamp"]):
-        d.position = Topic(lp["timestamp"] * 1e-6, {
-            "position_ned": np.column_stack([lp["x"], lp["y"], lp["z"]]),
-            "velocity_ned": np.column_stack([lp["vx"], lp["vy"], lp["vz"]]),
-        })
+        d.position = Topic(
+            lp["timestamp"] * 1e-6,
+            {
+                "position_ned": np.column_stack([lp["x"], lp["y"], lp["z"]]),
+                "velocity_ned": np.column_stack([lp["vx"], lp["vy"], lp["vz"]]),
+            },
+        )
     for name in ("trajectory_setpoint", "vehicle_local_position_setpoint"):
         sp = ds(name)
         if sp is None or not len(sp["timestamp"]):
             continue
-        keys = ("position[0]", "position[1]", "position[2]") if "position[0]" in sp else ("x", "y", "z")
+        keys = (
+            ("position[0]", "position[1]", "position[2]")
+            if "position[0]" in sp
+            else ("x", "y", "z")
+        )
         if all(k in sp for k in keys):
-            d.setpoint = Topic(sp["timestamp"] * 1e-6, {"position_ned": np.column_stack([sp[k] for k in keys])})
+            d.setpoint = Topic(
+                sp["timestamp"] * 1e-6, {"position_ned": np.column_stack([sp[k] for k in keys])}
+            )
             break
     rs = ds("vehicle_rates_setpoint")
     if rs is not None and len(rs["timestamp"]):
-        thrust = -rs["thrust_body[2]"] if "thrust_body[2]" in rs else np.full(len(rs["timestamp"]), np.nan)
-        d.command = Topic(rs["timestamp"] * 1e-6, {"rates_frd": np.column_stack([rs["roll"], rs["pitch"], rs["yaw"]]),
-                                                   "thrust": thrust})
+        thrust = (
+            -rs["thrust_body[2]"]
+            if "thrust_body[2]" in rs
+            else np.full(len(rs["timestamp"]), np.nan)
+        )
+        d.command = Topic(
+            rs["timestamp"] * 1e-6,
+            {"rates_frd": np.column_stack([rs["roll"], rs["pitch"], rs["yaw"]]), "thrust": thrust},
+        )
     st = ds("vehicle_status")
     if st is not None and "nav_state" in st:
         d.modes = _segments_from_values(st["timestamp"] * 1e-6, st["nav_state"], _PX4_NAV_STATES)
     return d
 
 
-# -- ArduPilot dataflash ------------------------------------------------------------------------------
+# -- ArduPilot dataflash -------------------------------------------------------------------
 def read_bin(path: Path) -> FlightData:
     """An ArduPilot dataflash log through pymavlink's DFReader (ATT, RATE, XKF1/NKF1, MODE)."""
-    from pymavlink import mavutil  # noqa: PLC0415
+    from pymavlink.DFReader import DFReader_binary  # noqa: PLC0415
 
     d = FlightData("bin", path)
     try:
-        mlog = mavutil.mavlink_connection(str(path))
+        mlog = DFReader_binary(str(path))
     except Exception as exc:
         raise UnknownLogFormat(f"{path}: not a readable dataflash log: {exc}") from exc
     att: list[list[float]] = []
     rate: list[list[float]] = []
     kf: list[list[float]] = []
     modes: list[tuple[float, str]] = []
-    while True:
-        try:
-            m = mlog.recv_match(type=["ATT", "RATE", "XKF1", "NKF1", "MODE"])
-        except Exception as exc:
-            d.notes.append(f"truncated or corrupt after what was read: {exc}")
-            break
-        if m is None:
-            break
+    kinds = ["ATT", "RATE", "XKF1", "NKF1", "MODE"]
+    for m in _messages(mlog, d, "truncated or corrupt after what was read", type=kinds):
         kind = m.get_type()
         t = getattr(m, "TimeUS", None)
         if t is None:
@@ -306,8 +349,17 @@ def read_bin(path: Path) -> FlightData:
         if kind == "ATT":
             att.append([t, math.radians(m.Roll), math.radians(m.Pitch), math.radians(m.Yaw)])
         elif kind == "RATE":
-            rate.append([t, math.radians(m.R), math.radians(m.P), math.radians(m.Y),
-                         math.radians(m.RDes), math.radians(m.PDes), math.radians(m.YDes)])
+            rate.append(
+                [
+                    t,
+                    math.radians(m.R),
+                    math.radians(m.P),
+                    math.radians(m.Y),
+                    math.radians(m.RDes),
+                    math.radians(m.PDes),
+                    math.radians(m.YDes),
+                ]
+            )
         elif kind in ("XKF1", "NKF1") and getattr(m, "C", 0) == 0:
             kf.append([t, m.PN, m.PE, m.PD, m.VN, m.VE, m.VD])
         elif kind == "MODE":
@@ -316,7 +368,9 @@ def read_bin(path: Path) -> FlightData:
         d.notes.append("the file ends on a block boundary: it may be truncated")
     if att:
         a = _arr(att, 4)
-        d.attitude = Topic(a[:, 0], {"q_wxyz": np.array([q_wxyz_from_euler_ned(*r) for r in a[:, 1:4]])})
+        d.attitude = Topic(
+            a[:, 0], {"q_wxyz": np.array([q_wxyz_from_euler_ned(*r) for r in a[:, 1:4]])}
+        )
     if rate:
         r = _arr(rate, 7)
         d.rates = Topic(r[:, 0], {"rates_frd": r[:, 1:4]})
@@ -330,5 +384,19 @@ def read_bin(path: Path) -> FlightData:
     return d
 
 
-def _unused(*_: Any) -> None:  # pragma: no cover
-    return None
+def _messages(mlog: Any, d: FlightData, why: str, **match: Any) -> Iterator[Any]:
+    """pymavlink's messages until the end or a corrupt tail (noted); closes the file."""
+    try:
+        while True:
+            try:
+                m = mlog.recv_match(**match)
+            except Exception as exc:  # a corrupt tail: keep what was read
+                d.notes.append(f"{why}: {exc}")
+                return
+            if m is None:
+                return
+            yield m
+    finally:
+        close = getattr(mlog, "close", None)
+        if close is not None:
+            close()

@@ -25,9 +25,14 @@ def _stage(msg: str, t0: float) -> None:
     print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def analyse(path: Path, ctrl: VectorThrustController | None, rate_hz: float = 50.0,
-            trajectory: Trajectory | None = None, quiet: bool = True) -> tuple[FlightData, Replay, dict[str, Any]]:
-    """Read, replay and measure one log (``ctrl`` None: the log's own controller, else the paper's)."""
+def analyse(
+    path: Path,
+    ctrl: VectorThrustController | None,
+    rate_hz: float = 50.0,
+    trajectory: Trajectory | None = None,
+    quiet: bool = True,
+) -> tuple[FlightData, Replay, dict[str, Any]]:
+    """Read, replay and measure a log (``ctrl`` None: the log's own law, else the paper's)."""
     from vt_offboard.config import build_controller  # noqa: PLC0415
 
     t0 = time.perf_counter()
@@ -36,7 +41,11 @@ def analyse(path: Path, ctrl: VectorThrustController | None, rate_hz: float = 50
         _stage(f"read {data.fmt} log {path.name}", t0)
     if ctrl is None:
         meta = data.own.meta.get("controller") if data.own is not None else None
-        ctrl = build_controller(**{**meta, "g_box": tuple(meta["g_box"])}) if meta else build_controller()
+        ctrl = (
+            build_controller(**{**meta, "g_box": tuple(meta["g_box"])})
+            if meta
+            else build_controller()
+        )
     if data.own is not None and trajectory is None and "p_x" in data.own.columns:
         rep = own_replay(data, ctrl)
     else:
@@ -57,27 +66,46 @@ def print_table(m: dict[str, Any]) -> None:
     if m.get("thrust_cl_range_m_s2"):
         lo, hi = m["thrust_cl_range_m_s2"]
         rows.append(("T^cl range (m/s²)", f"{lo:.2f} .. {hi:.2f}"))
-    rows.append(("V_x increases", f"{m['V_increases']['count']} ({m['V_increases']['fraction'] * 100:.1f} %)"))
+    rows.append(
+        (
+            "V_x increases",
+            f"{m['V_increases']['count']} ({m['V_increases']['fraction'] * 100:.1f} %)",
+        )
+    )
     rows.append(("max ξ / ε", f"{m['xi_max']:.4f} / {m['eps']:g}"))
     for k, v in m["telemetry"].items():
         if v:
-            rows.append((f"{k} rate (Hz) / max gap (s)", f"{v['rate_hz']:.1f} / {v['max_gap_s']:.3f}"))
+            rows.append(
+                (f"{k} rate (Hz) / max gap (s)", f"{v['rate_hz']:.1f} / {v['max_gap_s']:.3f}")
+            )
     if m.get("setpoint_rate"):
         rows.append(("setpoint rate (Hz)", f"{m['setpoint_rate']['rate_hz']:.1f}"))
     if "latency_ms" in m:
-        rows.append(("latency p50 / p99 (ms)", f"{m['latency_ms']['p50']:.2f} / {m['latency_ms']['p99']:.2f}"))
+        rows.append(
+            (
+                "latency p50 / p99 (ms)",
+                f"{m['latency_ms']['p50']:.2f} / {m['latency_ms']['p99']:.2f}",
+            )
+        )
     if "hover_thrust" in m:
-        rows.append(("hover thrust", ", ".join(f"{k} {v:.4f}" for k, v in m["hover_thrust"].items())))
+        rows.append(
+            ("hover thrust", ", ".join(f"{k} {v:.4f}" for k, v in m["hover_thrust"].items()))
+        )
     if "command_vs_law_rms_rad_s" in m:
         c = m["command_vs_law_rms_rad_s"]
-        rows.append(("recorded − law rates RMS (rad/s)", f"roll {c['roll']:.3f}, pitch {c['pitch']:.3f}"))
+        rows.append(
+            ("recorded − law rates RMS (rad/s)", f"roll {c['roll']:.3f}, pitch {c['pitch']:.3f}")
+        )
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
     for p in m.get("phases", []):
         r = p["rms_m"]
-        print(f"  phase {p['mode']:<14} {p['t0_s']:9.1f}–{p['t1_s']:9.1f} s  RMS "
-              + " / ".join(f"{r[a]:.3f}" for a in "xyz") + " m")
+        print(
+            f"  phase {p['mode']:<14} {p['t0_s']:9.1f}–{p['t1_s']:9.1f} s  RMS "
+            + " / ".join(f"{r[a]:.3f}" for a in "xyz")
+            + " m"
+        )
     for n in m["notes"]:
         print(f"  note: {n}")
 
@@ -96,11 +124,28 @@ def plots(data: FlightData, rep: Replay, out: Path) -> list[Path]:
     paths: list[Path] = []
     if ok.sum() > 1:
         L = rep.law
-        run = SimResult(t=rep.t_s[ok], p=rep.p[ok], v=rep.v[ok], n=rep.n[ok], omega=rep.omega[ok], T=L.thrust[ok],
-                        tau=L.tau[ok], V=L.V[ok], W=L.W[ok], xi=L.xi[ok], p_ref=rep.reference_enu[ok],
-                        n_star=L.n_star[ok], omega_star=L.omega_star[ok], omega_cl=L.omega_cl[ok], g=rep.g[ok],
-                        g_dot=rep.g_dot[ok], g_ddot=rep.g_ddot[ok])
-        paths.append(plot_fig2(run, out / "fig2.png", title=f"replay of {data.path.name} (paper frame, ENU)"))
+        run = SimResult(
+            t=rep.t_s[ok],
+            p=rep.p[ok],
+            v=rep.v[ok],
+            n=rep.n[ok],
+            omega=rep.omega[ok],
+            T=L.thrust[ok],
+            tau=L.tau[ok],
+            V=L.V[ok],
+            W=L.W[ok],
+            xi=L.xi[ok],
+            p_ref=rep.reference_enu[ok],
+            n_star=L.n_star[ok],
+            omega_star=L.omega_star[ok],
+            omega_cl=L.omega_cl[ok],
+            g=rep.g[ok],
+            g_dot=rep.g_dot[ok],
+            g_ddot=rep.g_ddot[ok],
+        )
+        paths.append(
+            plot_fig2(run, out / "fig2.png", title=f"replay of {data.path.name} (paper frame, ENU)")
+        )
         paths.append(plot_lyapunov(run, out / "lyapunov_xi.png"))
     fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
     for i, ax in enumerate(axes):
@@ -125,7 +170,9 @@ def plots(data: FlightData, rep: Replay, out: Path) -> list[Path]:
                 if rep.law_command_frd is not None:
                     ax.plot(rep.t_s, rep.law_command_frd[:, i], lw=0.8, label="law (recomputed)")
             else:
-                ax.plot(rep.t_s, rep.command["thrust"], lw=0.8, label="recorded thrust (normalised)")
+                ax.plot(
+                    rep.t_s, rep.command["thrust"], lw=0.8, label="recorded thrust (normalised)"
+                )
             ax.set_ylabel(names[i])
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
@@ -147,24 +194,45 @@ def _shade_modes(ax: Any, modes: list[tuple[float, str]], t: np.ndarray) -> None
         t1 = modes[i + 1][0] if i + 1 < len(modes) else t[-1]
         if t1 < t[0] or t0 > t[-1]:
             continue
-        ax.axvspan(max(t0, t[0]), min(t1, t[-1]), color=colors[names.index(name) % len(colors)], alpha=0.8, lw=0)
+        ax.axvspan(
+            max(t0, t[0]),
+            min(t1, t[-1]),
+            color=colors[names.index(name) % len(colors)],
+            alpha=0.8,
+            lw=0,
+        )
         ax.text(max(t0, t[0]), ax.get_ylim()[1], name, fontsize=6, va="top")
 
 
 def html_report(m: dict[str, Any], images: list[Path], out: Path) -> Path:
     """One self-contained HTML file: the metrics and every figure inlined."""
-    parts = ["<!doctype html><meta charset='utf-8'><title>vt-offboard replay</title>",
-             "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}td{padding:2px 8px}"
-             "img{max-width:100%}pre{background:#f6f6f6;padding:8px}</style>",
-             f"<h1>Replay of {html.escape(Path(m['file']).name)}</h1>", "<h2>Metrics</h2><table>"]
+    parts = [
+        "<!doctype html><meta charset='utf-8'><title>vt-offboard replay</title>",
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}td{padding:2px 8px}"
+        "img{max-width:100%}pre{background:#f6f6f6;padding:8px}</style>",
+        f"<h1>Replay of {html.escape(Path(m['file']).name)}</h1>",
+        "<h2>Metrics</h2><table>",
+    ]
     flat = {k: v for k, v in m.items() if k not in ("phases", "notes", "telemetry")}
     for k, v in flat.items():
         parts.append(f"<tr><td>{html.escape(k)}</td><td>{html.escape(json.dumps(v))}</td></tr>")
-    parts.append("</table><h2>Telemetry</h2><pre>" + html.escape(json.dumps(m["telemetry"], indent=1)) + "</pre>")
+    parts.append(
+        "</table><h2>Telemetry</h2><pre>"
+        + html.escape(json.dumps(m["telemetry"], indent=1))
+        + "</pre>"
+    )
     if m["phases"]:
-        parts.append("<h2>Flight phases</h2><pre>" + html.escape(json.dumps(m["phases"], indent=1)) + "</pre>")
+        parts.append(
+            "<h2>Flight phases</h2><pre>"
+            + html.escape(json.dumps(m["phases"], indent=1))
+            + "</pre>"
+        )
     if m["notes"]:
-        parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in m["notes"]) + "</ul>")
+        parts.append(
+            "<h2>Notes</h2><ul>"
+            + "".join(f"<li>{html.escape(n)}</li>" for n in m["notes"])
+            + "</ul>"
+        )
     for img in images:
         data = base64.b64encode(img.read_bytes()).decode()
         parts.append(f"<h2>{html.escape(img.stem)}</h2><img src='data:image/png;base64,{data}'>")
@@ -187,7 +255,9 @@ def run_replay(args: Any) -> int:
     traj = build_trajectory(**_trajectory_settings(args)) if args.trajectory else None
     t0 = time.perf_counter()
     data, rep, m = analyse(Path(args.log), ctrl, args.rate_hz, traj, quiet=False)
-    (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8")
+    (out / "metrics.json").write_text(
+        json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
+    )
     print(f"replay of {args.log}:")
     print_table(m)
     if not args.no_plots:
