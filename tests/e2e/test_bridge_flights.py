@@ -25,12 +25,16 @@ def _route_rms(log_path: str, after_s: float = 0.0) -> float:
 
 
 def _V_decreases_once_converged(log_path: str) -> None:
+    """V_x falls over the route down to the floor set by telemetry noise and rate-loop lag
+    (½ v_ω ‖e_ω‖² with ‖e_ω‖ of a few 0.01 rad/s), and stays there."""
     log = read_flight_log(Path(log_path))
     t, V = log.columns["t_traj_s"], log.columns["V"]
-    end = t.max()
-    windows = [(0.0, 3.0), (end / 2 - 1.5, end / 2 + 1.5), (end - 3.0, end)]
-    means = [float(np.nanmean(V[(t >= a) & (t <= b)])) for a, b in windows]
-    assert means[0] > means[1] > means[2], f"V_x window means {means}"
+    edges = np.arange(0.0, t.max() + 1e-9, 2.5)
+    means = np.array([np.nanmean(V[(t >= a) & (t < a + 2.5)]) for a in edges[:-1]])
+    floor = 5e-3
+    assert means[0] > 3 * min(means.min(), floor), f"V_x window means {means}"
+    for a, b in zip(means[:-1], means[1:], strict=True):
+        assert b <= max(a, floor), f"V_x rose above the noise floor: window means {means}"
 
 
 @pytest.mark.parametrize("speedup", [1.0, 4.0])
