@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,7 @@ def _V_decreases_once_converged(log_path: str) -> None:
     means = np.array([np.nanmean(V[(t >= a) & (t < a + 2.5)]) for a in edges[:-1]])
     floor = 5e-3
     assert means[0] > 3 * min(means.min(), floor), f"V_x window means {means}"
-    for a, b in zip(means[:-1], means[1:], strict=True):
+    for a, b in itertools.pairwise(means):
         assert b <= max(a, floor), f"V_x rose above the noise floor: window means {means}"
 
 
