@@ -23,7 +23,7 @@ def main() -> None:
     args = [rng.normal(size=3) * 0.3 for _ in range(7)]
     args[2] = np.array([0.1, -0.05, 1.0]) / np.linalg.norm([0.1, -0.05, 1.0])
     args[4] = np.array([0.3, -0.2, 9.81])
-    reps, rounds = 2000, 15
+    reps, rounds = 2000, 31
     per_round = []
     for _ in range(rounds):
         t0 = time.perf_counter()
@@ -31,8 +31,8 @@ def main() -> None:
             ctrl.evaluate(*args)
         per_round.append((time.perf_counter() - t0) / reps * 1e6)
     print(
-        f"evaluate (single state):    median {statistics.median(per_round):7.2f} µs"
-        "   (target ≤ 20 µs)"
+        f"evaluate (single state):    median {statistics.median(per_round):7.2f} µs, "
+        f"best round {min(per_round):7.2f} µs   (target ≤ 20 µs)"
     )
     vals = [tuple(a.tolist()) for a in args]
     t0 = time.perf_counter()

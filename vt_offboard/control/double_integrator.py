@@ -19,8 +19,8 @@ Components are floats or (N,) arrays (see :mod:`vt_offboard.control.geometry`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal, NamedTuple, Protocol
+from dataclasses import dataclass, field
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -184,6 +184,7 @@ class SaturatedPD:
     z: AxisGains = AxisGains()
     lyapunov: Literal["A", "B"] = "A"
     beta_B: tuple[float, float] | None = None
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.lyapunov not in ("A", "B"):
@@ -214,14 +215,37 @@ class SaturatedPD:
 
     def jet(self, p: Vec, v: Vec) -> SeparableJet:
         """The law, ``V_di``, its gradient and second derivatives at ``(p, v)``."""
-        b_xy, b_z = self.betas
-        xy, z = self.xy, self.z
-        axis = _axis_A if self.lyapunov == "A" else _axis_B
-        ax = axis(p[0], v[0], xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy)
-        ay = axis(p[1], v[1], xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy)
-        az = axis(p[2], v[2], z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z)
-        u, V, gp, gv, up, uv, upp, uvv, gvp, gvv = zip(ax, ay, az, strict=True)
-        return SeparableJet(u, V[0] + V[1] + V[2], gp, gv, up, uv, upp, uvv, gvp, gvv)
+        axis, cxy, cz = self._plan
+        x = axis(p[0], v[0], *cxy)
+        y = axis(p[1], v[1], *cxy)
+        z = axis(p[2], v[2], *cz)
+        return SeparableJet(
+            (x[0], y[0], z[0]),
+            x[1] + y[1] + z[1],
+            (x[2], y[2], z[2]),
+            (x[3], y[3], z[3]),
+            (x[4], y[4], z[4]),
+            (x[5], y[5], z[5]),
+            (x[6], y[6], z[6]),
+            (x[7], y[7], z[7]),
+            (x[8], y[8], z[8]),
+            (x[9], y[9], z[9]),
+        )
+
+    @property
+    def _plan(self) -> tuple[Any, tuple[float, ...], tuple[float, ...]]:
+        """The axis function and its constants, computed once (the jet runs every cycle)."""
+        plan = self._cache.get("plan")
+        if plan is None:
+            b_xy, b_z = self.betas
+            xy, z = self.xy, self.z
+            plan = (
+                _axis_A if self.lyapunov == "A" else _axis_B,
+                (xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy),
+                (z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z),
+            )
+            self._cache["plan"] = plan
+        return plan  # type: ignore[no-any-return]
 
 
 def _axis_A(

@@ -297,6 +297,7 @@ class VectorThrustController:
 
 
 _INPUTS = ("p", "v", "n", "omega", "g", "g_dot", "g_ddot")
+_F64 = np.dtype(np.float64)
 _SCALARS = frozenset({"thrust", "V", "W", "xi"})
 
 
@@ -321,7 +322,12 @@ def _as3(name: str, x: ArrayLike) -> Vec:
 
 def _validated(*args: ArrayLike) -> list[Vec]:
     """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-tuples, checked."""
-    vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
+    try:  # the common case: float64 arrays of shape (3,)
+        vals = [tuple(x.tolist()) for x in args if x.shape == (3,) and x.dtype == _F64]  # type: ignore[union-attr]
+    except AttributeError:
+        vals = []
+    if len(vals) != 7:
+        vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
     # One sum catches any NaN or inf (they propagate); the slow path only names the culprit.
     if not math.isfinite(sum(map(sum, vals))):
         bad = [n for n, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
