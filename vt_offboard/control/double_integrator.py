@@ -245,7 +245,7 @@ class SaturatedPD:
                 (z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z),
             )
             self._cache["plan"] = plan
-        return plan  # type: ignore[no-any-return]
+        return plan
 
 
 def _axis_A(
