@@ -7,6 +7,7 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from sitl_mock.autopilot import Flavour
@@ -76,6 +77,12 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--gusts", type=float, default=0.0, help="gust standard deviation (m/s)")
     ap.add_argument(
+        "--drag",
+        type=float,
+        default=None,
+        help="linear drag (N per m/s) overriding the vehicle's; wind needs drag > 0",
+    )
+    ap.add_argument(
         "--noise", action="store_true", help="add typical estimator noise to the telemetry"
     )
     ap.add_argument("--latency-ms", type=float, default=0.0, help="telemetry latency (ms)")
@@ -95,6 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         vehicle = VehicleParams.from_file(args.vehicle) if args.vehicle else VehicleParams()
+        if args.drag is not None:
+            vehicle = replace(vehicle, linear_drag_n_per_m_s=args.drag)
         cfg = MockConfig(
             flavour=Flavour(args.autopilot),
             bind=args.bind,

@@ -128,6 +128,12 @@ class MockConfig:
             raise ValueError(f"physics rate must be ≥ 400 Hz, got {self.physics_hz}")
         if self.latency_s < 0:
             raise ValueError("latency must be ≥ 0 s")
+        w = self.wind
+        windy = any(abs(c) > 0 for c in w.mean_ned) or w.gust_std_m_s > 0
+        if windy and self.vehicle.linear_drag_n_per_m_s <= 0:
+            raise ValueError(
+                "wind acts through linear drag: give the vehicle linear_drag_n_per_m_s > 0"
+            )
 
 
 class MockEndpoint:

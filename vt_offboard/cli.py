@@ -382,6 +382,12 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         g.add_argument(
             "--arm", action="store_true", help="arm the vehicle (otherwise it must be armed)"
         )
+        g.add_argument(
+            "--heartbeat-wait-s",
+            type=float,
+            default=10.0,
+            help="how long to wait for the autopilot's first HEARTBEAT (s)",
+        )
     g.add_argument(
         "--autopilot",
         choices=("auto", "px4", "ardupilot"),
@@ -402,6 +408,7 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
     )
     g.add_argument(
         "--log",
+        "--out",
         dest="log_dir",
         default=None if not demo else "out/demo",
         help="directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic)",
@@ -506,6 +513,7 @@ def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
         log_dir=Path(args.log_dir) if args.log_dir else None,
         hover_thrust=args.hover_thrust,
         fix_guid_options=args.fix_guid_options,
+        discover_timeout_s=getattr(args, "heartbeat_wait_s", 10.0),
         flight=FlightConfig(
             estimate_hover=not args.no_hover_estimate,
             rate_source=args.rate_source,
@@ -606,25 +614,30 @@ def _load_toml_defaults(ap: argparse.ArgumentParser, argv: Sequence[str] | None)
         data = tomllib.loads(Path(known.config).read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"cannot read {known.config}: {exc}") from exc
+    # which subcommand: the first of its names in argv
     subs: Any = ap._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    for parser in subs.values():
-        dests = {a.dest for a in parser._actions}
-        flat = {
-            k.replace("-", "_"): (
-                ",".join(map(str, v)) if isinstance(v, list) and k != "trajectory" else v
-            )
-            for k, v in data.items()
-        }
-        unknown = sorted(set(flat) - dests)
-        if unknown and parser.prog.endswith(("fly", "demo")):
-            raise ConfigError(f"{known.config}: unknown settings {unknown}")
-        parser.set_defaults(
-            **{
-                k: ([v] if k == "trajectory" and isinstance(v, str) else v)
-                for k, v in flat.items()
-                if k in dests
-            }
-        )
+    command = next((a for a in (argv or sys.argv[1:]) if a in subs), None)
+    if command is None:
+        return
+    parser = subs[command]
+    keys: dict[str, str] = {}  # TOML key (long option, - or _) → argparse dest
+    for action in parser._actions:
+        keys[action.dest] = action.dest
+        for opt in action.option_strings:
+            if opt.startswith("--"):
+                keys[opt[2:].replace("-", "_")] = action.dest
+    defaults: dict[str, Any] = {}
+    for key, value in data.items():
+        dest = keys.get(key.replace("-", "_"))
+        if dest is None or dest in ("config", "help"):
+            raise ConfigError(f"{known.config}: unknown setting {key!r} for '{command}'")
+        if dest == "trajectory":
+            defaults[dest] = [value] if isinstance(value, str) else [str(v) for v in value]
+        elif isinstance(value, list):  # gains_xy = [0.5, 0.5, 0.5, 0.5] → "0.5,0.5,0.5,0.5"
+            defaults[dest] = ",".join(map(str, value))
+        else:
+            defaults[dest] = value
+    parser.set_defaults(**defaults)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

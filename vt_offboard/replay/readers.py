@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -384,16 +385,44 @@ def read_bin(path: Path) -> FlightData:
     return d
 
 
+def _progress_bar(path: Path) -> Callable[[float], None] | None:
+    """A text progress bar on stderr for logs big enough to make a person wait (> 20 MB)."""
+    if path.stat().st_size < 20_000_000:
+        return None
+
+    def show(fraction: float) -> None:
+        n = int(30 * fraction)
+        print(
+            f"\rreading {path.name} [{'#' * n}{'.' * (30 - n)}] {fraction * 100:5.1f} %",
+            end="" if fraction < 1 else "\n",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return show
+
+
 def _messages(mlog: Any, d: FlightData, why: str, **match: Any) -> Iterator[Any]:
     """pymavlink's messages until the end or a corrupt tail (noted); closes the file."""
+    show = _progress_bar(d.path)
+    size = max(1, d.path.stat().st_size)
+    count = 0
     try:
         while True:
+            count += 1
+            if show is not None and count % 20000 == 0:
+                pos = getattr(mlog, "offset", None)
+                if pos is None and hasattr(mlog, "f"):
+                    pos = mlog.f.tell()
+                show(min(1.0, (pos or 0) / size))
             try:
                 m = mlog.recv_match(**match)
             except Exception as exc:  # a corrupt tail: keep what was read
                 d.notes.append(f"{why}: {exc}")
                 return
             if m is None:
+                if show is not None:
+                    show(1.0)
                 return
             yield m
     finally:

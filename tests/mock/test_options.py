@@ -1,0 +1,130 @@
+"""sitl_mock's optional effects (wind, noise, latency, truth log) and its command line."""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from sitl_mock.dynamics import Quadrotor
+from sitl_mock.endpoint import MockConfig, NoiseConfig, WindConfig
+from sitl_mock.vehicle import VehicleParams
+from tests.mock.client import Client
+from tests.mock.conftest import make_mock, wait_ready, wait_sim
+
+
+def test_wind_pushes_through_linear_drag() -> None:
+    P = replace(VehicleParams(), linear_drag_n_per_m_s=0.5)
+    q = Quadrotor(P)
+    q.set_pose((0.0, 0.0, -1e4), (1.0, 0.0, 0.0, 0.0))
+    for _ in range(400):
+        q.step(0.0025, (0.0, 0.0, 0.0, 0.0), wind_ned=(0.0, 2.0, 0.0))
+    s = q.state()
+    # dv_e/dt = k (w − v)/m: v_e(t) = w (1 − e^(−k t/m)) after 1 s
+    assert s.velocity_ned[1] == pytest.approx(2.0 * (1 - math.exp(-0.5 * 1.0)), rel=1e-6)
+
+
+def test_wind_without_drag_is_refused() -> None:
+    with pytest.raises(ValueError, match="linear drag"):
+        MockConfig(wind=WindConfig(mean_ned=(1.0, 0.0, 0.0)))
+
+
+def test_sensor_noise_reaches_the_telemetry_not_the_physics() -> None:
+    with make_mock(noise=NoiseConfig(position_m=0.05)) as mock:
+        c = Client(mock.address)
+        try:
+            wait_ready(mock)
+            t0 = time.monotonic()
+            wait_sim(mock, 1.0)
+            zs = [m.z for m in c.of_type("LOCAL_POSITION_NED", since=t0)]
+            mean = sum(zs) / len(zs)
+            sd = math.sqrt(sum((z - mean) ** 2 for z in zs) / (len(zs) - 1))
+            assert sd == pytest.approx(0.05, rel=0.35)
+            assert mock.truth().position_ned == (0.0, 0.0, 0.0)
+        finally:
+            c.close()
+
+
+def test_latency_delays_the_telemetry() -> None:
+    with make_mock(latency_s=0.2) as mock:
+        c = Client(mock.address)
+        try:
+            wait_ready(mock)
+            c.conn.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            c.conn.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 5.0)  # takeoff to 5 m
+            wait_sim(mock, 1.2)  # climbing at ~2 m/s
+            with mock.lock:
+                truth_z, t_now = mock.truth().position_ned[2], mock.sim_time_s
+            lp = c.wait_for(
+                "LOCAL_POSITION_NED", lambda m: m.time_boot_ms / 1000 >= t_now - 0.01, timeout=2
+            )
+            reported = lp.z - mock.config.local_origin_offset_ned[2]
+            climb = -mock.truth().velocity_ned[2]
+            assert climb > 0.5
+            assert reported - truth_z == pytest.approx(0.2 * climb, rel=0.5), (
+                "reported lags by 0.2 s"
+            )
+        finally:
+            c.close()
+
+
+def test_truth_log_is_written(tmp_path: Path) -> None:
+    path = tmp_path / "truth.csv"
+    with make_mock(truth_log=path) as mock:
+        wait_sim(mock, 1.0)
+    with path.open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:4] == ["t_s", "x_ned", "y_ned", "z_ned"]
+    assert len(rows) > 30
+
+
+def test_cli_help_and_a_short_run(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "sitl_mock.cli", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    for opt in (
+        "--autopilot",
+        "--speedup",
+        "--bind",
+        "--target",
+        "--wind",
+        "--noise",
+        "--truth-log",
+    ):
+        assert opt in out
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sitl_mock.cli",
+            "--bind",
+            "127.0.0.1:0",
+            "--no-target",
+            "--duration",
+            "0.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=20,
+        check=False,
+    )
+    assert run.returncode == 0
+    assert "sitl-mock (px4)" in run.stdout
+    bad = subprocess.run(
+        [sys.executable, "-m", "sitl_mock.cli", "--speedup", "-1"],
+        capture_output=True,
+        text=True,
+        timeout=20,
+        check=False,
+    )
+    assert bad.returncode == 2
+    assert "speedup" in bad.stderr
