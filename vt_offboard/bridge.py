@@ -183,8 +183,8 @@ class Bridge:
         s.on_pass = self._on_pass
         for msg_id, hz in (
             (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, cfg.rate_hz),
-            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50.0),
-            (mavlink.MAVLINK_MSG_ID_ODOMETRY, 50.0),
+            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, cfg.rate_hz),
+            (mavlink.MAVLINK_MSG_ID_ODOMETRY, cfg.rate_hz),
             (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
             (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
         ):
@@ -435,9 +435,11 @@ class Bridge:
                 start = self.supervisor.start_enu
                 height = -e.position_ned[2] - (start[2] if start is not None else 0.0)
                 airborne = s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR or height > 0.3
-                cyc = law.step(
-                    now, e.position_ned, e.velocity_ned, e.q_wxyz, e.rates_frd, imu, airborne
-                )
+                # Position streams are slower than attitude: bring the position to the cycle's time
+                # with its velocity (the supervisor bounds the age), or a moving reference would see
+                # a saw-tooth error of v × (sample age).
+                pos_now = e.position_ned + e.velocity_ned * max(0.0, now - e.t_pos_s)
+                cyc = law.step(now, pos_now, e.velocity_ned, e.q_wxyz, e.rates_frd, imu, airborne)
             except InvalidStateError as exc:
                 action, verdict = (
                     Action.FALLBACK,
