@@ -282,6 +282,7 @@ class Bridge:
         assert s.telem is not None
         assert self._t_fly0 is not None
         reboots = s.telem.reboots
+        left_at: float | None = None
         try:
             while True:
                 s.spin(0.002)
@@ -299,7 +300,13 @@ class Bridge:
                     self._abort = f"no HEARTBEAT for {self.cfg.heartbeat_timeout_s:g} s: link lost"
                     self.report.outcome = "link"
                     break
-                if not offboard.is_offboard(kind, hb.custom_mode) and now - self._t_fly0 > 1.0:
+                if offboard.is_offboard(kind, hb.custom_mode) or now - self._t_fly0 <= 1.0:
+                    left_at = None
+                elif left_at is None:
+                    left_at = wall
+                elif (
+                    wall - left_at > 0.1
+                ):  # a reboot shows first as a new mode: let its clock speak
                     mode = offboard.mode_name(kind, hb.custom_mode)
                     self._abort = f"the autopilot left offboard control (mode {mode})"
                     self.report.outcome = "aborted"

@@ -86,6 +86,7 @@ def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path
         ) as exc:
             fly(mock, tmp_path)
         assert "not available" in str(exc.value)
+        time.sleep(0.1)  # what was already on the wire lands
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
         time.sleep(0.5)
         assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n
@@ -124,6 +125,7 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
         with pytest.raises(LinkTimeout, match="HEARTBEAT"):
             fly(mock, tmp_path, duration_s=20.0)
         assert time.monotonic() - t0 < 30
+        time.sleep(0.1)  # what was already on the wire lands
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
         time.sleep(0.3)
         assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n, (
