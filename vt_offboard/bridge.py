@@ -285,7 +285,7 @@ class Bridge:
         left_at: float | None = None
         try:
             while True:
-                s.spin(0.002)
+                s.spin(self._wait_s())
                 wall = time.monotonic()
                 now = s.telem.clock.now(wall)
                 if s.telem.reboots != reboots:
@@ -368,6 +368,16 @@ class Bridge:
                 if hb and not hb.armed:
                     break
 
+    def _wait_s(self) -> float:
+        """How long the loop may sleep in ``select``: until the next minimum-rate setpoint is due
+        (converted to local time with the clock model), at most 20 ms; new data wakes it at once."""
+        s = self.session
+        if s is None or s.telem is None:
+            return 0.005
+        now = s.telem.clock.now(time.monotonic())
+        due = (self._next_out_ap - now) / max(s.telem.clock.rate, 1e-3)
+        return min(max(due, 0.0), 0.02)
+
     # -- every pass of the receive loop -----------------------------------------------------------
     def _on_pass(self, new_att: bool, recv_wall: float, wall: float) -> None:
         s = self.session
@@ -376,7 +386,9 @@ class Bridge:
         now = s.telem.clock.now(wall)
         if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
             return
-        self._next_out_ap = now + 1.0 / self.cfg.rate_hz
+        # after a sample-driven cycle the timer waits a little longer than one period, so that
+        # telemetry at about the minimum rate does not get an extra timer cycle between samples
+        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.cfg.rate_hz
         if self.phase == "prestream":
             self._send_idle()
             return

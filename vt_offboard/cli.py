@@ -73,6 +73,12 @@ log = logging.getLogger("vt_offboard")
 def _add_law_options(ap: argparse.ArgumentParser, gravity: float = 9.81) -> None:
     g = ap.add_argument_group("control law (defaults: the paper's Section V)")
     g.add_argument(
+        "--gains",
+        default=None,
+        metavar="KP,KV,SP,SV",
+        help="saturated PD gains on every axis (shorthand for the same --gains-xy and --gains-z)",
+    )
+    g.add_argument(
         "--gains-xy",
         default="0.5,0.5,0.5,0.5",
         metavar="KP,KV,SP,SV",
@@ -248,8 +254,8 @@ def _law_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword arguments of :func:`build_controller` (also stored in every log's metadata)."""
     g_box = parse_floats(args.g_box, 2, "--g-box")
     return {
-        "gains_xy": list(parse_floats(args.gains_xy, 4, "--gains-xy")),
-        "gains_z": list(parse_floats(args.gains_z, 4, "--gains-z")),
+        "gains_xy": list(parse_floats(args.gains or args.gains_xy, 4, "--gains-xy")),
+        "gains_z": list(parse_floats(args.gains or args.gains_z, 4, "--gains-z")),
         "lyapunov": args.lyapunov,
         "v_theta": args.vtheta,
         "v_theta_k": args.vtheta_k,

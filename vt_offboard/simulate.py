@@ -83,7 +83,7 @@ def simulate(
     trajectory: Trajectory,
     duration_s: float = 20.0,
     *,
-    dt_s: float = 0.002,
+    dt_s: float = 0.005,
     output_dt_s: float = 0.01,
     initial: InitialState | None = None,
 ) -> SimResult:

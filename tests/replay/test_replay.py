@@ -129,3 +129,28 @@ def test_synthetic_log_with_a_known_error_gives_the_known_metrics(tmp_path: Path
     assert met["telemetry"]["position"]["max_gap_s"] == pytest.approx(0.02, rel=1e-3)
     assert met["phases"][0]["mode"] == "OFFBOARD"
     assert np.all(rep.p[:, 2] == pytest.approx(-0.05, abs=1e-6))
+
+
+def test_replay_with_other_gains_changes_the_law_but_not_the_state(tmp_path: Path) -> None:
+    ctrl = paper_controller()
+    run = simulate(ctrl, paper_trajectory(), 4.0)
+    path = write_flight_log(tmp_path / "run.npz", flight_log_columns(run), {"source": "simulate"})
+    assert main(["replay", str(path), "--out", str(tmp_path / "a"), "--no-plots"]) == 0
+    assert (
+        main(
+            [
+                "replay",
+                str(path),
+                "--out",
+                str(tmp_path / "b"),
+                "--no-plots",
+                "--gains",
+                "1,1,0.5,0.5",
+            ]
+        )
+        == 0
+    )
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert a["tracking_rms_m"] == b["tracking_rms_m"]  # the flown state is the log's
+    assert a["thrust_cl_range_m_s2"] != b["thrust_cl_range_m_s2"]  # the law is the given one
