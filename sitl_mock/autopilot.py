@@ -14,11 +14,11 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum, StrEnum
 
-from sitl_mock.dynamics import BodyState, Quadrotor, euler_from_q
+from sitl_mock.dynamics import BodyState, Quadrotor
 from sitl_mock.flight_control import PositionController, attitude_rates, heading, q_from_thrust_dir
 from sitl_mock.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
 from sitl_mock.rate_loop import RateController
-from sitl_mock.vehicle import GRAVITY, VehicleParams
+from sitl_mock.vehicle import VehicleParams
 
 log = logging.getLogger("sitl_mock")
 
@@ -49,7 +49,6 @@ class Flavour(StrEnum):
 class Behaviour(Enum):
     """What the mock flies in a mode."""
 
-    IDLE = "idle"  # modes that need a pilot: hold the last attitude level, thrust at hover
     HOLD = "hold"
     LAND = "land"
     TAKEOFF = "takeoff"
@@ -472,11 +471,3 @@ class Autopilot:
             self.mode = PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)]
         self._failsafe = False
         self.say(SEV_INFO, why)
-
-    def euler(self) -> tuple[float, float, float]:
-        """Roll, pitch, yaw (rad) of the truth."""
-        return euler_from_q(self.state.q_wxyz)
-
-    def specific_force_ned_up(self) -> float:
-        """For tests: commanded collective acceleration (m/s²) at the current thrust."""
-        return self._thrust_cmd / self.vehicle.hover_thrust * GRAVITY

@@ -35,7 +35,7 @@ from sitl_mock.autopilot import (
     Flavour,
 )
 from sitl_mock.dynamics import BodyState, euler_from_q, q_from_euler, rotation_ned_frd
-from sitl_mock.vehicle import GRAVITY, VehicleParams
+from sitl_mock.vehicle import VehicleParams
 
 log = logging.getLogger("sitl_mock")
 
@@ -367,8 +367,7 @@ class MockEndpoint:
         if ap.flavour is Flavour.PX4:
             autopilot = mavlink.MAV_AUTOPILOT_PX4
             base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-            if ap.mode.behaviour is not Behaviour.IDLE:
-                base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         else:
             autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
             base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
@@ -728,8 +727,3 @@ def _param_name(raw: object) -> str:
     if isinstance(raw, bytes):
         raw = raw.decode("ascii", errors="replace")
     return str(raw).rstrip("\x00")
-
-
-def analytic_hover_thrust(params: VehicleParams) -> float:
-    """``m g / (4 T_max)``, for tests and documentation."""
-    return params.mass_kg * GRAVITY / (4.0 * params.max_thrust_per_rotor_n)

@@ -139,7 +139,6 @@ class Bridge:
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._t_fly_end: float | None = None
-        self._wall_fly0 = 0.0
         self._last_save = 0.0
         self._errors: list[float] = []
         self._err_t: list[float] = []
@@ -261,7 +260,6 @@ class Bridge:
         anchor = self.law.start(now, e.position_ned, e.q_wxyz)
         self.supervisor.arm_fence(e.position_ned)
         self._t_fly0 = now
-        self._wall_fly0 = time.monotonic()
         if self.logw:
             self.logw.meta["anchor"] = asdict(anchor)
         self.phase = "flying"

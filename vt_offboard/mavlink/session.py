@@ -182,12 +182,6 @@ class Session:
                 return texts[-1] if texts else ""
             self.spin(0.01)
 
-    def last_text(self, within_s: float = 1.0) -> str:
-        """The autopilot's last STATUSTEXT if recent (the reason behind a refusal)."""
-        if self.texts and time.monotonic() - self.texts[-1][0] <= within_s:
-            return self.texts[-1][2]
-        return ""
-
     def set_interval(self, msg_id: int, rate_hz: float) -> bool:
         """SET_MESSAGE_INTERVAL; False (and a log line) when the autopilot refuses it."""
         try:
