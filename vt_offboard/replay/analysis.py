@@ -256,9 +256,10 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
             m["hover_thrust"] = {"first": float(h[0]), "last": float(h[-1])}
     elif rep.command and np.isfinite(rep.command["thrust"]).any():
         level = (rep.n[:, 2] > math.cos(math.radians(5))) & (np.linalg.norm(rep.v, axis=1) < 0.3)
-        thr = rep.command["thrust"][level & np.isfinite(rep.command["thrust"])]
+        thr = rep.command["thrust"]
+        thr = thr[level & np.isfinite(thr) & (thr > 0.1)]  # > 0.1: not idling on the ground
         if len(thr):
-            m["hover_thrust"] = {"median_level_slow": float(np.median(thr))}
+            m["hover_thrust"] = {"median_level_slow_airborne": float(np.median(thr))}
     if rep.law_command_frd is not None:
         rec = rep.command["rates_frd"]
         d = (rep.law_command_frd - rec)[:, :2][ok]

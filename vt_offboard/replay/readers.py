@@ -310,12 +310,14 @@ def read_ulog(path: Path) -> FlightData:
             )
             break
     rs = ds("vehicle_rates_setpoint")
+    ts = ds("vehicle_thrust_setpoint")  # the collective actually commanded (body z, up = −z)
     if rs is not None and len(rs["timestamp"]):
-        thrust = (
-            -rs["thrust_body[2]"]
-            if "thrust_body[2]" in rs
-            else np.full(len(rs["timestamp"]), np.nan)
-        )
+        if ts is not None and len(ts["timestamp"]) > 1:
+            thrust = np.interp(rs["timestamp"], ts["timestamp"], -ts["xyz[2]"])
+        elif "thrust_body[2]" in rs:
+            thrust = -rs["thrust_body[2]"]
+        else:
+            thrust = np.full(len(rs["timestamp"]), np.nan)
         d.command = Topic(
             rs["timestamp"] * 1e-6,
             {"rates_frd": np.column_stack([rs["roll"], rs["pitch"], rs["yaw"]]), "thrust": thrust},
