@@ -61,8 +61,8 @@ class RadialJet:
             np.einsum("ijk,j,k->i", self.Hp, a, a) + np.einsum("ijk,j,k->i", self.Hv, b, b)
         )  # type: ignore[return-value]
 
-    def dgrad_v(self, dp: Vec, dv: Vec) -> Vec:
-        return tuple(np.asarray(dv, dtype=float))  # ∂V/∂v = v
+    def dgrad_v(self, dp: Vec, dv: Vec) -> Vec:  # noqa: ARG002 (∂V/∂v = v does not depend on p)
+        return tuple(np.asarray(dv, dtype=float))
 
 
 @dataclass(frozen=True)
