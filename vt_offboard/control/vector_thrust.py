@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, W_di
-from vt_offboard.control.geometry import Vec, axpy, cross, dot, norm, proj, scale, sub
+from vt_offboard.control.geometry import Vec, dot
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -141,7 +141,7 @@ class VectorThrustController:
         ncl = scale(iN, Tc)  # (14)
         T = dot(n, Tc)  # (19)
         a = sub(scale(T, n), g)  # v̇ = T^cl n − g along (1)
-        Tc_d = axpy(1.0, gd, jet.du(v, a))  # d/dt Tcl
+        Tc_d = add(gd, jet.du(v, a))  # d/dt Tcl
         om_n = scale(iN, cross(ncl, Tc_d))  # (17)
         xi = 1.0 - dot(n, ncl)  # (22)
         Vth, Vth1, Vth2 = self.v_theta.eval(xi)
@@ -154,14 +154,14 @@ class VectorThrustController:
         n_d = cross(w, n)
         T_d = dot(n_d, Tc) + dot(n, Tc_d)
         a_d = sub(axpy(T_d, n, scale(T, n_d)), gd)
-        Tc_dd = axpy(1.0, gdd, axpy(1.0, jet.du(a, a_d), jet.d2u(v, a)))
+        Tc_dd = add(gdd, add(jet.du(a, a_d), jet.d2u(v, a)))
         N_d = dot(ncl, Tc_d)
         ncl_d = scale(iN, axpy(-N_d, ncl, Tc_d))
-        om_n_d = scale(iN, sub(axpy(1.0, cross(ncl_d, Tc_d), cross(ncl, Tc_dd)), scale(N_d, om_n)))
+        om_n_d = scale(iN, sub(add(cross(ncl_d, Tc_d), cross(ncl, Tc_dd)), scale(N_d, om_n)))
         xi_d = -dot(n_d, ncl) - dot(n, ncl_d)
         c_d = (N_d - c * Vth2 * xi_d) / Vth1
-        Sn_gv_d = axpy(1.0, cross(n_d, jet.grad_v), cross(n, jet.dgrad_v(v, a)))
-        ncl_x_n_d = axpy(1.0, cross(ncl_d, n), cross(ncl, n_d))
+        Sn_gv_d = add(cross(n_d, jet.grad_v), cross(n, jet.dgrad_v(v, a)))
+        ncl_x_n_d = add(cross(ncl_d, n), cross(ncl, n_d))
         tau_w = sub(
             sub(om_n_d, scale(k_theta, ncl_x_n_d)),
             axpy(c_d, Sn_gv, scale(c, Sn_gv_d)),
