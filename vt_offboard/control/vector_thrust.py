@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, W_di
-from vt_offboard.control.geometry import Vec, dot
+from vt_offboard.control.geometry import Vec, add, axpy, cross, dot, norm, proj, scale, sub
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
