@@ -216,7 +216,8 @@ class VectorThrustController:
         vals = _validated(p, v, n, omega, g, g_dot, g_ddot)
         r = self._kernel(*vals)
         xi = float(r[5])  # type: ignore[arg-type]
-        self._check_result(xi, math.isfinite(xi))
+        if not xi < self.v_theta.eps:  # also false for NaN
+            self._check_result(xi, math.isfinite(xi))
         m = np.array((*r[6:], r[1], r[2]))  # one allocation; the fields are row views
         return LawOutput(
             float(r[0]),  # type: ignore[arg-type]
@@ -323,7 +324,8 @@ def _as3(name: str, x: ArrayLike) -> Vec:
 def _validated(*args: ArrayLike) -> list[Vec]:
     """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-tuples, checked."""
     try:  # the common case: float64 arrays of shape (3,)
-        vals = [tuple(x.tolist()) for x in args if x.shape == (3,) and x.dtype == _F64]  # type: ignore[union-attr]
+        # lists index like the tuples the kernel is typed for, and skip a copy
+        vals = [x.tolist() for x in args if x.shape == (3,) and x.dtype == _F64]  # type: ignore[union-attr]
     except AttributeError:
         vals = []
     if len(vals) != 7:
