@@ -156,8 +156,10 @@ def foreign_replay(
         notes.append(
             f"{int((~law.valid).sum())} samples outside the law's admissible set or invalid"
         )
+    # report times from the start of the overlap (logs stamp in boot or UNIX time)
+    data.modes = [(tm - t0, name) for tm, name in data.modes]
     rep = Replay(
-        t,
+        t - t0,
         p,
         v,
         n,
