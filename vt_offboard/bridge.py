@@ -272,7 +272,7 @@ class Bridge:
 
     @property
     def law_takeoff_s(self) -> float:
-        """Length of the run-up before the route (s)."""
+        """Length of the transfer before the route (s)."""
         return self.law.cfg.takeoff_s if self.law else 0.0
 
     # -- the loop -------------------------------------------------------------------------------

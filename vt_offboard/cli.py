@@ -135,7 +135,7 @@ def _add_trajectory_options(ap: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--trajectory",
         nargs="+",
-        metavar="NAME [FILE]",
+        metavar=("NAME", "FILE"),
         default=None,
         help=f"reference ({', '.join(TRAJECTORIES)}): the paper's p_d, hover, circle, "
         "lissajous (figure-eight) or 'waypoints FILE'; "
@@ -404,7 +404,7 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         "--duration",
         type=float,
         default=20.0,
-        help="time on the route after the run-up (s, autopilot clock)",
+        help="time on the route, after the --takeoff-s transfer (s, autopilot clock)",
     )
     g.add_argument(
         "--rate-hz",

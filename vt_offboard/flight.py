@@ -97,7 +97,7 @@ class Anchor:
 class Cycle(NamedTuple):
     """One evaluation: the law's inputs and outputs (paper frame) and the command (MAVLink).
 
-    ``t_traj_s`` is the route's clock: negative during the run-up, 0 where the route begins.
+    ``t_traj_s`` is the route's clock: negative during the transfer, 0 where the route begins.
     """
 
     t_traj_s: float

@@ -148,10 +148,11 @@ def plot_tracking(log: FlightLog, path: Path) -> Path:
             a.fill_between(
                 t, 0, 1, where=fb, color="tab:red", alpha=0.15, transform=a.get_xaxis_transform()
             )
-            a.axvspan(t[0], 0.0, color="tab:blue", alpha=0.05) if t[0] < 0 else None
+            if t[0] < 0:
+                a.axvspan(t[0], 0.0, color="tab:blue", alpha=0.05)
     for a in axes[1]:
-        a.set_xlabel("route time (s; < 0: run-up)")
-    fig.suptitle("flight: vehicle vs reference (red: fallback, blue: run-up)")
+        a.set_xlabel("route time (s; < 0: transfer to the route's first point)")
+    fig.suptitle("flight: vehicle vs reference (red: fallback, blue: transfer)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
