@@ -19,7 +19,7 @@ pytestmark = pytest.mark.e2e
 
 
 def test_demo_flies_and_plots(tmp_path: Path) -> None:
-    rc = main(["demo", "--speedup", "6", "--duration", "4", "--out", str(tmp_path)])
+    rc = main(["demo", "--speedup", "4", "--duration", "4", "--out", str(tmp_path)])
     assert rc == 0
     for name in ("flight.npz", "flight.tlog", "fig2.png", "lyapunov.png", "tracking.png"):
         assert (tmp_path / name).stat().st_size > 1000, name
@@ -36,10 +36,10 @@ def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:
         f'trajectory = ["waypoints", "{route}"]\nduration = 8.0\nrate_hz = 80\nspeed = 0.6\n'
         f'log = "{tmp_path / "log"}"\narm = true\n'
     )
-    with SitlMock(mock_config(6.0)) as mock:
+    with SitlMock(mock_config(3.0)) as mock:
         host, port = mock.address
         rc = main(["fly", "--config", str(cfg), "--connect", f"udpout:{host}:{port}"])
-    assert rc == 0
+    assert rc == 0, "the flight did not complete (see the log above)"
     log = read_flight_log(tmp_path / "log" / "flight.npz")
     assert log.meta["trajectory"]["name"] == "waypoints"
     assert log.meta["rate_hz"] == 80
@@ -48,7 +48,8 @@ def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:
     assert np.linalg.norm(ref[-1] - ref[0]) == pytest.approx(
         np.linalg.norm([1.5, 1.0, 1.0]), abs=1e-6
     )
-    assert np.linalg.norm(pos[-1] - ref[-1]) < 0.05
+    final = np.linalg.norm(pos[-1] - ref[-1])
+    assert final < 0.05, f"{final * 100:.1f} cm from the last waypoint"
 
 
 def test_a_toml_file_with_an_unknown_key_is_a_configuration_error(tmp_path: Path) -> None:
@@ -80,7 +81,7 @@ def test_no_autopilot_is_a_link_error_exit_4() -> None:
 
 
 def test_the_tlog_opens_in_pymavlink(tmp_path: Path) -> None:
-    main(["demo", "--speedup", "6", "--duration", "2", "--out", str(tmp_path)])
+    main(["demo", "--speedup", "4", "--duration", "2", "--out", str(tmp_path)])
     mlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     kinds: dict[str, int] = {}
     while (m := mlog.recv_match()) is not None:
