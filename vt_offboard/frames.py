@@ -34,6 +34,8 @@ B_FRD_FLU: Array = np.diag([1.0, -1.0, -1.0])
 def ned_to_enu(v_ned: ArrayLike) -> Array:
     """A world vector (position, velocity, acceleration) from NED to ENU; (3,) or (N, 3)."""
     v = np.asarray(v_ned, dtype=float)
+    if v.shape == (3,):  # the per-cycle case: no stacking machinery
+        return np.array([v[1], v[0], -v[2]])
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
@@ -45,6 +47,8 @@ def enu_to_ned(v_enu: ArrayLike) -> Array:
 def frd_to_flu(v_frd: ArrayLike) -> Array:
     """A body vector (rates, forces) from FRD to FLU; (3,) or (N, 3)."""
     v = np.asarray(v_frd, dtype=float)
+    if v.shape == (3,):
+        return np.array([v[0], -v[1], -v[2]])
     return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
 
 
@@ -64,6 +68,22 @@ def rotation_ned_frd(q_wxyz: ArrayLike) -> Array:
             np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
         ],
         axis=-2,
+    )
+
+
+def rotate_frd_to_ned(q_wxyz: ArrayLike, v_frd: ArrayLike) -> Array:
+    """``R_ned_frd v`` for one (3,) vector: a body vector (FRD) into NED.
+
+    Scalar arithmetic: it runs on every ODOMETRY message, where small numpy calls dominate.
+    """
+    w, x, y, z = (float(c) for c in np.asarray(q_wxyz, dtype=float))
+    a, b, c = (float(c) for c in np.asarray(v_frd, dtype=float))
+    return np.array(
+        [
+            (1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
+            2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
+            2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c,
+        ]
     )
 
 

@@ -103,3 +103,20 @@ def test_yaw_conversions_and_wrap() -> None:
     assert wrap_pi(3 * math.pi) == pytest.approx(math.pi)
     assert wrap_pi(-3.5 * math.pi) == pytest.approx(0.5 * math.pi)
     np.testing.assert_allclose(wrap_pi(np.array([4.0, -4.0])), [4 - 2 * math.pi, -4 + 2 * math.pi])
+
+
+def test_rotate_frd_to_ned_matches_the_matrix() -> None:
+    from vt_offboard.frames import rotate_frd_to_ned, rotation_ned_frd
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(rotate_frd_to_ned(q, v), rotation_ned_frd(q) @ v, atol=1e-12)
+    # facing east (yaw 90°), 1 m/s forward is 1 m/s east
+    np.testing.assert_allclose(
+        rotate_frd_to_ned(q_wxyz_from_euler_ned(0, 0, math.pi / 2), [1, 0, 0]),
+        [0, 1, 0],
+        atol=1e-12,
+    )

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vt_offboard.frames import q_wxyz_from_euler_ned, rotation_ned_frd
+from vt_offboard.frames import q_wxyz_from_euler_ned, rotate_frd_to_ned
 
 Array = NDArray[np.float64]
 _UNIX_US = 1e15  # time_usec above this is UNIX time, not time since boot
@@ -234,7 +234,7 @@ class Telemetry:
             if not (np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1) < 1e-2):
                 self._reject(kind, "body velocity without a valid quaternion")
                 return
-            vel = rotation_ned_frd(q / np.linalg.norm(q)) @ vel
+            vel = rotate_frd_to_ned(q / np.linalg.norm(q), vel)
         t = msg.time_usec * 1e-6
         if not self._time(
             kind, t, wall_s, self.est.t_pos_s if self.est.position_source == kind else -math.inf
