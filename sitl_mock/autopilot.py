@@ -111,6 +111,9 @@ class Autopilot:
     armed: bool = False
     outbox: list[tuple[int, str]] = field(default_factory=list)
     mode_changed: bool = False
+    #: Simulated time of the last mode change and of the last arming change (for tests and logs).
+    mode_since_s: float = 0.0
+    armed_since_s: float = 0.0
     body: Quadrotor = field(init=False)
     params: ParamStore = field(init=False)
     mode: Mode = field(init=False)
@@ -199,6 +202,7 @@ class Autopilot:
             self.say(SEV_CRITICAL, f"Arming denied: {reason}")
             return TEMPORARILY_REJECTED
         self.armed = True
+        self.armed_since_s = self.t_s
         self._armed_at = self.t_s
         self._took_off = False
         self._failsafe = False
@@ -270,6 +274,7 @@ class Autopilot:
 
     def _enter(self, mode: Mode, reason: str = "") -> None:
         self.mode = mode
+        self.mode_since_s = self.t_s
         self.mode_changed = True
         self._failsafe = bool(reason)
         self._guided_timed_out = False
@@ -461,6 +466,7 @@ class Autopilot:
 
     def _disarm(self, why: str) -> None:
         self.armed = False
+        self.armed_since_s = self.t_s
         self._rates.reset()
         self.mode_changed = True
         self._landed_since = None
@@ -469,5 +475,6 @@ class Autopilot:
             and self.flavour is Flavour.PX4
         ):
             self.mode = PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)]
+            self.mode_since_s = self.t_s
         self._failsafe = False
         self.say(SEV_INFO, why)

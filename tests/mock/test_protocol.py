@@ -118,8 +118,8 @@ def test_failsafe_after_the_offboard_loss_timeout(action: int, expected: str) ->
             t_last = mock.autopilot.setpoint.t_s  # type: ignore[union-attr]
             while mock.autopilot.mode.name == "OFFBOARD":
                 time.sleep(0.002)
-            left_after = mock.sim_time_s - t_last
-            assert 1.0 < left_after < 1.0 + 0.1, (
+            left_after = mock.autopilot.mode_since_s - t_last
+            assert 1.0 < left_after < 1.0 + 0.01, (
                 f"left OFFBOARD {left_after:.3f} s after the last setpoint"
             )
             assert mock.autopilot.mode.name == expected
@@ -135,10 +135,10 @@ def test_failsafe_after_the_offboard_loss_timeout(action: int, expected: str) ->
 def test_auto_disarm_when_armed_on_the_ground_without_takeoff(px4) -> None:  # type: ignore[no-untyped-def]
     mock, c = px4
     assert c.arm() == M.MAV_RESULT_ACCEPTED
-    t_arm = mock.sim_time_s
+    t_arm = mock.autopilot.armed_since_s
     while mock.autopilot.armed:
         time.sleep(0.01)
-    assert mock.sim_time_s - t_arm == pytest.approx(10.0, abs=0.1)
+    assert mock.autopilot.armed_since_s - t_arm == pytest.approx(10.0, abs=0.01)
     c.wait_for("STATUSTEXT", lambda m: "disarmed" in m.text.lower())
 
 
