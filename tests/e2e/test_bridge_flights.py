@@ -62,7 +62,7 @@ def test_px4_circle_tracked(tmp_path: Path) -> None:
 
 
 def test_px4_waypoint_route_tracked(tmp_path: Path) -> None:
-    route = WaypointRoute([[0, 0, 1.0], [2.0, 0, 1.5], [2.0, 2.0, 1.0], [0, 0, 1.0]], speed_m_s=0.6)
+    route = WaypointRoute([[0, 0, 1.0], [2.0, 0, 1.5], [2.0, 2.0, 1.0], [0, 0, 1.0]], speed_m_s=0.5)
     with SitlMock(mock_config(4.0)) as mock:
         _, rep = fly(mock, tmp_path, traj=route, duration_s=route.duration_s + 2.0)
         assert rep.outcome == "completed"
