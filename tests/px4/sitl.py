@@ -1,0 +1,127 @@
+"""Start and stop PX4 v1.16 SITL (SIH) from ``../shared/peers/px4-sitl`` for tests and benchmarks.
+
+PX4 is the peer no one on this team wrote. Each :class:`Px4Sitl` is one PX4 process with its own
+working directory (parameters, dataman, ULog) and instance number; it is stopped by its pid
+(SIGTERM, which PX4 handles), never by name. An instance number is taken machine-wide (PX4 keeps
+``/tmp/px4_lock-N``): :func:`start_px4` tries the next one when PX4 says it is taken.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Self
+
+REPO = Path(__file__).resolve().parents[2]
+PX4_DIR = REPO.parent / "shared" / "peers" / "px4-sitl"
+PX4_SIH = PX4_DIR / "px4-sih"
+
+
+def px4_missing_reason() -> str | None:
+    """Why PX4 SITL cannot run here (a reason to skip), or None when it can."""
+    if not PX4_SIH.is_file():
+        return f"PX4 SITL not found at {PX4_SIH} (the shared/peers/px4-sitl folder is absent)"
+    if not os.access(PX4_SIH, os.X_OK):
+        return f"{PX4_SIH} is not executable"
+    return None
+
+
+@dataclass
+class Px4Sitl:
+    """A running PX4 SITL instance: ports, working directory, and its ULog after it stopped."""
+
+    instance: int
+    workdir: Path
+    speed: float
+    proc: subprocess.Popen[bytes]
+    console: Path
+
+    @property
+    def connect(self) -> str:
+        """The pymavlink/vt-offboard connection string for its onboard link (PX4 sends here)."""
+        return f"udpin:127.0.0.1:{14540 + self.instance}"
+
+    @property
+    def mavsdk_url(self) -> str:
+        """The MAVSDK system address for its onboard link."""
+        return f"udpin://127.0.0.1:{14540 + self.instance}"
+
+    def console_text(self) -> str:
+        """What PX4 printed so far."""
+        return self.console.read_text(encoding="utf-8", errors="replace")
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Block until PX4 prints "Ready for takeoff!" (raises RuntimeError with its console)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            text = self.console_text()
+            if "Ready for takeoff" in text:
+                return
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"PX4 exited with {self.proc.returncode}:\n{text[-3000:]}")
+            time.sleep(0.2)
+        raise RuntimeError(f"PX4 not ready after {timeout_s:g} s:\n{self.console_text()[-3000:]}")
+
+    def stop(self, timeout_s: float = 15.0) -> None:
+        """SIGTERM by pid, wait; SIGKILL if it does not exit in time."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+
+    def ulogs(self) -> list[Path]:
+        """The ULogs PX4 wrote in its working directory, oldest first."""
+        return sorted((self.workdir / "log").rglob("*.ulg"), key=lambda p: p.stat().st_mtime)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: types.TracebackType | None,
+    ) -> None:
+        self.stop()
+
+
+def start_px4(
+    workdir: Path, instance: int = 0, speed: float = 1.0, tries: int = 8, ready_s: float = 60.0
+) -> Px4Sitl:
+    """Start PX4 SIH in ``workdir`` at the first free instance from ``instance`` and wait until
+    it is ready for takeoff."""
+    reason = px4_missing_reason()
+    if reason:
+        raise FileNotFoundError(reason)
+    last = ""
+    for inst in range(instance, instance + tries):
+        wd = workdir / f"px4-{inst}"
+        wd.mkdir(parents=True, exist_ok=True)
+        console = wd / "console.txt"
+        with open(console, "wb") as fh:
+            proc = subprocess.Popen(
+                [str(PX4_SIH), "-i", str(inst), "-w", str(wd), "-s", f"{speed:g}"],
+                stdin=subprocess.DEVNULL,
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        px4 = Px4Sitl(inst, wd, speed, proc, console)
+        try:
+            px4.wait_ready(ready_s)
+        except RuntimeError as exc:
+            px4.stop()
+            last = str(exc)
+            if "already running" in last:
+                continue
+            raise
+        return px4
+    raise RuntimeError(f"no free PX4 instance in {instance}..{instance + tries - 1}: {last}")
