@@ -121,6 +121,14 @@ class MockConfig:
     truth_log: Path | None = None
     stream_rates_hz: dict[int, float] = field(default_factory=dict)
 
+    @classmethod
+    def ideal(cls, **overrides: Any) -> MockConfig:
+        """Every realism option off: the ideal vehicle (:meth:`VehicleParams.ideal`), the truth
+        reported as the estimate, no latency. For tests that check the law's exactness over UDP;
+        ``overrides`` are fields on top."""
+        base: dict[str, Any] = {"vehicle": VehicleParams.ideal(), "latency_s": 0.0}
+        return cls(**{**base, **overrides})
+
     def __post_init__(self) -> None:
         if not (self.speedup > 0 and math.isfinite(self.speedup)):
             raise ValueError(f"speedup must be > 0, got {self.speedup}")

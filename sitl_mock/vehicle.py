@@ -67,6 +67,16 @@ class VehicleParams:
         return self.mass_kg * GRAVITY / (4.0 * self.max_thrust_per_rotor_n)
 
     @classmethod
+    def ideal(cls, **overrides: object) -> VehicleParams:
+        """The flattering vehicle for tests of the law's exactness: no aerodynamic drag, no
+        angular damping (``overrides`` are field = value pairs on top)."""
+        base: dict[str, object] = {
+            "linear_drag_n_per_m_s": 0.0,
+            "angular_damping_nm_per_rad_s": 0.0,
+        }
+        return replace(cls(), **{**base, **overrides})  # type: ignore[arg-type]
+
+    @classmethod
     def from_file(cls, path: str | Path) -> VehicleParams:
         """Load a TOML file of field = value pairs over the defaults (unknown keys are errors)."""
         try:

@@ -15,8 +15,14 @@ from vt_offboard.flight import FlightConfig
 from vt_offboard.trajectory import Trajectory, paper_trajectory
 
 
-def mock_config(speedup: float, flavour: Flavour = Flavour.PX4, **kw: Any) -> MockConfig:
-    return MockConfig(
+def mock_config(
+    speedup: float, flavour: Flavour = Flavour.PX4, *, ideal: bool = True, **kw: Any
+) -> MockConfig:
+    """The e2e tests' mock. ``ideal`` (default): :meth:`MockConfig.ideal`, every realism option
+    off, because these tests check the law's exactness over UDP; ``ideal=False``: the mock's
+    PX4 SIH-like defaults (drag, estimator errors, PX4's rate loop)."""
+    make = MockConfig.ideal if ideal else MockConfig
+    return make(
         flavour=flavour,
         bind=("127.0.0.1", 0),
         target=None,
