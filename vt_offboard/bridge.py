@@ -458,10 +458,8 @@ class Bridge:
                 pos_now = e.position_ned + e.velocity_ned * max(0.0, now - e.t_pos_s)
                 cyc = law.step(now, pos_now, e.velocity_ned, e.q_wxyz, e.rates_frd, imu, airborne)
             except InvalidStateError as exc:
-                action, verdict = (
-                    Action.FALLBACK,
-                    type(verdict)(Action.FALLBACK, f"law refused the state: {exc}"),
-                )
+                verdict = self.supervisor.refuse(str(exc), now)  # counts toward --fallback-s
+                action = verdict.action
         if action is Action.FLY and cyc is not None:
             self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], cyc.rates_frd, cyc.thrust_norm)
         elif action is Action.FALLBACK:

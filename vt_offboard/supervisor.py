@@ -1,10 +1,11 @@
 """The safety supervisor, outside the law: decides whether a setpoint may be computed at all.
 
 Rules, in order: no attitude or position yet, stale telemetry (older than ``stale_s`` in the
-autopilot's clock), invalid state (rejected samples are never held; the law's own checks raise
-and are caught by the bridge), the tilt cone and the geofence box around the start. Stale data
-gives a fallback (level, hover thrust) and, if it lasts ``fallback_s``, a land; the tilt cone and
-the geofence abort to land at once.
+autopilot's clock), invalid state (rejected samples are never held; the law's own checks raise,
+the bridge catches them and reports them with :meth:`Supervisor.refuse`), the tilt cone and the
+geofence box around the start. Every reason to fall back (missing or stale data, a state the law
+refuses) gives a fallback (level, hover thrust) and shares one timer: if the fallback lasts
+``fallback_s``, a land. The tilt cone and the geofence abort to land at once.
 """
 
 from __future__ import annotations
@@ -64,12 +65,19 @@ class Verdict:
 
 
 class Supervisor:
-    """Applies :class:`SafetyLimits` to an estimate at an autopilot time."""
+    """Applies :class:`SafetyLimits` to an estimate at an autopilot time.
+
+    It owns the fallback timer for every reason to fall back. Per cycle the bridge calls
+    :meth:`check`; when that says FLY and the law then refuses the state, it calls
+    :meth:`refuse` for the same cycle. A FLY verdict not followed by a refusal is a flown cycle:
+    it ends the fallback (the next call sees it and restarts the timer).
+    """
 
     def __init__(self, limits: SafetyLimits) -> None:
         self.limits = limits
         self.start_enu: Array | None = None
         self._fallback_since: float | None = None
+        self._fly_pending = False  # the last verdict was FLY and no refusal followed yet
 
     def arm_fence(self, position_ned: Array) -> None:
         """Centre the geofence on the start position."""
@@ -77,15 +85,13 @@ class Supervisor:
 
     def check(self, est: Estimate, now_s: float) -> Verdict:
         """The verdict for this cycle."""
+        if self._fly_pending:  # the previous cycle flew: its fallback, if any, is over
+            self._fallback_since = None
+        self._fly_pending = False
         lim = self.limits
         v = self._data_verdict(est, now_s)
         if v is not None:
-            if self._fallback_since is None:
-                self._fallback_since = now_s
-            if now_s - self._fallback_since >= lim.fallback_s:
-                return Verdict(Action.LAND, f"{v} for {now_s - self._fallback_since:.2f} s")
-            return Verdict(Action.FALLBACK, v)
-        self._fallback_since = None
+            return self._fall_back(v, now_s)
         qx, qy = float(est.q_wxyz[1]), float(est.q_wxyz[2])
         n_up = 1.0 - 2.0 * (qx * qx + qy * qy)  # e3ᵀ n = the NED z of body z (Section V's n)
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, n_up))))
@@ -102,7 +108,23 @@ class Supervisor:
                     Action.LAND,
                     f"geofence: {d[0]:+.1f}, {d[1]:+.1f}, {d[2]:+.1f} m from the start (ENU)",
                 )
+        self._fly_pending = True
         return Verdict(Action.FLY)
+
+    def refuse(self, reason: str, now_s: float) -> Verdict:
+        """The law refused this cycle's state (after a FLY verdict): fall back, and land once the
+        fallback, whatever its reasons, has lasted ``fallback_s``."""
+        self._fly_pending = False
+        return self._fall_back(f"law refused the state: {reason}", now_s)
+
+    def _fall_back(self, reason: str, now_s: float) -> Verdict:
+        """FALLBACK for ``reason``, or LAND when the fallback has lasted ``fallback_s``."""
+        if self._fallback_since is None:
+            self._fallback_since = now_s
+        lasted = now_s - self._fallback_since
+        if lasted >= self.limits.fallback_s:
+            return Verdict(Action.LAND, f"{reason} for {lasted:.2f} s")
+        return Verdict(Action.FALLBACK, reason)
 
     def _data_verdict(self, est: Estimate, now_s: float) -> str | None:
         if not est.has_attitude:
