@@ -217,9 +217,27 @@ class Telemetry:
         return None
 
     def _odometry(self, msg: Any, wall_s: float) -> None:
+        """ODOMETRY: the pose in MAV_FRAME_LOCAL_NED only; the velocity in LOCAL_NED or the body.
+
+        MAV_FRAME_LOCAL_FRD (20) is earth-fixed with its forward axis at an arbitrary heading
+        (PX4's POSE_FRAME_FRD, e.g. a vision system's frame): nothing in the message gives that
+        heading, so it can be neither read as north/east nor converted; it is refused.
+        """
         kind = "ODOMETRY"
-        if msg.frame_id not in (1, 20):  # MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD
-            self._reject(kind, f"frame_id {msg.frame_id} not local NED")
+        local_ned, body = 1, (8, 12)  # MAV_FRAME_LOCAL_NED; MAV_FRAME_BODY_NED, _BODY_FRD
+        if msg.frame_id != local_ned or msg.child_frame_id not in (local_ned, *body):
+            names = {0: "GLOBAL", 1: "LOCAL_NED", 4: "LOCAL_ENU", 8: "BODY_NED", 12: "BODY_FRD"}
+            names.update({20: "LOCAL_FRD", 21: "LOCAL_FLU"})
+            if msg.frame_id != local_ned:
+                name = names.get(msg.frame_id, "?")
+                why = f"frame_id {msg.frame_id} (MAV_FRAME_{name}): the pose must be LOCAL_NED"
+            else:
+                name = names.get(msg.child_frame_id, "?")
+                why = (
+                    f"child_frame_id {msg.child_frame_id} (MAV_FRAME_{name}): the velocity must be"
+                    " LOCAL_NED or in the body (BODY_FRD, BODY_NED)"
+                )
+            self._reject(kind, why)
             return
         if msg.time_usec >= _UNIX_US:
             self._reject(kind, "UNIX time stamps: using LOCAL_POSITION_NED")
@@ -230,7 +248,7 @@ class Telemetry:
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
             self._reject(kind, "non-finite")
             return
-        if msg.child_frame_id in (12, 8):  # MAV_FRAME_BODY_FRD / BODY_NED: velocity in the body
+        if msg.child_frame_id in body:  # velocity in the body: rotate it to NED
             if not (np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1) < 1e-2):
                 self._reject(kind, "body velocity without a valid quaternion")
                 return
