@@ -17,7 +17,7 @@ from enum import Enum, StrEnum
 from sitl_mock.dynamics import BodyState, Quadrotor
 from sitl_mock.flight_control import PositionController, attitude_rates, heading, q_from_thrust_dir
 from sitl_mock.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
-from sitl_mock.rate_loop import RateController
+from sitl_mock.rate_loop import RateController, RateGains
 from sitl_mock.vehicle import VehicleParams
 
 log = logging.getLogger("sitl_mock")
@@ -107,6 +107,12 @@ class Autopilot:
     vehicle: VehicleParams
     flavour: Flavour = Flavour.PX4
     initial_yaw_rad: float = 0.0
+    #: The inner loop's gains (None: PX4 v1.16's defaults).
+    rate_gains: RateGains | None = None
+    #: Report the vehicle's true hover thrust as MPC_THR_HOVER (PX4 reports its default 0.5
+    #: whatever the vehicle: SIH's true hover is 0.4905). ArduPilot's MOT_THST_HOVER is learnt
+    #: in flight (MOT_HOVER_LEARN), so that flavour always reports the true value.
+    hover_param_exact: bool = False
     t_s: float = 0.0
     armed: bool = False
     outbox: list[tuple[int, str]] = field(default_factory=list)
@@ -138,10 +144,11 @@ class Autopilot:
         self.body = Quadrotor(self.vehicle, yaw_rad=self.initial_yaw_rad)
         self.params = ParamStore(PX4_PARAMS if self.flavour is Flavour.PX4 else ARDUPILOT_PARAMS)
         hover = self.vehicle.hover_thrust
-        self.params.values["MPC_THR_HOVER" if self.flavour is Flavour.PX4 else "MOT_THST_HOVER"] = (
-            hover
-        )
-        self._rates = RateController(self.vehicle)
+        if self.flavour is Flavour.ARDUPILOT:
+            self.params.values["MOT_THST_HOVER"] = hover
+        elif self.hover_param_exact:
+            self.params.values["MPC_THR_HOVER"] = hover
+        self._rates = RateController(self.vehicle, self.rate_gains or RateGains())
         self._pos = PositionController(hover_thrust=hover)
         self.mode = self._initial_mode()
         self._hold_yaw = self.initial_yaw_rad

@@ -4,11 +4,13 @@ Conventions (PX4's): position/velocity in local NED (m, m/s, z down, ground at z
 attitude as the quaternion ``q_wxyz`` rotating body FRD into NED (``v_ned = R(q) v_frd``);
 body rates ``rates_frd`` (rad/s: roll, pitch, yaw). Thrust acts along body −z (up).
 
-Model: 6-DOF rigid body with the gyroscopic term ``Ω × IΩ``; four rotors in PX4's quad-X layout
-(1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW); per-rotor thrust
-``T_max s²`` and drag torque ``Q_max s²`` of the normalised rotor speed ``s ∈ [0, 1]``, which
-follows its command with a first-order lag; linear drag on the air-relative velocity; angular
-damping; ground contact at z = 0 (no sinking, no bouncing). Fixed-step classical RK4 with the
+Model (PX4 SIH's quadrotor, ``simulator_sih/sih.cpp``): 6-DOF rigid body with the gyroscopic term
+``Ω × IΩ``; four rotors in PX4's quad-X layout (1 front-right CCW, 2 rear-left CCW, 3 front-left
+CW, 4 rear-right CW), each ``roll_arm_m`` off the x axis and ``pitch_arm_m`` off the y axis; the
+rotor state ``u ∈ [0, 1]`` follows the motor command with the first-order lag ``T_TAU``; per-rotor
+thrust ``T(u)`` (SIH: ``T_max u``, see :meth:`VehicleParams.rotor_thrust_n`) and yaw torque
+``Q_max T(u) / T_max``; linear drag ``−KDV (v − wind)``; angular damping ``−KDW Ω``; ground contact
+at z = 0 (no sinking, no bouncing). Fixed-step classical RK4 with the
 quaternion re-normalised after each step. Plain floats: a 17-element state is far faster in
 scalar Python than in small numpy arrays.
 """
@@ -37,6 +39,7 @@ class BodyState:
     velocity_ned: tuple[float, float, float]
     q_wxyz: tuple[float, float, float, float]
     rates_frd: tuple[float, float, float]
+    #: The rotors' state ``u`` (0..1): the motor commands after their first-order lag.
     rotor_speed: tuple[float, float, float, float]
     accel_frd: tuple[float, float, float]
     on_ground: bool
@@ -85,8 +88,8 @@ class Quadrotor:
         self._x: list[float] = [0.0] * 6 + list(q_from_euler(0.0, 0.0, yaw_rad)) + [0.0] * 7
         self._accel_frd = (0.0, 0.0, -GRAVITY)
         self.on_ground = True
-        d = params.arm_length_m / math.sqrt(2.0)
-        self._rotor_xy = tuple((rx * d, ry * d, sgn) for rx, ry, sgn in ROTORS)
+        lx, ly = params.pitch_arm_m, params.roll_arm_m
+        self._rotor_xy = tuple((rx * lx, ry * ly, sgn) for rx, ry, sgn in ROTORS)
 
     # -- ground truth ---------------------------------------------------------------------------
     def state(self) -> BodyState:
@@ -129,16 +132,17 @@ class Quadrotor:
             P.max_torque_per_rotor_nm,
             P.motor_time_constant_s,
         )
+        k_lin, k_sq = 1.0 - P.thrust_curve_quadratic, P.thrust_curve_quadratic
         F = tx = ty = tz = 0.0
         ds = []
         for i, (rx, ry, sgn) in enumerate(self._rotor_xy):
             s = x[13 + i]
-            s2 = s * s
-            Ti = Tmax * s2
+            f = k_lin * s + k_sq * s * s  # T(u) / T_max
+            Ti = Tmax * f
             F += Ti
             tx -= ry * Ti
             ty += rx * Ti
-            tz += sgn * Qmax * s2
+            tz += sgn * Qmax * f
             ds.append((s_cmd[i] - s) / tau_m)
         m = P.mass_kg
         # third column of R: body z (down) in NED; thrust is along −z_body
@@ -177,7 +181,7 @@ class Quadrotor:
         rotor_cmd: tuple[float, ...],
         wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
-        """Advance by ``dt_s`` with normalised rotor-speed commands (clipped to [0, 1])."""
+        """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1])."""
         s_cmd = tuple(min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0 for c in rotor_cmd)
         x = self._x
         f = self._deriv

@@ -35,6 +35,8 @@ from sitl_mock.autopilot import (
     Flavour,
 )
 from sitl_mock.dynamics import BodyState, euler_from_q, q_from_euler, rotation_ned_frd
+from sitl_mock.estimator import Estimator, EstimatorConfig
+from sitl_mock.rate_loop import RateGains
 from sitl_mock.vehicle import VehicleParams
 
 log = logging.getLogger("sitl_mock")
@@ -117,16 +119,32 @@ class MockConfig:
     local_origin_offset_ned: tuple[float, float, float] = (0.0, 0.0, -0.3)
     wind: WindConfig = field(default_factory=WindConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    #: Telemetry latency (s): what is reported is the state this long ago.
     latency_s: float = 0.0
+    #: The reported state is an estimate (:mod:`sitl_mock.estimator`); ``EstimatorConfig.off()``
+    #: reports the truth.
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    #: The inner loop's gains (None: PX4 v1.16's defaults; ``RateGains.ideal(vehicle)``: stiff).
+    rate_gains: RateGains | None = None
+    #: Report the true hover thrust as MPC_THR_HOVER (PX4 reports its default 0.5).
+    hover_param_exact: bool = False
     truth_log: Path | None = None
     stream_rates_hz: dict[int, float] = field(default_factory=dict)
 
     @classmethod
     def ideal(cls, **overrides: Any) -> MockConfig:
-        """Every realism option off: the ideal vehicle (:meth:`VehicleParams.ideal`), the truth
-        reported as the estimate, no latency. For tests that check the law's exactness over UDP;
-        ``overrides`` are fields on top."""
-        base: dict[str, Any] = {"vehicle": VehicleParams.ideal(), "latency_s": 0.0}
+        """Every realism option off: the ideal vehicle (:meth:`VehicleParams.ideal`: no drag, no
+        damping), the truth reported (no estimator errors, no latency), the stiff unfiltered inner
+        loop of :meth:`RateGains.ideal` and the true hover thrust as MPC_THR_HOVER. For tests that
+        check the law's exactness over UDP; ``overrides`` are fields on top."""
+        vehicle = overrides.get("vehicle") or VehicleParams.ideal()
+        base: dict[str, Any] = {
+            "vehicle": vehicle,
+            "latency_s": 0.0,
+            "estimator": EstimatorConfig.off(),
+            "rate_gains": RateGains.ideal(vehicle),
+            "hover_param_exact": True,
+        }
         return cls(**{**base, **overrides})
 
     def __post_init__(self) -> None:
@@ -146,6 +164,9 @@ class MockConfig:
 
 class MockEndpoint:
     """Sockets, codec and scheduling around one :class:`Autopilot`. Runs in its own thread."""
+
+    #: The estimator model behind :meth:`_observed` (made on first use).
+    _estimator: Estimator | None = None
 
     def __init__(self, config: MockConfig) -> None:
         self.cfg = config
@@ -243,6 +264,8 @@ class MockEndpoint:
             self.cfg.vehicle,
             self.cfg.flavour,
             initial_yaw_rad=math.radians(self.cfg.initial_yaw_deg),
+            rate_gains=self.cfg.rate_gains,
+            hover_param_exact=self.cfg.hover_param_exact,
         )
 
     # -- the loop -------------------------------------------------------------------------------
@@ -343,7 +366,9 @@ class MockEndpoint:
                 log.debug("sitl_mock: send to %s failed: %s", peer, exc)
 
     def _observed(self) -> BodyState:
-        """What the estimator reports: truth delayed by the latency, plus noise."""
+        """What the estimator reports: truth delayed by the latency, through the estimator model
+        (:mod:`sitl_mock.estimator`, deterministic in the seed and the simulated time), plus the
+        optional extra white noise of ``MockConfig.noise``."""
         ap = self.ap
         s = ap.state
         if self.cfg.latency_s > 0 and self._history:
@@ -352,6 +377,10 @@ class MockEndpoint:
                 if t >= t_want:
                     s = st
                     break
+        if self.cfg.estimator.enabled:
+            if self._estimator is None:
+                self._estimator = Estimator(self.cfg.estimator, self.cfg.seed)
+            s = self._estimator.estimate(ap.t_s, s)
         n = self.cfg.noise
         if n.attitude_rad == n.rates_rad_s == n.position_m == n.velocity_m_s == 0.0:
             return s

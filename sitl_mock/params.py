@@ -19,7 +19,12 @@ class ParamSpec:
 
 PX4_PARAMS: dict[str, ParamSpec] = {
     "MPC_THR_HOVER": ParamSpec(
-        0.5, False, 0.1, 0.8, "hover thrust (normalised); the mock sets its analytic value"
+        0.5,
+        False,
+        0.1,
+        0.8,
+        "hover thrust (normalised): PX4's default 0.5, not the vehicle's (MockConfig."
+        "hover_param_exact sets the true value)",
     ),
     "COM_OF_LOSS_T": ParamSpec(1.0, False, 0.0, 60.0, "offboard loss timeout (s)"),
     "COM_OBL_RC_ACT": ParamSpec(

@@ -1,10 +1,23 @@
-"""The inner loop, shaped like PX4's multicopter rate controller and control allocator.
+"""The inner loop, shaped like PX4 v1.16's multicopter rate controller and control allocator.
 
-Body-rate PID (FRD, rad/s) on angular acceleration with derivative on the measurement and an
-integrator that stops in the direction the mixer saturates (anti-windup), then a quad-X mixer
-that turns collective thrust (normalised 0..1, linear in force like PX4 with THR_MDL_FAC = 0) and
-body torques into per-rotor thrusts, with PX4's priorities on saturation: yaw gives way first,
-then the collective shifts, then roll/pitch are scaled.
+Rate controller (PX4 ``src/lib/rate_control/rate_control.cpp``, ``mc_rate_control``): per axis,
+on normalised torque (−1..1),
+
+    torque = K (P e + I ∫ − D α_meas) + FF Ω_sp,      e = Ω_sp − Ω_meas
+
+with the derivative on the *measured* angular acceleration (not on the error), the integrator
+frozen while landed, reduced at large errors by ``i_factor = max(0, 1 − (e / 400°/s)²)``, clamped
+to ``±INT_LIM`` and stopped in the direction the allocator reports saturated (the sign of the
+unallocated torque). The measured rate is the gyro low-passed at ``IMU_GYRO_CUTOFF`` and the
+angular acceleration its derivative low-passed at ``IMU_DGYRO_CUTOFF`` (first-order filters here;
+PX4 uses second-order ones).
+
+Allocator (PX4 ``ControlAllocationSequentialDesaturation``, ``MC_AIRMODE`` 0, the SIH airframe's
+``CA_ROTOR*`` square quad-X): the pseudo-inverse mix normalised as PX4 normalises it (roll and
+pitch columns ±1/√2, yaw ±1, collective 1 per rotor), then "airmode disabled": mix roll, pitch
+and collective; desaturate by lowering the collective only; then by scaling roll, then pitch;
+add yaw and desaturate it against a 15 % raised upper bound; lower the collective again; clip to
+[0, 1]. The motor command is the normalised rotor thrust command (``THR_MDL_FAC`` 0: linear).
 """
 
 from __future__ import annotations
@@ -12,43 +25,162 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from sitl_mock.dynamics import ROTORS
 from sitl_mock.vehicle import VehicleParams
 
+Vec3 = tuple[float, float, float]
 
-@dataclass(slots=True)
+_A = 1.0 / math.sqrt(2.0)
+#: PX4's normalised mix for the SIH quad-X (rotors 1 front-right CCW, 2 rear-left CCW,
+#: 3 front-left CW, 4 rear-right CW): rotor command per unit roll, pitch, yaw torque and per
+#: unit collective thrust.
+MIX_ROLL = (-_A, _A, _A, -_A)
+MIX_PITCH = (_A, -_A, _A, -_A)
+MIX_YAW = (1.0, 1.0, -1.0, -1.0)
+_MIX_THRUST_Z = (-1.0, -1.0, -1.0, -1.0)  # PX4 mixes thrust along body z (negative up)
+_I_FACTOR_RATE = math.radians(400.0)
+
+
+@dataclass(frozen=True, slots=True)
 class RateGains:
-    """PID gains on angular acceleration (1/s, 1/s², dimensionless) per axis roll, pitch, yaw."""
+    """PX4's ``mc_rate_control`` parameters per axis roll, pitch, yaw (v1.16 defaults).
 
-    kp: tuple[float, float, float] = (18.0, 18.0, 6.0)
-    ki: tuple[float, float, float] = (2.0, 2.0, 0.5)
-    kd: tuple[float, float, float] = (0.25, 0.25, 0.0)
-    #: Integrator limit (rad/s²).
-    i_limit: float = 8.0
+    Units: normalised torque (−1..1) per rad/s (``p``), per rad (``i``), per rad/s² (``d``);
+    ``k`` multiplies P, I and D (PX4's ``MC_*RATE_K``).
+    """
+
+    p: Vec3 = (0.15, 0.15, 0.2)  # MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P
+    i: Vec3 = (0.2, 0.2, 0.1)  # MC_*RATE_I
+    d: Vec3 = (0.003, 0.003, 0.0)  # MC_*RATE_D
+    k: Vec3 = (1.0, 1.0, 1.0)  # MC_*RATE_K
+    ff: Vec3 = (0.0, 0.0, 0.0)  # MC_*RATE_FF
+    i_limit: Vec3 = (0.3, 0.3, 0.3)  # MC_RR_INT_LIM, MC_PR_INT_LIM, MC_YR_INT_LIM
+    #: Low-pass cut-offs (Hz) of the gyro and of its derivative; 0 turns a filter off.
+    gyro_cutoff_hz: float = 40.0  # IMU_GYRO_CUTOFF
+    dgyro_cutoff_hz: float = 30.0  # IMU_DGYRO_CUTOFF
+
+    def __post_init__(self) -> None:
+        for name in ("p", "i", "d", "k", "ff", "i_limit"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
+                raise ValueError(f"rate gain {name} must be three finite values ≥ 0, got {v!r}")
+        if not (self.gyro_cutoff_hz >= 0 and self.dgyro_cutoff_hz >= 0):
+            raise ValueError("filter cut-offs must be ≥ 0 Hz")
+
+    @classmethod
+    def ideal(cls, vehicle: VehicleParams | None = None) -> RateGains:
+        """A stiff, unfiltered loop (the mock's former inner loop: 18/s roll/pitch and 6/s yaw
+        of angular acceleration per rad/s of error), in PX4's units for ``vehicle``."""
+        v = vehicle or VehicleParams()
+        t_max = v.max_thrust_per_rotor_n
+        ix, iy, iz = v.inertia_kg_m2
+        # angular acceleration (rad/s²) per unit normalised torque through the mix above
+        acc = (
+            4 * _A * v.roll_arm_m * t_max / ix,
+            4 * _A * v.pitch_arm_m * t_max / iy,
+            4 * v.max_torque_per_rotor_nm / iz,
+        )
+        kp, ki, kd, lim = (18.0, 18.0, 6.0), (2.0, 2.0, 0.5), (0.25, 0.25, 0.0), 8.0
+        return cls(
+            p=_per(kp, acc),
+            i=_per(ki, acc),
+            d=_per(kd, acc),
+            i_limit=_per((lim, lim, lim), acc),
+            gyro_cutoff_hz=0.0,
+            dgyro_cutoff_hz=0.0,
+        )
 
 
-@dataclass(slots=True)
-class Saturation:
-    """Which torque axes the mixer could not deliver (for anti-windup)."""
+def _per(num: Vec3, den: Vec3) -> Vec3:
+    return (num[0] / den[0], num[1] / den[1], num[2] / den[2])
 
-    roll_pitch: bool = False
-    yaw: bool = False
+
+@dataclass(frozen=True, slots=True)
+class Allocation:
+    """Motor commands (0..1) and the torque the allocator could not deliver (normalised)."""
+
+    motors: tuple[float, float, float, float]
+    unallocated_torque: Vec3
+
+
+def _desaturation_gain(vec: tuple[float, ...], u: list[float], hi: float) -> float:
+    k_min = k_max = 0.0
+    for v, x in zip(vec, u, strict=True):
+        if abs(v) < 1e-7:
+            continue
+        if x < 0.0:
+            k = -x / v
+            k_min, k_max = min(k_min, k), max(k_max, k)
+        if x > hi:
+            k = (hi - x) / v
+            k_min, k_max = min(k_min, k), max(k_max, k)
+    return k_min + k_max
+
+
+def _desaturate(
+    u: list[float], vec: tuple[float, ...], increase_only: bool = False, hi: float = 1.0
+) -> None:
+    gain = _desaturation_gain(vec, u, hi)
+    if increase_only and gain < 0.0:
+        return
+    for j, v in enumerate(vec):
+        u[j] += gain * v
+    gain = 0.5 * _desaturation_gain(vec, u, hi)
+    for j, v in enumerate(vec):
+        u[j] += gain * v
+
+
+def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
+    """PX4's sequential desaturation with air-mode off: collective thrust (0..1, along −z body)
+    and normalised torques in, motor commands out (see the module docstring)."""
+    roll, pitch, yaw = torque_norm
+    thrust_z = -max(0.0, min(1.0, thrust_norm))
+    u = [MIX_ROLL[j] * roll + MIX_PITCH[j] * pitch + _MIX_THRUST_Z[j] * thrust_z for j in range(4)]
+    _desaturate(u, _MIX_THRUST_Z, increase_only=True)  # only ever lower the collective
+    _desaturate(u, MIX_ROLL)
+    _desaturate(u, MIX_PITCH)
+    for j in range(4):
+        u[j] += MIX_YAW[j] * yaw
+    _desaturate(u, MIX_YAW, hi=1.15)  # some yaw authority at full thrust
+    _desaturate(u, _MIX_THRUST_Z, increase_only=True)
+    m = tuple(min(1.0, max(0.0, x)) for x in u)
+    achieved = (
+        sum(a * b for a, b in zip(MIX_ROLL, m, strict=True)) / 2.0,
+        sum(a * b for a, b in zip(MIX_PITCH, m, strict=True)) / 2.0,
+        sum(a * b for a, b in zip(MIX_YAW, m, strict=True)) / 4.0,
+    )
+    return Allocation(
+        m,  # type: ignore[arg-type]
+        (roll - achieved[0], pitch - achieved[1], yaw - achieved[2]),
+    )
 
 
 @dataclass
 class RateController:
-    """Body-rate PID + quad-X mixer. ``update`` returns normalised rotor-speed commands."""
+    """PX4's body-rate PID + allocator. ``update`` returns the four motor commands (0..1)."""
 
     params: VehicleParams
     gains: RateGains = field(default_factory=RateGains)
     _integ: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _prev_rates: tuple[float, float, float] | None = None
-    _sat: Saturation = field(default_factory=Saturation)
+    _rates_f: list[float] | None = None
+    _prev_raw: Vec3 | None = None
+    _accel_f: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _unallocated: Vec3 = (0.0, 0.0, 0.0)
+    #: The last torque setpoint (normalised), for logs and tests.
+    torque_sp: Vec3 = (0.0, 0.0, 0.0)
 
     def reset(self) -> None:
-        """Clear the integrators (PX4 does so while landed)."""
+        """Clear the integrators and filters (PX4 resets the integrators while landed)."""
         self._integ = [0.0, 0.0, 0.0]
-        self._prev_rates = None
+        self._rates_f = None
+        self._prev_raw = None
+        self._accel_f = [0.0, 0.0, 0.0]
+        self._unallocated = (0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _alpha(cutoff_hz: float, dt_s: float) -> float:
+        if cutoff_hz <= 0:
+            return 1.0
+        return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
 
     def update(
         self,
@@ -58,73 +190,38 @@ class RateController:
         rates_frd: tuple[float, float, float],
         integrate: bool = True,
     ) -> tuple[float, float, float, float]:
-        """One control step: rate setpoint (FRD, rad/s) and collective thrust (0..1)."""
-        g, P = self.gains, self.params
-        lim = P.max_rate_rad_s
+        """One control step: rate setpoint (FRD, rad/s), collective thrust (0..1) and the gyro
+        (FRD, rad/s) in; the motor commands out."""
+        g = self.gains
+        lim = self.params.max_rate_rad_s
         sp = tuple(max(-lim, min(lim, r)) for r in rates_sp_frd)
-        prev = self._prev_rates or rates_frd
-        self._prev_rates = rates_frd
-        alpha = []
+        a_g, a_d = self._alpha(g.gyro_cutoff_hz, dt_s), self._alpha(g.dgyro_cutoff_hz, dt_s)
+        if self._rates_f is None:
+            self._rates_f = list(rates_frd)
+        prev = self._prev_raw or rates_frd
+        self._prev_raw = rates_frd
+        torque = []
         for i in range(3):
-            e = sp[i] - rates_frd[i]
-            sat = self._sat.yaw if i == 2 else self._sat.roll_pitch
-            if integrate and not (sat and e * self._integ[i] > 0):
-                self._integ[i] = max(
-                    -g.i_limit, min(g.i_limit, self._integ[i] + g.ki[i] * e * dt_s)
-                )
-            d_meas = (rates_frd[i] - prev[i]) / dt_s
-            alpha.append(g.kp[i] * e + self._integ[i] - g.kd[i] * d_meas)
-        I = P.inertia_kg_m2
-        p, q, r = rates_frd
-        # torque = I α + Ω × IΩ (cancel the gyroscopic term like a model-based allocator)
-        tau = (
-            I[0] * alpha[0] + (I[2] - I[1]) * q * r,
-            I[1] * alpha[1] + (I[0] - I[2]) * r * p,
-            I[2] * alpha[2] + (I[1] - I[0]) * p * q,
-        )
-        thrusts, self._sat = mix(P, thrust_norm, tau)
-        Tmax = P.max_thrust_per_rotor_n
-        return tuple(math.sqrt(max(0.0, t) / Tmax) for t in thrusts)  # type: ignore[return-value]
-
-
-def mix(
-    params: VehicleParams, thrust_norm: float, torque_frd: tuple[float, float, float]
-) -> tuple[list[float], Saturation]:
-    """Per-rotor thrusts (N) for a collective (0..1) and body torques (N m), saturation-aware."""
-    Tmax = params.max_thrust_per_rotor_n
-    d = params.arm_length_m / math.sqrt(2.0)
-    k = params.max_torque_per_rotor_nm / Tmax
-    c = 4.0 * Tmax * max(0.0, min(1.0, thrust_norm)) / 4.0
-    tx, ty, tz = torque_frd
-    # Inverse of the quad-X effectiveness: τx = −Σ y_i T_i, τy = Σ x_i T_i, τz = Σ ±k T_i.
-    rp = [(-ry * tx / d + rx * ty / d) / 4.0 for rx, ry, _ in ROTORS]
-    yw = [sgn * tz / (4.0 * k) for _, _, sgn in ROTORS]
-    sat = Saturation()
-
-    def fits(vals: list[float]) -> bool:
-        return all(-1e-12 <= v <= Tmax + 1e-12 for v in vals)
-
-    out = [c + a + b for a, b in zip(rp, yw, strict=True)]
-    if fits(out):
-        return out, sat
-    # 1) yaw gives way
-    lam = 1.0
-    for a, b in zip(rp, yw, strict=True):
-        base = c + a
-        if b > 0 and base + b > Tmax:
-            lam = min(lam, max(0.0, (Tmax - base) / b))
-        elif b < 0 and base + b < 0:
-            lam = min(lam, max(0.0, -base / b))
-    sat.yaw = lam < 1.0
-    out = [c + a + lam * b for a, b in zip(rp, yw, strict=True)]
-    if fits(out):
-        return out, sat
-    # 2) the collective shifts, 3) roll/pitch are scaled when their span exceeds the range
-    span = max(rp) - min(rp)
-    scale = 1.0 if span <= Tmax else Tmax / span
-    rp = [scale * a for a in rp]
-    lo, hi = -min(rp), Tmax - max(rp)
-    c2 = min(max(c, lo), hi)
-    sat.roll_pitch = True
-    sat.yaw = True
-    return [min(Tmax, max(0.0, c2 + a)) for a in rp], sat
+            self._rates_f[i] += a_g * (rates_frd[i] - self._rates_f[i])
+            self._accel_f[i] += a_d * ((rates_frd[i] - prev[i]) / dt_s - self._accel_f[i])
+            e = sp[i] - self._rates_f[i]
+            # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
+            torque.append(
+                g.k[i] * g.p[i] * e
+                + self._integ[i]
+                - g.k[i] * g.d[i] * self._accel_f[i]
+                + g.ff[i] * sp[i]
+            )
+            if integrate:
+                ei = e
+                if self._unallocated[i] > 1e-7:  # saturated positive: no further positive
+                    ei = min(ei, 0.0)
+                elif self._unallocated[i] < -1e-7:
+                    ei = max(ei, 0.0)
+                i_factor = max(0.0, 1.0 - (ei / _I_FACTOR_RATE) ** 2)
+                integ = self._integ[i] + i_factor * g.k[i] * g.i[i] * ei * dt_s
+                self._integ[i] = max(-g.i_limit[i], min(g.i_limit[i], integ))
+        self.torque_sp = (torque[0], torque[1], torque[2])
+        alloc = allocate(thrust_norm, self.torque_sp)
+        self._unallocated = alloc.unallocated_torque
+        return alloc.motors

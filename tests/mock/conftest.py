@@ -15,8 +15,12 @@ from tests.mock.client import Client
 SPEEDUP = 5.0
 
 
-def make_mock(flavour: Flavour = Flavour.PX4, **kw: object) -> SitlMock:
-    cfg = MockConfig(flavour=flavour, bind=("127.0.0.1", 0), target=None, speedup=SPEEDUP, **kw)  # type: ignore[arg-type]
+def make_mock(flavour: Flavour = Flavour.PX4, *, ideal: bool = True, **kw: object) -> SitlMock:
+    """A mock on an ephemeral port. ``ideal`` (default): :meth:`MockConfig.ideal` (the protocol
+    and option tests check rules and one option at a time); ``ideal=False``: the SIH-like
+    defaults."""
+    make = MockConfig.ideal if ideal else MockConfig
+    cfg = make(flavour=flavour, bind=("127.0.0.1", 0), target=None, speedup=SPEEDUP, **kw)
     return SitlMock(cfg)
 
 

@@ -32,7 +32,8 @@ def test_wind_pushes_through_linear_drag() -> None:
 
 def test_wind_without_drag_is_refused() -> None:
     with pytest.raises(ValueError, match="linear drag"):
-        MockConfig(wind=WindConfig(mean_ned=(1.0, 0.0, 0.0)))
+        MockConfig.ideal(wind=WindConfig(mean_ned=(1.0, 0.0, 0.0)))  # the ideal vehicle: no drag
+    MockConfig(wind=WindConfig(mean_ned=(1.0, 0.0, 0.0)))  # SIH's drag: wind acts
 
 
 def test_sensor_noise_reaches_the_telemetry_not_the_physics() -> None:

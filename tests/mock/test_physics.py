@@ -7,11 +7,12 @@ import math
 import pytest
 
 from sitl_mock.dynamics import Quadrotor, euler_from_q, q_from_euler, rotation_ned_frd
-from sitl_mock.rate_loop import RateController, mix
+from sitl_mock.rate_loop import RateController, RateGains, allocate
 from sitl_mock.vehicle import GRAVITY, VehicleConfigError, VehicleParams
 
 DT = 0.0025
-P = VehicleParams()
+P = VehicleParams()  # PX4 SIH's quadrotor, drag and damping included
+IDEAL = VehicleParams.ideal()  # the same without drag and angular damping
 
 
 def _airborne(params: VehicleParams = P, z: float = -50.0) -> Quadrotor:
@@ -25,10 +26,20 @@ def _spin_up(q: Quadrotor, rc: RateController, thrust: float, seconds: float = 1
         q.step(DT, rc.update(DT, (0.0, 0.0, 0.0), thrust, q.state().rates_frd))
 
 
+def test_sih_defaults_are_its_parameters() -> None:
+    # SIH_MASS, SIH_IXX/IYY/IZZ, SIH_T_MAX, SIH_Q_MAX, SIH_L_ROLL/PITCH, SIH_T_TAU, SIH_KDV, SIH_KDW
+    assert (P.mass_kg, P.inertia_kg_m2) == (1.0, (0.025, 0.025, 0.03))
+    assert (P.max_thrust_per_rotor_n, P.max_torque_per_rotor_nm) == (5.0, 0.1)
+    assert (P.roll_arm_m, P.pitch_arm_m, P.motor_time_constant_s) == (0.2, 0.2, 0.05)
+    assert (P.linear_drag_n_per_m_s, P.angular_damping_nm_per_rad_s) == (1.0, 0.025)
+    assert P.thrust_curve_quadratic == 0.0
+    assert (IDEAL.linear_drag_n_per_m_s, IDEAL.angular_damping_nm_per_rad_s) == (0.0, 0.0)
+
+
 def test_hover_thrust_equals_the_analytic_value() -> None:
-    assert P.hover_thrust == pytest.approx(1.0 * GRAVITY / (4 * 5.0))
+    assert P.hover_thrust == pytest.approx(0.4903325)  # m g / (4 T_max) = 9.80665 / 20
     for thrust, expected in ((P.hover_thrust, 0.0), (1.1 * P.hover_thrust, 0.1 * GRAVITY)):
-        q, rc = _airborne(), RateController(P)
+        q, rc = _airborne(IDEAL), RateController(IDEAL)
         _spin_up(q, rc, thrust, 1.0)  # motors settle (5 time constants)
         v0 = q.state().velocity_ned[2]
         _spin_up(q, rc, thrust, 1.0)
@@ -36,8 +47,31 @@ def test_hover_thrust_equals_the_analytic_value() -> None:
         assert accel_up == pytest.approx(expected, abs=1e-3), f"thrust {thrust}"
 
 
+def test_rotor_thrust_is_linear_in_the_command_as_in_sih() -> None:
+    # SIH: T = T_MAX u per rotor; at u = 0.3 on all four rotors the net upward force is
+    # 4 · 5 N · 0.3 − m g = 6 − 9.80665 N: a downward acceleration of 3.80665 m/s² on 1 kg
+    q = _airborne(IDEAL)
+    for _ in range(int(1.0 / DT)):  # the motor lag settles (20 time constants)
+        q.step(DT, (0.3, 0.3, 0.3, 0.3))
+    v0 = q.state().velocity_ned[2]
+    for _ in range(int(0.5 / DT)):
+        q.step(DT, (0.3, 0.3, 0.3, 0.3))
+    assert (q.state().velocity_ned[2] - v0) / 0.5 == pytest.approx(3.80665, rel=1e-6)
+
+
+def test_a_quadratic_thrust_curve_moves_the_hover_point() -> None:
+    v = VehicleParams.ideal(thrust_curve_quadratic=0.5)
+    # 0.5 u + 0.5 u² = 0.4903325 → u = 0.60943... (hand: (−0.5 + √(0.25 + 0.980665)) / 1)
+    assert v.hover_thrust == pytest.approx(-0.5 + math.sqrt(0.25 + 0.980665), rel=1e-12)
+    q, rc = _airborne(v), RateController(v)
+    _spin_up(q, rc, v.hover_thrust, 1.0)
+    v0 = q.state().velocity_ned[2]
+    _spin_up(q, rc, v.hover_thrust, 1.0)
+    assert abs(q.state().velocity_ned[2] - v0) < 1e-3, "hovers at the curve's hover point"
+
+
 def test_free_fall_at_g_until_the_ground_then_no_bounce() -> None:
-    q = _airborne(z=-20.0)
+    q = _airborne(IDEAL, z=-20.0)
     t = 0.0
     while t < 1.5:
         q.step(DT, (0.0, 0.0, 0.0, 0.0))
@@ -54,6 +88,23 @@ def test_free_fall_at_g_until_the_ground_then_no_bounce() -> None:
     assert s.velocity_ned == (0.0, 0.0, 0.0)
 
 
+def test_linear_drag_of_sih_bounds_the_fall() -> None:
+    # m v' = m g − KDV v: v(t) = (m g / KDV)(1 − e^(−KDV t / m)) = 9.80665 (1 − e^(−t)) here
+    q = _airborne(P, z=-1e4)
+    for _ in range(int(1.5 / DT)):
+        q.step(DT, (0.0, 0.0, 0.0, 0.0))
+    assert q.state().velocity_ned[2] == pytest.approx(9.80665 * (1 - math.exp(-1.5)), rel=1e-6)
+
+
+def test_angular_damping_of_sih_slows_a_free_spin() -> None:
+    # I_z r' = −KDW r about a principal axis: r(t) = r0 e^(−KDW t / I_z) = 3 e^(−t / 1.2)
+    q = _airborne(P, z=-1e4)
+    q.set_rates((0.0, 0.0, 3.0))
+    for _ in range(int(1.0 / DT)):
+        q.step(DT, (0.0, 0.0, 0.0, 0.0))
+    assert q.state().rates_frd[2] == pytest.approx(3.0 * math.exp(-1.0 / 1.2), rel=1e-6)
+
+
 def test_landed_vehicle_is_held_still_by_the_ground() -> None:
     q = Quadrotor(P, yaw_rad=0.7)
     rc = RateController(P)
@@ -66,8 +117,8 @@ def test_landed_vehicle_is_held_still_by_the_ground() -> None:
     assert euler_from_q(end.q_wxyz) == pytest.approx(euler_from_q(start.q_wxyz), abs=1e-12)
 
 
-@pytest.mark.parametrize("axis", [0, 1, 2])
-def test_commanded_body_rate_is_reached_within_the_rise_time(axis: int) -> None:
+@pytest.mark.parametrize("axis", [0, 1])
+def test_commanded_roll_pitch_rate_is_reached_within_the_rise_time(axis: int) -> None:
     q, rc = _airborne(), RateController(P)
     _spin_up(q, rc, P.hover_thrust)
     sp = [0.0, 0.0, 0.0]
@@ -77,10 +128,48 @@ def test_commanded_body_rate_is_reached_within_the_rise_time(axis: int) -> None:
         q.step(DT, rc.update(DT, tuple(sp), P.hover_thrust, q.state().rates_frd))  # type: ignore[arg-type]
         trace.append(q.state().rates_frd[axis])
     t90 = next(i for i, v in enumerate(trace) if v >= 0.9) * DT
-    # roll/pitch: motor lag 0.05 s and k_p = 18/s give ~0.13 s; yaw (k_p = 6/s) ~0.3 s
-    assert t90 < (0.2 if axis < 2 else 0.4)
+    # P = 0.15 through the mix is 0.15 · 4 · 0.2 m · 5 N / √2 / 0.025 kg m² ≈ 17 /s, plus the
+    # 0.05 s motor lag and the 40 Hz gyro filter: ~0.14 s
+    assert t90 < 0.2
     assert max(trace) < 1.15, "overshoot"
     assert trace[-1] == pytest.approx(1.0, abs=0.02)
+
+
+@pytest.mark.parametrize(
+    ("axis", "expected"),
+    [
+        # P-only steady state against SIH_KDW: Ω/Ω_sp = M/(M + KDW), M the moment per rad/s
+        (0, 0.15 * 4 * 0.2 * 5.0 / math.sqrt(2) / (0.15 * 4 * 0.2 * 5.0 / math.sqrt(2) + 0.025)),
+        (2, 0.2 * 4 * 0.1 / (0.2 * 4 * 0.1 + 0.025)),  # yaw: M = P · 4 Q_MAX
+    ],
+)
+def test_proportional_rate_loop_settles_where_the_damping_says(axis: int, expected: float) -> None:
+    gains = RateGains(i=(0.0, 0.0, 0.0))
+    q, rc = _airborne(), RateController(P, gains)
+    _spin_up(q, rc, P.hover_thrust)
+    sp = [0.0, 0.0, 0.0]
+    sp[axis] = 0.5
+    for _ in range(int(4.0 / DT)):
+        q.step(DT, rc.update(DT, tuple(sp), P.hover_thrust, q.state().rates_frd))  # type: ignore[arg-type]
+    assert q.state().rates_frd[axis] / 0.5 == pytest.approx(expected, rel=0.01)
+
+
+def test_rate_pid_has_no_derivative_kick_and_a_clamped_integrator() -> None:
+    rc = RateController(P)
+    rc.update(DT, (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+    rc.update(DT, (1.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+    # D acts on the measured rate, not the error: a setpoint step gives P e only (0.15 · 1)
+    assert rc.torque_sp[0] == pytest.approx(0.15, rel=1e-9)
+    for _ in range(int(20.0 / DT)):  # held still: the integral winds up to MC_RR_INT_LIM = 0.3
+        rc.update(DT, (1.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+    assert rc.torque_sp[0] == pytest.approx(0.15 + 0.3, rel=1e-9)
+
+
+def test_rate_integrator_stops_in_the_saturated_direction() -> None:
+    rc = RateController(P, RateGains(p=(1.0, 1.0, 0.2)))
+    for _ in range(int(2.0 / DT)):  # P e = 3.5 alone is far beyond the mix's range
+        rc.update(DT, (3.5, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+    assert rc.torque_sp[0] == pytest.approx(3.5, abs=0.003), "no wind-up while saturated"
 
 
 def test_positive_frd_roll_rate_lowers_the_right_side() -> None:
@@ -104,7 +193,7 @@ def test_positive_frd_yaw_rate_turns_clockwise_seen_from_above() -> None:
 
 
 def test_angular_momentum_is_conserved_in_a_torque_free_spin() -> None:
-    q = _airborne(z=-1e4)
+    q = _airborne(IDEAL, z=-1e4)
     q.set_rates((1.0, -2.0, 3.0))
     Ix, Iy, Iz = P.inertia_kg_m2
 
@@ -125,17 +214,45 @@ def test_angular_momentum_is_conserved_in_a_torque_free_spin() -> None:
     assert q.state().rates_frd != (1.0, -2.0, 3.0), "the gyroscopic term must move the rates"
 
 
-def test_mixer_keeps_rotors_in_range_and_gives_up_yaw_first() -> None:
-    Tmax = P.max_thrust_per_rotor_n
-    thrusts, sat = mix(P, 0.5, (0.05, 0.0, 0.5))
-    assert all(0.0 <= t <= Tmax for t in thrusts)
-    assert sat.yaw
-    d = P.arm_length_m / math.sqrt(2)
-    roll = d * (-thrusts[0] + thrusts[1] + thrusts[2] - thrusts[3])
-    assert roll == pytest.approx(0.05, rel=1e-9), "roll torque kept while yaw saturates"
-    thrusts, sat = mix(P, 0.5, (0.0, 0.0, 0.01))
-    assert not sat.yaw and not sat.roll_pitch
-    assert sum(thrusts) == pytest.approx(0.5 * 4 * Tmax)
+def _achieved(motors: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Roll, pitch, yaw (N m) and collective (N) of SIH's quad for motor commands ``u``."""
+    u0, u1, u2, u3 = motors
+    return (
+        0.2 * 5.0 * (-u0 + u1 + u2 - u3),
+        0.2 * 5.0 * (u0 - u1 + u2 - u3),
+        0.1 * (u0 + u1 - u2 - u3),
+        5.0 * (u0 + u1 + u2 + u3),
+    )
+
+
+def test_mixer_unsaturated_is_the_normalised_pseudo_inverse() -> None:
+    a = allocate(0.5, (0.1, 0.0, 0.0))
+    d = 0.1 / math.sqrt(2)  # PX4's roll column is ±1/√2 for the square quad-X
+    assert a.motors == pytest.approx((0.5 - d, 0.5 + d, 0.5 + d, 0.5 - d), abs=1e-12)
+    assert a.unallocated_torque == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    roll, pitch, yaw, total = _achieved(a.motors)
+    assert (roll, pitch, yaw, total) == pytest.approx((4 * d, 0.0, 0.0, 10.0), abs=1e-12)
+
+
+def test_mixer_gives_up_yaw_first() -> None:
+    # u = 0.5 ± 0.212 (roll) ± 0.8 (yaw): yaw is cut by 0.512 (rotor 4 to 0, rotor 2 to 1.0),
+    # roll untouched (hand-worked through PX4's desaturation)
+    a = allocate(0.5, (0.3, 0.0, 0.8))
+    assert all(0.0 <= m <= 1.0 for m in a.motors)
+    assert a.unallocated_torque[0] == pytest.approx(0.0, abs=1e-9)
+    assert a.unallocated_torque[2] == pytest.approx(0.512132, abs=1e-5)
+    assert _achieved(a.motors)[0] == pytest.approx(0.3 * 4 / math.sqrt(2), rel=1e-9)
+
+
+def test_mixer_lowers_but_never_raises_the_collective() -> None:
+    a = allocate(0.95, (0.2, 0.0, 0.0))  # 0.95 + 0.141 > 1: the collective comes down
+    assert max(a.motors) == pytest.approx(1.0, abs=1e-12)
+    assert sum(a.motors) / 4 == pytest.approx(0.95 - 0.2 / math.sqrt(2) + 0.05, abs=1e-9)
+    assert a.unallocated_torque[0] == pytest.approx(0.0, abs=1e-9)
+    a = allocate(0.05, (0.2, 0.0, 0.0))  # 0.05 − 0.141 < 0: roll is cut, thrust is kept
+    assert sum(a.motors) / 4 == pytest.approx(0.05, abs=1e-9)
+    assert min(a.motors) == pytest.approx(0.0, abs=1e-12)
+    assert a.unallocated_torque[0] == pytest.approx(0.2 - 0.05 * math.sqrt(2), abs=1e-9)
 
 
 def test_euler_quaternion_round_trip() -> None:
