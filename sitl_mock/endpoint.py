@@ -655,8 +655,10 @@ class MockEndpoint:
                     self._send_param(idx)
         elif kind == "PARAM_SET" and self._for_us(msg.target_system):
             name = _param_name(msg.param_id)
-            value = float(msg.param_value)
-            if msg.param_type == mavlink.MAV_PARAM_TYPE_INT32:  # bytewise, as PX4 clients send it
+            value = float(msg.param_value)  # ArduPilot: the float is the value (set_float)
+            if (
+                self.ap.flavour is Flavour.PX4 and msg.param_type == mavlink.MAV_PARAM_TYPE_INT32
+            ):  # PX4 reads an int32 bytewise from the float field
                 value = float(struct.unpack("<i", struct.pack("<f", value))[0])
             why = ap.params.set(name, value)
             if why:
@@ -677,8 +679,9 @@ class MockEndpoint:
         spec = ap.params.specs[name]
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if spec.is_int else mavlink.MAV_PARAM_TYPE_REAL32
         value = ap.params.values[name]
-        if spec.is_int:  # PX4 sends int32 params bytewise in the float field
+        if spec.is_int and ap.flavour is Flavour.PX4:  # PX4: int32 bytewise in the float field
             value = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        # ArduPilot sends every type cast to float (AP_Param::cast_to_float): 8 is 8.0
         self._send(
             self._tx.param_value_encode(name.encode(), value, ptype, len(ap.params.names), idx)
         )

@@ -142,6 +142,7 @@ class Bridge:
         self._last_save = 0.0
         self._errors: list[float] = []
         self._err_t: list[float] = []
+        self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self.stop_requested = False
 
     # -- public ---------------------------------------------------------------------------------
@@ -208,7 +209,7 @@ class Bridge:
                 "the vehicle is not armed: arm it from the ground station or pass --arm"
             )
         if kind == "ardupilot":
-            offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
+            self._guid_options = offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
         self._open_log(kind)
         self.phase = "prestream"
         end = time.monotonic() + cfg.prestream_s / max(s.telem.clock.rate, 1e-3)
@@ -410,11 +411,7 @@ class Bridge:
         assert self.law is not None
         assert self.session is not None
         assert self.session.info is not None
-        thrust = (
-            0.5
-            if self.report.autopilot == "ardupilot" and not self.cfg.fix_guid_options
-            else self.law.hover
-        )
+        thrust = offboard.level_thrust(self.report.autopilot, self._guid_options, self.law.hover)
         self._send(TYPE_MASK_ATTITUDE, list(q_wxyz_level(yaw_ned)), np.zeros(3), thrust)
 
     def _send(self, type_mask: int, q: list[float], rates_frd: np.ndarray, thrust: float) -> None:

@@ -3,14 +3,23 @@ against the mock: the mock's own state (mode, parameters, what it received) is t
 
 from __future__ import annotations
 
+import struct
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import mock_config
+from sitl_mock.vehicle import VehicleParams
+from tests.e2e.conftest import fly, mock_config
+from tests.mock.client import Client
 from vt_offboard.cli import main
 from vt_offboard.errors import InvalidStateError
 from vt_offboard.flight import FlightLaw
@@ -18,6 +27,28 @@ from vt_offboard.flightlog import read_flight_log
 
 pytestmark = pytest.mark.e2e
 SPEED = 2.0  # the mock and the bridge share 2 loaded cores: 4x stalls
+
+
+def _after_armed(mock: SitlMock, sim_s: float, action: Callable[[], None]) -> threading.Thread:
+    """Run ``action`` once ``sim_s`` of simulated time have passed since the mock was armed
+    (gives up after 60 s of wall time; the caller joins the thread)."""
+
+    def run() -> None:
+        deadline = time.monotonic() + 60.0
+        while not mock.autopilot.armed:
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.005)
+        t0 = mock.sim_time_s
+        while mock.sim_time_s < t0 + sim_s:
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.005)
+        action()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
 
 
 def test_law_refusals_land_after_fallback_s_and_exit_6(
@@ -57,3 +88,99 @@ def test_law_refusals_land_after_fallback_s_and_exit_6(
     # the land comes on the first cycle at or after --fallback-s of fallback, not before
     assert t[i_land] - t[i0] >= 0.5
     assert t[i_land - 1] - t[i0] < 0.5
+
+
+# -- integer parameters, the ArduPilot way (defects 4 and 5) --------------------------------------
+def test_mock_ardupilot_sends_int_params_cast_to_float() -> None:
+    """ArduPilot's AP_Param::cast_to_float: GUID_OPTIONS = 8 goes out as 8.0 (PX4: bytewise)."""
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT)) as mock:
+        with mock.lock:
+            assert mock.autopilot.params.set("GUID_OPTIONS", 8) is None
+        c = Client(mock.address)
+        try:
+            t0 = time.monotonic()
+            c.conn.mav.param_request_read_send(1, 1, b"GUID_OPTIONS", -1)
+            pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS", since=t0)
+        finally:
+            c.close()
+    assert pv.param_type == mavlink.MAV_PARAM_TYPE_INT32
+    assert pv.param_value == 8.0
+
+
+def test_mock_ardupilot_reads_param_set_by_value() -> None:
+    """ArduPilot's AP_Param::set_float: PARAM_SET 9.0 sets 9, and the echo says 9.0."""
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT)) as mock:
+        c = Client(mock.address)
+        try:
+            t0 = time.monotonic()
+            c.conn.mav.param_set_send(1, 1, b"GUID_OPTIONS", 9.0, mavlink.MAV_PARAM_TYPE_INT32)
+            pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS", since=t0)
+        finally:
+            c.close()
+        with mock.lock:
+            assert mock.autopilot.params["GUID_OPTIONS"] == 9
+    assert pv.param_value == 9.0
+
+
+def test_mock_px4_keeps_int_params_bytewise() -> None:
+    with SitlMock(mock_config(SPEED)) as mock:
+        c = Client(mock.address)
+        try:
+            t0 = time.monotonic()
+            raw = struct.unpack("<f", struct.pack("<i", 4))[0]
+            c.conn.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", raw, mavlink.MAV_PARAM_TYPE_INT32)
+            pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OBL_RC_ACT", since=t0)
+        finally:
+            c.close()
+        with mock.lock:
+            assert mock.autopilot.params["COM_OBL_RC_ACT"] == 4
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 4
+
+
+def _level_setpoint_thrusts(tlog: Path) -> list[float]:
+    """The thrust of every level-attitude SET_ATTITUDE_TARGET we sent, read with pymavlink."""
+    conn = mavutil.mavlink_connection(str(tlog))
+    out = []
+    try:
+        while (m := conn.recv_match(type="SET_ATTITUDE_TARGET")) is not None:
+            if m.get_srcSystem() == 245 and m.type_mask == 7:  # rates ignored: attitude + thrust
+                out.append(float(m.thrust))
+    finally:
+        conn.close()
+    return out
+
+
+def test_ardupilot_with_guid_options_8_flies_and_falls_back_at_hover_thrust(
+    tmp_path: Path,
+) -> None:
+    """A real ArduCopter's GUID_OPTIONS = 8 (sent as 8.0) flies without --fix-guid-options, and
+    a fallback then sends the hover thrust (thrust is thrust), not ArduPilot's climb-rate 0.5."""
+    heavy = VehicleParams(max_thrust_per_rotor_n=7.0)  # hover thrust 9.80665 / 28 = 0.350
+    assert heavy.hover_thrust == pytest.approx(0.350, abs=1e-3)
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy)) as mock:
+        with mock.lock:
+            assert mock.autopilot.params.set("GUID_OPTIONS", 8) is None
+        ep = mock.endpoint
+        # 2 s into the route the streams stop for 0.5 s: stale after 0.2 s, a 0.3 s fallback
+        th = _after_armed(mock, 5.0 + 2.0, lambda: ep.mute(0.5))
+        try:
+            _, rep = fly(mock, tmp_path, duration_s=4.0)
+        finally:
+            th.join(timeout=10.0)
+        assert rep.outcome == "completed"
+        with mock.lock:
+            assert mock.autopilot.params["GUID_OPTIONS"] == 8, "it was never changed"
+    assert rep.fallback_cycles > 5
+    thrusts = _level_setpoint_thrusts(tmp_path / "flight.tlog")
+    assert len(thrusts) >= 5
+    assert max(abs(t - 0.350) for t in thrusts) < 0.05, f"fallback thrusts {thrusts[:5]}…"
+
+
+def test_ardupilot_fix_guid_options_sets_bit_3_by_value(tmp_path: Path) -> None:
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT)) as mock:
+        with mock.lock:
+            assert mock.autopilot.params.set("GUID_OPTIONS", 1) is None
+        _, rep = fly(mock, tmp_path, duration_s=1.0, fix_guid_options=True)
+        assert rep.outcome == "completed"
+        with mock.lock:
+            assert mock.autopilot.params["GUID_OPTIONS"] == 1 | 8

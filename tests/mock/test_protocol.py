@@ -339,9 +339,7 @@ def test_ardupilot_thrust_is_a_climb_rate_unless_guid_options_bit3(ardupilot) ->
     c.sp_thrust = 0.5  # hold altitude
     wait_sim(mock, 3.0)
     assert mock.truth().velocity_ned[2] == pytest.approx(0.0, abs=0.05)
-    c.conn.mav.param_set_send(
-        1, 1, b"GUID_OPTIONS", struct.unpack("<f", struct.pack("<i", 8))[0], M.MAV_PARAM_TYPE_INT32
-    )
+    c.conn.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8.0, M.MAV_PARAM_TYPE_INT32)  # by value
     c.wait_for("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS")
     c.sp_thrust = mock.config.vehicle.hover_thrust * 1.2  # thrust as thrust: accelerates up
     v0 = mock.truth().velocity_ned[2]

@@ -97,11 +97,12 @@ def hold(session: Session, kind: str) -> None:
         session.command("DO_SET_MODE BRAKE", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_BRAKE))
 
 
-def check_ardupilot_thrust(session: Session, fix: bool) -> None:
+def check_ardupilot_thrust(session: Session, fix: bool) -> int:
     """ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3.
 
     The law commands a thrust, so bit 3 must be set; with ``fix`` the bridge sets it (and says so),
-    otherwise it refuses to fly and says how to fix it.
+    otherwise it refuses to fly and says how to fix it. Returns GUID_OPTIONS as read or, after a
+    fix, as the autopilot confirmed it.
     """
     value = session.read_param("GUID_OPTIONS")
     if value is None:
@@ -109,15 +110,25 @@ def check_ardupilot_thrust(session: Session, fix: bool) -> None:
     opts = int(value)
     if opts & GUID_OPTION_THRUST_AS_THRUST:
         log.info("GUID_OPTIONS = %d: bit 3 set, thrust is read as thrust", opts)
-        return
+        return opts
     if not fix:
         raise FlightRefused(
             f"GUID_OPTIONS = {opts}: bit 3 is clear, so ArduPilot would read our thrust as a climb "
             "rate. Set GUID_OPTIONS |= 8 (SetAttitudeTarget_ThrustAsThrust) or pass "
             "--fix-guid-options"
         )
-    if not session.set_param("GUID_OPTIONS", opts | GUID_OPTION_THRUST_AS_THRUST, is_int=True):
+    want = opts | GUID_OPTION_THRUST_AS_THRUST
+    if not session.set_param("GUID_OPTIONS", want, is_int=True):
         raise FlightRefused("setting GUID_OPTIONS bit 3 was not confirmed by the autopilot")
-    log.warning(
-        "GUID_OPTIONS set to %d (bit 3: thrust is thrust)", opts | GUID_OPTION_THRUST_AS_THRUST
-    )
+    confirmed = int(session.params["GUID_OPTIONS"])  # the echoed PARAM_VALUE
+    log.warning("GUID_OPTIONS set to %d (bit 3: thrust is thrust)", confirmed)
+    return confirmed
+
+
+def level_thrust(kind: str, guid_options: int | None, hover_thrust: float) -> float:
+    """The ``thrust`` of a level-attitude setpoint that holds altitude: the hover thrust, except
+    on ArduPilot when GUID_OPTIONS (as read from the autopilot; None: unknown) has bit 3 clear,
+    where thrust is a climb rate and 0.5 holds altitude."""
+    if kind == "ardupilot" and not (guid_options or 0) & GUID_OPTION_THRUST_AS_THRUST:
+        return 0.5
+    return hover_thrust

@@ -32,6 +32,38 @@ _NOT_AUTOPILOTS = (
 )
 
 
+#: struct formats of MAVLink's integer parameter types, packed bytewise into the float field.
+_INT_FORMATS = {
+    mavlink.MAV_PARAM_TYPE_UINT8: "<B",
+    mavlink.MAV_PARAM_TYPE_INT8: "<b",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H",
+    mavlink.MAV_PARAM_TYPE_INT16: "<h",
+    mavlink.MAV_PARAM_TYPE_UINT32: "<I",
+    mavlink.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def decode_param(raw: float, param_type: int, bytewise: bool) -> float:
+    """A PARAM_VALUE's value. Integers: ``bytewise`` (PX4) they are the bytes of the float field,
+    little-endian from its first byte (MAVLink's PARAM_ENCODE_BYTEWISE); otherwise (ArduPilot,
+    ``AP_Param::cast_to_float``) the float is the value (PARAM_ENCODE_C_CAST: 8 is 8.0)."""
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None or not bytewise:
+        return float(raw)
+    data = struct.pack("<f", raw)
+    return float(struct.unpack(fmt, data[: struct.calcsize(fmt)])[0])
+
+
+def encode_param(value: float, param_type: int, bytewise: bool) -> float:
+    """The float field of a PARAM_SET for ``value``: the inverse of :func:`decode_param`
+    (ArduPilot's ``AP_Param::set_float`` reads the float as the value)."""
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None or not bytewise:
+        return float(value)
+    data = struct.pack(fmt, int(value)).ljust(4, b"\0")
+    return float(struct.unpack("<f", data)[0])
+
+
 @dataclass(frozen=True, slots=True)
 class AutopilotInfo:
     """Who answered: system/component ids and the MAV_AUTOPILOT kind."""
@@ -49,6 +81,11 @@ class AutopilotInfo:
         if self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
             return "ardupilot"
         return "other"
+
+    @property
+    def params_bytewise(self) -> bool:
+        """Whether integer parameters travel bytewise (PX4) or cast to float (ArduPilot)."""
+        return self.kind == "px4"
 
 
 class Session:
@@ -102,10 +139,8 @@ class Session:
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
             self.texts.append((wall, m.severity, text))
             log.info("autopilot: %s", text)
-        elif kind == "PARAM_VALUE" and mine:
-            value = float(m.param_value)
-            if m.param_type == mavlink.MAV_PARAM_TYPE_INT32:
-                value = float(struct.unpack("<i", struct.pack("<f", m.param_value))[0])
+        elif kind == "PARAM_VALUE" and mine and self.info is not None:
+            value = decode_param(m.param_value, m.param_type, self.info.params_bytewise)
             self.params[str(m.param_id).rstrip("\x00")] = value
         elif kind == "EXTENDED_SYS_STATE" and mine:
             self.landed_state = m.landed_state
@@ -214,10 +249,10 @@ class Session:
         return None
 
     def set_param(self, name: str, value: float, is_int: bool, timeout_s: float = 1.0) -> bool:
-        """PARAM_SET, confirmed by the echoed PARAM_VALUE."""
+        """PARAM_SET, encoded the autopilot's way, confirmed by the echoed PARAM_VALUE."""
         assert self.info is not None
-        raw = struct.unpack("<f", struct.pack("<i", int(value)))[0] if is_int else float(value)
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        raw = encode_param(value, ptype, self.info.params_bytewise)
         self.params.pop(name, None)
         self.link.send(
             self.link.mav.param_set_encode(
