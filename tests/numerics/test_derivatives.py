@@ -122,6 +122,13 @@ def test_eq12_lyapunov_pair_is_positive_definite_and_u_bounded(name: str) -> Non
         if np.any(p != 0) or np.any(v != 0):
             assert jet.V > 0, f"{name}: V_di not positive at {p}, {v}"
             assert W_di(jet, tuple(v)) > 0, f"{name}: W_di not positive at {p}, {v}"
+        # (12): W_di is −dV_di/dt along the double integrator ṗ = v, v̇ = u (numerically)
+        u_ = np.array(jet.u)
+        dV = central_diff(
+            lambda h, p=p, v=v, u_=u_: np.array(law.jet(tuple(p + h * v), tuple(v + h * u_)).V)
+        )
+        scale = 1.0 + abs(jet.V)
+        assert_close(W_di(jet, tuple(v)), -dV, 1e-7, 1e-9 * scale, f"{name}: W_di = −V̇_di (12)")
     zero = law.jet((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     assert zero.V == 0.0
     assert W_di(zero, (0.0, 0.0, 0.0)) == 0.0
@@ -141,6 +148,37 @@ def test_eq21_vtheta_derivatives_match_numerical(name: str) -> None:
             assert_close(V2, num2, 1e-5, 1e-8, f"{name}: V_θ'' at {s}")
         assert V1 > 0
     assert vt.eval(0.0)[0] == 0.0
+
+
+def test_eq21_vtheta_hand_values() -> None:
+    """(21) by hand: linear k s; barrier k s (ε^α − s^α)^(−1/α)."""
+    assert LinearVTheta(k=5.0).eval(0.3)[0] == pytest.approx(1.5)  # 5 · 0.3
+    # k = 1, ε = 1, α = 1, s = 0.5: 0.5 / (1 − 0.5) = 1; V' = k ε^α D^(−2) = 1/0.25 = 4
+    V, V1, V2 = BarrierVTheta(k=1.0, eps=1.0, alpha=1.0).eval(0.5)
+    assert (pytest.approx(1.0), pytest.approx(4.0)) == (V, V1)
+    # V'' = k ε^α (1 + α) s^(α−1) D^(−1/α − 2) = 2 · 0.5^(−3) = 16
+    assert pytest.approx(16.0) == V2
+    # k = 0.7, ε = 2, α = 2, s = 1: 0.7 · 1 · (4 − 1)^(−1/2) = 0.7/√3 = 0.4041452
+    assert BarrierVTheta(k=0.7, eps=2.0, alpha=2.0).eval(1.0)[0] == pytest.approx(
+        0.4041452, abs=1e-7
+    )
+
+
+def test_eq8_saturated_pd_hand_values() -> None:
+    """u and V_di (version A) of the paper's gains at p = (1, 0, −2), v = (0, 0.5, 0), by hand.
+
+    σ(x; 0.5) = 0.5 x / √(0.25 + x²): σ(1) = 0.5/√1.25 = 0.4472136, σ(−2) = −1/√4.25
+    = −0.4850713, σ(0.5) = 0.25/√0.5 = 0.3535534. u_i = −0.5 σ(p_i) − 0.5 σ(v_i):
+    u = (−0.2236068, −0.1767767, 0.2425356).
+    Version A, β = 1: per axis V = 1.25 H1 + h1 h2 + v²/2 + (k_v² v² − h2²)/2 with
+    H1 = 0.25 (√(0.25 + p²) − 0.5), h1 = 0.5 σ(p), h2 = 0.5 σ(v):
+    x: 1.25 · 0.25 (1.1180340 − 0.5) = 0.1931356 (v = 0)
+    y: p = 0, so H1 = h1 = 0: 0.125 + (0.0625 − 0.03125)/2 = 0.125 + 0.015625 = 0.140625
+    z: 1.25 · 0.25 (2.0615528 − 0.5) = 0.4879852
+    """
+    jet = SaturatedPD().jet((1.0, 0.0, -2.0), (0.0, 0.5, 0.0))
+    assert_close(jet.u, [-0.2236068, -0.1767767, 0.2425356], 0, 1e-7, "u")
+    assert pytest.approx(0.1931356 + 0.140625 + 0.4879852, abs=1e-7) == jet.V
 
 
 def test_eq21_barrier_blows_up_at_eps() -> None:

@@ -16,6 +16,7 @@ from tests.helpers import (
     random_unit_in_cone,
     unit,
 )
+from tests.numerics import reference_law as ref
 from vt_offboard.control import (
     AxisGains,
     BarrierVTheta,
@@ -45,28 +46,19 @@ CONTROLLERS = {
 
 
 def _random_state(rng: np.random.Generator, ctrl: VectorThrustController):  # type: ignore[no-untyped-def]
-    """A random state (nᵀω = 0) with g in the box, inside the admissible set."""
-    while True:
+    """A random state (nᵀω = 0) with g in the box, inside the admissible set (bounded search)."""
+    for _ in range(1000):
         p, v = rng.normal(scale=1.5, size=3), rng.normal(scale=1.5, size=3)
-        n = random_unit_in_cone(rng, 1.2)
+        n = unit(random_unit_in_cone(rng, 1.2))
         w = random_tangent(rng, n, 1.0)
         g = random_g_in_box(rng, ctrl.g, *ctrl.g_box)
         gd, gdd = rng.normal(scale=2.0, size=3), rng.normal(scale=2.0, size=3)
-        out = (
-            ctrl.evaluate(p, v, unit(n), w, g, gd, gdd)
-            if _admissible(ctrl, p, v, n, w, g, gd, gdd)
-            else None
-        )
-        if out is not None:
-            return p, v, unit(n), w, g, gd, gdd, out
-
-
-def _admissible(ctrl, *args) -> bool:  # type: ignore[no-untyped-def]
-    try:
-        ctrl.evaluate(*args)
-    except ValueError:
-        return False
-    return True
+        try:
+            out = ctrl.evaluate(p, v, n, w, g, gd, gdd)
+        except ValueError:
+            continue
+        return p, v, n, w, g, gd, gdd, out
+    raise AssertionError("no admissible state in 1000 draws")
 
 
 def test_reference_values_of_the_paper_run() -> None:
@@ -84,60 +76,106 @@ def test_reference_values_of_the_paper_run() -> None:
     assert math.degrees(paper_controller().alpha_star) == pytest.approx(24.5, abs=0.01)
 
 
-def _flow(ctrl: VectorThrustController, p, v, n, w, g, gd, gdd, h: float, tau=None):  # type: ignore[no-untyped-def]
-    """The state advanced by h along the tangent of system (1) with T = T^cl."""
-    T = ctrl.evaluate(p, v, n, w, g, gd, gdd).thrust
-    a = T * n - g
-    wd = np.zeros(3) if tau is None else tau - n * (n @ tau)
-    return (p + h * v, v + h * a, n + h * np.cross(w, n), w + h * wd, g + h * gd, gd + h * gdd, gdd)
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_law_matches_an_independent_reference_at_random_states(name: str) -> None:
+    """Every output against tests/numerics/reference_law.py: (13)–(32) in matrix form from
+    equations.md, with τ_ω_cl (30) by numerical differentiation, not the controller's closed
+    forms."""
+    ctrl = CONTROLLERS[name]
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        p, v, n, w, g, gd, gdd, out = _random_state(rng, ctrl)
+        r = ref.reference(ctrl, p, v, n, w, g, gd)
+        for field in ("thrust", "xi", "V", "W"):
+            got, want = getattr(out, field), getattr(r, field)
+            assert got == pytest.approx(want, rel=1e-10, abs=1e-12), f"{name}: {field}"
+        for field in ("n_cl", "omega_n_cl", "omega_cl", "e_omega", "n_star", "omega_star"):
+            assert_close(getattr(out, field), getattr(r, field), 1e-10, 1e-12, f"{name}: {field}")
+        tau = ref.tau_cl(ctrl, (p, v, n, w, g, gd, gdd))
+        assert_close(out.tau, tau, 1e-6, 1e-7, f"{name}: τ^cl (31) with a numerical (30)")
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_eq30_tau_omega_cl_is_the_time_derivative_of_omega_cl(name: str) -> None:
+    """τ_ω_cl against the central difference of the reference ω^cl (25) along the flow of (1)
+    with the reference T^cl (19): the actual ω enters through ṅ = S(ω) n."""
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(11)
     for _ in range(25):
         p, v, n, w, g, gd, gdd, out = _random_state(rng, ctrl)
-
-        def omega_cl(h: float, s=(p, v, n, w, g, gd, gdd)) -> np.ndarray:
-            x = _flow(ctrl, *s, h)
-            return ctrl._kernel(*(tuple(c.tolist()) for c in x))[1]  # type: ignore[return-value]
-
-        num = central_diff(lambda h: np.array(omega_cl(h)), 1e-5)
+        num = ref.tau_omega_cl(ctrl, (p, v, n, w, g, gd, gdd))
         assert_close(out.tau_omega_cl, num, 1e-6, 1e-7, f"{name}: τ_ω_cl (30)")
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_eq17_omega_n_cl_is_the_angular_velocity_of_n_cl(name: str) -> None:
+    """ṅ_cl = S(ω_n_cl) n_cl, with n_cl = (g + u)/‖g + u‖ formed here from the law's u alone and
+    differentiated numerically along the flow of (1) (T = nᵀ(g + u) formed here too)."""
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(12)
+
+    def n_cl(p: np.ndarray, v: np.ndarray, g: np.ndarray) -> np.ndarray:
+        return unit(g + np.array(ctrl.law.jet(tuple(p), tuple(v)).u))
+
     for _ in range(20):
-        p, v, n, w, g, gd, gdd, out = _random_state(rng, ctrl)
+        p, v, n, _, g, gd, _, out = _random_state(rng, ctrl)
+        T = n @ (g + np.array(ctrl.law.jet(tuple(p), tuple(v)).u))
+        a = T * n - g
         num = central_diff(
-            lambda h, s=(p, v, n, w, g, gd, gdd): (
-                ctrl.evaluate(*_flow(ctrl, *s, h)[:3], w, *_flow(ctrl, *s, h)[4:]).n_cl
-            )
+            lambda h, p=p, v=v, g=g, a=a, gd=gd: n_cl(p + h * v, v + h * a, g + h * gd)
         )
-        assert_close(
-            np.cross(out.omega_n_cl, out.n_cl), num, 1e-6, 1e-8, f"{name}: ṅ_cl = S(ω_n_cl) n_cl"
-        )
+        assert_close(num, np.cross(out.omega_n_cl, out.n_cl), 1e-6, 1e-8, f"{name}: ṅ_cl (17)")
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_eq32_dVdt_equals_minus_W_at_random_states(name: str) -> None:
-    """V̇_x along the closed loop (T^cl, τ^cl) equals −W_x, and W_x ≥ 0."""
+    """V̇_x along the closed loop (T^cl, the controller's τ^cl) equals −W_x, and W_x ≥ 0; V_x and
+    W_x are the reference's (23), (24), (32), not the controller's."""
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(13)
     for _ in range(25):
         p, v, n, w, g, gd, gdd, out = _random_state(rng, ctrl)
+        at = ref.flow(ctrl, (p, v, n, w, g, gd, gdd), tau=out.tau)
+        dV = ref.central(lambda h, at=at: ref.reference(ctrl, *at(h)).V)
+        W = ref.reference(ctrl, p, v, n, w, g, gd).W
+        assert W >= 0
+        assert_close(dV, -W, 1e-6, 1e-8 * (1 + W), f"{name}: dV_x/dt = −W_x (32)")
 
-        def V(h: float, s=(p, v, n, w, g, gd, gdd), tau=out.tau) -> np.ndarray:
-            x = _flow(ctrl, *s, h, tau=tau)
-            return np.array(ctrl._kernel(*(tuple(c.tolist()) for c in x))[3])
 
-        dV = central_diff(V, 1e-5)
-        assert out.W >= 0
-        assert_close(dV, -out.W, 1e-6, 1e-8 * (1 + out.W), f"{name}: dV_x/dt = −W_x (32)")
+def test_hand_worked_state_off_the_reference() -> None:
+    """The paper controller 1 m east of a hovering reference, at rest, level (n = e3, ω = 0,
+    g = 9.81 e3, ġ = g̈ = 0), worked by hand from equations.md:
+
+    σ(1; 0.5) = 0.5/√1.25 = 0.4472136, so u = (−0.5 · 0.4472136, 0, 0) = (−0.2236068, 0, 0)
+    Tcl = (−0.2236068, 0, 9.81), ‖Tcl‖ = √(96.2361 + 0.05) = 9.8125481; T^cl = e3ᵀTcl = 9.81
+    ξ = 1 − 9.81/9.8125481 = 0.0025481/9.8125481 = 2.59677e-4; V_θ = 5 ξ, V_θ' = 5
+    ω_n_cl = 0: ġ = 0, v = 0 and u − Π(e3) Tcl = (−0.2236, 0, 0) − (−0.2236, 0, 0) = 0
+    S(ncl) e3 = (ncl_y, −ncl_x, 0) = (0, 0.2236068/9.8125481, 0) = (0, 0.0227878, 0)
+    ∂V_di/∂v (version A, β = 1/(2 k_p) = 1, h2 = 0, h2' = k_v) = β h1 k_v = 0.2236068 · 0.5 on x
+      = (0.1118034, 0, 0); S(e3) of it = (0, 0.1118034, 0)
+    ω^cl = −2 (0, 0.0227878, 0) − (9.8125481/5) (0, 0.1118034, 0)
+         = (0, −0.0455757 − 0.2194152, 0) = (0, −0.2649909, 0)
+      (ṅ = ω^cl × e3 = (−0.265, 0, 0): the thrust tilts west, back toward the reference)
+    H1 = k_p σ_p (√(σ_p² + 1) − σ_p) = 0.25 (1.1180340 − 0.5) = 0.1545085
+    V_di = (1 + β k_v²) H1 = 1.25 · 0.1545085 = 0.1931356
+    W_di = −∂V/∂v · u = −0.1118034 · (−0.2236068) = 0.025 (v = 0)
+    ‖S(e3) ncl‖² = ncl_x² = 0.0227878² = 5.19286e-4; W_x̄ = 0.025 + 2 · 5 · 5.19286e-4 = 0.0301929
+    e_ω = S(e3)(0 − ω^cl) = −(e3 × (0, −0.2649909, 0)) = (−0.2649909, 0, 0)
+    V_x = 0.1931356 + 5 · 2.59677e-4 + ½ · 10 · 0.2649909² = 0.1931356 + 0.0012984 + 0.3511010
+    W_x = 0.0301929 + 2 · 10 · 0.2649909² = 0.0301929 + 1.4044039
+    """
+    z = np.zeros(3)
+    out = paper_controller().evaluate([1.0, 0, 0], z, [0, 0, 1.0], z, [0, 0, 9.81], z, z)
+    N = math.sqrt(9.81**2 + 0.05)
+    assert pytest.approx(9.8125481, abs=1e-7) == N
+    assert out.thrust == pytest.approx(9.81, abs=1e-12)
+    assert_close(out.n_cl, [-0.2236068 / N, 0, 9.81 / N], 0, 1e-7, "n_cl")
+    assert out.xi == pytest.approx(2.59677e-4, abs=1e-9)
+    assert_close(out.omega_n_cl, z, 0, 1e-12, "ω_n_cl")
+    assert_close(out.omega_cl, [0, -0.2649909, 0], 0, 1e-7, "ω^cl")
+    assert_close(out.e_omega, [-0.2649909, 0, 0], 0, 1e-7, "e_ω")
+    assert pytest.approx(0.1931356 + 0.0012984 + 0.3511010, abs=2e-7) == out.V
+    assert pytest.approx(0.0301929 + 1.4044039, abs=2e-7) == out.W
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
@@ -145,13 +183,13 @@ def test_vectorised_form_gives_the_same_numbers(name: str) -> None:
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(14)
     states = [_random_state(rng, ctrl) for _ in range(40)]
+    states += states[:3] * 1400  # 4240 rows: more than one block of the vectorised loop (4096)
     cols = [np.array([s[i] for s in states]) for i in range(7)]
     batch = ctrl.evaluate_batch(*cols)
     assert batch.valid.all()
-    for i, s in enumerate(states):
-        single = s[7]
-        for field in single._fields:
-            assert_close(getattr(batch, field)[i], getattr(single, field), 1e-13, 1e-13, field)
+    for field in states[0][7]._fields:
+        single = np.array([getattr(s[7], field) for s in states])
+        assert_close(getattr(batch, field), single, 1e-13, 1e-13, field)
 
 
 def test_batch_masks_invalid_rows_and_keeps_the_rest() -> None:

@@ -20,6 +20,7 @@ from tests.helpers import (
     random_tangent,
     random_unit_in_cone,
 )
+from tests.numerics import reference_law as ref
 from vt_offboard.control import LinearVTheta, VectorThrustController
 from vt_offboard.control.geometry import Vec
 
@@ -106,27 +107,15 @@ def test_a_non_separable_law_plugs_in_and_the_identities_hold() -> None:
         gd, gdd = rng.normal(size=3), rng.normal(size=3)
         out = ctrl.evaluate(p, v, n, w, g, gd, gdd)
 
-        def flow(h: float, tau: np.ndarray | None = None) -> list[np.ndarray]:
-            a = out.thrust * n - g
-            wd = np.zeros(3) if tau is None else tau - n * (n @ tau)
-            return [
-                p + h * v,
-                v + h * a,
-                n + h * np.cross(w, n),
-                w + h * wd,
-                g + h * gd,
-                gd + h * gdd,
-                gdd,
-            ]
-
-        num_w = central_diff(
-            lambda h: np.array(ctrl._kernel(*(tuple(x) for x in flow(h)))[1]), 1e-5
-        )
+        state = (p, v, n, w, g, gd, gdd)
+        num_w = ref.tau_omega_cl(ctrl, state)  # the reference ω^cl (25), differentiated
         assert_close(out.tau_omega_cl, num_w, 1e-6, 1e-7, "τ_ω_cl (30) with a non-separable law")
-        num_V = central_diff(
-            lambda h: np.array(ctrl._kernel(*(tuple(x) for x in flow(h, out.tau)))[3]), 1e-5
-        )
-        assert_close(num_V, -out.W, 1e-6, 1e-8, "dV_x/dt = −W_x (32) with a non-separable law")
+        r = ref.reference(ctrl, p, v, n, w, g, gd)
+        assert_close(out.omega_cl, r.omega_cl, 1e-10, 1e-12, "ω^cl (25), full Jacobians in (17)")
+        at = ref.flow(ctrl, state, tau=out.tau)
+        num_V = ref.central(lambda h, at=at: ref.reference(ctrl, *at(h)).V)
+        assert r.W >= 0
+        assert_close(num_V, -r.W, 1e-6, 1e-8, "dV_x/dt = −W_x (32) with a non-separable law")
 
 
 def test_the_radial_law_jacobians_are_right() -> None:
@@ -143,3 +132,13 @@ def test_the_radial_law_jacobians_are_right() -> None:
             )
         )
         assert_close(jet.d2u(tuple(dp), tuple(dv)), num2, 1e-6, 1e-8, "d2u")
+        for i in range(3):  # the pair: ∂V/∂p, ∂V/∂v against numerical gradients of V
+            e = np.eye(3)[i]
+            gp = central_diff(lambda h, e=e: np.array(law.jet(tuple(p + h * e), tuple(v)).V))
+            gv = central_diff(lambda h, e=e: np.array(law.jet(tuple(p), tuple(v + h * e)).V))
+            assert_close(jet.grad_p[i], gp, 1e-7, 1e-9, f"∂V/∂p_{i}")
+            assert_close(jet.grad_v[i], gv, 1e-7, 1e-9, f"∂V/∂v_{i}")
+        num_gv = central_diff(
+            lambda h: np.array(law.jet(tuple(p + h * dp), tuple(v + h * dv)).grad_v)
+        )
+        assert_close(jet.dgrad_v(tuple(dp), tuple(dv)), num_gv, 1e-7, 1e-9, "D(∂V/∂v)")

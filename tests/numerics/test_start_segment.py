@@ -38,10 +38,17 @@ def test_start_segment_starts_at_rest_and_joins_the_route() -> None:
     for f in FIELDS[1:]:
         assert_close(getattr(start, f), np.zeros(3), 0, 1e-12, f)
     assert_close(seg.sample(5.0).position, traj.sample(0.0).position, 0, 1e-12, "reaches p_d(0)")
+    # after the ramp the route runs at rate 1, behind by half the ramp: ∫₀¹ s = 1/2 for the
+    # smoothstep s, so σ(ramp) = 4 · 1/2 = 2 s and at t = 20 s the route is at 20 − 5 − 4 + 2 = 13 s
     late = 20.0
-    route = traj.sample(seg.route_time(late))
+    assert seg.route_time(late) == pytest.approx(13.0)
+    route = traj.sample(13.0)
     for f in FIELDS:
         assert_close(
             getattr(seg.sample(late), f), getattr(route, f), 0, 1e-12, f"on the route: {f}"
         )
-    assert seg.route_time(late) == pytest.approx(late - 5.0 - 4.0 + 2.0)  # σ(ramp) = T/2
+    # halfway through the transfer the smoothstep is at 1/2 (it is symmetric): p = p_d(0)/2
+    assert_close(seg.sample(2.5).position, traj.sample(0.0).position / 2, 0, 1e-12, "mid-transfer")
+    # halfway through the ramp the clock rate is s(1/2) = 1/2, so the velocity is ṗ_d(σ)/2
+    half = seg.sample(5.0 + 2.0)
+    assert_close(half.velocity, traj.sample(seg.route_time(7.0)).velocity / 2, 0, 1e-12, "ramp")
