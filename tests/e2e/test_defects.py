@@ -3,6 +3,8 @@ against the mock: the mock's own state (mode, parameters, what it received) is t
 
 from __future__ import annotations
 
+import os
+import socket
 import struct
 import threading
 import time
@@ -18,12 +20,16 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleParams
-from tests.e2e.conftest import fly, mock_config
+from tests.e2e.conftest import fly, mock_config, replace
 from tests.mock.client import Client
+from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
+from vt_offboard.config import build_controller
 from vt_offboard.errors import InvalidStateError
 from vt_offboard.flight import FlightLaw
 from vt_offboard.flightlog import read_flight_log
+from vt_offboard.mavlink.link import Link, UdpIn
+from vt_offboard.trajectory import paper_trajectory
 
 pytestmark = pytest.mark.e2e
 SPEED = 2.0  # the mock and the bridge share 2 loaded cores: 4x stalls
@@ -184,3 +190,57 @@ def test_ardupilot_fix_guid_options_sets_bit_3_by_value(tmp_path: Path) -> None:
         assert rep.outcome == "completed"
         with mock.lock:
             assert mock.autopilot.params["GUID_OPTIONS"] == 1 | 8
+
+
+# -- udpin: pinned to the autopilot (defect 2) ----------------------------------------------------
+def test_udpin_pinned_to_the_autopilot_ignores_another_sender(tmp_path: Path) -> None:
+    """The bridge listens (``udpin``) and the mock sends to it, as PX4 SITL does. Once flying, a
+    rogue sender floods our port with junk, a ground station's HEARTBEAT and a HEARTBEAT that
+    claims to be the autopilot in POSCTL: the flight must go on, nothing of ours may reach the
+    rogue, and the spoofed messages are counted."""
+    udp = UdpIn("127.0.0.1", 0)
+    link = Link(udp)
+    here = ("127.0.0.1", int(udp.sock.getsockname()[1]))
+    rogue = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rogue.bind(("127.0.0.1", 0))
+    rogue.setblocking(False)
+    stop = threading.Event()
+    got: list[int] = [0]  # bytes the rogue received from us
+
+    def flood(mock: SitlMock) -> None:
+        deadline = time.monotonic() + 60.0
+        while not mock.autopilot.armed and time.monotonic() < deadline and not stop.is_set():
+            time.sleep(0.005)
+        spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        posctl = 3 << 16
+        while not stop.is_set():
+            rogue.sendto(os.urandom(30), here)
+            rogue.sendto(gcs.heartbeat_encode(6, 8, 0, 0, 4).pack(gcs), here)
+            hb = spoof.heartbeat_encode(2, mavlink.MAV_AUTOPILOT_PX4, 129, posctl, 4)
+            rogue.sendto(hb.pack(spoof), here)
+            try:
+                while True:
+                    got[0] += len(rogue.recv(65535))
+            except BlockingIOError:
+                pass
+            time.sleep(0.01)
+
+    try:
+        with SitlMock(replace(mock_config(SPEED), target=here)) as mock:
+            th = threading.Thread(target=flood, args=(mock,), daemon=True)
+            th.start()
+            cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp_path, duration_s=3.0)
+            bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
+            try:
+                rep = bridge.run()
+            finally:
+                stop.set()
+                th.join(timeout=5.0)
+            assert mock.endpoint.received["SET_ATTITUDE_TARGET"] > 100
+    finally:
+        link.close()
+        rogue.close()
+    assert rep.outcome == "completed", rep.reason
+    assert got[0] == 0, f"{got[0]} bytes of ours went to the rogue sender"
+    assert rep.link_counters.get("rx_foreign_addr", 0) > 10

@@ -1,7 +1,8 @@
 """MAVLink transport and codec: pymavlink's generated codec over UDP, TCP or serial.
 
 Connection strings as pymavlink users write them: ``udpin:0.0.0.0:14540`` (listen; answer the
-sender, as PX4 SITL's offboard port expects), ``udpout:127.0.0.1:14580`` (send first),
+sender, as PX4 SITL's offboard port expects, until the autopilot's HEARTBEAT pins the peer, see
+:meth:`Link.pin`), ``udpout:127.0.0.1:14580`` (send first),
 ``tcp:127.0.0.1:5760`` and serial ``/dev/ttyACM0,921600`` (needs pyserial). Every receive has a
 timeout; socket errors are counted and surfaced (``counters``, :class:`LinkError`), never
 swallowed. Optionally every packet in both directions goes to a ``.tlog`` (pymavlink's format: a
@@ -26,6 +27,8 @@ from vt_offboard.errors import ConfigError, LinkError
 
 log = logging.getLogger("vt_offboard.link")
 
+Address = tuple[str, int]
+
 
 class Transport(Protocol):
     """Bytes in and out; ``recv`` waits at most ``timeout_s``."""
@@ -44,7 +47,8 @@ class Transport(Protocol):
 
 
 class UdpIn:
-    """Listen on a local port; send to whoever spoke last (pymavlink's ``udpin``)."""
+    """Listen on a local port; send to whoever spoke last (pymavlink's ``udpin``) until
+    :meth:`pin` fixes the peer: from then on only the pinned address is answered."""
 
     def __init__(self, host: str, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -52,28 +56,39 @@ class UdpIn:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((host, port))
         self.sock.setblocking(False)
-        self.peer: tuple[str, int] | None = None
+        self.peer: Address | None = None
+        self.pinned: Address | None = None
 
     def send(self, data: bytes) -> None:
         if self.peer is None:
             raise OSError("udpin: no peer yet (nothing received)")
         self.sock.sendto(data, self.peer)
 
-    def recv(self, timeout_s: float) -> bytes:
-        chunks: list[bytes] = []
+    def recv_datagrams(self, timeout_s: float) -> list[tuple[bytes, Address]]:
+        """The datagrams that arrived within ``timeout_s``, each with its sender."""
+        out: list[tuple[bytes, Address]] = []
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
             except BlockingIOError:
-                if chunks or timeout_s <= 0:
-                    return b"".join(chunks)
+                if out or timeout_s <= 0:
+                    return out
                 r, _, _ = select.select([self.sock], [], [], timeout_s)
                 if not r:
-                    return b""
+                    return out
                 timeout_s = 0.0
                 continue
-            self.peer = (str(addr[0]), int(addr[1]))
-            chunks.append(data)
+            sender = (str(addr[0]), int(addr[1]))
+            if self.pinned is None:
+                self.peer = sender
+            out.append((data, sender))
+
+    def recv(self, timeout_s: float) -> bytes:
+        return b"".join(data for data, _ in self.recv_datagrams(timeout_s))
+
+    def pin(self, addr: Address) -> None:
+        """Answer only ``addr`` (the autopilot) from now on, whoever else sends to us."""
+        self.pinned = self.peer = addr
 
     def close(self) -> None:
         self.sock.close()
@@ -87,10 +102,15 @@ class UdpOut(UdpIn):
         self.target = (host, port)
         self.peer = self.target
 
-    def recv(self, timeout_s: float) -> bytes:
-        data = super().recv(timeout_s)
+    def recv_datagrams(self, timeout_s: float) -> list[tuple[bytes, Address]]:
+        out = super().recv_datagrams(timeout_s)
         self.peer = self.target
-        return data
+        return out
+
+    def pin(self, addr: Address) -> None:
+        """Remember the autopilot's address (to filter what arrives); we still send to the
+        target."""
+        self.pinned = addr
 
 
 class Tcp:
@@ -167,7 +187,13 @@ def open_transport(connection: str) -> Transport:
 
 
 class Link:
-    """The codec over a transport, with counters and an optional ``.tlog``."""
+    """The codec over a transport, with counters and an optional ``.tlog``.
+
+    Over UDP, :meth:`pin` fixes the autopilot once its HEARTBEAT is parsed: from then on a
+    message that carries the autopilot's system and component ids but comes from another address
+    is dropped and counted (``rx_foreign_addr``), and nobody else can re-aim what we send.
+    Messages from other systems still pass (the telemetry counts them as foreign).
+    """
 
     def __init__(
         self,
@@ -184,6 +210,19 @@ class Link:
         self.last_error: str = ""
         self._tlog: BinaryIO | None = open(tlog, "wb") if tlog else None  # noqa: SIM115
         self._pending: collections.deque[Any] = collections.deque()
+        self._hb_addr: dict[tuple[int, int], Address] = {}  # last HEARTBEAT's sender, per ids
+        self._pinned: tuple[int, int, Address] | None = None
+
+    def pin(self, system_id: int, component_id: int) -> bool:
+        """Pin the peer to the autopilot: its ids and the address its HEARTBEAT came from.
+        False when the transport has no addresses (TCP, serial) or no such HEARTBEAT came."""
+        addr = self._hb_addr.get((system_id, component_id))
+        if addr is None or not isinstance(self.transport, UdpIn):
+            return False
+        self.transport.pin(addr)
+        self._pinned = (system_id, component_id, addr)
+        log.info("link: pinned to system %d component %d at %s:%d", system_id, component_id, *addr)
+        return True
 
     def _log_frame(self, data: bytes) -> None:
         if self._tlog is not None:
@@ -206,26 +245,36 @@ class Link:
     def recv(self, timeout_s: float) -> list[Any]:
         """Messages that arrived within ``timeout_s``; malformed input is counted, not returned."""
         if self._pending:
-            out = list(self._pending)
+            held = list(self._pending)
             self._pending.clear()
-            return out
+            return held
+        datagrams: list[tuple[bytes, Address | None]]
         try:
-            data = self.transport.recv(timeout_s)
+            if isinstance(self.transport, UdpIn):
+                datagrams = list(self.transport.recv_datagrams(timeout_s))
+            else:
+                data = self.transport.recv(timeout_s)
+                datagrams = [(data, None)] if data else []
         except OSError as exc:
             self.counters["rx_errors"] += 1
             self.last_error = f"receive: {exc}"
             log.debug("link: %s", self.last_error)
             time.sleep(min(timeout_s, 0.01))  # a dead socket must not spin the loop
             return []
-        if not data:
-            return []
-        self.counters["rx_bytes"] += len(data)
-        try:
-            msgs = self._rx.parse_buffer(data) or []
-        except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
-            self.counters["rx_bad"] += 1
-            self.last_error = f"parse: {exc}"
-            return []
+        out: list[Any] = []
+        for data, sender in datagrams:
+            self.counters["rx_bytes"] += len(data)
+            try:
+                msgs = self._rx.parse_buffer(data) or []
+            except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
+                self.counters["rx_bad"] += 1
+                self.last_error = f"parse: {exc}"
+                continue
+            out.extend(self._accept(msgs, sender))
+        return out
+
+    def _accept(self, msgs: list[Any], sender: Address | None) -> list[Any]:
+        """The good messages of one datagram; the pinned autopilot's ids only from its address."""
         out = []
         for m in msgs:
             kind = m.get_type()
@@ -235,6 +284,14 @@ class Link:
             if kind.startswith("UNKNOWN"):
                 self.counters["rx_unknown"] += 1
                 continue
+            if sender is not None:
+                ids = (m.get_srcSystem(), m.get_srcComponent())
+                p = self._pinned
+                if p is not None and sender != p[2] and ids == (p[0], p[1]):
+                    self.counters["rx_foreign_addr"] += 1
+                    continue
+                if p is None and kind == "HEARTBEAT":
+                    self._hb_addr[ids] = sender
             self.counters["rx"] += 1
             self._log_frame(m.get_msgbuf())
             out.append(m)

@@ -160,6 +160,7 @@ class Session:
                 self.info = info
                 self.telem = Telemetry(info.system_id, info.component_id)
                 self.telem.update(m, time.monotonic())
+                self.link.pin(info.system_id, info.component_id)  # udpin: answer only it
                 return info
             if time.monotonic() - self._last_hb_sent >= 1.0:  # udpout peers hear us first
                 self._last_hb_sent = time.monotonic()
