@@ -22,6 +22,7 @@ add yaw and desaturate it against a 15 % raised upper bound; lower the collectiv
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass, field
 
@@ -57,6 +58,11 @@ class RateGains:
     #: Low-pass cut-offs (Hz) of the gyro and of its derivative; 0 turns a filter off.
     gyro_cutoff_hz: float = 40.0  # IMU_GYRO_CUTOFF
     dgyro_cutoff_hz: float = 30.0  # IMU_DGYRO_CUTOFF
+    #: One-pole low-pass on the yaw torque output (Hz), MC_YAW_TQ_CUTOFF; 0: off.
+    yaw_torque_cutoff_hz: float = 2.0
+    #: Delay from a rate/thrust setpoint to the controller (s): PX4's MAVLink → uORB → rate
+    #: controller → allocator → simulator hops, measured against PX4 SIH (tests/px4).
+    setpoint_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("p", "i", "d", "k", "ff", "i_limit"):
@@ -65,6 +71,8 @@ class RateGains:
                 raise ValueError(f"rate gain {name} must be three finite values ≥ 0, got {v!r}")
         if not (self.gyro_cutoff_hz >= 0 and self.dgyro_cutoff_hz >= 0):
             raise ValueError("filter cut-offs must be ≥ 0 Hz")
+        if not (self.yaw_torque_cutoff_hz >= 0 and self.setpoint_delay_s >= 0):
+            raise ValueError("the yaw torque cut-off and the setpoint delay must be ≥ 0")
 
     @classmethod
     def ideal(cls, vehicle: VehicleParams | None = None) -> RateGains:
@@ -87,6 +95,8 @@ class RateGains:
             i_limit=_per((lim, lim, lim), acc),
             gyro_cutoff_hz=0.0,
             dgyro_cutoff_hz=0.0,
+            yaw_torque_cutoff_hz=0.0,
+            setpoint_delay_s=0.0,
         )
 
 
@@ -165,6 +175,11 @@ class RateController:
     _prev_raw: Vec3 | None = None
     _accel_f: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _unallocated: Vec3 = (0.0, 0.0, 0.0)
+    _yaw_torque_f: float = 0.0
+    _sp_queue: collections.deque[tuple[float, Vec3, float]] = field(
+        default_factory=collections.deque
+    )
+    _t_s: float = 0.0
     #: The last torque setpoint (normalised), for logs and tests.
     torque_sp: Vec3 = (0.0, 0.0, 0.0)
 
@@ -175,12 +190,25 @@ class RateController:
         self._prev_raw = None
         self._accel_f = [0.0, 0.0, 0.0]
         self._unallocated = (0.0, 0.0, 0.0)
+        self._yaw_torque_f = 0.0
 
     @staticmethod
     def _alpha(cutoff_hz: float, dt_s: float) -> float:
         if cutoff_hz <= 0:
             return 1.0
         return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
+
+    def _delayed(self, dt_s: float, sp: Vec3, thrust: float) -> tuple[Vec3, float]:
+        """The setpoint ``setpoint_delay_s`` ago (the first one until then)."""
+        delay = self.gains.setpoint_delay_s
+        if delay <= 0:
+            return sp, thrust
+        self._t_s += dt_s
+        q = self._sp_queue
+        q.append((self._t_s, sp, thrust))
+        while len(q) > 1 and q[1][0] <= self._t_s - delay + 1e-9:
+            q.popleft()
+        return q[0][1], q[0][2]
 
     def update(
         self,
@@ -194,7 +222,12 @@ class RateController:
         (FRD, rad/s) in; the motor commands out."""
         g = self.gains
         lim = self.params.max_rate_rad_s
-        sp = tuple(max(-lim, min(lim, r)) for r in rates_sp_frd)
+        sp_in = (
+            max(-lim, min(lim, rates_sp_frd[0])),
+            max(-lim, min(lim, rates_sp_frd[1])),
+            max(-lim, min(lim, rates_sp_frd[2])),
+        )
+        sp, thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
         a_g, a_d = self._alpha(g.gyro_cutoff_hz, dt_s), self._alpha(g.dgyro_cutoff_hz, dt_s)
         if self._rates_f is None:
             self._rates_f = list(rates_frd)
@@ -221,7 +254,11 @@ class RateController:
                 i_factor = max(0.0, 1.0 - (ei / _I_FACTOR_RATE) ** 2)
                 integ = self._integ[i] + i_factor * g.k[i] * g.i[i] * ei * dt_s
                 self._integ[i] = max(-g.i_limit[i], min(g.i_limit[i], integ))
-        self.torque_sp = (torque[0], torque[1], torque[2])
+        # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
+        self._yaw_torque_f += self._alpha(g.yaw_torque_cutoff_hz, dt_s) * (
+            torque[2] - self._yaw_torque_f
+        )
+        self.torque_sp = (torque[0], torque[1], self._yaw_torque_f)
         alloc = allocate(thrust_norm, self.torque_sp)
         self._unallocated = alloc.unallocated_torque
         return alloc.motors
