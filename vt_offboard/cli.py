@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from vt_offboard.config import TRAJECTORIES, build_controller, build_trajectory, parse_floats
+from vt_offboard.control.presets import EXTENSIONS, PRESETS
 from vt_offboard.errors import (
     CommandRejected,
     ConfigError,
@@ -70,8 +71,19 @@ RUN_COLUMNS = [
 log = logging.getLogger("vt_offboard")
 
 
-def _add_law_options(ap: argparse.ArgumentParser, gravity: float = 9.81) -> None:
-    g = ap.add_argument_group("control law (defaults: the paper's Section V)")
+def _add_law_options(
+    ap: argparse.ArgumentParser, gravity: float = 9.81, preset: str = "paper"
+) -> None:
+    g = ap.add_argument_group(
+        f"control law (defaults: the '{preset}' preset; see vt_offboard/control/presets.py)"
+    )
+    g.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default=preset,
+        help="gain set: 'paper' (Section V, for its simulation) or 'flight' (a real quadrotor: "
+        "stiffer PD, V_θ(s) = 40 s, k_θ = 5); the options below override single values",
+    )
     g.add_argument(
         "--gains",
         default=None,
@@ -80,41 +92,39 @@ def _add_law_options(ap: argparse.ArgumentParser, gravity: float = 9.81) -> None
     )
     g.add_argument(
         "--gains-xy",
-        default="0.5,0.5,0.5,0.5",
+        default=None,
         metavar="KP,KV,SP,SV",
         help="saturated PD gains on x and y: k_p (1/s²), k_v (1/s), σ_p (m), σ_v (m/s)",
     )
     g.add_argument(
         "--gains-z",
-        default="0.5,0.5,0.5,0.5",
+        default=None,
         metavar="KP,KV,SP,SV",
         help="saturated PD gains on z; u∞_z = k_p σ_p + k_v σ_v must stay below g − r_z (9)",
     )
     g.add_argument(
         "--lyapunov",
         choices=("A", "B"),
-        default="A",
+        default=None,
         help="Lyapunov pair of the double-integrator law (equations.md versions A/B)",
     )
     g.add_argument(
         "--vtheta",
         choices=("linear", "barrier"),
-        default="linear",
+        default=None,
         help="V_θ family (21): linear k·s (ε > 2) or barrier k s (ε^α − s^α)^(−1/α) (ε ≤ 2)",
     )
-    g.add_argument(
-        "--vtheta-k", type=float, default=5.0, help="V_θ gain k (default 5, the paper's)"
-    )
+    g.add_argument("--vtheta-k", type=float, default=None, help="V_θ gain k (paper: 5)")
     g.add_argument(
         "--eps",
         type=float,
         default=None,
         help="ε of (21): admissible set ξ < ε (linear: default ∞; barrier: default 1)",
     )
-    g.add_argument("--alpha", type=float, default=1.0, help="barrier exponent α ≥ 1")
-    g.add_argument("--k-theta", type=float, default=2.0, help="k_θ of (25)")
-    g.add_argument("--v-omega", type=float, default=10.0, help="v_ω of (31)-(32)")
-    g.add_argument("--k-omega", type=float, default=2.0, help="k_ω of (31)")
+    g.add_argument("--alpha", type=float, default=None, help="barrier exponent α ≥ 1")
+    g.add_argument("--k-theta", type=float, default=None, help="k_θ of (25) (paper: 2)")
+    g.add_argument("--v-omega", type=float, default=None, help="v_ω of (31)-(32) (paper: 10)")
+    g.add_argument("--k-omega", type=float, default=None, help="k_ω of (31) (paper: 2)")
     g.add_argument(
         "--gravity",
         type=float,
@@ -124,9 +134,9 @@ def _add_law_options(ap: argparse.ArgumentParser, gravity: float = 9.81) -> None
     )
     g.add_argument(
         "--g-box",
-        default="2.5,0",
+        default=None,
         metavar="R_XY,R_Z",
-        help="radii of the box B(g e3, r) that g(t) stays in, assumption (2) (m/s²)",
+        help="radii of the box B(g e3, r) that g(t) stays in, assumption (2) (m/s²; paper: 2.5,0)",
     )
 
 
@@ -214,7 +224,7 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     _add_fly_options(fly)
-    _add_law_options(fly, gravity=9.80665)
+    _add_law_options(fly, gravity=9.80665, preset="flight")
     _add_trajectory_options(fly)
 
     demo = sub.add_parser(
@@ -230,8 +240,15 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--yaw-deg", type=float, default=30.0, help="mock's initial heading (deg from north)"
     )
+    demo.add_argument(
+        "--mock-vehicle",
+        choices=("sih", "ideal"),
+        default="sih",
+        help="the mock's vehicle: PX4 SIH's quadrotor with its drag, estimator errors and rate "
+        "loop, or the ideal one (no drag, the truth as the estimate)",
+    )
     _add_fly_options(demo, demo=True)
-    _add_law_options(demo, gravity=9.80665)
+    _add_law_options(demo, gravity=9.80665, preset="flight")
     _add_trajectory_options(demo)
 
     rep = sub.add_parser(
@@ -251,19 +268,28 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _law_settings(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of :func:`build_controller` (also stored in every log's metadata)."""
-    g_box = parse_floats(args.g_box, 2, "--g-box")
+    """The keyword arguments of :func:`build_controller` (also stored in every log's metadata):
+    the preset's values, overridden by every option given."""
+    base = PRESETS[getattr(args, "preset", None) or "paper"]
+
+    def pick(name: str, key: str) -> Any:
+        value = getattr(args, name, None)
+        return base[key] if value is None else value
+
+    g_box = parse_floats(args.g_box, 2, "--g-box") if args.g_box else tuple(base["g_box"])
+    xy = args.gains or args.gains_xy
+    z = args.gains or args.gains_z
     return {
-        "gains_xy": list(parse_floats(args.gains or args.gains_xy, 4, "--gains-xy")),
-        "gains_z": list(parse_floats(args.gains or args.gains_z, 4, "--gains-z")),
-        "lyapunov": args.lyapunov,
-        "v_theta": args.vtheta,
-        "v_theta_k": args.vtheta_k,
-        "eps": args.eps,
-        "alpha": args.alpha,
-        "k_theta": args.k_theta,
-        "v_omega": args.v_omega,
-        "k_omega": args.k_omega,
+        "gains_xy": list(parse_floats(xy, 4, "--gains-xy")) if xy else list(base["gains_xy"]),
+        "gains_z": list(parse_floats(z, 4, "--gains-z")) if z else list(base["gains_z"]),
+        "lyapunov": pick("lyapunov", "lyapunov"),
+        "v_theta": pick("vtheta", "v_theta"),
+        "v_theta_k": pick("vtheta_k", "v_theta_k"),
+        "eps": pick("eps", "eps"),
+        "alpha": pick("alpha", "alpha"),
+        "k_theta": pick("k_theta", "k_theta"),
+        "v_omega": pick("v_omega", "v_omega"),
+        "k_omega": pick("k_omega", "k_omega"),
         "g_box": [g_box[0], g_box[1]],
         "g": args.gravity,
     }
@@ -441,6 +467,23 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         "--no-hover-estimate", action="store_true", help="do not adapt the hover thrust in flight"
     )
     g.add_argument(
+        "--drag-per-mass",
+        type=float,
+        default=None,
+        metavar="K_D",
+        help="linear drag per unit mass (1/s), fed forward along the reference through g(t) "
+        "(deviation from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); default: the preset's "
+        "(flight 1.0, paper 0)",
+    )
+    g.add_argument(
+        "--disturbance-bw",
+        type=float,
+        default=None,
+        metavar="RAD_S",
+        help="bandwidth of the disturbance observer whose estimate enters g(t) (deviation from "
+        "the paper; 0 = off); default: the preset's (flight 1.5, paper 0)",
+    )
+    g.add_argument(
         "--rate-source",
         choices=("omega-cl", "tau-cl"),
         default="omega-cl",
@@ -476,6 +519,14 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         action="store_true",
         help="ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust",
     )
+    g.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="the autopilot's simulated clock waits for our answers (sitl-mock --lockstep): "
+        "take its time from its attitude samples alone, never from the wall clock; every "
+        "setpoint is stamped with the time_boot_ms of the sample it answers"
+        + ("; the demo starts the mock in lockstep too" if demo else ""),
+    )
     s = ap.add_argument_group("safety supervisor")
     s.add_argument(
         "--stale-s", type=float, default=0.2, help="telemetry older than this is stale (s)"
@@ -503,6 +554,12 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
     )
 
 
+def _extension(args: argparse.Namespace, name: str) -> float:
+    """A flight extension's value: the option, else the preset's."""
+    value = getattr(args, name, None)
+    return float(EXTENSIONS[args.preset][name] if value is None else value)
+
+
 def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
     from vt_offboard.bridge import FlyConfig  # noqa: PLC0415
     from vt_offboard.flight import FlightConfig  # noqa: PLC0415
@@ -519,9 +576,12 @@ def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
         log_dir=Path(args.log_dir) if args.log_dir else None,
         hover_thrust=args.hover_thrust,
         fix_guid_options=args.fix_guid_options,
+        lockstep=args.lockstep,
         discover_timeout_s=getattr(args, "heartbeat_wait_s", 10.0),
         flight=FlightConfig(
             estimate_hover=not args.no_hover_estimate,
+            drag_per_mass=_extension(args, "drag_per_mass"),
+            disturbance_bw=_extension(args, "disturbance_bw"),
             rate_source=args.rate_source,
             yaw=args.yaw,
             frame=args.frame,
@@ -572,27 +632,50 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from sitl_mock.autopilot import Flavour  # noqa: PLC0415
-    from sitl_mock.endpoint import MockConfig  # noqa: PLC0415
-    from sitl_mock.mock import SitlMock  # noqa: PLC0415
+    from sitl_mock.process import MockProcess  # noqa: PLC0415
 
+    if not (math.isfinite(args.speedup) and 0 < args.speedup <= 100):
+        raise ConfigError(f"--speedup must be in (0, 100], got {args.speedup}")
     args.fix_guid_options = args.fix_guid_options or args.autopilot == "ardupilot"
-    cfg = MockConfig(
-        flavour=Flavour(args.autopilot),
-        bind=("127.0.0.1", 0),
-        target=None,
-        speedup=args.speedup,
-        initial_yaw_deg=args.yaw_deg,
-    )
+    mock_args = [
+        "--autopilot",
+        args.autopilot,
+        "--speedup",
+        f"{args.speedup:g}",
+        "--yaw-deg",
+        f"{args.yaw_deg:g}",
+    ]
+    mock_args += ["--lockstep"] if args.lockstep else []
+    mock_args += ["--ideal"] if args.mock_vehicle == "ideal" else []
     out = Path(args.log_dir)
+    clock = "lockstep" if args.lockstep else f"{args.speedup:g}x real time"
     print(
-        f"demo: sitl_mock ({args.autopilot}, {args.speedup:g}x real time) in-process; "
-        f"flying '{(args.trajectory or ['paper'])[0]}' over UDP ..."
+        f"demo: sitl_mock ({args.autopilot}, {args.mock_vehicle} vehicle, {clock}) in its own "
+        f"process; flying '{(args.trajectory or ['paper'])[0]}' over UDP ..."
     )
-    with SitlMock(cfg) as mock:
+    mock = MockProcess(mock_args)
+    try:
+        mock.start()
+    except RuntimeError as exc:
+        raise LinkError(str(exc)) from exc
+    try:
         host, port = mock.address
         rep = _run_bridge(args, connect=f"udpout:{host}:{port}")
+    finally:
+        mock.stop()
     _print_report(rep)
+    st = mock.stats
+    if st:
+        line = f"  mock: {st['real_time_factor']:.2f}x real time (asked {st['speedup']:g}x)" + (
+            f", fell behind {st['behind_events']:.0f} times" if st["behind_events"] else ""
+        )
+        if st["lockstep_answers"]:
+            line += (
+                f"; lockstep answers {st['lockstep_answers']:.0f}, misses "
+                f"{st['lockstep_misses']:.0f}, round trip seen by the mock p50 "
+                f"{st['answer_latency_p50_ms']:.2f} ms / p99 {st['answer_latency_p99_ms']:.2f} ms"
+            )
+        print(line)
     from vt_offboard.flightlog import read_flight_log  # noqa: PLC0415
     from vt_offboard.plots import plot_flight  # noqa: PLC0415
 

@@ -6,6 +6,20 @@ forms the paper's tracking error ``p = p_Q − p_d``, ``v = v_Q − ṗ_d``, ``g
 (Section V), evaluates the law, and turns ``T^cl`` and ``ω^cl`` (or ``τ^cl`` integrated) into
 MAVLink's normalised thrust and FRD body rates, with a yaw-rate law about the thrust axis and
 an online hover-thrust estimate.
+
+Deviation from the paper: on a real vehicle ``v̇ = T n − g e3`` is not the whole story (drag,
+thrust-model error, wind, a biased attitude estimate). These enter the law through the paper's
+own ``g(t)`` channel, as in Section V's ``g = g e3 + p̈_d``: with the vehicle model
+``v̇_Q = T n − g e3 − k_d v_Q + w`` (linear drag ``k_d`` per unit mass, a slowly varying rest
+``w``), the tracking error obeys system (1) with
+
+    g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ,   ġ = p_d⁽³⁾ + k_d p̈_d − ŵ̇,   g̈ = p_d⁽⁴⁾ + k_d p_d⁽³⁾ − ŵ̈
+
+plus the residual ``−k_d v + (w − ŵ)`` (``−k_d v`` is damping on the error). ``k_d ṗ_d`` is the
+drag feed-forward along the reference (its derivatives from the reference's jerk and snap);
+``ŵ`` is :class:`DisturbanceObserver`'s estimate, whose ``ŵ̇`` and ``ŵ̈`` come from its filter
+state, so ``g, ġ, g̈`` are exact derivatives of one signal and (19)–(31) hold as written for the
+estimated system. With ``drag_per_mass = 0`` and the observer off, ``g, ġ, g̈`` are the paper's.
 """
 
 from __future__ import annotations
@@ -30,18 +44,27 @@ class FlightConfig:
     """How the law's outputs become a MAVLink command.
 
     ``hover_thrust`` (0..1) is the normalised thrust that balances gravity; ``thrust_norm =
-    T / g × hover_thrust`` (clipped to ``thrust_limits``). ``rate_source``: ``omega-cl`` sends
-    ``ω^cl`` (25); ``tau-cl`` integrates ``τ^cl`` (31) into a rate reference. ``yaw``: ``hold`` the
-    start heading or ``follow`` the reference velocity, with a P law (``yaw_gain``, 1/s) and a rate
-    limit (rad/s). ``frame``: ``start`` anchors the trajectory at the vehicle; ``local`` reads it
-    in the autopilot's local frame (ENU of its NED origin). ``takeoff_s`` and ``ramp_s``: the
-    :class:`StartSegment` (a transfer to the route's first point, then a gentle start along it).
+    T / g × hover_thrust`` (clipped to ``thrust_limits``). With ``estimate_hover`` it is refined
+    in flight by :class:`HoverThrustKF` (``hover_drift_per_s``: how fast the true value may drift,
+    relative, per √s; ``imu_noise_m_s2``: the accelerometer's noise per sample).
+    ``rate_source``: ``omega-cl`` sends ``ω^cl`` (25); ``tau-cl`` integrates ``τ^cl`` (31) into
+    a rate reference. ``yaw``: ``hold`` the start heading or ``follow`` the reference velocity,
+    with a P law (``yaw_gain``, 1/s) and a rate limit (rad/s). ``frame``: ``start`` anchors the
+    trajectory at the vehicle; ``local`` reads it in the autopilot's local frame (ENU of its NED
+    origin). ``takeoff_s`` and ``ramp_s``: the :class:`StartSegment` (a transfer to the route's
+    first point, then a gentle start along it).
+
+    Flight extensions (deviation from the paper, module docstring): ``drag_per_mass`` (1/s) is
+    the linear drag per unit mass fed forward along the reference; ``disturbance_bw`` (rad/s,
+    0 = off) the bandwidth of :class:`DisturbanceObserver`, ``disturbance_tau_s`` its smoothing
+    stages and ``disturbance_max`` (xy, z; m/s²) the bound of its estimate.
     """
 
     hover_thrust: float = 0.5
     estimate_hover: bool = True
     hover_bounds: tuple[float, float] = (0.1, 0.9)
-    hover_tau_s: float = 2.0
+    hover_drift_per_s: float = 0.003
+    imu_noise_m_s2: float = 0.6
     thrust_limits: tuple[float, float] = (0.0, 1.0)
     rate_source: Literal["omega-cl", "tau-cl"] = "omega-cl"
     yaw: Literal["hold", "follow"] = "hold"
@@ -51,6 +74,10 @@ class FlightConfig:
     frame: Literal["start", "local"] = "start"
     takeoff_s: float = 5.0
     ramp_s: float = 4.0
+    drag_per_mass: float = 0.0
+    disturbance_bw: float = 0.0
+    disturbance_tau_s: float = 0.2
+    disturbance_max: tuple[float, float] = (3.0, 3.0)
 
     def __post_init__(self) -> None:
         lo, hi = self.hover_bounds
@@ -78,11 +105,18 @@ class FlightConfig:
             self.yaw_gain >= 0
             and self.max_yaw_rate > 0
             and self.max_rate > 0
-            and self.hover_tau_s > 0
+            and self.hover_drift_per_s > 0
+            and self.imu_noise_m_s2 > 0
         ):
             raise ConfigError(
-                "yaw gain ≥ 0, rate limits > 0 and the hover time constant > 0 are required"
+                "yaw gain ≥ 0, rate limits > 0 and the hover estimator's noises > 0 are required"
             )
+        if not (math.isfinite(self.drag_per_mass) and self.drag_per_mass >= 0):
+            raise ConfigError(f"drag per unit mass must be ≥ 0 (1/s), got {self.drag_per_mass}")
+        if not (math.isfinite(self.disturbance_bw) and self.disturbance_bw >= 0):
+            raise ConfigError(f"disturbance bandwidth must be ≥ 0 rad/s, got {self.disturbance_bw}")
+        if not (self.disturbance_tau_s > 0 and min(self.disturbance_max) >= 0):
+            raise ConfigError("disturbance smoothing must be > 0 s and its bounds ≥ 0 m/s²")
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,6 +149,7 @@ class Cycle(NamedTuple):
     rates_frd: Array
     yaw_rate_up: float
     hover_thrust: float
+    w_hat: Array
 
 
 _SMOOTH = (126.0, -420.0, 540.0, -315.0, 70.0)  # s(x) = Σ c_k x^(k+5): s⁽¹⁻⁴⁾ = 0 at 0 and 1
@@ -187,6 +222,107 @@ class StartSegment:
         )
 
 
+class DisturbanceObserver:
+    """Velocity and disturbance from the estimated position: ``p̈_Q = a_model + w``, ENU.
+
+    The autopilot's position is the measurement; the model's acceleration ``a_model = T n −
+    g e3 − k_d v`` (the thrust along the measured attitude) the prediction. A third-order
+    Luenberger observer (triple pole at ``−ω``: ``l1 = 3ω``, ``l2 = 3ω²``, ``l3 = ω³``):
+
+        e = p_Q − p̂,   p̂̇ = v̂ + l1 e,   v̂̇ = a_model(v̂) + z1 + l2 e,   ż1 = l3 e   (z1 bounded)
+        ż2 = (z1 − z2) / τ,   ż3 = (z2 − z3) / τ,   ŵ = z3
+
+    ``v̂`` is a velocity consistent with the estimated position (PX4 SIH's EKF2 velocity is not:
+    in a hover its slow 0.1–0.3 m/s errors are as large as the motion itself, while the
+    position follows GPS), and ``ŵ̇ = (z2 − z3)/τ``, ``ŵ̈ = (z1 − 2 z2 + z3)/τ²`` come from the
+    filter state alone: ``ŵ`` is C² and these are its exact derivatives along the filter's flow.
+    Deviation from the paper: its ``g(t)`` is known; here part of it is estimated.
+    """
+
+    def __init__(
+        self, bandwidth: float, tau_s: float, bound: tuple[float, float], drag_per_mass: float
+    ) -> None:
+        w = bandwidth
+        self.l1, self.l2, self.l3, self.tau = 3.0 * w, 3.0 * w * w, w**3, tau_s
+        self.kd = drag_per_mass
+        self.bound = np.array([bound[0], bound[0], bound[1]])
+        self.p_hat: Array | None = None
+        self.v_hat = np.zeros(3)
+        self.z = np.zeros((3, 3))  # rows z1, z2, z3
+
+    def reset(self, p_meas: Array, v_meas: Array) -> None:
+        """Start again (on the ground, where contact forces act): ``ŵ = 0``."""
+        self.p_hat = np.array(p_meas, dtype=float)
+        self.v_hat = np.array(v_meas, dtype=float)
+        self.z[:] = 0.0
+
+    def update(self, dt: float, p_meas: Array, thrust_accel: Array, g0: float) -> None:
+        """Advance by ``dt`` s (Euler sub-steps of ≤ 10 ms) with the measured position and the
+        thrust acceleration ``T n`` (m/s², ENU), both held over the interval."""
+        if self.p_hat is None:
+            self.reset(p_meas, np.zeros(3))
+            return
+        steps = max(1, math.ceil(dt / 0.01))
+        h = dt / steps
+        p, v = self.p_hat, self.v_hat
+        z1, z2, z3 = self.z
+        gvec = np.array([0.0, 0.0, g0])
+        for _ in range(steps):
+            e = p_meas - p
+            a = thrust_accel - gvec - self.kd * v
+            p = p + h * (v + self.l1 * e)
+            v = v + h * (a + z1 + self.l2 * e)
+            z1, z2, z3 = (
+                np.clip(z1 + h * self.l3 * e, -self.bound, self.bound),
+                z2 + h * (z1 - z2) / self.tau,
+                z3 + h * (z2 - z3) / self.tau,
+            )
+        self.p_hat, self.v_hat = p, v
+        self.z = np.stack([z1, z2, z3])
+
+    def value(self) -> tuple[Array, Array, Array]:
+        """``(ŵ, ŵ̇, ŵ̈)`` (m/s², m/s³, m/s⁴)."""
+        z1, z2, z3 = self.z
+        return z3.copy(), (z2 - z3) / self.tau, (z1 - 2.0 * z2 + z3) / self.tau**2
+
+
+class HoverThrustKF:
+    """The thrust model from the IMU: a scalar Kalman filter on ``f = θ u``.
+
+    ``f`` is the specific force along the thrust axis (m/s², what the accelerometer measures),
+    ``u`` the normalised thrust producing it, ``θ`` (m/s² per unit thrust) the unknown, a random
+    walk. The hover thrust is ``g / θ``. As PX4's ``mc_hover_thrust_estimator`` (a Kalman filter
+    on the vertical acceleration, ``a = g (u / h − 1)``, with an innovation gate), but on the
+    measured specific force along the thrust axis, which is linear in ``θ``: no linearisation,
+    and independent of the vehicle's vertical acceleration and of the estimate's velocity.
+    """
+
+    def __init__(self, hover: float, g: float, drift_per_s: float, noise_m_s2: float) -> None:
+        self.g = g
+        self.theta = g / hover
+        self.P = (0.1 * self.theta) ** 2  # 10 % uncertainty on the parameter's value at the start
+        self.q = (drift_per_s * self.theta) ** 2  # per second
+        self.R = noise_m_s2**2
+        self.rejected = 0
+
+    @property
+    def hover(self) -> float:
+        """Normalised hover thrust at ``g``."""
+        return self.g / self.theta
+
+    def update(self, dt: float, u: float, f: float) -> None:
+        """Predict over ``dt`` and take one accelerometer sample ``f`` made at thrust ``u``."""
+        self.P += self.q * dt
+        S = u * u * self.P + self.R
+        innov = f - self.theta * u
+        if innov * innov > 25.0 * S:  # a 5σ outlier (a bump, a landing): not the thrust model
+            self.rejected += 1
+            return
+        K = self.P * u / S
+        self.theta += K * innov
+        self.P *= 1.0 - K * u
+
+
 class FlightLaw:
     """State → command for one flight. ``start`` anchors it; ``step`` evaluates it."""
 
@@ -198,6 +334,21 @@ class FlightLaw:
         self.cfg = config
         self.anchor: Anchor | None = None
         self._k = config.hover_thrust / controller.g  # normalised thrust per m/s² of thrust
+        self._kf = HoverThrustKF(
+            config.hover_thrust, controller.g, config.hover_drift_per_s, config.imu_noise_m_s2
+        )
+        self._dob = (
+            DisturbanceObserver(
+                config.disturbance_bw,
+                config.disturbance_tau_s,
+                config.disturbance_max,
+                config.drag_per_mass,
+            )
+            if config.disturbance_bw > 0
+            else None
+        )
+        self._last_imu: Array | None = None
+        self._dt_since_imu = 0.0
         self._omega_ref: Array | None = None
         self._t_prev: float | None = None
         self._thrust_lag = config.hover_thrust
@@ -247,14 +398,35 @@ class FlightLaw:
         ref = self.reference(t_s)
         att = paper_attitude(q_wxyz, rates_frd)
         pos = ned_to_enu(position_ned)
-        p = pos - ref.position
-        v = ned_to_enu(velocity_ned) - ref.velocity
+        vel = ned_to_enu(velocity_ned)
         g0 = self.ctrl.g
-        g = ref.acceleration + np.array([0.0, 0.0, g0])
-        out = self.ctrl.evaluate(p, v, att.n, att.omega, g, ref.jerk, ref.snap)
-        dt = 0.0 if self._t_prev is None else min(max(t_s - self._t_prev, 0.0), 0.05)
+        dt_raw = 0.0 if self._t_prev is None else max(t_s - self._t_prev, 0.0)
+        dt = min(dt_raw, 0.05)
         self._t_prev = t_s
         self._update_hover(dt, att.n, accel_frd if airborne else None)
+        kd = self.cfg.drag_per_mass
+        # Section V: g = g e3 + p̈_d, ġ = p_d⁽³⁾, g̈ = p_d⁽⁴⁾; deviation from the paper: plus the
+        # drag feed-forward k_d ṗ_d and minus the disturbance estimate ŵ (module docstring)
+        g = ref.acceleration + np.array([0.0, 0.0, g0])
+        g_dot, g_ddot = ref.jerk, ref.snap
+        if kd > 0:
+            g = g + kd * ref.velocity
+            g_dot = g_dot + kd * ref.acceleration
+            g_ddot = g_ddot + kd * ref.jerk
+        w_hat = np.zeros(3)
+        if self._dob is not None:
+            if airborne:
+                # the thrust made: the command as the motors lag it, through the thrust model
+                self._dob.update(min(dt_raw, 0.5), pos, (self._thrust_lag / self._k) * att.n, g0)
+            else:
+                self._dob.reset(pos, vel)
+            # deviation from the paper: the law's velocity is the observer's (class docstring)
+            vel = self._dob.v_hat
+            w_hat, w_dot, w_ddot = self._dob.value()
+            g, g_dot, g_ddot = g - w_hat, g_dot - w_dot, g_ddot - w_ddot
+        p = pos - ref.position
+        v = vel - ref.velocity
+        out = self.ctrl.evaluate(p, v, att.n, att.omega, g, g_dot, g_ddot)
         lo, hi = self.cfg.thrust_limits
         thrust = float(np.clip(out.thrust * self._k, lo, hi))
         self._last_thrust = thrust
@@ -276,8 +448,8 @@ class FlightLaw:
             att.n,
             att.omega,
             g,
-            ref.jerk,
-            ref.snap,
+            g_dot,
+            g_ddot,
             ref.position,
             pos,
             out,
@@ -285,6 +457,7 @@ class FlightLaw:
             rates,
             yaw_rate,
             self.hover,
+            w_hat,
         )
 
     def _yaw_rate(self, yaw: float, ref: Reference) -> float:
@@ -306,7 +479,7 @@ class FlightLaw:
         return self._k * self.ctrl.g
 
     def _update_hover(self, dt: float, n: Array, accel_frd: Array | None) -> None:
-        """Thrust-model estimate from the IMU: ``k ≈ thrust_norm / f`` (low-passed, bounded).
+        """Thrust-model estimate from the IMU (:class:`HoverThrustKF`), on new samples only.
 
         ``f`` is the specific force along the thrust axis the IMU measures; estimating
         ``k = thrust_norm / f`` (not ``h = k g``) keeps the estimate unbiased when the law's ``g``
@@ -314,12 +487,18 @@ class FlightLaw:
         """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
         self._thrust_lag += min(1.0, dt / 0.05) * (self._last_thrust - self._thrust_lag)
+        self._dt_since_imu += dt
         if not self.cfg.estimate_hover or accel_frd is None or dt <= 0:
             return
+        if self._last_imu is not None and np.array_equal(accel_frd, self._last_imu):
+            return  # the same sample again (the IMU streams slower than the loop runs)
+        dt_imu = min(self._dt_since_imu, 0.1)
+        self._last_imu = np.array(accel_frd, dtype=float)
+        self._dt_since_imu = 0.0
         f = -float(accel_frd[2])  # specific force along the thrust axis, m/s²
-        if f < 0.5 * self.ctrl.g or n[2] < math.cos(math.radians(35)):
+        if f < 0.5 * self.ctrl.g or n[2] < math.cos(math.radians(35)) or self._thrust_lag < 0.05:
             return  # on the ground, in free fall or steeply tilted: no information
-        k_meas = self._thrust_lag / f
+        self._kf.update(dt_imu, self._thrust_lag, f)
         g0 = self.ctrl.g
         lo, hi = self.cfg.hover_bounds[0] / g0, self.cfg.hover_bounds[1] / g0
-        self._k = float(np.clip(self._k + dt / self.cfg.hover_tau_s * (k_meas - self._k), lo, hi))
+        self._k = float(np.clip(1.0 / self._kf.theta, lo, hi))

@@ -1,0 +1,69 @@
+"""Named gain sets of the law: ``paper`` (Section V, for its simulation) and ``flight``.
+
+A preset is the keyword arguments of :func:`vt_offboard.config.build_controller`; both are the
+paper's law (13)–(32) with the saturated PD of [14], only the numbers differ, and both satisfy
+assumption (9) (``u∞_z < g − r_z``, checked when the controller is built).
+
+``flight``, for a real quadrotor (PX4 SIH: 1 kg, ~90 ms from a rate command to the measured
+rate, EKF2's estimate, linear drag 1 /s):
+
+- The paper's ``V_θ(s) = 5 s`` makes the last term of (25), ``(‖T_cl‖ / V_θ') S(n) ∂V_di/∂v``,
+  a velocity → tilt-rate feedback of ``g / 5 ≈ 2 rad/s per m/s``. With ``v̇ ≈ g n_⊥`` it closes a
+  loop ``n̈ + k_θ ṅ + (g² / k) n ≈ 0``: ω ≈ √(g²/5) ≈ 4.4 rad/s (0.7 Hz) damped only by
+  ``k_θ = 2`` (ζ ≈ 0.25). The rate loop's ~90 ms delay takes ~25° of phase there: a limit
+  cycle of about 1 Hz in the body rates. ``V_θ(s) = 40 s`` lowers that gain to 0.25 rad/s per
+  m/s, and ``k_θ = 5`` (5 rad/s, ≈ 65° of phase margin with 90 ms) makes the attitude loop the
+  fast one, well separated from the position loop.
+- The saturated PD: ``k_p = 2 /s²``, ``k_v = 2.5 /s`` (with SIH's drag on the error, ζ ≈ 1.2 at
+  1.4 rad/s) and saturations of 1 m and 1 m/s on x, y (``u∞_xy = 4.5 m/s²``); on z ``k_p = 2``,
+  ``k_v = 2.5``, 0.5 m and 0.5 m/s (``u∞_z = 2.25 m/s²``).
+- ``g_box = (4, 2)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
+  :mod:`vt_offboard.flight`) stays within 4 m/s² horizontally and 2 m/s² vertically for routes
+  up to ~2 m/s with drag 1 /s. Assumption (9): ``u∞_z = 2.25 < g − r_z = 7.81``.
+  Proposition 2's cone (g = 9.80665): ``α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²)) = 65.2°``
+  (the worst case of g in that box with u at its bound; the flights tilt far less).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+PAPER: dict[str, Any] = {
+    "gains_xy": [0.5, 0.5, 0.5, 0.5],
+    "gains_z": [0.5, 0.5, 0.5, 0.5],
+    "lyapunov": "A",
+    "v_theta": "linear",
+    "v_theta_k": 5.0,
+    "eps": None,
+    "alpha": 1.0,
+    "k_theta": 2.0,
+    "v_omega": 10.0,
+    "k_omega": 2.0,
+    "g_box": [2.5, 0.0],
+}
+
+FLIGHT: dict[str, Any] = {
+    "gains_xy": [2.0, 2.5, 1.0, 1.0],
+    "gains_z": [2.0, 2.5, 0.5, 0.5],
+    "lyapunov": "A",
+    "v_theta": "linear",
+    "v_theta_k": 40.0,
+    "eps": None,
+    "alpha": 1.0,
+    "k_theta": 5.0,
+    "v_omega": 10.0,
+    "k_omega": 2.0,
+    "g_box": [4.0, 2.0],
+}
+
+PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
+
+#: The flight extensions each preset switches on (:class:`vt_offboard.flight.FlightConfig`):
+#: the drag feed-forward ``k_d`` (1/s; PX4 SIH's SIH_KDV / SIH_MASS) and the disturbance
+#: observer's bandwidth (rad/s). With the paper's, ``g(t) = g e3 + p̈_d`` exactly.
+EXTENSIONS: dict[str, dict[str, float]] = {
+    "paper": {"drag_per_mass": 0.0, "disturbance_bw": 0.0},
+    "flight": {"drag_per_mass": 1.0, "disturbance_bw": 1.5},
+}
+
+__all__ = ["EXTENSIONS", "FLIGHT", "PAPER", "PRESETS"]
