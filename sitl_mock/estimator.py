@@ -12,7 +12,8 @@ errors, the true yaw up to 8° from the estimated one. This module reproduces th
   fix at ``gps_rate_hz``, which the filter smooths in over ``fix_smoothing_s``;
 * velocity: truth + a Gauss–Markov error (``velocity_walk_m_s``, ``velocity_walk_tau_s``);
 * attitude: truth tilted by a fixed start-up offset of ``attitude_offset_deg`` about a
-  horizontal axis (its direction drawn from the seed), and turned about the vertical by a
+  horizontal axis (its direction drawn from the seed) plus a Gauss–Markov tilt error about north
+  and east (``attitude_walk_deg``, ``attitude_walk_tau_s``), and turned about the vertical by a
   Gauss–Markov heading error (``yaw_walk_deg``, ``yaw_walk_tau_s``);
 * body rates and specific force: truth + white noise (``rates_noise_rad_s``, ``accel_noise_m_s2``).
 
@@ -46,9 +47,11 @@ class EstimatorConfig:
     position_walk_xy_m: float = 0.2
     position_walk_z_m: float = 0.3
     position_walk_tau_s: float = 20.0
-    velocity_walk_m_s: float = 0.08
+    velocity_walk_m_s: float = 0.12
     velocity_walk_tau_s: float = 3.0
     attitude_offset_deg: float = 1.5
+    attitude_walk_deg: float = 0.5
+    attitude_walk_tau_s: float = 5.0
     yaw_walk_deg: float = 3.0
     yaw_walk_tau_s: float = 30.0
     rates_noise_rad_s: float = 0.003
@@ -59,7 +62,12 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"estimator {name} must be > 0, got {v!r}")
-        for name in ("position_walk_tau_s", "velocity_walk_tau_s", "yaw_walk_tau_s"):
+        for name in (
+            "position_walk_tau_s",
+            "velocity_walk_tau_s",
+            "attitude_walk_tau_s",
+            "yaw_walk_tau_s",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"estimator {name} must be > 0 s, got {v!r}")
@@ -70,6 +78,7 @@ class EstimatorConfig:
             "position_walk_z_m",
             "velocity_walk_m_s",
             "attitude_offset_deg",
+            "attitude_walk_deg",
             "yaw_walk_deg",
             "rates_noise_rad_s",
             "accel_noise_m_s2",
@@ -124,14 +133,9 @@ class Estimator:
         self._rng = random.Random(f"sitl_mock.estimator:{self.seed}")
         rng = self._rng
         phi = rng.uniform(0.0, 2.0 * math.pi)
-        half = 0.5 * math.radians(c.attitude_offset_deg)
-        # start-up tilt error: a rotation about the horizontal NED axis (cos φ, sin φ, 0)
-        self._q_tilt: Quat = (
-            math.cos(half),
-            math.sin(half) * math.cos(phi),
-            math.sin(half) * math.sin(phi),
-            0.0,
-        )
+        off = math.radians(c.attitude_offset_deg)
+        # start-up tilt error: a rotation vector along the horizontal NED axis (cos φ, sin φ, 0)
+        self._tilt0 = (off * math.cos(phi), off * math.sin(phi))
         dt = self._dt
         xy, z = c.position_walk_xy_m, c.position_walk_z_m
         self._pos_walk = [_GaussMarkov(s, c.position_walk_tau_s, dt, rng) for s in (xy, xy, z)]
@@ -139,6 +143,10 @@ class Estimator:
             _GaussMarkov(c.velocity_walk_m_s, c.velocity_walk_tau_s, dt, rng) for _ in range(3)
         ]
         self._yaw_walk = _GaussMarkov(math.radians(c.yaw_walk_deg), c.yaw_walk_tau_s, dt, rng)
+        self._tilt_walk = [
+            _GaussMarkov(math.radians(c.attitude_walk_deg), c.attitude_walk_tau_s, dt, rng)
+            for _ in range(2)
+        ]
         self._fix_std = (c.position_noise_xy_m, c.position_noise_xy_m, c.position_noise_z_m)
         self._k = 0  # GPS tick of the "now" sample below
         self._fix_filtered = [0.0, 0.0, 0.0]  # smoothed fix noise at tick k
@@ -152,6 +160,7 @@ class Estimator:
             *(p.x for p in self._pos_walk),
             *(v.x for v in self._vel_walk),
             self._yaw_walk.x,
+            *(a.x for a in self._tilt_walk),
         )
 
     def _slow_advance(self) -> tuple[float, ...]:
@@ -161,6 +170,8 @@ class Estimator:
         for v in self._vel_walk:
             v.step(rng)
         self._yaw_walk.step(rng)
+        for a in self._tilt_walk:
+            a.step(rng)
         return self._slow_sample()
 
     def _advance_to(self, t_s: float) -> None:
@@ -177,8 +188,9 @@ class Estimator:
             self._slow_next = self._slow_advance()
             self._k += 1
 
-    def errors(self, t_s: float) -> tuple[Vec3, Vec3, float]:
-        """(position error NED m, velocity error NED m/s, heading error rad) at ``t_s``."""
+    def errors(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
+        """(position error NED m, velocity error NED m/s, attitude error rad) at ``t_s``: the
+        attitude error is a rotation vector in NED (tilt about north and east, heading)."""
         if t_s < self._last_t:
             self._reset()
         self._last_t = t_s
@@ -188,7 +200,8 @@ class Estimator:
         a = 1.0 - math.exp(-(t_s - self._k * self._dt) / self.cfg.fix_smoothing_s)
         fix = [f + a * (w - f) for f, w in zip(self._fix_filtered, self._fix_target, strict=True)]
         pos = (slow[0] + fix[0], slow[1] + fix[1], slow[2] + fix[2])
-        return pos, (slow[3], slow[4], slow[5]), slow[6]
+        att = (self._tilt0[0] + slow[7], self._tilt0[1] + slow[8], slow[6])
+        return pos, (slow[3], slow[4], slow[5]), att
 
     def _white(self, t_s: float) -> list[float]:
         rng = random.Random(f"{self.seed}:{round(t_s * 1e6)}")
@@ -199,10 +212,12 @@ class Estimator:
         c = self.cfg
         if not c.enabled:
             return truth
-        dp, dv, dyaw = self.errors(t_s)
+        dp, dv, da = self.errors(t_s)
         w = self._white(t_s)
-        q_yaw = (math.cos(0.5 * dyaw), 0.0, 0.0, math.sin(0.5 * dyaw))
-        q = _q_mul(_q_mul(q_yaw, self._q_tilt), truth.q_wxyz)  # errors in the NED frame
+        angle = math.sqrt(da[0] ** 2 + da[1] ** 2 + da[2] ** 2)
+        k = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
+        q_err = (math.cos(0.5 * angle), k * da[0], k * da[1], k * da[2])
+        q = _q_mul(q_err, truth.q_wxyz)  # the error rotates in the NED frame: R_est = R_err R
         n = math.sqrt(sum(x * x for x in q))
         sr, sa = c.rates_noise_rad_s, c.accel_noise_m_s2
         p, v, r, a = truth.position_ned, truth.velocity_ned, truth.rates_frd, truth.accel_frd
