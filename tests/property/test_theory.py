@@ -34,23 +34,55 @@ def _tilted(tilt: float, az: float) -> np.ndarray:
     return np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt)])
 
 
-GAIN_SETS = [
-    paper_controller(),
-    VectorThrustController(
-        law=SaturatedPD(xy=AxisGains(2.0, 1.0, 0.7, 1.0), z=AxisGains(1.0, 2.0, 1.0, 1.0)),
-        g_box=(1.0, 3.0),
+# Proposition 2 by hand: cos α⋆ = a / √(a² + 2 b²), a = g − r_z − u∞_z, b = r_xy + u∞_xy, with
+# u∞ = k_p σ_p + k_v σ_v per axis group.
+# paper: u∞ = 0.5 · 0.5 + 0.5 · 0.5 = 0.5 everywhere, r = (2.5, 0): a = 9.81 − 0.5 = 9.31,
+#   b = 2.5 + 0.5 = 3, cos α⋆ = 9.31/√(86.6761 + 18) = 9.31/10.231134 = 0.909967 (α⋆ = 24.50°)
+# second: u∞_xy = 2 · 0.7 + 1 · 1 = 2.4, u∞_z = 1 · 1 + 2 · 1 = 3, r = (1, 3): a = 9.81 − 3 − 3
+#   = 3.81, b = 1 + 2.4 = 3.4, cos α⋆ = 3.81/√(14.5161 + 23.12) = 3.81/6.134827 = 0.621044
+GAIN_SETS = {
+    "paper": (paper_controller(), 9.31 / math.sqrt(9.31**2 + 2 * 3.0**2)),
+    "second": (
+        VectorThrustController(
+            law=SaturatedPD(xy=AxisGains(2.0, 1.0, 0.7, 1.0), z=AxisGains(1.0, 2.0, 1.0, 1.0)),
+            g_box=(1.0, 3.0),
+        ),
+        3.81 / math.sqrt(3.81**2 + 2 * 3.4**2),
     ),
-]
+}
+COS_ALPHA_PAPER = GAIN_SETS["paper"][1]
 
 
-@pytest.mark.parametrize("ctrl", GAIN_SETS)
+@pytest.mark.parametrize("name", list(GAIN_SETS))
+def test_prop2_alpha_star_is_the_hand_value(name: str) -> None:
+    ctrl, cos_alpha = GAIN_SETS[name]
+    assert math.cos(ctrl.alpha_star) == pytest.approx(cos_alpha, abs=1e-12)
+    assert cos_alpha == pytest.approx({"paper": 0.909967, "second": 0.621044}[name], abs=1e-6)
+
+
+@pytest.mark.parametrize("name", list(GAIN_SETS))
 @given(p=vec3, v=vec3, b=box)
-def test_prop2_n_cl_stays_in_the_cone(
-    ctrl: VectorThrustController, p: np.ndarray, v: np.ndarray, b: tuple
-) -> None:
+def test_prop2_n_cl_stays_in_the_cone(name: str, p: np.ndarray, v: np.ndarray, b: tuple) -> None:
+    ctrl, cos_alpha = GAIN_SETS[name]
     z = np.zeros(3)
     out = ctrl.evaluate(p, v, [0, 0, 1.0], z, _g_in_box(ctrl, b), z, z)
-    assert out.n_cl[2] >= math.cos(ctrl.alpha_star) - 1e-12
+    assert out.n_cl[2] >= cos_alpha - 1e-12
+
+
+@pytest.mark.parametrize("name", list(GAIN_SETS))
+@pytest.mark.parametrize("sx", [1.0, -1.0])
+@pytest.mark.parametrize("sy", [1.0, -1.0])
+def test_prop2_cone_is_reached_at_the_worst_corner(name: str, sx: float, sy: float) -> None:
+    """The bound is tight: g at a lower corner of the box and u saturated against it
+    (p, v far on the other side) put n_cl on the cone, to the saturation's 1e-9."""
+    ctrl, cos_alpha = GAIN_SETS[name]
+    r_xy, r_z = ctrl.g_box
+    g = np.array([-sx * r_xy, -sy * r_xy, ctrl.g - r_z])
+    far = np.array([sx, sy, 1.0]) * 1e5
+    z = np.zeros(3)
+    out = ctrl.evaluate(far, far, [0, 0, 1.0], z, g, z, z)
+    assert out.n_cl[2] == pytest.approx(cos_alpha, abs=1e-6)
+    assert out.n_cl[2] >= cos_alpha - 1e-12
 
 
 @given(
@@ -65,12 +97,16 @@ def test_cor8_cone_of_initial_thrust_axes_is_admissible(
     eps: float, frac: float, az: float, p: np.ndarray, v: np.ndarray, b: tuple
 ) -> None:
     """For ε ∈ (1, 2], every n(0) in C(arccos(1 − ε) − α⋆, e3) gives ξ(0) < ε."""
-    ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=eps))
-    half = math.acos(1 - eps) - ctrl.alpha_star
+    ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=eps))  # the paper's law, box
+    half = math.acos(1 - eps) - math.acos(COS_ALPHA_PAPER)
     n = _tilted(frac * half * (1 - 1e-9), az)
     z = np.zeros(3)
-    out = ctrl.evaluate(p, v, n, z, _g_in_box(ctrl, b), z, z)
-    assert out.xi < eps
+    g = _g_in_box(ctrl, b)
+    out = ctrl.evaluate(p, v, n, z, g, z, z)
+    n_cl = g + np.array(ctrl.law.jet(tuple(p), tuple(v)).u)  # (13), (14) formed here
+    xi = 1 - n @ n_cl / np.linalg.norm(n_cl)  # (22)
+    assert xi < eps
+    assert out.xi == pytest.approx(xi, abs=1e-12)
 
 
 def test_inadmissible_state_is_refused_with_the_reason() -> None:
