@@ -33,6 +33,7 @@ from sitl_mock.dynamics import BodyState
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
+_TABLE = 8191  # seeded normals for the white noise
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,6 +126,9 @@ class Estimator:
     def __init__(self, config: EstimatorConfig, seed: int) -> None:
         self.cfg = config
         self.seed = seed
+        self._cache: tuple[float, BodyState, BodyState] | None = None
+        table = random.Random(f"sitl_mock.estimator.white:{seed}")
+        self._normals = [table.gauss(0.0, 1.0) for _ in range(_TABLE)]
         self._reset()
 
     def _reset(self) -> None:
@@ -196,22 +200,32 @@ class Estimator:
         self._last_t = t_s
         self._advance_to(t_s)
         frac = t_s / self._dt - self._k
-        slow = [a + frac * (b - a) for a, b in zip(self._slow_now, self._slow_next, strict=True)]
+        s0, s1 = self._slow_now, self._slow_next
+        slow = [a + frac * (b - a) for a, b in zip(s0, s1, strict=True)]
         a = 1.0 - math.exp(-(t_s - self._k * self._dt) / self.cfg.fix_smoothing_s)
-        fix = [f + a * (w - f) for f, w in zip(self._fix_filtered, self._fix_target, strict=True)]
-        pos = (slow[0] + fix[0], slow[1] + fix[1], slow[2] + fix[2])
+        f, w = self._fix_filtered, self._fix_target
+        pos = (
+            slow[0] + f[0] + a * (w[0] - f[0]),
+            slow[1] + f[1] + a * (w[1] - f[1]),
+            slow[2] + f[2] + a * (w[2] - f[2]),
+        )
         att = (self._tilt0[0] + slow[7], self._tilt0[1] + slow[8], slow[6])
         return pos, (slow[3], slow[4], slow[5]), att
 
     def _white(self, t_s: float) -> list[float]:
-        rng = random.Random(f"{self.seed}:{round(t_s * 1e6)}")
-        return [rng.gauss(0.0, 1.0) for _ in range(6)]
+        """Six standard normals that depend on the seed and the microsecond only: a slice of a
+        seeded table of normals at an index hashed from the time (cheap, and the same however
+        often they are asked for)."""
+        i = (round(t_s * 1e6) * 2654435761) % (_TABLE - 6)
+        return self._normals[i : i + 6]
 
     def estimate(self, t_s: float, truth: BodyState) -> BodyState:
         """What the autopilot reports at simulated time ``t_s`` for the state ``truth``."""
         c = self.cfg
         if not c.enabled:
             return truth
+        if self._cache is not None and self._cache[0] == t_s and self._cache[1] is truth:
+            return self._cache[2]  # several messages of one step: one estimate
         dp, dv, da = self.errors(t_s)
         w = self._white(t_s)
         angle = math.sqrt(da[0] ** 2 + da[1] ** 2 + da[2] ** 2)
@@ -221,7 +235,7 @@ class Estimator:
         n = math.sqrt(sum(x * x for x in q))
         sr, sa = c.rates_noise_rad_s, c.accel_noise_m_s2
         p, v, r, a = truth.position_ned, truth.velocity_ned, truth.rates_frd, truth.accel_frd
-        return BodyState(
+        est = BodyState(
             (p[0] + dp[0], p[1] + dp[1], p[2] + dp[2]),
             (v[0] + dv[0], v[1] + dv[1], v[2] + dv[2]),
             (q[0] / n, q[1] / n, q[2] / n, q[3] / n),
@@ -230,3 +244,5 @@ class Estimator:
             (a[0] + sa * w[3], a[1] + sa * w[4], a[2] + sa * w[5]),
             truth.on_ground,
         )
+        self._cache = (t_s, truth, est)
+        return est
