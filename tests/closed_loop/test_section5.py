@@ -7,18 +7,28 @@ import math
 import numpy as np
 import pytest
 
+from tests.helpers import assert_close
+from tests.numerics import reference_law as ref
 from vt_offboard.control import BarrierVTheta, VectorThrustController, paper_controller
 from vt_offboard.simulate import InitialState, simulate
 from vt_offboard.trajectory import Setpoint, circle, paper_trajectory
 
 
 def test_eq32_dVdt_equals_minus_W_along_the_paper_run() -> None:
-    run = simulate(paper_controller(), paper_trajectory(), 4.0, dt_s=0.001, output_dt_s=0.001)
-    dV = np.gradient(run.V, run.t, edge_order=2)[2:-2]
-    W = run.W[2:-2]
+    """Along the simulated run, dV_x/dt (finite differences in time) equals −W_x, with V_x and
+    W_x from the independent reference (tests/numerics/reference_law.py), not the run's own."""
+    ctrl = paper_controller()
+    run = simulate(ctrl, paper_trajectory(), 4.0, dt_s=0.001, output_dt_s=0.001)
+    rows = zip(run.p, run.v, run.n, run.omega, run.g, run.g_dot, strict=True)
+    refs = [ref.reference(ctrl, *row) for row in rows]
+    V = np.array([r.V for r in refs])
+    W = np.array([r.W for r in refs])
+    np.testing.assert_allclose(run.V, V, rtol=1e-10)  # the run's columns are the law's
+    dV = np.gradient(V, run.t, edge_order=2)[2:-2]
+    W = W[2:-2]
     rel = np.abs(dV + W) / (np.abs(W) + 1e-6)
     assert np.max(rel) < 1e-3, f"max relative error of dV/dt + W: {np.max(rel):.2e}"
-    assert np.all(np.diff(run.V) <= 0), "V_x must be non-increasing"
+    assert np.all(np.diff(V) <= 0), "V_x must be non-increasing"
 
 
 def test_section5_paper_run_converges() -> None:
@@ -35,13 +45,38 @@ def test_section5_paper_run_converges() -> None:
     assert run.V[-1] < 1e-3 * run.V[0]
 
 
-def test_simulation_is_converged_in_the_step() -> None:
-    """The default step is accurate far below the 1e-4 agreement asked of a reference run."""
+def test_simulation_matches_an_independent_integration_of_system_1() -> None:
+    """simulate() against scipy's DOP853 (rtol 1e-11) of system (1) written here from
+    equations.md: ṗ = v, v̇ = T n − g(t), ṅ = ω × n, ω̇ = Π(n) τ, with the law through its public
+    evaluate(), g(t) = g e3 + p̈_d(t), and the paper's start p(0) = −p_d(0) = (0, 0, −1),
+    v(0) = −ṗ_d(0) = (−2, 0, 0), n(0) = e3, ω(0) = 0."""
+    from scipy.integrate import solve_ivp
+
     ctrl, traj = paper_controller(), paper_trajectory()
-    coarse = simulate(ctrl, traj, 20.0)
-    fine = simulate(ctrl, traj, 20.0, dt_s=0.001)
-    for f in ("p", "v", "n", "omega", "tau"):
-        assert np.max(np.abs(getattr(coarse, f) - getattr(fine, f))) < 1e-6, f
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        p, v, n, w = x[0:3], x[3:6], x[6:9], x[9:12]
+        r = traj.sample(t)
+        g = r.acceleration + np.array([0.0, 0.0, ctrl.g])
+        out = ctrl.evaluate(p, v, n / np.linalg.norm(n), w, g, r.jerk, r.snap)
+        tau = out.tau
+        return np.concatenate([v, out.thrust * n - g, np.cross(w, n), tau - n * (n @ tau)])
+
+    x0 = np.array([0, 0, -1.0, -2.0, 0, 0, 0, 0, 1.0, 0, 0, 0])
+    t_out = np.linspace(0.0, 6.0, 61)
+    sol = solve_ivp(rhs, (0.0, 6.0), x0, method="DOP853", t_eval=t_out, rtol=1e-11, atol=1e-12)
+    assert sol.success
+    run = simulate(ctrl, traj, 6.0, output_dt_s=0.1)
+    assert_close(run.t, t_out, 0, 1e-12, "output times")
+    for name, sl in (
+        ("p", slice(0, 3)),
+        ("v", slice(3, 6)),
+        ("n", slice(6, 9)),
+        ("omega", slice(9, 12)),
+    ):
+        err = np.max(np.abs(getattr(run, name) - sol.y[sl].T))
+        assert err < 1e-7, f"{name}: simulate vs DOP853 differ by {err:.2e}"
+    assert_close(run.position, run.p + traj.sample(t_out).position, 0, 1e-15, "p_Q = p + p_d")
 
 
 def _random_initial(rng: np.random.Generator, max_tilt: float) -> InitialState:
@@ -85,7 +120,8 @@ def test_thm7_with_barrier_n_converges_to_n_star(seed: int) -> None:
 def test_remark9_tilt_stays_within_the_bound(eps: float) -> None:
     """With ε ≤ 1, n stays within arccos(1 − ε) + α⋆ of e3 for all time."""
     ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=eps))
-    bound = math.acos(1 - eps) + ctrl.alpha_star
+    # α⋆ of the paper's law and box by hand (Proposition 2): a = 9.81 − 0.5, b = 2.5 + 0.5
+    bound = math.acos(1 - eps) + math.acos(9.31 / math.sqrt(9.31**2 + 2 * 3.0**2))
     rng = np.random.default_rng(int(eps * 10))
     for _ in range(3):
         init = _random_initial(rng, 0.0)
