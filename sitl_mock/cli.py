@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -63,6 +64,28 @@ def parser() -> argparse.ArgumentParser:
         "--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second"
     )
     ap.add_argument("--physics-hz", type=float, default=400.0, help="RK4 rate (≥ 400 Hz)")
+    ap.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="once a controller streams setpoints, advance time only when it has answered the "
+        "latest ATTITUDE_QUATERNION (a SET_ATTITUDE_TARGET stamped with its time_boot_ms): "
+        "results independent of machine load, as fast as both sides can go",
+    )
+    ap.add_argument(
+        "--ideal",
+        action="store_true",
+        help="every realism option off (no drag, the truth reported as the estimate, a stiff "
+        "inner loop, the exact hover thrust as MPC_THR_HOVER): for checking a law's exactness",
+    )
+    ap.add_argument(
+        "--stats-json", type=Path, help="at exit, write the clock figures (real-time factor…) here"
+    )
+    ap.add_argument(
+        "--lockstep-timeout-s",
+        type=float,
+        default=1.0,
+        help="wall seconds to wait for an answer before going on (counted as a miss)",
+    )
     ap.add_argument("--seed", type=int, default=0, help="seed of wind gusts and sensor noise")
     ap.add_argument(
         "--vehicle", type=Path, help="TOML vehicle parameter file (default: PX4 SIH quadrotor)"
@@ -101,16 +124,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s"
     )
     try:
-        vehicle = VehicleParams.from_file(args.vehicle) if args.vehicle else VehicleParams()
+        if args.vehicle:
+            vehicle = VehicleParams.from_file(args.vehicle)
+        else:
+            vehicle = VehicleParams.ideal() if args.ideal else VehicleParams()
         if args.drag is not None:
             vehicle = replace(vehicle, linear_drag_n_per_m_s=args.drag)
-        cfg = MockConfig(
+        make = MockConfig.ideal if args.ideal else MockConfig
+        cfg = make(
             flavour=Flavour(args.autopilot),
             bind=args.bind,
             target=None if args.no_target else args.target,
             system_id=args.sysid,
             speedup=args.speedup,
             physics_hz=args.physics_hz,
+            lockstep=args.lockstep,
+            lockstep_timeout_s=args.lockstep_timeout_s,
             seed=args.seed,
             vehicle=vehicle,
             initial_yaw_deg=args.yaw_deg,
@@ -131,17 +160,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     host, port = mock.address
     print(
         f"sitl-mock ({args.autopilot}) on udp {host}:{port} -> {cfg.target}, "
-        f"speedup {args.speedup}x; Ctrl-C stops"
+        f"speedup {args.speedup:g}x{', lockstep' if args.lockstep else ''}; Ctrl-C stops",
+        flush=True,
     )
     t_end = time.monotonic() + args.duration if args.duration > 0 else None
+    next_report = time.monotonic() + 10.0
     try:
         while t_end is None or time.monotonic() < t_end:
             time.sleep(0.2)
+            if args.verbose and time.monotonic() >= next_report:
+                next_report += 10.0
+                print(_clock_line(mock.stats()), flush=True)
     except KeyboardInterrupt:
         pass
     finally:
+        stats = mock.stats()
         mock.stop()
+        print(_clock_line(stats), flush=True)
+        if args.stats_json:
+            args.stats_json.write_text(json.dumps(stats, indent=1), encoding="utf-8")
     return 0
+
+
+def _clock_line(st: dict[str, float]) -> str:
+    """One line of clock figures: what a user reads to know whether the mock kept up."""
+    line = (
+        f"sitl-mock: simulated {st['sim_s']:.1f} s at {st['real_time_factor']:.2f}x real time "
+        f"(asked {st['speedup']:g}x; recent {st['recent_factor']:.2f}x)"
+    )
+    if st["behind_events"]:
+        line += f", fell behind {st['behind_events']:.0f} times ({st['behind_s']:.2f} s given up)"
+    if st["lockstep_answers"] or st["lockstep_misses"]:
+        line += (
+            f"; lockstep {st['lockstep_answers']:.0f} answers, {st['lockstep_misses']:.0f} misses,"
+            f" answer latency p50 {st['answer_latency_p50_ms']:.2f} ms"
+            f" / p99 {st['answer_latency_p99_ms']:.2f} ms"
+        )
+    return line
 
 
 if __name__ == "__main__":

@@ -130,6 +130,14 @@ class MockConfig:
     hover_param_exact: bool = False
     truth_log: Path | None = None
     stream_rates_hz: dict[int, float] = field(default_factory=dict)
+    #: Lockstep: once a controller streams SET_ATTITUDE_TARGET, simulated time advances only when
+    #: it has answered the latest ATTITUDE_QUATERNION (a setpoint stamped with the sample's
+    #: ``time_boot_ms``), or after ``lockstep_timeout_s`` of wall time (counted as a miss).
+    lockstep: bool = False
+    lockstep_timeout_s: float = 1.0
+    #: Free-running: how far (wall seconds) the mock may fall behind its schedule and catch up;
+    #: beyond that its clock slows down (the real-time factor drops) instead of skipping ahead.
+    max_catch_up_s: float = 0.005
 
     @classmethod
     def ideal(cls, **overrides: Any) -> MockConfig:
@@ -150,8 +158,12 @@ class MockConfig:
     def __post_init__(self) -> None:
         if not (self.speedup > 0 and math.isfinite(self.speedup)):
             raise ValueError(f"speedup must be > 0, got {self.speedup}")
-        if self.physics_hz < 400:
-            raise ValueError(f"physics rate must be ≥ 400 Hz, got {self.physics_hz}")
+        if not (self.physics_hz >= 400 and float(self.physics_hz).is_integer()):
+            raise ValueError(f"physics rate must be a whole number ≥ 400 Hz, got {self.physics_hz}")
+        if not (self.lockstep_timeout_s > 0 and math.isfinite(self.lockstep_timeout_s)):
+            raise ValueError(f"lockstep timeout must be > 0 s, got {self.lockstep_timeout_s}")
+        if not (0 <= self.max_catch_up_s <= 1.0):
+            raise ValueError(f"max catch-up must be in [0, 1] s, got {self.max_catch_up_s}")
         if self.latency_s < 0:
             raise ValueError("latency must be ≥ 0 s")
         w = self.wind
@@ -162,11 +174,79 @@ class MockConfig:
             )
 
 
+class ClockStats:
+    """The simulated clock against the wall clock: the pacing schedule of a free-running mock,
+    the real-time factor it achieves, and the wall time it gave up when it fell behind."""
+
+    def __init__(self, speedup: float) -> None:
+        self.speedup = speedup
+        self.wall0 = 0.0
+        self.sim_s = 0.0  # simulated seconds run (across reboots)
+        self.behind_events = 0
+        self.behind_s = 0.0  # wall seconds by which the schedule was moved back
+        self._origin = 0.0  # wall time at which sim_s would have been 0 on the schedule
+        self._wall_last = 0.0
+        self._window: collections.deque[tuple[float, float]] = collections.deque(maxlen=8)
+
+    def start(self, wall_s: float) -> None:
+        """The simulation starts now."""
+        self.wall0 = self._origin = self._wall_last = wall_s
+        self._window.append((wall_s, 0.0))
+
+    def due_wall(self, dt_s: float) -> float:
+        """The wall time at which the next step of ``dt_s`` is due."""
+        return self._origin + (self.sim_s + dt_s) / self.speedup
+
+    def fall_behind(self, wall_s: float, dt_s: float) -> None:
+        """Too late for the schedule: move it (simulated time slows; it never skips ahead)."""
+        late = wall_s - self.due_wall(dt_s)
+        self.behind_events += 1
+        self.behind_s += late
+        self._origin += late
+
+    def advance(self, dt_s: float, wall_s: float, paced: bool = True) -> None:
+        """One step was simulated at ``wall_s``; unpaced (lockstep) steps move the schedule."""
+        self.sim_s += dt_s
+        self._wall_last = wall_s
+        if not paced:
+            self._origin = wall_s - self.sim_s / self.speedup
+        if wall_s - self._window[-1][0] >= 0.5:
+            self._window.append((wall_s, self.sim_s))
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second since the start (the asked speed-up, or less)."""
+        wall = self._wall_last - self.wall0
+        return self.sim_s / wall if wall > 0 else math.nan
+
+    @property
+    def recent_factor(self) -> float:
+        """The same over the last few seconds."""
+        (w0, s0), (w1, s1) = self._window[0], (self._wall_last, self.sim_s)
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else math.nan
+
+
+@dataclass
+class _Lockstep:
+    """Lockstep state: engaged with a controller, the sample awaiting its answer."""
+
+    engaged: bool = False
+    phased: bool = False
+    awaiting_ms: int | None = None
+    sent_wall: float = 0.0
+    offboard_at_send: bool = False
+    answer_latency_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=20000)
+    )
+
+
 class MockEndpoint:
     """Sockets, codec and scheduling around one :class:`Autopilot`. Runs in its own thread."""
 
     #: The estimator model behind :meth:`_observed` (made on first use).
     _estimator: Estimator | None = None
+    #: simulated time at which the estimator's error processes start (lockstep: the engagement)
+    _estimator_origin_s: float = 0.0
 
     def __init__(self, config: MockConfig) -> None:
         self.cfg = config
@@ -187,10 +267,26 @@ class MockEndpoint:
         self._thread: threading.Thread | None = None
         self.counters: collections.Counter[str] = collections.Counter()
         self.received: collections.Counter[str] = collections.Counter()
-        self._intervals = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        self._hz = int(config.physics_hz)
+        self._dt = 1.0 / self._hz
+        #: physics steps since (re)boot: simulated time is ``ticks / physics_hz`` exactly, so that
+        #: ``time_boot_ms`` is an exact integer function of the step count
+        self._ticks = 0
+        #: streams are scheduled on steps that fall on a whole millisecond (every 2nd at 400 Hz),
+        #: so a sample's ``time_boot_ms`` is its exact time and ``time_usec`` agrees with it
+        self._grain = self._hz // math.gcd(self._hz, 1000)
+        #: stream periods in physics steps (None: off), and the step each is next due
+        self._period: dict[int, int | None] = {
+            k: self._ticks_of(1.0 / v) for k, v in DEFAULT_RATES_HZ.items()
+        }
         for k, v in config.stream_rates_hz.items():
-            self._intervals[k] = 1.0 / v if v > 0 else math.inf
-        self._next_due = dict.fromkeys(self._intervals, 0.0)
+            self._period[k] = self._ticks_of(1.0 / v) if v > 0 else None
+        self._next_tick = dict.fromkeys(self._period, 0)
+        self.clock = ClockStats(speedup=config.speedup)
+        #: the truth log's rows: every ``_truth_every`` steps (50 Hz), in phase with lockstep
+        self._truth_every = max(1, self._hz // 50)
+        self._truth_phase = 0
+        self._ls = _Lockstep()
         self._wind_gust = [0.0, 0.0, 0.0]
         self._history: collections.deque[tuple[float, BodyState]] = collections.deque()
         self._rebooting_until: float | None = None
@@ -215,6 +311,16 @@ class MockEndpoint:
             self._rebooting_until = self.ap.t_s + 1.0
 
     # -- lifecycle ------------------------------------------------------------------------------
+    def _ticks_of(self, seconds: float) -> int:
+        """A period in physics steps: a whole number of whole-millisecond grains (≥ 1 grain)."""
+        g = self._grain
+        return max(1, round(seconds * self._hz / g)) * g
+
+    def _grain_after(self, tick: int) -> int:
+        """The first whole-millisecond step after ``tick``."""
+        g = self._grain
+        return (tick // g + 1) * g
+
     @property
     def address(self) -> tuple[str, int]:
         """The (host, port) the mock listens on."""
@@ -270,62 +376,123 @@ class MockEndpoint:
 
     # -- the loop -------------------------------------------------------------------------------
     def _run(self) -> None:
-        dt = 1.0 / self.cfg.physics_hz
-        speed = self.cfg.speedup
-        wall0 = time.monotonic()
-        self.wall_start = wall0
-        sim0 = 0.0  # simulated seconds since wall0 (independent of reboots)
-        steps = 0
+        """Step the physics one step at a time, serving the socket between steps.
+
+        Free-running, each step is due at ``wall0 + t_sim / speedup``. A mock that falls behind
+        by more than ``max_catch_up_s`` does not burst to catch up: it moves its wall origin, so
+        simulated time runs slower than asked (the real-time factor drops; :class:`ClockStats`
+        counts it) and the clock a client sees never jumps. In lockstep, while a controller is
+        engaged, the mock emits the attitude sample, then serves only the socket until the
+        sample is answered, and runs the steps in between as fast as it can.
+        """
+        clock = self.clock
+        clock.start(time.monotonic())
+        self.wall_start = clock.wall0
         try:
             while not self._stop.is_set():
-                due = (time.monotonic() - wall0) * speed
-                burst = 0
-                while sim0 + dt <= due and not self._stop.is_set():
+                if self._ls.awaiting_ms is not None:
+                    self._await_answer()
+                    continue
+                if not self._ls.engaged:
+                    wall = time.monotonic()
+                    due = clock.due_wall(self._dt)
+                    if wall < due:
+                        try:
+                            select.select([self.sock], [], [], due - wall)
+                        except (OSError, ValueError):
+                            return
+                        self._drain_socket()
+                        continue
+                    if wall - due > self.cfg.max_catch_up_s:
+                        clock.fall_behind(wall, self._dt)
+                with self.lock:
+                    self._step(self._dt)
+                clock.advance(self._dt, time.monotonic(), paced=not self._ls.engaged)
+                if not self._ls.engaged:
                     self._drain_socket()
-                    with self.lock:
-                        self._step(dt)
-                    sim0 += dt
-                    steps += 1
-                    burst += 1
-                    if burst > 2000:  # cannot keep up: stop chasing the wall clock
-                        self.counters["overruns"] += 1
-                        wall0 = time.monotonic() - sim0 / speed
-                        break
-                wait = wall0 + (sim0 + dt) / speed - time.monotonic()
-                if wait > 0:
-                    try:
-                        select.select([self.sock], [], [], wait)
-                    except (OSError, ValueError):
-                        return
-                self._drain_socket()
         except Exception:
             log.exception("sitl_mock: simulation thread crashed")
             self.counters["crashes"] += 1
             raise
 
+    def _await_answer(self) -> None:
+        """Lockstep: read datagrams one at a time until the awaited sample is answered, the
+        autopilot leaves offboard control (the controller handed over), or the timeout."""
+        ls = self._ls
+        deadline = ls.sent_wall + self.cfg.lockstep_timeout_s
+        while not self._stop.is_set() and ls.awaiting_ms is not None:
+            wall = time.monotonic()
+            if wall >= deadline:
+                self.counters["lockstep_misses"] += 1
+                log.debug("sitl_mock: lockstep sample %d ms not answered", ls.awaiting_ms)
+                ls.awaiting_ms, ls.engaged = None, False
+                return
+            if ls.offboard_at_send and self.ap.mode.behaviour is not Behaviour.OFFBOARD:
+                self.counters["lockstep_released"] += 1
+                ls.awaiting_ms, ls.engaged = None, False
+                return
+            try:
+                ready, _, _ = select.select([self.sock], [], [], min(0.05, deadline - wall))
+            except (OSError, ValueError):
+                self._stop.set()
+                return
+            if ready:
+                self._drain_socket(until_answer=True)
+
+    def _engage(self, sample_ms: int) -> None:
+        """Lockstep starts: the first setpoint answered the sample at ``sample_ms``. Every
+        stream is put in phase with that sample and the random processes start afresh, so a
+        lockstep flight is reproducible from its first setpoint, whatever the free-running
+        prologue did."""
+        ls = self._ls
+        ls.engaged = True
+        if ls.phased:
+            return
+        ls.phased = True
+        t0 = sample_ms * self._hz // 1000  # exact: samples fall on whole milliseconds
+        for mid, period in self._period.items():
+            if period is not None:
+                k = max(0, -(-(self._ticks + 1 - t0) // period))
+                self._next_tick[mid] = t0 + k * period
+        self._rng = random.Random(self.cfg.seed)
+        self._wind_gust = [0.0, 0.0, 0.0]
+        self._estimator, self._estimator_origin_s = None, t0 / self._hz
+        self._truth_phase = t0 % self._truth_every
+
     def _step(self, dt: float) -> None:
         ap = self.ap
+        self._ticks += 1
         if self._rebooting_until is not None:
             if ap.t_s < self._rebooting_until:
-                ap.t_s += dt  # silent while "rebooting"
+                ap.t_s = self._ticks / self._hz  # silent while "rebooting"
                 return
             self.ap = ap = self._new_autopilot()
+            self._ticks = 0
             self._rebooting_until = None
-            self._next_due = dict.fromkeys(self._intervals, 0.0)
+            self._next_tick = dict.fromkeys(self._period, 0)
             self._history.clear()
+            self._ls = _Lockstep()
+            self._estimator, self._estimator_origin_s = None, 0.0
         ap.step(dt, self._wind(dt))
+        ap.t_s = self._ticks / self._hz  # exact, not a running sum of dt
         self._history.append((ap.t_s, ap.state))
         while self._history and self._history[0][0] < ap.t_s - self.cfg.latency_s - 0.05:
             self._history.popleft()
         if ap.mode_changed:
             ap.mode_changed = False
             self._send_heartbeat()
-            self._next_due[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = ap.t_s + 1.0
+            hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+            self._next_tick[hb] = self._grain_after(
+                self._ticks + (self._period[hb] or self._hz) - 1
+            )
         while ap.outbox:
             sev, text = ap.outbox.pop(0)
             self._send(self._tx.statustext_encode(sev, text.encode()))
         self._streams()
-        if self._truth_csv is not None and round(ap.t_s * self.cfg.physics_hz) % 8 == 0:
+        if (
+            self._truth_csv is not None
+            and (self._ticks - self._truth_phase) % self._truth_every == 0
+        ):
             s = ap.state
             self._truth_csv.writerow(
                 [
@@ -339,6 +506,11 @@ class MockEndpoint:
                     int(s.on_ground),
                 ]
             )
+
+    @property
+    def t_ms(self) -> int:
+        """Simulated ``time_boot_ms``: an exact function of the step count."""
+        return self._ticks * 1000 // self._hz
 
     def _wind(self, dt: float) -> tuple[float, float, float]:
         w = self.cfg.wind
@@ -380,7 +552,7 @@ class MockEndpoint:
         if self.cfg.estimator.enabled:
             if self._estimator is None:
                 self._estimator = Estimator(self.cfg.estimator, self.cfg.seed)
-            s = self._estimator.estimate(ap.t_s, s)
+            s = self._estimator.estimate(ap.t_s - self._estimator_origin_s, s)
         n = self.cfg.noise
         if n.attitude_rad == n.rates_rad_s == n.position_m == n.velocity_m_s == 0.0:
             return s
@@ -423,20 +595,37 @@ class MockEndpoint:
         )
 
     def _streams(self) -> None:
-        t = self.ap.t_s
-        muted = t < self._mute_until
-        for msg_id, interval in self._intervals.items():
+        """Emit what is due this step. The attitude quaternion goes last: it is the sample a
+        controller answers, so everything of the same instant is already on the wire."""
+        tick = self._ticks
+        muted = self.ap.t_s < self._mute_until
+        sample = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+        if muted or self._period[sample] is None:
+            self._ls.engaged = False  # no sample to answer: lockstep has nothing to hold on to
+        emit_sample = False
+        for msg_id, period in self._period.items():
+            if period is None or tick < self._next_tick[msg_id]:
+                continue
+            self._next_tick[msg_id] = max(self._next_tick[msg_id] + period, self._grain_after(tick))
             if muted and msg_id != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 continue
-            if t + 1e-9 >= self._next_due[msg_id]:
-                self._next_due[msg_id] = max(self._next_due[msg_id] + interval, t)
+            if msg_id == sample:
+                emit_sample = True
+            else:
                 self._emit(msg_id)
+        if emit_sample:
+            self._emit(sample)
+            ls = self._ls
+            if self.cfg.lockstep and ls.engaged:
+                ls.awaiting_ms = self.t_ms
+                ls.sent_wall = time.monotonic()
+                ls.offboard_at_send = self.ap.mode.behaviour is Behaviour.OFFBOARD
 
     def _emit(self, msg_id: int) -> None:
         ap = self.ap
         tx = self._tx
-        t_ms = int(ap.t_s * 1000.0)
-        t_us = int(ap.t_s * 1e6)
+        t_ms = self.t_ms
+        t_us = self._ticks * 1_000_000 // self._hz
         M = mavlink
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             self._send_heartbeat()
@@ -509,11 +698,7 @@ class MockEndpoint:
             )
         elif msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
             epoch_us = 1_765_584_000_000_000  # a fixed simulated epoch: deterministic runs
-            self._send(
-                tx.system_time_encode(
-                    epoch_us + int((time.monotonic() - self.wall_start) * 1e6), t_ms
-                )
-            )
+            self._send(tx.system_time_encode(epoch_us + t_us, t_ms))
         elif msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             if ap.position_valid:
                 lat = HOME_LAT_DEG + math.degrees(pos[0] / _EARTH_R)
@@ -574,8 +759,10 @@ class MockEndpoint:
         return bool(sp and sp.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
 
     # -- receiving ------------------------------------------------------------------------------
-    def _drain_socket(self) -> None:
-        while True:
+    def _drain_socket(self, until_answer: bool = False) -> None:
+        """Handle every datagram waiting; ``until_answer``: stop right after the one that
+        answers the awaited lockstep sample (what follows it belongs to the next sample)."""
+        while not (until_answer and self._ls.awaiting_ms is None):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except BlockingIOError:
@@ -623,6 +810,8 @@ class MockEndpoint:
                 self._command(msg)
         elif kind == "SET_ATTITUDE_TARGET":
             if self._for_us(msg.target_system, msg.target_component):
+                if self.cfg.lockstep and not self._lockstep_takes(int(msg.time_boot_ms)):
+                    return
                 why = ap.attitude_target(
                     msg.type_mask,
                     tuple(msg.q),
@@ -665,6 +854,50 @@ class MockEndpoint:
                 self._say_limited("param", f"Param set rejected: {why}")
             if name in ap.params.values:
                 self._send_param(ap.params.names.index(name))
+
+    def _lockstep_takes(self, stamp_ms: int) -> bool:
+        """Lockstep: whether a setpoint stamped ``stamp_ms`` is applied. Engaged, only the answer
+        to the awaited sample is (one setpoint per sample: a repeat would land at a step that
+        depends on the machine's speed). Not engaged, a setpoint that answers a recent sample
+        engages; one stamped with another clock (a client that does not answer samples) is
+        applied and leaves the mock free-running."""
+        ls = self._ls
+        if ls.awaiting_ms is not None and stamp_ms == ls.awaiting_ms:
+            ls.answer_latency_s.append(time.monotonic() - ls.sent_wall)
+            ls.awaiting_ms = None
+            self.counters["lockstep_answers"] += 1
+            return True
+        if ls.engaged:
+            self.counters["lockstep_ignored"] += 1
+            return False
+        if 0 <= self.t_ms - stamp_ms <= 1000:
+            self._engage(stamp_ms)
+        else:
+            self.counters["lockstep_unstamped"] += 1
+        return True
+
+    def stats(self) -> dict[str, float]:
+        """The clock and lockstep figures: achieved real-time factor (overall and recent), wall
+        time given up when behind, lockstep answers, misses and answer latency (ms)."""
+        c, ls = self.clock, self._ls
+        lat = sorted(ls.answer_latency_s)
+
+        def pct(q: float) -> float:
+            return lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3 if lat else math.nan
+
+        return {
+            "sim_s": c.sim_s,
+            "real_time_factor": c.real_time_factor,
+            "recent_factor": c.recent_factor,
+            "speedup": c.speedup,
+            "behind_events": float(c.behind_events),
+            "behind_s": c.behind_s,
+            "lockstep_answers": float(self.counters["lockstep_answers"]),
+            "lockstep_misses": float(self.counters["lockstep_misses"]),
+            "lockstep_ignored": float(self.counters["lockstep_ignored"]),
+            "answer_latency_p50_ms": pct(0.5),
+            "answer_latency_p99_ms": pct(0.99),
+        }
 
     def _say_limited(self, key: str, text: str) -> None:
         """A STATUSTEXT at most once a second per kind, so a flood of bad input cannot flood us."""
@@ -716,7 +949,7 @@ class MockEndpoint:
             result = self._set_interval(p[0], p[1])
         elif c == M.MAV_CMD_REQUEST_MESSAGE:
             mid = int(p[0]) if math.isfinite(p[0]) else -1
-            if mid in self._intervals or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            if mid in self._period or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 self._ack(c, ACCEPTED, msg)
                 self._emit(mid)
                 return
@@ -752,14 +985,14 @@ class MockEndpoint:
             self._say_limited("interval", f"Message {mid} cannot be streamed")
             return UNSUPPORTED
         if interval_us == -1:
-            self._intervals[mid] = math.inf
+            self._period[mid] = None
         elif interval_us == 0:
-            self._intervals[mid] = 1.0 / DEFAULT_RATES_HZ[mid]
+            self._period[mid] = self._ticks_of(1.0 / DEFAULT_RATES_HZ[mid])
         elif interval_us > 0:
-            self._intervals[mid] = max(interval_us * 1e-6, 1.0 / self.cfg.physics_hz)
+            self._period[mid] = self._ticks_of(interval_us * 1e-6)
         else:
             return DENIED
-        self._next_due[mid] = self.ap.t_s
+        self._next_tick[mid] = self._grain_after(self._ticks)
         return ACCEPTED
 
 

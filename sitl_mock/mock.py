@@ -73,6 +73,17 @@ class SitlMock:
         with self.endpoint.lock:
             return self.endpoint.ap.state
 
+    def stats(self) -> dict[str, float]:
+        """Clock figures: the achieved real-time factor, wall time given up when the mock fell
+        behind, lockstep answers/misses and answer latency (see :meth:`MockEndpoint.stats`)."""
+        with self.endpoint.lock:
+            return self.endpoint.stats()
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second so far (the speed-up asked for, or less)."""
+        return self.endpoint.clock.real_time_factor
+
     @property
     def sim_time_s(self) -> float:
         """Simulated seconds since (re)boot."""

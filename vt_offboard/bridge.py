@@ -68,6 +68,9 @@ class FlyConfig:
     position_timeout_s: float = 5.0
     heartbeat_timeout_s: float = 3.0
     prestream_s: float = 1.0
+    #: The autopilot's clock advances only when we answer its samples (``sitl-mock --lockstep``):
+    #: take its time from its telemetry alone, never extrapolated from the wall clock.
+    lockstep: bool = False
     flight: FlightConfig = field(default_factory=FlightConfig)
     limits: SafetyLimits = field(default_factory=SafetyLimits)
 
@@ -138,6 +141,7 @@ class Bridge:
         self._latencies: list[float] = []
         self._abort: str | None = None
         self._t_fly0: float | None = None
+        self._prestream_t0: float | None = None
         self._t_fly_end: float | None = None
         self._last_save = 0.0
         self._errors: list[float] = []
@@ -149,7 +153,7 @@ class Bridge:
     def run(self) -> FlightReport:
         """Fly; raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted on failure."""
         link = self._link or self._open_link()
-        self.session = s = Session(link)
+        self.session = s = Session(link, lockstep=self.cfg.lockstep)
         try:
             self._fly(s)
         finally:
@@ -211,10 +215,7 @@ class Bridge:
         if kind == "ardupilot":
             self._guid_options = offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
         self._open_log(kind)
-        self.phase = "prestream"
-        end = time.monotonic() + cfg.prestream_s / max(s.telem.clock.rate, 1e-3)
-        while time.monotonic() < end:
-            s.spin(0.005)
+        self._prestream(s)
         try:
             offboard.set_offboard_mode(s, kind)
             if cfg.arm and not (s.telem.heartbeat and s.telem.heartbeat.armed):
@@ -224,6 +225,20 @@ class Bridge:
             raise
         self._start_flight(s)
         self._loop(s, kind)
+
+    def _prestream(self, s: Session) -> None:
+        """Stream idle/level setpoints for ``prestream_s`` of the autopilot's time, counted from
+        the first sample answered (a wall-clock bound guards a clock that stands still)."""
+        assert s.telem is not None
+        self.phase = "prestream"
+        self._prestream_t0 = None
+        wall_end = time.monotonic() + 5.0 + 2.0 * self.cfg.prestream_s
+        while time.monotonic() < wall_end:
+            s.spin(0.005)
+            t0 = self._prestream_t0
+            if t0 is not None and s.telem.clock.now(time.monotonic()) - t0 >= self.cfg.prestream_s:
+                return
+        raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
 
     def _wait_position(self, s: Session) -> None:
         assert s.telem is not None
@@ -292,10 +307,7 @@ class Bridge:
                     self.report.outcome = "link"
                     break
                 hb = s.telem.heartbeat
-                if (
-                    hb is None
-                    or (wall - hb.wall_s) * s.telem.clock.rate > self.cfg.heartbeat_timeout_s
-                ):
+                if hb is None or s.telem.heartbeat_age_s(wall) > self.cfg.heartbeat_timeout_s:
                     self._abort = f"no HEARTBEAT for {self.cfg.heartbeat_timeout_s:g} s: link lost"
                     self.report.outcome = "link"
                     break
@@ -315,7 +327,8 @@ class Bridge:
                 if self.stop_requested:
                     self.report.outcome, self.report.reason = "interrupted", "stopped by the user"
                     break
-                if now - self._t_fly0 >= self.cfg.duration_s + self.law_takeoff_s:
+                # 1 µs of slack: t − t0 in floating point may land a hair below a whole step
+                if now - self._t_fly0 >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
                     self.report.outcome, self.report.reason = (
                         "completed",
                         f"flew {self.cfg.duration_s:g} s",
@@ -349,7 +362,7 @@ class Bridge:
             log.error("could not hand the vehicle over: %s", exc)
             assert s.telem is not None
             hb = s.telem.heartbeat
-            age = (time.monotonic() - hb.wall_s) * s.telem.clock.rate if hb else math.inf
+            age = s.telem.heartbeat_age_s(time.monotonic())
             if isinstance(exc, LinkTimeout) and age > 1.0:
                 self.report.outcome = "link"
                 self._abort = (
@@ -382,13 +395,18 @@ class Bridge:
         s = self.session
         if s is None or s.telem is None or self.phase in ("idle", "ending"):
             return
-        now = s.telem.clock.now(wall)
+        # A cycle on a new sample is computed for the sample's instant (the reference, the
+        # position brought forward and the stale check all at its time); a cycle on the timer,
+        # when samples stop, at the autopilot's time now, so that staleness shows.
+        now = s.telem.est.t_att_s if new_att else s.telem.clock.now(wall)
         if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
             return
         # after a sample-driven cycle the timer waits a little longer than one period, so that
         # telemetry at about the minimum rate does not get an extra timer cycle between samples
         self._next_out_ap = now + (1.2 if new_att else 1.0) / self.cfg.rate_hz
         if self.phase == "prestream":
+            if self._prestream_t0 is None:
+                self._prestream_t0 = s.telem.est.t_att_s
             self._send_idle()
             return
         self._cycle(now, recv_wall if new_att else wall)
@@ -419,7 +437,9 @@ class Bridge:
         assert s is not None
         assert s.info is not None
         assert s.telem is not None
-        t_ms = max(0, int(s.telem.clock.now(time.monotonic()) * 1000)) & 0xFFFFFFFF
+        # stamped with the attitude sample it answers: a lockstep autopilot waits for exactly it
+        t_att = s.telem.est.t_att_s
+        t_ms = round(t_att * 1000) & 0xFFFFFFFF if math.isfinite(t_att) else 0
         s.link.send(
             s.link.mav.set_attitude_target_encode(
                 t_ms,
@@ -558,7 +578,7 @@ class Bridge:
             r.rms_error_m = (
                 float(np.sqrt(np.mean(err[on_route] ** 2))) if on_route.any() else math.nan
             )
-            last = t >= t[-1] - 5.0
+            last = t >= t[-1] - 5.0 - 1e-6  # slack: t in floating point
             r.rms_error_last_5s_m = float(np.sqrt(np.mean(err[last] ** 2)))
         if self.law is not None:
             r.hover_thrust = self.law.hover

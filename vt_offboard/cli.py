@@ -452,6 +452,13 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         help="what the autopilot does when the flight ends",
     )
     g.add_argument(
+        "--realtime",
+        action="store_true",
+        help="raise the bridge's scheduling priority (SCHED_FIFO, else nice -10) where the OS "
+        "permits it; a warning otherwise"
+        + (" (the demo's mock process inherits it)" if demo else ""),
+    )
+    g.add_argument(
         "--wait-landed",
         action="store_true",
         default=demo,
@@ -625,7 +632,20 @@ def _run_bridge(args: argparse.Namespace, connect: str | None = None) -> Any:
     return bridge.run()
 
 
+def _apply_realtime(args: argparse.Namespace) -> None:
+    if not args.realtime:
+        return
+    from vt_offboard.realtime import raise_priority  # noqa: PLC0415
+
+    raised, what = raise_priority()
+    if raised:
+        logging.getLogger("vt_offboard").info("realtime: %s", what)
+    else:
+        logging.getLogger("vt_offboard").warning("--realtime not permitted here (%s)", what)
+
+
 def _cmd_fly(args: argparse.Namespace) -> int:
+    _apply_realtime(args)
     rep = _run_bridge(args)
     _print_report(rep)
     return EXIT_OK
@@ -637,6 +657,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and 0 < args.speedup <= 100):
         raise ConfigError(f"--speedup must be in (0, 100], got {args.speedup}")
     args.fix_guid_options = args.fix_guid_options or args.autopilot == "ardupilot"
+    _apply_realtime(args)  # before the mock starts: its process inherits the priority
     mock_args = [
         "--autopilot",
         args.autopilot,

@@ -16,17 +16,25 @@ from vt_offboard.trajectory import Trajectory, paper_trajectory
 
 
 def mock_config(
-    speedup: float, flavour: Flavour = Flavour.PX4, *, ideal: bool = True, **kw: Any
+    speedup: float,
+    flavour: Flavour = Flavour.PX4,
+    *,
+    ideal: bool = True,
+    lockstep: bool = True,
+    **kw: Any,
 ) -> MockConfig:
     """The e2e tests' mock. ``ideal`` (default): :meth:`MockConfig.ideal`, every realism option
     off, because these tests check the law's exactness over UDP; ``ideal=False``: the mock's
-    PX4 SIH-like defaults (drag, estimator errors, PX4's rate loop)."""
+    PX4 SIH-like defaults (drag, estimator errors, PX4's rate loop). ``lockstep`` (default):
+    numbers that do not depend on the machine's load; ``lockstep=False`` for the tests of timing
+    (staleness, link loss, reboots), which run free against the wall clock on purpose."""
     make = MockConfig.ideal if ideal else MockConfig
     return make(
         flavour=flavour,
         bind=("127.0.0.1", 0),
         target=None,
         speedup=speedup,
+        lockstep=lockstep,
         initial_yaw_deg=kw.pop("initial_yaw_deg", 30.0),
         **kw,
     )
@@ -41,6 +49,7 @@ def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) ->
         log_dir=tmp,
         duration_s=kw.pop("duration_s", 15.0),
         flight=flight,
+        lockstep=kw.pop("lockstep", mock.config.lockstep),
         **kw,
     )
     bridge = Bridge(cfg, build_controller(g=9.80665), traj or paper_trajectory())

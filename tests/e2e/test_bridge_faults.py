@@ -43,7 +43,7 @@ def _after(mock: SitlMock, sim_s: float, action) -> threading.Thread:  # type: i
 
 
 def test_stale_telemetry_never_feeds_the_law_and_falls_back_within_0_2s(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         mute_at: list[float] = []
 
         def mute() -> None:
@@ -73,7 +73,7 @@ def test_stale_telemetry_never_feeds_the_law_and_falls_back_within_0_2s(tmp_path
 
 
 def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         ap = mock.autopilot
 
         def refuse(*_: float) -> int:
@@ -94,14 +94,14 @@ def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path
 
 
 def test_arming_refused_gives_a_clear_error(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         mock.autopilot.params.set("MOCK_PREARM_FAIL", 1)
         with pytest.raises(CommandRejected, match=r"ARM rejected.*pre-arm"):
             fly(mock, tmp_path)
 
 
 def test_not_armed_and_no_arm_flag_is_refused(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         host, port = mock.address
         cfg = FlyConfig(connect=f"udpout:{host}:{port}", arm=False, log_dir=tmp_path)
         with pytest.raises(FlightRefused, match="not armed"):
@@ -112,14 +112,14 @@ def test_no_position_estimate_is_refused(tmp_path: Path) -> None:
     from pymavlink.dialects.v20 import common as m
 
     rates = {m.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.0, m.MAVLINK_MSG_ID_ODOMETRY: 0.0}
-    with SitlMock(mock_config(SPEED, stream_rates_hz=rates)) as mock:
+    with SitlMock(mock_config(SPEED, stream_rates_hz=rates, lockstep=False)) as mock:
         mock.endpoint._set_interval = lambda *_: 3  # type: ignore[method-assign]  # refuses to stream them
         with pytest.raises(FlightRefused, match="no position estimate"):
             fly(mock, tmp_path, position_timeout_s=1.0)
 
 
 def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         _after(mock, 8.0, lambda: mock.endpoint.mute(60.0, heartbeat=True))
         t0 = time.monotonic()
         with pytest.raises(LinkTimeout, match="HEARTBEAT"):
@@ -134,7 +134,7 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
 
 
 def test_autopilot_reboot_stops_safely(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         _after(mock, 8.0, mock.endpoint.reboot)
         with pytest.raises(LinkTimeout, match=r"reboot|HEARTBEAT"):
             fly(mock, tmp_path, duration_s=20.0)
@@ -143,7 +143,7 @@ def test_autopilot_reboot_stops_safely(tmp_path: Path) -> None:
 def test_malformed_and_foreign_packets_are_ignored(tmp_path: Path) -> None:
     from pymavlink.dialects.v20 import common as m
 
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         host, port = mock.address
         link = Link(open_transport(f"udpout:{host}:{port}"))
         bridge_port = link.transport.sock.getsockname()[1]  # type: ignore[attr-defined]
@@ -185,7 +185,7 @@ def test_malformed_and_foreign_packets_are_ignored(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_lands_then_exits_0(tmp_path: Path) -> None:
-    with SitlMock(mock_config(SPEED)) as mock:
+    with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         host, port = mock.address
         main_thread = threading.main_thread().ident
         assert main_thread is not None

@@ -163,7 +163,7 @@ def test_ardupilot_with_guid_options_8_flies_and_falls_back_at_hover_thrust(
     a fallback then sends the hover thrust (thrust is thrust), not ArduPilot's climb-rate 0.5."""
     heavy = VehicleParams(max_thrust_per_rotor_n=7.0)  # hover thrust 9.80665 / 28 = 0.350
     assert heavy.hover_thrust == pytest.approx(0.350, abs=1e-3)
-    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy)) as mock:
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy, lockstep=False)) as mock:
         with mock.lock:
             assert mock.autopilot.params.set("GUID_OPTIONS", 8) is None
         ep = mock.endpoint
@@ -227,7 +227,7 @@ def test_udpin_pinned_to_the_autopilot_ignores_another_sender(tmp_path: Path) ->
             time.sleep(0.01)
 
     try:
-        with SitlMock(replace(mock_config(SPEED), target=here)) as mock:
+        with SitlMock(replace(mock_config(SPEED, lockstep=False), target=here)) as mock:
             th = threading.Thread(target=flood, args=(mock,), daemon=True)
             th.start()
             cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp_path, duration_s=3.0)

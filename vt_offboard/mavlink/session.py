@@ -23,6 +23,8 @@ log = logging.getLogger("vt_offboard.session")
 
 RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
 _RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
+#: Replies that a caller of :meth:`Session.command` / :meth:`Session.read_param` waits for.
+_ANSWERS = frozenset({"COMMAND_ACK", "PARAM_VALUE"})
 _NOT_AUTOPILOTS = (
     mavlink.MAV_TYPE_GCS,
     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -91,8 +93,10 @@ class AutopilotInfo:
 class Session:
     """The link plus the state of the conversation with one autopilot."""
 
-    def __init__(self, link: Link) -> None:
+    def __init__(self, link: Link, lockstep: bool = False) -> None:
         self.link = link
+        self.lockstep = lockstep
+        self._held: list[Any] = []  # received, not yet dispatched (see spin)
         self.info: AutopilotInfo | None = None
         self.telem: Telemetry | None = None
         self.on_pass: Callable[[bool, float, float], None] | None = None
@@ -105,14 +109,22 @@ class Session:
     # -- the loop -------------------------------------------------------------------------------
     def spin(self, timeout_s: float) -> bool:
         """Receive for at most ``timeout_s``, dispatch, send our heartbeat; True on new attitude."""
-        msgs = self.link.recv(timeout_s)
+        msgs, self._held = self._held or self.link.recv(timeout_s), []
         wall = time.monotonic()
         recv_wall = wall
         new_att = False
         while msgs:
-            for m in msgs:
+            for i, m in enumerate(msgs):
                 new_att |= self._dispatch(m, wall)
-            msgs = self.link.recv(0.0)  # drain: a backlog would turn fresh data stale
+                if m.get_type() in _ANSWERS:
+                    # A reply someone waits for ends the pass: what the caller does next is then
+                    # sent before we answer the samples that came after the reply, whatever the
+                    # packets' grouping, so a lockstep run does the same thing on any machine.
+                    self._held = msgs[i + 1 :]
+                    msgs = []
+                    break
+            else:
+                msgs = self.link.recv(0.0)  # drain: a backlog would turn fresh data stale
         if wall - self._last_hb_sent >= 1.0:
             self._last_hb_sent = wall
             self.link.send(
@@ -158,7 +170,7 @@ class Session:
                     continue
                 info = AutopilotInfo(m.get_srcSystem(), m.get_srcComponent(), m.autopilot, m.type)
                 self.info = info
-                self.telem = Telemetry(info.system_id, info.component_id)
+                self.telem = Telemetry(info.system_id, info.component_id, self.lockstep)
                 self.telem.update(m, time.monotonic())
                 self.link.pin(info.system_id, info.component_id)  # udpin: answer only it
                 return info

@@ -29,11 +29,23 @@ _UNIX_US = 1e15  # time_usec above this is UNIX time, not time since boot
 
 @dataclass
 class ClockModel:
-    """``t_autopilot ≈ t_last + rate · (wall − wall_last)``; ``rate`` is the simulator speed-up."""
+    """``t_autopilot ≈ t_last + rate · (wall − wall_last)``; ``rate`` is the simulator speed-up.
+
+    ``lockstep``: the autopilot's (simulated) clock advances only when we answer its attitude
+    samples, so its time is the latest sample's, never extrapolated from the wall clock and not
+    the stamp of whatever else of the next instant arrived first: what the bridge does then
+    depends on the samples alone, not on how busy the machine is or how packets are grouped.
+    """
 
     t_last_s: float | None = None
     wall_last_s: float = 0.0
     rate: float = 1.0
+    lockstep: bool = False
+    t_sample_s: float | None = None
+    wall_sample_s: float = 0.0
+    #: lockstep: after this long (wall s) without a sample the clock extrapolates again, so that
+    #: an autopilot that stopped sending still shows as stale
+    lockstep_guard_s: float = 1.0
     _anchor: tuple[float, float] | None = None
 
     def observe(self, t_ap_s: float, wall_s: float) -> None:
@@ -54,11 +66,20 @@ class ClockModel:
         """The autopilot's time now (s since its boot); −inf before any timestamp."""
         if self.t_last_s is None:
             return -math.inf
+        if self.lockstep and self.t_sample_s is not None:
+            silent = wall_s - self.wall_sample_s
+            if silent < self.lockstep_guard_s:
+                return self.t_sample_s
+            return self.t_sample_s + self.rate * silent
         return self.t_last_s + self.rate * (wall_s - self.wall_last_s)
+
+    def sample(self, t_ap_s: float, wall_s: float) -> None:
+        """A new attitude sample (the instant a lockstep autopilot waits at)."""
+        self.t_sample_s, self.wall_sample_s = t_ap_s, wall_s
 
     def reset(self) -> None:
         """Forget everything (after an autopilot reboot)."""
-        self.t_last_s, self._anchor, self.rate = None, None, 1.0
+        self.t_last_s, self._anchor, self.rate, self.t_sample_s = None, None, 1.0, None
 
 
 @dataclass
@@ -97,6 +118,8 @@ class Heartbeat:
     base_mode: int
     custom_mode: int
     system_status: int
+    #: the autopilot's time when it arrived (its latest timestamp then; s)
+    t_ap_s: float = -math.inf
 
     @property
     def armed(self) -> bool:
@@ -107,18 +130,37 @@ class Heartbeat:
 class Telemetry:
     """Feeds on messages from one autopilot (system/component) and keeps the estimate."""
 
-    def __init__(self, target_system: int, target_component: int = 1) -> None:
+    def __init__(
+        self, target_system: int, target_component: int = 1, lockstep: bool = False
+    ) -> None:
         self.target_system = target_system
         self.target_component = target_component
         self.est = Estimate()
-        self.clock = ClockModel()
+        self.clock = ClockModel(lockstep=lockstep)
         self.heartbeat: Heartbeat | None = None
         self.rejected: collections.Counter[str] = collections.Counter()
         self.foreign = 0
         self.reboots = 0
         self.last_reject_reason = ""
-        self._seen_quaternion_wall = -math.inf
+        self._seen_quaternion_t = -math.inf  # autopilot time of the last quaternion sample
+        self.last_wall_s = -math.inf  # local time of the last message from the autopilot
         self._max_t = -math.inf
+
+    def heartbeat_age_s(self, wall_s: float) -> float:
+        """Age of the last HEARTBEAT in the autopilot's time (s; inf before the first).
+
+        Free-running, the wall-clock age scaled by the simulator's speed; in lockstep, the
+        autopilot's own time since it arrived, or the wall-clock age when its time stands still
+        (a lockstep autopilot that stops talking stops its clock too)."""
+        hb = self.heartbeat
+        if hb is None:
+            return math.inf
+        wall_age = (wall_s - hb.wall_s) * self.clock.rate
+        if not self.clock.lockstep:
+            return wall_age
+        ap_age = self.clock.now(wall_s) - hb.t_ap_s
+        silent = wall_s - self.last_wall_s
+        return ap_age if silent < 1.0 else max(ap_age, wall_s - hb.wall_s)
 
     def _reject(self, kind: str, why: str) -> bool:
         self.rejected[kind] += 1
@@ -136,6 +178,7 @@ class Telemetry:
             )
             self.est = Estimate()
             self.clock.reset()
+            self._seen_quaternion_t = -math.inf
             self._max_t = -math.inf
             held_s = -math.inf
         if t_s <= held_s:
@@ -153,6 +196,7 @@ class Telemetry:
             self.foreign += 1
             return None
         kind = msg.get_type()
+        self.last_wall_s = wall_s
         e = self.est
         if kind == "ATTITUDE_QUATERNION":
             q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
@@ -169,7 +213,8 @@ class Telemetry:
             e = self.est
             e.t_att_s, e.q_wxyz = t, q / np.linalg.norm(q)
             e.t_rates_s, e.rates_frd = t, rates
-            self._seen_quaternion_wall = wall_s
+            self._seen_quaternion_t = t
+            self.clock.sample(t, wall_s)
             return "ATTITUDE_QUATERNION"
         if kind == "ATTITUDE":
             vals = np.array(
@@ -179,13 +224,15 @@ class Telemetry:
                 self._reject(kind, "non-finite")
                 return None
             t = msg.time_boot_ms * 1e-3
-            use_att = wall_s - self._seen_quaternion_wall > 0.5  # no quaternion stream: use Euler
+            # no quaternion stream for 0.5 s of the autopilot's time: attitude from the Euler angles
+            use_att = t - self._seen_quaternion_t > 0.5
             if not self._time(kind, t, wall_s, self.est.t_rates_s):
                 return None
             e = self.est
             e.t_rates_s, e.rates_frd = t, vals[3:]
             if use_att:
                 e.t_att_s, e.q_wxyz = t, q_wxyz_from_euler_ned(*vals[:3])
+                self.clock.sample(t, wall_s)
                 return "ATTITUDE"
             return None
         if kind == "LOCAL_POSITION_NED":
@@ -211,8 +258,15 @@ class Telemetry:
                 e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, acc
             return None
         if kind == "HEARTBEAT":
+            t_ap = self.clock.t_last_s
             self.heartbeat = Heartbeat(
-                wall_s, msg.autopilot, msg.type, msg.base_mode, msg.custom_mode, msg.system_status
+                wall_s,
+                msg.autopilot,
+                msg.type,
+                msg.base_mode,
+                msg.custom_mode,
+                msg.system_status,
+                -math.inf if t_ap is None else t_ap,
             )
         return None
 

@@ -1,0 +1,111 @@
+"""Run ``sitl-mock`` in its own process, as a real autopilot runs beside its client.
+
+with MockProcess(["--lockstep", "--speedup", "4"]) as mock:
+    host, port = mock.address          # connect with udpout:host:port
+    ...
+mock.stats                             # the clock figures it wrote at exit
+
+The child binds an ephemeral port and prints it on its first line; the parent reads that line
+with a deadline. Stopping sends SIGINT (the CLI's Ctrl-C: it stops cleanly and writes its clock
+figures), then SIGKILL if it does not exit in time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+from typing import Self
+
+_ADDRESS = re.compile(r" on udp ([0-9.]+):(\d+) ")
+
+
+class MockProcess:
+    """A ``sitl-mock`` child process on an ephemeral port (a context manager)."""
+
+    def __init__(self, args: list[str] | None = None, start_timeout_s: float = 20.0) -> None:
+        self.args = list(args or [])
+        self.start_timeout_s = start_timeout_s
+        self.proc: subprocess.Popen[str] | None = None
+        self.address: tuple[str, int] = ("", 0)
+        self.output = ""
+        self.stats: dict[str, float] = {}
+        self._dir = tempfile.TemporaryDirectory(prefix="sitl-mock-")
+        self._stats_path = Path(self._dir.name) / "stats.json"
+
+    def start(self) -> None:
+        """Start the child and wait until it listens (raises RuntimeError with its output)."""
+        cmd = [
+            sys.executable,
+            "-m",
+            "sitl_mock.cli",
+            "--bind",
+            "127.0.0.1:0",
+            "--no-target",
+            "--stats-json",
+            str(self._stats_path),
+            *self.args,
+        ]
+        self.proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + self.start_timeout_s
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            if ready:
+                line = self.proc.stdout.readline()
+                self.output += line
+                m = _ADDRESS.search(line)
+                if m:
+                    self.address = (m.group(1), int(m.group(2)))
+                    return
+                if not line and self.proc.poll() is not None:
+                    break
+        self.stop()
+        raise RuntimeError(f"sitl-mock did not start: {self.output.strip() or 'no output'}")
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """SIGINT, wait, collect its output and clock figures; SIGKILL if it hangs."""
+        proc = self.proc
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate(timeout=5.0)
+        self.output += out or ""
+        if self._stats_path.exists():
+            raw = json.loads(self._stats_path.read_text(encoding="utf-8"))
+            self.stats = {k: float(v) if v is not None else math.nan for k, v in raw.items()}
+        self.proc = None
+        self._dir.cleanup()
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: types.TracebackType | None,
+    ) -> None:
+        self.stop()
