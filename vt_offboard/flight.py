@@ -63,8 +63,8 @@ class FlightConfig:
     hover_thrust: float = 0.5
     estimate_hover: bool = True
     hover_bounds: tuple[float, float] = (0.1, 0.9)
-    hover_drift_per_s: float = 0.003
-    imu_noise_m_s2: float = 0.6
+    hover_drift_per_s: float = 0.001
+    imu_noise_m_s2: float = 1.0
     thrust_limits: tuple[float, float] = (0.0, 1.0)
     rate_source: Literal["omega-cl", "tau-cl"] = "omega-cl"
     yaw: Literal["hold", "follow"] = "hold"
@@ -273,7 +273,7 @@ class DisturbanceObserver:
             p = p + h * (v + self.l1 * e)
             v = v + h * (a + z1 + self.l2 * e)
             z1, z2, z3 = (
-                np.clip(z1 + h * self.l3 * e, -self.bound, self.bound),
+                np.minimum(np.maximum(z1 + h * self.l3 * e, -self.bound), self.bound),
                 z2 + h * (z1 - z2) / self.tau,
                 z3 + h * (z2 - z3) / self.tau,
             )

@@ -74,9 +74,10 @@ def routes(workdir: Path) -> dict[str, Route]:
         "paper": Route("paper", ("--trajectory", "paper"), 25.0, (15.0, 25.0)),
         "waypoints": Route(
             "waypoints",
-            ("--trajectory", "waypoints", "--waypoints", str(wp), "--speed", "1.0"),
-            18.0,
-            (0.0, 18.0),
+            # 11.8 s through the points, 2.0 m/s at most; then 4 s of hold at the end
+            ("--trajectory", "waypoints", "--waypoints", str(wp), "--speed", "0.7"),
+            16.0,
+            (0.0, 16.0),
         ),
         # x = 2 sin(ωt), y = 1 sin(2ωt), period 10 s: 1.78 m/s at the crossing
         "lissajous": Route(

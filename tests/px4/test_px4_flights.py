@@ -1,0 +1,121 @@
+"""End to end against the real PX4 v1.16 SIH: ``vt-offboard fly`` (its Bridge, in a subprocess,
+over UDP) flies four routes, each on a fresh PX4 instance; the verdict comes from PX4's own ULog.
+
+Skipped, with the reason, where ``../shared/peers/px4-sitl`` is absent. PX4 runs at 2× real
+time, two instances at once (instances 0–5, each in its own working directory, stopped by pid):
+the four flights take about 1.5 min on 2 cores.
+
+Guards (against PX4's estimate, ``vehicle_local_position``, over each route's window), with
+margin over what the law flies (README, "Flying PX4 SITL"): hover < 25 cm, the paper's route from
+the ground < 35 cm, the waypoint route < 35 cm, the figure-eight (≥ 1.5 m/s) < 50 cm; true tilt
+(``vehicle_attitude_groundtruth``) < 35° throughout; the hover-thrust estimate within 2 % of
+SIH's physical hover thrust ``SIH_MASS g / (4 SIH_T_MAX)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pyulog import ULog
+
+from tests.px4.flights import Figures, Flight, Route, fly_ours, routes, ulog_figures
+from tests.px4.sitl import px4_missing_reason, start_px4
+
+pytestmark = [
+    pytest.mark.px4,
+    pytest.mark.skipif(px4_missing_reason() is not None, reason=str(px4_missing_reason())),
+]
+
+SPEED = 2.0
+#: SIH's defaults (SIH_MASS 1 kg, 4 rotors of SIH_T_MAX 5 N), PX4's gravity
+PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)
+GUARD_M = {"hover": 0.25, "paper": 0.35, "waypoints": 0.35, "lissajous": 0.50}
+
+
+def _fly(route: Route, workdir: Path, instance: int) -> Flight | str:
+    wd = workdir / route.name
+    wd.mkdir(parents=True, exist_ok=True)
+    try:
+        with start_px4(wd, instance=instance, speed=SPEED, tries=3) as px4:
+            return fly_ours(px4, route, wd)
+    except (RuntimeError, OSError) as exc:
+        return f"{route.name}: {exc}"
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Flight | str]]:
+    """All four routes, two PX4 instances at a time (bases 0 and 3, three tries each)."""
+    workdir = tmp_path_factory.mktemp("px4")
+    table = routes(workdir)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        jobs = {
+            name: pool.submit(_fly, route, workdir, 0 if i % 2 == 0 else 3)
+            for i, (name, route) in enumerate(table.items())
+        }
+        yield {name: job.result() for name, job in jobs.items()}
+
+
+def _figures(flights: dict[str, Flight | str], name: str) -> tuple[Flight, Figures]:
+    f = flights[name]
+    if isinstance(f, str):
+        pytest.fail(f"the {name} flight did not complete: {f}")
+    return f, ulog_figures(f)
+
+
+@pytest.mark.parametrize("name", ["hover", "paper", "waypoints", "lissajous"])
+def test_px4_flight_tracks_within_its_guard_and_the_tilt_cone(
+    flights: dict[str, Flight | str], name: str
+) -> None:
+    flight, fig = _figures(flights, name)
+    print(
+        f"{name}: RMS {fig.rms_estimate_m * 100:.1f} cm vs PX4's estimate, "
+        f"{fig.rms_truth_m * 100:.1f} cm vs truth, max tilt {fig.max_tilt_deg:.1f}°"
+    )
+    assert flight.report["outcome"] == "completed", flight.report
+    assert fig.samples > 100, "too few estimate samples in the window"
+    assert fig.rms_estimate_m < GUARD_M[name], (
+        f"{name}: RMS {fig.rms_estimate_m * 100:.1f} cm against PX4's estimate "
+        f"(guard {GUARD_M[name] * 100:.0f} cm)"
+    )
+    assert fig.max_tilt_deg < 35.0, f"{name}: true tilt reached {fig.max_tilt_deg:.1f}°"
+
+
+def test_px4_hover_thrust_estimate_converges_to_the_physical_hover(
+    flights: dict[str, Flight | str],
+) -> None:
+    """MPC_THR_HOVER says 0.5; the estimate must end within 2 % of SIH's m g / (4 T_max)."""
+    flight, _ = _figures(flights, "hover")
+    hover = float(flight.report["hover_thrust"])
+    assert hover == pytest.approx(PHYSICAL_HOVER, rel=0.02), (
+        f"hover thrust estimate {hover:.4f}, physical {PHYSICAL_HOVER:.4f}"
+    )
+
+
+def test_px4_figure_eight_is_flown_at_speed(flights: dict[str, Flight | str]) -> None:
+    """The vehicle itself (SIH's truth) reached ≥ 1.5 m/s on the figure-eight."""
+    flight, _ = _figures(flights, "lissajous")
+    u = ULog(str(flight.ulog))
+    gt = next(d.data for d in u.data_list if d.name == "vehicle_local_position_groundtruth")
+    speed = np.hypot(gt["vx"], gt["vy"])
+    assert float(speed.max()) >= 1.5, f"peak true speed {speed.max():.2f} m/s"
+
+
+def test_px4_paper_route_starts_from_the_ground(flights: dict[str, Flight | str]) -> None:
+    """The paper's route was flown from the ground: at arming PX4 saw the vehicle landed, and
+    the estimate then climbed by the route's 1 m."""
+    flight, _ = _figures(flights, "paper")
+    u = ULog(str(flight.ulog))
+    land = next(d.data for d in u.data_list if d.name == "vehicle_land_detected")
+    armed = next(d.data for d in u.data_list if d.name == "actuator_armed")
+    t_arm = armed["timestamp"][np.argmax(armed["armed"] > 0)]
+    before = land["timestamp"] <= t_arm
+    assert bool(land["landed"][before][-1]), "not landed at arming"
+    est = next(d.data for d in u.data_list if d.name == "vehicle_local_position")
+    z0 = float(est["z"][np.searchsorted(est["timestamp"], t_arm)])
+    on_route = (est["timestamp"] > t_arm + 15e6) & (est["timestamp"] < t_arm + 28e6)
+    climb = z0 - float(np.median(est["z"][on_route]))
+    assert climb == pytest.approx(1.0, abs=0.3), f"climbed {climb:.2f} m"
