@@ -103,7 +103,7 @@ def test_mavsdk_connects_arms_flies_offboard_rates_and_lands() -> None:
             assert math.isfinite(pv.position.down_m)
             break
         async for att in drone.telemetry.attitude_euler():
-            assert abs(att.roll_deg) < 1.0
+            assert abs(att.roll_deg) < 3.0  # level, to the estimate's 1.5° offset + its walk
             break
         await drone.action.arm()
         hover = mock.config.vehicle.hover_thrust
