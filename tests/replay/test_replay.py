@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -83,16 +84,108 @@ def test_missing_topics_are_reported() -> None:
     assert any("rates" in n for n in bin_data.notes)
 
 
-def test_replay_of_a_simulated_run_reproduces_the_logged_law(tmp_path: Path) -> None:
-    ctrl, traj = paper_controller(), paper_trajectory()
-    run = simulate(ctrl, traj, 8.0)
-    path = write_flight_log(tmp_path / "run.npz", flight_log_columns(run), {"source": "simulate"})
-    _, rep, _ = analyse(path, ctrl)
-    np.testing.assert_allclose(rep.law.thrust, run.T, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(rep.law.tau, run.tau, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(rep.law.V, run.V, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(rep.law.W, run.W, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(rep.law.xi, run.xi, rtol=1e-9, atol=1e-15)
+def test_replay_of_our_own_log_gives_hand_worked_law_values(tmp_path: Path) -> None:
+    """A flight log of four cycles whose law values are known without the code: the reference
+    state of equations.md ('Reference values'), the state 1 m east of a hover worked by hand in
+    tests/numerics/test_law.py, a hover on the reference, and a fallback cycle (T = NaN), which
+    replay must skip. The logged law columns hold garbage: replay re-evaluates the law."""
+    pi = math.pi
+    z3 = [0.0, 0.0, 0.0]
+    rows = {  # name: (t_traj_s, p, v, n, ω, g, ġ, g̈)
+        "paper t=0": (
+            0.0,
+            [0, 0, -1.0],
+            [-2.0, 0, 0],
+            [0, 0, 1.0],
+            z3,
+            [-2.0, pi / 4, 9.81],
+            [2 - 3 * pi**2 / 8, -3 * pi / 8, 0.0],
+            [-2 + 3 * pi**2 / 4, pi * (16 - pi**2) / 32, 0.0],
+        ),
+        "fallback": (0.01, z3, z3, [0, 0, 1.0], z3, [0, 0, 9.81], z3, z3),
+        "1 m east": (0.02, [1.0, 0, 0], z3, [0, 0, 1.0], z3, [0, 0, 9.81], z3, z3),
+        "hover": (0.03, z3, z3, [0, 0, 1.0], z3, [0, 0, 9.81], z3, z3),
+    }
+    names = ("p", "v", "n", "omega", "g", "g_dot", "g_ddot")
+    cols: dict[str, np.ndarray] = {}
+    t_traj = np.array([r[0] for r in rows.values()])
+    cols["t_traj_s"] = t_traj
+    cols["t_s"] = 100.0 + t_traj
+    cols["action"] = np.array([0.0, 1.0, 0.0, 0.0])
+    for k, name in enumerate(names):
+        vals = np.array([r[1 + k] for r in rows.values()], dtype=float)
+        for i, ax in enumerate("xyz"):
+            cols[f"{name}_{ax}"] = vals[:, i]
+    p_ref = np.array([[0, 0, 1.0], [0, 0, 1.0], [5, 5, 1.0], [5, 5, 1.0]])
+    pos = p_ref + np.array([r[1] for r in rows.values()])
+    for i, ax in enumerate("xyz"):
+        cols[f"p_ref_{ax}"], cols[f"pos_{ax}"] = p_ref[:, i], pos[:, i]
+        cols[f"tau_{ax}"] = cols[f"omega_cl_{ax}"] = np.full(4, 123.0)
+    cols.update(T=np.array([42.0, np.nan, 42.0, 42.0]), V=np.full(4, -1.0), W=np.full(4, -1.0))
+    cols["xi"] = np.full(4, 9.0)
+    path = write_flight_log(tmp_path / "flight.npz", cols, {"source": "test"})
+    _, rep, met = analyse(path, paper_controller())
+    assert_close = np.testing.assert_allclose
+    assert_close(rep.t_s, [0.0, 0.02, 0.03], atol=1e-15)  # the fallback row is skipped
+    assert_close(rep.position_enu, pos[[0, 2, 3]], atol=1e-15)
+    assert_close(rep.reference_enu, p_ref[[0, 2, 3]], atol=1e-15)
+    law = rep.law
+    # equations.md: T^cl(0) = 10.033607, τ^cl(0) = (−1.773614, 4.442249, 0), V_x(0) = 112.768442
+    # 1 m east (test_law.py): T = 9.81, ξ = 2.59677e-4, V = 0.5455350, W = 1.4345967
+    # hover on the reference: T = g = 9.81, τ = 0, V = W = ξ = 0
+    assert_close(law.thrust, [10.033607, 9.81, 9.81], atol=1e-6)
+    assert_close(law.tau[0], [-1.773614, 4.442249, 0.0], atol=1e-6)
+    assert_close(law.tau[2], [0.0, 0.0, 0.0], atol=1e-12)
+    assert_close(law.V, [112.768442, 0.5455350, 0.0], atol=1e-6)
+    assert_close(law.W[1:], [1.4345967, 0.0], atol=1e-6)
+    assert_close(law.xi[1:], [2.59677e-4, 0.0], atol=1e-9)
+    assert_close(law.omega_cl[1], [0.0, -0.2649909, 0.0], atol=1e-7)
+    # metrics over the three cycles: p_x = (0, 1, 0), p_z = (−1, 0, 0): RMS √(1/3) each
+    assert met["samples"] == 3
+    assert met["tracking_rms_m"]["x"] == pytest.approx(math.sqrt(1 / 3), abs=1e-12)
+    assert met["tracking_rms_m"]["y"] == pytest.approx(0.0, abs=1e-15)
+    assert met["tracking_rms_m"]["z"] == pytest.approx(math.sqrt(1 / 3), abs=1e-12)
+    assert met["tracking_rms_norm_m"] == pytest.approx(math.sqrt(2 / 3), abs=1e-12)
+    assert met["max_tilt_deg"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_px4_ulog_replay_against_pyulog_read_here() -> None:
+    """The recorded PX4 SITL flight (takeoff to 2.2 m, RTL, land) read here with pyulog and
+    converted by hand: position NED (x, y, z) → ENU (y, x, −z); the thrust axis is the body up
+    axis, −(third column of R(q)) in NED: n_ned = −(2(xz + wy), 2(yz − wx), 1 − 2(x² + y²)),
+    then → ENU. Both are interpolated linearly at the replay's 50 Hz times (n between attitude
+    samples 48 ms apart: a second-order difference from the replay's quaternion nlerp)."""
+    from pyulog import ULog
+
+    path = _shared("pyulog__sample_px4_events.ulg")
+    u = ULog(str(path), ["vehicle_attitude", "vehicle_local_position"])
+    att = u.get_dataset("vehicle_attitude").data
+    lp = u.get_dataset("vehicle_local_position").data
+    ta, tp = att["timestamp"] * 1e-6, lp["timestamp"] * 1e-6
+    w, x, y, z = (att[f"q[{i}]"].astype(float) for i in range(4))
+    n_ned = -np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    n_enu_raw = np.column_stack([n_ned[:, 1], n_ned[:, 0], -n_ned[:, 2]])
+
+    _, rep, met = analyse(path, paper_controller(), rate_hz=50.0)
+    t0 = max(ta[0], tp[0])
+    t = t0 + rep.t_s
+    assert rep.t_s[0] == 0.0
+    np.testing.assert_allclose(np.diff(rep.t_s), 0.02, atol=1e-6)
+    assert t[-1] <= min(ta[-1], tp[-1])
+    pos = np.column_stack([np.interp(t, tp, lp[k]) for k in ("y", "x", "z")]) * [1, 1, -1]
+    vel = np.column_stack([np.interp(t, tp, lp[k]) for k in ("vy", "vx", "vz")]) * [1, 1, -1]
+    np.testing.assert_allclose(rep.position_enu, pos, atol=1e-6)
+    np.testing.assert_allclose(rep.position_enu[:, 2].max(), 2.16, atol=0.01)  # 2.16 m up
+    n = np.column_stack([np.interp(t, ta, n_enu_raw[:, i]) for i in range(3)])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    np.testing.assert_allclose(rep.n, n, atol=1e-5)
+    assert np.max(np.abs(rep.n[:, :2])) > 5e-3  # tilts are there to get the signs of
+    tilt = np.degrees(np.arccos(np.clip(n[:, 2], -1, 1)))
+    assert met["max_tilt_deg"] == pytest.approx(tilt.max(), abs=0.01)
+    # the hold-point or setpoint reference aside, v = velocity − ṗ_ref and ṗ_ref = 0 here
+    np.testing.assert_allclose(rep.v, vel, atol=1e-6)
+    dt_att = np.median(np.diff(ta))
+    assert met["telemetry"]["attitude"]["rate_hz"] == pytest.approx(1 / dt_att, rel=1e-6)
 
 
 def test_synthetic_log_with_a_known_error_gives_the_known_metrics(tmp_path: Path) -> None:
