@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
 from tests.e2e.conftest import fly, mock_config
 from vt_offboard.flight import FlightConfig
@@ -49,10 +48,7 @@ EXPECTED_NED = {
 }
 PASS_M = 0.1  # tracked to ~1 cm quiet; a sign or heading error is ≥ 0.5 m, the 0.3 m origin
 # offset of the autopilot's local frame (MockConfig.local_origin_offset_ned) 0.3 m
-# free-running at a low speed-up (the mock's clock jumps under CPU load, issue 9); in lockstep
-# where the mock has it
-SPEEDUP = 2.0
-LOCKSTEP = {"lockstep": True} if "lockstep" in MockConfig.__dataclass_fields__ else {}
+SPEEDUP = 4.0  # mock_config() flies in lockstep: the numbers do not depend on the load
 
 
 def _truth(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -69,7 +65,7 @@ def _truth(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def test_ground_truth_passes_hand_worked_ned_waypoints(tmp_path: Path, heading_deg: float) -> None:
     route = WaypointRoute(ROUTE, speed_m_s=0.3)
     truth_log = tmp_path / "truth.csv"
-    cfg = mock_config(SPEEDUP, initial_yaw_deg=heading_deg, truth_log=truth_log, **LOCKSTEP)
+    cfg = mock_config(SPEEDUP, initial_yaw_deg=heading_deg, truth_log=truth_log)
     # the ramp reaches route time σ = ramp/2 at its end: 2 s of route lag, then 2 s of hold
     duration = route.duration_s + 2.0 + 2.0
     with SitlMock(cfg) as mock:
