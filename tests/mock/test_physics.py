@@ -255,9 +255,57 @@ def test_mixer_lowers_but_never_raises_the_collective() -> None:
     assert a.unallocated_torque[0] == pytest.approx(0.2 - 0.05 * math.sqrt(2), abs=1e-9)
 
 
-def test_euler_quaternion_round_trip() -> None:
-    for angles in ((0.1, -0.2, 0.3), (-1.0, 0.5, -2.5), (0.0, 0.0, math.pi - 1e-9)):
-        assert euler_from_q(q_from_euler(*angles)) == pytest.approx(angles, abs=1e-9)
+H = math.sqrt(0.5)  # cos 45° = sin 45°
+HAND_Q = [
+    # (roll, pitch, yaw) → q_wxyz by hand, and R_ned_frd's columns: where FRD x, y, z point
+    # yaw 90°: q = (cos 45°, 0, 0, sin 45°); forward → east, right → south, down → down
+    ((0.0, 0.0, math.pi / 2), (H, 0.0, 0.0, H), ((0, 1, 0), (-1, 0, 0), (0, 0, 1))),
+    # roll 90° right: q = (cos 45°, sin 45°, 0, 0); forward → north, right → down, down → west
+    ((math.pi / 2, 0.0, 0.0), (H, H, 0.0, 0.0), ((1, 0, 0), (0, 0, 1), (0, -1, 0))),
+    # pitch 30° up: q = (cos 15°, 0, sin 15°, 0); forward → (cos 30°, 0, −sin 30°): north and up
+    (
+        (0.0, math.pi / 6, 0.0),
+        (math.cos(math.pi / 12), 0.0, math.sin(math.pi / 12), 0.0),
+        ((math.sqrt(3) / 2, 0, -0.5), (0, 1, 0), (0.5, 0, math.sqrt(3) / 2)),
+    ),
+    # yaw 90° then roll 90° (ZYX): (H,0,0,H) ⊗ (H,H,0,0) = (½, ½, ½, ½) (Hamilton product);
+    # facing east, rolled right: forward → east, right → down, down → north (thrust, up the
+    # body, points south: to the right of a vehicle facing east)
+    ((math.pi / 2, 0.0, math.pi / 2), (0.5, 0.5, 0.5, 0.5), ((0, 1, 0), (0, 0, 1), (1, 0, 0))),
+]
+
+
+@pytest.mark.parametrize(("euler", "q_hand", "axes"), HAND_Q)
+def test_euler_quaternion_and_rotation_hand_worked(
+    euler: tuple[float, float, float],
+    q_hand: tuple[float, ...],
+    axes: tuple[tuple[float, ...], ...],
+) -> None:
+    assert q_from_euler(*euler) == pytest.approx(q_hand, abs=1e-12)
+    assert euler_from_q(q_hand) == pytest.approx(euler, abs=1e-9)
+    R = rotation_ned_frd(q_hand)
+    for j, axis in enumerate(axes):  # column j of R: body axis j in NED, component by component
+        assert [R[i][j] for i in range(3)] == pytest.approx(list(axis), abs=1e-12)
+
+
+def test_body_rates_turn_the_body_about_its_own_axes() -> None:
+    """A constant roll rate about a principal axis, torque-free, from a 90° yaw: the attitude
+    after π/2 s at 1 rad/s is the ZYX product worked by hand above, q = (½, ½, ½, ½): the roll is
+    about the body's own x axis (now east), not the world's north. A yaw spin from level gives
+    q(t) = (cos(r t/2), 0, 0, sin(r t/2))."""
+    q = _airborne(IDEAL, z=-1e4)
+    q.set_pose((0.0, 0.0, -1e4), (H, 0.0, 0.0, H))
+    q.set_rates((1.0, 0.0, 0.0))
+    steps = 2000
+    for _ in range(steps):
+        q.step(math.pi / 2 / steps, (0.0, 0.0, 0.0, 0.0))
+    assert q.state().rates_frd == pytest.approx((1.0, 0.0, 0.0), abs=1e-12)
+    assert q.state().q_wxyz == pytest.approx((0.5, 0.5, 0.5, 0.5), abs=1e-9)
+    q = _airborne(IDEAL, z=-1e4)
+    q.set_rates((0.0, 0.0, 0.4))
+    for _ in range(1000):
+        q.step(0.001, (0.0, 0.0, 0.0, 0.0))
+    assert q.state().q_wxyz == pytest.approx((math.cos(0.2), 0.0, 0.0, math.sin(0.2)), abs=1e-9)
 
 
 def test_vehicle_file_and_its_errors(tmp_path) -> None:  # type: ignore[no-untyped-def]
