@@ -31,7 +31,7 @@ from vt_offboard.errors import (
     LinkTimeout,
 )
 from vt_offboard.flight import Cycle, FlightConfig, FlightLaw
-from vt_offboard.flightlog import FlightLogWriter
+from vt_offboard.flightlog import FlightLogWriter, estimate_log_bytes, prepare_log_dir
 from vt_offboard.frames import q_wxyz_level, yaw_ned_from_q
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
@@ -143,7 +143,7 @@ class Bridge:
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
         self._t_fly_end: float | None = None
-        self._last_save = 0.0
+        self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
         self._errors: list[float] = []
         self._err_t: list[float] = []
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
@@ -165,9 +165,9 @@ class Bridge:
     # -- setup ----------------------------------------------------------------------------------
     def _open_link(self) -> Link:
         tlog = None
-        if self.cfg.log_dir:
-            self.cfg.log_dir.mkdir(parents=True, exist_ok=True)
-            tlog = self.cfg.log_dir / "flight.tlog"
+        log_dir = self._log_dir_ready()
+        if log_dir is not None:
+            tlog = log_dir / "flight.tlog"
             self.report.tlog_path = str(tlog)
         try:
             return Link(open_transport(self.cfg.connect), system_id=self.cfg.system_id, tlog=tlog)
@@ -252,10 +252,22 @@ class Bridge:
             f"{self.cfg.position_timeout_s:g} s"
         )
 
+    def _log_dir_ready(self) -> Path | None:
+        """The flight's log directory, picked, claimed and checked (writable, room for the whole
+        flight) once, before the link opens: ``--log DIR``, or ``DIR-2``, … when DIR already
+        holds a flight (:func:`~vt_offboard.flightlog.prepare_log_dir`). LogDirError: exit 2."""
+        if self.cfg.log_dir is None:
+            return None
+        if self._log_dir is None:
+            seconds = self.cfg.duration_s + self.cfg.flight.takeoff_s + 120.0  # + set-up, landing
+            need = estimate_log_bytes(self.cfg.rate_hz, seconds)
+            self._log_dir = prepare_log_dir(self.cfg.log_dir, need)
+        return self._log_dir
+
     def _open_log(self, kind: str) -> None:
-        if not self.cfg.log_dir:
+        log_dir = self._log_dir_ready()
+        if log_dir is None:
             return
-        self.cfg.log_dir.mkdir(parents=True, exist_ok=True)
         meta = {
             "source": "fly",
             "autopilot": kind,
@@ -265,7 +277,7 @@ class Bridge:
             "limits": asdict(self.cfg.limits),
             **self.meta,
         }
-        self.logw = FlightLogWriter(self.cfg.log_dir / "flight.npz", meta)
+        self.logw = FlightLogWriter(log_dir / "flight.npz", meta)  # rows go to a writer thread
         self.report.log_path = str(self.logw.path)
 
     def _start_flight(self, s: Session) -> None:
@@ -334,9 +346,6 @@ class Bridge:
                         f"flew {self.cfg.duration_s:g} s",
                     )
                     break
-                if self.logw and wall - self._last_save > 5.0:
-                    self._last_save = wall
-                    self.logw.save()
         except KeyboardInterrupt:
             self.report.outcome, self.report.reason = "interrupted", "Ctrl-C"
         self.phase = "ending"
@@ -586,4 +595,4 @@ class Bridge:
             self.logw.meta["report"] = {
                 k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
             }
-            self.logw.save()
+            r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
