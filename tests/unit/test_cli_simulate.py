@@ -51,7 +51,7 @@ def test_simulate_waypoints_needs_a_file(
 
 def test_simulate_waypoint_file(tmp_path: Path) -> None:
     wp = tmp_path / "route.txt"
-    wp.write_text("# x y z\n0 0 0\n1, 0, 1\n1 1 1\n")
+    wp.write_text("# x y z\n0.5 -0.25 2\n1, 0, 1\n1 1 1\n")
     rc = main(
         [
             "simulate",
@@ -67,6 +67,13 @@ def test_simulate_waypoint_file(tmp_path: Path) -> None:
         ]
     )
     assert rc == 0
+    data = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
+    # start at the origin, at rest, level; the route starts at rest on its first waypoint:
+    # p(0) = −(0.5, −0.25, 2), v(0) = 0; T^cl(0) = 9.81 − u_z = 9.81 + 0.5 σ(2; 0.5)
+    #   = 9.81 + 0.5 · 1/√4.25 = 9.81 + 0.2425356 = 10.0525356
+    np.testing.assert_allclose(data[0, 1:7], [-0.5, 0.25, -2.0, 0, 0, 0], atol=1e-12)
+    assert data[0, 13] == pytest.approx(10.0525356, abs=1e-7)
+    assert data[-1, 0] == pytest.approx(3.0)
 
 
 def test_help_explains_the_options() -> None:
