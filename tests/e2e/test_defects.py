@@ -8,7 +8,6 @@ import socket
 import struct
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,28 +34,6 @@ pytestmark = pytest.mark.e2e
 SPEED = 2.0  # the mock and the bridge share 2 loaded cores: 4x stalls
 
 
-def _after_armed(mock: SitlMock, sim_s: float, action: Callable[[], None]) -> threading.Thread:
-    """Run ``action`` once ``sim_s`` of simulated time have passed since the mock was armed
-    (gives up after 60 s of wall time; the caller joins the thread)."""
-
-    def run() -> None:
-        deadline = time.monotonic() + 60.0
-        while not mock.autopilot.armed:
-            if time.monotonic() > deadline:
-                return
-            time.sleep(0.005)
-        t0 = mock.sim_time_s
-        while mock.sim_time_s < t0 + sim_s:
-            if time.monotonic() > deadline:
-                return
-            time.sleep(0.005)
-        action()
-
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
 def test_law_refusals_land_after_fallback_s_and_exit_6(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -75,7 +52,7 @@ def test_law_refusals_land_after_fallback_s_and_exit_6(
     with SitlMock(mock_config(SPEED)) as mock:
         host, port = mock.address
         argv = ["fly", "--connect", f"udpout:{host}:{port}", "--arm", "--duration", "10"]
-        rc = main([*argv, "--fallback-s", "0.5", "--log", str(tmp_path)])
+        rc = main([*argv, "--lockstep", "--fallback-s", "0.5", "--log", str(tmp_path)])
         assert rc == 6, "a state the law refuses must end in a land (exit 6)"
         assert mock.autopilot.mode.name == "AUTO.LAND"
     log = read_flight_log(tmp_path / "flight.npz")
@@ -157,22 +134,28 @@ def _level_setpoint_thrusts(tlog: Path) -> list[float]:
 
 
 def test_ardupilot_with_guid_options_8_flies_and_falls_back_at_hover_thrust(
-    tmp_path: Path,
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A real ArduCopter's GUID_OPTIONS = 8 (sent as 8.0) flies without --fix-guid-options, and
-    a fallback then sends the hover thrust (thrust is thrust), not ArduPilot's climb-rate 0.5."""
-    heavy = VehicleParams(max_thrust_per_rotor_n=7.0)  # hover thrust 9.80665 / 28 = 0.350
+    a fallback then sends the hover thrust (thrust is thrust), not ArduPilot's climb-rate 0.5.
+    The fallback: the law refuses the states from 2 s to 2.3 s into the route (in lockstep, so
+    the window is in the autopilot's time whatever the machine's load)."""
+    step = FlightLaw.step
+
+    def refusing(self: FlightLaw, t_s: float, *a: Any, **kw: Any) -> Any:
+        assert self.anchor is not None
+        if 5.0 + 2.0 < t_s - self.anchor.t0_s < 5.0 + 2.3:  # after the 5 s transfer
+            raise InvalidStateError("xi = 1.5 >= eps = 1 (injected)")
+        return step(self, t_s, *a, **kw)
+
+    monkeypatch.setattr(FlightLaw, "step", refusing)
+    heavy = VehicleParams.ideal(max_thrust_per_rotor_n=7.0)  # hover thrust 9.80665 / 28 = 0.350
     assert heavy.hover_thrust == pytest.approx(0.350, abs=1e-3)
-    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy, lockstep=False)) as mock:
+    with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy)) as mock:
+        assert mock.config.lockstep
         with mock.lock:
             assert mock.autopilot.params.set("GUID_OPTIONS", 8) is None
-        ep = mock.endpoint
-        # 2 s into the route the streams stop for 0.5 s: stale after 0.2 s, a 0.3 s fallback
-        th = _after_armed(mock, 5.0 + 2.0, lambda: ep.mute(0.5))
-        try:
-            _, rep = fly(mock, tmp_path, duration_s=4.0)
-        finally:
-            th.join(timeout=10.0)
+        _, rep = fly(mock, tmp_path, duration_s=3.0)
         assert rep.outcome == "completed"
         with mock.lock:
             assert mock.autopilot.params["GUID_OPTIONS"] == 8, "it was never changed"
@@ -227,10 +210,17 @@ def test_udpin_pinned_to_the_autopilot_ignores_another_sender(tmp_path: Path) ->
             time.sleep(0.01)
 
     try:
-        with SitlMock(replace(mock_config(SPEED, lockstep=False), target=here)) as mock:
+        # lockstep: nothing here is about timing, and a loaded machine must not fail it
+        with SitlMock(replace(mock_config(SPEED), target=here)) as mock:
             th = threading.Thread(target=flood, args=(mock,), daemon=True)
             th.start()
-            cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp_path, duration_s=3.0)
+            cfg = FlyConfig(
+                connect="unused",
+                arm=True,
+                log_dir=tmp_path,
+                duration_s=3.0,
+                lockstep=mock.config.lockstep,
+            )
             bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
             try:
                 rep = bridge.run()
