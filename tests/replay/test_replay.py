@@ -16,8 +16,6 @@ from vt_offboard.errors import UnknownLogFormat
 from vt_offboard.flightlog import write_flight_log
 from vt_offboard.replay.readers import detect_format, read_log
 from vt_offboard.replay.report import analyse
-from vt_offboard.simulate import flight_log_columns, simulate
-from vt_offboard.trajectory import paper_trajectory
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "logs"
 REAL_LOGS = [
@@ -225,25 +223,37 @@ def test_synthetic_log_with_a_known_error_gives_the_known_metrics(tmp_path: Path
 
 
 def test_replay_with_other_gains_changes_the_law_but_not_the_state(tmp_path: Path) -> None:
-    ctrl = paper_controller()
-    run = simulate(ctrl, paper_trajectory(), 4.0)
-    path = write_flight_log(tmp_path / "run.npz", flight_log_columns(run), {"source": "simulate"})
+    """Two cycles through the CLI: the paper's start state (p = (0, 0, −1), v = (−2, 0, 0),
+    n = e3) and a hover on the reference. T^cl = g_z + u_z with u_z = −k_p σ(−1; 0.5), where
+    σ(−1; 0.5) = −0.5/√1.25 = −0.4472136: paper gains (k_p = 0.5) 9.81 + 0.2236068 = 10.0336068
+    (equations.md's T^cl(0)); --gains 1,1,0.5,0.5 gives 9.81 + 0.4472136 = 10.2572136. The
+    hover gives 9.81 either way; the tracking error is the log's, p_z = (−1, 0): RMS √½."""
+    pi = math.pi
+    z3 = [0.0, 0.0, 0.0]
+    g0 = [-2.0, pi / 4, 9.81]
+    gd0 = [2 - 3 * pi**2 / 8, -3 * pi / 8, 0.0]
+    gdd0 = [-2 + 3 * pi**2 / 4, pi * (16 - pi**2) / 32, 0.0]
+    rows = [
+        ([0, 0, -1.0], [-2.0, 0, 0], [0, 0, 1.0], z3, g0, gd0, gdd0),
+        (z3, z3, [0, 0, 1.0], z3, [0, 0, 9.81], z3, z3),
+    ]
+    cols: dict[str, np.ndarray] = {"t_s": np.array([0.0, 0.01]), "t_traj_s": np.array([0.0, 0.01])}
+    cols["action"] = np.zeros(2)
+    for k, name in enumerate(("p", "v", "n", "omega", "g", "g_dot", "g_ddot")):
+        vals = np.array([r[k] for r in rows], dtype=float)
+        for i, ax in enumerate("xyz"):
+            cols[f"{name}_{ax}"] = vals[:, i]
+    for ax in "xyz":
+        cols[f"p_ref_{ax}"] = cols[f"pos_{ax}"] = cols[f"tau_{ax}"] = np.zeros(2)
+        cols[f"omega_cl_{ax}"] = np.zeros(2)
+    cols.update(T=np.zeros(2), V=np.zeros(2), W=np.zeros(2), xi=np.zeros(2))
+    path = write_flight_log(tmp_path / "run.npz", cols, {"source": "test"})
     assert main(["replay", str(path), "--out", str(tmp_path / "a"), "--no-plots"]) == 0
-    assert (
-        main(
-            [
-                "replay",
-                str(path),
-                "--out",
-                str(tmp_path / "b"),
-                "--no-plots",
-                "--gains",
-                "1,1,0.5,0.5",
-            ]
-        )
-        == 0
-    )
+    argv = ["replay", str(path), "--out", str(tmp_path / "b"), "--no-plots"]
+    assert main([*argv, "--gains", "1,1,0.5,0.5"]) == 0
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
     b = json.loads((tmp_path / "b" / "metrics.json").read_text())
-    assert a["tracking_rms_m"] == b["tracking_rms_m"]  # the flown state is the log's
-    assert a["thrust_cl_range_m_s2"] != b["thrust_cl_range_m_s2"]  # the law is the given one
+    assert a["thrust_cl_range_m_s2"] == pytest.approx([9.81, 10.0336068], abs=1e-7)
+    assert b["thrust_cl_range_m_s2"] == pytest.approx([9.81, 10.2572136], abs=1e-7)
+    for m in (a, b):  # the flown state is the log's
+        assert m["tracking_rms_m"] == pytest.approx({"x": 0.0, "y": 0.0, "z": math.sqrt(0.5)})
