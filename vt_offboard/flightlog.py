@@ -89,8 +89,8 @@ FLUSH_S = 1.0
 #: how often the writer thread wakes to take rows off the queue (s)
 POLL_S = 0.1
 #: bytes of disk a cycle may take: the chunk row and its export (uncompressed, the worst case)
-#: plus the .tlog's share (about 1 kB per cycle measured at 100 Hz: every message in and out)
-BYTES_PER_CYCLE = 2 * 8 * 71 + 1500
+#: plus the .tlog's share (0.7-1.2 kB per cycle measured at 100 Hz: every message in and out)
+BYTES_PER_CYCLE = 2 * 8 * 63 + 1500
 #: room kept free on top of the estimate (metadata, plots, the file system's own needs)
 SPARE_BYTES = 16 << 20
 
@@ -470,7 +470,8 @@ def is_flight_log(path: Path) -> bool:
         if kind == "chunks":
             meta = json.loads((where / "meta.json").read_text(encoding="utf-8"))
             return bool(meta.get("format") == FORMAT)
-        with np.load(where, allow_pickle=False) as z:
+        # our own file handle: np.load leaks its own when the zip is bad (ResourceWarning)
+        with open(where, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             return "__meta__" in z.files and json.loads(str(z["__meta__"])).get("format") == FORMAT
     except (*_NPZ_ERRORS, UnknownLogFormat):
         return False
@@ -485,7 +486,7 @@ def read_flight_log(path: Path) -> FlightLog:
     if kind == "chunks":
         return _read_chunks(where)
     try:
-        with np.load(where, allow_pickle=False) as z:
+        with open(where, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # (see above)
             if "__meta__" not in z.files:
                 raise UnknownLogFormat(f"{where}: a zip/npz file but not a vt-offboard flight log")
             meta = json.loads(str(z["__meta__"]))
