@@ -186,6 +186,63 @@ def test_px4_ulog_replay_against_pyulog_read_here() -> None:
     assert met["telemetry"]["attitude"]["rate_hz"] == pytest.approx(1 / dt_att, rel=1e-6)
 
 
+def test_ardupilot_tlog_replay_against_pymavlink_read_here() -> None:
+    """The ArduPlane quadplane tlog (a fixed-wing: large tilts) read here message by message with
+    pymavlink: ATTITUDE Euler angles → the thrust axis by the textbook ZYX matrix, whose third
+    column is (cψ sθ cφ + sψ sφ, sψ sθ cφ − cψ sφ, cθ cφ) in NED, n = −that, then → ENU;
+    LOCAL_POSITION_NED → ENU (y, x, −z). Interpolated at the replay's 10 Hz times."""
+    from pymavlink import mavutil
+
+    path = _shared("uavlogviewer__vtol.tlog")
+    mlog = mavutil.mavlogfile(str(path), robust_parsing=True)
+    att, pos = [], []
+    target = None
+    while (m := mlog.recv_match(type=["HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED"])) is not None:
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            if target is None and m.autopilot != 8 and m.type not in (6, 18):
+                target = m.get_srcSystem()
+            continue
+        if target is not None and m.get_srcSystem() != target:
+            continue  # another system's (before the first HEARTBEAT: taken, as the reader does)
+        if kind == "ATTITUDE":
+            att.append((m.time_boot_ms / 1000, m.roll, m.pitch, m.yaw))
+        else:
+            pos.append((m.time_boot_ms / 1000, m.x, m.y, m.z))
+    mlog.close()
+    A, P = np.array(att), np.array(pos)
+    A, P = A[np.argsort(A[:, 0], kind="stable")], P[np.argsort(P[:, 0], kind="stable")]
+    phi, th, psi = A[:, 1], A[:, 2], A[:, 3]
+    cph, sph, cth, sth, cps, sps = (
+        np.cos(phi),
+        np.sin(phi),
+        np.cos(th),
+        np.sin(th),
+        np.cos(psi),
+        np.sin(psi),
+    )
+    z_ned = np.column_stack([cps * sth * cph + sps * sph, sps * sth * cph - cps * sph, cth * cph])
+    n_raw = np.column_stack([-z_ned[:, 1], -z_ned[:, 0], z_ned[:, 2]])  # −z_body: NED → ENU
+
+    _, rep, met = analyse(path, paper_controller(), rate_hz=10.0)
+    t = max(A[0, 0], P[0, 0]) + rep.t_s
+    want = np.column_stack([np.interp(t, P[:, 0], P[:, k]) for k in (2, 1, 3)]) * [1, 1, -1]
+    np.testing.assert_allclose(rep.position_enu, want, atol=1e-4)
+    n = np.column_stack([np.interp(t, A[:, 0], n_raw[:, i]) for i in range(3)])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    # the replay interpolates quaternions (nlerp), this test interpolates n: equal to second order
+    # (in turns of a fixed-wing between attitude samples the two differ by up to a few 0.01)
+    assert np.median(np.abs(rep.n - n)) < 1e-4
+    assert np.percentile(np.abs(rep.n - n), 99) < 0.05
+    assert np.max(np.abs(rep.n[:, :2])) > 0.3  # tilted hard enough to see every sign
+    for i in (0, 1):
+        big = np.abs(n[:, i]) > 0.1
+        assert np.mean(np.sign(rep.n[big, i]) == np.sign(n[big, i])) > 0.99, f"n_{'xy'[i]} sign"
+    tilt = np.degrees(np.arccos(np.clip(n_raw[:, 2], -1, 1)))
+    inside = (A[:, 0] >= t[0]) & (A[:, 0] <= t[-1])
+    assert met["max_tilt_deg"] == pytest.approx(tilt[inside].max(), abs=1.0)
+
+
 def test_synthetic_log_with_a_known_error_gives_the_known_metrics(tmp_path: Path) -> None:
     """A hover held 0.1 m east and 0.05 m low of a constant setpoint, sampled at 50 Hz."""
     import struct
