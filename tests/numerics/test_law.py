@@ -222,5 +222,6 @@ def test_linear_vtheta_controller_accepts_any_tilt() -> None:
     ctrl = VectorThrustController(v_theta=LinearVTheta(k=2.0, eps=3.0))
     z = np.zeros(3)
     out = ctrl.evaluate(z, z, [0, 0, -1.0], z, [0, 0, 9.81], z, z)  # upside down: ξ = 2 < ε
+    # p = v = 0: u = 0, Tcl = g e3, so ξ = 1 − (−e3)ᵀe3 = 2 and T^cl = (−e3)ᵀ(9.81 e3) = −9.81
     assert out.xi == pytest.approx(2.0)
-    assert out.thrust < 0
+    assert out.thrust == pytest.approx(-9.81, abs=1e-12)
