@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -68,9 +69,12 @@ def test_ground_truth_passes_hand_worked_ned_waypoints(tmp_path: Path, heading_d
     cfg = mock_config(SPEEDUP, initial_yaw_deg=heading_deg, truth_log=truth_log)
     # the ramp reaches route time σ = ramp/2 at its end: 2 s of route lag, then 2 s of hold
     duration = route.duration_s + 2.0 + 2.0
+    before = set(threading.enumerate())
     with SitlMock(cfg) as mock:
         _, rep = fly(mock, tmp_path, traj=route, duration_s=duration)
         counters = dict(mock.endpoint.counters)  # overruns: the mock fell behind (load)
+    leftover = [t.name for t in set(threading.enumerate()) - before if t.is_alive()]
+    assert not leftover, f"threads outlived the flight: {leftover}"
     assert rep.outcome == "completed", (rep.outcome, counters)
     t0 = read_flight_log(Path(rep.log_path)).meta["anchor"]["t0_s"]  # autopilot (mock) time
     t, pos, q = _truth(truth_log)
