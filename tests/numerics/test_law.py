@@ -73,6 +73,16 @@ def test_reference_values_of_the_paper_run() -> None:
     assert out.thrust == pytest.approx(10.033607, abs=1e-6)
     assert_close(out.tau, [-1.773614, 4.442249, 0.0], 0, 1e-6, "τ^cl(0)")
     assert pytest.approx(112.768442, abs=1e-6) == out.V
+    # the regression anchors are not the code's own output: T^cl(0) = 9.81 − u_z with
+    # u_z = −0.5 σ(−1; 0.5) = 0.5 · 0.5/√1.25 = 0.2236068 gives 10.0336068 by hand, and the
+    # independent reference (numerical (30)) gives the same τ^cl(0) and V_x(0)
+    assert 9.81 + 0.25 / math.sqrt(1.25) == pytest.approx(10.033607, abs=1e-6)
+    state = ([0, 0, -1.0], [-2.0, 0, 0], [0, 0, 1.0], [0, 0, 0.0], g, gd, gdd)
+    x0 = tuple(np.array(x, dtype=float) for x in state)
+    ctrl = paper_controller()
+    assert_close(ref.tau_cl(ctrl, x0), [-1.773614, 4.442249, 0.0], 0, 1e-6, "reference τ^cl(0)")
+    V0 = ref.reference(ctrl, *x0[:6]).V
+    assert abs(V0 - 112.768442) < 1e-6
     assert math.degrees(paper_controller().alpha_star) == pytest.approx(24.5, abs=0.01)
 
 
