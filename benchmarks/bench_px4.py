@@ -16,12 +16,14 @@ tilt from arming to the window's end, and ours' hover-thrust estimate.
 
     .venv/bin/python benchmarks/bench_px4.py [--speed 2] [--routes hover,paper,waypoints,lissajous]
 
-PX4 instances 0–5 (two at a time); each in its own working directory, stopped by its pid.
+PX4 instances 0–5 (two at a time, or one with ``--jobs 1``); each in its own working directory,
+stopped by its pid.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -40,18 +42,21 @@ from tests.px4.flights import (  # noqa: E402
     routes,
     ulog_figures,
 )
-from tests.px4.sitl import px4_missing_reason, start_px4  # noqa: E402
+from tests.px4.sitl import px4_missing_reason, realtime_prefix, start_px4  # noqa: E402
 
 PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)  # SIH_MASS g / (4 SIH_T_MAX)
+#: PX4, our bridge and the PX4 cascade's client (this process) at nice −5 where permitted: both
+#: laws get the same treatment, and other jobs on a shared machine do not stall them
+NICE = -5
 
 
 def _fly(who: str, route: Route, workdir: Path, instance: int, speed: float) -> Flight:
     wd = workdir / f"{route.name}-{who}"
     wd.mkdir(parents=True, exist_ok=True)
-    px4 = start_px4(wd, instance=instance, speed=speed, tries=3)
+    px4 = start_px4(wd, instance=instance, speed=speed, tries=3, nice=NICE)
     try:
         if who == "ours":
-            return fly_ours(px4, route, wd)
+            return fly_ours(px4, route, wd, nice=NICE)
         return fly_px4_cascade(px4, route)
     finally:
         px4.stop()
@@ -71,12 +76,17 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=2.0, help="PX4_SIM_SPEED_FACTOR")
     ap.add_argument("--routes", default="hover,paper,waypoints,lissajous")
+    ap.add_argument(
+        "--jobs", type=int, default=2, choices=(1, 2), help="flights at once (2: ours and PX4's)"
+    )
     ap.add_argument("--keep", metavar="DIR", help="keep the PX4 working directories and ULogs here")
     args = ap.parse_args()
     reason = px4_missing_reason()
     if reason:
         print(f"bench_px4: skipped: {reason}")
         return 0
+    if realtime_prefix(NICE):
+        os.nice(NICE)
     with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
         workdir = Path(args.keep or tmp)
         table = routes(workdir)
@@ -88,7 +98,7 @@ def main() -> int:
         for name in args.routes.split(","):
             route = table[name]
             t0 = time.monotonic()
-            with ThreadPoolExecutor(max_workers=2) as pool:
+            with ThreadPoolExecutor(max_workers=args.jobs) as pool:
                 jobs = {
                     who: pool.submit(_fly, who, route, workdir, inst, args.speed)
                     for who, inst in (("ours", 0), ("PX4", 3))

@@ -403,8 +403,9 @@ class FlightLaw:
         dt_raw = 0.0 if self._t_prev is None else max(t_s - self._t_prev, 0.0)
         dt = min(dt_raw, 0.05)
         self._t_prev = t_s
-        self._update_hover(dt, att.n, accel_frd if airborne else None)
         kd = self.cfg.drag_per_mass
+        v_drag = self._dob.v_hat if self._dob is not None and self._dob.p_hat is not None else vel
+        self._update_hover(dt, att.n, accel_frd if airborne else None, kd * float(v_drag @ att.n))
         # Section V: g = g e3 + p̈_d, ġ = p_d⁽³⁾, g̈ = p_d⁽⁴⁾; deviation from the paper: plus the
         # drag feed-forward k_d ṗ_d and minus the disturbance estimate ŵ (module docstring)
         g = ref.acceleration + np.array([0.0, 0.0, g0])
@@ -478,12 +479,17 @@ class FlightLaw:
         """The hover thrust in use (normalised, at the law's ``g``)."""
         return self._k * self.ctrl.g
 
-    def _update_hover(self, dt: float, n: Array, accel_frd: Array | None) -> None:
+    def _update_hover(
+        self, dt: float, n: Array, accel_frd: Array | None, drag_along_n: float = 0.0
+    ) -> None:
         """Thrust-model estimate from the IMU (:class:`HoverThrustKF`), on new samples only.
 
         ``f`` is the specific force along the thrust axis the IMU measures; estimating
         ``k = thrust_norm / f`` (not ``h = k g``) keeps the estimate unbiased when the law's ``g``
-        differs from the local gravity.
+        differs from the local gravity. The accelerometer feels the drag too: along the thrust
+        axis ``f = T − k_d vᵀn``, so ``drag_along_n = k_d vᵀn`` (m/s²) is added back (in PX4 SIH
+        a fit of its own log gives ``f ≈ 20.07 u − 0.96 vᵀn``: without it the estimate reads
+        ~1.5 % high on the paper's route).
         """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
         self._thrust_lag += min(1.0, dt / 0.05) * (self._last_thrust - self._thrust_lag)
@@ -495,7 +501,7 @@ class FlightLaw:
         dt_imu = min(self._dt_since_imu, 0.1)
         self._last_imu = np.array(accel_frd, dtype=float)
         self._dt_since_imu = 0.0
-        f = -float(accel_frd[2])  # specific force along the thrust axis, m/s²
+        f = -float(accel_frd[2]) + drag_along_n  # thrust per unit mass along the axis, m/s²
         if f < 0.5 * self.ctrl.g or n[2] < math.cos(math.radians(35)) or self._thrust_lag < 0.05:
             return  # on the ground, in free fall or steeply tilted: no information
         self._kf.update(dt_imu, self._thrust_lag, f)

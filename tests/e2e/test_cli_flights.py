@@ -25,7 +25,7 @@ def test_demo_flies_and_plots(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000, name
     log = read_flight_log(tmp_path / "flight.npz")
     assert log.meta["report"]["outcome"] == "completed"
-    assert log.meta["controller"]["gains_xy"] == [0.5, 0.5, 0.5, 0.5]
+    assert log.meta["controller"]["gains_xy"] == [2.0, 2.5, 1.0, 1.0]  # the flight preset
 
 
 def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:

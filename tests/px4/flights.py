@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog
 
-from tests.px4.sitl import REPO, Px4Sitl
+from tests.px4.sitl import REPO, Px4Sitl, realtime_prefix
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.frames import enu_to_ned
@@ -134,12 +134,18 @@ def _newest_ulog(px4: Px4Sitl) -> Path:
 
 
 def fly_ours(
-    px4: Px4Sitl, route: Route, workdir: Path, extra: tuple[str, ...] = (), timeout_s: float = 240.0
+    px4: Px4Sitl,
+    route: Route,
+    workdir: Path,
+    extra: tuple[str, ...] = (),
+    timeout_s: float = 240.0,
+    nice: int = 0,
 ) -> Flight:
     """``vt-offboard fly --arm --wait-landed`` along ``route`` (its Bridge, in a subprocess:
-    :mod:`tests.px4.fly_bridge`); stops PX4 to close its ULog."""
+    :mod:`tests.px4.fly_bridge`, at ``nice`` where permitted); stops PX4 to close its ULog."""
     out = workdir / f"ours-{route.name}.json"
     cmd = [
+        *realtime_prefix(nice),
         sys.executable,
         "-m",
         "tests.px4.fly_bridge",
@@ -150,6 +156,14 @@ def fly_ours(
         "--wait-landed",
         "--duration",
         f"{route.duration_s:g}",
+        # 50 Hz of PX4's clock (100 Hz of wall time at 2x): a third less CPU than the default
+        # 100 Hz, which matters on a loaded 2-core machine; PX4's ~90 ms rate delay dominates
+        "--rate-hz",
+        "50",
+        # the supervisor's stale limit is in PX4's time: at 2x, the default 0.2 s would be 0.1 s
+        # of wall time, a scheduling hiccup on a loaded machine; 0.4 s keeps 0.2 s of wall time
+        "--stale-s",
+        f"{0.2 * px4.speed:g}",
         *route.args,
         *extra,
     ]

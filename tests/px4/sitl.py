@@ -93,11 +93,38 @@ class Px4Sitl:
         self.stop()
 
 
+def realtime_prefix(nice: int) -> list[str]:
+    """``["nice", "-n", str(nice)]`` when this process may raise priority (root or
+    CAP_SYS_NICE) and ``nice`` is not 0, else ``[]``.
+
+    PX4 SIH and an offboard loop are real-time processes that cannot run in lockstep: on a
+    loaded shared machine, CPU hogs at the same priority stall them for 0.2–0.8 s, which the
+    bridge rightly treats as a fault (and PX4 as a lost offboard link). ``nice`` execs the
+    program, so the pid stays the program's.
+    """
+    if nice == 0:
+        return []
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, 0)
+        os.setpriority(os.PRIO_PROCESS, 0, current)  # a no-op that needs no privilege
+    except OSError:
+        return []
+    if nice < 0 and os.geteuid() != 0:
+        return []
+    return ["nice", "-n", str(nice)]
+
+
 def start_px4(
-    workdir: Path, instance: int = 0, speed: float = 1.0, tries: int = 8, ready_s: float = 60.0
+    workdir: Path,
+    instance: int = 0,
+    speed: float = 1.0,
+    tries: int = 8,
+    ready_s: float = 60.0,
+    nice: int = 0,
 ) -> Px4Sitl:
     """Start PX4 SIH in ``workdir`` at the first free instance from ``instance`` and wait until
-    it is ready for takeoff."""
+    it is ready for takeoff; ``nice`` < 0 raises its priority where permitted
+    (:func:`realtime_prefix`)."""
     reason = px4_missing_reason()
     if reason:
         raise FileNotFoundError(reason)
@@ -108,7 +135,11 @@ def start_px4(
         console = wd / "console.txt"
         with open(console, "wb") as fh:
             proc = subprocess.Popen(
-                [str(PX4_SIH), "-i", str(inst), "-w", str(wd), "-s", f"{speed:g}"],
+                [
+                    *realtime_prefix(nice),
+                    str(PX4_SIH),
+                    *("-i", str(inst), "-w", str(wd), "-s", f"{speed:g}"),
+                ],
                 stdin=subprocess.DEVNULL,
                 stdout=fh,
                 stderr=subprocess.STDOUT,

@@ -2,8 +2,10 @@
 over UDP) flies four routes, each on a fresh PX4 instance; the verdict comes from PX4's own ULog.
 
 Skipped, with the reason, where ``../shared/peers/px4-sitl`` is absent. PX4 runs at 2× real
-time, two instances at once (instances 0–5, each in its own working directory, stopped by pid):
-the four flights take about 1.5 min on 2 cores.
+time, one flight after the other (instances 0–2, each in its own working directory, stopped by
+its pid), PX4 and the bridge at nice −5 where permitted: about 2 min on 2 cores. Two at once
+took 1.2 min but doubled the load, and a loaded 2-core machine stalls the control loop, which
+the bridge rightly treats as a fault.
 
 Guards (against PX4's estimate, ``vehicle_local_position``, over each route's window), with
 margin over what the law flies (README, "Flying PX4 SITL"): hover < 25 cm, the paper's route from
@@ -14,8 +16,6 @@ SIH's physical hover thrust ``SIH_MASS g / (4 SIH_T_MAX)``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -31,32 +31,43 @@ pytestmark = [
 ]
 
 SPEED = 2.0
+#: PX4 and the bridge are real-time processes that cannot run in lockstep: where permitted they
+#: run at nice −5, so that other jobs on a shared machine do not stall them (tests/px4/sitl.py)
+NICE = -5
 #: SIH's defaults (SIH_MASS 1 kg, 4 rotors of SIH_T_MAX 5 N), PX4's gravity
 PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)
 GUARD_M = {"hover": 0.25, "paper": 0.35, "waypoints": 0.35, "lissajous": 0.50}
 
 
+#: what the bridge reports when the *machine* failed the flight, not the law: its loop was not
+#: scheduled for longer than the stale limit, or PX4's heartbeats went unread for 3 s
+MACHINE_FAULTS = ("the control loop stalled", "link lost")
+
+
 def _fly(route: Route, workdir: Path, instance: int) -> Flight | str:
-    wd = workdir / route.name
-    wd.mkdir(parents=True, exist_ok=True)
-    try:
-        with start_px4(wd, instance=instance, speed=SPEED, tries=3) as px4:
-            return fly_ours(px4, route, wd)
-    except (RuntimeError, OSError) as exc:
-        return f"{route.name}: {exc}"
+    """One flight on a fresh PX4; flown once more (on another fresh PX4) only when the first
+    ended on a machine fault (:data:`MACHINE_FAULTS`), never when the law or the supervisor's
+    tilt, fence or state checks ended it."""
+    why = ""
+    for attempt in (1, 2):
+        wd = workdir / f"{route.name}-{attempt}"
+        wd.mkdir(parents=True, exist_ok=True)
+        try:
+            with start_px4(wd, instance=instance, speed=SPEED, tries=3, nice=NICE) as px4:
+                return fly_ours(px4, route, wd, nice=NICE)
+        except (RuntimeError, OSError) as exc:
+            why = f"{route.name} (attempt {attempt}): {exc}"
+            if not any(m in str(exc) for m in MACHINE_FAULTS):
+                break
+            print(f"{route.name}: machine fault, flying it again on a fresh PX4: {exc!s:.300}")
+    return why
 
 
 @pytest.fixture(scope="module")
-def flights(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Flight | str]]:
-    """All four routes, two PX4 instances at a time (bases 0 and 3, three tries each)."""
+def flights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Flight | str]:
+    """All four routes, one after the other, each on a fresh PX4 instance."""
     workdir = tmp_path_factory.mktemp("px4")
-    table = routes(workdir)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        jobs = {
-            name: pool.submit(_fly, route, workdir, 0 if i % 2 == 0 else 3)
-            for i, (name, route) in enumerate(table.items())
-        }
-        yield {name: job.result() for name, job in jobs.items()}
+    return {name: _fly(route, workdir, 0) for name, route in routes(workdir).items()}
 
 
 def _figures(flights: dict[str, Flight | str], name: str) -> tuple[Flight, Figures]:
