@@ -20,14 +20,20 @@ Tolerances, and what each means:
   heading change over the yaw step within 15 % of PX4's (``ANGLE_REL``);
 * vertical velocity: the mean over the steady part of the climb and of the descent within
   0.1 m/s of PX4's (``VZ_ABS_M_S``): SIH's linear drag and its linear rotor thrust set them;
-* position: the height gained over the climb within 10 % of PX4's (``HEIGHT_REL``).
+* position: the height gained over the climb within 10 % of PX4's (``HEIGHT_REL``);
+* the estimate: what each autopilot reported over MAVLink (LOCAL_POSITION_NED,
+  ATTITUDE_QUATERNION) against its own truth, while flying: the position's wander about its
+  mean (origins differ), the velocity error RMS and the tilt error RMS each within a factor of
+  2.5 of PX4's (``EST_FACTOR``): the mock reports an estimate as wrong as EKF2's, neither the
+  truth nor a caricature.
 
 Measured here (PX4 v1.16 SIH, 1x; mock at its defaults, 2x): rate RMS differences 0.02–0.07 rad/s
 against PX4's 0.40–0.45 (4–15 %), yaw 0.002–0.007 rad/s; doublet excursions 0.172–0.183 rad
 against 0.175–0.179; heading change 1.136 against 1.135 rad; climb −2.42 against −2.42 m/s,
-descent 1.24 against 1.25 m/s; height 7.57 against 7.57 m. ``MockConfig.ideal()`` fails it as
-it should: yaw rate 31 % (no MC_YAW_TQ_CUTOFF, no SIH_KDW), climb −7.5 m/s, descent still
-climbing (no drag), height 19.7 m.
+descent 1.24 against 1.25 m/s; height 7.54–7.57 against 7.57 m; estimate position wander 0.21
+against 0.12 m, velocity error 0.26 against 0.23 m/s, tilt error 1.47° against 1.09°.
+``MockConfig.ideal()`` fails it as it should: yaw rate 31 % (no MC_YAW_TQ_CUTOFF, no SIH_KDW),
+climb −7.5 m/s, descent still climbing (no drag), height 19.7 m, and an estimate with no error.
 
 It needs PX4 (``../shared/peers/px4-sitl``) and skips with the launcher's reason without it. PX4
 instance numbers 6–9 only, a working directory under a pytest tmp dir, PX4 stopped by its pid.
@@ -38,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +73,7 @@ RATE_REL_RMS = 0.25
 ANGLE_REL = 0.15
 VZ_ABS_M_S = 0.1
 HEIGHT_REL = 0.1
+EST_FACTOR = 2.5
 
 
 def _doublet(t: float, t0: float, amp: float, half_s: float = 0.3) -> float:
@@ -109,6 +116,11 @@ class Response:
     euler: np.ndarray  # (N, 3) roll, pitch, yaw (yaw unwrapped)
     pos_ned: np.ndarray  # (N, 3)
     vel_ned: np.ndarray  # (N, 3)
+    #: The reported estimate minus the truth at the same time (the estimate's own clock):
+    #: position and velocity (N, 3) on the grid, tilt (N,) the angle between the body z axes.
+    pos_err: np.ndarray
+    vel_err: np.ndarray
+    tilt_err_rad: np.ndarray
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -123,12 +135,54 @@ def _grid(t_src: np.ndarray, cols: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t, t_src, cols[:, i]) for i in range(cols.shape[1])])
 
 
-def fly_sequence(conn: Any, target_system: int, timeout_s: float = 120.0) -> float:
+def _body_z(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+
+def _estimate_errors(
+    tel: Telemetry,
+    t_arm: float,
+    truth_pos: tuple[np.ndarray, np.ndarray, np.ndarray],
+    truth_att: tuple[np.ndarray, np.ndarray],
+    t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Reported minus true position and velocity, and the tilt between the reported and the
+    true body z axes, on the grid ``t``; truth as (times, position, velocity) and (times, q),
+    all times since arming."""
+    pt = np.asarray(tel.pos_t) - t_arm
+    rep = np.asarray(tel.pos_ned)
+    tp, pos, vel = truth_pos
+    pos_err = _grid(pt, rep[:, :3] - _grid(tp, pos, pt), t)
+    vel_err = _grid(pt, rep[:, 3:] - _grid(tp, vel, pt), t)
+    at = np.asarray(tel.att_t) - t_arm
+    z_rep = _body_z(np.asarray(tel.q_wxyz))
+    z_true = _body_z(_grid(truth_att[0], truth_att[1], at))
+    z_true /= np.linalg.norm(z_true, axis=1)[:, None]
+    tilt = np.arccos(np.clip(np.sum(z_rep * z_true, axis=1), -1.0, 1.0))
+    return pos_err, vel_err, np.interp(t, at, tilt)
+
+
+@dataclass
+class Telemetry:
+    """What the autopilot reported (its estimate), stamped with its ``time_boot_ms`` (s)."""
+
+    pos_t: list[float] = field(default_factory=list)
+    pos_ned: list[tuple[float, ...]] = field(default_factory=list)  # x, y, z, vx, vy, vz
+    att_t: list[float] = field(default_factory=list)
+    q_wxyz: list[tuple[float, ...]] = field(default_factory=list)
+
+
+def fly_sequence(
+    conn: Any, target_system: int, timeout_s: float = 120.0
+) -> tuple[float, Telemetry]:
     """Arm in OFFBOARD and play :data:`SEQUENCE` keyed to the autopilot's clock; returns the
-    autopilot time (s) at which arming was accepted. Ends with a forced disarm."""
+    autopilot time (s) at which arming was accepted and the telemetry received. Ends with a
+    forced disarm."""
     deadline = time.monotonic() + timeout_s
     M = mavutil.mavlink
     state = {"t_boot": -1.0, "armed": False}
+    tel = Telemetry()
 
     def pump(wait_s: float, until_sample: bool = False) -> None:
         end = time.monotonic() + wait_s
@@ -144,6 +198,12 @@ def fly_sequence(conn: Any, target_system: int, timeout_s: float = 120.0) -> flo
             kind = msg.get_type()
             if kind in ("ATTITUDE", "ATTITUDE_QUATERNION"):
                 state["t_boot"] = msg.time_boot_ms / 1000.0
+            if kind == "ATTITUDE_QUATERNION":
+                tel.att_t.append(msg.time_boot_ms / 1000.0)
+                tel.q_wxyz.append((msg.q1, msg.q2, msg.q3, msg.q4))
+            elif kind == "LOCAL_POSITION_NED":
+                tel.pos_t.append(msg.time_boot_ms / 1000.0)
+                tel.pos_ned.append((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
             elif kind == "HEARTBEAT":
                 state["armed"] = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
@@ -183,7 +243,7 @@ def fly_sequence(conn: Any, target_system: int, timeout_s: float = 120.0) -> flo
     for _ in range(5):
         cmd_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # forced: ends PX4's ULog
         pump(0.1)
-    return t_arm
+    return t_arm, tel
 
 
 def px4_response(workdir: Path) -> Response:
@@ -191,7 +251,7 @@ def px4_response(workdir: Path) -> Response:
     with start_px4(workdir, instance=6, speed=1.0, tries=4) as px4:
         conn = mavutil.mavlink_connection(px4.connect, source_system=245, dialect="common")
         try:
-            t_arm = fly_sequence(conn, target_system=px4.instance + 1)
+            t_arm, tel = fly_sequence(conn, target_system=px4.instance + 1)
         finally:
             conn.close()
         time.sleep(1.0)
@@ -219,12 +279,15 @@ def px4_response(workdir: Path) -> Response:
     q = np.column_stack([at[f"q[{i}]"] for i in range(4)])
     pos = np.column_stack([lp["x"], lp["y"], lp["z"]])
     vel = np.column_stack([lp["vx"], lp["vy"], lp["vz"]])
+    q_t, p_t = rel(at["timestamp"]), rel(lp["timestamp"])
+    errs = _estimate_errors(tel, t_arm, (p_t, pos, vel), (q_t, q), t)
     return Response(
         t,
         _grid(rel(av["timestamp"]), rates, t),
-        _grid(rel(at["timestamp"]), _euler(q), t),
-        _grid(rel(lp["timestamp"]), pos, t),
-        _grid(rel(lp["timestamp"]), vel, t),
+        _grid(q_t, _euler(q), t),
+        _grid(p_t, pos, t),
+        _grid(p_t, vel, t),
+        *errs,
     )
 
 
@@ -237,19 +300,22 @@ def mock_response(tmp: Path, config: MockConfig | None = None) -> Response:
         conn = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=245)
         try:
             conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # be a peer before anything is sent
-            t_arm = fly_sequence(conn, target_system=cfg.system_id)
+            t_arm, tel = fly_sequence(conn, target_system=cfg.system_id)
         finally:
             conn.close()
     data = np.genfromtxt(truth, delimiter=",", names=True)
     ts = data["t_s"] - t_arm
     t = np.arange(0.0, END_S, 0.02)
     q = np.column_stack([data[k] for k in ("qw", "qx", "qy", "qz")])
+    pos = np.column_stack([data[k] for k in ("x_ned", "y_ned", "z_ned")])
+    vel = np.column_stack([data[k] for k in ("vx_ned", "vy_ned", "vz_ned")])
     return Response(
         t,
         _grid(ts, np.column_stack([data[k] for k in ("p_frd", "q_frd", "r_frd")]), t),
         _grid(ts, _euler(q), t),
-        _grid(ts, np.column_stack([data[k] for k in ("x_ned", "y_ned", "z_ned")]), t),
-        _grid(ts, np.column_stack([data[k] for k in ("vx_ned", "vy_ned", "vz_ned")]), t),
+        _grid(ts, pos, t),
+        _grid(ts, vel, t),
+        *_estimate_errors(tel, t_arm, (ts, pos, vel), (ts, q), t),
     )
 
 
@@ -276,6 +342,12 @@ def compare(px4: Response, mock: Response) -> dict[str, float]:
         m = _window(px4, w)
         out[f"{name}_vz_px4"] = float(np.mean(px4.vel_ned[m, 2]))
         out[f"{name}_vz_mock"] = float(np.mean(mock.vel_ned[m, 2]))
+    m = px4.t >= CLIMB[0]  # the estimate while flying
+    for who, r in (("px4", px4), ("mock", mock)):
+        pe = r.pos_err[m] - r.pos_err[m].mean(axis=0)  # origins differ: the wander only
+        out[f"est_pos_wander_{who}"] = float(np.sqrt(np.mean(np.sum(pe**2, axis=1))))
+        out[f"est_vel_rms_{who}"] = float(np.sqrt(np.mean(np.sum(r.vel_err[m] ** 2, axis=1))))
+        out[f"est_tilt_rms_deg_{who}"] = float(np.degrees(np.sqrt(np.mean(r.tilt_err_rad[m] ** 2))))
     i0, i1 = np.searchsorted(px4.t, CLIMB[0]), np.searchsorted(px4.t, CLIMB[1])
     out["climb_height_px4"] = float(px4.pos_ned[i0, 2] - px4.pos_ned[i1, 2])
     out["climb_height_mock"] = float(mock.pos_ned[i0, 2] - mock.pos_ned[i1, 2])
@@ -297,6 +369,10 @@ def test_mock_responds_to_a_recorded_rate_sequence_as_px4_sih_does(tmp_path: Pat
     assert abs(d["yaw_turn_mock"] - d["yaw_turn_px4"]) < ANGLE_REL * abs(d["yaw_turn_px4"]), report
     for name in ("climb", "descent"):
         assert abs(d[f"{name}_vz_mock"] - d[f"{name}_vz_px4"]) < VZ_ABS_M_S, report
+    for name in ("est_pos_wander", "est_vel_rms", "est_tilt_rms_deg"):
+        px, mk = d[f"{name}_px4"], d[f"{name}_mock"]
+        assert px > 0, report
+        assert 1 / EST_FACTOR < mk / px < EST_FACTOR, f"{name}: {report}"
     assert d["climb_height_px4"] > 1.0, report
     rel = abs(d["climb_height_mock"] - d["climb_height_px4"]) / d["climb_height_px4"]
     assert rel < HEIGHT_REL, report
