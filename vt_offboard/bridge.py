@@ -10,6 +10,7 @@ each cycle whether the law may run; a stale or invalid state never produces a se
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -27,15 +28,21 @@ from vt_offboard.errors import (
     FlightAborted,
     FlightRefused,
     InvalidStateError,
-    LinkError,
     LinkTimeout,
 )
 from vt_offboard.flight import Cycle, FlightConfig, FlightLaw
-from vt_offboard.flightlog import FlightLogWriter, estimate_log_bytes, prepare_log_dir
-from vt_offboard.frames import q_wxyz_level, yaw_ned_from_q
+from vt_offboard.flightlog import (
+    CHUNK_DIR_NAME,
+    FlightLogWriter,
+    LogDirError,
+    estimate_log_bytes,
+    prepare_log_dir,
+)
+from vt_offboard.frames import ned_to_enu, q_wxyz_level, yaw_ned_from_q
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
+from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Trajectory
 
@@ -142,6 +149,8 @@ class Bridge:
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
+        self._handed_over = False
+        self.route: RouteSummary | None = None
         self._t_fly_end: float | None = None
         self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
         self._errors: list[float] = []
@@ -156,23 +165,55 @@ class Bridge:
         self.session = s = Session(link, lockstep=self.cfg.lockstep)
         try:
             self._fly(s)
+        except BaseException as exc:
+            # Every way out (an exception anywhere, Ctrl-C or a signal during set-up) hands an
+            # armed vehicle to its land (or hold) mode before it propagates.
+            self._hand_over_on(exc, s)
+            raise
         finally:
             self._finish_report()
             if self._link is None:
                 link.close()
         return self.report
 
+    def _hand_over_on(self, exc: BaseException, s: Session) -> None:
+        """``exc`` ends the flight: unless already handed over (or never armed), land/hold now."""
+        if self._handed_over or s.telem is None or not self.report.autopilot:
+            return
+        hb = s.telem.heartbeat
+        if self.phase not in ("flying", "prestream") and not (hb and hb.armed):
+            return
+        if not (hb and hb.armed) and self.phase == "prestream":
+            self.phase = "idle"  # never armed: just stop streaming
+            return
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        if not self.report.outcome:
+            self.report.outcome = "interrupted" if interrupted else "error"
+        self.report.reason = self.report.reason or (
+            (str(exc) or "Ctrl-C") if interrupted else f"{type(exc).__name__}: {exc}"
+        )
+        log.error("flight ended by %s: handing the vehicle over", self.report.reason)
+        self.phase = "ending"
+        try:
+            self._end(s, self.report.autopilot)
+        except Exception as exc2:  # the hand-over itself failed: say so, keep the first error
+            log.error("hand-over failed: %s", exc2)
+
     # -- setup ----------------------------------------------------------------------------------
     def _open_link(self) -> Link:
+        transport = open_transport(self.cfg.connect)  # ConfigError / LinkError name the link
         tlog = None
-        log_dir = self._log_dir_ready()
-        if log_dir is not None:
-            tlog = log_dir / "flight.tlog"
-            self.report.tlog_path = str(tlog)
         try:
-            return Link(open_transport(self.cfg.connect), system_id=self.cfg.system_id, tlog=tlog)
-        except OSError as exc:
-            raise LinkError(f"cannot open {self.cfg.connect}: {exc}") from exc
+            log_dir = self._log_dir_ready()
+            if log_dir is not None:
+                tlog = log_dir / "flight.tlog"
+                self.report.tlog_path = str(tlog)
+            return Link(transport, system_id=self.cfg.system_id, tlog=tlog)
+        except BaseException as exc:
+            transport.close()
+            if isinstance(exc, OSError):  # the tlog's: the log directory's fault, not the link's
+                raise LogDirError(f"log directory {tlog and tlog.parent}: {exc}") from exc
+            raise
 
     def _fly(self, s: Session) -> None:
         cfg = self.cfg
@@ -212,6 +253,7 @@ class Bridge:
             raise FlightRefused(
                 "the vehicle is not armed: arm it from the ground station or pass --arm"
             )
+        self._check_route(s)
         if kind == "ardupilot":
             self._guid_options = offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
         self._open_log(kind)
@@ -225,6 +267,33 @@ class Bridge:
             raise
         self._start_flight(s)
         self._loop(s, kind)
+
+    def _check_route(self, s: Session) -> None:
+        """The whole route, anchored where the vehicle is now, against the limits and the law's
+        assumptions (:mod:`vt_offboard.preflight`); RouteRejected (exit 2) before anything moves."""
+        assert s.telem is not None
+        assert self.law is not None
+        e = s.telem.est
+        self.law.start(e.t_att_s, e.position_ned, e.q_wxyz)  # provisional: re-anchored at take-off
+        start = ned_to_enu(e.position_ned)
+        self.route = r = check_route(
+            self.law,
+            (float(start[0]), float(start[1]), float(start[2])),
+            self.cfg.duration_s,
+            self.cfg.rate_hz,
+            self.cfg.limits,
+        )
+        log.info(
+            "route checked (%d samples): %.2f..%.2f m up, %.2f m out, g(t) needs r = (%.2f, %.2f)"
+            " m/s², cone α⋆ %.1f°",
+            r.samples,
+            r.min_height_m,
+            r.max_height_m,
+            r.max_horizontal_m,
+            r.r_xy_needed,
+            r.r_z_needed,
+            r.alpha_star_deg,
+        )
 
     def _prestream(self, s: Session) -> None:
         """Stream idle/level setpoints for ``prestream_s`` of the autopilot's time, counted from
@@ -309,11 +378,23 @@ class Bridge:
         assert self._t_fly0 is not None
         reboots = s.telem.reboots
         left_at: float | None = None
+        prev_wall = time.monotonic()
         try:
             while True:
                 s.spin(self._wait_s())
                 wall = time.monotonic()
                 now = s.telem.clock.now(wall)
+                # A loop that stalls longer than the stale limit (in the autopilot's time) has
+                # let the vehicle fly on an old setpoint: land. In lockstep the autopilot waits.
+                stall = (wall - prev_wall) * s.telem.clock.rate
+                prev_wall = wall
+                if not self.cfg.lockstep and stall > self.cfg.limits.stale_s:
+                    self._abort = (
+                        f"the control loop stalled for {stall:.2f} s of the autopilot's time "
+                        f"(> --stale-s {self.cfg.limits.stale_s:g} s)"
+                    )
+                    self.report.outcome = "aborted"
+                    break
                 if s.telem.reboots != reboots:
                     self._abort = "the autopilot rebooted (its clock went back)"
                     self.report.outcome = "link"
@@ -346,8 +427,8 @@ class Bridge:
                         f"flew {self.cfg.duration_s:g} s",
                     )
                     break
-        except KeyboardInterrupt:
-            self.report.outcome, self.report.reason = "interrupted", "Ctrl-C"
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP through the CLI
+            self.report.outcome, self.report.reason = "interrupted", str(exc) or "Ctrl-C"
         self.phase = "ending"
         self._t_fly_end = s.telem.clock.now(time.monotonic())
         self._end(s, kind)
@@ -359,6 +440,7 @@ class Bridge:
 
     def _end(self, s: Session, kind: str) -> None:
         """Hand the vehicle to the autopilot: land (default) or hold."""
+        self._handed_over = True
         if self.report.outcome == "link":
             self.phase = "idle"
             return
@@ -486,6 +568,18 @@ class Bridge:
             except InvalidStateError as exc:
                 verdict = self.supervisor.refuse(str(exc), now)  # counts toward --fallback-s
                 action = verdict.action
+            else:
+                ref_h = float(cyc.p_ref_enu[2]) - (start[2] if start is not None else 0.0)
+                guard = self.supervisor.guard(
+                    float(np.linalg.norm(cyc.p)),
+                    float(height),
+                    float(-e.velocity_ned[2]),
+                    ref_h,
+                    s.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
+                    cyc.t_traj_s,
+                )
+                if guard is not None:
+                    verdict, action = guard, guard.action
         if action is Action.FLY and cyc is not None:
             self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], cyc.rates_frd, cyc.thrust_norm)
         elif action is Action.FALLBACK:
@@ -596,3 +690,6 @@ class Bridge:
                 k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
             }
             r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
+        elif self._log_dir is not None:  # a failed start: only its .tlog stays, as a record
+            with contextlib.suppress(OSError):
+                (self._log_dir / CHUNK_DIR_NAME).rmdir()

@@ -16,13 +16,15 @@ Exit codes:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import logging
 import math
+import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -548,6 +550,22 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         "--fence-up", type=float, default=10.0, help="geofence height above the start (m)"
     )
     s.add_argument(
+        "--fence-down", type=float, default=2.0, help="geofence depth below the start (m)"
+    )
+    s.add_argument(
+        "--max-error-m",
+        type=float,
+        default=3.0,
+        help="tracking error beyond which the flight aborts to land (m)",
+    )
+    s.add_argument(
+        "--ground-margin-m",
+        type=float,
+        default=0.3,
+        help="the route must stay this far above the start (pre-flight check); below it, a "
+        "vehicle that should be up is taken to be on the ground (m)",
+    )
+    s.add_argument(
         "--fallback-s",
         type=float,
         default=1.0,
@@ -600,6 +618,9 @@ def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
             tilt_max_deg=args.tilt_max_deg,
             fence_xy_m=args.fence_xy,
             fence_up_m=args.fence_up,
+            fence_down_m=args.fence_down,
+            max_error_m=args.max_error_m,
+            ground_margin_m=args.ground_margin_m,
             fallback_s=args.fallback_s,
         ),
     )
@@ -629,7 +650,38 @@ def _run_bridge(args: argparse.Namespace, connect: str | None = None) -> Any:
     ctrl = build_controller(**{**law, "g_box": tuple(law["g_box"])})
     traj = build_trajectory(**tsettings)
     bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings})
-    return bridge.run()
+    with _signals_end_the_flight(bridge):
+        return bridge.run()
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP: ends a flight as Ctrl-C does (land or hold first, then exit 0)."""
+
+
+@contextlib.contextmanager
+def _signals_end_the_flight(bridge: Any) -> Iterator[None]:
+    """SIGTERM and SIGHUP end the flight the way Ctrl-C does: the bridge hands the vehicle over
+    (land or hold, acknowledged or timed out) before the process exits. Once the hand-over has
+    begun, further signals are noted and ignored so that they cannot cut it short."""
+
+    def handler(signum: int, _frame: object) -> None:
+        name = signal.Signals(signum).name
+        if bridge.phase in ("ending",) or getattr(bridge, "_handed_over", False):
+            logging.getLogger("vt_offboard").warning("%s during the hand-over: ignored", name)
+            return
+        raise Stopped(name)
+
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        for sig in old:
+            signal.signal(sig, handler)
+    except ValueError:  # not the main thread (tests drive main() from threads): no handlers
+        old = {}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _apply_realtime(args: argparse.Namespace) -> None:
@@ -657,6 +709,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and 0 < args.speedup <= 100):
         raise ConfigError(f"--speedup must be in (0, 100], got {args.speedup}")
     args.fix_guid_options = args.fix_guid_options or args.autopilot == "ardupilot"
+    if args.mock_vehicle == "ideal" and args.drag_per_mass is None:
+        args.drag_per_mass = 0.0  # the demo knows its vehicle: the ideal one has no drag
     _apply_realtime(args)  # before the mock starts: its process inherits the priority
     mock_args = [
         "--autopilot",

@@ -6,6 +6,10 @@ the bridge catches them and reports them with :meth:`Supervisor.refuse`), the ti
 geofence box around the start. Every reason to fall back (missing or stale data, a state the law
 refuses) gives a fallback (level, hover thrust) and shares one timer: if the fallback lasts
 ``fallback_s``, a land. The tilt cone and the geofence abort to land at once.
+
+In-flight guards, once the law has run (:meth:`Supervisor.guard`): a tracking error beyond
+``max_error_m``, ground contact (or a descent into the ground) while the route is above the
+ground margin, and a take-off that never leaves the ground abort to land at once.
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ class Action(Enum):
 class SafetyLimits:
     """Limits: staleness (s, autopilot clock), tilt cone (deg from vertical), geofence box (m
     around the start: ± ``fence_xy_m`` horizontally, ``fence_down_m`` below and ``fence_up_m``
-    above), and how long a fallback may last before landing (s)."""
+    above), how long a fallback may last before landing (s), the largest tracking error (m) and
+    the ground margin (m above the start that the route must keep, and below which a vehicle
+    that should be up is taken to be on the ground)."""
 
     stale_s: float = 0.2
     tilt_max_deg: float = 45.0
@@ -44,16 +50,37 @@ class SafetyLimits:
     fence_up_m: float = 10.0
     fence_down_m: float = 2.0
     fallback_s: float = 1.0
+    max_error_m: float = 3.0
+    ground_margin_m: float = 0.3
 
     def __post_init__(self) -> None:
+        for name in (
+            "stale_s",
+            "tilt_max_deg",
+            "fence_xy_m",
+            "fence_up_m",
+            "fence_down_m",
+            "fallback_s",
+            "max_error_m",
+            "ground_margin_m",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"safety limit {name} must be a finite number, got {v!r}")
         if not 0 < self.stale_s <= 2.0:
             raise ConfigError(f"stale limit must be in (0, 2] s, got {self.stale_s}")
         if not 5 <= self.tilt_max_deg <= 90:
             raise ConfigError(f"tilt limit must be in [5, 90] deg, got {self.tilt_max_deg}")
         if min(self.fence_xy_m, self.fence_up_m, self.fence_down_m) <= 0:
             raise ConfigError("geofence sizes must be > 0 m")
-        if self.fallback_s < 0:
-            raise ConfigError("fallback duration must be ≥ 0 s")
+        if not 0 <= self.fallback_s <= 30:
+            raise ConfigError(f"fallback duration must be in [0, 30] s, got {self.fallback_s}")
+        if not self.max_error_m > 0:
+            raise ConfigError(f"the tracking error limit must be > 0 m, got {self.max_error_m}")
+        if not 0 < self.ground_margin_m < self.fence_up_m:
+            raise ConfigError(
+                f"the ground margin must be in (0, fence_up) m, got {self.ground_margin_m}"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +105,8 @@ class Supervisor:
         self.start_enu: Array | None = None
         self._fallback_since: float | None = None
         self._fly_pending = False  # the last verdict was FLY and no refusal followed yet
+        self._was_airborne = False
+        self._up_since: float | None = None
 
     def arm_fence(self, position_ned: Array) -> None:
         """Centre the geofence on the start position."""
@@ -116,6 +145,50 @@ class Supervisor:
         fallback, whatever its reasons, has lasted ``fallback_s``."""
         self._fly_pending = False
         return self._fall_back(f"law refused the state: {reason}", now_s)
+
+    def guard(
+        self,
+        error_m: float,
+        height_m: float,
+        climb_m_s: float,
+        ref_height_m: float,
+        on_ground: bool,
+        t_traj_s: float,
+    ) -> Verdict | None:
+        """In-flight guards after the law has run; None when the flight may go on.
+
+        ``height_m``/``ref_height_m``: the vehicle's and the reference's height above the start
+        (m, up), ``climb_m_s`` the vertical velocity (m/s, up), ``on_ground`` the autopilot's
+        landed state, ``t_traj_s`` the route's clock (negative during the transfer)."""
+        lim = self.limits
+        if error_m > lim.max_error_m:
+            why = f"tracking error {error_m:.2f} m beyond the {lim.max_error_m:g} m limit"
+            return Verdict(Action.LAND, why)
+        up = ref_height_m > 2 * lim.ground_margin_m  # the route wants the vehicle well up
+        if height_m > lim.ground_margin_m and not on_ground:
+            self._was_airborne = True
+        low = height_m < lim.ground_margin_m
+        if up and self._was_airborne and on_ground and low:
+            return Verdict(
+                Action.LAND,
+                f"ground contact at {height_m:+.2f} m while the route is {ref_height_m:.2f} m up",
+            )
+        if up and self._was_airborne and low and climb_m_s < -0.5:
+            return Verdict(
+                Action.LAND,
+                f"descending into the ground at {-climb_m_s:.2f} m/s, {height_m:.2f} m up, "
+                f"the route {ref_height_m:.2f} m up",
+            )
+        if up and not self._was_airborne:
+            if self._up_since is None:
+                self._up_since = t_traj_s
+            elif t_traj_s - self._up_since > 3.0:
+                return Verdict(
+                    Action.LAND,
+                    f"no lift-off: still {height_m:+.2f} m up 3 s after the route rose above "
+                    f"{2 * lim.ground_margin_m:g} m",
+                )
+        return None
 
     def _fall_back(self, reason: str, now_s: float) -> Verdict:
         """FALLBACK for ``reason``, or LAND when the fallback has lasted ``fallback_s``."""

@@ -52,7 +52,8 @@ def _V_decreases_once_converged(log_path: str) -> None:
 def test_px4_paper_trajectory_tracked_to_2cm(
     tmp_path: Path, lockstep: bool, speedup: float, rms_max_m: float
 ) -> None:
-    with SitlMock(mock_config(speedup, lockstep=lockstep)) as mock:
+    truth_csv = tmp_path / "truth.csv"
+    with SitlMock(mock_config(speedup, lockstep=lockstep, truth_log=truth_csv)) as mock:
         _, rep = fly(mock, tmp_path, duration_s=15.0)
         assert rep.outcome == "completed"
         assert rep.fallback_cycles == 0
@@ -63,8 +64,11 @@ def test_px4_paper_trajectory_tracked_to_2cm(
         assert _route_rms(rep.log_path) == pytest.approx(rep.rms_error_m, rel=1e-6)
         _V_decreases_once_converged(rep.log_path)
         assert mock.autopilot.mode.name == "AUTO.LAND"
-        truth = mock.truth()
-        assert -truth.position_ned[2] > 0.5, "still flying when handed over"
+        handed_over_s = mock.autopilot.mode_since_s
+    # the ground truth when the mock switched to AUTO.LAND: still flying, near the route's 1 m
+    truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(0, 3))
+    z_ned = truth[truth[:, 0] <= handed_over_s][-1, 1]
+    assert -z_ned > 0.5, "not flying when handed over"
     assert Path(rep.tlog_path).stat().st_size > 10_000
 
 

@@ -1,0 +1,154 @@
+"""Every way out of a flight hands the vehicle over (land, or hold) — checked on the mock.
+
+Normal end, Ctrl-C and a supervisor abort have their tests in test_bridge_flights.py and
+test_bridge_faults.py; here: SIGTERM and SIGHUP of the ``fly`` process, an exception inside
+the loop (a bug), the in-flight guards, and the pre-flight route check that refuses before
+anything moves.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from sitl_mock.mock import SitlMock
+from tests.e2e.conftest import fly, mock_config
+from vt_offboard.cli import main
+from vt_offboard.errors import FlightAborted
+from vt_offboard.flight import FlightConfig, FlightLaw
+from vt_offboard.supervisor import SafetyLimits
+from vt_offboard.trajectory import Setpoint
+
+pytestmark = pytest.mark.e2e
+
+
+def _wait_for(cond: Any, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_signal_mid_flight_lands_first_then_exits_0(tmp_path: Path, sig: signal.Signals) -> None:
+    with SitlMock(mock_config(2.0)) as mock:  # lockstep: the outcome cannot hang on the load
+        host, port = mock.address
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "vt_offboard.cli",
+                "fly",
+                "--connect",
+                f"udpout:{host}:{port}",
+                "--arm",
+                "--trajectory",
+                "hover",
+                "--duration",
+                "60",
+                "--log",
+                str(tmp_path / "log"),
+                "--lockstep",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        out = ""
+        try:
+            _wait_for(
+                lambda: (
+                    proc.poll() is not None
+                    or (mock.autopilot.armed and -mock.truth().position_ned[2] > 0.5)
+                ),
+                60,
+                "the vehicle to be flying",
+            )
+            assert proc.poll() is None, "fly ended before the signal"
+            assert mock.autopilot.mode.name == "OFFBOARD"
+            proc.send_signal(sig)
+            out, _ = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            more, _ = proc.communicate()
+            out += more or ""
+        assert proc.returncode == 0, out[-2000:]
+        # the land command was acknowledged before the process ended
+        assert mock.autopilot.mode.name == "AUTO.LAND", out[-2000:]
+        assert sig.name in out
+    assert (tmp_path / "log" / "flight.npz").stat().st_size > 1000
+
+
+def test_an_exception_in_the_loop_lands_then_propagates(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real_step = FlightLaw.step
+    calls = {"n": 0}
+
+    def buggy_step(self: FlightLaw, *a: Any, **kw: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 400:  # 4 s into the flight, in the air
+            raise RuntimeError("a bug in the law's plumbing")
+        return real_step(self, *a, **kw)
+
+    monkeypatch.setattr(FlightLaw, "step", buggy_step)
+    with SitlMock(mock_config(4.0)) as mock:
+        with pytest.raises(RuntimeError, match="a bug"):
+            fly(mock, tmp_path, duration_s=20.0)
+        assert mock.autopilot.mode.name == "AUTO.LAND"
+        assert -mock.truth().position_ned[2] > 0.3  # it was flying when it was handed over
+
+
+def test_a_tracking_error_beyond_the_limit_aborts_to_land(tmp_path: Path) -> None:
+    with SitlMock(mock_config(4.0)) as mock:
+        with pytest.raises(FlightAborted, match="tracking error"):
+            fly(mock, tmp_path, duration_s=20.0, limits=SafetyLimits(max_error_m=0.002))
+        assert mock.autopilot.mode.name == "AUTO.LAND"
+
+
+def test_a_vehicle_that_cannot_lift_off_aborts_to_land(tmp_path: Path) -> None:
+    no_estimate = FlightConfig(estimate_hover=False)
+    with SitlMock(mock_config(4.0)) as mock:
+        with pytest.raises(FlightAborted, match="no lift-off"):
+            # a hover thrust of 0.2 where the true one is 0.49: the law cannot lift the vehicle
+            fly(
+                mock,
+                tmp_path,
+                traj=Setpoint((0.0, 0.0, 1.5)),
+                duration_s=20.0,
+                hover_thrust=0.2,
+                flight=no_estimate,
+            )
+        assert mock.autopilot.mode.name == "AUTO.LAND"
+        assert mock.truth().on_ground
+
+
+@pytest.mark.parametrize(
+    "route",
+    [
+        ["--trajectory", "hover", "--altitude", "-5"],
+        ["--trajectory", "circle", "--radius", "3", "--period", "4"],
+    ],
+    ids=["below-the-ground", "beyond-the-bound-on-g"],
+)
+def test_a_route_that_fails_the_preflight_check_is_refused_before_anything_moves(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], route: list[str]
+) -> None:
+    with SitlMock(mock_config(4.0, lockstep=False)) as mock:
+        host, port = mock.address
+        rc = main(["fly", "--connect", f"udpout:{host}:{port}", "--arm", *route])
+        assert rc == 2
+        assert not mock.autopilot.armed
+        assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == 0
+        assert mock.endpoint.received["COMMAND_LONG"] > 0  # it did talk: streams were set up
+    err = capsys.readouterr().err
+    assert "route" in err

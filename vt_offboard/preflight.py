@@ -1,0 +1,144 @@
+"""Pre-flight check of the whole route, before anything moves.
+
+The route the bridge will fly (the start segment, then the trajectory, anchored where the
+vehicle is) is sampled at the law's rate and checked against the safety limits and the law's
+own assumptions:
+
+- every sample finite;
+- never below the start during the take-off transfer, and at least ``ground_margin_m`` above
+  it on the route itself (a route given in NED by mistake, ``z = −2``, is caught here);
+- inside the geofence box around the start (ENU, ``fence_xy_m``, ``fence_down_m``,
+  ``fence_up_m``);
+- ``g(t) = g e3 + p̈_d + k_d ṗ_d`` (the paper's g of Section V plus the drag feed-forward of the
+  flight extensions) within assumption (2)'s box horizontally (``|g_x|, |g_y| ≤ r_xy``, the
+  law's declared ``g_box``), and vertically within what assumption (9) leaves
+  (``|g_z − g| < g − u∞_z``: thrust never has to vanish). Past the declared ``r_z`` the law still
+  works but Proposition 2's cone is wider: the check reports the cone for the route's actual
+  box.
+
+Pure: a function of the law, the anchor and the limits; the bridge calls it before arming and
+refuses with the reason (exit 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vt_offboard.errors import ConfigError
+from vt_offboard.flight import FlightLaw
+from vt_offboard.supervisor import SafetyLimits
+
+#: margin on assumption (9)'s vertical bound: |g_z − g| ≤ 0.9 (g − u∞_z)
+_Z_MARGIN = 0.9
+
+
+class RouteRejected(ConfigError):
+    """The route breaks a safety limit or the law's assumptions (exit 2, before arming)."""
+
+
+@dataclass(frozen=True, slots=True)
+class RouteSummary:
+    """What the route needs: extents relative to the start (ENU, m), the box of g it needs
+    (m/s²), the cone angle of Proposition 2 for that box (deg), and the samples checked."""
+
+    min_height_m: float
+    max_height_m: float
+    max_horizontal_m: float
+    r_xy_needed: float
+    r_z_needed: float
+    alpha_star_deg: float
+    samples: int
+
+
+def check_route(
+    law: FlightLaw,
+    start_enu: tuple[float, float, float],
+    duration_s: float,
+    rate_hz: float,
+    limits: SafetyLimits,
+) -> RouteSummary:
+    """Sample the anchored route of ``law`` (``law.start`` was called) over the transfer and
+    ``duration_s`` of route at ``rate_hz``; raise :class:`RouteRejected` with the first reason.
+
+    ``start_enu`` is where the vehicle is (the geofence's centre, ENU, m)."""
+    a = law.anchor
+    if a is None:
+        raise RuntimeError("check_route needs an anchored law (FlightLaw.start)")
+    if not (math.isfinite(duration_s) and duration_s > 0 and rate_hz > 0):
+        raise RouteRejected(f"route duration must be finite and > 0 s, got {duration_s}")
+    takeoff = law.cfg.takeoff_s
+    n = math.ceil((takeoff + duration_s) * rate_hz) + 1
+    if n > 5_000_000:
+        raise RouteRejected(f"route of {takeoff + duration_s:g} s is too long to check")
+    ctrl = law.ctrl
+    g0 = ctrl.g
+    kd = law.cfg.drag_per_mass
+    start = np.asarray(start_enu, dtype=float)
+    rel = np.empty((n, 3))
+    g_ff = np.empty((n, 3))
+    t_rel = np.arange(n) / rate_hz
+    for i, t in enumerate(t_rel):
+        ref = law.reference(a.t0_s + t)
+        rel[i] = ref.position - start
+        g_ff[i] = ref.acceleration + kd * ref.velocity
+    g_ff[:, 2] += g0
+    if not (np.all(np.isfinite(rel)) and np.all(np.isfinite(g_ff))):
+        bad = float(t_rel[~np.all(np.isfinite(rel) & np.isfinite(g_ff), axis=1)][0]) - takeoff
+        raise RouteRejected(f"the route is not finite at t = {bad:.2f} s")
+    on_route = t_rel >= takeoff - 1e-9
+    lim = limits
+    h = rel[:, 2]
+    if h.min() < -1e-6:
+        i = int(np.argmin(h))
+        raise RouteRejected(
+            f"the route goes {-h[i]:.2f} m below the start at t = {t_rel[i] - takeoff:.2f} s "
+            "(heights are up, ENU: a NED 'z = −2' means 2 m up)"
+        )
+    if on_route.any() and h[on_route].min() < lim.ground_margin_m:
+        i = int(np.flatnonzero(on_route)[np.argmin(h[on_route])])
+        raise RouteRejected(
+            f"the route is {h[i]:.2f} m above the start at t = {t_rel[i] - takeoff:.2f} s, "
+            f"below the ground margin {lim.ground_margin_m:g} m (--ground-margin-m)"
+        )
+    horiz = np.abs(rel[:, :2]).max()
+    if horiz > lim.fence_xy_m or h.max() > lim.fence_up_m:
+        i = int(np.argmax(np.maximum(np.abs(rel[:, :2]).max(axis=1), h - lim.fence_up_m)))
+        raise RouteRejected(
+            f"the route leaves the geofence at t = {t_rel[i] - takeoff:.2f} s: "
+            f"{rel[i, 0]:+.1f}, {rel[i, 1]:+.1f}, {rel[i, 2]:+.1f} m from the start (ENU) "
+            f"against ±{lim.fence_xy_m:g} m and {lim.fence_up_m:g} m up"
+        )
+    r_xy_decl, r_z_decl = ctrl.g_box
+    r_xy = float(np.abs(g_ff[:, :2]).max())
+    r_z = float(np.abs(g_ff[:, 2] - g0).max())
+    if r_xy > r_xy_decl + 1e-9:
+        i = int(np.argmax(np.abs(g_ff[:, :2]).max(axis=1)))
+        raise RouteRejected(
+            f"the route needs {r_xy:.2f} m/s² of horizontal acceleration (at t = "
+            f"{t_rel[i] - takeoff:.2f} s), beyond the law's bound r_xy = {r_xy_decl:g} m/s² on "
+            "g(t) (assumption (2)): slow it down or enlarge it"
+        )
+    u_z = ctrl.law.u_inf[1]
+    z_max = _Z_MARGIN * (g0 - u_z)
+    if r_z > z_max:
+        i = int(np.argmax(np.abs(g_ff[:, 2] - g0)))
+        raise RouteRejected(
+            f"the route needs {r_z:.2f} m/s² of vertical acceleration (at t = "
+            f"{t_rel[i] - takeoff:.2f} s): assumption (9) allows {z_max:.2f} m/s²"
+        )
+    u_xy = ctrl.law.u_inf[0]
+    a_ = g0 - max(r_z, r_z_decl) - u_z
+    b_ = max(r_xy, r_xy_decl) + u_xy
+    alpha = math.degrees(math.acos(a_ / math.sqrt(a_ * a_ + 2.0 * b_ * b_)))
+    return RouteSummary(
+        float(h.min()),
+        float(h.max()),
+        float(horiz),
+        r_xy,
+        r_z,
+        alpha,
+        n,
+    )
