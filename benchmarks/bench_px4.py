@@ -45,21 +45,33 @@ from tests.px4.flights import (  # noqa: E402
 from tests.px4.sitl import px4_missing_reason, realtime_prefix, start_px4  # noqa: E402
 
 PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)  # SIH_MASS g / (4 SIH_T_MAX)
-#: PX4, our bridge and the PX4 cascade's client (this process) at nice −5 where permitted: both
+#: PX4, our bridge and the PX4 cascade's client (this process) at nice −10 where permitted: both
 #: laws get the same treatment, and other jobs on a shared machine do not stall them
-NICE = -5
+NICE = -10
+
+
+#: the machine failed the flight, not the law (the test's rule: tests/px4/test_px4_flights.py)
+MACHINE_FAULTS = ("the control loop stalled", "link lost", "PX4 left the flight")
 
 
 def _fly(who: str, route: Route, workdir: Path, instance: int, speed: float) -> Flight:
-    wd = workdir / f"{route.name}-{who}"
-    wd.mkdir(parents=True, exist_ok=True)
-    px4 = start_px4(wd, instance=instance, speed=speed, tries=3, nice=NICE)
-    try:
-        if who == "ours":
-            return fly_ours(px4, route, wd, nice=NICE)
-        return fly_px4_cascade(px4, route)
-    finally:
-        px4.stop()
+    """One flight on a fresh PX4; once more only after a machine fault (said on stdout)."""
+    for attempt in (1, 2):
+        wd = workdir / f"{route.name}-{who}-{attempt}"
+        wd.mkdir(parents=True, exist_ok=True)
+        px4 = start_px4(wd, instance=instance, speed=speed, tries=3, nice=NICE)
+        try:
+            if who == "ours":
+                return fly_ours(px4, route, wd, nice=NICE)
+            return fly_px4_cascade(px4, route)
+        except RuntimeError as exc:
+            if attempt == 2 or not any(m in str(exc) for m in MACHINE_FAULTS):
+                raise
+            last = str(exc).splitlines()[-1]
+            print(f"  ({route.name}, {who}: machine fault, flown again: {last})")
+        finally:
+            px4.stop()
+    raise AssertionError("unreachable")
 
 
 def _row(route: str, who: str, f: Figures | str, hover: str = "") -> str:
@@ -112,7 +124,7 @@ def main() -> int:
                             h = float(flight.report.get("hover_thrust", float("nan")))
                             hover = f"{h:.4f} ({(h / PHYSICAL_HOVER - 1) * 100:+.1f} %)"
                         figs[who] = (ulog_figures(flight), hover)
-                    except (RuntimeError, OSError) as exc:
+                    except (RuntimeError, OSError, ValueError) as exc:
                         lines = [x for x in str(exc).splitlines() if x.strip()]
                         figs[who] = (f"failed: {lines[0]} ... {lines[-1]}", "")
             for who in ("ours", "PX4"):

@@ -266,6 +266,11 @@ def fly_px4_cascade(
                 break
             if time.monotonic() > deadline:
                 raise RuntimeError("the PX4 cascade flight did not finish in time")
+            hb = s.telem.heartbeat
+            flying = hb is not None and hb.armed and offboard.is_offboard("px4", hb.custom_mode)
+            if hb is not None and now - law.anchor.t0_s > 3.0 and not flying:
+                mode = offboard.mode_name("px4", hb.custom_mode)
+                raise RuntimeError(f"PX4 left the flight (armed {hb.armed}, mode {mode})")
         s.on_pass = None
         offboard.land(s, "px4")
         deadline = time.monotonic() + 60.0
@@ -322,6 +327,9 @@ def ulog_figures(flight: Flight) -> Figures:
     w0, w1 = (w + flight.anchor.t0_s + flight.takeoff_s for w in flight.window_s)
     sel = (te >= w0) & (te <= w1)
     t_px4 = te[sel]
+    if not sel.any():
+        nan = math.nan
+        return Figures(nan, nan, nan, nan, 0)
     ref = flight.reference_ned(t_px4)
     est_at = pe[sel]
     tru_at = np.stack([np.interp(t_px4, tt, pt[:, i]) for i in range(3)], axis=1) + offset

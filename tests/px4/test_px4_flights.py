@@ -3,7 +3,7 @@ over UDP) flies four routes, each on a fresh PX4 instance; the verdict comes fro
 
 Skipped, with the reason, where ``../shared/peers/px4-sitl`` is absent. PX4 runs at 2× real
 time, one flight after the other (instances 0–2, each in its own working directory, stopped by
-its pid), PX4 and the bridge at nice −5 where permitted: about 2 min on 2 cores. Two at once
+its pid), PX4 and the bridge at nice −10 where permitted: about 2 min on 2 cores. Two at once
 took 1.2 min but doubled the load, and a loaded 2-core machine stalls the control loop, which
 the bridge rightly treats as a fault.
 
@@ -32,8 +32,8 @@ pytestmark = [
 
 SPEED = 2.0
 #: PX4 and the bridge are real-time processes that cannot run in lockstep: where permitted they
-#: run at nice −5, so that other jobs on a shared machine do not stall them (tests/px4/sitl.py)
-NICE = -5
+#: run at nice −10, so that other jobs on a shared machine do not stall them (tests/px4/sitl.py)
+NICE = -10
 #: SIH's defaults (SIH_MASS 1 kg, 4 rotors of SIH_T_MAX 5 N), PX4's gravity
 PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)
 GUARD_M = {"hover": 0.25, "paper": 0.35, "waypoints": 0.35, "lissajous": 0.50}
