@@ -23,7 +23,7 @@ from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.trajectory import paper_trajectory
 
 pytestmark = pytest.mark.e2e
-SPEED = 4.0
+SPEED = 2.0  # free-running on purpose (timing): at 4x a loaded machine stalls the shared GIL
 
 
 def _after(mock: SitlMock, sim_s: float, action) -> threading.Thread:  # type: ignore[no-untyped-def]
