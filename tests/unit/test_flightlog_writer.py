@@ -83,8 +83,12 @@ def test_write_errors_are_counted_never_raised_to_the_loop(
     def full_disk(fd: int) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
+    class OsWithAFullDisk:  # for flightlog's eyes only: the real os module stays as it is
+        def __getattr__(self, name: str) -> object:
+            return full_disk if name == "fsync" else getattr(os, name)
+
     w = FlightLogWriter(tmp_path / "flight.npz", {}, chunk_rows=4, poll_s=0.01)
-    monkeypatch.setattr(flightlog.os, "fsync", full_disk)
+    monkeypatch.setattr(flightlog, "os", OsWithAFullDisk())
     for i in range(10):
         w.append(_row(i))  # must not raise
     w.close()  # the export itself does not fsync: it succeeds with what was written

@@ -13,6 +13,7 @@ PlotJuggler open.
 from __future__ import annotations
 
 import collections
+import errno
 import logging
 import select
 import socket
@@ -52,9 +53,18 @@ class UdpIn:
 
     def __init__(self, host: str, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        # No SO_REUSEADDR: on Linux it lets a second UDP socket bind the same port, and a second
+        # bridge would then take over the vehicle. One bridge per link: the second bind fails.
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind((host, port))
+        try:
+            self.sock.bind((host, port))
+        except OSError as exc:
+            self.sock.close()
+            if exc.errno == errno.EADDRINUSE:
+                raise LinkError(
+                    f"port {port} already in use by another process (another vt-offboard?)"
+                ) from exc
+            raise
         self.sock.setblocking(False)
         self.peer: Address | None = None
         self.pinned: Address | None = None
@@ -143,7 +153,10 @@ class Serial:
         try:
             import serial  # type: ignore[import-untyped]  # noqa: PLC0415 (optional dependency)
         except ImportError as exc:
-            raise LinkError("serial links need pyserial: pip install pyserial") from exc
+            raise ConfigError(
+                f"serial link {device}: needs pyserial, which vt-offboard does not install: "
+                "pip install pyserial"
+            ) from exc
         self.port = serial.Serial(device, baud, timeout=0)
 
     def send(self, data: bytes) -> None:
@@ -161,21 +174,30 @@ class Serial:
         self.port.close()
 
 
+def _host_port(connection: str, lowest: int) -> tuple[str, int]:
+    """``KIND:HOST:PORT`` → (host, port), the port in ``lowest..65535``; ValueError otherwise."""
+    host, port_text = connection.split(":", 1)[1].rsplit(":", 1)
+    port = int(port_text)
+    if not lowest <= port <= 65535:
+        raise ValueError(f"port {port} out of range ({lowest}..65535)")
+    return host, port
+
+
 def open_transport(connection: str) -> Transport:
     """A transport from a pymavlink-style connection string (see the module docstring)."""
     try:
         if connection.startswith(("udpin:", "udp:")):
-            host, port = connection.split(":", 1)[1].rsplit(":", 1)
-            return UdpIn(host or "0.0.0.0", int(port))
+            host, port = _host_port(connection, 0)
+            return UdpIn(host or "0.0.0.0", port)
         if connection.startswith("udpout:"):
-            host, port = connection.split(":", 1)[1].rsplit(":", 1)
-            return UdpOut(host, int(port))
+            return UdpOut(*_host_port(connection, 1))
         if connection.startswith("tcp:"):
-            host, port = connection.split(":", 1)[1].rsplit(":", 1)
-            return Tcp(host, int(port))
+            return Tcp(*_host_port(connection, 1))
         if connection.startswith(("/dev/", "COM")):
             device, _, baud = connection.partition(",")
             return Serial(device, int(baud or 57600))
+    except (ConfigError, LinkError):
+        raise
     except ValueError as exc:
         raise ConfigError(f"malformed connection string {connection!r}: {exc}") from exc
     except OSError as exc:

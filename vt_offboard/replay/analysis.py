@@ -12,11 +12,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vt_offboard.control import LawOutputBatch, VectorThrustController
+from vt_offboard.errors import UnknownLogFormat
 from vt_offboard.frames import body_rates_command_frd_batch, ned_to_enu, paper_attitude_batch
 from vt_offboard.replay.readers import FlightData, Topic
 from vt_offboard.trajectory import Trajectory
 
 Array = NDArray[np.float64]
+#: resampled samples at most: 5.5 h at the default 50 Hz; each takes about 1 kB of arrays, and
+#: ``--rate-hz 1e5`` on a long log once took 2.9 GB
+MAX_SAMPLES = 1_000_000
+
+
+class NotReplayable(UnknownLogFormat):
+    """The log was read but holds too little to replay (no attitude or position, no overlap,
+    no law rows), or would need too many samples: exit 2 with the reason."""
 
 
 @dataclass
@@ -69,6 +78,8 @@ def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
     assert lg is not None
     c = lg.columns
     rows = np.isfinite(c["T"]) if "T" in c else np.zeros(len(lg), bool)
+    if not rows.any():
+        raise NotReplayable(f"{data.path}: no cycle of the law in this log: nothing to replay")
     vec = lg.vec
     law = ctrl.evaluate_batch(
         vec("p")[rows],
@@ -107,22 +118,34 @@ def foreign_replay(
     trajectory: Trajectory | None = None,
 ) -> Replay:
     """A foreign log: resample, build the paper state, a reference, and evaluate the law."""
-    if data.attitude is None or data.position is None:
-        raise ValueError("replay needs attitude and position samples")
-    t0 = max(data.attitude.t_s.min(), data.position.t_s.min())
-    t1 = min(data.attitude.t_s.max(), data.position.t_s.max())
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz}")
+    att, pos_topic = data.attitude, data.position
+    if att is None or pos_topic is None or not len(att) or not len(pos_topic):
+        missing = [k for k, v in (("attitude", att), ("position", pos_topic)) if not v]
+        raise NotReplayable(
+            f"{data.path}: no {' and no '.join(missing)} samples in this {data.fmt} log: "
+            "nothing to replay"
+        )
+    t0 = max(np.nanmin(att.t_s), np.nanmin(pos_topic.t_s))
+    t1 = min(np.nanmax(att.t_s), np.nanmax(pos_topic.t_s))
     if not t1 > t0:
-        raise ValueError("attitude and position samples do not overlap in time")
+        raise NotReplayable(f"{data.path}: attitude and position samples do not overlap in time")
+    if (t1 - t0) * rate_hz > MAX_SAMPLES:
+        raise NotReplayable(
+            f"{data.path}: {t1 - t0:.0f} s at --rate-hz {rate_hz:g} would be "
+            f"{(t1 - t0) * rate_hz:.3g} samples (at most {MAX_SAMPLES:.0e}): lower --rate-hz"
+        )
     t = np.arange(t0, t1, 1.0 / rate_hz)
     notes: list[str] = []
-    q = _interp_quaternion(t, data.attitude)
+    q = _interp_quaternion(t, att)
     if data.rates is not None:
         rates = _interp(t, data.rates, "rates_frd")
     else:
         rates = np.zeros((len(t), 3))
         notes.append("body rates unknown: the law is evaluated with ω = 0 (τ^cl and V_x affected)")
-    pos_ned = _interp(t, data.position, "position_ned")
-    vel_ned = _interp(t, data.position, "velocity_ned")
+    pos_ned = _interp(t, pos_topic, "position_ned")
+    vel_ned = _interp(t, pos_topic, "velocity_ned")
     n, omega, R = paper_attitude_batch(q, rates)
     pos = ned_to_enu(pos_ned)
     vel = ned_to_enu(vel_ned)

@@ -56,7 +56,13 @@ class FlightData:
 
 
 def detect_format(path: Path) -> str:
-    """``own``, ``tlog``, ``ulog`` or ``bin`` from the first bytes; UnknownLogFormat otherwise."""
+    """``own``, ``tlog``, ``ulog`` or ``bin`` from the first bytes; UnknownLogFormat otherwise.
+    A directory (or a ``flight.npz`` that a crash never wrote) is ours when it holds our chunks."""
+    if path.is_dir() or not path.exists():
+        if is_flight_log(path):
+            return "own"
+        if path.is_dir():
+            raise UnknownLogFormat(f"{path}: a directory without a vt-offboard flight log")
     try:
         with open(path, "rb") as fh:
             head = fh.read(64)
@@ -65,9 +71,7 @@ def detect_format(path: Path) -> str:
     if head.startswith(b"ULog"):
         return "ulog"
     if head.startswith(b"PK\x03\x04"):
-        if is_flight_log(path):
-            return "own"
-        raise UnknownLogFormat(f"{path}: a zip/npz file but not a vt-offboard flight log")
+        return "own"  # the reader says why when it is not one of ours (or truncated)
     if len(head) >= 3 and head[0] == 0xA3 and head[1] == 0x95:
         return "bin"
     if len(head) >= 9 and head[8] in (0xFD, 0xFE):
@@ -103,6 +107,9 @@ def read_own(path: Path) -> FlightData:
     lg = read_flight_log(path)
     c = lg.columns
     d = FlightData("own", path, own=lg)
+    d.notes.extend(lg.meta.get("log_notes", []))
+    if "t_s" not in c:
+        raise UnknownLogFormat(f"{path}: a vt-offboard log without its time column t_s")
     t = c["t_s"]
     if "qw" in c and np.isfinite(c["qw"]).any():
         d.attitude = Topic(t, {"q_wxyz": np.column_stack([c["qw"], c["qx"], c["qy"], c["qz"]])})

@@ -6,6 +6,7 @@ import base64
 import html
 import json
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -14,11 +15,14 @@ from typing import Any
 import numpy as np
 
 from vt_offboard.control import VectorThrustController
+from vt_offboard.errors import ConfigError
 from vt_offboard.replay.analysis import Replay, foreign_replay, metrics, own_replay
 from vt_offboard.replay.readers import FlightData, read_log
 from vt_offboard.trajectory import Trajectory
 
 log = logging.getLogger("vt_offboard.replay")
+#: resampling faster than any autopilot's telemetry only multiplies the samples
+MAX_RATE_HZ = 1000.0
 
 
 def _stage(msg: str, t0: float) -> None:
@@ -246,6 +250,8 @@ def run_replay(args: Any) -> int:
     from vt_offboard.cli import _law_settings, _trajectory_settings, law_options_given  # noqa: PLC0415
     from vt_offboard.config import build_controller, build_trajectory  # noqa: PLC0415
 
+    if not (math.isfinite(args.rate_hz) and 0 < args.rate_hz <= MAX_RATE_HZ):
+        raise ConfigError(f"--rate-hz must be in (0, {MAX_RATE_HZ:g}] Hz, got {args.rate_hz:g}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ctrl = None
