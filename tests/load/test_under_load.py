@@ -5,7 +5,8 @@ its deadline), then:
 - the same lockstep flight, quiet and loaded: identical numbers (the flight log's tracking error
   and the mock's ground truth, to 1e-9), zero lockstep misses;
 - the README's main command, ``vt-offboard demo`` (the mock in its own process, free-running at
-  2× real time): it completes, lands, keeps RMS < 5 cm and falls back never. The mock slows its
+  2× real time; the ideal vehicle under the paper's gains, so that the figure is about time):
+  it completes, lands, keeps RMS < 5 cm and falls back never. The mock slows its
   clock when it cannot keep up (its real-time factor is printed) instead of skipping ahead.
 """
 
@@ -92,8 +93,12 @@ def test_free_running_demo_under_load_lands_and_tracks(tmp_path: Path, cpu_hog: 
             str(out),
             "--duration",
             "10",
+            # the ideal vehicle under the paper's gains: the mock's PX4 SIH vehicle has its own
+            # figures (drag, EKF-like errors); this checks time, not the vehicle model
             "--mock-vehicle",
             "ideal",
+            "--preset",
+            "paper",
         ],
         capture_output=True,
         text=True,
