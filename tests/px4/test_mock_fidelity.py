@@ -56,6 +56,8 @@ from pyulog import ULog  # type: ignore[import-untyped]
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
 from tests.px4.sitl import px4_missing_reason, start_px4
+from vt_offboard.cli import main
+from vt_offboard.flightlog import read_flight_log
 
 Command = tuple[float, tuple[float, float, float]]  # (thrust 0..1, FRD body rates rad/s)
 
@@ -376,3 +378,45 @@ def test_mock_responds_to_a_recorded_rate_sequence_as_px4_sih_does(tmp_path: Pat
     assert d["climb_height_px4"] > 1.0, report
     rel = abs(d["climb_height_mock"] - d["climb_height_px4"]) / d["climb_height_px4"]
     assert rel < HEIGHT_REL, report
+
+
+def _fly_hover_rms_m(connect: str, log_dir: Path, *extra: str) -> float:
+    """``vt-offboard fly --trajectory hover`` for 15 s at its defaults; the RMS tracking error
+    against the reported estimate from its flight log."""
+    rc = main(
+        [
+            "fly",
+            "--connect",
+            connect,
+            "--arm",
+            "--trajectory",
+            "hover",
+            "--duration",
+            "15",
+            "--stale-s",  # a busy machine can stall the loop; PX4's own loss timeout is 1 s
+            "1.0",
+            "--log",
+            str(log_dir),
+            *extra,
+        ]
+    )
+    assert rc == 0, f"the flight on {connect} did not complete (exit {rc})"
+    return float(read_flight_log(log_dir / "flight.npz").meta["report"]["rms_error_m"])
+
+
+@pytest.mark.skipif(px4_missing_reason() is not None, reason=px4_missing_reason() or "")
+def test_the_bridge_tracks_the_mock_about_as_well_as_px4(tmp_path: Path) -> None:
+    """The bridge's hover tracking error on the mock at its defaults is within a factor of 2.5
+    of its error on PX4 SIH (against each one's reported estimate, the bridge's defaults): the
+    mock no longer flatters the law. Measured: 15.3 cm on the mock (lockstep, the same every
+    run), 13.7–22.9 cm on PX4 at 1x on a loaded machine; the former mock gave about 1 cm, 10–20x
+    better than PX4. The paper preset measured alike: 108 cm on the mock, 107 cm on PX4."""
+    with start_px4(tmp_path / "px4", instance=6, speed=1.0, tries=4) as px4:
+        rms_px4 = _fly_hover_rms_m(px4.connect, tmp_path / "log_px4")
+    cfg = MockConfig(bind=("127.0.0.1", 0), target=None, speedup=2.0, lockstep=True)
+    with SitlMock(cfg) as mock:
+        host, port = mock.address
+        rms_mock = _fly_hover_rms_m(f"udpout:{host}:{port}", tmp_path / "log_mock", "--lockstep")
+    report = f"hover RMS: mock {rms_mock * 100:.1f} cm, PX4 {rms_px4 * 100:.1f} cm"
+    assert rms_px4 > 0.01, report
+    assert 0.4 < rms_mock / rms_px4 < 2.5, report
