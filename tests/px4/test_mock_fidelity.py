@@ -409,8 +409,9 @@ def test_the_bridge_tracks_the_mock_about_as_well_as_px4(tmp_path: Path) -> None
     """The bridge's hover tracking error on the mock at its defaults is within a factor of 2.5
     of its error on PX4 SIH (against each one's reported estimate, the bridge's defaults): the
     mock no longer flatters the law. Measured: 15.3 cm on the mock (lockstep, the same every
-    run), 13.7–22.9 cm on PX4 at 1x on a loaded machine; the former mock gave about 1 cm, 10–20x
-    better than PX4. The paper preset measured alike: 108 cm on the mock, 107 cm on PX4."""
+    run), 13.7–22.9 cm on PX4 at 1x on a loaded machine. With the paper preset: 108 cm on the
+    mock, 107 cm on PX4, and 0.5 cm on ``MockConfig.ideal()`` (the former mock's behaviour, 200x
+    better than PX4)."""
     with start_px4(tmp_path / "px4", instance=6, speed=1.0, tries=4) as px4:
         rms_px4 = _fly_hover_rms_m(px4.connect, tmp_path / "log_px4")
     cfg = MockConfig(bind=("127.0.0.1", 0), target=None, speedup=2.0, lockstep=True)
