@@ -145,9 +145,39 @@ def test_command_drops_the_component_of_omega_along_n() -> None:
 def test_yaw_conversions_and_wrap() -> None:
     assert yaw_enu_from_ned(0.0) == pytest.approx(math.pi / 2)  # north is +90° from east
     assert yaw_enu_from_ned(math.pi / 2) == pytest.approx(0.0)  # east
+    # arrays: north, east, south-west (π/2 + 3π/4 = 5π/4 → −3π/4, wrapped)
+    np.testing.assert_allclose(
+        yaw_enu_from_ned(np.array([0.0, math.pi / 2, -0.75 * math.pi])),
+        [math.pi / 2, 0.0, -0.75 * math.pi],
+        atol=1e-12,
+    )
     assert wrap_pi(3 * math.pi) == pytest.approx(math.pi)
     assert wrap_pi(-3.5 * math.pi) == pytest.approx(0.5 * math.pi)
     np.testing.assert_allclose(wrap_pi(np.array([4.0, -4.0])), [4 - 2 * math.pi, -4 + 2 * math.pi])
+
+
+def test_paper_attitude_agrees_with_quaternion_algebra() -> None:
+    """n = −(q e3 q*) and ω_world = q Ω_frd q* (NED, then (N, E, D) → (E, N, −D)), ω = Π(n) ω_world,
+    at random attitudes and rates: every term of paper_attitude (and of its batch form)."""
+    from vt_offboard.frames import paper_attitude_batch
+
+    rng = np.random.default_rng(7)
+    qs, rates = rng.normal(size=(25, 4)), rng.normal(size=(25, 3))
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    n_b, w_b, _ = paper_attitude_batch(qs, rates)
+    for k, (q, rate) in enumerate(zip(qs, rates, strict=True)):
+        n = _n_enu_by_hand(q)
+        w_ned = _qrot(q, rate)
+        w_world = np.array([w_ned[1], w_ned[0], -w_ned[2]])
+        omega = w_world - n * (n @ w_world)
+        att = paper_attitude(q, rate)
+        np.testing.assert_allclose(att.n, n, atol=1e-12)
+        np.testing.assert_allclose(att.omega_world, w_world, atol=1e-12)
+        np.testing.assert_allclose(att.omega, omega, atol=1e-12)
+        np.testing.assert_allclose(n_b[k], n, atol=1e-12)
+        np.testing.assert_allclose(w_b[k], omega, atol=1e-12)
+        fwd_ned = _qrot(q, np.array([1.0, 0.0, 0.0]))  # heading of body x, ENU: atan2(N, E)
+        assert att.yaw == pytest.approx(math.atan2(fwd_ned[0], fwd_ned[1]), abs=1e-12)
 
 
 def test_rotations_agree_with_quaternion_algebra() -> None:
@@ -168,6 +198,7 @@ def test_rotations_agree_with_quaternion_algebra() -> None:
             _axis_angle([1, 0, 0], roll),
         )
         np.testing.assert_allclose(q_wxyz_from_euler_ned(roll, pitch, yaw), q_zyx, atol=1e-12)
+        assert yaw_ned_from_q(q_zyx) == pytest.approx(yaw, abs=1e-12)  # |pitch| < π/2
 
 
 # -- hand-worked rotations, every component ------------------------------------------------------
