@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -20,9 +21,12 @@ from sitl_mock.vehicle import VehicleConfigError, VehicleParams
 def _hostport(text: str) -> tuple[str, int]:
     host, _, port = text.rpartition(":")
     try:
-        return host or "127.0.0.1", int(port)
+        number = int(port)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from exc
+    if not 0 <= number <= 65535:
+        raise argparse.ArgumentTypeError(f"port {number} out of range (0..65535) in {text!r}")
+    return host or "127.0.0.1", number
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -120,6 +124,13 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sitl-mock``."""
     args = parser().parse_args(argv)
+    if not (math.isfinite(args.duration) and args.duration >= 0):
+        print(
+            f"sitl-mock: --duration must be a finite number of seconds ≥ 0 (0: until Ctrl-C), "
+            f"got {args.duration:g}",
+            file=sys.stderr,
+        )
+        return 2
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s"
     )

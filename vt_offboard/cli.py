@@ -315,6 +315,8 @@ def _trajectory_settings(args: argparse.Namespace, default: str = "paper") -> di
         name = name[0]
     if name not in TRAJECTORIES:
         raise ConfigError(f"unknown trajectory {name!r}; choose one of {', '.join(TRAJECTORIES)}")
+    if name == "waypoints" and waypoints:
+        _check_text_file(waypoints, "waypoint file")
     return {
         "name": name,
         "waypoints_file": waypoints,
@@ -323,6 +325,50 @@ def _trajectory_settings(args: argparse.Namespace, default: str = "paper") -> di
         "period_s": args.period,
         "speed_m_s": args.speed,
     }
+
+
+def _check_text_file(path: str, what: str) -> None:
+    """A file the user named must exist and be text: ConfigError (exit 2) with the reason."""
+    try:
+        Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {path}: not a text file (byte {exc.start}: not UTF-8)") from exc
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror or exc})") from exc
+
+
+#: the longest simulation (s of simulated time): 720 000 RK4 steps at the default 5 ms
+MAX_SIMULATE_S = 3600.0
+#: the longest flight (s): far beyond any battery; the log's space check bounds it further
+MAX_FLY_S = 86400.0
+
+
+def _check_simulation(args: argparse.Namespace, ctrl: Any, traj: Any) -> None:
+    """What a simulation cannot run with, refused before it starts (exit 2): a duration that is
+    not finite or too long, and a route that leaves assumption (2)'s box B(g e3, r)
+    horizontally (|p̈_d,x|, |p̈_d,y| ≤ r_xy of --g-box) or asks vertically for more than (9)
+    leaves (|p̈_d,z| < g − u∞_z: the thrust never has to vanish)."""
+    d = args.duration
+    if not (math.isfinite(d) and 0 < d <= MAX_SIMULATE_S):
+        raise ConfigError(f"--duration must be in (0, {MAX_SIMULATE_S:g}] s, got {d:g}")
+    t = np.linspace(0.0, d, max(2, int(d / 0.01) + 1))
+    acc = traj.sample(t).acceleration
+    r_xy, _ = ctrl.g_box
+    room_z = ctrl.g - ctrl.law.u_inf[1]
+    if not np.isfinite(acc).all():
+        raise ConfigError("the route is not finite along the simulation")
+    a_xy, a_z = float(np.abs(acc[:, :2]).max()), float(np.abs(acc[:, 2]).max())
+    if a_xy > r_xy * (1 + 1e-9) + 1e-12:
+        raise ConfigError(
+            f"the route breaks assumption (2): it accelerates at up to {a_xy:.3g} m/s² "
+            f"horizontally, beyond r_xy = {r_xy:g} m/s² (--g-box); slow it down (--period, "
+            "--radius, --speed)"
+        )
+    if not a_z < room_z:
+        raise ConfigError(
+            f"the route accelerates at up to {a_z:.3g} m/s² vertically: assumption (9) leaves "
+            f"g − u∞_z = {room_z:.3g} m/s²; slow it down (--period, --speed)"
+        )
 
 
 def _controller_from(args: argparse.Namespace):  # type: ignore[no-untyped-def]
@@ -345,6 +391,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     ctrl = _controller_from(args)
     tsettings = _trajectory_settings(args)
     traj = build_trajectory(**tsettings)
+    _check_simulation(args, ctrl, traj)
     tilt, az = (math.radians(x) for x in parse_floats(args.initial_tilt, 2, "--initial-tilt"))
     n0 = (math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt))
     init = InitialState(
@@ -644,6 +691,8 @@ def _print_report(rep: Any) -> None:
 def _run_bridge(args: argparse.Namespace, connect: str | None = None) -> Any:
     from vt_offboard.bridge import Bridge  # noqa: PLC0415
 
+    if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_FLY_S):
+        raise ConfigError(f"--duration must be in (0, {MAX_FLY_S:g}] s, got {args.duration:g}")
     cfg = _fly_config(args, connect)
     law = _law_settings(args)
     tsettings = _trajectory_settings(args)
@@ -722,7 +771,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     ]
     mock_args += ["--lockstep"] if args.lockstep else []
     mock_args += ["--ideal"] if args.mock_vehicle == "ideal" else []
-    out = Path(args.log_dir)
     clock = "lockstep" if args.lockstep else f"{args.speedup:g}x real time"
     print(
         f"demo: sitl_mock ({args.autopilot}, {args.mock_vehicle} vehicle, {clock}) in its own "
@@ -754,6 +802,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from vt_offboard.flightlog import read_flight_log  # noqa: PLC0415
     from vt_offboard.plots import plot_flight  # noqa: PLC0415
 
+    out = Path(rep.log_path).parent  # --out, or --out-2 … when --out held a flight already
     paths = plot_flight(read_flight_log(Path(rep.log_path)), out)
     print("  plots: " + ", ".join(str(p) for p in paths))
     return EXIT_OK
@@ -790,18 +839,58 @@ def _load_toml_defaults(ap: argparse.ArgumentParser, argv: Sequence[str] | None)
         for opt in action.option_strings:
             if opt.startswith("--"):
                 keys[opt[2:].replace("-", "_")] = action.dest
+    actions = {a.dest: a for a in parser._actions}
     defaults: dict[str, Any] = {}
     for key, value in data.items():
         dest = keys.get(key.replace("-", "_"))
         if dest is None or dest in ("config", "help"):
             raise ConfigError(f"{known.config}: unknown setting {key!r} for '{command}'")
-        if dest == "trajectory":
-            defaults[dest] = [value] if isinstance(value, str) else [str(v) for v in value]
-        elif isinstance(value, list):  # gains_xy = [0.5, 0.5, 0.5, 0.5] → "0.5,0.5,0.5,0.5"
-            defaults[dest] = ",".join(map(str, value))
-        else:
-            defaults[dest] = value
+        defaults[dest] = _toml_value(known.config, key, value, actions[dest])
     parser.set_defaults(**defaults)
+
+
+def _toml_value(path: str, key: str, value: Any, action: argparse.Action) -> Any:
+    """A TOML value checked against its option's type, as the command line would check it.
+
+    argparse converts only string defaults, so a TOML ``arm = "false"`` (a non-empty string)
+    would arm and ``duration = true`` would fly 1 s: flags take TOML booleans only, numbers
+    take numbers (not booleans), and every value goes through the option's own type and
+    choices."""
+    where = f"{path}: {key}"
+    if isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if action.dest == "trajectory":
+        items = [value] if isinstance(value, str) else value
+        if not (isinstance(items, list) and items and all(isinstance(v, str) for v in items)):
+            raise ConfigError(f'{where} must be a name or ["name", "FILE"], got {value!r}')
+        return items
+    if isinstance(value, bool | dict):
+        raise ConfigError(f"{where}: expected a {_kind(action)}, got {value!r}")
+    if isinstance(value, list):  # gains_xy = [0.5, 0.5, 0.5, 0.5] → "0.5,0.5,0.5,0.5"
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+            raise ConfigError(f"{where}: expected numbers, got {value!r}")
+        value = ",".join(map(str, value))
+    elif action.type in (float, int) and isinstance(value, str):
+        raise ConfigError(f"{where}: expected a {_kind(action)}, got the string {value!r}")
+    conv = action.type
+    if conv is None and not isinstance(value, str):
+        what = action.metavar or action.dest.upper()
+        raise ConfigError(f"{where}: expected text like {what!r}, got {value!r}")
+    try:
+        out = conv(value if isinstance(value, str) else str(value)) if callable(conv) else value
+    except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+    if action.choices is not None and out not in action.choices:
+        raise ConfigError(f"{where} must be one of {', '.join(map(str, action.choices))}")
+    return out
+
+
+def _kind(action: argparse.Action) -> str:
+    if action.type is float:
+        return "number"
+    return "whole number" if action.type is int else "value"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

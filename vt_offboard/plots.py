@@ -70,12 +70,51 @@ def plot_fig2(run: SimResult, path: Path, title: str = "") -> Path:
     return path
 
 
+#: decades a log-scale panel spans at most, down from its largest value
+LOG_DECADES = 8.0
+
+
+def log_range(x: Array, decades: float = LOG_DECADES) -> tuple[float, float]:
+    """A readable log-scale range for ``x``: from its largest finite positive value (×1.5) down
+    at most ``decades`` decades, and not below the smallest positive value (÷1.5); the largest
+    value itself is taken above the 99.9th percentile only within 2 decades of it, so that a few
+    outliers (a fallback cycle's 1e13) do not squeeze the flight into one pixel."""
+    pos = x[np.isfinite(x) & (x > 0)]
+    if not len(pos):
+        return 1e-3, 1.0
+    top = float(pos.max())
+    p999 = float(np.percentile(pos, 99.9, method="lower"))  # a sample, not an interpolation
+    top = min(top, p999 * 100.0)
+    lo = max(float(pos.min()), top * 10.0 ** (-decades))
+    return lo / 1.5, top * 1.5
+
+
+def _semilogy_clipped(ax: Axes, t: Array, x: Array, **kw: object) -> None:
+    """``x`` on a log scale within :func:`log_range`; values outside are drawn at the edge and
+    the title says how many."""
+    lo, hi = log_range(x)
+    ax.semilogy(t, np.clip(np.nan_to_num(x, nan=lo, neginf=lo, posinf=hi), lo, hi), **kw)
+    ax.set_ylim(lo, hi)
+    out = int(np.sum(np.isfinite(x) & ((x < lo) | (x > hi))))
+    if out:
+        ax.text(
+            0.99,
+            0.97,
+            f"{out} samples outside [{lo:.1e}, {hi:.1e}] drawn at the edge",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=7,
+        )
+
+
 def plot_lyapunov(run: SimResult, path: Path) -> Path:
-    """``V_x`` (log scale), ``W_x`` and ``ξ`` against time."""
+    """``V_x`` (log scale), ``W_x`` and ``ξ`` against time; the log scales span at most
+    :data:`LOG_DECADES` decades (:func:`log_range`)."""
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-    axes[0].semilogy(run.t, np.maximum(run.V, 1e-300))
+    _semilogy_clipped(axes[0], run.t, run.V)
     axes[0].set_title("$V_x$ (32), log scale")
-    axes[1].semilogy(run.t, np.maximum(run.W, 1e-300), color="tab:red")
+    _semilogy_clipped(axes[1], run.t, run.W, color="tab:red")
     axes[1].set_title("$W_x = -dV_x/dt$ (32), log scale")
     axes[2].plot(run.t, run.xi, color="tab:purple")
     axes[2].set_title("ξ = 1 − nᵀn_cl (22)")

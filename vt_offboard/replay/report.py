@@ -208,29 +208,60 @@ def _shade_modes(ax: Any, modes: list[tuple[float, str]], t: np.ndarray) -> None
         ax.text(max(t0, t[0]), ax.get_ylim()[1], name, fontsize=6, va="top")
 
 
+def _cell(v: Any) -> str:
+    """One value of the metrics as HTML: numbers to 4 significant digits, a dict as a nested
+    table, a list of numbers comma-separated, a list of records as a table."""
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, dict):
+        return "<table class='inner'>" + _rows(v) + "</table>"
+    if isinstance(v, list | tuple):
+        if v and all(isinstance(x, dict) for x in v):
+            return _records(list(v))
+        return ", ".join(_cell(x) for x in v) if v else "—"
+    return html.escape(str(v))
+
+
+def _rows(m: dict[str, Any]) -> str:
+    return "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{_cell(v)}</td></tr>" for k, v in m.items()
+    )
+
+
+def _records(rows: list[dict[str, Any]]) -> str:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    head = "".join(f"<th>{html.escape(str(k))}</th>" for k in keys)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{_cell(r.get(k))}</td>" for k in keys) + "</tr>" for r in rows
+    )
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
 def html_report(m: dict[str, Any], images: list[Path], out: Path) -> Path:
-    """One self-contained HTML file: the metrics and every figure inlined."""
+    """One self-contained HTML file: the metrics as tables and every figure inlined."""
     parts = [
         "<!doctype html><meta charset='utf-8'><title>vt-offboard replay</title>",
-        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}td{padding:2px 8px}"
-        "img{max-width:100%}pre{background:#f6f6f6;padding:8px}</style>",
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
+        "table{border-collapse:collapse}td,th{padding:2px 8px;text-align:left;"
+        "vertical-align:top;border-bottom:1px solid #ddd}th{font-weight:600}"
+        "table.inner td,table.inner th{border:none;padding:0 6px 0 0;font-weight:normal}"
+        "img{max-width:100%}</style>",
         f"<h1>Replay of {html.escape(Path(m['file']).name)}</h1>",
         "<h2>Metrics</h2><table>",
+        _rows({k: v for k, v in m.items() if k not in ("phases", "notes", "telemetry")}),
+        "</table>",
     ]
-    flat = {k: v for k, v in m.items() if k not in ("phases", "notes", "telemetry")}
-    for k, v in flat.items():
-        parts.append(f"<tr><td>{html.escape(k)}</td><td>{html.escape(json.dumps(v))}</td></tr>")
-    parts.append(
-        "</table><h2>Telemetry</h2><pre>"
-        + html.escape(json.dumps(m["telemetry"], indent=1))
-        + "</pre>"
-    )
+    telemetry = [{"topic": k, **v} for k, v in m["telemetry"].items() if v]
+    if telemetry:
+        parts.append("<h2>Telemetry</h2>" + _records(telemetry))
     if m["phases"]:
-        parts.append(
-            "<h2>Flight phases</h2><pre>"
-            + html.escape(json.dumps(m["phases"], indent=1))
-            + "</pre>"
-        )
+        parts.append("<h2>Flight phases</h2>" + _records(m["phases"]))
     if m["notes"]:
         parts.append(
             "<h2>Notes</h2><ul>"
