@@ -119,7 +119,9 @@ class MockConfig:
     local_origin_offset_ned: tuple[float, float, float] = (0.0, 0.0, -0.3)
     wind: WindConfig = field(default_factory=WindConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    #: Telemetry latency (s): what is reported is the state this long ago.
+    #: Telemetry latency (s): what is reported is the state this long ago. 0 by default: PX4
+    #: SIH's attitude as stamped (time_boot_ms) lags its ground truth by < 10 ms (measured, the
+    #: fidelity flight of tests/px4); its command path adds none measurable either.
     latency_s: float = 0.0
     #: The reported state is an estimate (:mod:`sitl_mock.estimator`); ``EstimatorConfig.off()``
     #: reports the truth.
