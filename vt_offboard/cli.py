@@ -492,7 +492,9 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         "--out",
         dest="log_dir",
         default=None if not demo else "out/demo",
-        help="directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic)",
+        help="directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic); "
+        "never overwritten: when it already holds a flight, DIR-2, DIR-3, … is used; checked "
+        "writable and with room for the flight before anything is sent (exit 2)",
     )
     g.add_argument(
         "--on-exit",

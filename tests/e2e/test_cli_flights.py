@@ -34,7 +34,9 @@ def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:
     cfg = tmp_path / "fly.toml"
     cfg.write_text(
         f'trajectory = ["waypoints", "{route}"]\nduration = 8.0\nrate_hz = 80\nspeed = 0.6\n'
-        f'log = "{tmp_path / "log"}"\narm = true\n'
+        f'log = "{tmp_path / "log"}"\narm = true\nlockstep = true\n'
+        # the ideal mock (no drag, no delay): the paper's gains, not the flight preset's drag
+        'preset = "paper"\n'
     )
     with SitlMock(mock_config(3.0)) as mock:
         host, port = mock.address
