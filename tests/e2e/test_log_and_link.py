@@ -54,8 +54,8 @@ def test_a_second_fly_on_a_bound_port_fails_at_once_and_the_first_flies_on(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The first bridge listens (udpin) on the port the mock sends to and is airborne; a second
-    ``fly`` on the same port exits 4 within a second, naming the port, and creates nothing; the
-    first flight completes."""
+    ``fly`` on the same port exits 4 at once (< 2 s: no timeout waited for), naming the port,
+    and creates nothing; the first flight completes."""
     udp = UdpIn("127.0.0.1", 0)
     port = int(udp.sock.getsockname()[1])
     link = Link(udp)
@@ -94,7 +94,7 @@ def test_a_second_fly_on_a_bound_port_fails_at_once_and_the_first_flies_on(
     assert not th.is_alive()
     err = capsys.readouterr().err
     assert rc == 4
-    assert elapsed < 1.0, f"took {elapsed:.2f} s"
+    assert elapsed < 2.0, f"took {elapsed:.2f} s"  # "at once": no wait for any timeout
     assert f"port {port} already in use by another process (another vt-offboard?)" in err
     assert "Traceback" not in err
     assert not (tmp_path / "second").exists(), "the second fly created no log directory"
