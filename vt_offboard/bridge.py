@@ -27,7 +27,6 @@ from vt_offboard.errors import (
     ConfigError,
     FlightAborted,
     FlightRefused,
-    InvalidStateError,
     LinkTimeout,
 )
 from vt_offboard.flight import Cycle, FlightConfig, FlightLaw
@@ -38,22 +37,16 @@ from vt_offboard.flightlog import (
     estimate_log_bytes,
     prepare_log_dir,
 )
-from vt_offboard.frames import ned_to_enu, q_wxyz_level, yaw_ned_from_q
+from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
+from vt_offboard.pilot import AttitudeTarget, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Trajectory
 
 log = logging.getLogger("vt_offboard.bridge")
-
-TYPE_MASK_RATES = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # 128: body rates + thrust
-TYPE_MASK_ATTITUDE = (
-    mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
-    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
-    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
-)
 
 
 @dataclass(frozen=True)
@@ -155,6 +148,7 @@ class Bridge:
         self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
         self._errors: list[float] = []
         self._err_t: list[float] = []
+        self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self.stop_requested = False
 
@@ -246,6 +240,7 @@ class Bridge:
         lo, hi = fc.hover_bounds
         fc = FlightConfig(**{**asdict(fc), "hover_thrust": float(min(max(hover, lo), hi))})
         self.law = FlightLaw(self.ctrl, self.traj, fc)
+        self.pilot = Pilot(self.law, self.supervisor, kind)
         self._wait_position(s)
         assert s.telem is not None
         hb = s.telem.heartbeat
@@ -256,6 +251,7 @@ class Bridge:
         self._check_route(s)
         if kind == "ardupilot":
             self._guid_options = offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
+            self.pilot.guid_options = self._guid_options
         self._open_log(kind)
         self._prestream(s)
         try:
@@ -503,27 +499,16 @@ class Bridge:
         self._cycle(now, recv_wall if new_att else wall)
 
     def _send_idle(self) -> None:
-        """Pre-stream: level, idle thrust on the ground; level, hover thrust aloft."""
+        """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
         s = self.session
         assert s is not None
         assert s.telem is not None
-        assert self.law is not None
-        e = s.telem.est
+        assert self.pilot is not None
         on_ground = s.landed_state in (0, mavlink.MAV_LANDED_STATE_ON_GROUND)
         hb = s.telem.heartbeat
-        if on_ground or not (hb and hb.armed):
-            self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], np.zeros(3), 0.0)
-        else:
-            self._send_level(float(yaw_ned_from_q(e.q_wxyz)))
+        self._send(self.pilot.prestream(s.telem.est, on_ground, bool(hb and hb.armed)))
 
-    def _send_level(self, yaw_ned: float) -> None:
-        assert self.law is not None
-        assert self.session is not None
-        assert self.session.info is not None
-        thrust = offboard.level_thrust(self.report.autopilot, self._guid_options, self.law.hover)
-        self._send(TYPE_MASK_ATTITUDE, list(q_wxyz_level(yaw_ned)), np.zeros(3), thrust)
-
-    def _send(self, type_mask: int, q: list[float], rates_frd: np.ndarray, thrust: float) -> None:
+    def _send(self, cmd: AttitudeTarget) -> None:
         s = self.session
         assert s is not None
         assert s.info is not None
@@ -536,69 +521,39 @@ class Bridge:
                 t_ms,
                 s.info.system_id,
                 s.info.component_id,
-                type_mask,
-                q,
-                float(rates_frd[0]),
-                float(rates_frd[1]),
-                float(rates_frd[2]),
-                float(thrust),
+                cmd.type_mask,
+                list(cmd.q_wxyz),
+                *cmd.rates_frd,
+                cmd.thrust_norm,
             )
         )
 
     def _cycle(self, now: float, recv_wall: float) -> None:
-        s, law = self.session, self.law
+        """One decision (:meth:`Pilot.decide`), sent; a LAND ends the flight."""
+        s = self.session
         assert s is not None
         assert s.telem is not None
-        assert law is not None
+        assert self.pilot is not None
         e = s.telem.est
-        verdict = self.supervisor.check(e, now)
-        cyc: Cycle | None = None
-        action = verdict.action
-        if action is Action.FLY:
-            try:
-                imu = e.accel_frd if now - e.t_imu_s < 0.2 else None
-                start = self.supervisor.start_enu
-                height = -e.position_ned[2] - (start[2] if start is not None else 0.0)
-                airborne = s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR or height > 0.3
-                # Position streams are slower than attitude: bring the position to the cycle's time
-                # with its velocity (the supervisor bounds the age), or a moving reference would see
-                # a saw-tooth error of v × (sample age).
-                pos_now = e.position_ned + e.velocity_ned * max(0.0, now - e.t_pos_s)
-                cyc = law.step(now, pos_now, e.velocity_ned, e.q_wxyz, e.rates_frd, imu, airborne)
-            except InvalidStateError as exc:
-                verdict = self.supervisor.refuse(str(exc), now)  # counts toward --fallback-s
-                action = verdict.action
-            else:
-                ref_h = float(cyc.p_ref_enu[2]) - (start[2] if start is not None else 0.0)
-                guard = self.supervisor.guard(
-                    float(np.linalg.norm(cyc.p)),
-                    float(height),
-                    float(-e.velocity_ned[2]),
-                    ref_h,
-                    s.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
-                    cyc.t_traj_s,
-                )
-                if guard is not None:
-                    verdict, action = guard, guard.action
-        if action is Action.FLY and cyc is not None:
-            self._send(TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0], cyc.rates_frd, cyc.thrust_norm)
-        elif action is Action.FALLBACK:
-            self._send_level(float(yaw_ned_from_q(e.q_wxyz)))
+        d = self.pilot.decide(e, now, s.landed_state)
+        if d.command is not None:
+            self._send(d.command)
+        if d.action is Action.FALLBACK:
             self.report.fallback_cycles += 1
             if self.report.fallback_cycles == 1 or self.report.fallback_cycles % 50 == 0:
-                log.warning("fallback (level, hover thrust): %s", verdict.reason)
-        else:
-            log.error("abort: %s", verdict.reason)
-            self._abort = verdict.reason
+                log.warning("fallback (level, hover thrust): %s", d.reason)
+        elif d.action is Action.LAND:
+            log.error("abort: %s", d.reason)
+            self._abort = d.reason
             self.phase = "ending"
         sent = time.monotonic()
         self._latencies.append(sent - recv_wall)
         self.report.cycles += 1
+        cyc = d.cycle
         if cyc is not None:
-            err = float(np.linalg.norm(cyc.p))
-            self._errors.append(err)
+            self._errors.append(float(np.linalg.norm(cyc.p)))
             self._err_t.append(cyc.t_traj_s)
-        self._log(now, sent, recv_wall, e, cyc, action, s)
+        self._log(now, sent, recv_wall, e, cyc, d.action, s)
 
     def _log(
         self,

@@ -1,0 +1,149 @@
+"""The safety policy as a table, without sockets: ``Pilot.decide(estimate, now, landed_state)``.
+
+Each row hands the pilot an estimate (NED/FRD, as telemetry gives it) at an autopilot time and
+checks the action, the reason and the command. Hand-worked: at rest on the reference at the
+start of the transfer, ``g(t) = g e3`` and ``u = 0``, so ``T^cl = g`` and the normalised thrust
+is the hover thrust exactly, with zero body rates; a level command at heading ψ is the
+quaternion ``(cos ψ/2, 0, 0, sin ψ/2)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.config import build_controller
+from vt_offboard.errors import InvalidStateError
+from vt_offboard.flight import FlightConfig, FlightLaw
+from vt_offboard.mavlink.telemetry import Estimate
+from vt_offboard.pilot import TYPE_MASK_ATTITUDE, TYPE_MASK_RATES, Pilot
+from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
+from vt_offboard.trajectory import Setpoint
+
+G = 9.80665
+HOVER = 0.49
+IN_AIR, ON_GROUND = mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
+def _pilot(limits: SafetyLimits | None = None, **kw: Any) -> Pilot:
+    law = FlightLaw(
+        build_controller(g=G),
+        Setpoint((0.0, 0.0, 1.0)),
+        FlightConfig(hover_thrust=HOVER, estimate_hover=False),
+    )
+    law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    sup = Supervisor(limits or SafetyLimits())
+    sup.arm_fence(np.zeros(3))
+    return Pilot(law, sup, **kw)
+
+
+def _est(t: float, pos_ned: tuple[float, float, float] = (0.0, 0.0, 0.0), **kw: Any) -> Estimate:
+    e = Estimate()
+    e.t_att_s = e.t_rates_s = kw.get("t_att", t)
+    e.t_pos_s = kw.get("t_pos", t)
+    e.position_ned = np.array(pos_ned, dtype=float)
+    e.q_wxyz = np.array(kw.get("q", (1.0, 0.0, 0.0, 0.0)), dtype=float)
+    return e
+
+
+def test_at_rest_on_the_reference_it_flies_hover_thrust_and_zero_rates() -> None:
+    d = _pilot().decide(_est(0.0), 0.0, ON_GROUND)
+    assert d.action is Action.FLY and d.reason == ""
+    assert d.command is not None and d.command.type_mask == TYPE_MASK_RATES
+    assert d.command.thrust_norm == pytest.approx(HOVER, abs=1e-12)
+    assert d.command.rates_frd == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    assert d.cycle is not None
+
+
+def test_no_attitude_yet_falls_back_to_a_level_hover_command() -> None:
+    e = _est(0.0)
+    e.t_att_s = e.t_rates_s = -math.inf
+    d = _pilot().decide(e, 0.0, ON_GROUND)
+    assert d.action is Action.FALLBACK and d.reason == "no attitude yet"
+    assert d.command is not None and d.command.type_mask == TYPE_MASK_ATTITUDE
+    assert d.command.thrust_norm == HOVER
+    assert d.cycle is None  # the law did not run
+
+
+def test_stale_data_falls_back_and_lands_once_it_lasted_fallback_s() -> None:
+    p = _pilot(SafetyLimits(stale_s=0.2, fallback_s=1.0))
+    assert p.decide(_est(0.0), 0.0, IN_AIR).action is Action.FLY
+    # the position stops at t = 0: 0.2 s later it is stale (0.21 > 0.2)
+    timeline = [(0.19, Action.FLY), (0.21, Action.FALLBACK), (1.0, Action.FALLBACK)]
+    timeline += [(1.20, Action.FALLBACK), (1.22, Action.LAND)]  # fallback since 0.21: 1.01 s
+    for t, want in timeline:
+        d = p.decide(_est(t, t_pos=0.0), t, IN_AIR)
+        assert d.action is want, (t, d)
+    assert "stale position" in d.reason and "for 1.01 s" in d.reason
+    assert d.command is None  # LAND: no setpoint, the bridge hands over
+
+
+def test_fresh_data_ends_a_fallback_and_restarts_its_timer() -> None:
+    p = _pilot(SafetyLimits(stale_s=0.2, fallback_s=1.0))
+    assert p.decide(_est(0.5, t_pos=0.0), 0.5, IN_AIR).action is Action.FALLBACK
+    assert p.decide(_est(0.9), 0.9, IN_AIR).action is Action.FLY
+    # stale again from 1.2 s: 1.0 s later it is still a fallback (not 1.7 s since 0.5)
+    assert p.decide(_est(1.2, t_pos=0.9), 1.2, IN_AIR).action is Action.FALLBACK
+    assert p.decide(_est(2.19, t_pos=0.9), 2.19, IN_AIR).action is Action.FALLBACK
+    assert p.decide(_est(2.21, t_pos=0.9), 2.21, IN_AIR).action is Action.LAND
+
+
+def test_a_tilt_beyond_the_cone_lands_at_once() -> None:
+    a = math.radians(50.0)  # roll 50° about north
+    d = _pilot().decide(_est(0.0, q=(math.cos(a / 2), math.sin(a / 2), 0.0, 0.0)), 0.0, IN_AIR)
+    assert d.action is Action.LAND and "tilt 50.0°" in d.reason
+
+
+def test_leaving_the_geofence_lands_at_once() -> None:
+    d = _pilot(SafetyLimits(fence_xy_m=15.0)).decide(_est(0.0, (16.0, 0.0, -1.0)), 0.0, IN_AIR)
+    # 16 m north is ENU y = +16
+    assert d.action is Action.LAND and "geofence: +0.0, +16.0, +1.0 m" in d.reason
+
+
+def test_a_state_the_law_refuses_falls_back_then_lands_after_fallback_s(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    p = _pilot(SafetyLimits(fallback_s=0.5))
+
+    def refuse(*_a: Any, **_k: Any) -> Any:
+        raise InvalidStateError("ξ ≥ ε")
+
+    monkeypatch.setattr(p.law, "step", refuse)
+    d0 = p.decide(_est(0.0), 0.0, IN_AIR)
+    assert d0.action is Action.FALLBACK and "law refused the state: ξ ≥ ε" in d0.reason
+    assert d0.command is not None and d0.command.type_mask == TYPE_MASK_ATTITUDE
+    assert p.decide(_est(0.49), 0.49, IN_AIR).action is Action.FALLBACK
+    assert p.decide(_est(0.5), 0.5, IN_AIR).action is Action.LAND
+
+
+def test_a_tracking_error_beyond_the_limit_lands() -> None:
+    # 2.5 m east of a reference at the start point, inside the fence: error 2.5 m > 2 m
+    d = _pilot(SafetyLimits(max_error_m=2.0)).decide(_est(0.0, (0.0, 2.5, 0.0)), 0.0, IN_AIR)
+    assert d.action is Action.LAND and "tracking error 2.50 m" in d.reason
+    assert d.cycle is not None  # the law ran: its evaluation is logged
+
+
+@pytest.mark.parametrize(("guid", "thrust"), [(0, 0.5), (8, HOVER), (None, 0.5)])
+def test_ardupilot_level_thrust_follows_guid_options_as_read(
+    guid: int | None, thrust: float
+) -> None:
+    e = _est(0.0)
+    e.t_att_s = e.t_rates_s = -math.inf
+    d = _pilot(autopilot="ardupilot", guid_options=guid).decide(e, 0.0, IN_AIR)
+    assert d.command is not None and d.command.thrust_norm == thrust
+
+
+def test_prestream_idles_on_the_ground_and_holds_level_aloft() -> None:
+    p = _pilot()
+    psi = math.radians(90.0)  # facing east
+    e = _est(0.0, q=(math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)))
+    idle = p.prestream(e, on_ground=True, armed=True)
+    assert idle.thrust_norm == 0.0 and idle.type_mask == TYPE_MASK_RATES
+    aloft = p.prestream(e, on_ground=False, armed=True)
+    assert aloft.type_mask == TYPE_MASK_ATTITUDE and aloft.thrust_norm == HOVER
+    assert aloft.q_wxyz == pytest.approx((math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)))
+    assert p.prestream(e, on_ground=False, armed=False).thrust_norm == 0.0

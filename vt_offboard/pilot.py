@@ -1,0 +1,160 @@
+"""The per-cycle flight decision as one pure step: estimate and time in, a typed command out.
+
+``Pilot.decide(estimate, now, landed_state) -> Decision``, the way a controller is
+``f(state, reference, config) -> command``: it owns the flight law, the safety supervisor and
+the fallback / idle / level policy, and returns one :class:`AttitudeTarget` (what
+SET_ATTITUDE_TARGET carries, NED/FRD) with the action and its reason. It does no I/O and reads
+no clock (time is the autopilot's, handed in), so every safety rule is a socket-free table test.
+The bridge only sequences the session, sends the command, and logs.
+
+Policy, in order (the supervisor's rules, :mod:`vt_offboard.supervisor`):
+1. missing, stale or rejected data → FALLBACK: level attitude at the hover thrust;
+2. the tilt cone, the geofence → LAND at once;
+3. the law (:class:`vt_offboard.flight.FlightLaw`); a state it refuses → FALLBACK;
+4. the in-flight guards on its result (tracking error, ground contact, no lift-off) → LAND;
+5. otherwise FLY: normalised thrust + FRD body rates (type mask 128).
+Every FALLBACK reason shares one timer: lasting ``fallback_s`` it becomes LAND.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.errors import InvalidStateError
+from vt_offboard.flight import Cycle, FlightLaw
+from vt_offboard.frames import q_wxyz_level, yaw_ned_from_q
+from vt_offboard.mavlink.offboard import level_thrust
+from vt_offboard.mavlink.telemetry import Estimate
+from vt_offboard.supervisor import Action, Supervisor, Verdict
+
+#: SET_ATTITUDE_TARGET type masks: body rates + thrust (attitude ignored); attitude + thrust
+TYPE_MASK_RATES = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # 128
+TYPE_MASK_ATTITUDE = (
+    mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+#: a position sample older than this is not brought forward to the cycle's time (s)
+_IMU_FRESH_S = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeTarget:
+    """What one SET_ATTITUDE_TARGET carries: its type mask, the attitude ``q_wxyz`` (body FRD to
+    NED), the body rates (FRD, rad/s) and the normalised thrust (0..1)."""
+
+    type_mask: int
+    q_wxyz: tuple[float, float, float, float]
+    rates_frd: tuple[float, float, float]
+    thrust_norm: float
+
+    @classmethod
+    def rates(cls, rates_frd: np.ndarray, thrust_norm: float) -> AttitudeTarget:
+        """Body rates + thrust (type mask 128): what the law flies."""
+        r = rates_frd
+        return cls(
+            TYPE_MASK_RATES,
+            (1.0, 0.0, 0.0, 0.0),
+            (float(r[0]), float(r[1]), float(r[2])),
+            thrust_norm,
+        )
+
+    @classmethod
+    def level(cls, yaw_ned_rad: float, thrust_norm: float) -> AttitudeTarget:
+        """Level attitude at a heading, rates ignored: the safe command."""
+        q = q_wxyz_level(yaw_ned_rad)
+        return cls(
+            TYPE_MASK_ATTITUDE,
+            (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+            (0.0, 0.0, 0.0),
+            thrust_norm,
+        )
+
+    @classmethod
+    def idle(cls) -> AttitudeTarget:
+        """Zero rates, zero thrust: on the ground."""
+        return cls(TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """One cycle's outcome: the action, the command to send (None for LAND: hand over), why, and
+    the law's evaluation when it ran (for the log)."""
+
+    action: Action
+    command: AttitudeTarget | None
+    reason: str = ""
+    cycle: Cycle | None = None
+
+
+class Pilot:
+    """The flight law + the supervisor + the fallback policy, for one flight.
+
+    ``autopilot`` (``px4`` / ``ardupilot``) and ``guid_options`` (ArduPilot's GUID_OPTIONS as
+    read, None when unknown) decide what thrust holds altitude in a level command
+    (:func:`vt_offboard.mavlink.offboard.level_thrust`)."""
+
+    def __init__(
+        self,
+        law: FlightLaw,
+        supervisor: Supervisor,
+        autopilot: str = "px4",
+        guid_options: int | None = None,
+    ) -> None:
+        self.law = law
+        self.supervisor = supervisor
+        self.autopilot = autopilot
+        self.guid_options = guid_options
+
+    def off(self, est: Estimate) -> AttitudeTarget:
+        """The safe command: level at the current heading, the thrust that holds altitude."""
+        thrust = level_thrust(self.autopilot, self.guid_options, self.law.hover)
+        return AttitudeTarget.level(float(yaw_ned_from_q(est.q_wxyz)), thrust)
+
+    def prestream(self, est: Estimate, on_ground: bool, armed: bool) -> AttitudeTarget:
+        """Before the flight: idle on the ground (or disarmed), the safe command aloft."""
+        if on_ground or not armed:
+            return AttitudeTarget.idle()
+        return self.off(est)
+
+    def decide(self, est: Estimate, now_s: float, landed_state: int) -> Decision:
+        """The decision for the estimate at autopilot time ``now_s`` (s); ``landed_state`` is the
+        autopilot's MAV_LANDED_STATE (0: unknown)."""
+        sup = self.supervisor
+        verdict = sup.check(est, now_s)
+        if verdict.action is not Action.FLY:
+            return self._unsafe(verdict, est)
+        start = sup.start_enu
+        start_up = float(start[2]) if start is not None else 0.0
+        height = -float(est.position_ned[2]) - start_up
+        airborne = landed_state == mavlink.MAV_LANDED_STATE_IN_AIR or height > 0.3
+        imu = est.accel_frd if now_s - est.t_imu_s < _IMU_FRESH_S else None
+        # Position streams are slower than attitude: bring the position to the cycle's time with
+        # its velocity (the supervisor bounds the age), or a moving reference would see a
+        # saw-tooth error of v × (sample age).
+        pos_now = est.position_ned + est.velocity_ned * max(0.0, now_s - est.t_pos_s)
+        try:
+            cyc = self.law.step(
+                now_s, pos_now, est.velocity_ned, est.q_wxyz, est.rates_frd, imu, airborne
+            )
+        except InvalidStateError as exc:
+            return self._unsafe(sup.refuse(str(exc), now_s), est)  # counts toward fallback_s
+        guard = sup.guard(
+            float(np.linalg.norm(cyc.p)),
+            height,
+            -float(est.velocity_ned[2]),
+            float(cyc.p_ref_enu[2]) - start_up,
+            landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
+            cyc.t_traj_s,
+        )
+        if guard is not None:
+            return Decision(guard.action, None, guard.reason, cyc)
+        return Decision(Action.FLY, AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm), "", cyc)
+
+    def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
+        if verdict.action is Action.FALLBACK:
+            return Decision(Action.FALLBACK, self.off(est), verdict.reason)
+        return Decision(Action.LAND, None, verdict.reason)
