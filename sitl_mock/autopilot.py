@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum, StrEnum
 
@@ -113,6 +114,10 @@ class Autopilot:
     #: whatever the vehicle: SIH's true hover is 0.4905). ArduPilot's MOT_THST_HOVER is learnt
     #: in flight (MOT_HOVER_LEARN), so that flavour always reports the true value.
     hover_param_exact: bool = False
+    #: The state the autopilot's own controllers fly on, from the truth (PX4 flies its modes on
+    #: EKF2's estimate; the endpoint hands in its estimator model). None: the truth. The rate
+    #: loop always runs on the gyro (the truth's body rates).
+    estimate: Callable[[BodyState], BodyState] | None = None
     t_s: float = 0.0
     armed: bool = False
     outbox: list[tuple[int, str]] = field(default_factory=list)
@@ -289,8 +294,11 @@ class Autopilot:
         self._capture_hold()
         self.say(SEV_WARNING if reason else SEV_INFO, reason or f"Mode: {mode.name}")
 
+    def _estimated(self, truth: BodyState) -> BodyState:
+        return self.estimate(truth) if self.estimate is not None else truth
+
     def _capture_hold(self) -> None:
-        s = self.state
+        s = self._estimated(self.state)
         self._hold_pos = s.position_ned
         self._hold_yaw = heading(s)
 
@@ -357,6 +365,15 @@ class Autopilot:
         if not self.armed:
             return (0.0, 0.0, 0.0), 0.0
         b = self.mode.behaviour
+        last = self.setpoint
+        rates_only = (
+            b is Behaviour.OFFBOARD
+            and self.flavour is Flavour.PX4
+            and last is not None
+            and bool(last.type_mask & TYPE_MASK_ATTITUDE_IGNORE)
+        )
+        if not rates_only:  # the position and attitude loops fly on the estimate
+            s = self._estimated(s)
         if b is Behaviour.OFFBOARD:
             return self._offboard(dt_s, s)
         if b is Behaviour.LAND:

@@ -374,7 +374,15 @@ class MockEndpoint:
             initial_yaw_rad=math.radians(self.cfg.initial_yaw_deg),
             rate_gains=self.cfg.rate_gains,
             hover_param_exact=self.cfg.hover_param_exact,
+            estimate=self._control_estimate if self.cfg.estimator.enabled else None,
         )
+
+    def _control_estimate(self, truth: BodyState) -> BodyState:
+        """The estimate the autopilot's own loops fly on (now: no telemetry latency), the same
+        estimator model as :meth:`_observed`."""
+        if self._estimator is None:
+            self._estimator = Estimator(self.cfg.estimator, self.cfg.seed)
+        return self._estimator.estimate(self.ap.t_s - self._estimator_origin_s, truth)
 
     # -- the loop -------------------------------------------------------------------------------
     def _run(self) -> None:

@@ -1,0 +1,49 @@
+"""The mock autopilot flies its own modes on the estimate, as PX4 flies them on EKF2's."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from sitl_mock.autopilot import Autopilot
+from sitl_mock.dynamics import BodyState
+from sitl_mock.vehicle import VehicleParams
+
+DT = 0.0025
+
+
+def _run(ap: Autopilot, seconds: float) -> None:
+    for _ in range(round(seconds / DT)):
+        ap.step(DT)
+
+
+def test_hold_holds_the_estimate_so_an_estimate_error_moves_the_truth() -> None:
+    offset_north_m = [0.0]
+
+    def estimate(truth: BodyState) -> BodyState:
+        p = truth.position_ned
+        return replace(truth, position_ned=(p[0] + offset_north_m[0], p[1], p[2]))
+
+    ap = Autopilot(VehicleParams(), estimate=estimate)
+    _run(ap, 1.2)  # the simulated EKF start-up
+    assert ap.arm(True) == 0
+    assert ap.takeoff(3.0) == 0
+    _run(ap, 12.0)  # up, and Hold at the point captured from the estimate (= the truth so far)
+    assert ap.mode.name == "AUTO.LOITER"
+    north0 = ap.state.position_ned[0]
+    assert north0 == pytest.approx(0.0, abs=0.05)
+    offset_north_m[0] = 0.5  # the estimate jumps 0.5 m north of the truth
+    _run(ap, 12.0)
+    # the hold brings the estimate back to the hold point: the truth ends 0.5 m south
+    assert ap.state.position_ned[0] == pytest.approx(north0 - 0.5, abs=0.05)
+    assert estimate(ap.state).position_ned[0] == pytest.approx(north0, abs=0.05)
+
+
+def test_without_an_estimate_the_truth_is_flown() -> None:
+    ap = Autopilot(VehicleParams())
+    _run(ap, 1.2)
+    assert ap.arm(True) == 0
+    assert ap.takeoff(3.0) == 0
+    _run(ap, 12.0)
+    assert -ap.state.position_ned[2] == pytest.approx(3.0, abs=0.15)
