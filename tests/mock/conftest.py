@@ -27,7 +27,8 @@ def make_mock(flavour: Flavour = Flavour.PX4, *, ideal: bool = True, **kw: objec
 def wait_sim(mock: SitlMock, seconds: float) -> None:
     """Wait until ``seconds`` of simulated time have passed."""
     end = mock.sim_time_s + seconds
-    deadline = time.monotonic() + seconds / SPEEDUP * 3 + 2
+    # a guard against a hang, not a speed check: a loaded machine slows the mock's clock down
+    deadline = time.monotonic() + seconds / SPEEDUP * 20 + 10
     while mock.sim_time_s < end:
         if time.monotonic() > deadline:
             raise TimeoutError("the mock's clock does not advance")
@@ -36,7 +37,10 @@ def wait_sim(mock: SitlMock, seconds: float) -> None:
 
 def wait_ready(mock: SitlMock) -> None:
     """Past the simulated estimator start-up (position estimate available)."""
+    deadline = time.monotonic() + 30.0
     while not mock.autopilot.position_valid:
+        if time.monotonic() > deadline:
+            raise TimeoutError("the mock has no position estimate after 30 s")
         time.sleep(0.01)
 
 
