@@ -438,7 +438,7 @@ class FlightLaw:
             self._omega_ref = w - att.n * (att.n @ w)
             w_cmd = self._omega_ref
         else:
-            w_cmd = out.omega_cl
+            w_cmd = np.asarray(out.omega_cl)  # the law gives float 3-tuples
         yaw_rate = self._yaw_rate(att.yaw, ref)
         rates = body_rates_command_frd(att.R, w_cmd, yaw_rate)
         rates = np.clip(rates, -self.cfg.max_rate, self.cfg.max_rate)

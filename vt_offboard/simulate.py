@@ -6,8 +6,11 @@ Frame: the paper's z-up inertial frame. The integrated state is the tracking err
 
 Integration: fixed-step classical RK4 on R³ × R³ × R³ × R³; after each step ``n`` is
 re-normalised and ``ω`` re-projected onto ``nᵀω = 0`` (both are invariants of (1)). The law is
-evaluated at each stage with ``n/‖n‖``. The reference is sampled once, vectorised, at every stage
-time before the loop starts.
+evaluated at each stage with ``n/‖n‖`` through
+:meth:`~vt_offboard.control.vector_thrust.VectorThrustController.evaluate_unchecked` (floats, no
+numpy): the inputs are guaranteed here (``n`` renormalised, the reference checked finite once),
+and ``ξ < ε`` is still checked at every stage. The reference is sampled once, vectorised, at
+every stage time before the loop starts.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vt_offboard.control.geometry import Vec
-from vt_offboard.control.vector_thrust import VectorThrustController
+from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
 from vt_offboard.errors import ConfigError
 from vt_offboard.trajectory import Trajectory, gravity
 
@@ -105,7 +108,10 @@ def simulate(
 
     # Every stage time of every step: t_k, t_k + h/2, t_k + h.
     t_stage = np.arange(2 * steps + 1) * (dt_s / 2.0)
-    G, Gd, Gdd = (x.tolist() for x in gravity(trajectory, t_stage, g0))
+    refs = gravity(trajectory, t_stage, g0)
+    if not all(np.isfinite(x).all() for x in refs):
+        raise ConfigError("the trajectory gives a non-finite g(t), ġ or g̈ (assumption (2))")
+    G, Gd, Gdd = (x.tolist() for x in refs)
     ref0 = trajectory.sample(0.0)
 
     n0 = init.n
@@ -116,7 +122,9 @@ def simulate(
         *n0,
         *w0,
     ]
-    kernel = controller._kernel
+    # the unchecked path: n is renormalised here, the inputs are floats from finite arithmetic
+    # and the references' g; the admissible set (ξ < ε) is still checked at every stage
+    law = controller.evaluate_unchecked
 
     def rhs(s: list[float], i: int) -> list[float]:
         p, v, n, w = (
@@ -127,10 +135,9 @@ def simulate(
         )
         k = 1.0 / math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         nu: Vec = (n[0] * k, n[1] * k, n[2] * k)
-        r = kernel(p, v, nu, w, G[i], Gd[i], Gdd[i])
-        T: float = r[0]  # type: ignore[assignment]
-        tau: Vec = r[2]  # type: ignore[assignment]
         g = G[i]
+        r = law(LawInput(p, v, nu, w, g, Gd[i], Gdd[i]))
+        T, tau = r.thrust, r.tau
         dtau = tau[0] * nu[0] + tau[1] * nu[1] + tau[2] * nu[2]
         return [
             v[0],

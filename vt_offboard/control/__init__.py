@@ -12,6 +12,7 @@ from vt_offboard.control.double_integrator import (
 )
 from vt_offboard.control.vector_thrust import (
     G_STANDARD,
+    LawInput,
     LawOutput,
     LawOutputBatch,
     VectorThrustController,
@@ -24,6 +25,7 @@ __all__ = [
     "BarrierVTheta",
     "DIJet",
     "DoubleIntegratorLaw",
+    "LawInput",
     "LawOutput",
     "LawOutputBatch",
     "LinearVTheta",

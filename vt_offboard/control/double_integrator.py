@@ -216,21 +216,12 @@ class SaturatedPD:
     def jet(self, p: Vec, v: Vec) -> SeparableJet:
         """The law, ``V_di``, its gradient and second derivatives at ``(p, v)``."""
         axis, cxy, cz = self._plan
-        x = axis(p[0], v[0], *cxy)
-        y = axis(p[1], v[1], *cxy)
-        z = axis(p[2], v[2], *cz)
-        return SeparableJet(
-            (x[0], y[0], z[0]),
-            x[1] + y[1] + z[1],
-            (x[2], y[2], z[2]),
-            (x[3], y[3], z[3]),
-            (x[4], y[4], z[4]),
-            (x[5], y[5], z[5]),
-            (x[6], y[6], z[6]),
-            (x[7], y[7], z[7]),
-            (x[8], y[8], z[8]),
-            (x[9], y[9], z[9]),
+        # per-axis tuples transposed into per-field 3-vectors by zip (in C: the jet runs every
+        # cycle, and building its ten vectors one index at a time cost a third of the law)
+        u, V, gp, gv, up, uv, upp, uvv, gvp, gvv = zip(
+            axis(p[0], v[0], *cxy), axis(p[1], v[1], *cxy), axis(p[2], v[2], *cz), strict=True
         )
+        return SeparableJet(u, V[0] + V[1] + V[2], gp, gv, up, uv, upp, uvv, gvp, gvv)
 
     @property
     def _plan(self) -> tuple[Any, tuple[float, ...], tuple[float, ...]]:

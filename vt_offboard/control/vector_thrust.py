@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
-from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, W_di
-from vt_offboard.control.geometry import Vec, add, axpy, cross, dot, norm, proj, scale, sub
+from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
+from vt_offboard.control.geometry import Scalar, Vec, dot
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -34,27 +34,69 @@ _BLOCK = 4096
 Array = NDArray[np.float64]
 
 
+class LawInput(NamedTuple):
+    """The law's inputs at one instant: the state ``x = (p, v, n, ω)`` and the reference
+    ``(g, ġ, g̈)`` of system (1), paper frame (z-up), SI.
+
+    ``p`` m and ``v`` m/s (tracking errors ``p_Q − p_d``, ``v_Q − ṗ_d`` in Section V), ``n`` the
+    unit thrust axis, ``omega`` rad/s, ``g`` m/s², ``g_dot`` m/s³, ``g_ddot`` m/s⁴. Each field is
+    a 3-vector of components: floats for one state, (N,) arrays for N states (the convention of
+    :mod:`vt_offboard.control.geometry`). The one declaration of the law's input list: the
+    keyword names of :meth:`VectorThrustController.evaluate` and of ``evaluate_batch``, and the
+    flight log's ``p_x`` … ``g_ddot_z`` columns, are these fields.
+
+    :meth:`checked` builds one from anything array-like and validates it (finite, ``|‖n‖ − 1| ≤
+    1e-6``, ``g ≠ 0``); :meth:`VectorThrustController.evaluate` validates the same way.
+    A NamedTuple: immutable, slotted, and ``ctrl.evaluate(*x)`` passes it on.
+    """
+
+    p: Vec
+    v: Vec
+    n: Vec
+    omega: Vec
+    g: Vec
+    g_dot: Vec
+    g_ddot: Vec
+
+    @classmethod
+    def checked(
+        cls,
+        p: ArrayLike,
+        v: ArrayLike,
+        n: ArrayLike,
+        omega: ArrayLike,
+        g: ArrayLike,
+        g_dot: ArrayLike,
+        g_ddot: ArrayLike,
+    ) -> LawInput:
+        """One state as float 3-tuples, validated; :class:`InvalidStateError` names the fault."""
+        return _validated(p, v, n, omega, g, g_dot, g_ddot)
+
+
 class LawOutput(NamedTuple):
-    """The law at one state, paper frame (z-up).
+    """The law at one state, paper frame (z-up): floats, vectors as float 3-tuples.
 
     ``thrust`` is ``T^cl`` (19) in m/s²; ``omega_cl`` is ``ω^cl`` (25) and ``tau`` is ``τ^cl`` (31);
     ``V``/``W`` are ``V_x``/``W_x`` (32); ``xi`` is ``ξ`` (22); ``n_cl`` (14), ``n_star`` (15),
     ``omega_star`` (18), ``omega_n_cl`` (17), ``e_omega`` (28), ``tau_omega_cl`` (30).
-    Immutable (a NamedTuple: built on every control cycle, it must be cheap).
+    Immutable, and no numpy on the scalar path (a numpy (3,) array costs more to build than a
+    term of the law to compute): ``np.asarray(out.tau)`` where an array is wanted; numpy
+    operators take the tuples as they are (``out.tau - n * (n @ out.tau)`` with an array ``n``).
+    The kernel fills the same fields with (N,) component arrays on the vectorised path.
     """
 
-    thrust: float
-    omega_cl: Array
-    tau: Array
-    V: float
-    W: float
-    xi: float
-    n_cl: Array
-    n_star: Array
-    omega_star: Array
-    omega_n_cl: Array
-    e_omega: Array
-    tau_omega_cl: Array
+    thrust: Scalar
+    omega_cl: Vec
+    tau: Vec
+    V: Scalar
+    W: Scalar
+    xi: Scalar
+    n_cl: Vec
+    n_star: Vec
+    omega_star: Vec
+    omega_n_cl: Vec
+    e_omega: Vec
+    tau_omega_cl: Vec
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,66 +170,103 @@ class VectorThrustController:
         return math.acos(a / math.sqrt(a * a + 2.0 * b * b))
 
     # ------------------------------------------------------------------------------------------
-    def _kernel(
-        self, p: Vec, v: Vec, n: Vec, w: Vec, g: Vec, gd: Vec, gdd: Vec
-    ) -> tuple[object, ...]:
-        """The whole law on components (floats or arrays); returns the fields of LawOutput."""
+    def _kernel(self, x: LawInput) -> LawOutput:
+        """The whole law, straight-line on components (floats: one state; (N,) arrays: N).
+
+        No check here: the public paths validate first. One code for both, written with
+        ``+ − × / **`` only, so the single and the vectorised evaluation give the same numbers.
+        """
+        p, v, n, w, g, gd, gdd = x
         k_theta, k_omega, v_omega = self.k_theta, self.k_omega, self.v_omega
         jet = self.law.jet(p, v)
-        u = jet.u
-        Tc = (g[0] + u[0], g[1] + u[1], g[2] + u[2])  # (13)
-        N = norm(Tc)
+        u0, u1, u2 = jet.u
+        n0, n1, n2 = n
+        w0, w1, w2 = w
+        g0, g1, g2 = g
+        A0, A1, A2 = g0 + u0, g1 + u1, g2 + u2  # (13) Tcl
+        N = (A0 * A0 + A1 * A1 + A2 * A2) ** 0.5
         iN = 1.0 / N
-        ncl = scale(iN, Tc)  # (14)
-        T = dot(n, Tc)  # (19)
-        a = sub(scale(T, n), g)  # v̇ = T^cl n − g along (1)
-        Tc_d = add(gd, jet.du(v, a))  # d/dt Tcl
-        om_n = scale(iN, cross(ncl, Tc_d))  # (17)
-        xi = 1.0 - dot(n, ncl)  # (22)
+        c0, c1, c2 = iN * A0, iN * A1, iN * A2  # (14) n_cl
+        T = n0 * A0 + n1 * A1 + n2 * A2  # (19)
+        a = (T * n0 - g0, T * n1 - g1, T * n2 - g2)  # v̇ = T^cl n − g along (1)
+        du = jet.du(v, a)
+        D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]  # d/dt Tcl
+        o0 = iN * (c1 * D2 - c2 * D1)  # (17) ω_n_cl = S(n_cl) Ṫcl / ‖Tcl‖
+        o1 = iN * (c2 * D0 - c0 * D2)
+        o2 = iN * (c0 * D1 - c1 * D0)
+        xi = 1.0 - (n0 * c0 + n1 * c1 + n2 * c2)  # (22)
         Vth, Vth1, Vth2 = self.v_theta.eval(xi)
-        c = N / Vth1
-        Sn_gv = cross(n, jet.grad_v)
-        ncl_x_n = cross(ncl, n)
-        omega_cl = sub(sub(om_n, scale(k_theta, ncl_x_n)), scale(c, Sn_gv))  # (25)
+        k = N / Vth1
+        q0, q1, q2 = jet.grad_v
+        s0, s1, s2 = n1 * q2 - n2 * q1, n2 * q0 - n0 * q2, n0 * q1 - n1 * q0  # S(n) ∂V_di/∂v
+        x0, x1, x2 = c1 * n2 - c2 * n1, c2 * n0 - c0 * n2, c0 * n1 - c1 * n0  # S(n_cl) n
+        W0 = o0 - k_theta * x0 - k * s0  # (25)
+        W1 = o1 - k_theta * x1 - k * s1
+        W2 = o2 - k_theta * x2 - k * s2
 
         # (30): d/dt ω^cl along ṗ = v, v̇ = a, ṅ = S(ω) n with the actual ω.
-        n_d = cross(w, n)
-        T_d = dot(n_d, Tc) + dot(n, Tc_d)
-        a_d = sub(axpy(T_d, n, scale(T, n_d)), gd)
-        Tc_dd = add(gdd, add(jet.du(a, a_d), jet.d2u(v, a)))
-        N_d = dot(ncl, Tc_d)
-        ncl_d = scale(iN, axpy(-N_d, ncl, Tc_d))
-        om_n_d = scale(iN, sub(add(cross(ncl_d, Tc_d), cross(ncl, Tc_dd)), scale(N_d, om_n)))
-        xi_d = -dot(n_d, ncl) - dot(n, ncl_d)
-        c_d = (N_d - c * Vth2 * xi_d) / Vth1
-        Sn_gv_d = add(cross(n_d, jet.grad_v), cross(n, jet.dgrad_v(v, a)))
-        ncl_x_n_d = add(cross(ncl_d, n), cross(ncl, n_d))
-        tau_w = sub(
-            sub(om_n_d, scale(k_theta, ncl_x_n_d)),
-            axpy(c_d, Sn_gv, scale(c, Sn_gv_d)),
-        )
+        m0, m1, m2 = w1 * n2 - w2 * n1, w2 * n0 - w0 * n2, w0 * n1 - w1 * n0  # ṅ
+        Td = (m0 * A0 + m1 * A1 + m2 * A2) + (n0 * D0 + n1 * D1 + n2 * D2)
+        ad = (Td * n0 + T * m0 - gd[0], Td * n1 + T * m1 - gd[1], Td * n2 + T * m2 - gd[2])
+        h = jet.du(a, ad)
+        f = jet.d2u(v, a)
+        E0, E1, E2 = gdd[0] + (h[0] + f[0]), gdd[1] + (h[1] + f[1]), gdd[2] + (h[2] + f[2])
+        Nd = c0 * D0 + c1 * D1 + c2 * D2  # d/dt ‖Tcl‖
+        cd0, cd1, cd2 = iN * (D0 - Nd * c0), iN * (D1 - Nd * c1), iN * (D2 - Nd * c2)  # ṅ_cl
+        od0 = iN * ((cd1 * D2 - cd2 * D1) + (c1 * E2 - c2 * E1) - Nd * o0)
+        od1 = iN * ((cd2 * D0 - cd0 * D2) + (c2 * E0 - c0 * E2) - Nd * o1)
+        od2 = iN * ((cd0 * D1 - cd1 * D0) + (c0 * E1 - c1 * E0) - Nd * o2)
+        xid = -(m0 * c0 + m1 * c1 + m2 * c2) - (n0 * cd0 + n1 * cd1 + n2 * cd2)
+        kd = (Nd - k * Vth2 * xid) / Vth1
+        r0, r1, r2 = jet.dgrad_v(v, a)
+        sd0 = (m1 * q2 - m2 * q1) + (n1 * r2 - n2 * r1)
+        sd1 = (m2 * q0 - m0 * q2) + (n2 * r0 - n0 * r2)
+        sd2 = (m0 * q1 - m1 * q0) + (n0 * r1 - n1 * r0)
+        xd0 = (cd1 * n2 - cd2 * n1) + (c1 * m2 - c2 * m1)
+        xd1 = (cd2 * n0 - cd0 * n2) + (c2 * m0 - c0 * m2)
+        xd2 = (cd0 * n1 - cd1 * n0) + (c0 * m1 - c1 * m0)
+        t0 = od0 - k_theta * xd0 - (kd * s0 + k * sd0)  # (30)
+        t1 = od1 - k_theta * xd1 - (kd * s1 + k * sd1)
+        t2 = od2 - k_theta * xd2 - (kd * s2 + k * sd2)
 
-        e_w = cross(n, sub(w, omega_cl))  # (28)
-        n_x_ncl = scale(-1.0, ncl_x_n)
-        tau = axpy(  # (31)
-            1.0,
-            proj(n, tau_w),
-            axpy(
-                dot(n, omega_cl),
-                cross(n, omega_cl),
-                axpy(k_omega, cross(n, e_w), scale(Vth1 / v_omega, n_x_ncl)),
-            ),
+        d0, d1, d2 = w0 - W0, w1 - W1, w2 - W2
+        e0, e1, e2 = n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0  # (28)
+        nt = n0 * t0 + n1 * t1 + n2 * t2
+        nW = n0 * W0 + n1 * W1 + n2 * W2
+        z = Vth1 / v_omega
+        tau = (  # (31); S(n) n_cl = −S(n_cl) n
+            (t0 - nt * n0) + nW * (n1 * W2 - n2 * W1) + k_omega * (n1 * e2 - n2 * e1) - z * x0,
+            (t1 - nt * n1) + nW * (n2 * W0 - n0 * W2) + k_omega * (n2 * e0 - n0 * e2) - z * x1,
+            (t2 - nt * n2) + nW * (n0 * W1 - n1 * W0) + k_omega * (n0 * e1 - n1 * e0) - z * x2,
         )
-        e2 = dot(e_w, e_w)
-        V = jet.V + Vth + 0.5 * v_omega * e2  # (23), (32)
+        ee = e0 * e0 + e1 * e1 + e2 * e2
+        V = jet.V + Vth + 0.5 * v_omega * ee  # (23), (32)
+        gp = jet.grad_p
+        W_di = -(gp[0] * v[0] + gp[1] * v[1] + gp[2] * v[2]) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
         W = (
-            W_di(jet, v) + k_theta * Vth1 * dot(n_x_ncl, n_x_ncl) + k_omega * v_omega * e2
+            W_di + k_theta * Vth1 * (x0 * x0 + x1 * x1 + x2 * x2) + k_omega * v_omega * ee
         )  # (24), (32)
 
-        ig = 1.0 / norm(g)
-        n_star = scale(ig, g)  # (15)
-        omega_star = scale(ig, cross(n_star, gd))  # (18)
-        return (T, omega_cl, tau, V, W, xi, ncl, n_star, omega_star, om_n, e_w, tau_w)
+        ig = 1.0 / (g0 * g0 + g1 * g1 + g2 * g2) ** 0.5
+        ns0, ns1, ns2 = ig * g0, ig * g1, ig * g2  # (15)
+        return LawOutput(
+            T,
+            (W0, W1, W2),
+            tau,
+            V,
+            W,
+            xi,
+            (c0, c1, c2),
+            (ns0, ns1, ns2),
+            (  # (18)
+                ig * (ns1 * gd[2] - ns2 * gd[1]),
+                ig * (ns2 * gd[0] - ns0 * gd[2]),
+                ig * (ns0 * gd[1] - ns1 * gd[0]),
+            ),
+            (o0, o1, o2),
+            (e0, e1, e2),
+            (t0, t1, t2),
+        )
 
     def _check_result(self, xi: float, N_ok: bool) -> None:
         if not N_ok:
@@ -210,29 +289,31 @@ class VectorThrustController:
     ) -> LawOutput:
         """Evaluate the law at one state; inputs are (3,) arrays in the paper frame (z-up).
 
+        The fields of :class:`LawInput`, in its order (``ctrl.evaluate(*law_input)``).
         ``ω`` is used as given (the paper's state has ``nᵀω = 0``; the bridge passes ``Π(n) R Ω``).
-        Raises :class:`InvalidStateError` on a non-finite input, ``|‖n‖ − 1| > 1e-6`` or ``ξ ≥ ε``.
+        Outputs are floats and float 3-tuples (:class:`LawOutput`). Raises
+        :class:`InvalidStateError` on a non-finite input, ``|‖n‖ − 1| > 1e-6`` or ``ξ ≥ ε``.
         """
-        vals = _validated(p, v, n, omega, g, g_dot, g_ddot)
-        r = self._kernel(*vals)
-        xi = float(r[5])  # type: ignore[arg-type]
+        r = self._kernel(_validated(p, v, n, omega, g, g_dot, g_ddot))
+        xi = r.xi
         if not xi < self.v_theta.eps:  # also false for NaN
             self._check_result(xi, math.isfinite(xi))
-        m = np.array((*r[6:], r[1], r[2]))  # one allocation; the fields are row views
-        return LawOutput(
-            float(r[0]),  # type: ignore[arg-type]
-            m[6],
-            m[7],
-            float(r[3]),  # type: ignore[arg-type]
-            float(r[4]),  # type: ignore[arg-type]
-            xi,
-            m[0],
-            m[1],
-            m[2],
-            m[3],
-            m[4],
-            m[5],
-        )
+        return r
+
+    def evaluate_unchecked(self, x: LawInput) -> LawOutput:
+        """The law at one state **without validating the inputs**: for a caller that guarantees
+        them (finite float 3-tuples, ``‖n‖ = 1``, ``g ≠ 0``), such as an integrator that keeps
+        ``n`` on the sphere. Same :class:`LawOutput` as :meth:`evaluate`.
+
+        Still raises :class:`InvalidStateError` when ``ξ ≥ ε`` (22) or ``‖g + u‖ = 0``: outside
+        the admissible set there is no law to evaluate. Inputs that break the guarantee give
+        meaningless numbers (or NaN), not an error: use :meth:`evaluate` for anything untrusted.
+        """
+        r = self._kernel(x)
+        xi = r.xi
+        if not xi < self.v_theta.eps:
+            self._check_result(xi, math.isfinite(xi))
+        return r
 
     def evaluate_batch(
         self,
@@ -275,14 +356,15 @@ class VectorThrustController:
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for lo in range(0, count, _BLOCK):
                 hi = min(lo + _BLOCK, count)
-                vecs = [(r[0, lo:hi], r[1, lo:hi], r[2, lo:hi]) for r in rows]
-                res = self._kernel(*vecs)
-                for name, val in zip(_FIELDS, res, strict=True):
-                    dst = out[name]
+                res = self._kernel(
+                    LawInput(*((r[0, lo:hi], r[1, lo:hi], r[2, lo:hi]) for r in rows))
+                )
+                for name in _FIELDS:
+                    val, dst = getattr(res, name), out[name]
                     if name in _SCALARS:
                         dst[lo:hi] = val
                     else:
-                        dst[0, lo:hi], dst[1, lo:hi], dst[2, lo:hi] = val  # type: ignore[misc]
+                        dst[0, lo:hi], dst[1, lo:hi], dst[2, lo:hi] = val
         for name in _FIELDS:
             if name not in _SCALARS:
                 out[name] = out[name].T
@@ -297,7 +379,7 @@ class VectorThrustController:
         return LawOutputBatch(**out, valid=ok)
 
 
-_INPUTS = ("p", "v", "n", "omega", "g", "g_dot", "g_ddot")
+_INPUTS = LawInput._fields
 _F64 = np.dtype(np.float64)
 _SCALARS = frozenset({"thrust", "V", "W", "xi"})
 
@@ -321,8 +403,8 @@ def _as3(name: str, x: ArrayLike) -> Vec:
     return tuple(arr.tolist())
 
 
-def _validated(*args: ArrayLike) -> list[Vec]:
-    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-tuples, checked."""
+def _validated(*args: ArrayLike) -> LawInput:
+    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked."""
     try:  # the common case: float64 arrays of shape (3,)
         # lists index like the tuples the kernel is typed for, and skip a copy
         vals = [x.tolist() for x in args if x.shape == (3,) and x.dtype == _F64]  # type: ignore[union-attr]
@@ -341,7 +423,7 @@ def _validated(*args: ArrayLike) -> list[Vec]:
         )
     if dot(vals[4], vals[4]) == 0.0:
         raise InvalidStateError("g(t) is zero: no reference gravity")
-    return vals
+    return LawInput(*vals)
 
 
 def _as_n3(name: str, x: ArrayLike) -> Array:
@@ -379,6 +461,7 @@ def paper_controller(
 __all__ = [
     "G_STANDARD",
     "BarrierVTheta",
+    "LawInput",
     "LawOutput",
     "LawOutputBatch",
     "LinearVTheta",
