@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vt_offboard.control import LawOutputBatch, VectorThrustController
-from vt_offboard.errors import UnknownLogFormat
+from vt_offboard.control import LawInput, LawOutputBatch, VectorThrustController
+from vt_offboard.errors import ConfigError, UnknownLogFormat
+from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.frames import body_rates_command_frd_batch, ned_to_enu, paper_attitude_batch
 from vt_offboard.replay.readers import FlightData, Topic
 from vt_offboard.trajectory import Trajectory
@@ -80,34 +81,148 @@ def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
     rows = np.isfinite(c["T"]) if "T" in c else np.zeros(len(lg), bool)
     if not rows.any():
         raise NotReplayable(f"{data.path}: no cycle of the law in this log: nothing to replay")
-    vec = lg.vec
-    law = ctrl.evaluate_batch(
-        vec("p")[rows],
-        vec("v")[rows],
-        vec("n")[rows],
-        vec("omega")[rows],
-        vec("g")[rows],
-        vec("g_dot")[rows],
-        vec("g_ddot")[rows],
-        invalid="mask",
-    )
+    # the logged law inputs: the columns named by LawInput's fields, in its order
+    p, v, n, omega, g, g_dot, g_ddot = (lg.vec(name)[rows] for name in LawInput._fields)
+    law = ctrl.evaluate_batch(p, v, n, omega, g, g_dot, g_ddot, invalid="mask")
     rep = Replay(
-        t_s=c["t_traj_s"][rows],
-        p=vec("p")[rows],
-        v=vec("v")[rows],
-        n=vec("n")[rows],
-        omega=vec("omega")[rows],
-        g=vec("g")[rows],
-        g_dot=vec("g_dot")[rows],
-        g_ddot=vec("g_ddot")[rows],
-        position_enu=vec("pos")[rows],
-        reference_enu=vec("p_ref")[rows],
+        c["t_traj_s"][rows],
+        p,
+        v,
+        n,
+        omega,
+        g,
+        g_dot,
+        g_ddot,
+        position_enu=lg.vec("pos")[rows],
+        reference_enu=lg.vec("p_ref")[rows],
         law=law,
         R=None,
         reference_source="logged by the flight",
     )
     if "thrust_norm" in c and np.isfinite(c["thrust_norm"][rows]).any():
-        rep.command = {"rates_frd": vec("rate_cmd")[rows], "thrust": c["thrust_norm"][rows]}
+        rep.command = {"rates_frd": lg.vec("rate_cmd")[rows], "thrust": c["thrust_norm"][rows]}
+    return rep
+
+
+class FlownReference(NamedTuple):
+    """The reference of a ``fly`` log at its cycle times, ENU (z-up), SI: ``p_d``, ``ṗ_d`` and
+    the law's ``g, ġ, g̈``; ``source`` says how it was built."""
+
+    position: Array
+    velocity: Array
+    g: Array
+    g_dot: Array
+    g_ddot: Array
+    source: str
+
+
+def flown_reference(
+    meta: dict[str, Any], ctrl: VectorThrustController, trajectory: Trajectory, t_s: Array
+) -> FlownReference:
+    """The reference a ``fly`` log flew, rebuilt from its metadata at autopilot times ``t_s``.
+
+    ``meta["anchor"]`` (origin, heading, trajectory start ``t0_s``) and ``meta["flight"]`` (the
+    :class:`~vt_offboard.flight.FlightConfig`: the start segment's ``takeoff_s`` and ``ramp_s``,
+    and ``drag_per_mass``), both written by the bridge, go through the flight's own
+    :meth:`FlightLaw.reference <vt_offboard.flight.FlightLaw.reference>`. The law's ``g, ġ, g̈``
+    are as in ``FlightLaw.step``: Section V's ``g e3 + p̈_d, p_d⁽³⁾, p_d⁽⁴⁾`` plus the drag
+    feed-forward ``k_d (ṗ_d, p̈_d, p_d⁽³⁾)`` (a deviation from the paper, :mod:`vt_offboard.flight`).
+    The disturbance observer's ``ŵ`` depends on the flight's history, not on the reference: it
+    is not rebuilt (``source`` says so when it was on).
+    """
+    try:
+        a = meta["anchor"]
+        ox, oy, oz = (float(x) for x in a["origin_enu"])
+        anchor = Anchor((ox, oy, oz), float(a["yaw_enu"]), float(a["t0_s"]))
+        names = set(FlightConfig.__dataclass_fields__)
+        fc: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in meta["flight"].items()
+        }
+        cfg = FlightConfig(**{k: v for k, v in fc.items() if k in names})
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"the log's anchor or flight settings are unusable: {exc!r}") from exc
+    law = FlightLaw(ctrl, trajectory, cfg)
+    law.anchor = anchor
+    refs = [law.reference(float(t)) for t in t_s]
+    pos, vel, acc, jerk, snap = (
+        np.array([r[k] for r in refs], dtype=float).reshape(-1, 3) for k in range(5)
+    )
+    g = acc + np.array([0.0, 0.0, ctrl.g])  # Section V: g = g e3 + p̈_d, ġ = p_d⁽³⁾, g̈ = p_d⁽⁴⁾
+    g_dot, g_ddot = jerk, snap
+    kd = cfg.drag_per_mass
+    if kd > 0:  # deviation from the paper: the drag feed-forward, as FlightLaw.step adds it
+        g, g_dot, g_ddot = g + kd * vel, g_dot + kd * acc, g_ddot + kd * jerk
+    source = (
+        f"the given trajectory, anchored and started as flown (the log's anchor; transfer "
+        f"{cfg.takeoff_s:g} s, ramp {cfg.ramp_s:g} s"
+        + (f", drag feed-forward k_d = {kd:g}/s" if kd > 0 else "")
+        + ")"
+    )
+    if cfg.disturbance_bw > 0:
+        source += (
+            "; the disturbance observer was on in flight: its ŵ is not rebuilt (g excludes it) "
+            "and v is the autopilot's velocity, not the observer's"
+        )
+    return FlownReference(pos, vel, g, g_dot, g_ddot, source)
+
+
+def flown_replay(data: FlightData, ctrl: VectorThrustController, trajectory: Trajectory) -> Replay:
+    """A ``fly`` log against a given trajectory, at the log's own cycles (no resampling).
+
+    The reference is the one flown (:func:`flown_reference`), so with the flight's own
+    trajectory it is the logged ``p_ref``. The state: the position the law used (the logged
+    ``pos``, the estimate brought to the cycle's time; the estimate itself on rows without a law
+    cycle), the estimate's velocity, and ``n, ω`` from the logged attitude through
+    :mod:`vt_offboard.frames`. Times on the route's clock (``t_traj_s``, 0 where it begins).
+    """
+    lg = data.own
+    assert lg is not None
+    c = lg.columns
+    t_all = c["t_s"]
+    q_all = np.column_stack([c["qw"], c["qx"], c["qy"], c["qz"]])
+    ned = np.column_stack([c["x_ned"], c["y_ned"], c["z_ned"]])
+    vned = np.column_stack([c["vx_ned"], c["vy_ned"], c["vz_ned"]])
+    rates_all = np.column_stack([c["rollspeed"], c["pitchspeed"], c["yawspeed"]])
+    rows = np.isfinite(t_all) & np.all(np.isfinite(np.hstack([q_all, ned, vned, rates_all])), 1)
+    if not rows.any():
+        raise NotReplayable(f"{data.path}: no row with a whole estimate: nothing to replay")
+    t = t_all[rows]
+    ref = flown_reference(lg.meta, ctrl, trajectory, t)
+    pos = ned_to_enu(ned[rows])
+    if "pos_x" in c:
+        logged = lg.vec("pos")[rows]
+        have = np.all(np.isfinite(logged), axis=1)
+        pos[have] = logged[have]
+    vel = ned_to_enu(vned[rows])
+    n, omega, R = paper_attitude_batch(q_all[rows], rates_all[rows])
+    p, v = pos - ref.position, vel - ref.velocity
+    law = ctrl.evaluate_batch(p, v, n, omega, ref.g, ref.g_dot, ref.g_ddot, invalid="mask")
+    notes = []
+    if not law.valid.all():
+        notes.append(
+            f"{int((~law.valid).sum())} samples outside the law's admissible set or invalid"
+        )
+    t0 = float(lg.meta["anchor"]["t0_s"]) + float(lg.meta["flight"].get("takeoff_s", 0.0))
+    data.modes = [(tm - t0, name) for tm, name in data.modes]
+    rep = Replay(
+        t - t0,
+        p,
+        v,
+        n,
+        omega,
+        ref.g,
+        ref.g_dot,
+        ref.g_ddot,
+        pos,
+        ref.position,
+        law,
+        R,
+        reference_source=ref.source,
+        notes=notes,
+    )
+    if "thrust_norm" in c and np.isfinite(c["thrust_norm"][rows]).any():
+        rep.command = {"rates_frd": lg.vec("rate_cmd")[rows], "thrust": c["thrust_norm"][rows]}
+        rep.law_command_frd = body_rates_command_frd_batch(R, law.omega_cl)
     return rep
 
 
@@ -117,7 +232,13 @@ def foreign_replay(
     rate_hz: float,
     trajectory: Trajectory | None = None,
 ) -> Replay:
-    """A foreign log: resample, build the paper state, a reference, and evaluate the law."""
+    """A foreign log: resample, build the paper state, a reference, and evaluate the law.
+
+    A ``fly`` log of ours (its metadata holds the anchor) with a ``trajectory`` goes to
+    :func:`flown_replay` instead: the reference rebuilt as flown, at the log's own cycles.
+    """
+    if trajectory is not None and data.own is not None and "anchor" in data.own.meta:
+        return flown_replay(data, ctrl, trajectory)
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz}")
     att, pos_topic = data.attitude, data.position
