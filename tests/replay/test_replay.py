@@ -243,6 +243,49 @@ def test_ardupilot_tlog_replay_against_pymavlink_read_here() -> None:
     assert met["max_tilt_deg"] == pytest.approx(tilt[inside].max(), abs=1.0)
 
 
+@pytest.mark.parametrize(
+    ("heading_deg", "err_enu"),
+    [
+        # p = pos − (pos₀ + Rz(yaw_enu) (1, 2, 3)) = −Rz(yaw_enu) (1, 2, 3), yaw_enu = 90° − ψ:
+        (90.0, (-1.0, -2.0, -3.0)),  # facing east: Rz(0) = I
+        (0.0, (2.0, -1.0, -3.0)),  # facing north: Rz(90°) (1, 2) = (−2, 1)
+        # facing 30°: Rz(60°) (1, 2) = (0.5 − 2 · 0.8660, 0.8660 + 2 · 0.5) = (−1.2321, 1.8660)
+        (30.0, (2 * math.sqrt(3) / 2 - 0.5, -(math.sqrt(3) / 2 + 1.0), -3.0)),
+    ],
+)
+def test_replay_anchors_a_given_trajectory_at_the_first_sample(
+    tmp_path: Path, heading_deg: float, err_enu: tuple[float, float, float]
+) -> None:
+    """A vehicle holding still at NED (1, 2, −3) with heading ψ, replayed against a held route
+    point (1, 2, 3) (1 m ahead, 2 m left, 3 m up of the first sample): the error is constant and
+    worked out by hand above."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as m
+
+    from vt_offboard.trajectory import Setpoint
+
+    h = math.radians(heading_deg) / 2
+    q = (math.cos(h), 0.0, 0.0, math.sin(h))
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = []
+    for k in range(100):
+        t_ms = 1000 + 20 * k
+        msgs = [mav.heartbeat_encode(2, 12, 129, 6 << 16, 4)] if k % 50 == 0 else []
+        msgs += [
+            mav.attitude_quaternion_encode(t_ms, *q, 0.0, 0.0, 0.0),
+            mav.local_position_ned_encode(t_ms, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0),
+        ]
+        stamp = struct.pack(">Q", int((1_700_000_000.0 + t_ms / 1000) * 1e6))
+        frames.extend(stamp + msg.pack(mav) for msg in msgs)
+    path = tmp_path / "still.tlog"
+    path.write_bytes(b"".join(frames))
+    _, rep, met = analyse(path, paper_controller(), rate_hz=50.0, trajectory=Setpoint((1, 2, 3)))
+    np.testing.assert_allclose(rep.p, np.tile(err_enu, (len(rep.p), 1)), atol=1e-6)
+    for i, ax in enumerate("xyz"):
+        assert met["tracking_rms_m"][ax] == pytest.approx(abs(err_enu[i]), abs=1e-6)
+
+
 def test_synthetic_log_with_a_known_error_gives_the_known_metrics(tmp_path: Path) -> None:
     """A hover held 0.1 m east and 0.05 m low of a constant setpoint, sampled at 50 Hz."""
     import struct
