@@ -539,7 +539,7 @@ def _add_fly_options(ap: argparse.ArgumentParser, demo: bool = False) -> None:
         default=None,
         metavar="RAD_S",
         help="bandwidth of the disturbance observer whose estimate enters g(t) (deviation from "
-        "the paper; 0 = off); default: the preset's (flight 1.5, paper 0)",
+        "the paper; 0 = off); default: the preset's (flight 4.5, paper 0)",
     )
     g.add_argument(
         "--rate-source",

@@ -63,7 +63,7 @@ PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
 #: observer's bandwidth (rad/s). With the paper's, ``g(t) = g e3 + p̈_d`` exactly.
 EXTENSIONS: dict[str, dict[str, float]] = {
     "paper": {"drag_per_mass": 0.0, "disturbance_bw": 0.0},
-    "flight": {"drag_per_mass": 1.0, "disturbance_bw": 1.5},
+    "flight": {"drag_per_mass": 1.0, "disturbance_bw": 4.5},
 }
 
 __all__ = ["EXTENSIONS", "FLIGHT", "PAPER", "PRESETS"]
