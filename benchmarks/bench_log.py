@@ -106,8 +106,11 @@ def _ms(x: list[float] | np.ndarray[Any, Any]) -> str:
 
 
 def main(minutes: float = 10.0, rate_hz: float = 100.0, log: bool = True) -> None:
+    # 1x until lockstep engages (discovery, pre-stream, arming: a loaded machine keeps up with
+    # it; at 4x the mock once refused to arm, "offboard signal not available"), then as fast as
+    # both sides go
     mock_cfg = MockConfig.ideal(
-        bind=("127.0.0.1", 0), target=None, speedup=4.0, lockstep=True, initial_yaw_deg=30.0
+        bind=("127.0.0.1", 0), target=None, speedup=1.0, lockstep=True, initial_yaw_deg=30.0
     )
     with SitlMock(mock_cfg) as mock, TemporaryDirectory() as tmp:
         host, port = mock.address
