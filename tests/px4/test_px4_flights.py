@@ -8,8 +8,8 @@ took 1.2 min but doubled the load, and a loaded 2-core machine stalls the contro
 the bridge rightly treats as a fault.
 
 Guards (against PX4's estimate, ``vehicle_local_position``, over each route's window), with
-margin over what the law flies (README, "Flying PX4 SITL"): hover < 25 cm, the paper's route from
-the ground < 35 cm, the waypoint route < 35 cm, the figure-eight (≥ 1.5 m/s) < 50 cm; true tilt
+margin over what the law flies (README, "Flying PX4 SITL"): hover < 15 cm, the paper's route from
+the ground < 20 cm, the waypoint route < 20 cm, the figure-eight (≥ 1.5 m/s) < 25 cm; true tilt
 (``vehicle_attitude_groundtruth``) < 35° throughout; the hover-thrust estimate within 2 % of
 SIH's physical hover thrust ``SIH_MASS g / (4 SIH_T_MAX)``.
 """
@@ -36,7 +36,9 @@ SPEED = 2.0
 NICE = -10
 #: SIH's defaults (SIH_MASS 1 kg, 4 rotors of SIH_T_MAX 5 N), PX4's gravity
 PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)
-GUARD_M = {"hover": 0.25, "paper": 0.35, "waypoints": 0.35, "lissajous": 0.50}
+#: about twice what the law flies here (7–11 cm in bench_px4.py): the issue's 25 / 35 / 50 cm,
+#: tightened as the law earned it, with room for EKF2's run-to-run spread
+GUARD_M = {"hover": 0.15, "paper": 0.20, "waypoints": 0.20, "lissajous": 0.25}
 
 
 #: what the bridge reports when the *machine* failed the flight, not the law: its loop was not
@@ -45,11 +47,11 @@ MACHINE_FAULTS = ("the control loop stalled", "link lost")
 
 
 def _fly(route: Route, workdir: Path, instance: int) -> Flight | str:
-    """One flight on a fresh PX4; flown once more (on another fresh PX4) only when the first
-    ended on a machine fault (:data:`MACHINE_FAULTS`), never when the law or the supervisor's
-    tilt, fence or state checks ended it."""
+    """One flight on a fresh PX4; flown again (on another fresh PX4, at most twice more) only
+    when it ended on a machine fault (:data:`MACHINE_FAULTS`), never when the law or the
+    supervisor's tilt, fence or state checks ended it."""
     why = ""
-    for attempt in (1, 2):
+    for attempt in (1, 2, 3):
         wd = workdir / f"{route.name}-{attempt}"
         wd.mkdir(parents=True, exist_ok=True)
         try:
