@@ -179,3 +179,27 @@ def test_law_never_returns_nan(p, v, n, w, g) -> None:  # type: ignore[no-untype
 def test_config_errors_name_the_assumption(build, message: str) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ConfigError, match=message):
         build()
+
+
+def test_version_B_beta_bound_is_the_hand_value() -> None:
+    """k_v/(1 + k_v²/(4 k_p)) with the paper's k_p = k_v = 0.5: 0.5/(1 + 0.25/2) = 0.5/1.125
+    = 0.444444: β = 0.44 is a valid version-B pair, 0.45 is refused."""
+    assert AxisGains().beta_B_max == pytest.approx(0.5 / 1.125, abs=1e-15)
+    SaturatedPD(lyapunov="B", beta_B=(0.44, 0.44))
+    with pytest.raises(ConfigError, match="β_xy must lie"):
+        SaturatedPD(lyapunov="B", beta_B=(0.45, 0.2))
+    with pytest.raises(ConfigError, match="β_z must lie"):
+        SaturatedPD(lyapunov="B", beta_B=(0.2, 0.45))
+
+
+@given(p=vec3, v=vec3)
+def test_version_B_near_its_beta_bound_is_still_a_lyapunov_pair(
+    p: np.ndarray, v: np.ndarray
+) -> None:
+    """(12) at β = 0.44, just inside the bound 0.444: V_di > 0 and W_di = −∂V/∂p·v − ∂V/∂v·u > 0
+    away from the origin (formed here from the jet's gradients)."""
+    jet = SaturatedPD(lyapunov="B", beta_B=(0.44, 0.44)).jet(tuple(p), tuple(v))
+    if np.linalg.norm(np.concatenate([p, v])) > 1e-6:  # not at the origin (nor underflowing)
+        W = -np.dot(jet.grad_p, v) - np.dot(jet.grad_v, jet.u)
+        assert jet.V > 0
+        assert W > 0
