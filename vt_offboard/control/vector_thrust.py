@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
-from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
-from vt_offboard.control.geometry import Scalar, Vec, dot
+from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, SeparableJet
+from vt_offboard.control.geometry import Scalar, Vec
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -188,9 +188,17 @@ class VectorThrustController:
         iN = 1.0 / N
         c0, c1, c2 = iN * A0, iN * A1, iN * A2  # (14) n_cl
         T = n0 * A0 + n1 * A1 + n2 * A2  # (19)
-        a = (T * n0 - g0, T * n1 - g1, T * n2 - g2)  # v̇ = T^cl n − g along (1)
-        du = jet.du(v, a)
-        D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]  # d/dt Tcl
+        a0, a1, a2 = T * n0 - g0, T * n1 - g1, T * n2 - g2  # v̇ = T^cl n − g along (1)
+        v0, v1, v2 = v
+        sep = type(jet) is SeparableJet  # diagonal Jacobians: the directional derivatives inline
+        if sep:
+            up, uv = jet.u_p, jet.u_v  # type: ignore[attr-defined]
+            D0 = gd[0] + (up[0] * v0 + uv[0] * a0)  # d/dt Tcl = ġ + J_p u v + J_v u v̇
+            D1 = gd[1] + (up[1] * v1 + uv[1] * a1)
+            D2 = gd[2] + (up[2] * v2 + uv[2] * a2)
+        else:
+            du = jet.du(v, (a0, a1, a2))
+            D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]
         o0 = iN * (c1 * D2 - c2 * D1)  # (17) ω_n_cl = S(n_cl) Ṫcl / ‖Tcl‖
         o1 = iN * (c2 * D0 - c0 * D2)
         o2 = iN * (c0 * D1 - c1 * D0)
@@ -207,10 +215,16 @@ class VectorThrustController:
         # (30): d/dt ω^cl along ṗ = v, v̇ = a, ṅ = S(ω) n with the actual ω.
         m0, m1, m2 = w1 * n2 - w2 * n1, w2 * n0 - w0 * n2, w0 * n1 - w1 * n0  # ṅ
         Td = (m0 * A0 + m1 * A1 + m2 * A2) + (n0 * D0 + n1 * D1 + n2 * D2)
-        ad = (Td * n0 + T * m0 - gd[0], Td * n1 + T * m1 - gd[1], Td * n2 + T * m2 - gd[2])
-        h = jet.du(a, ad)
-        f = jet.d2u(v, a)
-        E0, E1, E2 = gdd[0] + (h[0] + f[0]), gdd[1] + (h[1] + f[1]), gdd[2] + (h[2] + f[2])
+        b0, b1, b2 = Td * n0 + T * m0 - gd[0], Td * n1 + T * m1 - gd[1], Td * n2 + T * m2 - gd[2]
+        if sep:  # d²/dt² Tcl = g̈ + J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)]
+            upp, uvv = jet.u_pp, jet.u_vv  # type: ignore[attr-defined]
+            E0 = gdd[0] + ((up[0] * a0 + uv[0] * b0) + (upp[0] * v0 * v0 + uvv[0] * a0 * a0))
+            E1 = gdd[1] + ((up[1] * a1 + uv[1] * b1) + (upp[1] * v1 * v1 + uvv[1] * a1 * a1))
+            E2 = gdd[2] + ((up[2] * a2 + uv[2] * b2) + (upp[2] * v2 * v2 + uvv[2] * a2 * a2))
+        else:
+            h = jet.du((a0, a1, a2), (b0, b1, b2))
+            f = jet.d2u(v, (a0, a1, a2))
+            E0, E1, E2 = gdd[0] + (h[0] + f[0]), gdd[1] + (h[1] + f[1]), gdd[2] + (h[2] + f[2])
         Nd = c0 * D0 + c1 * D1 + c2 * D2  # d/dt ‖Tcl‖
         cd0, cd1, cd2 = iN * (D0 - Nd * c0), iN * (D1 - Nd * c1), iN * (D2 - Nd * c2)  # ṅ_cl
         od0 = iN * ((cd1 * D2 - cd2 * D1) + (c1 * E2 - c2 * E1) - Nd * o0)
@@ -218,7 +232,15 @@ class VectorThrustController:
         od2 = iN * ((cd0 * D1 - cd1 * D0) + (c0 * E1 - c1 * E0) - Nd * o2)
         xid = -(m0 * c0 + m1 * c1 + m2 * c2) - (n0 * cd0 + n1 * cd1 + n2 * cd2)
         kd = (Nd - k * Vth2 * xid) / Vth1
-        r0, r1, r2 = jet.dgrad_v(v, a)
+        if sep:  # d/dt ∂V_di/∂v
+            gvp, gvv = jet.gv_p, jet.gv_v  # type: ignore[attr-defined]
+            r0, r1, r2 = (
+                gvp[0] * v0 + gvv[0] * a0,
+                gvp[1] * v1 + gvv[1] * a1,
+                gvp[2] * v2 + gvv[2] * a2,
+            )
+        else:
+            r0, r1, r2 = jet.dgrad_v(v, (a0, a1, a2))
         sd0 = (m1 * q2 - m2 * q1) + (n1 * r2 - n2 * r1)
         sd1 = (m2 * q0 - m0 * q2) + (n2 * r0 - n0 * r2)
         sd2 = (m0 * q1 - m1 * q0) + (n0 * r1 - n1 * r0)
@@ -242,7 +264,7 @@ class VectorThrustController:
         ee = e0 * e0 + e1 * e1 + e2 * e2
         V = jet.V + Vth + 0.5 * v_omega * ee  # (23), (32)
         gp = jet.grad_p
-        W_di = -(gp[0] * v[0] + gp[1] * v[1] + gp[2] * v[2]) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
+        W_di = -(gp[0] * v0 + gp[1] * v1 + gp[2] * v2) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
         W = (
             W_di + k_theta * Vth1 * (x0 * x0 + x1 * x1 + x2 * x2) + k_omega * v_omega * ee
         )  # (24), (32)
@@ -340,48 +362,70 @@ class VectorThrustController:
         if len(N) != 1:
             raise InvalidStateError(f"batch inputs have different lengths: {sorted(N)}")
         count = N.pop()
-        ok = np.all(np.isfinite(np.concatenate(cols, axis=1)), axis=1)
+        ok = np.isfinite(cols[0]).all(axis=1)
+        for c in cols[1:]:
+            ok &= np.isfinite(c).all(axis=1)
         with np.errstate(invalid="ignore", over="ignore"):
-            nn = np.sqrt(np.einsum("ij,ij->i", cols[2], cols[2]))
-            ok &= np.abs(nn - 1.0) <= UNIT_TOL
-            ok &= np.einsum("ij,ij->i", cols[4], cols[4]) > 0.0
-        if invalid == "raise" and not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+            nn, gg = cols[2], cols[4]
+            nx, ny, nz, gx, gy, gz = nn[:, 0], nn[:, 1], nn[:, 2], gg[:, 0], gg[:, 1], gg[:, 2]
+            ok &= np.abs(np.sqrt(nx * nx + ny * ny + nz * nz) - 1.0) <= UNIT_TOL
+            ok &= gx * gx + gy * gy + gz * gz > 0.0
+        bad = ~ok
+        any_bad = bool(bad.any())
+        if invalid == "raise" and any_bad:
+            i = int(np.flatnonzero(bad)[0])
             raise InvalidStateError(f"state {i} is invalid (non-finite input, |n| ≠ 1 or g = 0)")
-        safe = _safe_inputs(self.g)
-        for col, s in zip(cols, safe, strict=True):
-            col[~ok] = s
-        rows = [np.ascontiguousarray(c.T) for c in cols]  # (3, N): each component contiguous
-        out = {name: np.empty(count if name in _SCALARS else (3, count)) for name in _FIELDS}
+        if any_bad:  # a harmless state in the invalid rows (on copies: the inputs stay as given)
+            cols = [c.copy() for c in cols]
+            for c, safe in zip(cols, _safe_inputs(self.g), strict=True):
+                c[bad] = safe
+        # one (28, N) output: the rows of each field, in LawOutput's order
+        O = np.empty((_OUT_ROWS, count))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for lo in range(0, count, _BLOCK):
                 hi = min(lo + _BLOCK, count)
+                # the components as (strided) views of the inputs: no copy, no transpose
                 res = self._kernel(
-                    LawInput(*((r[0, lo:hi], r[1, lo:hi], r[2, lo:hi]) for r in rows))
+                    LawInput(*((c[lo:hi, 0], c[lo:hi, 1], c[lo:hi, 2]) for c in cols))
                 )
-                for name in _FIELDS:
-                    val, dst = getattr(res, name), out[name]
-                    if name in _SCALARS:
-                        dst[lo:hi] = val
+                for (r0, r1), val in zip(_OUT_SLICES, res, strict=True):
+                    if r1 - r0 == 1:
+                        O[r0, lo:hi] = val
                     else:
-                        dst[0, lo:hi], dst[1, lo:hi], dst[2, lo:hi] = val
-        for name in _FIELDS:
-            if name not in _SCALARS:
-                out[name] = out[name].T
-        xi = out["xi"]
+                        O[r0, lo:hi], O[r0 + 1, lo:hi], O[r0 + 2, lo:hi] = val
+        xi = O[_OUT_SLICES[_FIELDS.index("xi")][0]]
         inside = np.isfinite(xi) & (xi < self.v_theta.eps)
         if invalid == "raise" and not inside.all():
             i = int(np.flatnonzero(~inside)[0])
             self._check_result(float(xi[i]), bool(np.isfinite(xi[i])))
         ok &= inside
-        for val in out.values():
-            val[~ok] = np.nan
+        if not ok.all():
+            O[:, ~ok] = np.nan
+        out = {
+            name: O[r0] if r1 - r0 == 1 else O[r0:r1].T
+            for name, (r0, r1) in zip(_FIELDS, _OUT_SLICES, strict=True)
+        }
         return LawOutputBatch(**out, valid=ok)
 
 
 _INPUTS = LawInput._fields
 _F64 = np.dtype(np.float64)
+_SHAPE3 = (3,)
 _SCALARS = frozenset({"thrust", "V", "W", "xi"})
+
+
+def _out_slices() -> tuple[tuple[int, int], ...]:
+    """Rows ``[r0, r1)`` of each LawOutput field in the batch path's (28, N) output array."""
+    rows, r = [], 0
+    for name in _FIELDS:
+        w = 1 if name in _SCALARS else 3
+        rows.append((r, r + w))
+        r += w
+    return tuple(rows)
+
+
+_OUT_SLICES = _out_slices()
+_OUT_ROWS = _OUT_SLICES[-1][1]
 
 
 def _safe_inputs(g: float) -> tuple[tuple[float, float, float], ...]:
@@ -407,29 +451,30 @@ def _validated(*args: ArrayLike) -> LawInput:
     """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked."""
     try:  # the common case: float64 arrays of shape (3,)
         # lists index like the tuples the kernel is typed for, and skip a copy
-        vals = [x.tolist() for x in args if x.shape == (3,) and x.dtype == _F64]  # type: ignore[union-attr]
+        vals = [x.tolist() for x in args if x.shape == _SHAPE3 and x.dtype == _F64]  # type: ignore[union-attr]
     except AttributeError:
         vals = []
     if len(vals) != 7:
         vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
+    p, v, n, w, g, gd, gdd = vals
     # One sum catches any NaN or inf (they propagate); the slow path only names the culprit.
-    if not math.isfinite(sum(map(sum, vals))):
+    if not math.isfinite(sum(p) + sum(v) + sum(n) + sum(w) + sum(g) + sum(gd) + sum(gdd)):
         bad = [n for n, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
         raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
-    nn = math.sqrt(dot(vals[2], vals[2]))
-    if abs(nn - 1.0) > UNIT_TOL:
+    nn = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) ** 0.5
+    if not -UNIT_TOL <= nn - 1.0 <= UNIT_TOL:
         raise InvalidStateError(
             f"n must be a unit vector (|‖n‖ − 1| ≤ {UNIT_TOL:g}), got ‖n‖ = {nn!r}"
         )
-    if dot(vals[4], vals[4]) == 0.0:
+    if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] == 0.0:  # also an underflowing ‖g‖
         raise InvalidStateError("g(t) is zero: no reference gravity")
-    return LawInput(*vals)
+    return LawInput(p, v, n, w, g, gd, gdd)
 
 
 def _as_n3(name: str, x: ArrayLike) -> Array:
-    """An (N, 3) input as a float copy, or a clear error."""
+    """An (N, 3) input as a float array (not copied when it is one), or a clear error."""
     try:
-        arr = np.array(x, dtype=float)
+        arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidStateError(f"{name} must be an (N, 3) array of numbers: {exc}") from exc
     if arr.ndim != 2 or arr.shape[1] != 3:
