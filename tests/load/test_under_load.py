@@ -57,7 +57,9 @@ def _lockstep_flight(tmp: Path) -> tuple[np.ndarray, np.ndarray, float, int, int
     log = read_flight_log(Path(rep.log_path))
     t0, t_end = log.meta["anchor"]["t0_s"], float(log.columns["t_s"][-1])
     truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(0, 1, 2, 3))
-    flown = truth[(truth[:, 0] >= t0) & (truth[:, 0] <= t_end)]
+    # half a truth period (20 ms) of slack: the stamps are decimal text, t0 and t_end binary
+    # floats of milliseconds, and an exact comparison at a boundary is a coin toss
+    flown = truth[(truth[:, 0] >= t0 - 0.005) & (truth[:, 0] <= t_end + 0.005)]
     flown[:, 0] -= t0
     return log.vec("p"), flown, rep.rms_error_m, rep.fallback_cycles, misses
 
