@@ -201,14 +201,8 @@ def simulate(
 def flight_log_columns(run: SimResult) -> dict[str, Array]:
     """The run as flight-log columns (:mod:`vt_offboard.flightlog`), so ``replay`` reads it."""
     cols: dict[str, Array] = {"t_s": run.t, "t_traj_s": run.t, "action": np.zeros_like(run.t)}
-    vecs = {
-        "p": run.p,
-        "v": run.v,
-        "n": run.n,
-        "omega": run.omega,
-        "g": run.g,
-        "g_dot": run.g_dot,
-        "g_ddot": run.g_ddot,
+    vecs: dict[str, Array] = {name: getattr(run, name) for name in LawInput._fields}
+    vecs |= {
         "omega_cl": run.omega_cl,
         "tau": run.tau,
         "p_ref": run.p_ref,
