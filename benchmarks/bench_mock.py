@@ -1,22 +1,33 @@
-"""Benchmark of sitl_mock: prints its figures (not a test).
+"""Benchmark of sitl_mock: prints its figures (not a test). Each figure is a ratio measured in
+this run (simulated seconds per wall second), so that a loaded machine shows as a lower ratio,
+not a different machine.
 
-- in-process physics (autopilot + rate loop + RK4 at 400 Hz), × real time (target ≥ 50×),
-- with a pymavlink client in the loop over UDP in speedup mode, × real time achieved (target ≥ 10×).
+- in-process: :class:`MockEndpoint` stepping its 400 Hz physics with everything a step does
+  (PX4's rate loop and allocator, the autopilot's own loops on the estimate, the estimator, the
+  streams encoded and framed), with the default (PX4 SIH-like) config and ``MockConfig.ideal()``,
+  hovering after a take-off (target ≥ 50×); the bare :class:`Autopilot` for scale;
+- over UDP in lockstep with the bridge answering every attitude sample (``MockConfig(lockstep=
+  True)``, ``FlyConfig(lockstep=True)``, as the e2e tests fly), while engaged (target ≥ 10×).
 """
 
 from __future__ import annotations
 
+import threading
 import time
-
-from pymavlink import mavutil
+from pathlib import Path
+from tempfile import TemporaryDirectory
 
 from sitl_mock.autopilot import Autopilot
-from sitl_mock.endpoint import MockConfig
+from sitl_mock.endpoint import MockConfig, MockEndpoint
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleParams
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.config import build_controller
+from vt_offboard.trajectory import paper_trajectory
 
 
-def in_process(sim_s: float = 20.0) -> float:
+def autopilot_only(sim_s: float = 10.0) -> float:
+    """The bare autopilot (modes, rate loop, RK4), × real time."""
     ap = Autopilot(VehicleParams())
     dt = 1 / 400
     for _ in range(int(1.2 / dt)):
@@ -29,33 +40,73 @@ def in_process(sim_s: float = 20.0) -> float:
     return sim_s / (time.perf_counter() - t0)
 
 
-def with_client(speedup: float, wall_s: float = 4.0) -> float:
-    with SitlMock(MockConfig(bind=("127.0.0.1", 0), target=None, speedup=speedup)) as mock:
+def in_process(config: MockConfig, sim_s: float = 10.0) -> float:
+    """:meth:`MockEndpoint._step` with its streams (no peer: encoded and framed, not sent), in
+    take-off and hover, × real time."""
+    ep = MockEndpoint(config)
+    try:
+        ep.clock.start(time.monotonic())
+        for _ in range(int(1.2 * ep.grid.hz)):
+            ep._step(ep.grid.dt)
+        ep.ap.arm(True)
+        ep.ap.takeoff(3.0)
+        step, dt, n = ep._step, ep.grid.dt, int(sim_s * ep.grid.hz)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step(dt)
+        return sim_s / (time.perf_counter() - t0)
+    finally:
+        ep.link.close()
+
+
+def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
+    """A bridge flight in lockstep (the e2e tests' ``fly``): simulated seconds per wall second
+    while lockstep is engaged, and the lockstep misses."""
+    cfg = MockConfig.ideal(
+        bind=("127.0.0.1", 0), target=None, speedup=4.0, lockstep=True, initial_yaw_deg=30.0
+    )
+    samples: list[tuple[float, float]] = []
+    done = threading.Event()
+    with SitlMock(cfg) as mock, TemporaryDirectory() as tmp:
+        ep = mock.endpoint
+
+        def watch() -> None:
+            while not done.wait(0.05):
+                if ep._ls.engaged:
+                    samples.append((time.monotonic(), ep.clock.sim_s))
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
         host, port = mock.address
-        conn = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=255)
-        conn.mav.heartbeat_send(6, 8, 0, 0, 0)
-        conn.wait_heartbeat(timeout=5)
-        t0, s0 = time.monotonic(), mock.sim_time_s
-        n = 0
-        while time.monotonic() - t0 < wall_s:
-            msg = conn.recv_match(type="ATTITUDE", blocking=True, timeout=1)
-            if msg is not None:  # answer each attitude sample, as the bridge does
-                conn.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], 0, 0, 0, 0.0)
-                n += 1
-        factor = (mock.sim_time_s - s0) / (time.monotonic() - t0)
-        conn.close()
-        return factor
+        fly = FlyConfig(
+            connect=f"udpout:{host}:{port}",
+            arm=True,
+            log_dir=Path(tmp),
+            duration_s=duration_s,
+            lockstep=True,
+        )
+        Bridge(fly, build_controller(g=9.80665), paper_trajectory()).run()
+        done.set()
+        watcher.join()
+        misses = mock.endpoint.counters["lockstep_misses"]
+    if len(samples) < 2:
+        return float("nan"), misses
+    (w0, s0), (w1, s1) = samples[0], samples[-1]
+    return (s1 - s0) / (w1 - w0), misses
 
 
 def main() -> None:
-    f = in_process()
-    print(f"in-process physics (400 Hz RK4, rate loop, modes): {f:6.1f}× real time (target ≥ 50×)")
-    for speedup in (10.0, 20.0):
-        f = with_client(speedup)
-        print(
-            f"UDP + pymavlink client answering every ATTITUDE, --speedup {speedup:g}: "
-            f"{f:6.1f}× real time (target ≥ 10×)"
-        )
+    f_ap = autopilot_only()
+    f_default = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
+    f_ideal = in_process(MockConfig.ideal(bind=("127.0.0.1", 0), target=None))
+    print(f"in-process, bare Autopilot.step (400 Hz):          {f_ap:6.1f}× real time")
+    print(f"in-process, MockEndpoint._step, default config:    {f_default:6.1f}× (target ≥ 50×)")
+    print(f"in-process, MockEndpoint._step, MockConfig.ideal(): {f_ideal:6.1f}× (target ≥ 50×)")
+    f_ls, misses = lockstep_with_bridge()
+    print(
+        f"UDP, lockstep, the bridge answering every sample:  {f_ls:6.1f}× real time while "
+        f"engaged (target ≥ 10×; {misses} misses)"
+    )
 
 
 if __name__ == "__main__":

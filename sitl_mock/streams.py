@@ -1,0 +1,361 @@
+"""The mock's telemetry: the stream table (what is sent, how often) and one small encoder per
+message.
+
+Periods are whole numbers of physics steps on whole-millisecond grains (:class:`StepGrid`), so a
+sample's ``time_boot_ms`` is its exact simulated time. On a step several streams are due, the
+ATTITUDE_QUATERNION sample goes last: it is the sample a lockstep controller answers, so
+everything of the same instant is already on the wire. Every encoder is a function of the
+autopilot, the simulated time and the reported state (an estimate, :mod:`sitl_mock.estimator`):
+no wall clock reaches a message.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_mock.autopilot import ACCEPTED, DENIED, UNSUPPORTED, Autopilot, Behaviour, Flavour
+from sitl_mock.clock import StepGrid
+from sitl_mock.dynamics import BodyState, euler_from_q, rotation_ned_frd
+
+M = mavlink
+HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
+SAMPLE = M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+
+#: PX4's onboard-link default rates (Hz) for what the mock streams.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    M.MAVLINK_MSG_ID_ODOMETRY: 30.0,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 30.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+}
+
+#: Sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK reads these).
+SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+)
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_M = 47.397742, 8.545594, 488.0  # PX4 SITL's default home
+EARTH_R = 6_378_137.0
+#: A fixed simulated epoch for SYSTEM_TIME (2025-12-13): deterministic runs, no wall clock.
+EPOCH_US = 1_765_584_000_000_000
+_NAN_COV = [math.nan] + [0.0] * 20
+_LAT_SCALE = EARTH_R * math.cos(math.radians(HOME_LAT_DEG))
+
+
+class StreamTable:
+    """Which message is due on which physics step: a period (steps; None: off) and the next due
+    step per stream, in :data:`DEFAULT_RATES_HZ` order."""
+
+    def __init__(self, grid: StepGrid, rates_hz: dict[int, float]) -> None:
+        self.grid = grid
+        self.period: dict[int, int | None] = {
+            k: grid.ticks_of(1.0 / v) for k, v in DEFAULT_RATES_HZ.items()
+        }
+        for k, v in rates_hz.items():
+            self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
+        self.next_tick: dict[int, int] = dict.fromkeys(self.period, 0)
+        self._soonest = 0
+
+    def _refresh(self) -> None:
+        """The first step anything is due (a quiet step costs one comparison)."""
+        due = [self.next_tick[k] for k, p in self.period.items() if p is not None]
+        self._soonest = min(due) if due else 1 << 62
+
+    def reset(self) -> None:
+        """A boot: every stream is due at once."""
+        self.next_tick = dict.fromkeys(self.period, 0)
+        self._soonest = 0
+
+    def rephase(self, t0: int, tick: int) -> None:
+        """Put every stream in phase with step ``t0``: next due on ``t0 + k period`` after
+        ``tick`` (lockstep engagement)."""
+        for mid, period in self.period.items():
+            if period is not None:
+                k = max(0, -(-(tick + 1 - t0) // period))
+                self.next_tick[mid] = t0 + k * period
+        self._refresh()
+
+    def heartbeat_sent(self, tick: int) -> None:
+        """A heartbeat went out at ``tick`` (a mode change): the next is a period later."""
+        period = self.period[HEARTBEAT]
+        self.next_tick[HEARTBEAT] = self.grid.grain_after(tick + (period or self.grid.hz) - 1)
+        self._refresh()
+
+    def due(self, tick: int, muted: bool) -> tuple[list[int], bool]:
+        """The streams due at ``tick`` (their next step moves on) and whether the attitude
+        sample is among them; muted, only the heartbeat is sent."""
+        if tick < self._soonest:
+            return [], False
+        out: list[int] = []
+        sample = False
+        next_tick = self.next_tick
+        after = self.grid.grain_after(tick)
+        for msg_id, period in self.period.items():
+            if period is None or tick < next_tick[msg_id]:
+                continue
+            next_tick[msg_id] = max(next_tick[msg_id] + period, after)
+            if muted and msg_id != HEARTBEAT:
+                continue
+            if msg_id == SAMPLE:
+                sample = True
+            else:
+                out.append(msg_id)
+        self._refresh()
+        return out, sample
+
+    def set_interval(self, msg_id_f: float, interval_us: float, tick: int) -> tuple[int, str]:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: a MAV_RESULT and what to say about a refusal ('')."""
+        if not (math.isfinite(msg_id_f) and math.isfinite(interval_us)):
+            return DENIED, ""
+        mid = int(msg_id_f)
+        if mid not in DEFAULT_RATES_HZ:
+            return UNSUPPORTED, f"Message {mid} cannot be streamed"
+        if interval_us == -1:
+            self.period[mid] = None
+        elif interval_us == 0:
+            self.period[mid] = self.grid.ticks_of(1.0 / DEFAULT_RATES_HZ[mid])
+        elif interval_us > 0:
+            self.period[mid] = self.grid.ticks_of(interval_us * 1e-6)
+        else:
+            return DENIED, ""
+        self.next_tick[mid] = self.grid.grain_after(tick)
+        self._refresh()
+        return ACCEPTED, ""
+
+
+# -- the encoders -------------------------------------------------------------------------------
+class Frame:
+    """What one message reports: the autopilot, the simulated time and the reported state."""
+
+    __slots__ = ("ap", "s", "t_ms", "t_us")
+
+    def __init__(self, ap: Autopilot, t_ms: int, t_us: int, s: BodyState) -> None:
+        self.ap, self.t_ms, self.t_us, self.s = ap, t_ms, t_us, s
+
+
+#: An encoder: a :class:`Frame` -> a message, or None (nothing to report yet).
+Encoder = Callable[[Frame], Any]
+
+
+def heartbeat_fields(ap: Autopilot) -> tuple[int, int, int, int]:
+    """(autopilot, base_mode, custom_mode, system_status) of the HEARTBEAT."""
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if ap.flavour is Flavour.PX4:
+        autopilot = M.MAV_AUTOPILOT_PX4
+        base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        base |= M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
+    else:
+        autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+    if ap.armed:
+        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    if ap.in_failsafe:
+        status = M.MAV_STATE_CRITICAL
+    else:
+        status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
+    return autopilot, base, ap.mode.custom_mode, status
+
+
+def rate_mode(ap: Autopilot) -> bool:
+    """The last setpoint was rates-only (ATTITUDE_TARGET reports its attitude ignored)."""
+    sp = ap.setpoint
+    return bool(sp and sp.type_mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
+
+
+class Telemetry:
+    """The encoders, bound to one sending codec and the reporting options."""
+
+    def __init__(
+        self,
+        tx: Any,
+        local_origin_offset_ned: tuple[float, float, float],
+        counters: collections.Counter[str],
+    ) -> None:
+        self.tx = tx
+        self.ofs = local_origin_offset_ned
+        self.counters = counters
+        self.encoders: dict[int, Encoder] = {
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            M.MAVLINK_MSG_ID_ODOMETRY: self.odometry,
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+
+    def _pos(self, s: BodyState) -> tuple[float, float, float]:
+        p, o = s.position_ned, self.ofs
+        return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+
+    def heartbeat(self, ap: Autopilot) -> Any:
+        autopilot, base, custom, status = heartbeat_fields(ap)
+        return self.tx.heartbeat_encode(M.MAV_TYPE_QUADROTOR, autopilot, base, custom, status)
+
+    def attitude(self, f: Frame) -> Any:
+        t_ms, s = f.t_ms, f.s
+        r, p, y = euler_from_q(s.q_wxyz)
+        w = s.rates_frd
+        return self.tx.attitude_encode(t_ms, r, p, y, w[0], w[1], w[2])
+
+    def attitude_quaternion(self, f: Frame) -> Any:
+        t_ms, s = f.t_ms, f.s
+        q, w = s.q_wxyz, s.rates_frd
+        return self.tx.attitude_quaternion_encode(t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
+
+    def local_position_ned(self, f: Frame) -> Any:
+        ap, t_ms, s = f.ap, f.t_ms, f.s
+        if not ap.position_valid:
+            return None
+        p, v = self._pos(s), s.velocity_ned
+        return self.tx.local_position_ned_encode(t_ms, p[0], p[1], p[2], v[0], v[1], v[2])
+
+    def odometry(self, f: Frame) -> Any:
+        ap, t_us, s = f.ap, f.t_us, f.s
+        if not ap.position_valid:
+            return None
+        R = rotation_ned_frd(s.q_wxyz)
+        v = s.velocity_ned
+        v_frd = tuple(R[0][i] * v[0] + R[1][i] * v[1] + R[2][i] * v[2] for i in range(3))
+        return self.tx.odometry_encode(
+            t_us,
+            M.MAV_FRAME_LOCAL_NED,
+            M.MAV_FRAME_BODY_FRD,
+            *self._pos(s),
+            list(s.q_wxyz),
+            *v_frd,
+            *s.rates_frd,
+            _NAN_COV,
+            _NAN_COV,
+            0,
+            M.MAV_ESTIMATOR_TYPE_VIO,
+            100,
+        )
+
+    def highres_imu(self, f: Frame) -> Any:
+        t_us, s = f.t_us, f.s
+        a, w = s.accel_frd, s.rates_frd
+        alt = -self._pos(s)[2]
+        return self.tx.highres_imu_encode(
+            t_us, a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, 954.0, 0.0, alt, 25.0, 0x1FFF
+        )
+
+    def attitude_target(self, f: Frame) -> Any:
+        ap, t_ms = f.ap, f.t_ms
+        mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE if rate_mode(ap) else 0
+        sp = ap.setpoint
+        thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else 0.0
+        w = ap.last_rates_sp
+        return self.tx.attitude_target_encode(
+            t_ms, mask, list(ap.last_q_sp), w[0], w[1], w[2], thrust
+        )
+
+    def extended_sys_state(self, f: Frame) -> Any:
+        ap = f.ap
+        landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
+        if ap.armed and ap.mode.behaviour is Behaviour.LAND and not ap.landed:
+            landed = M.MAV_LANDED_STATE_LANDING
+        return self.tx.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed)
+
+    def sys_status(self, f: Frame) -> Any:
+        ap = f.ap
+        health = SENSORS
+        if ap.position_valid and ap.params["MOCK_PREARM_FAIL"] < 1:
+            health |= M.MAV_SYS_STATUS_PREARM_CHECK
+        present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+        drop = min(10000, self.counters["rx_bad"])
+        return self.tx.sys_status_encode(
+            present, present, health, 250, 16200, 500, 90, drop, 0, 0, 0, 0, 0
+        )
+
+    def system_time(self, f: Frame) -> Any:
+        t_ms, t_us = f.t_ms, f.t_us
+        return self.tx.system_time_encode(EPOCH_US + t_us, t_ms)
+
+    def global_position_int(self, f: Frame) -> Any:
+        ap, t_ms, s = f.ap, f.t_ms, f.s
+        if not ap.position_valid:
+            return None
+        pos = self._pos(s)
+        lat = HOME_LAT_DEG + math.degrees(pos[0] / EARTH_R)
+        lon = HOME_LON_DEG + math.degrees(pos[1] / _LAT_SCALE)
+        v = s.velocity_ned
+        hdg = int((math.degrees(euler_from_q(s.q_wxyz)[2]) % 360) * 100)
+        return self.tx.global_position_int_encode(
+            t_ms,
+            int(lat * 1e7),
+            int(lon * 1e7),
+            int((HOME_ALT_M - pos[2]) * 1000),
+            int(-pos[2] * 1000),
+            int(v[0] * 100),
+            int(v[1] * 100),
+            int(v[2] * 100),
+            hdg,
+        )
+
+    def home_position(self, f: Frame) -> Any:
+        ap, t_us = f.ap, f.t_us
+        if not ap.position_valid:
+            return None
+        o = self.ofs
+        return self.tx.home_position_encode(
+            int(HOME_LAT_DEG * 1e7),
+            int(HOME_LON_DEG * 1e7),
+            int(HOME_ALT_M * 1000),
+            o[0],
+            o[1],
+            o[2],
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            t_us,
+        )
+
+    def autopilot_version(self, f: Frame) -> Any:
+        ap = f.ap
+        return self.tx.autopilot_version_encode(
+            CAPABILITIES,
+            0x010F0000 if ap.flavour is Flavour.PX4 else 0x04050000,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0x26AC,
+            0x11,
+            0x4D4F434B,
+        )
