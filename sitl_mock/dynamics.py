@@ -90,12 +90,28 @@ class Quadrotor:
         self.on_ground = True
         lx, ly = params.pitch_arm_m, params.roll_arm_m
         self._rotor_xy = tuple((rx * lx, ry * ly, sgn) for rx, ry, sgn in ROTORS)
+        P = params
+        self._consts: tuple[float, ...] = (
+            P.mass_kg,
+            P.max_thrust_per_rotor_n,
+            P.max_torque_per_rotor_nm,
+            P.motor_time_constant_s,
+            1.0 - P.thrust_curve_quadratic,
+            P.thrust_curve_quadratic,
+            P.linear_drag_n_per_m_s / P.mass_kg,
+            P.angular_damping_nm_per_rad_s,
+            *P.inertia_kg_m2,
+        )
+        #: the last snapshot, until the state moves (a step, a pose): a BodyState is immutable
+        self._snapshot: BodyState | None = None
 
     # -- ground truth ---------------------------------------------------------------------------
     def state(self) -> BodyState:
-        """A snapshot of the ground truth."""
+        """A snapshot of the ground truth (the same object until the state moves)."""
+        if self._snapshot is not None:
+            return self._snapshot
         x = self._x
-        return BodyState(
+        self._snapshot = BodyState(
             (x[0], x[1], x[2]),
             (x[3], x[4], x[5]),
             (x[6], x[7], x[8], x[9]),
@@ -104,11 +120,13 @@ class Quadrotor:
             self._accel_frd,
             self.on_ground,
         )
+        return self._snapshot
 
     def set_pose(
         self, position_ned: tuple[float, float, float], q_wxyz: tuple[float, float, float, float]
     ) -> None:
         """Place the vehicle at rest (tests and initial conditions)."""
+        self._snapshot = None
         self._x[0:3] = position_ned
         self._x[3:6] = (0.0, 0.0, 0.0)
         n = math.sqrt(sum(c * c for c in q_wxyz))
@@ -118,61 +136,64 @@ class Quadrotor:
 
     def set_rates(self, rates_frd: tuple[float, float, float]) -> None:
         """Set the body rates directly (tests: torque-free spin)."""
+        self._snapshot = None
         self._x[10:13] = rates_frd
 
     # -- dynamics -------------------------------------------------------------------------------
     def _deriv(
         self, x: list[float], s_cmd: tuple[float, ...], wind: tuple[float, float, float]
     ) -> list[float]:
-        P = self.params
+        # Scalar and unrolled over the four rotors (the hot loop of the mock: four calls per
+        # step); the arithmetic is term for term that of the loop it replaced, so the results
+        # are the same to the last bit.
+        (
+            m,
+            Tmax,
+            Qmax,
+            tau_m,
+            k_lin,
+            k_sq,
+            kd,
+            kw,
+            Ix,
+            Iy,
+            Iz,
+        ) = self._consts
+        (rx0, ry0, g0), (rx1, ry1, g1), (rx2, ry2, g2), (rx3, ry3, g3) = self._rotor_xy
         w, qx, qy, qz = x[6], x[7], x[8], x[9]
         p, q, r = x[10], x[11], x[12]
-        Tmax, Qmax, tau_m = (
-            P.max_thrust_per_rotor_n,
-            P.max_torque_per_rotor_nm,
-            P.motor_time_constant_s,
-        )
-        k_lin, k_sq = 1.0 - P.thrust_curve_quadratic, P.thrust_curve_quadratic
-        F = tx = ty = tz = 0.0
-        ds = []
-        for i, (rx, ry, sgn) in enumerate(self._rotor_xy):
-            s = x[13 + i]
-            f = k_lin * s + k_sq * s * s  # T(u) / T_max
-            Ti = Tmax * f
-            F += Ti
-            tx -= ry * Ti
-            ty += rx * Ti
-            tz += sgn * Qmax * f
-            ds.append((s_cmd[i] - s) / tau_m)
-        m = P.mass_kg
+        s0, s1, s2, s3 = x[13], x[14], x[15], x[16]
+        f0 = k_lin * s0 + k_sq * s0 * s0  # T(u) / T_max
+        f1 = k_lin * s1 + k_sq * s1 * s1
+        f2 = k_lin * s2 + k_sq * s2 * s2
+        f3 = k_lin * s3 + k_sq * s3 * s3
+        T0, T1, T2, T3 = Tmax * f0, Tmax * f1, Tmax * f2, Tmax * f3
+        F = 0.0 + T0 + T1 + T2 + T3
+        tx = 0.0 - ry0 * T0 - ry1 * T1 - ry2 * T2 - ry3 * T3
+        ty = 0.0 + rx0 * T0 + rx1 * T1 + rx2 * T2 + rx3 * T3
+        tz = 0.0 + g0 * Qmax * f0 + g1 * Qmax * f1 + g2 * Qmax * f2 + g3 * Qmax * f3
         # third column of R: body z (down) in NED; thrust is along −z_body
         r13 = 2 * (qx * qz + w * qy)
         r23 = 2 * (qy * qz - w * qx)
         r33 = 1 - 2 * (qx * qx + qy * qy)
-        kd = P.linear_drag_n_per_m_s / m
-        ax = -F * r13 / m - kd * (x[3] - wind[0])
-        ay = -F * r23 / m - kd * (x[4] - wind[1])
-        az = -F * r33 / m + GRAVITY - kd * (x[5] - wind[2])
-        Ix, Iy, Iz = P.inertia_kg_m2
-        kw = P.angular_damping_nm_per_rad_s
-        dp = (tx - kw * p - (Iz - Iy) * q * r) / Ix  # I Ω̇ = τ − Ω × IΩ − k_w Ω
-        dq = (ty - kw * q - (Ix - Iz) * r * p) / Iy
-        dr = (tz - kw * r - (Iy - Ix) * p * q) / Iz
         return [
             x[3],
             x[4],
             x[5],
-            ax,
-            ay,
-            az,
+            -F * r13 / m - kd * (x[3] - wind[0]),
+            -F * r23 / m - kd * (x[4] - wind[1]),
+            -F * r33 / m + GRAVITY - kd * (x[5] - wind[2]),
             0.5 * (-qx * p - qy * q - qz * r),  # q̇ = ½ q ⊗ (0, Ω)
             0.5 * (w * p + qy * r - qz * q),
             0.5 * (w * q + qz * p - qx * r),
             0.5 * (w * r + qx * q - qy * p),
-            dp,
-            dq,
-            dr,
-            *ds,
+            (tx - kw * p - (Iz - Iy) * q * r) / Ix,  # I Ω̇ = τ − Ω × IΩ − k_w Ω
+            (ty - kw * q - (Ix - Iz) * r * p) / Iy,
+            (tz - kw * r - (Iy - Ix) * p * q) / Iz,
+            (s_cmd[0] - s0) / tau_m,
+            (s_cmd[1] - s1) / tau_m,
+            (s_cmd[2] - s2) / tau_m,
+            (s_cmd[3] - s3) / tau_m,
         ]
 
     def step(
@@ -182,12 +203,14 @@ class Quadrotor:
         wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1])."""
+        self._snapshot = None
         s_cmd = tuple(min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0 for c in rotor_cmd)
         x = self._x
         f = self._deriv
+        h2 = 0.5 * dt_s
         k1 = f(x, s_cmd, wind_ned)
-        k2 = f([a + 0.5 * dt_s * b for a, b in zip(x, k1, strict=True)], s_cmd, wind_ned)
-        k3 = f([a + 0.5 * dt_s * b for a, b in zip(x, k2, strict=True)], s_cmd, wind_ned)
+        k2 = f([a + h2 * b for a, b in zip(x, k1, strict=True)], s_cmd, wind_ned)
+        k3 = f([a + h2 * b for a, b in zip(x, k2, strict=True)], s_cmd, wind_ned)
         k4 = f([a + dt_s * b for a, b in zip(x, k3, strict=True)], s_cmd, wind_ned)
         h6 = dt_s / 6.0
         xn = [
@@ -195,12 +218,13 @@ class Quadrotor:
             for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
         ]
         qn = math.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
-        xn[6:10] = [c / qn for c in xn[6:10]]
+        xn[6], xn[7], xn[8], xn[9] = xn[6] / qn, xn[7] / qn, xn[8] / qn, xn[9] / qn
         for i in range(13, 17):
             xn[i] = min(1.0, max(0.0, xn[i]))
         # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
-        acc_ned = [(xn[3 + i] - x[3 + i]) / dt_s for i in range(3)]
-        acc_ned[2] -= GRAVITY
+        an = (xn[3] - x[3]) / dt_s
+        ae = (xn[4] - x[4]) / dt_s
+        ad = (xn[5] - x[5]) / dt_s - GRAVITY
         was_on_ground = self.on_ground
         self._x = xn
         self._ground_contact()
@@ -210,11 +234,11 @@ class Quadrotor:
             xn[6:10] = x[6:10]
         R = rotation_ned_frd((xn[6], xn[7], xn[8], xn[9]))
         if self.on_ground:
-            acc_ned = [0.0, 0.0, -GRAVITY]
+            an, ae, ad = 0.0, 0.0, -GRAVITY
         self._accel_frd = (
-            R[0][0] * acc_ned[0] + R[1][0] * acc_ned[1] + R[2][0] * acc_ned[2],
-            R[0][1] * acc_ned[0] + R[1][1] * acc_ned[1] + R[2][1] * acc_ned[2],
-            R[0][2] * acc_ned[0] + R[1][2] * acc_ned[1] + R[2][2] * acc_ned[2],
+            R[0][0] * an + R[1][0] * ae + R[2][0] * ad,
+            R[0][1] * an + R[1][1] * ae + R[2][1] * ad,
+            R[0][2] * an + R[1][2] * ae + R[2][2] * ad,
         )
 
     def _ground_contact(self) -> None:

@@ -232,7 +232,7 @@ class Estimator:
         k = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
         q_err = (math.cos(0.5 * angle), k * da[0], k * da[1], k * da[2])
         q = _q_mul(q_err, truth.q_wxyz)  # the error rotates in the NED frame: R_est = R_err R
-        n = math.sqrt(sum(x * x for x in q))
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         sr, sa = c.rates_noise_rad_s, c.accel_noise_m_s2
         p, v, r, a = truth.position_ned, truth.velocity_ned, truth.rates_frd, truth.accel_frd
         est = BodyState(

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from sitl_mock.dynamics import BodyState, euler_from_q, rotation_ned_frd
+from sitl_mock.dynamics import BodyState, euler_from_q
 from sitl_mock.vehicle import GRAVITY
 
 Vec3 = tuple[float, float, float]
@@ -46,7 +46,7 @@ def q_from_thrust_dir(body_z_ned: Vec3, yaw: float) -> Quat:
     zb = body_z_ned
     yc = (-math.sin(yaw), math.cos(yaw), 0.0)
     xb = _cross(yc, zb)
-    nx = math.sqrt(sum(c * c for c in xb))
+    nx = math.sqrt(xb[0] * xb[0] + xb[1] * xb[1] + xb[2] * xb[2])
     xb = (math.cos(yaw), math.sin(yaw), 0.0) if nx < 1e-6 else (xb[0] / nx, xb[1] / nx, xb[2] / nx)
     yb = _cross(zb, xb)
     # rotation matrix columns xb, yb, zb → quaternion
@@ -66,7 +66,7 @@ def q_from_thrust_dir(body_z_ned: Vec3, yaw: float) -> Quat:
     else:
         s = math.sqrt(1.0 + m22 - m00 - m11) * 2
         q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
-    n = math.sqrt(sum(c * c for c in q))
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
@@ -129,10 +129,12 @@ class PositionController:
         norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         body_z = (-fx / norm, -fy / norm, -fz / norm)  # thrust acts along −z_body
         q_sp = q_from_thrust_dir(body_z, yaw_sp)
-        # collective projected on the current body z, normalised by the hover thrust
-        R = rotation_ned_frd(state.q_wxyz)
-        cur_z = (R[0][2], R[1][2], R[2][2])
-        proj = -(fx * cur_z[0] + fy * cur_z[1] + fz * cur_z[2])
+        # collective projected on the current body z (R's third column), normalised by the
+        # hover thrust
+        w, x, y, z = state.q_wxyz
+        proj = -(
+            fx * (2 * (x * z + w * y)) + fy * (2 * (y * z - w * x)) + fz * (1 - 2 * (x * x + y * y))
+        )
         thrust = max(0.0, min(1.0, proj / GRAVITY * self.hover_thrust))
         return q_sp, thrust
 

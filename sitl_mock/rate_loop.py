@@ -114,15 +114,19 @@ class Allocation:
 
 def _desaturation_gain(vec: tuple[float, ...], u: list[float], hi: float) -> float:
     k_min = k_max = 0.0
-    for v, x in zip(vec, u, strict=True):
-        if abs(v) < 1e-7:
+    for j in range(len(vec)):
+        v = vec[j]
+        if -1e-7 < v < 1e-7:
             continue
+        x = u[j]
         if x < 0.0:
             k = -x / v
-            k_min, k_max = min(k_min, k), max(k_max, k)
+            k_min = min(k_min, k)
+            k_max = max(k_max, k)
         if x > hi:
             k = (hi - x) / v
-            k_min, k_max = min(k_min, k), max(k_max, k)
+            k_min = min(k_min, k)
+            k_max = max(k_max, k)
     return k_min + k_max
 
 
@@ -130,13 +134,15 @@ def _desaturate(
     u: list[float], vec: tuple[float, ...], increase_only: bool = False, hi: float = 1.0
 ) -> None:
     gain = _desaturation_gain(vec, u, hi)
+    if gain == 0.0:  # nothing saturated (the usual case): u stays as it is
+        return
     if increase_only and gain < 0.0:
         return
-    for j, v in enumerate(vec):
-        u[j] += gain * v
+    for j in range(len(vec)):
+        u[j] += gain * vec[j]
     gain = 0.5 * _desaturation_gain(vec, u, hi)
-    for j, v in enumerate(vec):
-        u[j] += gain * v
+    for j in range(len(vec)):
+        u[j] += gain * vec[j]
 
 
 def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
@@ -144,23 +150,32 @@ def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
     and normalised torques in, motor commands out (see the module docstring)."""
     roll, pitch, yaw = torque_norm
     thrust_z = -max(0.0, min(1.0, thrust_norm))
-    u = [MIX_ROLL[j] * roll + MIX_PITCH[j] * pitch + _MIX_THRUST_Z[j] * thrust_z for j in range(4)]
+    r0, r1, r2, r3 = MIX_ROLL
+    p0, p1, p2, p3 = MIX_PITCH
+    y0, y1, y2, y3 = MIX_YAW
+    z0, z1, z2, z3 = _MIX_THRUST_Z
+    u = [
+        r0 * roll + p0 * pitch + z0 * thrust_z,
+        r1 * roll + p1 * pitch + z1 * thrust_z,
+        r2 * roll + p2 * pitch + z2 * thrust_z,
+        r3 * roll + p3 * pitch + z3 * thrust_z,
+    ]
     _desaturate(u, _MIX_THRUST_Z, increase_only=True)  # only ever lower the collective
     _desaturate(u, MIX_ROLL)
     _desaturate(u, MIX_PITCH)
-    for j in range(4):
-        u[j] += MIX_YAW[j] * yaw
+    u[0] += y0 * yaw
+    u[1] += y1 * yaw
+    u[2] += y2 * yaw
+    u[3] += y3 * yaw
     _desaturate(u, MIX_YAW, hi=1.15)  # some yaw authority at full thrust
     _desaturate(u, _MIX_THRUST_Z, increase_only=True)
-    m = tuple(min(1.0, max(0.0, x)) for x in u)
-    achieved = (
-        sum(a * b for a, b in zip(MIX_ROLL, m, strict=True)) / 2.0,
-        sum(a * b for a, b in zip(MIX_PITCH, m, strict=True)) / 2.0,
-        sum(a * b for a, b in zip(MIX_YAW, m, strict=True)) / 4.0,
-    )
+    m0, m1, m2, m3 = (min(1.0, max(0.0, x)) for x in u)
+    achieved_roll = (0.0 + r0 * m0 + r1 * m1 + r2 * m2 + r3 * m3) / 2.0
+    achieved_pitch = (0.0 + p0 * m0 + p1 * m1 + p2 * m2 + p3 * m3) / 2.0
+    achieved_yaw = (0.0 + y0 * m0 + y1 * m1 + y2 * m2 + y3 * m3) / 4.0
     return Allocation(
-        m,  # type: ignore[arg-type]
-        (roll - achieved[0], pitch - achieved[1], yaw - achieved[2]),
+        (m0, m1, m2, m3),
+        (roll - achieved_roll, pitch - achieved_pitch, yaw - achieved_yaw),
     )
 
 
@@ -182,6 +197,8 @@ class RateController:
     _t_s: float = 0.0
     #: The last torque setpoint (normalised), for logs and tests.
     torque_sp: Vec3 = (0.0, 0.0, 0.0)
+    _alphas_dt: float = math.nan
+    _alphas: Vec3 = (1.0, 1.0, 1.0)
 
     def reset(self) -> None:
         """Clear the integrators and filters (PX4 resets the integrators while landed)."""
@@ -228,36 +245,40 @@ class RateController:
             max(-lim, min(lim, rates_sp_frd[2])),
         )
         sp, thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
-        a_g, a_d = self._alpha(g.gyro_cutoff_hz, dt_s), self._alpha(g.dgyro_cutoff_hz, dt_s)
-        if self._rates_f is None:
-            self._rates_f = list(rates_frd)
+        if self._alphas_dt != dt_s:  # the filters' coefficients, once per step size
+            self._alphas_dt = dt_s
+            self._alphas = (
+                self._alpha(g.gyro_cutoff_hz, dt_s),
+                self._alpha(g.dgyro_cutoff_hz, dt_s),
+                self._alpha(g.yaw_torque_cutoff_hz, dt_s),
+            )
+        a_g, a_d, a_y = self._alphas
+        rates_f = self._rates_f
+        if rates_f is None:
+            rates_f = self._rates_f = list(rates_frd)
         prev = self._prev_raw or rates_frd
         self._prev_raw = rates_frd
-        torque = []
+        accel_f, integ_s, unalloc = self._accel_f, self._integ, self._unallocated
+        gk, gp, gi, gd, gff, glim = g.k, g.p, g.i, g.d, g.ff, g.i_limit
+        torque = [0.0, 0.0, 0.0]
         for i in range(3):
-            self._rates_f[i] += a_g * (rates_frd[i] - self._rates_f[i])
-            self._accel_f[i] += a_d * ((rates_frd[i] - prev[i]) / dt_s - self._accel_f[i])
-            e = sp[i] - self._rates_f[i]
+            w = rates_frd[i]
+            rates_f[i] += a_g * (w - rates_f[i])
+            accel_f[i] += a_d * ((w - prev[i]) / dt_s - accel_f[i])
+            e = sp[i] - rates_f[i]
             # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
-            torque.append(
-                g.k[i] * g.p[i] * e
-                + self._integ[i]
-                - g.k[i] * g.d[i] * self._accel_f[i]
-                + g.ff[i] * sp[i]
-            )
+            torque[i] = gk[i] * gp[i] * e + integ_s[i] - gk[i] * gd[i] * accel_f[i] + gff[i] * sp[i]
             if integrate:
                 ei = e
-                if self._unallocated[i] > 1e-7:  # saturated positive: no further positive
+                if unalloc[i] > 1e-7:  # saturated positive: no further positive
                     ei = min(ei, 0.0)
-                elif self._unallocated[i] < -1e-7:
+                elif unalloc[i] < -1e-7:
                     ei = max(ei, 0.0)
                 i_factor = max(0.0, 1.0 - (ei / _I_FACTOR_RATE) ** 2)
-                integ = self._integ[i] + i_factor * g.k[i] * g.i[i] * ei * dt_s
-                self._integ[i] = max(-g.i_limit[i], min(g.i_limit[i], integ))
+                integ = integ_s[i] + i_factor * gk[i] * gi[i] * ei * dt_s
+                integ_s[i] = max(-glim[i], min(glim[i], integ))
         # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
-        self._yaw_torque_f += self._alpha(g.yaw_torque_cutoff_hz, dt_s) * (
-            torque[2] - self._yaw_torque_f
-        )
+        self._yaw_torque_f += a_y * (torque[2] - self._yaw_torque_f)
         self.torque_sp = (torque[0], torque[1], self._yaw_torque_f)
         alloc = allocate(thrust_norm, self.torque_sp)
         self._unallocated = alloc.unallocated_torque
