@@ -306,12 +306,21 @@ class Bridge:
         raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
 
     def _wait_position(self, s: Session) -> None:
+        """Wait ``position_timeout_s`` of the autopilot's time for a position and an attitude (a
+        simulator slowed down by a busy machine gets its time), with a wall-clock bound for an
+        autopilot whose clock does not run at all."""
         assert s.telem is not None
-        end = time.monotonic() + self.cfg.position_timeout_s
-        while time.monotonic() < end:
+        wall_end = time.monotonic() + 4 * self.cfg.position_timeout_s + 10.0
+        t0: float | None = None
+        while time.monotonic() < wall_end:
             s.spin(0.02)
             if s.telem.est.has_position and s.telem.est.has_attitude:
                 return
+            now = s.telem.clock.t_last_s
+            if now is not None:
+                t0 = now if t0 is None else t0
+                if now - t0 >= self.cfg.position_timeout_s:
+                    break
         raise FlightRefused(
             "no position estimate (LOCAL_POSITION_NED or ODOMETRY) within "
             f"{self.cfg.position_timeout_s:g} s"
@@ -375,15 +384,22 @@ class Bridge:
         reboots = s.telem.reboots
         left_at: float | None = None
         prev_wall = time.monotonic()
+        prev_sample = s.telem.est.t_att_s
         try:
             while True:
                 s.spin(self._wait_s())
                 wall = time.monotonic()
                 now = s.telem.clock.now(wall)
                 # A loop that stalls longer than the stale limit (in the autopilot's time) has
-                # let the vehicle fly on an old setpoint: land. In lockstep the autopilot waits.
-                stall = (wall - prev_wall) * s.telem.clock.rate
-                prev_wall = wall
+                # let the vehicle fly on an old setpoint: land. A stall shows twice: as wall
+                # time between passes (scaled by the clock model's speed estimate) and as the
+                # autopilot's own time the samples queued meanwhile span; the smaller is taken,
+                # so that neither a wrong speed estimate nor an autopilot that paused (its
+                # silence is the stale rule's) is taken for a stall. In lockstep it waits.
+                t_sample = s.telem.est.t_att_s
+                queued = t_sample - prev_sample if math.isfinite(prev_sample) else 0.0
+                stall = min((wall - prev_wall) * s.telem.clock.rate, max(queued, 0.0))
+                prev_wall, prev_sample = wall, t_sample
                 if not self.cfg.lockstep and stall > self.cfg.limits.stale_s:
                     self._abort = (
                         f"the control loop stalled for {stall:.2f} s of the autopilot's time "

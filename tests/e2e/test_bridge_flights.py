@@ -63,12 +63,14 @@ def test_px4_paper_trajectory_tracked_to_2cm(
             assert mock.endpoint.counters["lockstep_answers"] >= rep.cycles
         assert _route_rms(rep.log_path) == pytest.approx(rep.rms_error_m, rel=1e-6)
         _V_decreases_once_converged(rep.log_path)
-        assert mock.autopilot.mode.name == "AUTO.LAND"
-        handed_over_s = mock.autopilot.mode_since_s
-    # the ground truth when the mock switched to AUTO.LAND: still flying, near the route's 1 m
-    truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(0, 3))
-    z_ned = truth[truth[:, 0] <= handed_over_s][-1, 1]
-    assert -z_ned > 0.5, "not flying when handed over"
+    # the mock's truth log (its columns: t_s, NED position, …, custom_mode): the hand-over to
+    # AUTO.LAND (PX4 main mode 4, sub mode 6: custom_mode (4 << 16) | (6 << 24)) came while the
+    # vehicle was still flying near the route's 1 m (afterwards it lands, disarms, and PX4
+    # switches to AUTO.LOITER: reading the mode later would race with that)
+    truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(0, 3, 15))
+    land = truth[truth[:, 2] == (4 << 16) | (6 << 24)]
+    assert len(land) > 0, "never handed over to AUTO.LAND"
+    assert -land[0, 1] > 0.5, "not flying when handed over"
     assert Path(rep.tlog_path).stat().st_size > 10_000
 
 

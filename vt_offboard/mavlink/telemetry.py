@@ -149,18 +149,20 @@ class Telemetry:
     def heartbeat_age_s(self, wall_s: float) -> float:
         """Age of the last HEARTBEAT in the autopilot's time (s; inf before the first).
 
-        Free-running, the wall-clock age scaled by the simulator's speed; in lockstep, the
-        autopilot's own time since it arrived, or the wall-clock age when its time stands still
-        (a lockstep autopilot that stops talking stops its clock too)."""
+        The autopilot's time now minus its time when the HEARTBEAT came: its own timestamps
+        carry it, and the clock model's speed estimate only scales the time since its last
+        message (a burst of late packets that inflates the estimate cannot fake a lost link).
+        Without a timestamp yet, the wall-clock age scaled by that speed; a lockstep autopilot
+        that stops talking also stops its clock, so there the wall-clock age counts too."""
         hb = self.heartbeat
         if hb is None:
             return math.inf
-        wall_age = (wall_s - hb.wall_s) * self.clock.rate
-        if not self.clock.lockstep:
-            return wall_age
+        if not math.isfinite(hb.t_ap_s):
+            return (wall_s - hb.wall_s) * self.clock.rate
         ap_age = self.clock.now(wall_s) - hb.t_ap_s
-        silent = wall_s - self.last_wall_s
-        return ap_age if silent < 1.0 else max(ap_age, wall_s - hb.wall_s)
+        if self.clock.lockstep and wall_s - self.last_wall_s >= 1.0:
+            return max(ap_age, wall_s - hb.wall_s)
+        return ap_age
 
     def _reject(self, kind: str, why: str) -> bool:
         self.rejected[kind] += 1
