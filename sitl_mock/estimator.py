@@ -30,6 +30,7 @@ import random
 from dataclasses import dataclass
 
 from sitl_mock.dynamics import BodyState
+from sitl_mock.flight_control import q_mul
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -92,17 +93,6 @@ class EstimatorConfig:
     def off(cls) -> EstimatorConfig:
         """The truth is reported (the ideal mock)."""
         return cls(enabled=False)
-
-
-def _q_mul(a: Quat, b: Quat) -> Quat:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
 
 
 class _GaussMarkov:
@@ -231,7 +221,7 @@ class Estimator:
         angle = math.sqrt(da[0] ** 2 + da[1] ** 2 + da[2] ** 2)
         k = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
         q_err = (math.cos(0.5 * angle), k * da[0], k * da[1], k * da[2])
-        q = _q_mul(q_err, truth.q_wxyz)  # the error rotates in the NED frame: R_est = R_err R
+        q = q_mul(q_err, truth.q_wxyz)  # the error rotates in the NED frame: R_est = R_err R
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         sr, sa = c.rates_noise_rad_s, c.accel_noise_m_s2
         p, v, r, a = truth.position_ned, truth.velocity_ned, truth.rates_frd, truth.accel_frd
