@@ -262,7 +262,9 @@ class DisturbanceObserver:
         if self.p_hat is None:
             self.reset(p_meas, np.zeros(3))
             return
-        steps = max(1, math.ceil(dt / 0.01))
+        # 1e-6 of slack: a sample period of 0.01 s arrives as 0.010000000000000009 or
+        # 0.009999999999999995 after t − t_prev, and must not flip between 1 and 2 sub-steps
+        steps = max(1, math.ceil(dt / 0.01 - 1e-6))
         h = dt / steps
         p, v = self.p_hat, self.v_hat
         z1, z2, z3 = self.z
