@@ -15,7 +15,7 @@ ground margin, and a take-off that never leaves the ground abort to land at once
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import Enum
 
 import numpy as np
@@ -54,17 +54,8 @@ class SafetyLimits:
     ground_margin_m: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in (
-            "stale_s",
-            "tilt_max_deg",
-            "fence_xy_m",
-            "fence_up_m",
-            "fence_down_m",
-            "fallback_s",
-            "max_error_m",
-            "ground_margin_m",
-        ):
-            v = getattr(self, name)
+        for f in fields(self):  # every limit is a number: NaN must not switch a rule off
+            name, v = f.name, getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"safety limit {name} must be a finite number, got {v!r}")
         if not 0 < self.stale_s <= 2.0:
