@@ -29,7 +29,7 @@ from vt_offboard.errors import (
     FlightRefused,
     LinkTimeout,
 )
-from vt_offboard.flight import Cycle, FlightConfig, FlightLaw
+from vt_offboard.flight import Cycle, FlightConfig, FlightLaw, elapsed_s
 from vt_offboard.flightlog import (
     CHUNK_DIR_NAME,
     FlightLogWriter,
@@ -109,6 +109,8 @@ class FlightReport:
     tlog_path: str = ""
     link_counters: dict[str, int] = field(default_factory=dict)
     rejected_samples: dict[str, int] = field(default_factory=dict)
+    #: what the logs lost, one line each (a full disk, a writer behind); empty when whole
+    log_problems: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly."""
@@ -165,9 +167,9 @@ class Bridge:
             self._hand_over_on(exc, s)
             raise
         finally:
-            self._finish_report()
             if self._link is None:
-                link.close()
+                link.close()  # first: the tlog's last frames are written, its losses known
+            self._finish_report()
         return self.report
 
     def _hand_over_on(self, exc: BaseException, s: Session) -> None:
@@ -301,7 +303,8 @@ class Bridge:
         while time.monotonic() < wall_end:
             s.spin(0.005)
             t0 = self._prestream_t0
-            if t0 is not None and s.telem.clock.now(time.monotonic()) - t0 >= self.cfg.prestream_s:
+            now = s.telem.clock.now(time.monotonic())
+            if t0 is not None and elapsed_s(now, t0) >= self.cfg.prestream_s:
                 return
         raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
 
@@ -416,7 +419,10 @@ class Bridge:
                     self._abort = f"no HEARTBEAT for {self.cfg.heartbeat_timeout_s:g} s: link lost"
                     self.report.outcome = "link"
                     break
-                if offboard.is_offboard(kind, hb.custom_mode) or now - self._t_fly0 <= 1.0:
+                if (
+                    offboard.is_offboard(kind, hb.custom_mode)
+                    or elapsed_s(now, self._t_fly0) <= 1.0
+                ):
                     left_at = None
                 elif left_at is None:
                     left_at = wall
@@ -432,8 +438,9 @@ class Bridge:
                 if self.stop_requested:
                     self.report.outcome, self.report.reason = "interrupted", "stopped by the user"
                     break
-                # 1 µs of slack: t − t0 in floating point may land a hair below a whole step
-                if now - self._t_fly0 >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
+                # elapsed_s: the same verdict at the same sample wherever the clock started; 1 µs
+                # of slack for a duration + take-off sum that lands a hair above a whole step
+                if elapsed_s(now, self._t_fly0) >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
                     self.report.outcome, self.report.reason = (
                         "completed",
                         f"flew {self.cfg.duration_s:g} s",
@@ -656,11 +663,23 @@ class Bridge:
             r.rms_error_last_5s_m = float(np.sqrt(np.mean(err[last] ** 2)))
         if self.law is not None:
             r.hover_thrust = self.law.hover
+        tl = s.link.tlog_stats() if s is not None else {}
+        if tl and (tl["write_errors"] or tl["dropped"]):
+            r.log_problems.append(
+                f"tlog: {tl['lost']} frames lost to write errors ({tl['last_error']}), "
+                f"{tl['dropped']} dropped (writer behind)"
+            )
         if self.logw is not None:
             self.logw.meta["report"] = {
                 k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
             }
             r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
+            w = self.logw
+            if w.dropped_rows or w.lost_rows or w.write_errors:
+                r.log_problems.append(
+                    f"flight log: {w.lost_rows} rows lost to write errors ({w.last_error}), "
+                    f"{w.dropped_rows} dropped (writer behind)"
+                )
         elif self._log_dir is not None:  # a failed start: only its .tlog stays, as a record
             with contextlib.suppress(OSError):
                 (self._log_dir / CHUNK_DIR_NAME).rmdir()

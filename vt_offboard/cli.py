@@ -688,6 +688,8 @@ def _print_report(rep: Any) -> None:
     )
     if rep.log_path:
         print(f"  log: {rep.log_path}  tlog: {rep.tlog_path}")
+    for problem in getattr(rep, "log_problems", ()):
+        print(f"  warning: {problem}")
 
 
 def _run_bridge(args: argparse.Namespace, connect: str | None = None) -> Any:

@@ -39,6 +39,19 @@ from vt_offboard.trajectory import Reference, Trajectory
 Array = NDArray[np.float64]
 
 
+def elapsed_s(t_s: float, t0_s: float) -> float:
+    """``t − t0`` (s) rounded to the microsecond, MAVLink's finest time unit.
+
+    Autopilot times are whole milliseconds or microseconds, but ``2.235 − 2.225`` and
+    ``2.195 − 2.185`` differ in the last bit. Rounded, an interval is the same number wherever
+    the clock stood when it began, so a lockstep flight computes bit-identical commands from
+    identical samples however long the autopilot ran before it (a 1-bit difference can flip a
+    float32 setpoint and grow). Non-finite differences pass through unchanged.
+    """
+    d = t_s - t0_s
+    return round(d * 1e6) / 1e6 if math.isfinite(d) else d
+
+
 @dataclass(frozen=True, slots=True)
 class FlightConfig:
     """How the law's outputs become a MAVLink command.
@@ -374,7 +387,7 @@ class FlightLaw:
         a = self.anchor
         if a is None:
             raise RuntimeError("FlightLaw.start() must be called before step()")
-        ref = self._start.sample(t_s - a.t0_s)
+        ref = self._start.sample(elapsed_s(t_s, a.t0_s))
         c, s = math.cos(a.yaw_enu), math.sin(a.yaw_enu)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         return Reference(
@@ -402,7 +415,7 @@ class FlightLaw:
         pos = ned_to_enu(position_ned)
         vel = ned_to_enu(velocity_ned)
         g0 = self.ctrl.g
-        dt_raw = 0.0 if self._t_prev is None else max(t_s - self._t_prev, 0.0)
+        dt_raw = 0.0 if self._t_prev is None else max(elapsed_s(t_s, self._t_prev), 0.0)
         dt = min(dt_raw, 0.05)
         self._t_prev = t_s
         kd = self.cfg.drag_per_mass
@@ -445,7 +458,7 @@ class FlightLaw:
         rates = body_rates_command_frd(att.R, w_cmd, yaw_rate)
         rates = np.clip(rates, -self.cfg.max_rate, self.cfg.max_rate)
         return Cycle(
-            t_s - self.anchor.t0_s - self.cfg.takeoff_s,
+            elapsed_s(t_s, self.anchor.t0_s) - self.cfg.takeoff_s,
             p,
             v,
             att.n,

@@ -24,7 +24,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import InvalidStateError
-from vt_offboard.flight import Cycle, FlightLaw
+from vt_offboard.flight import Cycle, FlightLaw, elapsed_s
 from vt_offboard.frames import q_wxyz_level, yaw_ned_from_q
 from vt_offboard.mavlink.offboard import level_thrust
 from vt_offboard.mavlink.telemetry import Estimate
@@ -135,7 +135,7 @@ class Pilot:
         # Position streams are slower than attitude: bring the position to the cycle's time with
         # its velocity (the supervisor bounds the age), or a moving reference would see a
         # saw-tooth error of v × (sample age).
-        pos_now = est.position_ned + est.velocity_ned * max(0.0, now_s - est.t_pos_s)
+        pos_now = est.position_ned + est.velocity_ned * max(0.0, elapsed_s(now_s, est.t_pos_s))
         try:
             cyc = self.law.step(
                 now_s, pos_now, est.velocity_ned, est.q_wxyz, est.rates_frd, imu, airborne

@@ -19,7 +19,9 @@ pytestmark = pytest.mark.e2e
 
 
 def test_demo_flies_and_plots(tmp_path: Path) -> None:
-    rc = main(["demo", "--speedup", "4", "--duration", "4", "--out", str(tmp_path)])
+    # lockstep: this checks what the demo makes, whatever the machine's load (the free-running
+    # demo under load is tests/load's)
+    rc = main(["demo", "--lockstep", "--duration", "4", "--out", str(tmp_path)])
     assert rc == 0
     for name in ("flight.npz", "flight.tlog", "fig2.png", "lyapunov.png", "tracking.png"):
         assert (tmp_path / name).stat().st_size > 1000, name

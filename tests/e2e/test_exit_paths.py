@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from sitl_mock.mock import SitlMock
@@ -152,3 +153,75 @@ def test_a_route_that_fails_the_preflight_check_is_refused_before_anything_moves
         assert mock.endpoint.received["COMMAND_LONG"] > 0  # it did talk: streams were set up
     err = capsys.readouterr().err
     assert "route" in err
+
+
+#: bytes any one file of the ``fly`` process may grow to: the storage refuses every write past
+#: it (EFBIG, as a full disk refuses with ENOSPC), so the ``.tlog`` (about 1 kB per cycle)
+#: fills a few seconds into the flight
+_FILE_LIMIT_B = 256 << 10
+
+
+def _file_size_limit() -> None:
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_FSIZE, (_FILE_LIMIT_B, _FILE_LIMIT_B))
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a refused write, not a killed process
+
+
+def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
+    tmp_path: Path,
+) -> None:
+    truth_csv = tmp_path / "truth.csv"  # written by the mock, in this process: not limited
+    with SitlMock(mock_config(4.0, truth_log=truth_csv)) as mock:
+        host, port = mock.address
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "vt_offboard.cli",
+                "fly",
+                "--connect",
+                f"udpout:{host}:{port}",
+                "--arm",
+                "--trajectory",
+                "hover",
+                "--duration",
+                "8",
+                "--log",
+                str(tmp_path / "log"),
+                "--lockstep",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=180,
+            preexec_fn=_file_size_limit,
+            check=False,
+        )
+        out = r.stdout + r.stderr
+        # the flight was flown to its end and handed over as --on-exit says
+        assert r.returncode == 0, out[-3000:]
+        assert "flight completed" in out, out[-3000:]
+        assert mock.autopilot.mode.name == "AUTO.LAND", out[-3000:]
+    assert "Traceback" not in out
+    # the loss is said, with the storage's reason
+    assert "warning: tlog:" in out, out[-3000:]
+    assert "File too large" in out, out[-3000:]
+    # the vehicle really flew (the mock's truth, NED): up by more than a metre, then handed over
+    truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1)
+    assert -truth[:, 3].min() > 1.0
+    # the .tlog holds every frame up to the refusal, readable by pymavlink
+    tlog = tmp_path / "log" / "flight.tlog"
+    assert 0 < tlog.stat().st_size <= _FILE_LIMIT_B
+    from pymavlink import mavutil
+
+    reader = mavutil.mavlink_connection(str(tlog), dialect="common")
+    kinds: set[str] = set()
+    n = 0
+    try:
+        while (m := reader.recv_match()) is not None:
+            kinds.add(m.get_type())
+            n += 1
+    finally:
+        reader.close()
+    assert n > 100
+    assert {"HEARTBEAT", "ATTITUDE_QUATERNION", "SET_ATTITUDE_TARGET"} <= kinds

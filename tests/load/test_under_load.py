@@ -64,12 +64,6 @@ def _lockstep_flight(tmp: Path) -> tuple[np.ndarray, np.ndarray, float, int, int
     return log.vec("p"), flown, rep.rms_error_m, rep.fallback_cycles, misses
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="intermittent (about half the runs since the PX4-like mock landed): the flight's "
-    "first logged attitude differs by ~1e-9 between runs and the two flights part by up to 3 mm; "
-    "the cause is not found yet (issue 9 note)",
-)
 def test_lockstep_flight_gives_identical_numbers_quiet_and_loaded(
     tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:

@@ -17,14 +17,14 @@ import errno
 import logging
 import select
 import socket
-import struct
 import time
 from pathlib import Path
-from typing import Any, BinaryIO, Protocol
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
+from vt_offboard.mavlink.tlog import TlogWriter
 
 log = logging.getLogger("vt_offboard.link")
 
@@ -230,7 +230,7 @@ class Link:
         self._rx.robust_parsing = True
         self.counters: collections.Counter[str] = collections.Counter()
         self.last_error: str = ""
-        self._tlog: BinaryIO | None = open(tlog, "wb") if tlog else None  # noqa: SIM115
+        self._tlog: TlogWriter | None = TlogWriter(tlog) if tlog else None
         self._pending: collections.deque[Any] = collections.deque()
         self._hb_addr: dict[tuple[int, int], Address] = {}  # last HEARTBEAT's sender, per ids
         self._pinned: tuple[int, int, Address] | None = None
@@ -248,7 +248,20 @@ class Link:
 
     def _log_frame(self, data: bytes) -> None:
         if self._tlog is not None:
-            self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+            self._tlog.write(data)  # queued: the file I/O is the writer thread's
+
+    def tlog_stats(self) -> dict[str, int | str]:
+        """The ``.tlog``'s troubles so far: frames dropped (writer behind), lost (write
+        errors), write errors and the last one; empty without a tlog."""
+        t = self._tlog
+        if t is None:
+            return {}
+        return {
+            "dropped": t.dropped,
+            "lost": t.lost,
+            "write_errors": t.write_errors,
+            "last_error": t.last_error,
+        }
 
     def send(self, msg: Any) -> bool:
         """Encode and send; a socket error is counted and remembered, and False returned."""
@@ -323,5 +336,4 @@ class Link:
         """Close the transport and the tlog."""
         self.transport.close()
         if self._tlog is not None:
-            self._tlog.close()
-            self._tlog = None
+            self._tlog.close()  # kept: tlog_stats() still reads its counts

@@ -210,12 +210,15 @@ class Telemetry:
                 self._reject(kind, f"quaternion norm {np.linalg.norm(q):.3f}")
                 return None
             t = msg.time_boot_ms * 1e-3
+            # Seen before the order check: the ATTITUDE of the same instant may have come first
+            # and taken the sample; were this not noted, the bridge would keep flying on Euler
+            # angles (ATTITUDE) for good, or not, by the order of the first packets.
+            self._seen_quaternion_t = max(self._seen_quaternion_t, t)
             if not self._time(kind, t, wall_s, self.est.t_att_s):
                 return None
             e = self.est
             e.t_att_s, e.q_wxyz = t, q / np.linalg.norm(q)
             e.t_rates_s, e.rates_frd = t, rates
-            self._seen_quaternion_t = t
             self.clock.sample(t, wall_s)
             return "ATTITUDE_QUATERNION"
         if kind == "ATTITUDE":
