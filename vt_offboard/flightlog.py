@@ -329,7 +329,7 @@ class FlightLogWriter:
             self._write_meta(complete=True)
             lg = _read_chunks(self.chunk_dir)
             meta = {k: v for k, v in lg.meta.items() if k not in ("layout", "log_notes")}
-            write_flight_log(self.path, lg.columns, meta)
+            write_flight_log(self.path, lg.columns, meta, compress=False)
         except (OSError, UnknownLogFormat) as exc:
             log.error("flight log: export to %s failed (%s); the chunks stay", self.path, exc)
             self._result = self.chunk_dir
@@ -425,13 +425,22 @@ class FlightLogWriter:
         self._meta_written = text
 
 
-def write_flight_log(path: Path, columns: Mapping[str, Array], meta: Mapping[str, Any]) -> Path:
-    """Write a whole log at once (``simulate``, the writer's export), atomically."""
+def write_flight_log(
+    path: Path, columns: Mapping[str, Array], meta: Mapping[str, Any], compress: bool = True
+) -> Path:
+    """Write a whole log at once (``simulate``, the writer's export), atomically.
+
+    ``compress=False`` (the writer's export at the end of a flight): the columns as they are,
+    the same bytes as the chunks. Deflating a 10-minute flight took 2-16 s on a 2-core machine,
+    after the hand-over but before ``fly`` returns; stored, it takes tens of milliseconds.
+    Readers take both.
+    """
     path = Path(path)
     meta = {**meta, "format": FORMAT, "version": VERSION}
     tmp = path.with_name(path.name + ".tmp.npz")
+    save = np.savez_compressed if compress else np.savez
     try:
-        np.savez_compressed(
+        save(
             tmp,
             __meta__=np.array(json.dumps(meta, default=str)),
             **{k: np.asarray(v, float) for k, v in columns.items()},  # type: ignore[arg-type]
