@@ -266,6 +266,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-plots", action="store_true", help="metrics only")
     _add_law_options(rep)
     _add_trajectory_options(rep)
+    # --- campaign (issue 12): its options live in vt_offboard/campaign/cli.py ---
+    from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415 (a separate block)
+
+    campaign_cli.add_parser(sub)
     return ap
 
 
@@ -919,6 +923,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_demo(args)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "campaign":  # issue 12
+            from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415
+
+            return campaign_cli.run(args)
     except KeyboardInterrupt:
         print("vt-offboard: interrupted", file=sys.stderr)
         return EXIT_OK

@@ -1,0 +1,589 @@
+"""Vectorised closed loop of system (1): N runs at once, fixed-step RK4, per-run stop.
+
+Frame: the paper's z-up inertial frame, SI. The integrated state of each run is the tracking
+error ``x = (p, v, n, ω)`` of :mod:`vt_offboard.simulate` (``p = p_Q − p_d``, ``v = v_Q − ṗ_d``),
+stored as a (12, N) array so that each component is a contiguous (N,) row; the law runs on it
+through :meth:`~vt_offboard.control.vector_thrust.VectorThrustController.evaluate_batch`
+(``invalid="mask"``: a run that leaves the admissible set ``ξ < ε`` (22) gets NaN and stops).
+
+Two ways to apply the law (:attr:`SimSettings.control`):
+
+- ``continuous``: the law at every RK4 stage on the true state, exactly the model of
+  :func:`vt_offboard.simulate.simulate` (it agrees with it run by run to rounding);
+- ``sampled``: the law once per step on the *estimate* (the true state ``delay_steps`` steps
+  ago plus white noise), held over the step, as the bridge flies it (zero-order hold).
+
+The vehicle (per run, :class:`Runs`) departs from (1) as ``sitl_mock``'s does, in the reduced
+state (deviation from the paper's model, each off by default):
+
+- ``mass_scale`` m/m₀: the law's thrust ``T^cl`` (19) is an acceleration for the nominal mass;
+  the vehicle accelerates by ``T/mass_scale``;
+- ``thrust_max_m_s2`` (``inf`` = unlimited): the command ``u = T^cl/T_max`` is clipped to
+  [0, 1] (rotors only push) and the thrust is ``T_max ((1 − k) u + k u²)`` with
+  ``k = thrust_curve_quadratic`` (PX4's THR_MDL_FAC form; the law assumes ``k = 0``);
+- ``drag_per_mass`` (1/s): ``v̇ += −d (v_Q − w)`` on the air-relative velocity, wind
+  ``w(t) = wind_mean + gust(t)``; the gust is a sum of four sines per axis of RMS
+  ``gust_std_m_s``, frequencies and phases drawn from the run's seed (smooth, so RK4 keeps its
+  order, and a function of the run alone);
+- ``inertia_scale`` J/J₀: the angular acceleration is ``τ^cl/inertia_scale`` (31);
+- ``rate_lag_s`` > 0 (a whole batch): a first-order rate loop instead of torque control,
+  ``ω̇ = Π(n) (sat(ω^cl) − ω) / (rate_lag_s · inertia_scale)`` with ``ω^cl`` (25) as the
+  bridge's rate setpoint and ``sat`` limiting ``‖ω^cl‖`` to ``max_rate_rad_s``;
+- ``noise_*`` standard deviations on the estimate (sampled control only).
+
+A run stops when it converges (``‖p‖``, ``‖v‖``, ``‖ω‖`` and ``1 − nᵀn⋆`` below the
+:class:`SimSettings` thresholds, ``n⋆`` (15)), diverges (a bound exceeded or a non-finite
+state) or leaves the admissible set; the others run to the horizon. Stopped runs are removed
+from the arrays, so the work per step is proportional to the runs still flying.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import ndtri
+
+from vt_offboard.control.vector_thrust import VectorThrustController
+from vt_offboard.errors import ConfigError
+from vt_offboard.trajectory import Trajectory, gravity
+
+Array = NDArray[np.float64]
+
+#: Run status codes of :attr:`Outcome.status`.
+RUNNING, CONVERGED, DIVERGED, INADMISSIBLE, TIMEOUT = 0, 1, 2, 3, 4
+STATUS_NAMES = ("running", "converged", "diverged", "inadmissible", "timeout")
+#: Sines per axis in a gust.
+GUST_SINES = 4
+#: Gust angular frequencies (rad/s) lie in this band, log-uniformly.
+GUST_BAND_RAD_S = (0.2, 3.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SimSettings:
+    """How a batch is integrated and when a run stops (SI)."""
+
+    dt_s: float = 0.01
+    horizon_s: float = 20.0
+    control: Literal["continuous", "sampled"] = "continuous"
+    #: Estimate delay in whole steps (sampled control).
+    delay_steps: int = 0
+    #: Stop a run at convergence/divergence (False: every run flies the whole horizon).
+    stop: bool = True
+    conv_position_m: float = 0.05
+    conv_velocity_m_s: float = 0.05
+    conv_rate_rad_s: float = 0.05
+    conv_xi: float = 1e-3
+    div_position_m: float = 100.0
+    div_velocity_m_s: float = 50.0
+    div_rate_rad_s: float = 50.0
+    #: Position-error radius of "time to 5 cm" (m).
+    near_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (self.dt_s > 0 and self.horizon_s > 0 and math.isfinite(self.horizon_s)):
+            raise ConfigError("dt_s and horizon_s must be finite and > 0")
+        if self.control not in ("continuous", "sampled"):
+            raise ConfigError(f"control must be continuous or sampled, got {self.control!r}")
+        if self.delay_steps < 0 or (self.delay_steps and self.control != "sampled"):
+            raise ConfigError("an estimate delay needs sampled control and must be ≥ 0 steps")
+
+    @property
+    def steps(self) -> int:
+        """RK4 steps to the horizon."""
+        return round(self.horizon_s / self.dt_s)
+
+
+_NOMINAL: dict[str, float] = {
+    "mass_scale": 1.0,
+    "inertia_scale": 1.0,
+    "drag_per_mass": 0.0,
+    "rate_lag_s": 0.0,
+    "max_rate_rad_s": math.inf,
+    "thrust_max_m_s2": math.inf,
+    "thrust_curve_quadratic": 0.0,
+    "gust_std_m_s": 0.0,
+    "noise_position_m": 0.0,
+    "noise_velocity_m_s": 0.0,
+    "noise_attitude_rad": 0.0,
+    "noise_rate_rad_s": 0.0,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Runs:
+    """N runs: initial tracking errors (N, 3) and per-run vehicle parameters (N,), z-up, SI.
+
+    ``n0`` must be unit rows; ``omega0`` is projected onto ``nᵀω = 0`` as in ``simulate``.
+    Parameters left at ``None`` take their nominal value (the paper's model (1)).
+    """
+
+    p0: Array
+    v0: Array
+    n0: Array
+    omega0: Array
+    seed: NDArray[np.uint64]
+    mass_scale: Array | None = None
+    inertia_scale: Array | None = None
+    drag_per_mass: Array | None = None
+    rate_lag_s: Array | None = None
+    max_rate_rad_s: Array | None = None
+    thrust_max_m_s2: Array | None = None
+    thrust_curve_quadratic: Array | None = None
+    wind_mean_m_s: Array | None = None
+    gust_std_m_s: Array | None = None
+    noise_position_m: Array | None = None
+    noise_velocity_m_s: Array | None = None
+    noise_attitude_rad: Array | None = None
+    noise_rate_rad_s: Array | None = None
+
+    @property
+    def count(self) -> int:
+        """N."""
+        return int(self.p0.shape[0])
+
+    def param(self, name: str) -> Array:
+        """A per-run parameter as an (N,) array (its nominal value where unset)."""
+        val = getattr(self, name)
+        if val is None:
+            return np.full(self.count, _NOMINAL[name])
+        return np.asarray(val, dtype=float)
+
+
+@dataclass(slots=True)
+class Outcome:
+    """Per-run results (N,) of :func:`simulate_batch`; final state rows for checks."""
+
+    status: NDArray[np.int8]
+    t_end_s: Array
+    t_near_s: Array
+    max_tilt_rad: Array
+    max_thrust_m_s2: Array
+    max_rate_rad_s: Array
+    max_xi: Array
+    V0: Array
+    V_rose: NDArray[np.bool_]
+    p: Array = field(repr=False)
+    v: Array = field(repr=False)
+    n: Array = field(repr=False)
+    omega: Array = field(repr=False)
+
+    @property
+    def converged(self) -> NDArray[np.bool_]:
+        """Runs that reached the convergence set within the horizon."""
+        return np.asarray(self.status == CONVERGED, dtype=bool)
+
+
+# ---------------------------------------------------------------------------------------------
+# counter-based normals: run r's k-th number is a function of (seed_r, k) alone, so a run's
+# noise and gusts do not depend on which other runs share its batch or when they stop
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLD = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _splitmix(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+def uniforms(seed: NDArray[np.uint64], counter: int, m: int) -> Array:
+    """(m, N) uniforms in (0, 1) from each run's seed and a counter (splitmix64)."""
+    out = np.empty((m, seed.shape[0]))
+    with np.errstate(over="ignore"):  # arithmetic modulo 2⁶⁴ is the point
+        base = seed * _GOLD + np.uint64((counter * m) % 2**64) * _GOLD
+        for j in range(m):
+            z = _splitmix(base + np.uint64(j + 1) * _GOLD)
+            out[j] = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 2.0**53)
+    return out
+
+
+def normals(seed: NDArray[np.uint64], counter: int, m: int) -> Array:
+    """(m, N) standard normals (inverse CDF of :func:`uniforms`)."""
+    return np.asarray(ndtri(uniforms(seed, counter, m)), dtype=float)
+
+
+#: Counter of the gust parameters (far from the per-step noise counters 0, 1, 2, …).
+_GUST_COUNTER = 2**40
+
+
+def gust_parameters(seed: NDArray[np.uint64]) -> tuple[Array, Array]:
+    """Per-run gust frequencies and phases, each (3, GUST_SINES, N)."""
+    m = 3 * GUST_SINES
+    u = uniforms(seed, _GUST_COUNTER, 2 * m)
+    lo, hi = GUST_BAND_RAD_S
+    freq = lo * (hi / lo) ** u[:m]
+    phase = 2.0 * math.pi * u[m:]
+    n = seed.shape[0]
+    return freq.reshape(3, GUST_SINES, n), phase.reshape(3, GUST_SINES, n)
+
+
+def gust(t_s: float, std: Array, freq: Array, phase: Array) -> Array:
+    """The gust (3, N) at ``t_s``: RMS ``std`` per axis (each sine has amplitude std·√(2/K))."""
+    amp = std * math.sqrt(2.0 / GUST_SINES)
+    return np.asarray(amp * np.sin(freq * t_s + phase).sum(axis=1), dtype=float)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class _Live:
+    """The arrays of the runs still flying (compacted together when runs stop)."""
+
+    idx: NDArray[np.intp]
+    x: Array  # (12, M)
+    par: dict[str, Array]  # (M,) or (3, M)
+    seed: NDArray[np.uint64]
+    V_prev: Array
+    history: list[Array]
+
+    def keep(self, mask: NDArray[np.bool_]) -> None:
+        self.idx = self.idx[mask]
+        self.seed = self.seed[mask]
+        self.x = self.x[:, mask]
+        self.par = {k: v[..., mask] for k, v in self.par.items()}
+        self.V_prev = self.V_prev[mask]
+        self.history = [h[:, mask] for h in self.history]
+
+
+def _normalise(x: Array) -> None:
+    """In place: ``n ← n/‖n‖`` and ``ω ← Π(n) ω`` (the invariants of (1), as ``simulate``)."""
+    n = x[6:9]
+    n /= np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    w = x[9:12]
+    w -= (n[0] * w[0] + n[1] * w[1] + n[2] * w[2]) * n
+
+
+class _Vehicle:
+    """The vehicle model's right-hand side for one batch (which options are on is fixed)."""
+
+    def __init__(self, runs: Runs, g: float) -> None:
+        self.g = g
+        p = {f.name: runs.param(f.name) for f in fields(Runs) if f.name in _NOMINAL}
+        wind = (
+            np.zeros((3, runs.count))
+            if runs.wind_mean_m_s is None
+            else np.asarray(runs.wind_mean_m_s, dtype=float).T.copy()
+        )
+        self.thrust_on = bool(
+            (p["mass_scale"] != 1.0).any() or np.isfinite(p["thrust_max_m_s2"]).any()
+        )
+        self.limited = bool(np.isfinite(p["thrust_max_m_s2"]).any())
+        if self.limited and not np.isfinite(p["thrust_max_m_s2"]).all():
+            raise ConfigError("thrust_max_m_s2 must be finite for every run of a batch or none")
+        self.drag_on = bool((p["drag_per_mass"] != 0.0).any())
+        self.gust_on = bool((p["gust_std_m_s"] != 0.0).any())
+        self.wind_on = self.drag_on and bool((wind != 0.0).any() or self.gust_on)
+        lag = p["rate_lag_s"]
+        self.rate_mode = bool((lag > 0).any())
+        if self.rate_mode and not (lag > 0).all():
+            raise ConfigError("rate_lag_s must be > 0 for every run of a batch or for none")
+        self.inertia_on = bool((p["inertia_scale"] != 1.0).any())
+        self.rate_limited = bool(np.isfinite(p["max_rate_rad_s"]).any())
+        par: dict[str, Array] = {}
+        if self.thrust_on:
+            par["inv_mass"] = 1.0 / p["mass_scale"]
+        if self.limited:
+            par["tmax"] = p["thrust_max_m_s2"]
+            par["kq"] = p["thrust_curve_quadratic"]
+        if self.drag_on:
+            par["drag"] = p["drag_per_mass"]
+        if self.wind_on:
+            par["wind"] = wind
+            if self.gust_on:
+                freq, phase = gust_parameters(runs.seed)
+                par["gust_std"] = p["gust_std_m_s"]
+                par["gust_freq"], par["gust_phase"] = freq, phase
+        if self.rate_mode:
+            par["inv_lag"] = 1.0 / (lag * p["inertia_scale"])
+            if self.rate_limited:
+                par["max_rate"] = p["max_rate_rad_s"]
+        elif self.inertia_on:
+            par["inv_inertia"] = 1.0 / p["inertia_scale"]
+        self.noise = {
+            k: p[k]
+            for k in (
+                "noise_position_m",
+                "noise_velocity_m_s",
+                "noise_attitude_rad",
+                "noise_rate_rad_s",
+            )
+        }
+        self.noisy = any(bool((v != 0).any()) for v in self.noise.values())
+        self.par = par
+        self.seed = runs.seed
+
+    def rhs(
+        self,
+        s: Array,
+        par: dict[str, Array],
+        T: Array,
+        tau: Array,
+        omega_cl: Array,
+        g: Array,
+        vref: Array | None,
+        t_s: float,
+    ) -> Array:
+        """``ẋ`` (12, M) for commands ``T^cl`` (M,), ``τ^cl``/``ω^cl`` (3, M) at reference ``g``."""
+        n, w = s[6:9], s[9:12]
+        nu = n * (1.0 / np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]))
+        if self.thrust_on:
+            if self.limited:
+                tmax = par["tmax"]
+                u = np.clip(T / tmax, 0.0, 1.0)
+                kq = par["kq"]
+                T = tmax * ((1.0 - kq) * u + kq * u * u)
+            T = T * par["inv_mass"]
+        d = np.empty_like(s)
+        d[0:3] = s[3:6]
+        d[3:6] = T * nu - g  # v̇ = T n − g   (1)
+        if self.drag_on:
+            va = s[3:6] if vref is None else s[3:6] + vref
+            if self.wind_on:
+                va = va - par["wind"]
+                if self.gust_on:
+                    va = va - gust(t_s, par["gust_std"], par["gust_freq"], par["gust_phase"])
+            d[3:6] -= par["drag"] * va
+        d[6] = w[1] * n[2] - w[2] * n[1]  # ṅ = S(ω) n   (1)
+        d[7] = w[2] * n[0] - w[0] * n[2]
+        d[8] = w[0] * n[1] - w[1] * n[0]
+        if self.rate_mode:
+            sp = omega_cl
+            if self.rate_limited:
+                mag = np.sqrt(sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2])
+                sp = sp * np.minimum(1.0, par["max_rate"] / np.maximum(mag, 1e-300))
+            a = (sp - w) * par["inv_lag"]
+        else:
+            a = tau * par["inv_inertia"] if self.inertia_on else tau
+        da = a[0] * nu[0] + a[1] * nu[1] + a[2] * nu[2]
+        d[9:12] = a - da * nu  # ω̇ = Π(n) τ   (1)
+        return d
+
+    def estimate(
+        self, x: Array, par_seed: NDArray[np.uint64], noise: dict[str, Array], k: int
+    ) -> Array:
+        """``x`` plus white noise (seeded by the run and the step ``k``), ``n`` kept unit."""
+        e = normals(par_seed, k, 12)
+        xh = x.copy()
+        xh[0:3] += noise["noise_position_m"] * e[0:3]
+        xh[3:6] += noise["noise_velocity_m_s"] * e[3:6]
+        xh[6:9] += noise["noise_attitude_rad"] * e[6:9]
+        xh[9:12] += noise["noise_rate_rad_s"] * e[9:12]
+        _normalise(xh)
+        return xh
+
+
+def _stack3(a: Array) -> Array:
+    """(N, 3) → (3, N) contiguous."""
+    return np.ascontiguousarray(np.asarray(a, dtype=float).T)
+
+
+def simulate_batch(
+    controller: VectorThrustController,
+    runs: Runs,
+    settings: SimSettings,
+    trajectory: Trajectory | None = None,
+) -> Outcome:
+    """Fly every run of ``runs`` under ``controller`` (hover at the origin without a trajectory).
+
+    Implements system (1) with ``T = T^cl`` (19), ``τ = τ^cl`` (31) and the vehicle options of
+    the module docstring; returns the per-run :class:`Outcome`.
+    """
+    N, h, steps = runs.count, settings.dt_s, settings.steps
+    g0 = controller.g
+    eps = controller.v_theta.eps
+    veh = _Vehicle(runs, g0)
+    if veh.noisy and settings.control != "sampled":
+        raise ConfigError("estimate noise needs sampled control")
+    if trajectory is None:
+        G_all = Gd_all = Gdd_all = vref_all = None
+        g_const = np.array([[0.0], [0.0], [g0]])
+        gz = np.zeros((3, 1))
+    else:
+        t_stage = np.arange(2 * steps + 1) * (h / 2.0)
+        G_all, Gd_all, Gdd_all = gravity(trajectory, t_stage, g0)
+        vref_all = trajectory.sample(t_stage).velocity
+        if not all(np.isfinite(a).all() for a in (G_all, Gd_all, Gdd_all, vref_all)):
+            raise ConfigError("the trajectory gives a non-finite g(t), ġ or g̈ (assumption (2))")
+        ref0 = trajectory.sample(0.0)
+        g_const = gz = np.zeros((3, 1))
+
+    def refs(i: int) -> tuple[Array, Array, Array, Array | None]:
+        if G_all is None:
+            return g_const, gz, gz, None
+        assert Gd_all is not None
+        assert Gdd_all is not None
+        assert vref_all is not None
+        return G_all[i][:, None], Gd_all[i][:, None], Gdd_all[i][:, None], vref_all[i][:, None]
+
+    x = np.empty((12, N))
+    x[0:3], x[3:6], x[6:9], x[9:12] = (_stack3(a) for a in (runs.p0, runs.v0, runs.n0, runs.omega0))
+    if trajectory is not None:
+        x[0:3] -= ref0.position[:, None]
+        x[3:6] -= ref0.velocity[:, None]
+    w = x[9:12]
+    w -= (x[6] * w[0] + x[7] * w[1] + x[8] * w[2]) * x[6:9]
+
+    out = Outcome(
+        status=np.zeros(N, np.int8),
+        t_end_s=np.full(N, steps * h),
+        t_near_s=np.full(N, np.nan),
+        max_tilt_rad=np.zeros(N),
+        max_thrust_m_s2=np.full(N, -np.inf),
+        max_rate_rad_s=np.zeros(N),
+        max_xi=np.zeros(N),
+        V0=np.full(N, np.nan),
+        V_rose=np.zeros(N, bool),
+        p=np.full((N, 3), np.nan),
+        v=np.full((N, 3), np.nan),
+        n=np.full((N, 3), np.nan),
+        omega=np.full((N, 3), np.nan),
+    )
+    par = dict(veh.par)
+    if veh.noisy:
+        par |= veh.noise
+    live = _Live(np.arange(N), x, par, runs.seed.astype(np.uint64), np.full(N, np.inf), [])
+    min_nz = np.full(N, 2.0)  # tilt tracked through e3ᵀn (arccos once at the end)
+    s = settings
+    sampled = s.control == "sampled"
+    law = controller.evaluate_batch
+
+    def evaluate(xs: Array, i: int) -> tuple[Array, Array, Array, Array, Array, NDArray[np.bool_]]:
+        G, Gd, Gdd, _ = refs(i)
+        M = xs.shape[1]
+        nn = xs[6:9] * (1.0 / np.sqrt(xs[6] * xs[6] + xs[7] * xs[7] + xs[8] * xs[8]))
+        r = law(
+            xs[0:3].T,
+            xs[3:6].T,
+            nn.T,
+            xs[9:12].T,
+            np.broadcast_to(G, (3, M)).T,
+            np.broadcast_to(Gd, (3, M)).T,
+            np.broadcast_to(Gdd, (3, M)).T,
+            invalid="mask",
+        )
+        return r.thrust, r.tau.T, r.omega_cl.T, r.V, r.xi, r.valid
+
+    def finish(mask: NDArray[np.bool_], code: int, t_s: float) -> None:
+        i = live.idx[mask]
+        out.status[i] = code
+        out.t_end_s[i] = t_s
+        xs = live.x[:, mask]
+        out.p[i], out.v[i], out.n[i], out.omega[i] = xs[0:3].T, xs[3:6].T, xs[6:9].T, xs[9:12].T
+
+    for k in range(steps + 1):
+        t = k * h
+        xs = live.x
+        idx = live.idx
+        pp = xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2]
+        ww = xs[9] * xs[9] + xs[10] * xs[10] + xs[11] * xs[11]
+        near = pp <= s.near_m * s.near_m
+        first = near & np.isnan(out.t_near_s[idx])
+        if first.any():
+            out.t_near_s[idx[first]] = t
+        min_nz[idx] = np.minimum(min_nz[idx], xs[8])
+        out.max_rate_rad_s[idx] = np.maximum(out.max_rate_rad_s[idx], ww)
+        if s.stop or k == steps:
+            vv = xs[3] * xs[3] + xs[4] * xs[4] + xs[5] * xs[5]
+            G = refs(2 * k if k < steps else 2 * steps)[0]
+            gn = 1.0 / np.sqrt(G[0] * G[0] + G[1] * G[1] + G[2] * G[2])
+            xi_star = 1.0 - gn * (xs[6] * G[0] + xs[7] * G[1] + xs[8] * G[2])  # 1 − nᵀn⋆ (15)
+            bad = ~(np.isfinite(xs).all(axis=0))
+            bad |= pp > s.div_position_m**2
+            bad |= vv > s.div_velocity_m_s**2
+            bad |= ww > s.div_rate_rad_s**2
+            conv = ~bad & near & (vv <= s.conv_velocity_m_s**2) & (ww <= s.conv_rate_rad_s**2)
+            conv &= xi_star <= s.conv_xi
+            if k == steps:
+                if s.stop:
+                    finish(conv, CONVERGED, t)
+                    finish(bad, DIVERGED, t)
+                    finish(~(conv | bad), TIMEOUT, t)
+                else:
+                    finish(np.ones(idx.shape[0], bool), TIMEOUT, t)
+                    finish(conv, CONVERGED, t)
+                break
+            stop = conv | bad
+            if stop.any():
+                finish(conv, CONVERGED, t)
+                finish(bad, DIVERGED, t)
+                live.keep(~stop)
+                xs, idx = live.x, live.idx
+                if idx.shape[0] == 0:
+                    break
+        # the law at the step's start: on the true state, or on the (delayed, noisy) estimate
+        if sampled:
+            live.history.append(xs.copy())
+            if len(live.history) > s.delay_steps + 1:
+                live.history.pop(0)
+            xh = live.history[0]
+            if veh.noisy:
+                xh = veh.estimate(xh, live.seed, live.par, k)
+            T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xh, 2 * k)
+        else:
+            T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xs, 2 * k)
+        first_eval = np.isnan(out.V0[idx])
+        out.V0[idx[first_eval]] = V1[first_eval]
+        out.max_thrust_m_s2[idx] = np.maximum(out.max_thrust_m_s2[idx], T1)
+        out.max_xi[idx] = np.maximum(out.max_xi[idx], xi1)
+        tol = 1e-9 * np.maximum(1.0, out.V0[idx])
+        rose = live.V_prev + tol < V1
+        if rose.any():
+            out.V_rose[idx[rose]] = True
+        live.V_prev = V1
+        if not ok1.all():
+            if not s.stop:
+                raise ConfigError(f"run {int(idx[~ok1][0])} left the admissible set ξ < ε = {eps}")
+            out.max_xi[idx[~ok1]] = np.maximum(out.max_xi[idx[~ok1]], xi1[~ok1])
+            finish(~ok1, INADMISSIBLE, t)
+            live.keep(ok1)
+            xs, idx = live.x, live.idx
+            T1, tau1, wcl1 = T1[ok1], tau1[:, ok1], wcl1[:, ok1]
+            if idx.shape[0] == 0:
+                break
+        par = live.par
+        G1, _, _, r1 = refs(2 * k)
+        Gm, _, _, rm = refs(2 * k + 1)
+        G2, _, _, r2 = refs(2 * k + 2)
+        if sampled:
+            k1 = veh.rhs(xs, par, T1, tau1, wcl1, G1, r1, t)
+            k2 = veh.rhs(xs + (0.5 * h) * k1, par, T1, tau1, wcl1, Gm, rm, t + 0.5 * h)
+            k3 = veh.rhs(xs + (0.5 * h) * k2, par, T1, tau1, wcl1, Gm, rm, t + 0.5 * h)
+            k4 = veh.rhs(xs + h * k3, par, T1, tau1, wcl1, G2, r2, t + h)
+            stage_ok = None
+        else:
+            k1 = veh.rhs(xs, par, T1, tau1, wcl1, G1, r1, t)
+            s2 = xs + (0.5 * h) * k1
+            T, tau, wcl, _, _, ok2 = evaluate(s2, 2 * k + 1)
+            k2 = veh.rhs(s2, par, T, tau, wcl, Gm, rm, t + 0.5 * h)
+            s3 = xs + (0.5 * h) * k2
+            T, tau, wcl, _, _, ok3 = evaluate(s3, 2 * k + 1)
+            k3 = veh.rhs(s3, par, T, tau, wcl, Gm, rm, t + 0.5 * h)
+            s4 = xs + h * k3
+            T, tau, wcl, _, _, ok4 = evaluate(s4, 2 * k + 2)
+            k4 = veh.rhs(s4, par, T, tau, wcl, G2, r2, t + h)
+            stage_ok = ok2 & ok3 & ok4
+        xn = xs + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        _normalise(xn)
+        live.x = xn
+        if stage_ok is not None and not stage_ok.all():
+            # a stage left the admissible set: the scalar simulate raises here; the run stops
+            if not s.stop:
+                i = int(idx[~stage_ok][0])
+                raise ConfigError(f"run {i} left the admissible set ξ < ε = {eps}")
+            live.x[:, ~stage_ok] = xs[:, ~stage_ok]
+            finish(~stage_ok, INADMISSIBLE, t)
+            out.max_xi[idx[~stage_ok]] = np.maximum(out.max_xi[idx[~stage_ok]], eps)
+            live.keep(stage_ok)
+            if live.idx.shape[0] == 0:
+                break
+
+    out.max_tilt_rad = np.arccos(np.clip(min_nz, -1.0, 1.0))
+    out.max_rate_rad_s = np.sqrt(out.max_rate_rad_s)
+    return out
