@@ -171,18 +171,28 @@ def _results_dask(
     # imported here: dask takes a second to import and only the campaign needs it; typed
     # as Any (distributed's annotations are partial)
     dd: Any = importlib.import_module("dask.distributed")
+    dask_config: Any = importlib.import_module("dask.config")
     Client, LocalCluster, as_completed = dd.Client, dd.LocalCluster, dd.as_completed
 
     cluster: Any = None
     if scheduler is None:
         count = workers or os.cpu_count() or 1
-        cluster = LocalCluster(
-            n_workers=count,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.WARNING,
-        )
+        # The nanny sets MALLOC_TRIM_THRESHOLD_ in its workers; setting it turns off glibc's
+        # adaptive mmap threshold, so every large numpy temporary of the simulator is a fresh
+        # mmap with its page faults: measured 2-3x slower chunks. Our workers go without it.
+        environ = {
+            k: v
+            for k, v in dask_config.get("distributed.nanny.pre-spawn-environ", {}).items()
+            if k != "MALLOC_TRIM_THRESHOLD_"
+        }
+        with dask_config.set({"distributed.nanny.pre-spawn-environ": environ}):
+            cluster = LocalCluster(
+                n_workers=count,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.WARNING,
+            )
         client = Client(cluster)
     else:
         try:

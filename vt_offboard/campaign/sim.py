@@ -56,6 +56,8 @@ Array = NDArray[np.float64]
 #: Run status codes of :attr:`Outcome.status`.
 RUNNING, CONVERGED, DIVERGED, INADMISSIBLE, TIMEOUT = 0, 1, 2, 3, 4
 STATUS_NAMES = ("running", "converged", "diverged", "inadmissible", "timeout")
+#: The estimate noise parameters, in the order of the state's triples (p, v, n, ω).
+NOISE_KEYS = ("noise_position_m", "noise_velocity_m_s", "noise_attitude_rad", "noise_rate_rad_s")
 #: Sines per axis in a gust.
 GUST_SINES = 4
 #: Gust angular frequencies (rad/s) lie in this band, log-uniformly.
@@ -192,20 +194,26 @@ def _splitmix(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
     return z ^ (z >> np.uint64(31))
 
 
-def uniforms(seed: NDArray[np.uint64], counter: int, m: int) -> Array:
-    """(m, N) uniforms in (0, 1) from each run's seed and a counter (splitmix64)."""
-    out = np.empty((m, seed.shape[0]))
+def uniforms(
+    seed: NDArray[np.uint64], counter: int, m: int, rows: tuple[int, int] | None = None
+) -> Array:
+    """(m, N) uniforms in (0, 1) from each run's seed and a counter (splitmix64); ``rows``
+    ``(a, b)`` gives rows a..b−1 of them only (the same numbers)."""
+    a, b = rows or (0, m)
+    out = np.empty((b - a, seed.shape[0]))
     with np.errstate(over="ignore"):  # arithmetic modulo 2⁶⁴ is the point
         base = seed * _GOLD + np.uint64((counter * m) % 2**64) * _GOLD
-        for j in range(m):
+        for j in range(a, b):
             z = _splitmix(base + np.uint64(j + 1) * _GOLD)
-            out[j] = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 2.0**53)
+            out[j - a] = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 2.0**53)
     return out
 
 
-def normals(seed: NDArray[np.uint64], counter: int, m: int) -> Array:
-    """(m, N) standard normals (inverse CDF of :func:`uniforms`)."""
-    return np.asarray(ndtri(uniforms(seed, counter, m)), dtype=float)
+def normals(
+    seed: NDArray[np.uint64], counter: int, m: int, rows: tuple[int, int] | None = None
+) -> Array:
+    """(m, N) standard normals (inverse CDF of :func:`uniforms`; ``rows`` as there)."""
+    return np.asarray(ndtri(uniforms(seed, counter, m, rows)), dtype=float)
 
 
 #: Counter of the gust parameters (far from the per-step noise counters 0, 1, 2, …).
@@ -306,18 +314,12 @@ class _Vehicle:
                 par["max_rate"] = p["max_rate_rad_s"]
         elif self.inertia_on:
             par["inv_inertia"] = 1.0 / p["inertia_scale"]
-        self.noise = {
-            k: p[k]
-            for k in (
-                "noise_position_m",
-                "noise_velocity_m_s",
-                "noise_attitude_rad",
-                "noise_rate_rad_s",
-            )
-        }
-        self.noisy = any(bool((v != 0).any()) for v in self.noise.values())
+        self.noise = {k: p[k] for k in NOISE_KEYS}
+        self.noise_on = [bool((self.noise[k] != 0).any()) for k in NOISE_KEYS]
+        self.noisy = any(self.noise_on)
         self.par = par
         self.seed = runs.seed
+        self._gust_memo: dict[float, tuple[Array, Array]] = {}
 
     def rhs(
         self,
@@ -348,7 +350,7 @@ class _Vehicle:
             if self.wind_on:
                 va = va - par["wind"]
                 if self.gust_on:
-                    va = va - gust(t_s, par["gust_std"], par["gust_freq"], par["gust_phase"])
+                    va = va - self._gust(t_s, par)
             d[3:6] -= par["drag"] * va
         d[6] = w[1] * n[2] - w[2] * n[1]  # ṅ = S(ω) n   (1)
         d[7] = w[2] * n[0] - w[0] * n[2]
@@ -365,16 +367,29 @@ class _Vehicle:
         d[9:12] = a - da * nu  # ω̇ = Π(n) τ   (1)
         return d
 
+    def _gust(self, t_s: float, par: dict[str, Array]) -> Array:
+        """The gust at ``t_s`` for the runs of ``par``, memoised: RK4 asks twice at the
+        mid-step and a step's end is the next one's start."""
+        std = par["gust_std"]
+        hit = self._gust_memo.get(t_s)
+        if hit is not None and hit[0] is std:  # the same runs (compaction makes new arrays)
+            return hit[1]
+        if len(self._gust_memo) > 3:
+            self._gust_memo.clear()
+        val = gust(t_s, std, par["gust_freq"], par["gust_phase"])
+        self._gust_memo[t_s] = (std, val)
+        return val
+
     def estimate(
         self, x: Array, par_seed: NDArray[np.uint64], noise: dict[str, Array], k: int
     ) -> Array:
         """``x`` plus white noise (seeded by the run and the step ``k``), ``n`` kept unit."""
-        e = normals(par_seed, k, 12)
         xh = x.copy()
-        xh[0:3] += noise["noise_position_m"] * e[0:3]
-        xh[3:6] += noise["noise_velocity_m_s"] * e[3:6]
-        xh[6:9] += noise["noise_attitude_rad"] * e[6:9]
-        xh[9:12] += noise["noise_rate_rad_s"] * e[9:12]
+        for j, name in enumerate(NOISE_KEYS):
+            if self.noise_on[j]:  # the j-th triple of the step's 12 numbers
+                xh[3 * j : 3 * j + 3] += noise[name] * normals(
+                    par_seed, k, 12, rows=(3 * j, 3 * j + 3)
+                )
         _normalise(xh)
         return xh
 

@@ -65,7 +65,7 @@ VEHICLE_PARAMS = (
     "noise_attitude_rad",
     "noise_rate_rad_s",
 )
-VEHICLE_KEYS = ("name", "control", "delay_steps", "wind_m_s", *VEHICLE_PARAMS)
+VEHICLE_KEYS = ("name", "share", "control", "delay_steps", "wind_m_s", *VEHICLE_PARAMS)
 LAW_KEYS = (
     "name",
     "preset",
@@ -84,9 +84,10 @@ LAW_KEYS = (
 )
 CAMPAIGN_KEYS = ("name", "runs", "chunk_runs", "seed", "dt_s", "horizon_s")
 
-#: The default campaign (``vt-offboard campaign --preset robustness``): ≥ 10⁶ runs sized to
-#: finish in minutes on a two-core laptop (sampled control at the bridge's 50 Hz, 8 s horizon;
-#: the nominal model flies the paper's continuous law for the theorem checks).
+#: The default campaign (``vt-offboard campaign --preset robustness``): 10⁶ runs sized for a
+#: two-core laptop: 6 s flights, the law sampled at the bridge's 50 Hz on the vehicle variants;
+#: the nominal model (1) flies the continuous law (4 evaluations a step, so half a share) for
+#: the theorem checks. Three laws: the paper's and flight presets, and flight with a barrier.
 ROBUSTNESS_TOML = """
 [campaign]
 name = "robustness"
@@ -94,13 +95,17 @@ runs = 1_000_000
 chunk_runs = 25_000
 seed = 2026
 dt_s = 0.02
-horizon_s = 8.0
+horizon_s = 6.0
 
 [initial]
 position_error_m = {uniform = [0.0, 2.0]}
 velocity_m_s = {uniform = [0.0, 1.0]}
 tilt_deg = {uniform = [0.0, 180.0]}
 rate_rad_s = {uniform = [0.0, 1.0]}
+
+[[law]]
+name = "paper"
+preset = "paper"
 
 [[law]]
 name = "flight"
@@ -115,6 +120,7 @@ eps = 1.9
 
 [[vehicle]]
 name = "nominal"
+share = 0.5
 control = "continuous"
 
 [[vehicle]]
@@ -321,13 +327,20 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
     if not (isinstance(laws, list) and laws and isinstance(vehicles, list) and vehicles):
         raise ConfigError(f"{where}: [[law]] and [[vehicle]] must be arrays of tables")
     pairs = [(la, ve) for la in laws for ve in vehicles]
+    weights = []
+    for _, ve_raw in pairs:
+        w = ve_raw.get("share", 1.0) if isinstance(ve_raw, dict) else 1.0
+        if not (isinstance(w, int | float) and math.isfinite(w) and w > 0):
+            raise ConfigError(f"{where}: vehicle share must be a number > 0, got {w!r}")
+        weights.append(float(w))
+    shares = _split(total, weights)
     groups = []
     for i, (la_raw, ve_raw) in enumerate(pairs):
         la = _table(f"{where} [[law]]", la_raw, LAW_KEYS)
         ve = _table(f"{where} [[vehicle]]", ve_raw, VEHICLE_KEYS)
         if la.get("preset", "paper") not in PRESETS:
             raise ConfigError(f"{where}: law preset must be one of {', '.join(PRESETS)}")
-        share = total // len(pairs) + (1 if i < total % len(pairs) else 0)
+        share = shares[i]
         g = Group(
             i, str(la.get("name", f"law{i}")), str(ve.get("name", f"vehicle{i}")), la, ve, share
         )
@@ -350,6 +363,17 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
     for g in spec.groups:
         spec.settings(g)
     return spec
+
+
+def _split(total: int, weights: list[float]) -> list[int]:
+    """``total`` runs in proportion to ``weights`` (largest remainder; the sum is exact)."""
+    wsum = sum(weights)
+    exact = [total * w / wsum for w in weights]
+    counts = [math.floor(x) for x in exact]
+    order = sorted(range(len(weights)), key=lambda i: counts[i] - exact[i])
+    for i in order[: total - sum(counts)]:
+        counts[i] += 1
+    return counts
 
 
 def load_spec(path: str | Path, *, runs: int | None = None) -> CampaignSpec:
