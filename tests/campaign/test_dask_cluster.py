@@ -121,7 +121,7 @@ def test_cluster_campaign_equals_the_local_one(tmp_path: Path, small_spec_text: 
             "--out",
             str(out),
             "--runs",
-            "16",
+            "6",
             "--scheduler",
             address,
             "--no-progress",
@@ -134,10 +134,10 @@ def test_cluster_campaign_equals_the_local_one(tmp_path: Path, small_spec_text: 
 
     files = glob.glob(str(out / "*.parquet"))
     rows = [pq.read_table(f) for f in files]
-    assert sum(t.num_rows for t in rows) == 16
+    assert sum(t.num_rows for t in rows) == 6
     assert all(str(t.schema.field("converged").type) == "bool" for t in rows)
     ids = sorted(i for t in rows for i in t.column("run_id").to_pylist())
-    assert ids == list(range(16))
+    assert ids == list(range(6))
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "Region of attraction" in html
     assert "data:image/png;base64," in html

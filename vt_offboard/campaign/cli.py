@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import sys
 from pathlib import Path
@@ -62,7 +63,10 @@ def run(args: argparse.Namespace) -> int:
         else load_spec(args.spec, runs=args.runs)
     )
     out = Path(args.out)
-    if not args.verbose:  # Dask's INFO lines (nanny, scheduler) would bury the progress bar
+    if not args.verbose and args.scheduler != "inline":
+        # Dask's INFO lines (nanny, scheduler) would bury the progress bar; its import sets
+        # the level from its config, so import it first
+        importlib.import_module("distributed")
         logging.getLogger("distributed").setLevel(logging.WARNING)
     res = run_campaign(
         spec,

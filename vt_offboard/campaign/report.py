@@ -59,7 +59,7 @@ def _roa_figure(spec: CampaignSpec, cols: dict[str, Any], law: str) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    groups = [g for g in spec.groups if g.law_name == law]
+    groups = [g for g in spec.groups if g.law_name == law and (cols["group"] == g.index).any()]
     fig, axes = plt.subplots(
         1, len(groups), figsize=(3.2 * len(groups) + 0.8, 3.0), squeeze=False, sharey=True
     )
@@ -208,20 +208,25 @@ def write_report(
         adm = m[cols["admissible_start"][m]]
         conv = cols["converged"][adm]
         eps = float(cols["eps"][m[0]])
+        st = cols["status"][adm]
+        slow = adm[(st == "timeout") & ~cols["V_rose"][adm]]
+        broken = adm[(st == "diverged") | (st == "inadmissible")]
         body.append(
             f"<h3>{_esc(g.law_name)} / {_esc(g.vehicle_name)}</h3><ul>"
-            f"<li>Theorem 7: {int(conv.sum())} of {adm.size} admissible starts converged "
-            f"({_fmt(100 * float(np.mean(conv)) if adm.size else math.nan, 3)} %); "
-            f"{m.size - adm.size} starts outside ξ &lt; ε.</li>"
+            f"<li>Theorem 7: {int(conv.sum())} of {adm.size} admissible starts converged within "
+            f"{spec.horizon_s:g} s ({_fmt(100 * float(np.mean(conv)) if adm.size else math.nan, 3)}"
+            f" %); {slow.size} were still on their way at the horizon with V_x never rising "
+            f"(consistent with the theorem, which is asymptotic); {broken.size} diverged or "
+            f"left the admissible set (violations); {m.size - adm.size} starts were outside "
+            "ξ &lt; ε (not covered).</li>"
         )
-        bad = adm[~conv]
         findings.extend(
-            _finding(spec, g, cols, int(i), f"not converged ({cols['status'][i]})")
-            for i in bad[:LIST_MAX]
+            _finding(spec, g, cols, int(i), f"Theorem 7: {cols['status'][i]}")
+            for i in broken[:LIST_MAX]
         )
-        if bad.size > LIST_MAX:
+        if broken.size > LIST_MAX:
             findings.append(
-                f"<li>… and {bad.size - LIST_MAX} more non-converged runs of "
+                f"<li>… and {broken.size - LIST_MAX} more of "
                 f"{_esc(g.law_name)}/{_esc(g.vehicle_name)}</li>"
             )
         if eps <= 2.0:
@@ -231,7 +236,7 @@ def write_report(
                 f"{cone.size} of {adm.size} admissible starts.</li>"
             )
             findings.extend(
-                _finding(spec, g, cols, int(i), f"left the cone (max ξ = {cols['max_xi'][i]:.4g})")
+                _finding(spec, g, cols, int(i), f"Corollary 8: max ξ = {cols['max_xi'][i]:.4g}")
                 for i in cone[:LIST_MAX]
             )
         else:
@@ -241,13 +246,17 @@ def write_report(
             f"<li>(32) V̇_x ≤ 0: V_x rose (by more than 10⁻⁹·max(1, V_x(0)) between steps) "
             f"in {rose.size} of {adm.size} runs.</li></ul>"
         )
-        findings.extend(_finding(spec, g, cols, int(i), "V_x rose") for i in rose[:LIST_MAX])
-    body.append("<h3>Findings</h3>")
+        findings.extend(_finding(spec, g, cols, int(i), "(32): V_x rose") for i in rose[:LIST_MAX])
+    body.append(
+        f"<h3>Findings</h3><p>At the campaign's RK4 step of {spec.dt_s:g} s; re-run a finding "
+        "with a smaller --dt to tell the integrator from the law.</p>"
+    )
     body.append("<ul>" + "".join(findings) + "</ul>" if findings else "<p>None.</p>")
 
     # region of attraction
     body.append("<h2>Region of attraction</h2>")
-    for law in dict.fromkeys(g.law_name for g in spec.groups):
+    present = [g for g in spec.groups if (cols["group"] == g.index).any()]
+    for law in dict.fromkeys(g.law_name for g in present):
         png = _roa_figure(spec, cols, law)
         (out_dir / f"roa-{law}.png").write_bytes(png)
         b64 = base64.b64encode(png).decode()

@@ -357,7 +357,7 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
         dt_s=float(camp.get("dt_s", 0.02)),
         horizon_s=float(camp.get("horizon_s", 10.0)),
         initial=initial,
-        groups=tuple(g for g in groups if g.runs > 0),
+        groups=tuple(groups),  # a group may get 0 runs (a small --runs): it has no chunk
         source=json.dumps({"data": data, "runs": total}, sort_keys=True, default=str),
     )
     for g in spec.groups:
