@@ -67,25 +67,25 @@ def dask_cluster(tmp: Path, workers: int = 2) -> Iterator[str]:
                 cwd=tmp,
             )
         )
-        for i in range(workers):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        dask,
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--no-nanny",
-                        "--no-dashboard",
-                        "--name",
-                        f"w{i}",
-                    ],
-                    stdout=log,
-                    stderr=subprocess.STDOUT,
-                    cwd=tmp,
-                )
+        procs.extend(
+            subprocess.Popen(
+                [
+                    dask,
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--no-nanny",
+                    "--no-dashboard",
+                    "--name",
+                    f"w{i}",
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                cwd=tmp,
             )
+            for i in range(workers)
+        )
         deadline = time.monotonic() + START_DEADLINE_S
         client = None
         while client is None:

@@ -49,9 +49,9 @@ def compute_chunk(spec: CampaignSpec, index: int) -> pa.Table:
     group = spec.groups[chunk.group]
     cr = chunk_runs(spec, chunk)
     ctrl = group.controller()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = simulate_batch(ctrl, cr.runs, spec.settings(group))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     eps = ctrl.v_theta.eps
     n = chunk.count
     cols: dict[str, Any] = {
@@ -77,7 +77,8 @@ def compute_chunk(spec: CampaignSpec, index: int) -> pa.Table:
         "final_position_error_m": np.linalg.norm(out.p, axis=1),
     }
     cols |= cr.columns
-    meta = {"wall_s": repr(wall), "digest": spec.digest}
+    # CPU seconds: what the chunk costs on an idle core (wall time grows with the load)
+    meta = {"wall_s": repr(wall), "cpu_s": repr(cpu), "digest": spec.digest}
     table = pa.table(cols)
     return table.replace_schema_metadata({k.encode(): v.encode() for k, v in meta.items()})
 

@@ -122,10 +122,11 @@ def rerun_command(spec: CampaignSpec, group: Group, cols: dict[str, Any], i: int
 
     parts += [
         "--trajectory hover --altitude 0",
-        f"--initial-position {vec('p0')}",
-        f"--initial-velocity {vec('v0')}",
-        f"--initial-tilt {float(cols['tilt_deg'][i])!r},{float(cols['azimuth_deg'][i])!r}",
-        f"--initial-omega {vec('omega0')}",
+        # "=": a value starting with "-" would read as an option
+        f"--initial-position={vec('p0')}",
+        f"--initial-velocity={vec('v0')}",
+        f"--initial-tilt={float(cols['tilt_deg'][i])!r},{float(cols['azimuth_deg'][i])!r}",
+        f"--initial-omega={vec('omega0')}",
         f"--duration {spec.horizon_s:g} --dt {spec.dt_s:g} --output-dt {spec.dt_s:g}",
         f"--out out/rerun-{int(cols['run_id'][i])}",
     ]
@@ -272,7 +273,10 @@ def write_report(
     )
     pmax = max(float(np.max(cols["position_error_m"])), 1e-9)
     for g in spec.groups:
-        m = np.flatnonzero((cols["group"] == g.index) & ~cols["converged"])
+        # starts outside ξ < ε are not flown (the law is undefined there): not worst cases
+        m = np.flatnonzero(
+            (cols["group"] == g.index) & ~cols["converged"] & cols["admissible_start"]
+        )
         if m.size == 0:
             continue
         score = cols["tilt_deg"][m] / 180.0 + cols["position_error_m"][m] / pmax
