@@ -61,7 +61,12 @@ def _roa_figure(spec: CampaignSpec, cols: dict[str, Any], law: str) -> bytes:
 
     groups = [g for g in spec.groups if g.law_name == law and (cols["group"] == g.index).any()]
     fig, axes = plt.subplots(
-        1, len(groups), figsize=(3.2 * len(groups) + 0.8, 3.0), squeeze=False, sharey=True
+        1,
+        len(groups),
+        figsize=(2.6 * len(groups) + 1.0, 3.2),
+        squeeze=False,
+        sharey=True,
+        layout="constrained",
     )
     pmax = max(float(np.max(cols["position_error_m"])), 1e-6)
     im: Any = None
@@ -86,7 +91,7 @@ def _roa_figure(spec: CampaignSpec, cols: dict[str, Any], law: str) -> bytes:
         ax.set_title(f"{g.vehicle_name}\n{100 * float(np.mean(ok)):.1f} % converged", fontsize=9)
         ax.set_xlabel("initial tilt (deg)")
     axes[0][0].set_ylabel("initial ‖p‖ (m)")
-    fig.suptitle(f"success fraction, law '{law}'", fontsize=10)
+    fig.suptitle(f"success fraction within {spec.horizon_s:g} s, law '{law}'", fontsize=10)
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
     data = _png(fig)
     plt.close(fig)

@@ -545,8 +545,9 @@ def simulate_batch(
             T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xs, 2 * k)
         first_eval = np.isnan(out.V0[idx])
         out.V0[idx[first_eval]] = V1[first_eval]
-        out.max_thrust_m_s2[idx] = np.maximum(out.max_thrust_m_s2[idx], T1)
-        out.max_xi[idx] = np.maximum(out.max_xi[idx], xi1)
+        # fmax: a row the law rejected (NaN) keeps its maxima so far
+        out.max_thrust_m_s2[idx] = np.fmax(out.max_thrust_m_s2[idx], T1)
+        out.max_xi[idx] = np.fmax(out.max_xi[idx], xi1)
         tol = 1e-9 * np.maximum(1.0, out.V0[idx])
         rose = live.V_prev + tol < V1
         if rose.any():

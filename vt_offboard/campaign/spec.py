@@ -128,22 +128,27 @@ name = "bridge"
 control = "sampled"
 
 [[vehicle]]
-name = "heavy-lag-limits"
+name = "lag-limits"
 control = "sampled"
-mass_scale = {uniform = [1.0, 1.3]}
 inertia_scale = {uniform = [1.0, 1.5]}
 rate_lag_s = 0.03
 max_rate_rad_s = 6.0
 thrust_max_m_s2 = 19.6
-thrust_curve_quadratic = {uniform = [0.0, 0.3]}
+
+[[vehicle]]
+name = "mass-thrust-error"
+control = "sampled"
+mass_scale = {uniform = [0.9, 1.1]}
+thrust_max_m_s2 = 19.6
+thrust_curve_quadratic = {uniform = [0.0, 0.2]}
 
 [[vehicle]]
 name = "windy-noisy"
 control = "sampled"
 delay_steps = 1
 drag_per_mass = 0.3
-wind_m_s = {uniform = [0.0, 1.0]}
-gust_std_m_s = 0.5
+wind_m_s = {uniform = [0.0, 0.3]}
+gust_std_m_s = 0.2
 noise_position_m = 0.01
 noise_velocity_m_s = 0.02
 noise_attitude_rad = 0.005
