@@ -37,7 +37,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +49,7 @@ from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError
 
 Array = NDArray[np.float64]
+_N = TypeVar("_N", int, float)
 
 INITIAL_KEYS = ("position_error_m", "velocity_m_s", "tilt_deg", "rate_rad_s")
 VEHICLE_PARAMS = (
@@ -313,8 +314,8 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
         raise ConfigError(f"{where}: not valid TOML: {exc}") from exc
     _table(where, data, ("campaign", "initial", "law", "vehicle"))
     camp = _table(f"{where} [campaign]", data.get("campaign", {}), CAMPAIGN_KEYS)
-    total = int(runs if runs is not None else camp.get("runs", 10_000))
-    chunk_runs = int(camp.get("chunk_runs", 20_000))
+    total = runs if runs is not None else _number(where, "runs", camp.get("runs", 10_000), int)
+    chunk_runs = _number(where, "chunk_runs", camp.get("chunk_runs", 20_000), int)
     if total < 1 or chunk_runs < 1:
         raise ConfigError(f"{where}: runs and chunk_runs must be ≥ 1")
     init_raw = _table(f"{where} [initial]", data.get("initial", {}), INITIAL_KEYS)
@@ -349,7 +350,12 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
         g = Group(
             i, str(la.get("name", f"law{i}")), str(ve.get("name", f"vehicle{i}")), la, ve, share
         )
-        g.controller()  # the law's own checks (assumption (9), ε, gains) now, not on a worker
+        try:  # the law's own checks (assumption (9), ε, gains) now, not on a worker
+            g.controller()
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where} law {g.law_name}: {exc}") from exc
+        if "delay_steps" in ve:
+            _number(f"{where} vehicle {g.vehicle_name}", "delay_steps", ve["delay_steps"], int)
         for k in (*VEHICLE_PARAMS, "wind_m_s"):
             if k in ve:
                 Dist.parse(f"{where} vehicle {g.vehicle_name}.{k}", ve[k])
@@ -358,9 +364,9 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
         name=str(camp.get("name", "campaign")),
         runs=total,
         chunk_runs=chunk_runs,
-        seed=int(camp.get("seed", 0)),
-        dt_s=float(camp.get("dt_s", 0.02)),
-        horizon_s=float(camp.get("horizon_s", 10.0)),
+        seed=_number(where, "seed", camp.get("seed", 0), int),
+        dt_s=_number(where, "dt_s", camp.get("dt_s", 0.02), float),
+        horizon_s=_number(where, "horizon_s", camp.get("horizon_s", 10.0), float),
         initial=initial,
         groups=tuple(groups),  # a group may get 0 runs (a small --runs): it has no chunk
         source=json.dumps({"data": data, "runs": total}, sort_keys=True, default=str),
@@ -368,6 +374,15 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
     for g in spec.groups:
         spec.settings(g)
     return spec
+
+
+def _number(where: str, key: str, value: Any, kind: type[_N]) -> _N:
+    """A finite number of ``kind`` from the spec, or a one-line :class:`ConfigError`."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or (kind is int and value != int(value)):
+        name = "a whole number" if kind is int else "a number"
+        raise ConfigError(f"{where}: {key} must be {name}, got {value!r}")
+    return kind(value)
 
 
 def _split(total: int, weights: list[float]) -> list[int]:
