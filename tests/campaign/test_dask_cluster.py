@@ -19,6 +19,7 @@ import pytest
 from tests.campaign.helpers import assert_tables_equal
 from vt_offboard.campaign.engine import read_results, run_campaign
 from vt_offboard.campaign.spec import parse_spec
+from vt_offboard.cli import main
 
 #: Deadline for the cluster to come up (s): process start-up, not a speed check.
 START_DEADLINE_S = 90.0
@@ -42,8 +43,8 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
         if p.poll() is None:
             p.terminate()
     for p in procs:
-        try:
-            p.wait(timeout=15)
+        try:  # a short grace: the test has what it needs, a slow shutdown only costs time
+            p.wait(timeout=3)
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait(timeout=15)
@@ -111,23 +112,11 @@ def test_cluster_campaign_equals_the_local_one(tmp_path: Path, small_spec_text: 
     with dask_cluster(tmp_path) as address:
         remote = run_campaign(spec, tmp_path / "remote", scheduler=address, progress=False)
         assert remote.computed == tuple(range(len(spec.chunks())))
-        # the pinned interface, through the same cluster
+        # the pinned interface, through the same cluster (in this process: the same argv
+        # through vt-offboard's main, without a second interpreter's start-up)
         out = tmp_path / "pinned"
-        cmd = [
-            str(Path(sys.executable).with_name("vt-offboard")),
-            "campaign",
-            "--preset",
-            "robustness",
-            "--out",
-            str(out),
-            "--runs",
-            "6",
-            "--scheduler",
-            address,
-            "--no-progress",
-        ]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-        assert done.returncode == 0, done.stderr[-2000:]
+        argv = ["campaign", "--preset", "robustness", "--out", str(out), "--runs", "6"]
+        assert main([*argv, "--scheduler", address, "--no-progress"]) == 0
     local = run_campaign(spec, tmp_path / "local", workers=2, progress=False)
     assert local.computed == remote.computed
     assert_tables_equal(read_results(tmp_path / "remote"), read_results(tmp_path / "local"))
