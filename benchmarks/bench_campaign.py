@@ -21,8 +21,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 
-from vt_offboard.campaign.engine import run_campaign
+from vt_offboard.campaign.engine import local_cluster, run_campaign
 from vt_offboard.campaign.sim import Runs, SimSettings, simulate_batch
 from vt_offboard.campaign.spec import parse_spec
 from vt_offboard.config import build_controller, build_trajectory
@@ -104,21 +105,30 @@ def per_core() -> None:
 
 
 def scaling(total: int) -> None:
-    """Runs/s of one campaign on 1 and 2 local Dask workers."""
+    """Runs/s of one campaign on 1 and 2 local Dask workers (cluster start-up not counted)."""
     spec = parse_spec(SCALING_SPEC.format(runs=total, chunk=max(1, total // 8)))
     rates = {}
     for workers in (1, 2):
         out = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
+        cluster = local_cluster(workers)
         try:
-            res = run_campaign(spec, out / "c", workers=workers, progress=False)
+            res = run_campaign(spec, out / "c", scheduler=cluster.scheduler_address, progress=False)
+            cpu = sum(
+                float(pq.read_schema(f).metadata[b"cpu_s"]) for f in (out / "c").glob("chunk-*")
+            )
         finally:
+            cluster.close()
             shutil.rmtree(out, ignore_errors=True)
         rates[workers] = res.runs_per_s
         print(
             f"Dask local cluster, {workers} worker(s):   {res.runs_per_s:10.0f} runs/s "
-            f"({total} runs of 3 s, {len(spec.chunks())} chunks, {res.wall_s:.1f} s with start-up)"
+            f"({total} runs of 3 s in {len(spec.chunks())} chunks, {res.wall_s:.1f} s; "
+            f"{cpu:.1f} CPU-s in the workers)"
         )
-    print(f"scaling 1 -> 2 workers:             {rates[2] / rates[1]:10.2f}x")
+    print(
+        f"scaling 1 -> 2 workers:             {rates[2] / rates[1]:10.2f}x "
+        f"(load average now {os.getloadavg()[0]:.1f})"
+    )
 
 
 def main() -> None:

@@ -166,34 +166,41 @@ def _results_inline(spec: CampaignSpec, todo: list[Chunk]) -> Iterable[tuple[int
         yield c.index, compute_chunk(spec, c.index)
 
 
+def local_cluster(workers: int | None = None) -> Any:
+    """A local Dask cluster of ``workers`` single-threaded processes (default: one per core);
+    ``.scheduler_address`` is its address, ``.close()`` ends it."""
+    dd: Any = importlib.import_module("dask.distributed")
+    dask_config: Any = importlib.import_module("dask.config")
+    count = workers or os.cpu_count() or 1
+    # The nanny sets MALLOC_TRIM_THRESHOLD_ in its workers; setting it turns off glibc's
+    # adaptive mmap threshold, so every large numpy temporary of the simulator is a fresh
+    # mmap with its page faults: measured 2-3x slower chunks. Our workers go without it.
+    environ = {
+        k: v
+        for k, v in dask_config.get("distributed.nanny.pre-spawn-environ", {}).items()
+        if k != "MALLOC_TRIM_THRESHOLD_"
+    }
+    with dask_config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        return dd.LocalCluster(
+            n_workers=count,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.WARNING,
+        )
+
+
 def _results_dask(
     spec: CampaignSpec, todo: list[Chunk], scheduler: str | None, workers: int | None
 ) -> Iterable[tuple[int, pa.Table]]:
     # imported here: dask takes a second to import and only the campaign needs it; typed
     # as Any (distributed's annotations are partial)
     dd: Any = importlib.import_module("dask.distributed")
-    dask_config: Any = importlib.import_module("dask.config")
-    Client, LocalCluster, as_completed = dd.Client, dd.LocalCluster, dd.as_completed
+    Client, as_completed = dd.Client, dd.as_completed
 
     cluster: Any = None
     if scheduler is None:
-        count = workers or os.cpu_count() or 1
-        # The nanny sets MALLOC_TRIM_THRESHOLD_ in its workers; setting it turns off glibc's
-        # adaptive mmap threshold, so every large numpy temporary of the simulator is a fresh
-        # mmap with its page faults: measured 2-3x slower chunks. Our workers go without it.
-        environ = {
-            k: v
-            for k, v in dask_config.get("distributed.nanny.pre-spawn-environ", {}).items()
-            if k != "MALLOC_TRIM_THRESHOLD_"
-        }
-        with dask_config.set({"distributed.nanny.pre-spawn-environ": environ}):
-            cluster = LocalCluster(
-                n_workers=count,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.WARNING,
-            )
+        cluster = local_cluster(workers)
         client = Client(cluster)
     else:
         try:
