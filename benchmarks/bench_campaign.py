@@ -68,40 +68,45 @@ def _runs(n: int, seed: int = 1) -> Runs:
     )
 
 
-def per_core() -> None:
-    """Run-steps/s of one process, continuous and sampled, against the scalar baseline."""
+def per_core(rounds: int = 3) -> None:
+    """Run-steps/s of one process, continuous and sampled, against the scalar baseline: the
+    best of ``rounds`` interleaved rounds (the machine is shared; interleaving lets a busy
+    moment hit every figure alike)."""
     kw = dict(FLIGHT) | {"g_box": tuple(FLIGHT["g_box"])}
     ctrl = build_controller(**kw)
     hover = build_trajectory("hover", altitude_m=0.0)
-    scalar = 0.0
-    for _ in range(3):
-        t0 = time.perf_counter()
-        r = simulate(ctrl, hover, 2.0, dt_s=0.01, output_dt_s=0.01, initial=InitialState())
-        scalar = max(scalar, (r.t.shape[0] - 1) / (time.perf_counter() - t0))
-    print(f"scalar simulate (baseline):        {scalar:12.3g} run-steps/s")
     runs = _runs(20_000)
-    for control in ("continuous", "sampled"):
-        st = SimSettings(dt_s=0.01, horizon_s=1.0, stop=False, control=control)  # type: ignore[arg-type]
-        best = 0.0
-        for _ in range(2):
-            t0 = time.perf_counter()
-            simulate_batch(ctrl, runs, st)
-            best = max(best, runs.count * st.steps / (time.perf_counter() - t0))
-        print(
-            f"vectorised, {control:10s} law:   {best:12.3g} run-steps/s per core "
-            f"({best / scalar:5.0f}x the scalar loop; {best / TARGET:5.2f} of the 2e6 target)"
-        )
-    # the law's share of a sampled step: its batch path alone on the same number of states
-    # (3, N) arrays seen as (N, 3): contiguous components, as the simulator passes them
+    # the law alone on the same states, (3, N) arrays seen as (N, 3) as the simulator passes them
     p, v, n, w = (np.ascontiguousarray(a.T).T for a in (runs.p0, runs.v0, runs.n0, runs.omega0))
     g = np.broadcast_to(np.array([[0.0], [0.0], [ctrl.g]]), (3, runs.count)).T
     z = np.broadcast_to(np.zeros((3, 1)), (3, runs.count)).T
-    t0 = time.perf_counter()
-    reps = 20
-    for _ in range(reps):
-        ctrl.evaluate_batch(p, v, n, w, g, z, z, invalid="mask")
-    law = runs.count * reps / (time.perf_counter() - t0)
-    print(f"evaluate_batch alone:              {law:12.3g} states/s (the bound of a sampled step)")
+    best = {"scalar": 0.0, "continuous": 0.0, "sampled": 0.0, "law": 0.0}
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        r = simulate(ctrl, hover, 2.0, dt_s=0.01, output_dt_s=0.01, initial=InitialState())
+        best["scalar"] = max(best["scalar"], (r.t.shape[0] - 1) / (time.perf_counter() - t0))
+        for control in ("continuous", "sampled"):
+            st = SimSettings(dt_s=0.01, horizon_s=0.5, stop=False, control=control)  # type: ignore[arg-type]
+            t0 = time.perf_counter()
+            simulate_batch(ctrl, runs, st)
+            rate = runs.count * st.steps / (time.perf_counter() - t0)
+            best[control] = max(best[control], rate)
+        t0 = time.perf_counter()
+        for _ in range(10):
+            ctrl.evaluate_batch(p, v, n, w, g, z, z, invalid="mask")
+        best["law"] = max(best["law"], runs.count * 10 / (time.perf_counter() - t0))
+    scalar = best["scalar"]
+    print(f"scalar simulate (baseline):        {scalar:12.3g} run-steps/s")
+    for control in ("continuous", "sampled"):
+        rate = best[control]
+        print(
+            f"vectorised, {control:10s} law:   {rate:12.3g} run-steps/s per core "
+            f"({rate / scalar:5.0f}x the scalar loop; {rate / TARGET:5.2f} of the 2e6 target)"
+        )
+    print(
+        f"evaluate_batch alone:              {best['law']:12.3g} states/s (a sampled step "
+        "evaluates the law once, a continuous one 4 times)"
+    )
 
 
 def scaling(total: int) -> None:

@@ -67,3 +67,59 @@ def test_a_directory_of_another_campaign_is_refused(tmp_path: Path, small_spec_t
     other = parse_spec(small_spec_text.replace("seed = 7", "seed = 8"), runs=20)
     with pytest.raises(ConfigError, match="another campaign"):
         run_campaign(other, tmp_path, scheduler="inline", progress=False)
+
+
+CRASH_SPEC = """
+[campaign]
+runs = 24
+chunk_runs = 2
+seed = 9
+dt_s = 0.05
+horizon_s = 0.5
+
+[initial]
+tilt_deg = {uniform = [0.0, 170.0]}
+
+[[law]]
+preset = "flight"
+
+[[vehicle]]
+control = "sampled"
+"""
+
+
+def test_a_killed_campaign_resumes(tmp_path: Path) -> None:
+    """SIGKILL mid-campaign: every file with a final name is a complete chunk, and the next
+    run computes exactly the missing chunks; the result equals an uninterrupted run's."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec_file = tmp_path / "crash.toml"
+    spec_file.write_text(CRASH_SPEC, encoding="utf-8")
+    spec = parse_spec(CRASH_SPEC)
+    out = tmp_path / "killed"
+    exe = str(Path(sys.executable).with_name("vt-offboard"))
+    cmd = [exe, "campaign", str(spec_file), "--out", str(out), "--scheduler", "inline"]
+    proc = subprocess.Popen([*cmd, "--no-report", "--no-progress"], stdout=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(list(out.glob("chunk-*.parquet"))) < 2:
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+            assert time.monotonic() < deadline, "no chunk written within 120 s"
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    done = sorted(int(p.name[6:11]) for p in out.glob("chunk-*.parquet"))
+    for i in done:
+        assert pq.read_table(chunk_path(out, i)).num_rows == 2  # complete, readable
+    assert len(done) < len(spec.chunks())
+    res = run_campaign(spec, out, scheduler="inline", progress=False)
+    assert res.reused == tuple(done)
+    assert set(res.computed) == set(range(len(spec.chunks()))) - set(done)
+    fresh = tmp_path / "fresh"
+    run_campaign(spec, fresh, scheduler="inline", progress=False)
+    assert_tables_equal(read_results(out), read_results(fresh))
