@@ -39,7 +39,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="Dask scheduler of an existing cluster ('inline': this process, no Dask)",
     )
     ap.add_argument(
-        "--workers", type=int, default=None, help="local cluster: worker processes (default: cores)"
+        "--workers",
+        type=int,
+        default=None,
+        help="local cluster: worker processes (None: one per core)",
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ap.add_argument("--no-report", action="store_true", help="write the Parquet chunks only")
