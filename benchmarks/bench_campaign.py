@@ -1,0 +1,151 @@
+"""Benchmark of campaigns: prints its figures (not a test; nothing here can fail).
+
+- **run-steps per second per core** of the vectorised closed loop (one process, 20 000 runs
+  of the flight law flying 1 s without stops), with the law applied continuously (4 law
+  evaluations a step, model (1)) and sampled (1 a step, the bridge's way), against the issue's
+  target of 2e6 and against the scalar ``simulate`` timed in the same run (the baseline);
+- the share of a sampled step spent in the law's batch path (``evaluate_batch``);
+- **Dask scaling**: runs/s of the same campaign on a local cluster of 1 and of 2 worker
+  processes (the ratio is the figure; absolute rates move with the machine's load).
+
+Usage: ``python benchmarks/bench_campaign.py [--runs N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from vt_offboard.campaign.engine import local_cluster, run_campaign
+from vt_offboard.campaign.sim import Runs, SimSettings, simulate_batch
+from vt_offboard.campaign.spec import parse_spec
+from vt_offboard.config import build_controller, build_trajectory
+from vt_offboard.control.presets import FLIGHT
+from vt_offboard.simulate import InitialState, simulate
+
+TARGET = 2e6
+
+SCALING_SPEC = """
+[campaign]
+name = "scaling"
+runs = {runs}
+chunk_runs = {chunk}
+seed = 3
+dt_s = 0.02
+horizon_s = 3.0
+
+[initial]
+position_error_m = {{uniform = [0.0, 2.0]}}
+tilt_deg = {{uniform = [0.0, 180.0]}}
+
+[[law]]
+name = "flight"
+preset = "flight"
+
+[[vehicle]]
+name = "bridge"
+control = "sampled"
+"""
+
+
+def _runs(n: int, seed: int = 1) -> Runs:
+    rng = np.random.default_rng(seed)
+    n0 = rng.normal(size=(n, 3))
+    n0 /= np.linalg.norm(n0, axis=1, keepdims=True)
+    return Runs(
+        rng.uniform(-2, 2, (n, 3)),
+        rng.uniform(-1, 1, (n, 3)),
+        n0,
+        rng.uniform(-1, 1, (n, 3)),
+        np.arange(n, dtype=np.uint64),
+    )
+
+
+def per_core(rounds: int = 3) -> None:
+    """Run-steps/s of one process, continuous and sampled, against the scalar baseline: the
+    best of ``rounds`` interleaved rounds (the machine is shared; interleaving lets a busy
+    moment hit every figure alike)."""
+    kw = dict(FLIGHT) | {"g_box": tuple(FLIGHT["g_box"])}
+    ctrl = build_controller(**kw)
+    hover = build_trajectory("hover", altitude_m=0.0)
+    runs = _runs(20_000)
+    # the law alone on the same states, (3, N) arrays seen as (N, 3) as the simulator passes them
+    p, v, n, w = (np.ascontiguousarray(a.T).T for a in (runs.p0, runs.v0, runs.n0, runs.omega0))
+    g = np.broadcast_to(np.array([[0.0], [0.0], [ctrl.g]]), (3, runs.count)).T
+    z = np.broadcast_to(np.zeros((3, 1)), (3, runs.count)).T
+    best = {"scalar": 0.0, "continuous": 0.0, "sampled": 0.0, "law": 0.0}
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        r = simulate(ctrl, hover, 2.0, dt_s=0.01, output_dt_s=0.01, initial=InitialState())
+        best["scalar"] = max(best["scalar"], (r.t.shape[0] - 1) / (time.perf_counter() - t0))
+        for control in ("continuous", "sampled"):
+            st = SimSettings(dt_s=0.01, horizon_s=0.5, stop=False, control=control)  # type: ignore[arg-type]
+            t0 = time.perf_counter()
+            simulate_batch(ctrl, runs, st)
+            rate = runs.count * st.steps / (time.perf_counter() - t0)
+            best[control] = max(best[control], rate)
+        t0 = time.perf_counter()
+        for _ in range(10):
+            ctrl.evaluate_batch(p, v, n, w, g, z, z, invalid="mask")
+        best["law"] = max(best["law"], runs.count * 10 / (time.perf_counter() - t0))
+    scalar = best["scalar"]
+    print(f"scalar simulate (baseline):        {scalar:12.3g} run-steps/s")
+    for control in ("continuous", "sampled"):
+        rate = best[control]
+        print(
+            f"vectorised, {control:10s} law:   {rate:12.3g} run-steps/s per core "
+            f"({rate / scalar:5.0f}x the scalar loop; {rate / TARGET:5.2f} of the 2e6 target)"
+        )
+    print(
+        f"evaluate_batch alone:              {best['law']:12.3g} states/s (a sampled step "
+        "evaluates the law once, a continuous one 4 times)"
+    )
+
+
+def scaling(total: int) -> None:
+    """Runs/s of one campaign on 1 and 2 local Dask workers (cluster start-up not counted)."""
+    spec = parse_spec(SCALING_SPEC.format(runs=total, chunk=max(1, total // 8)))
+    rates = {}
+    for workers in (1, 2):
+        out = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
+        cluster = local_cluster(workers)
+        try:
+            res = run_campaign(spec, out / "c", scheduler=cluster.scheduler_address, progress=False)
+            cpu = sum(
+                float(pq.read_schema(f).metadata[b"cpu_s"]) for f in (out / "c").glob("chunk-*")
+            )
+        finally:
+            cluster.close()
+            shutil.rmtree(out, ignore_errors=True)
+        rates[workers] = res.runs_per_s
+        print(
+            f"Dask local cluster, {workers} worker(s):   {res.runs_per_s:10.0f} runs/s "
+            f"({total} runs of 3 s in {len(spec.chunks())} chunks, {res.wall_s:.1f} s; "
+            f"{cpu:.1f} CPU-s in the workers)"
+        )
+    print(
+        f"scaling 1 -> 2 workers:             {rates[2] / rates[1]:10.2f}x "
+        f"(load average now {os.getloadavg()[0]:.1f})"
+    )
+
+
+def main() -> None:
+    """Print every figure."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=40_000, help="runs of the scaling campaign")
+    args = ap.parse_args()
+    load = os.getloadavg()[0]
+    print(f"{os.cpu_count()} cores, load average {load:.1f} (figures shrink with other work)")
+    per_core()
+    scaling(args.runs)
+
+
+if __name__ == "__main__":
+    main()
