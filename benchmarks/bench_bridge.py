@@ -12,12 +12,10 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 from tempfile import TemporaryDirectory
 
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
-from vt_offboard.trajectory import paper_trajectory
+from vt_offboard.bridge import Bridge
+from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 
 
 def _free_port() -> int:
@@ -46,14 +44,12 @@ def main(duration_s: float = 10.0, rate_hz: float = 250.0) -> None:
     try:
         time.sleep(1.0)
         with TemporaryDirectory() as tmp:
-            cfg = FlyConfig(
-                connect=f"udpout:127.0.0.1:{port}",
-                arm=True,
-                duration_s=duration_s,
-                rate_hz=rate_hz,
-                log_dir=Path(tmp),
+            cmd = FlyCommand(
+                link=LinkSettings(connect=f"udpout:127.0.0.1:{port}"),
+                flight=FlightSettings(arm=True, duration=duration_s, rate_hz=rate_hz, log_dir=tmp),
+                law=LawSettings(preset="paper", gravity=9.80665),
             )
-            rep = Bridge(cfg, build_controller(g=9.80665), paper_trajectory()).run()
+            rep = Bridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build()).run()
     finally:
         mock.terminate()
         mock.wait(timeout=5)

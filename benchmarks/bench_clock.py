@@ -20,14 +20,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from tempfile import TemporaryDirectory
 
 from sitl_mock.process import MockProcess
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
+from vt_offboard.bridge import Bridge
+from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 from vt_offboard.realtime import raise_priority
-from vt_offboard.trajectory import paper_trajectory
 
 HOG = "import time\nend = time.monotonic() + 600\nwhile time.monotonic() < end:\n    pass\n"
 
@@ -53,14 +51,14 @@ def fly_once(duration_s: float, lockstep: bool) -> dict[str, float]:
     try:
         host, port = mock.address
         with TemporaryDirectory() as tmp:
-            cfg = FlyConfig(
-                connect=f"udpout:{host}:{port}",
-                arm=True,
-                duration_s=duration_s,
-                log_dir=Path(tmp),
-                lockstep=lockstep,
+            cmd = FlyCommand(
+                link=LinkSettings(connect=f"udpout:{host}:{port}"),
+                flight=FlightSettings(
+                    arm=True, duration=duration_s, log_dir=tmp, lockstep=lockstep
+                ),
+                law=LawSettings(preset="paper", gravity=9.80665),
             )
-            rep = Bridge(cfg, build_controller(g=9.80665), paper_trajectory()).run()
+            rep = Bridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build()).run()
     finally:
         mock.stop()
     st = mock.stats

@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from vt_offboard.config import FlightSettings
 from vt_offboard.control import LinearVTheta, SaturatedPD, paper_controller
 from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
-from vt_offboard.flight import FlightConfig, FlightLaw
+from vt_offboard.flight import FlightLaw
 from vt_offboard.simulate import simulate
 from vt_offboard.trajectory import paper_trajectory
 
@@ -193,7 +194,9 @@ def main() -> None:
     for name, a, b in zip(out._fields, out, ref, strict=True):  # positional: the floor's order
         assert np.allclose(a, b, rtol=0, atol=1e-12), (name, a, b)  # the floor is the same law
 
-    law = FlightLaw(ctrl, paper_trajectory(), FlightConfig())  # on the route from t = 10 s
+    law = FlightLaw(
+        ctrl, paper_trajectory(), FlightSettings().flight_config("paper")
+    )  # on the route from t = 10 s
     q = np.array([1.0, 0.0, 0.0, 0.0])
     pos, vel, rates = np.array([0.1, -0.2, -1.9]), np.array([0.05, 0.0, 0.1]), np.zeros(3)
     law.start(0.0, np.zeros(3), q)

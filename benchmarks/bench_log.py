@@ -35,11 +35,16 @@ import numpy as np
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
+from vt_offboard.bridge import Bridge
+from vt_offboard.config import (
+    FlightSettings,
+    FlyCommand,
+    LawSettings,
+    LinkSettings,
+    TrajectorySettings,
+)
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.mavlink.link import Link, UdpOut
-from vt_offboard.trajectory import circle
 
 
 class TimedUdpOut(UdpOut):
@@ -116,16 +121,19 @@ def main(minutes: float = 10.0, rate_hz: float = 100.0, log: bool = True) -> Non
         host, port = mock.address
         udp = TimedUdpOut(host, port)
         link = Link(udp, tlog=Path(tmp) / "link.tlog" if log else None)
-        cfg = FlyConfig(
-            connect="unused",
-            arm=True,
-            duration_s=60.0 * minutes,
-            rate_hz=rate_hz,
-            lockstep=True,
-            log_dir=Path(tmp) / "log" if log else None,
+        cmd = FlyCommand(
+            link=LinkSettings(connect="unused"),
+            flight=FlightSettings(
+                arm=True,
+                duration=60.0 * minutes,
+                rate_hz=rate_hz,
+                lockstep=True,
+                log_dir=str(Path(tmp) / "log") if log else None,
+            ),
+            law=LawSettings(preset="paper", gravity=9.80665),
+            trajectory=TrajectorySettings(trajectory=("circle",)),  # r 1 m, 10 s, 1 m up
         )
-        traj = circle(radius_m=1.0, period_s=10.0, altitude_m=1.0)
-        bridge = TimedBridge(cfg, build_controller(g=9.80665), traj, link=link)
+        bridge = TimedBridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build(), link=link)
         bridge.cycle_s, bridge.log_s, bridge.udp = [], [], udp
         t0 = time.perf_counter()
         rep = bridge.run()

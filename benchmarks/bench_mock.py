@@ -14,16 +14,14 @@ from __future__ import annotations
 
 import threading
 import time
-from pathlib import Path
 from tempfile import TemporaryDirectory
 
 from sitl_mock.autopilot import Autopilot
 from sitl_mock.endpoint import MockConfig, MockEndpoint
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleParams
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
-from vt_offboard.trajectory import paper_trajectory
+from vt_offboard.bridge import Bridge
+from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 
 
 def autopilot_only(sim_s: float = 10.0) -> float:
@@ -78,14 +76,12 @@ def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
         host, port = mock.address
-        fly = FlyConfig(
-            connect=f"udpout:{host}:{port}",
-            arm=True,
-            log_dir=Path(tmp),
-            duration_s=duration_s,
-            lockstep=True,
+        cmd = FlyCommand(
+            link=LinkSettings(connect=f"udpout:{host}:{port}"),
+            flight=FlightSettings(arm=True, log_dir=tmp, duration=duration_s, lockstep=True),
+            law=LawSettings(preset="paper", gravity=9.80665),
         )
-        Bridge(fly, build_controller(g=9.80665), paper_trajectory()).run()
+        Bridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build()).run()
         done.set()
         watcher.join()
         misses = mock.endpoint.counters["lockstep_misses"]

@@ -1,13 +1,36 @@
-"""Build controllers and trajectories from user settings (CLI options, later TOML files).
+"""Typed settings, the one source of every user-facing option: the command line, the TOML keys and
+``--help`` are all generated from the dataclasses below, and validated by one function.
 
-Every value is validated here or in the constructors it feeds, with errors that name the setting.
+Each setting is a dataclass field whose metadata (:class:`Meta`, made by :func:`setting`) holds
+its help text, unit, option name and bounds; its type annotation says how text and TOML values
+are read (``float``, ``int``, ``bool`` (a flag), ``str``, a ``Literal`` (choices), ``tuple[float,
+…]`` (``"a,b,c"`` or a TOML list), ``tuple[str, ...]`` (the ``--trajectory NAME [FILE]`` words),
+each optionally ``| None``). A command (:class:`SimulateCommand`, :class:`FlyCommand`,
+:class:`DemoCommand`, :class:`ReplayCommand`) is a dataclass of setting groups whose default
+factories hold the command's own defaults (``fly`` defaults to the ``flight`` preset and
+standard gravity).
+
+Precedence: the command line, then the TOML file (``--config``), then the default. Both sources
+go through :func:`check_value`, so a bad value is refused with the same message from either
+(exit 2, :class:`~vt_offboard.errors.ConfigError`). TOML keys are the field names (or the long
+option without its dashes, ``-`` or ``_``), at the top level or in a table named after their
+group (``[law]``, ``[flight]``, ``[limits]``, ``[link]``, ``[trajectory]``, ``[demo]``).
+
+This module never imports the command line (:mod:`vt_offboard.cli` imports it).
 """
 
+# ruff: noqa: RUF009  (setting() returns a dataclasses.field with its metadata)
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import math
-from collections.abc import Sequence
-from typing import Literal
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Literal, TypeVar
 
 from vt_offboard.control import (
     AxisGains,
@@ -17,6 +40,7 @@ from vt_offboard.control import (
     VectorThrustController,
 )
 from vt_offboard.control.barrier import VTheta
+from vt_offboard.control.presets import EXTENSIONS, PRESETS
 from vt_offboard.errors import ConfigError
 from vt_offboard.trajectory import (
     Setpoint,
@@ -28,7 +52,176 @@ from vt_offboard.trajectory import (
     paper_trajectory,
 )
 
+if typing.TYPE_CHECKING:
+    from vt_offboard.bridge import FlyConfig
+    from vt_offboard.flight import FlightConfig
+    from vt_offboard.supervisor import SafetyLimits
+
 TRAJECTORIES = ("paper", "hover", "circle", "lissajous", "waypoints")
+
+#: the longest simulation (s of simulated time): 720 000 RK4 steps at the default 5 ms
+MAX_SIMULATE_S = 3600.0
+#: the longest flight (s): far beyond any battery; the log's space check bounds it further
+MAX_FLY_S = 86400.0
+#: the highest replay resampling rate (Hz)
+MAX_REPLAY_RATE_HZ = 1000.0
+
+
+# -- the field metadata ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Meta:
+    """What a setting's field says about itself: help, unit (SI, or ``deg``), its long option
+    (default ``--`` + the name with ``-``), aliases, metavar, and the interval a number must lie
+    in (``low``/``high``, open or closed; numbers are finite unless ``allow_inf``)."""
+
+    help: str
+    unit: str = ""
+    option: str | None = None
+    aliases: tuple[str, ...] = ()
+    metavar: str | tuple[str, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    allow_inf: bool = False
+    positional: bool = False
+
+    def interval(self) -> str:
+        lo = "−∞" if self.low is None else f"{self.low:g}"
+        hi = "∞" if self.high is None else f"{self.high:g}"
+        return f"{'(' if self.low_open or self.low is None else '['}{lo}, {hi}" + (
+            ")" if self.high_open or self.high is None else "]"
+        )
+
+
+def setting(
+    default: Any,
+    help: str,
+    unit: str = "",
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    **kw: Any,
+) -> Any:
+    """A settings field: its default and :class:`Meta` (``gt``/``ge``/``lt``/``le``: bounds)."""
+    meta = Meta(
+        help=help,
+        unit=unit,
+        low=gt if gt is not None else ge,
+        high=lt if lt is not None else le,
+        low_open=gt is not None,
+        high_open=lt is not None,
+        **kw,
+    )
+    return field(default=default, metadata={"setting": meta})
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One field of a settings group, resolved: its name, type, default and :class:`Meta`."""
+
+    name: str
+    kind: str  # "flag", "float", "int", "str", "choice", "floats", "words"
+    optional: bool
+    default: Any
+    meta: Meta
+    choices: tuple[str, ...] = ()
+    count: int = 0  # for "floats"
+
+    @property
+    def option(self) -> str:
+        """The long option (``--fence-xy``); the positional's name for a positional."""
+        if self.meta.positional:
+            return self.name
+        return self.meta.option or "--" + self.name.replace("_", "-")
+
+    def toml_keys(self) -> set[str]:
+        """The TOML keys that name it (``-`` and ``_`` alike)."""
+        names = {self.name, self.option.lstrip("-"), *(a.lstrip("-") for a in self.meta.aliases)}
+        return {k.replace("-", "_") for k in names}
+
+
+def _resolve(cls: type, name: str, hint: Any, f: dataclasses.Field[Any]) -> Setting:
+    meta = f.metadata["setting"]
+    optional = False
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        optional = True
+        (hint,) = (a for a in args if a is not type(None))
+        args = typing.get_args(hint)
+    origin = typing.get_origin(hint)
+    if hint is bool:
+        return Setting(name, "flag", optional, f.default, meta)
+    if hint in (float, int, str):
+        return Setting(name, hint.__name__, optional, f.default, meta)
+    if origin is Literal:
+        return Setting(name, "choice", optional, f.default, meta, choices=tuple(args))
+    if origin is tuple and args and args[-1] is Ellipsis:
+        return Setting(name, "words", optional, f.default, meta)
+    if origin is tuple and all(a is float for a in args):
+        return Setting(name, "floats", optional, f.default, meta, count=len(args))
+    raise TypeError(f"{cls.__name__}.{name}: no settings kind for {hint!r}")  # a bug, not input
+
+
+_SETTINGS: dict[type, tuple[Setting, ...]] = {}
+
+
+def settings_of(cls: type) -> tuple[Setting, ...]:
+    """The settings of a group dataclass, in declaration order (resolved once per class)."""
+    if cls not in _SETTINGS:
+        hints = typing.get_type_hints(cls)
+        _SETTINGS[cls] = tuple(
+            _resolve(cls, f.name, hints[f.name], f)
+            for f in dataclasses.fields(cls)
+            if "setting" in f.metadata
+        )
+    return _SETTINGS[cls]
+
+
+# -- reading and checking values ------------------------------------------------------------------
+def _text(value: Any) -> str:
+    if isinstance(value, tuple):
+        return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def check_value(s: Setting, value: Any) -> Any:
+    """A typed value checked against its setting (choices, finiteness, interval): the one check
+    both the command line and TOML go through. Raises ConfigError naming the option."""
+    if value is None:
+        if not s.optional:
+            raise ConfigError(f"{s.option} needs a value")
+        return None
+    if s.kind == "choice" and value not in s.choices:
+        raise ConfigError(f"{s.option} must be one of {', '.join(s.choices)}, got {value!r}")
+    nums: tuple[float, ...] = ()
+    if s.kind in ("float", "int"):
+        nums = (value,)
+    elif s.kind == "floats":
+        nums = value
+    m = s.meta
+    for v in nums:
+        if m.low is not None or m.high is not None:
+            inside = (
+                (math.isfinite(v) or m.allow_inf)
+                and (m.low is None or (v > m.low if m.low_open else v >= m.low))
+                and (m.high is None or (v < m.high if m.high_open else v <= m.high))
+            )
+            if not inside:
+                unit = f" {m.unit}" if m.unit else ""
+                raise ConfigError(f"{s.option} must be in {m.interval()}{unit}, got {_text(v)}")
+        elif not (math.isfinite(v) or (m.allow_inf and not math.isnan(v))):
+            raise ConfigError(f"{s.option} must be a finite number, got {_text(v)}")
+    return value
+
+
+def _float(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"{where}: expected a number, got {text!r}") from None
 
 
 def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
@@ -42,6 +235,730 @@ def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
     if len(vals) != count or not all(math.isfinite(v) for v in vals):
         raise ConfigError(f"{what}: expected {count} finite comma-separated numbers, got {text!r}")
     return vals
+
+
+def from_text(s: Setting, raw: Any) -> Any:
+    """The command line's value (a string, the ``nargs`` list, or a flag's True) → its type."""
+    where = s.option
+    if s.kind == "flag":
+        return bool(raw)
+    if s.kind == "words":
+        return tuple(raw)
+    if s.kind == "float":
+        return _float(raw, where)
+    if s.kind == "int":
+        try:
+            return int(raw)
+        except ValueError:
+            raise ConfigError(f"{where}: expected a whole number, got {raw!r}") from None
+    if s.kind == "floats":
+        return parse_floats(raw, s.count, where)
+    return str(raw)
+
+
+def from_toml(s: Setting, value: Any, where: str) -> Any:
+    """A TOML value → its setting's type, refusing what the command line could not say:
+    flags take booleans only (``arm = "false"`` must not arm), numbers take numbers (not
+    booleans, not strings), number lists take a list or the command line's ``"a,b,c"``."""
+    if s.kind == "flag":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if s.kind == "words":
+        items = [value] if isinstance(value, str) else value
+        if not (isinstance(items, list) and items and all(isinstance(v, str) for v in items)):
+            raise ConfigError(f'{where} must be a name or ["name", "FILE"], got {value!r}')
+        return tuple(items)
+    if s.kind in ("float", "int"):
+        what = "number" if s.kind == "float" else "whole number"
+        if isinstance(value, str):
+            raise ConfigError(f"{where}: expected a {what}, got the string {value!r}")
+        ok = isinstance(value, int) or (s.kind == "float" and isinstance(value, float))
+        if isinstance(value, bool) or not ok:
+            raise ConfigError(f"{where}: expected a {what}, got {value!r}")
+        return float(value) if s.kind == "float" else int(value)
+    if s.kind == "floats":
+        if isinstance(value, str):
+            return parse_floats(value, s.count, where)
+        if not isinstance(value, list):
+            like = s.meta.metavar or ",".join(["X"] * s.count)
+            raise ConfigError(
+                f"{where}: expected text like {like!r} or a list of {s.count} numbers, "
+                f"got {value!r}"
+            )
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+            raise ConfigError(f"{where}: expected numbers, got {value!r}")
+        if len(value) != s.count:
+            raise ConfigError(f"{where}: expected {s.count} numbers, got {len(value)}")
+        return tuple(float(v) for v in value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}: expected text, got {value!r}")
+    return value
+
+
+# -- the setting groups ---------------------------------------------------------------------------
+class Checked:
+    """A settings group checks every field on construction (:func:`check_value`), so a group
+    built in code is held to the same rules as one read from the command line or TOML."""
+
+    def __post_init__(self) -> None:
+        for s in settings_of(type(self)):
+            check_value(s, getattr(self, s.name))
+
+
+_GAINS = "KP,KV,SP,SV"
+Gains = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class LawSettings(Checked):
+    """The control law (13)–(32): a preset, and single values that override it (None: the
+    preset's). Gains are ``(k_p, k_v, σ_p, σ_v)`` per axis group."""
+
+    TITLE: ClassVar[str] = (
+        "control law (defaults: the '{preset}' preset; see vt_offboard/control/presets.py)"
+    )
+
+    preset: Literal["paper", "flight"] = setting(
+        "paper",
+        "gain set: 'paper' (Section V, for its simulation) or 'flight' (a real quadrotor: "
+        "stiffer PD, V_θ(s) = 40 s, k_θ = 5); the options below override single values",
+    )
+    gains: Gains | None = setting(
+        None,
+        "saturated PD gains on every axis (shorthand for the same --gains-xy and --gains-z)",
+        metavar=_GAINS,
+    )
+    gains_xy: Gains | None = setting(
+        None,
+        "saturated PD gains on x and y: k_p (1/s²), k_v (1/s), σ_p (m), σ_v (m/s)",
+        metavar=_GAINS,
+    )
+    gains_z: Gains | None = setting(
+        None,
+        "saturated PD gains on z; u∞_z = k_p σ_p + k_v σ_v must stay below g − r_z (9)",
+        metavar=_GAINS,
+    )
+    lyapunov: Literal["A", "B"] | None = setting(
+        None, "Lyapunov pair of the double-integrator law (equations.md versions A/B)"
+    )
+    vtheta: Literal["linear", "barrier"] | None = setting(
+        None, "V_θ family (21): linear k·s (ε > 2) or barrier k s (ε^α − s^α)^(−1/α) (ε ≤ 2)"
+    )
+    vtheta_k: float | None = setting(None, "V_θ gain k (paper: 5)", gt=0)
+    eps: float | None = setting(
+        None,
+        "ε of (21): admissible set ξ < ε (linear: default ∞; barrier: default 1)",
+        gt=0,
+        allow_inf=True,
+    )
+    alpha: float | None = setting(None, "barrier exponent α ≥ 1", ge=1)
+    k_theta: float | None = setting(None, "k_θ of (25) (paper: 2)", gt=0)
+    v_omega: float | None = setting(None, "v_ω of (31)-(32) (paper: 10)", gt=0)
+    k_omega: float | None = setting(None, "k_ω of (31) (paper: 2)", gt=0)
+    gravity: float = setting(
+        9.81,
+        "g of the law: the paper's 9.81 in simulate; standard gravity 9.80665 (PX4's) in "
+        "flight, so hover needs no feedback offset",
+        "m/s²",
+        gt=0,
+    )
+    g_box: tuple[float, float] | None = setting(
+        None,
+        "radii of the box B(g e3, r) that g(t) stays in, assumption (2) (paper: 2.5,0)",
+        "m/s²",
+        metavar="R_XY,R_Z",
+        ge=0,
+    )
+
+    def controller_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`build_controller` (also stored in every log's
+        metadata): the preset's values, overridden by every value set."""
+        base = PRESETS[self.preset]
+
+        def pick(value: Any, key: str) -> Any:
+            return base[key] if value is None else value
+
+        xy = self.gains or self.gains_xy
+        z = self.gains or self.gains_z
+        g_box = self.g_box or tuple(base["g_box"])
+        return {
+            "gains_xy": list(xy) if xy else list(base["gains_xy"]),
+            "gains_z": list(z) if z else list(base["gains_z"]),
+            "lyapunov": pick(self.lyapunov, "lyapunov"),
+            "v_theta": pick(self.vtheta, "v_theta"),
+            "v_theta_k": pick(self.vtheta_k, "v_theta_k"),
+            "eps": pick(self.eps, "eps"),
+            "alpha": pick(self.alpha, "alpha"),
+            "k_theta": pick(self.k_theta, "k_theta"),
+            "v_omega": pick(self.v_omega, "v_omega"),
+            "k_omega": pick(self.k_omega, "k_omega"),
+            "g_box": [g_box[0], g_box[1]],
+            "g": self.gravity,
+        }
+
+    def build(self) -> VectorThrustController:
+        """The controller these settings describe."""
+        return controller_from_kwargs(self.controller_kwargs())
+
+
+@dataclass(frozen=True)
+class TrajectorySettings(Checked):
+    """The reference trajectory (z-up, metres); ``trajectory`` None: the command's default."""
+
+    TITLE: ClassVar[str] = "reference trajectory (z-up, metres)"
+
+    trajectory: tuple[str, ...] | None = setting(
+        None,
+        f"reference ({', '.join(TRAJECTORIES)}): the paper's p_d, hover, circle, lissajous "
+        "(figure-eight) or 'waypoints FILE'; waypoints (needs --waypoints FILE); "
+        "default: the scenario's",
+        metavar=("NAME", "FILE"),
+    )
+    waypoints: str | None = setting(
+        None, "waypoint file: one 'x y z' per line (m, z-up)", metavar="FILE"
+    )
+    altitude: float = setting(1.0, "altitude of hover/circle/lissajous", "m")
+    radius: float = setting(1.0, "circle radius / figure-eight size", "m", gt=0)
+    period: float = setting(10.0, "circle / figure-eight period", "s", gt=0)
+    speed: float = setting(0.5, "waypoint route cruise speed", "m/s", gt=0)
+
+    def trajectory_kwargs(self, default: str = "paper") -> dict[str, Any]:
+        """The keyword arguments of :func:`build_trajectory` (stored in the logs too); a named
+        waypoint file must exist and be text."""
+        words = self.trajectory or (default,)
+        waypoints = self.waypoints
+        if len(words) > 2 or (len(words) == 2 and words[0] != "waypoints"):
+            raise ConfigError("--trajectory takes a name, or 'waypoints FILE'")
+        if len(words) == 2:
+            waypoints = words[1]
+        name = words[0]
+        if name not in TRAJECTORIES:
+            raise ConfigError(
+                f"unknown trajectory {name!r}; choose one of {', '.join(TRAJECTORIES)}"
+            )
+        if name == "waypoints" and waypoints:
+            check_text_file(waypoints, "waypoint file")
+        return {
+            "name": name,
+            "waypoints_file": waypoints,
+            "altitude_m": self.altitude,
+            "radius_m": self.radius,
+            "period_s": self.period,
+            "speed_m_s": self.speed,
+        }
+
+    def build(self, default: str = "paper") -> Trajectory:
+        """The trajectory these settings describe."""
+        return build_trajectory(**self.trajectory_kwargs(default))
+
+
+@dataclass(frozen=True)
+class LinkSettings(Checked):
+    """The MAVLink connection of ``fly``."""
+
+    TITLE: ClassVar[str] = "flight"
+
+    connect: str = setting(
+        "udpin:0.0.0.0:14540",
+        "pymavlink-style connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
+        "/dev/ttyACM0,921600",
+    )
+    heartbeat_wait_s: float = setting(
+        10.0, "how long to wait for the autopilot's first HEARTBEAT", "s", gt=0
+    )
+
+
+@dataclass(frozen=True)
+class FlightSettings(Checked):
+    """How ``fly`` and ``demo`` fly: :class:`vt_offboard.bridge.FlyConfig` and
+    :class:`vt_offboard.flight.FlightConfig`."""
+
+    TITLE: ClassVar[str] = "flight"
+
+    arm: bool = setting(False, "arm the vehicle (otherwise it must be armed)")
+    autopilot: Literal["auto", "px4", "ardupilot"] = setting(
+        "auto", "autopilot flavour (auto: from the HEARTBEAT)"
+    )
+    duration: float = setting(
+        20.0,
+        "time on the route, after the --takeoff-s transfer (autopilot clock)",
+        "s",
+        gt=0,
+        le=MAX_FLY_S,
+    )
+    rate_hz: float = setting(
+        100.0,
+        "minimum setpoint rate (20..500); setpoints also follow each attitude sample",
+        "Hz",
+        ge=20,
+        le=500,
+    )
+    log_dir: str | None = setting(
+        None,
+        "directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic); never "
+        "overwritten: when it already holds a flight, DIR-2, DIR-3, … is used; checked writable "
+        "and with room for the flight before anything is sent (exit 2)",
+        option="--log",
+        aliases=("--out",),
+    )
+    on_exit: Literal["land", "hold"] = setting(
+        "land", "what the autopilot does when the flight ends"
+    )
+    realtime: bool = setting(
+        False,
+        "raise the bridge's scheduling priority (SCHED_FIFO, else nice -10) where the OS "
+        "permits it; a warning otherwise",
+    )
+    wait_landed: bool = setting(False, "after --on-exit land, wait until the autopilot disarms")
+    hover_thrust: float | None = setting(
+        None,
+        "normalised hover thrust (default: MPC_THR_HOVER / MOT_THST_HOVER, else 0.5)",
+        gt=0.05,
+        lt=0.95,
+    )
+    no_hover_estimate: bool = setting(False, "do not adapt the hover thrust in flight")
+    drag_per_mass: float | None = setting(
+        None,
+        "linear drag per unit mass, fed forward along the reference through g(t) (deviation "
+        "from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); default: the preset's "
+        "(flight 1.0, paper 0)",
+        "1/s",
+        metavar="K_D",
+        ge=0,
+    )
+    disturbance_bw: float | None = setting(
+        None,
+        "bandwidth of the disturbance observer whose estimate enters g(t) (deviation from the "
+        "paper; 0 = off); default: the preset's (flight 4.5, paper 0)",
+        "rad/s",
+        metavar="RAD_S",
+        ge=0,
+    )
+    rate_source: Literal["omega-cl", "tau-cl"] = setting(
+        "omega-cl", "body rates from ω^cl (25) directly, or from τ^cl (31) integrated"
+    )
+    yaw: Literal["hold", "follow"] = setting(
+        "hold", "hold the start heading, or face along the reference velocity"
+    )
+    frame: Literal["start", "local"] = setting(
+        "start",
+        "route relative to the vehicle at the start (x along its heading), or in the "
+        "autopilot's local frame (ENU of its NED origin)",
+    )
+    takeoff_s: float = setting(
+        5.0, "transfer from the start to the route's first point, rest to rest, C⁴", "s", gt=0
+    )
+    ramp_s: float = setting(
+        4.0, "gentle start along the route: its clock speeds up from 0 to 1 over this", "s", ge=0
+    )
+    fix_guid_options: bool = setting(
+        False, "ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust"
+    )
+    lockstep: bool = setting(
+        False,
+        "the autopilot's simulated clock waits for our answers (sitl-mock --lockstep): take its "
+        "time from its attitude samples alone, never from the wall clock; every setpoint is "
+        "stamped with the time_boot_ms of the sample it answers",
+    )
+
+    def flight_config(self, preset: str) -> FlightConfig:
+        """The :class:`~vt_offboard.flight.FlightConfig` (extensions: the option, else the
+        law preset's)."""
+        from vt_offboard.flight import FlightConfig  # noqa: PLC0415
+
+        ext = EXTENSIONS[preset]
+        return FlightConfig(
+            estimate_hover=not self.no_hover_estimate,
+            drag_per_mass=ext["drag_per_mass"]
+            if self.drag_per_mass is None
+            else self.drag_per_mass,
+            disturbance_bw=(
+                ext["disturbance_bw"] if self.disturbance_bw is None else self.disturbance_bw
+            ),
+            rate_source=self.rate_source,
+            yaw=self.yaw,
+            frame=self.frame,
+            takeoff_s=self.takeoff_s,
+            ramp_s=self.ramp_s,
+        )
+
+
+@dataclass(frozen=True)
+class LimitsSettings(Checked):
+    """The safety supervisor's limits (:class:`vt_offboard.supervisor.SafetyLimits`)."""
+
+    TITLE: ClassVar[str] = "safety supervisor"
+
+    stale_s: float = setting(0.2, "telemetry older than this is stale", "s", gt=0, le=2)
+    tilt_max_deg: float = setting(45.0, "tilt cone: abort to land beyond", "deg", ge=5, le=90)
+    fence_xy: float = setting(15.0, "geofence half-width around the start", "m", gt=0)
+    fence_up: float = setting(10.0, "geofence height above the start", "m", gt=0)
+    fence_down: float = setting(2.0, "geofence depth below the start", "m", gt=0)
+    max_error_m: float = setting(
+        3.0, "tracking error beyond which the flight aborts to land", "m", gt=0
+    )
+    ground_margin_m: float = setting(
+        0.3,
+        "the route must stay this far above the start (pre-flight check); below it, a vehicle "
+        "that should be up is taken to be on the ground",
+        "m",
+        gt=0,
+    )
+    fallback_s: float = setting(
+        1.0, "how long a fallback (level, hover thrust) may last before landing", "s", ge=0, le=30
+    )
+
+    def safety_limits(self) -> SafetyLimits:
+        """The :class:`~vt_offboard.supervisor.SafetyLimits` (which checks the relations)."""
+        from vt_offboard.supervisor import SafetyLimits  # noqa: PLC0415
+
+        return SafetyLimits(
+            stale_s=self.stale_s,
+            tilt_max_deg=self.tilt_max_deg,
+            fence_xy_m=self.fence_xy,
+            fence_up_m=self.fence_up,
+            fence_down_m=self.fence_down,
+            max_error_m=self.max_error_m,
+            ground_margin_m=self.ground_margin_m,
+            fallback_s=self.fallback_s,
+        )
+
+
+@dataclass(frozen=True)
+class SimulateSettings(Checked):
+    """``vt-offboard simulate``: system (1) in-process, RK4."""
+
+    TITLE: ClassVar[str] = ""
+
+    scenario: Literal["paper"] = setting(
+        "paper",
+        "preset: 'paper' is Section V (paper p_d, gains, start at rest at the origin)",
+    )
+    duration: float = setting(20.0, "simulated time", "s", gt=0, le=MAX_SIMULATE_S)
+    dt: float = setting(0.005, "RK4 step", "s", gt=0, le=1)
+    output_dt: float = setting(0.01, "time between rows of run.csv", "s", gt=0)
+    out: str = setting("out/simulate", "output directory")
+    initial_position: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), "p_Q(0) (z-up)", "m", metavar="X,Y,Z"
+    )
+    initial_velocity: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), "v_Q(0) (z-up)", "m/s", metavar="X,Y,Z"
+    )
+    initial_tilt: tuple[float, float] = setting(
+        (0.0, 0.0),
+        "initial thrust axis n(0): tilt from e3 and its azimuth from x",
+        "deg",
+        metavar="DEG,AZIMUTH_DEG",
+    )
+    initial_omega: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), "ω(0) (z-up); projected onto nᵀω = 0", "rad/s", metavar="X,Y,Z"
+    )
+    no_plots: bool = setting(False, "write run.csv only")
+
+
+@dataclass(frozen=True)
+class DemoSettings(Checked):
+    """``vt-offboard demo``: the mock autopilot it starts."""
+
+    TITLE: ClassVar[str] = ""
+
+    speedup: float = setting(2.0, "mock simulated seconds per wall second", gt=0, le=100)
+    yaw_deg: float = setting(30.0, "mock's initial heading (from north)", "deg")
+    mock_vehicle: Literal["sih", "ideal"] = setting(
+        "sih",
+        "the mock's vehicle: PX4 SIH's quadrotor with its drag, estimator errors and rate loop, "
+        "or the ideal one (no drag, the truth as the estimate)",
+    )
+
+
+@dataclass(frozen=True)
+class ReplaySettings(Checked):
+    """``vt-offboard replay``: the log and its resampling."""
+
+    TITLE: ClassVar[str] = ""
+
+    log: str = setting("", "the log file (format detected from its content)", positional=True)
+    out: str = setting("out/replay", "output directory")
+    rate_hz: float = setting(50.0, "common clock for resampling", "Hz", gt=0, le=MAX_REPLAY_RATE_HZ)
+    no_plots: bool = setting(False, "metrics only")
+
+
+# -- the commands ---------------------------------------------------------------------------------
+def _flight_law() -> LawSettings:
+    return LawSettings(preset="flight", gravity=9.80665)
+
+
+@dataclass(frozen=True)
+class SimulateCommand:
+    """``simulate``'s settings."""
+
+    NAME: ClassVar[str] = "simulate"
+    HIDDEN: ClassVar[frozenset[str]] = frozenset()
+    HELP: ClassVar[Mapping[str, str]] = {}
+
+    run: SimulateSettings = field(default_factory=SimulateSettings)
+    law: LawSettings = field(default_factory=LawSettings)
+    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+
+
+@dataclass(frozen=True)
+class FlyCommand:
+    """``fly``'s settings."""
+
+    NAME: ClassVar[str] = "fly"
+    HIDDEN: ClassVar[frozenset[str]] = frozenset()
+    HELP: ClassVar[Mapping[str, str]] = {}
+
+    link: LinkSettings = field(default_factory=LinkSettings)
+    flight: FlightSettings = field(default_factory=FlightSettings)
+    limits: LimitsSettings = field(default_factory=LimitsSettings)
+    law: LawSettings = field(default_factory=_flight_law)
+    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+
+    def fly_config(self, connect: str | None = None) -> FlyConfig:
+        """The bridge's :class:`~vt_offboard.bridge.FlyConfig`."""
+        return fly_config(
+            self.flight,
+            self.limits,
+            self.law,
+            connect or self.link.connect,
+            self.link.heartbeat_wait_s,
+        )
+
+
+@dataclass(frozen=True)
+class DemoCommand:
+    """``demo``'s settings: ``fly``'s (always arming, the mock's address) and the mock's."""
+
+    NAME: ClassVar[str] = "demo"
+    #: not options of the demo: it always arms the mock it started
+    HIDDEN: ClassVar[frozenset[str]] = frozenset({"arm"})
+    HELP: ClassVar[Mapping[str, str]] = {
+        "autopilot": "mock's flavour",
+        "realtime": FlightSettings.__dataclass_fields__["realtime"].metadata["setting"].help
+        + " (the demo's mock process inherits it)",
+        "lockstep": FlightSettings.__dataclass_fields__["lockstep"].metadata["setting"].help
+        + "; the demo starts the mock in lockstep too",
+    }
+
+    demo: DemoSettings = field(default_factory=DemoSettings)
+    flight: FlightSettings = field(
+        default_factory=lambda: FlightSettings(
+            arm=True, autopilot="px4", log_dir="out/demo", wait_landed=True
+        )
+    )
+    limits: LimitsSettings = field(default_factory=LimitsSettings)
+    law: LawSettings = field(default_factory=_flight_law)
+    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+
+    def fly_config(self, connect: str) -> FlyConfig:
+        """The bridge's :class:`~vt_offboard.bridge.FlyConfig` for the mock at ``connect``."""
+        return fly_config(self.flight, self.limits, self.law, connect, 10.0)
+
+
+@dataclass(frozen=True)
+class ReplayCommand:
+    """``replay``'s settings."""
+
+    NAME: ClassVar[str] = "replay"
+    HIDDEN: ClassVar[frozenset[str]] = frozenset()
+    HELP: ClassVar[Mapping[str, str]] = {}
+
+    replay: ReplaySettings = field(default_factory=ReplaySettings)
+    law: LawSettings = field(default_factory=LawSettings)
+    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+
+    def law_given(self) -> bool:
+        """Whether any law setting differs from its default (replay then overrides the log's
+        law)."""
+        return self.law.controller_kwargs() != ReplayCommand().law.controller_kwargs()
+
+
+Command = SimulateCommand | FlyCommand | DemoCommand | ReplayCommand
+COMMANDS: dict[str, type[Command]] = {
+    c.NAME: c for c in (SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+}
+C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+
+
+def groups_of(cmd_cls: type) -> dict[str, type]:
+    """A command's setting groups by section name (``law``, ``flight``, …), in order."""
+    hints = typing.get_type_hints(cmd_cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cmd_cls)}
+
+
+def command_settings(cmd_cls: type) -> dict[str, tuple[Setting, ...]]:
+    """The settings a command offers, by section, with the command's defaults."""
+    defaults = cmd_cls()
+    out: dict[str, tuple[Setting, ...]] = {}
+    for section, group in groups_of(cmd_cls).items():
+        instance = getattr(defaults, section)
+        out[section] = tuple(
+            dataclasses.replace(s, default=getattr(instance, s.name))
+            for s in settings_of(group)
+            if s.name not in cmd_cls.HIDDEN  # type: ignore[attr-defined]
+        )
+    return out
+
+
+# -- argparse and TOML, generated -----------------------------------------------------------------
+def _help(s: Setting, cmd_cls: type) -> str:
+    text: str = cmd_cls.HELP.get(s.name, s.meta.help)  # type: ignore[attr-defined]
+    notes = [s.meta.unit] if s.meta.unit else []
+    if s.kind == "choice" and s.default is not None:
+        notes.append(f"default: {s.default}")
+    elif s.kind not in ("flag",) and s.default not in (None, ""):
+        notes.append(f"default: {_text(s.default)}")
+    elif s.kind == "flag" and s.default:
+        notes.append("default: on")
+    return text + (f" ({'; '.join(notes)})" if notes else "")
+
+
+def add_options(ap: argparse.ArgumentParser, cmd_cls: type) -> None:
+    """The command's options, one per setting, grouped by section. Every option's value stays
+    raw text here (``default=SUPPRESS``: absent unless given) and is read and checked by
+    :func:`from_namespace`, so that the command line and TOML share one check."""
+    groups: dict[str, Any] = {}
+    for section, settings in command_settings(cmd_cls).items():
+        title = groups_of(cmd_cls)[section].TITLE.format(  # type: ignore[attr-defined]
+            preset=getattr(cmd_cls(), section).preset if section == "law" else ""
+        )
+        if title not in groups:
+            groups[title] = ap.add_argument_group(title) if title else ap
+        group = groups[title]
+        for s in settings:
+            kw: dict[str, Any] = {"help": _help(s, cmd_cls), "default": argparse.SUPPRESS}
+            if s.meta.positional:
+                group.add_argument(s.name, help=kw["help"])
+                continue
+            if s.kind == "flag":
+                kw["action"] = "store_true"
+            else:
+                kw["metavar"] = s.meta.metavar or (
+                    "{" + ",".join(s.choices) + "}" if s.kind == "choice" else None
+                )
+                if s.kind == "words":
+                    kw["nargs"] = "+"
+            group.add_argument(s.option, *s.meta.aliases, dest=s.name, **kw)
+
+
+def _toml_keys(cmd_cls: type) -> dict[str, dict[str, Setting]]:
+    out: dict[str, dict[str, Setting]] = {}
+    for section, settings in command_settings(cmd_cls).items():
+        out[section] = {k: s for s in settings for k in s.toml_keys()}
+    return out
+
+
+def read_toml(path: str) -> dict[str, Any]:
+    """A TOML file's table (ConfigError when it cannot be read or parsed)."""
+    import tomllib  # noqa: PLC0415
+
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {path}: {exc}") from exc
+
+
+def from_sources(
+    cmd_cls: type[C],
+    given: Mapping[str, Any],
+    toml: Mapping[str, Any] | None = None,
+    toml_path: str = "settings",
+) -> C:
+    """The command's settings: each value from the command line (``given``: setting name →
+    raw argparse value), else from the TOML table, else the default; each read and checked
+    (:func:`check_value`), then the groups built (their own relations checked there)."""
+    command = cmd_cls.NAME
+    per_section = command_settings(cmd_cls)
+    by_name = {s.name: (sec, s) for sec, ss in per_section.items() for s in ss}
+    values: dict[str, dict[str, Any]] = {sec: {} for sec in per_section}
+    keys = _toml_keys(cmd_cls)
+
+    def take(section: str, key: str, value: Any, where: str) -> None:
+        s = keys[section][key]
+        try:
+            values[section][s.name] = check_value(s, from_toml(s, value, where))
+        except ConfigError as exc:
+            msg = str(exc)
+            raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+    for key, value in (toml or {}).items():
+        k = key.replace("-", "_")
+        if k in per_section and isinstance(value, dict):
+            for sub, v in value.items():
+                if sub.replace("-", "_") not in keys[k]:
+                    raise ConfigError(
+                        f"{toml_path}: unknown setting {sub!r} in [{k}] for '{command}'"
+                    )
+                take(k, sub.replace("-", "_"), v, f"{toml_path}: [{k}] {sub}")
+            continue
+        section = next((sec for sec in keys if k in keys[sec]), None)
+        if section is None:
+            raise ConfigError(f"{toml_path}: unknown setting {key!r} for '{command}'")
+        take(section, k, value, f"{toml_path}: {key}")
+    for name, raw in given.items():
+        if name not in by_name:
+            continue  # not a setting (the command, --config, a CLI-only option)
+        section, s = by_name[name]
+        values[section][name] = check_value(s, from_text(s, raw))
+    defaults = cmd_cls()
+    return cmd_cls(
+        **{sec: dataclasses.replace(getattr(defaults, sec), **vals) for sec, vals in values.items()}
+    )
+
+
+def from_namespace(
+    args: argparse.Namespace, toml: Mapping[str, Any] | None = None, toml_path: str = "settings"
+) -> Command:
+    """The settings of ``args.command`` from a namespace of :func:`add_options`' parser."""
+    command: Any = COMMANDS[args.command]  # one of the four: from_sources is generic over them
+    result: Command = from_sources(command, vars(args), toml, toml_path)
+    return result
+
+
+# -- building the library's objects ---------------------------------------------------------------
+def fly_config(
+    flight: FlightSettings,
+    limits: LimitsSettings,
+    law: LawSettings,
+    connect: str,
+    discover_timeout_s: float,
+) -> FlyConfig:
+    """The bridge's :class:`~vt_offboard.bridge.FlyConfig` from the typed settings."""
+    from vt_offboard.bridge import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
+
+    return FlyConfig(
+        connect=connect,
+        autopilot=flight.autopilot,
+        duration_s=flight.duration,
+        rate_hz=flight.rate_hz,
+        arm=flight.arm,
+        on_exit=flight.on_exit,
+        wait_landed=flight.wait_landed,
+        log_dir=Path(flight.log_dir) if flight.log_dir else None,
+        hover_thrust=flight.hover_thrust,
+        fix_guid_options=flight.fix_guid_options,
+        lockstep=flight.lockstep,
+        discover_timeout_s=discover_timeout_s,
+        flight=flight.flight_config(law.preset),
+        limits=limits.safety_limits(),
+    )
+
+
+def check_text_file(path: str, what: str) -> None:
+    """A file the user named must exist and be text: ConfigError (exit 2) with the reason."""
+    try:
+        Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {path}: not a text file (byte {exc.start}: not UTF-8)") from exc
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror or exc})") from exc
+
+
+def controller_from_kwargs(kwargs: Mapping[str, Any]) -> VectorThrustController:
+    """:func:`build_controller` from the stored form (lists for ``g_box``, as in the logs)."""
+    return build_controller(**{**kwargs, "g_box": tuple(kwargs["g_box"])})
 
 
 def build_controller(

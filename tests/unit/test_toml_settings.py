@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from vt_offboard.cli import EXIT_CONFIG, _parser, _toml_value, main
+from vt_offboard.cli import EXIT_CONFIG, main
+from vt_offboard.config import FlyCommand, Setting, command_settings, from_toml
 
 
 @pytest.mark.parametrize(
@@ -42,16 +43,21 @@ def test_a_wrongly_typed_toml_setting_is_a_configuration_error(
     assert "Traceback" not in err
 
 
-def _fly_action(dest: str):  # type: ignore[no-untyped-def]
-    sub = _parser()._subparsers._group_actions[0].choices["fly"]  # type: ignore[union-attr]
-    return next(a for a in sub._actions if a.dest == dest)
+def _fly_setting(name: str) -> Setting:
+    return next(
+        s for group in command_settings(FlyCommand).values() for s in group if s.name == name
+    )
 
 
 def test_well_typed_toml_values_come_through_as_the_command_line_would_give_them() -> None:
-    assert _toml_value("f", "arm", True, _fly_action("arm")) is True
-    assert _toml_value("f", "arm", False, _fly_action("arm")) is False
-    assert _toml_value("f", "duration", 12, _fly_action("duration")) == 12.0
-    assert isinstance(_toml_value("f", "duration", 12, _fly_action("duration")), float)
-    assert _toml_value("f", "gains_xy", [2, 2.5, 1, 1], _fly_action("gains_xy")) == "2,2.5,1,1"
-    assert _toml_value("f", "trajectory", "hover", _fly_action("trajectory")) == ["hover"]
-    assert _toml_value("f", "on_exit", "hold", _fly_action("on_exit")) == "hold"
+    def read(name: str, value: object) -> object:
+        return from_toml(_fly_setting(name), value, "f")
+
+    assert read("arm", True) is True
+    assert read("arm", False) is False
+    assert read("duration", 12) == 12.0
+    assert isinstance(read("duration", 12), float)
+    assert read("gains_xy", [2, 2.5, 1, 1]) == (2.0, 2.5, 1.0, 1.0)
+    assert read("gains_xy", "2,2.5,1,1") == (2.0, 2.5, 1.0, 1.0)
+    assert read("trajectory", "hover") == ("hover",)
+    assert read("on_exit", "hold") == "hold"

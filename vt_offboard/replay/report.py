@@ -6,7 +6,6 @@ import base64
 import html
 import json
 import logging
-import math
 import sys
 import time
 from pathlib import Path
@@ -14,15 +13,20 @@ from typing import Any
 
 import numpy as np
 
+from vt_offboard.config import (
+    MAX_REPLAY_RATE_HZ,
+    ReplayCommand,
+    build_controller,
+    controller_from_kwargs,
+)
 from vt_offboard.control import VectorThrustController
-from vt_offboard.errors import ConfigError
 from vt_offboard.replay.analysis import Replay, foreign_replay, metrics, own_replay
 from vt_offboard.replay.readers import FlightData, read_log
 from vt_offboard.trajectory import Trajectory
 
 log = logging.getLogger("vt_offboard.replay")
 #: resampling faster than any autopilot's telemetry only multiplies the samples
-MAX_RATE_HZ = 1000.0
+MAX_RATE_HZ = MAX_REPLAY_RATE_HZ
 
 
 def _stage(msg: str, t0: float) -> None:
@@ -37,19 +41,13 @@ def analyse(
     quiet: bool = True,
 ) -> tuple[FlightData, Replay, dict[str, Any]]:
     """Read, replay and measure a log (``ctrl`` None: the log's own law, else the paper's)."""
-    from vt_offboard.config import build_controller  # noqa: PLC0415
-
     t0 = time.perf_counter()
     data = read_log(path)
     if not quiet:
         _stage(f"read {data.fmt} log {path.name}", t0)
     if ctrl is None:
         meta = data.own.meta.get("controller") if data.own is not None else None
-        ctrl = (
-            build_controller(**{**meta, "g_box": tuple(meta["g_box"])})
-            if meta
-            else build_controller()
-        )
+        ctrl = controller_from_kwargs(meta) if meta else build_controller()
     if data.own is not None and trajectory is None and "p_x" in data.own.columns:
         rep = own_replay(data, ctrl)
     else:
@@ -276,28 +274,21 @@ def html_report(m: dict[str, Any], images: list[Path], out: Path) -> Path:
     return path
 
 
-def run_replay(args: Any) -> int:
-    """``vt-offboard replay``."""
-    from vt_offboard.cli import _law_settings, _trajectory_settings, law_options_given  # noqa: PLC0415
-    from vt_offboard.config import build_controller, build_trajectory  # noqa: PLC0415
-
-    if not (math.isfinite(args.rate_hz) and 0 < args.rate_hz <= MAX_RATE_HZ):
-        raise ConfigError(f"--rate-hz must be in (0, {MAX_RATE_HZ:g}] Hz, got {args.rate_hz:g}")
-    out = Path(args.out)
+def run_replay(cmd: ReplayCommand) -> int:
+    """``vt-offboard replay`` from its typed settings."""
+    opts = cmd.replay
+    out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
-    ctrl = None
-    if law_options_given(args):
-        s = _law_settings(args)
-        ctrl = build_controller(**{**s, "g_box": tuple(s["g_box"])})
-    traj = build_trajectory(**_trajectory_settings(args)) if args.trajectory else None
+    ctrl = cmd.law.build() if cmd.law_given() else None
+    traj = cmd.trajectory.build() if cmd.trajectory.trajectory else None
     t0 = time.perf_counter()
-    data, rep, m = analyse(Path(args.log), ctrl, args.rate_hz, traj, quiet=False)
+    data, rep, m = analyse(Path(opts.log), ctrl, opts.rate_hz, traj, quiet=False)
     (out / "metrics.json").write_text(
         json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
     )
-    print(f"replay of {args.log}:")
+    print(f"replay of {opts.log}:")
     print_table(m)
-    if not args.no_plots:
+    if not opts.no_plots:
         imgs = plots(data, rep, out)
         page = html_report(m, imgs, out)
         _stage(f"plots and report written: {page}", t0)
