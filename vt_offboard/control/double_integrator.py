@@ -215,13 +215,17 @@ class SaturatedPD:
 
     def jet(self, p: Vec, v: Vec) -> SeparableJet:
         """The law, ``V_di``, its gradient and second derivatives at ``(p, v)``."""
-        axis, cxy, cz = self._plan
-        # per-axis tuples transposed into per-field 3-vectors by zip (in C: the jet runs every
-        # cycle, and building its ten vectors one index at a time cost a third of the law)
-        u, V, gp, gv, up, uv, upp, uvv, gvp, gvv = zip(
-            axis(p[0], v[0], *cxy), axis(p[1], v[1], *cxy), axis(p[2], v[2], *cz), strict=True
-        )
+        # per-axis tuples transposed into per-field 3-vectors by zip (in C: building the ten
+        # vectors one index at a time cost a third of the law)
+        u, V, gp, gv, up, uv, upp, uvv, gvp, gvv = zip(*self.axes(p, v), strict=True)
         return SeparableJet(u, V[0] + V[1] + V[2], gp, gv, up, uv, upp, uvv, gvp, gvv)
+
+    def axes(self, p: Vec, v: Vec) -> tuple[tuple[Scalar, ...], ...]:
+        """The jet per axis, untransposed: for x, y, z the tuple ``(u, V, ∂V/∂p, ∂V/∂v, u_p,
+        u_v, u_pp, u_vv, gv_p, gv_v)`` of :func:`_axis_A`. The controller's kernel reads these
+        directly (the same numbers as :meth:`jet`, without building its ten 3-vectors)."""
+        axis, cxy, cz = self._plan
+        return axis(p[0], v[0], *cxy), axis(p[1], v[1], *cxy), axis(p[2], v[2], *cz)
 
     @property
     def _plan(self) -> tuple[Any, tuple[float, ...], tuple[float, ...]]:

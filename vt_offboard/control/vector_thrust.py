@@ -12,9 +12,10 @@ as arguments; there is no clock, no I/O and no global state. Every derivative is
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -123,6 +124,8 @@ class LawOutputBatch:
 
 
 _FIELDS = LawOutput._fields
+#: ``LawOutput`` from a 12-tuple, as ``LawOutput._make`` builds it but without its checks
+_new_output = functools.partial(tuple.__new__, LawOutput)
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,8 +181,29 @@ class VectorThrustController:
         """
         p, v, n, w, g, gd, gdd = x
         k_theta, k_omega, v_omega = self.k_theta, self.k_omega, self.v_omega
-        jet = self.law.jet(p, v)
-        u0, u1, u2 = jet.u
+        law = self.law
+        if type(law) is SaturatedPD:  # the jet per axis, read as it comes (no 3-vectors built)
+            (
+                (u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0),
+                (u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1),
+                (u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2),
+            ) = law.axes(p, v)
+            V_di = V_0 + V_1 + V_2
+            sep = True
+        else:
+            jet = law.jet(p, v)
+            u0, u1, u2 = jet.u
+            q0, q1, q2 = jet.grad_v
+            gp0, gp1, gp2 = jet.grad_p
+            V_di = jet.V
+            sep = type(jet) is SeparableJet  # diagonal Jacobians: the derivatives inline
+            if sep:
+                up0, up1, up2 = jet.u_p  # type: ignore[attr-defined]
+                uv0, uv1, uv2 = jet.u_v  # type: ignore[attr-defined]
+                upp0, upp1, upp2 = jet.u_pp  # type: ignore[attr-defined]
+                uvv0, uvv1, uvv2 = jet.u_vv  # type: ignore[attr-defined]
+                gvp0, gvp1, gvp2 = jet.gv_p  # type: ignore[attr-defined]
+                gvv0, gvv1, gvv2 = jet.gv_v  # type: ignore[attr-defined]
         n0, n1, n2 = n
         w0, w1, w2 = w
         g0, g1, g2 = g
@@ -190,12 +214,10 @@ class VectorThrustController:
         T = n0 * A0 + n1 * A1 + n2 * A2  # (19)
         a0, a1, a2 = T * n0 - g0, T * n1 - g1, T * n2 - g2  # v̇ = T^cl n − g along (1)
         v0, v1, v2 = v
-        sep = type(jet) is SeparableJet  # diagonal Jacobians: the directional derivatives inline
         if sep:
-            up, uv = jet.u_p, jet.u_v  # type: ignore[attr-defined]
-            D0 = gd[0] + (up[0] * v0 + uv[0] * a0)  # d/dt Tcl = ġ + J_p u v + J_v u v̇
-            D1 = gd[1] + (up[1] * v1 + uv[1] * a1)
-            D2 = gd[2] + (up[2] * v2 + uv[2] * a2)
+            D0 = gd[0] + (up0 * v0 + uv0 * a0)  # d/dt Tcl = ġ + J_p u v + J_v u v̇
+            D1 = gd[1] + (up1 * v1 + uv1 * a1)
+            D2 = gd[2] + (up2 * v2 + uv2 * a2)
         else:
             du = jet.du(v, (a0, a1, a2))
             D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]
@@ -205,7 +227,6 @@ class VectorThrustController:
         xi = 1.0 - (n0 * c0 + n1 * c1 + n2 * c2)  # (22)
         Vth, Vth1, Vth2 = self.v_theta.eval(xi)
         k = N / Vth1
-        q0, q1, q2 = jet.grad_v
         s0, s1, s2 = n1 * q2 - n2 * q1, n2 * q0 - n0 * q2, n0 * q1 - n1 * q0  # S(n) ∂V_di/∂v
         x0, x1, x2 = c1 * n2 - c2 * n1, c2 * n0 - c0 * n2, c0 * n1 - c1 * n0  # S(n_cl) n
         W0 = o0 - k_theta * x0 - k * s0  # (25)
@@ -217,10 +238,9 @@ class VectorThrustController:
         Td = (m0 * A0 + m1 * A1 + m2 * A2) + (n0 * D0 + n1 * D1 + n2 * D2)
         b0, b1, b2 = Td * n0 + T * m0 - gd[0], Td * n1 + T * m1 - gd[1], Td * n2 + T * m2 - gd[2]
         if sep:  # d²/dt² Tcl = g̈ + J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)]
-            upp, uvv = jet.u_pp, jet.u_vv  # type: ignore[attr-defined]
-            E0 = gdd[0] + ((up[0] * a0 + uv[0] * b0) + (upp[0] * v0 * v0 + uvv[0] * a0 * a0))
-            E1 = gdd[1] + ((up[1] * a1 + uv[1] * b1) + (upp[1] * v1 * v1 + uvv[1] * a1 * a1))
-            E2 = gdd[2] + ((up[2] * a2 + uv[2] * b2) + (upp[2] * v2 * v2 + uvv[2] * a2 * a2))
+            E0 = gdd[0] + ((up0 * a0 + uv0 * b0) + (upp0 * v0 * v0 + uvv0 * a0 * a0))
+            E1 = gdd[1] + ((up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1))
+            E2 = gdd[2] + ((up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2))
         else:
             h = jet.du((a0, a1, a2), (b0, b1, b2))
             f = jet.d2u(v, (a0, a1, a2))
@@ -233,12 +253,7 @@ class VectorThrustController:
         xid = -(m0 * c0 + m1 * c1 + m2 * c2) - (n0 * cd0 + n1 * cd1 + n2 * cd2)
         kd = (Nd - k * Vth2 * xid) / Vth1
         if sep:  # d/dt ∂V_di/∂v
-            gvp, gvv = jet.gv_p, jet.gv_v  # type: ignore[attr-defined]
-            r0, r1, r2 = (
-                gvp[0] * v0 + gvv[0] * a0,
-                gvp[1] * v1 + gvv[1] * a1,
-                gvp[2] * v2 + gvv[2] * a2,
-            )
+            r0, r1, r2 = (gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2)
         else:
             r0, r1, r2 = jet.dgrad_v(v, (a0, a1, a2))
         sd0 = (m1 * q2 - m2 * q1) + (n1 * r2 - n2 * r1)
@@ -262,32 +277,33 @@ class VectorThrustController:
             (t2 - nt * n2) + nW * (n0 * W1 - n1 * W0) + k_omega * (n0 * e1 - n1 * e0) - z * x2,
         )
         ee = e0 * e0 + e1 * e1 + e2 * e2
-        V = jet.V + Vth + 0.5 * v_omega * ee  # (23), (32)
-        gp = jet.grad_p
-        W_di = -(gp[0] * v0 + gp[1] * v1 + gp[2] * v2) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
+        V = V_di + Vth + 0.5 * v_omega * ee  # (23), (32)
+        W_di = -(gp0 * v0 + gp1 * v1 + gp2 * v2) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
         W = (
             W_di + k_theta * Vth1 * (x0 * x0 + x1 * x1 + x2 * x2) + k_omega * v_omega * ee
         )  # (24), (32)
 
         ig = 1.0 / (g0 * g0 + g1 * g1 + g2 * g2) ** 0.5
         ns0, ns1, ns2 = ig * g0, ig * g1, ig * g2  # (15)
-        return LawOutput(
-            T,
-            (W0, W1, W2),
-            tau,
-            V,
-            W,
-            xi,
-            (c0, c1, c2),
-            (ns0, ns1, ns2),
-            (  # (18)
-                ig * (ns1 * gd[2] - ns2 * gd[1]),
-                ig * (ns2 * gd[0] - ns0 * gd[2]),
-                ig * (ns0 * gd[1] - ns1 * gd[0]),
-            ),
-            (o0, o1, o2),
-            (e0, e1, e2),
-            (t0, t1, t2),
+        return _new_output(  # LawOutput(...) without its Python-level __new__
+            (
+                T,
+                (W0, W1, W2),
+                tau,
+                V,
+                W,
+                xi,
+                (c0, c1, c2),
+                (ns0, ns1, ns2),
+                (  # (18)
+                    ig * (ns1 * gd[2] - ns2 * gd[1]),
+                    ig * (ns2 * gd[0] - ns0 * gd[2]),
+                    ig * (ns0 * gd[1] - ns1 * gd[0]),
+                ),
+                (o0, o1, o2),
+                (e0, e1, e2),
+                (t0, t1, t2),
+            )
         )
 
     def _check_result(self, xi: float, N_ok: bool) -> None:
@@ -317,7 +333,7 @@ class VectorThrustController:
         :class:`InvalidStateError` on a non-finite input, ``|‖n‖ − 1| > 1e-6`` or ``ξ ≥ ε``.
         """
         r = self._kernel(_validated(p, v, n, omega, g, g_dot, g_ddot))
-        xi = r.xi
+        xi = r[5]  # .xi
         if not xi < self.v_theta.eps:  # also false for NaN
             self._check_result(xi, math.isfinite(xi))
         return r
@@ -448,17 +464,37 @@ def _as3(name: str, x: ArrayLike) -> Vec:
 
 
 def _validated(*args: ArrayLike) -> LawInput:
-    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked."""
-    try:  # the common case: float64 arrays of shape (3,)
-        # lists index like the tuples the kernel is typed for, and skip a copy
-        vals = [x.tolist() for x in args if x.shape == _SHAPE3 and x.dtype == _F64]  # type: ignore[union-attr]
-    except AttributeError:
-        vals = []
-    if len(vals) != 7:
+    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked.
+
+    The per-cycle case first: (3,) float arrays (as lists) or float 3-tuples/lists, read
+    without numpy; anything else (or anything wrong) goes through :func:`_as3`, which converts
+    or names the fault."""
+    vals: list[Any] = [x.tolist() if type(x) is np.ndarray else x for x in args]
+    try:
+        # unpacking checks the lengths, and one sum the rest: it is a float only when every
+        # component is a number (a nested list or an array component is not), and it catches
+        # any NaN or inf (they propagate)
+        (
+            (p0, p1, p2),
+            (v0, v1, v2),
+            (n0, n1, n2),
+            (w0, w1, w2),
+            (g0, g1, g2),
+            (d0, d1, d2),
+            (e0, e1, e2),
+        ) = vals
+        total = (
+            p0 + p1 + p2 + v0 + v1 + v2 + n0 + n1 + n2 + w0 + w1 + w2
+            + g0 + g1 + g2 + d0 + d1 + d2 + e0 + e1 + e2
+        )  # fmt: skip
+        if type(total) is not float:
+            raise TypeError  # ints, numpy scalars or worse: the careful path converts them
+    except (TypeError, ValueError):
         vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
+        total = sum(sum(x) for x in vals)
+    finite = math.isfinite(total)
     p, v, n, w, g, gd, gdd = vals
-    # One sum catches any NaN or inf (they propagate); the slow path only names the culprit.
-    if not math.isfinite(sum(p) + sum(v) + sum(n) + sum(w) + sum(g) + sum(gd) + sum(gdd)):
+    if not finite:  # the slow path only names the culprit
         bad = [n for n, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
         raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
     nn = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) ** 0.5
@@ -468,7 +504,10 @@ def _validated(*args: ArrayLike) -> LawInput:
         )
     if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] == 0.0:  # also an underflowing ‖g‖
         raise InvalidStateError("g(t) is zero: no reference gravity")
-    return LawInput(p, v, n, w, g, gd, gdd)
+    return _new_input((p, v, n, w, g, gd, gdd))
+
+
+_new_input = functools.partial(tuple.__new__, LawInput)
 
 
 def _as_n3(name: str, x: ArrayLike) -> Array:
