@@ -29,12 +29,18 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control import LawOutput, VectorThrustController
 from vt_offboard.errors import ConfigError
-from vt_offboard.frames import body_rates_command_frd, ned_to_enu, paper_attitude, wrap_pi
-from vt_offboard.trajectory import Reference, Trajectory
+from vt_offboard.frames import (
+    Vec3,
+    body_rates_command_frd_floats,
+    floats3,
+    ned_to_enu_floats,
+    paper_attitude_floats,
+)
+from vt_offboard.trajectory import Reference, ReferenceFloats, Trajectory, sample_floats
 
 Array = NDArray[np.float64]
 
@@ -145,36 +151,47 @@ class Cycle(NamedTuple):
     """One evaluation: the law's inputs and outputs (paper frame) and the command (MAVLink).
 
     ``t_traj_s`` is the route's clock: negative during the transfer, 0 where the route begins.
+    Vectors are float 3-tuples (``np.asarray`` where an array is wanted).
     """
 
     t_traj_s: float
-    p: Array
-    v: Array
-    n: Array
-    omega: Array
-    g: Array
-    g_dot: Array
-    g_ddot: Array
-    p_ref_enu: Array
-    position_enu: Array
+    p: Vec3
+    v: Vec3
+    n: Vec3
+    omega: Vec3
+    g: Vec3
+    g_dot: Vec3
+    g_ddot: Vec3
+    p_ref_enu: Vec3
+    position_enu: Vec3
     law: LawOutput
     thrust_norm: float
-    rates_frd: Array
+    rates_frd: Vec3
     yaw_rate_up: float
     hover_thrust: float
-    w_hat: Array
+    w_hat: Vec3
 
 
 _SMOOTH = (126.0, -420.0, 540.0, -315.0, 70.0)  # s(x) = Σ c_k x^(k+5): s⁽¹⁻⁴⁾ = 0 at 0 and 1
 
 
-def _smoothstep(x: float, order: int) -> float:
-    """The ``order``-th derivative (in x) of the degree-9 smoothstep, for x ∈ [0, 1]."""
-    return sum(
-        c * math.perm(k + 5, order) * x ** (k + 5 - order)
+#: the coefficients of s⁽ᵒʳᵈᵉʳ⁾: (c_k (k+5)!/(k+5−order)!, power) for each term
+_SMOOTH_DERIV = tuple(
+    tuple(
+        (c * math.perm(k + 5, order), k + 5 - order)
         for k, c in enumerate(_SMOOTH)
         if k + 5 >= order
     )
+    for order in range(5)
+)
+
+
+def _smoothstep(x: float, order: int) -> float:
+    """The ``order``-th derivative (in x) of the degree-9 smoothstep, for x ∈ [0, 1]."""
+    total = 0.0
+    for coef, power in _SMOOTH_DERIV[order]:
+        total += coef * x**power
+    return total
 
 
 def _smoothstep_integral(x: float) -> float:
@@ -201,6 +218,7 @@ class StartSegment:
         self.T1 = transfer_s
         self.T2 = ramp_s
         self.p0 = traj.sample(0.0).position
+        self._p0 = floats3(self.p0)
         self.sigma_end = ramp_s * _smoothstep_integral(1.0) if ramp_s > 0 else 0.0
 
     def route_time(self, t_s: float) -> float:
@@ -214,25 +232,36 @@ class StartSegment:
 
     def sample(self, t_s: float) -> Reference:
         """The reference ``t_s`` after the anchor (relative to it, before rotation)."""
+        return Reference(*(np.array(v) for v in self.sample_floats(t_s)))
+
+    def sample_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`sample` as float 3-tuples (the control loop's path)."""
         if t_s < self.T1:
             x = max(t_s, 0.0) / self.T1
-            return Reference(*(self.p0 * (_smoothstep(x, d) / self.T1**d) for d in range(5)))
+            p0, p1, p2 = self._p0
+            out = []
+            for d in range(5):
+                f = _smoothstep(x, d) / self.T1**d
+                out.append((p0 * f, p1 * f, p2 * f))
+            return out[0], out[1], out[2], out[3], out[4]
         t = t_s - self.T1
         if t >= self.T2:
-            return self.traj.sample(self.route_time(t_s))
+            return sample_floats(self.traj, self.route_time(t_s))
         x = t / self.T2
         s1 = self.T2 * _smoothstep_integral(x)
         # σ⁽ᵏ⁾ = s⁽ᵏ⁻¹⁾(x) / T2^(k−1) for k ≥ 1
         d1, d2, d3, d4 = (_smoothstep(x, k - 1) / self.T2 ** (k - 1) for k in range(1, 5))
-        f = self.traj.sample(s1)
-        f1, f2, f3, f4 = f.velocity, f.acceleration, f.jerk, f.snap
-        return Reference(
-            f.position,
-            f1 * d1,
-            f2 * d1**2 + f1 * d2,
-            f3 * d1**3 + 3 * f2 * d1 * d2 + f1 * d3,
-            f4 * d1**4 + 6 * f3 * d1**2 * d2 + f2 * (4 * d1 * d3 + 3 * d2**2) + f1 * d4,
+        f0, f1, f2, f3, f4 = sample_floats(self.traj, s1)
+        # Faà di Bruno, per component
+        c1, c2, c3 = d1**2, d1**3, d1**4
+        vel = tuple(a * d1 for a in f1)
+        acc = tuple(b * c1 + a * d2 for a, b in zip(f1, f2, strict=True))
+        jerk = tuple(c * c2 + 3 * b * d1 * d2 + a * d3 for a, b, c in zip(f1, f2, f3, strict=True))
+        snap = tuple(
+            e * c3 + 6 * c * d1**2 * d2 + b * (4 * d1 * d3 + 3 * d2**2) + a * d4
+            for a, b, c, e in zip(f1, f2, f3, f4, strict=True)
         )
+        return f0, vel, acc, jerk, snap  # type: ignore[return-value]
 
 
 class DisturbanceObserver:
@@ -258,47 +287,92 @@ class DisturbanceObserver:
         w = bandwidth
         self.l1, self.l2, self.l3, self.tau = 3.0 * w, 3.0 * w * w, w**3, tau_s
         self.kd = drag_per_mass
-        self.bound = np.array([bound[0], bound[0], bound[1]])
-        self.p_hat: Array | None = None
-        self.v_hat = np.zeros(3)
-        self.z = np.zeros((3, 3))  # rows z1, z2, z3
+        self.bound = (float(bound[0]), float(bound[0]), float(bound[1]))
+        # the state as float 3-tuples (one filter step is a few dozen scalar operations, where
+        # small numpy arrays cost more than the arithmetic)
+        self._p: Vec3 | None = None
+        self._v: Vec3 = (0.0, 0.0, 0.0)
+        self._z: tuple[Vec3, Vec3, Vec3] = ((0.0, 0.0, 0.0),) * 3  # rows z1, z2, z3
 
-    def reset(self, p_meas: Array, v_meas: Array) -> None:
+    @property
+    def p_hat(self) -> Array | None:
+        """``p̂`` (m, ENU), None before the first update."""
+        return None if self._p is None else np.array(self._p)
+
+    @property
+    def v_hat(self) -> Array:
+        """``v̂`` (m/s, ENU)."""
+        return np.array(self._v)
+
+    @property
+    def v_floats(self) -> Vec3:
+        """``v̂`` as floats."""
+        return self._v
+
+    @property
+    def started(self) -> bool:
+        """Whether the observer has a state (after the first update or reset)."""
+        return self._p is not None
+
+    def reset(self, p_meas: ArrayLike, v_meas: ArrayLike) -> None:
         """Start again (on the ground, where contact forces act): ``ŵ = 0``."""
-        self.p_hat = np.array(p_meas, dtype=float)
-        self.v_hat = np.array(v_meas, dtype=float)
-        self.z[:] = 0.0
+        self._p = floats3(p_meas)
+        self._v = floats3(v_meas)
+        self._z = ((0.0, 0.0, 0.0),) * 3
 
-    def update(self, dt: float, p_meas: Array, thrust_accel: Array, g0: float) -> None:
+    def update(self, dt: float, p_meas: ArrayLike, thrust_accel: ArrayLike, g0: float) -> None:
         """Advance by ``dt`` s (Euler sub-steps of ≤ 10 ms) with the measured position and the
         thrust acceleration ``T n`` (m/s², ENU), both held over the interval."""
-        if self.p_hat is None:
-            self.reset(p_meas, np.zeros(3))
+        if self._p is None:
+            self.reset(p_meas, (0.0, 0.0, 0.0))
             return
         # 1e-6 of slack: a sample period of 0.01 s arrives as 0.010000000000000009 or
         # 0.009999999999999995 after t − t_prev, and must not flip between 1 and 2 sub-steps
         steps = max(1, math.ceil(dt / 0.01 - 1e-6))
         h = dt / steps
-        p, v = self.p_hat, self.v_hat
-        z1, z2, z3 = self.z
-        gvec = np.array([0.0, 0.0, g0])
+        pm, ta = floats3(p_meas), floats3(thrust_accel)
+        gvec = (0.0, 0.0, g0)
+        l1, l2, hl3, kd, tau = self.l1, self.l2, h * self.l3, self.kd, self.tau
+        p, v = self._p, self._v
+        z1, z2, z3 = self._z
+        b = self.bound
         for _ in range(steps):
-            e = p_meas - p
-            a = thrust_accel - gvec - self.kd * v
-            p = p + h * (v + self.l1 * e)
-            v = v + h * (a + z1 + self.l2 * e)
-            z1, z2, z3 = (
-                np.minimum(np.maximum(z1 + h * self.l3 * e, -self.bound), self.bound),
-                z2 + h * (z1 - z2) / self.tau,
-                z3 + h * (z2 - z3) / self.tau,
-            )
-        self.p_hat, self.v_hat = p, v
-        self.z = np.stack([z1, z2, z3])
+            np_: list[float] = []
+            nv: list[float] = []
+            n1: list[float] = []
+            n2: list[float] = []
+            n3: list[float] = []
+            for i in range(3):
+                e = pm[i] - p[i]
+                a = ta[i] - gvec[i] - kd * v[i]
+                np_.append(p[i] + h * (v[i] + l1 * e))
+                nv.append(v[i] + h * (a + z1[i] + l2 * e))
+                n1.append(min(max(z1[i] + hl3 * e, -b[i]), b[i]))
+                n2.append(z2[i] + h * (z1[i] - z2[i]) / tau)
+                n3.append(z3[i] + h * (z2[i] - z3[i]) / tau)
+            p, v = (np_[0], np_[1], np_[2]), (nv[0], nv[1], nv[2])
+            z1, z2, z3 = (n1[0], n1[1], n1[2]), (n2[0], n2[1], n2[2]), (n3[0], n3[1], n3[2])
+        self._p, self._v = p, v
+        self._z = (z1, z2, z3)
+
+    def value_floats(self) -> tuple[Vec3, Vec3, Vec3]:
+        """:meth:`value` as float 3-tuples."""
+        z1, z2, z3 = self._z
+        tau, tau2 = self.tau, self.tau**2
+        return (
+            z3,
+            ((z2[0] - z3[0]) / tau, (z2[1] - z3[1]) / tau, (z2[2] - z3[2]) / tau),
+            (
+                (z1[0] - 2.0 * z2[0] + z3[0]) / tau2,
+                (z1[1] - 2.0 * z2[1] + z3[1]) / tau2,
+                (z1[2] - 2.0 * z2[2] + z3[2]) / tau2,
+            ),
+        )
 
     def value(self) -> tuple[Array, Array, Array]:
         """``(ŵ, ŵ̇, ŵ̈)`` (m/s², m/s³, m/s⁴)."""
-        z1, z2, z3 = self.z
-        return z3.copy(), (z2 - z3) / self.tau, (z1 - 2.0 * z2 + z3) / self.tau**2
+        w, wd, wdd = self.value_floats()
+        return np.array(w), np.array(wd), np.array(wdd)
 
 
 class HoverThrustKF:
@@ -362,9 +436,10 @@ class FlightLaw:
             if config.disturbance_bw > 0
             else None
         )
-        self._last_imu: Array | None = None
+        self._last_imu: Vec3 | None = None
+        self._cos_sin = (1.0, 0.0)
         self._dt_since_imu = 0.0
-        self._omega_ref: Array | None = None
+        self._omega_ref: Vec3 | None = None
         self._t_prev: float | None = None
         self._thrust_lag = config.hover_thrust
         self._last_thrust = config.hover_thrust
@@ -375,27 +450,32 @@ class FlightLaw:
         if self.cfg.frame == "local":
             self.anchor = Anchor((0.0, 0.0, 0.0), 0.0, t_s)
         else:
-            p = ned_to_enu(position_ned)
-            yaw = paper_attitude(q_wxyz, np.zeros(3)).yaw
-            self.anchor = Anchor((float(p[0]), float(p[1]), float(p[2])), yaw, t_s)
+            p = ned_to_enu_floats(position_ned)
+            yaw = paper_attitude_floats(q_wxyz, (0.0, 0.0, 0.0))[4]
+            self.anchor = Anchor(p, yaw, t_s)
+        self._cos_sin = (math.cos(self.anchor.yaw_enu), math.sin(self.anchor.yaw_enu))
         self._omega_ref = None
         self._t_prev = None
         return self.anchor
 
     def reference(self, t_s: float) -> Reference:
         """``p_d`` and derivatives in the world (ENU) at autopilot time ``t_s``."""
+        return Reference(*(np.array(x) for x in self.reference_floats(t_s)))
+
+    def reference_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`reference` as float 3-tuples: ``origin + Rz(yaw) p_traj``, ``Rz(yaw) ṗ_traj``…"""
         a = self.anchor
         if a is None:
             raise RuntimeError("FlightLaw.start() must be called before step()")
-        ref = self._start.sample(elapsed_s(t_s, a.t0_s))
-        c, s = math.cos(a.yaw_enu), math.sin(a.yaw_enu)
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return Reference(
-            Rz @ ref.position + np.asarray(a.origin_enu),
-            Rz @ ref.velocity,
-            Rz @ ref.acceleration,
-            Rz @ ref.jerk,
-            Rz @ ref.snap,
+        p, v, acc, j, sn = self._start.sample_floats(elapsed_s(t_s, a.t0_s))
+        c, s = self._cos_sin
+        ox, oy, oz = a.origin_enu
+        return (
+            (c * p[0] - s * p[1] + ox, s * p[0] + c * p[1] + oy, p[2] + oz),
+            (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]),
+            (c * acc[0] - s * acc[1], s * acc[0] + c * acc[1], acc[2]),
+            (c * j[0] - s * j[1], s * j[0] + c * j[1], j[2]),
+            (c * sn[0] - s * sn[1], s * sn[0] + c * sn[1], sn[2]),
         )
 
     def step(
@@ -408,85 +488,102 @@ class FlightLaw:
         accel_frd: Array | None = None,
         airborne: bool = True,
     ) -> Cycle:
-        """Evaluate the law at autopilot time ``t_s`` (raises InvalidStateError on a bad state)."""
+        """Evaluate the law at autopilot time ``t_s`` (raises InvalidStateError on a bad state).
+
+        One state on floats throughout (float 3-tuples in the :class:`Cycle`): a small numpy
+        array costs more to make than the arithmetic done with it."""
         assert self.anchor is not None, "start() first"
-        ref = self.reference(t_s)
-        att = paper_attitude(q_wxyz, rates_frd)
-        pos = ned_to_enu(position_ned)
-        vel = ned_to_enu(velocity_ned)
+        cfg = self.cfg
+        r_p, r_v, r_a, r_j, r_s = self.reference_floats(t_s)
+        n, omega, _, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)
+        pos = ned_to_enu_floats(position_ned)
+        vel = ned_to_enu_floats(velocity_ned)
         g0 = self.ctrl.g
         dt_raw = 0.0 if self._t_prev is None else max(elapsed_s(t_s, self._t_prev), 0.0)
         dt = min(dt_raw, 0.05)
         self._t_prev = t_s
-        kd = self.cfg.drag_per_mass
-        v_drag = self._dob.v_hat if self._dob is not None and self._dob.p_hat is not None else vel
-        self._update_hover(dt, att.n, accel_frd if airborne else None, kd * float(v_drag @ att.n))
+        kd = cfg.drag_per_mass
+        dob = self._dob
+        vd = dob.v_floats if dob is not None and dob.started else vel
+        drag_along_n = kd * (vd[0] * n[0] + vd[1] * n[1] + vd[2] * n[2])
+        self._update_hover(dt, n, accel_frd if airborne else None, drag_along_n)
         # Section V: g = g e3 + p̈_d, ġ = p_d⁽³⁾, g̈ = p_d⁽⁴⁾; deviation from the paper: plus the
         # drag feed-forward k_d ṗ_d and minus the disturbance estimate ŵ (module docstring)
-        g = ref.acceleration + np.array([0.0, 0.0, g0])
-        g_dot, g_ddot = ref.jerk, ref.snap
+        g: Vec3 = (r_a[0] + 0.0, r_a[1] + 0.0, r_a[2] + g0)
+        g_dot, g_ddot = r_j, r_s
         if kd > 0:
-            g = g + kd * ref.velocity
-            g_dot = g_dot + kd * ref.acceleration
-            g_ddot = g_ddot + kd * ref.jerk
-        w_hat = np.zeros(3)
-        if self._dob is not None:
+            g = (g[0] + kd * r_v[0], g[1] + kd * r_v[1], g[2] + kd * r_v[2])
+            g_dot = (g_dot[0] + kd * r_a[0], g_dot[1] + kd * r_a[1], g_dot[2] + kd * r_a[2])
+            g_ddot = (g_ddot[0] + kd * r_j[0], g_ddot[1] + kd * r_j[1], g_ddot[2] + kd * r_j[2])
+        w_hat: Vec3 = (0.0, 0.0, 0.0)
+        if dob is not None:
             if airborne:
                 # the thrust made: the command as the motors lag it, through the thrust model
-                self._dob.update(min(dt_raw, 0.5), pos, (self._thrust_lag / self._k) * att.n, g0)
+                f = self._thrust_lag / self._k
+                dob.update(min(dt_raw, 0.5), pos, (f * n[0], f * n[1], f * n[2]), g0)
             else:
-                self._dob.reset(pos, vel)
+                dob.reset(pos, vel)
             # deviation from the paper: the law's velocity is the observer's (class docstring)
-            vel = self._dob.v_hat
-            w_hat, w_dot, w_ddot = self._dob.value()
-            g, g_dot, g_ddot = g - w_hat, g_dot - w_dot, g_ddot - w_ddot
-        p = pos - ref.position
-        v = vel - ref.velocity
-        out = self.ctrl.evaluate(p, v, att.n, att.omega, g, g_dot, g_ddot)
-        lo, hi = self.cfg.thrust_limits
-        thrust = float(np.clip(out.thrust * self._k, lo, hi))
+            vel = dob.v_floats
+            w_hat, w_dot, w_ddot = dob.value_floats()
+            g = (g[0] - w_hat[0], g[1] - w_hat[1], g[2] - w_hat[2])
+            g_dot = (g_dot[0] - w_dot[0], g_dot[1] - w_dot[1], g_dot[2] - w_dot[2])
+            g_ddot = (g_ddot[0] - w_ddot[0], g_ddot[1] - w_ddot[1], g_ddot[2] - w_ddot[2])
+        p = (pos[0] - r_p[0], pos[1] - r_p[1], pos[2] - r_p[2])
+        v = (vel[0] - r_v[0], vel[1] - r_v[1], vel[2] - r_v[2])
+        out = self.ctrl.evaluate(p, v, n, omega, g, g_dot, g_ddot)
+        lo, hi = cfg.thrust_limits
+        thrust = min(max(out.thrust * self._k, lo), hi)
         self._last_thrust = thrust
-        if self.cfg.rate_source == "tau-cl":
-            if self._omega_ref is None:
-                self._omega_ref = att.omega.copy()
-            w = self._omega_ref + dt * (out.tau - att.n * (att.n @ out.tau))
-            self._omega_ref = w - att.n * (att.n @ w)
-            w_cmd = self._omega_ref
+        w_cmd: Vec3
+        if cfg.rate_source == "tau-cl":
+            wr = omega if self._omega_ref is None else self._omega_ref
+            t0, t1, t2 = out.tau
+            nt = n[0] * t0 + n[1] * t1 + n[2] * t2
+            w0 = wr[0] + dt * (t0 - n[0] * nt)
+            w1 = wr[1] + dt * (t1 - n[1] * nt)
+            w2 = wr[2] + dt * (t2 - n[2] * nt)
+            nw = n[0] * w0 + n[1] * w1 + n[2] * w2
+            w_cmd = (w0 - n[0] * nw, w1 - n[1] * nw, w2 - n[2] * nw)
+            self._omega_ref = w_cmd
         else:
-            w_cmd = np.asarray(out.omega_cl)  # the law gives float 3-tuples
-        yaw_rate = self._yaw_rate(att.yaw, ref)
-        rates = body_rates_command_frd(att.R, w_cmd, yaw_rate)
-        rates = np.clip(rates, -self.cfg.max_rate, self.cfg.max_rate)
+            w_cmd = out.omega_cl
+        yaw_rate = self._yaw_rate(yaw, r_v, r_a)
+        b0, b1, b2 = body_rates_command_frd_floats(R, w_cmd, yaw_rate)
+        m = cfg.max_rate
+        rates = (min(max(b0, -m), m), min(max(b1, -m), m), min(max(b2, -m), m))
         return Cycle(
-            elapsed_s(t_s, self.anchor.t0_s) - self.cfg.takeoff_s,
+            elapsed_s(t_s, self.anchor.t0_s) - cfg.takeoff_s,
             p,
             v,
-            att.n,
-            att.omega,
+            n,
+            omega,
             g,
             g_dot,
             g_ddot,
-            ref.position,
+            r_p,
             pos,
             out,
             thrust,
             rates,
             yaw_rate,
-            self.hover,
+            self._k * g0,
             w_hat,
         )
 
-    def _yaw_rate(self, yaw: float, ref: Reference) -> float:
+    def _yaw_rate(self, yaw: float, ref_velocity: Vec3, ref_acceleration: Vec3) -> float:
         """Yaw rate about the thrust axis (rad/s, counter-clockwise seen from above)."""
         assert self.anchor is not None
         target = self.anchor.yaw_enu
         ff = 0.0
-        vx, vy = float(ref.velocity[0]), float(ref.velocity[1])
+        vx, vy = ref_velocity[0], ref_velocity[1]
         if self.cfg.yaw == "follow" and math.hypot(vx, vy) > 0.2:
             target = math.atan2(vy, vx)
-            ax, ay = float(ref.acceleration[0]), float(ref.acceleration[1])
+            ax, ay = ref_acceleration[0], ref_acceleration[1]
             ff = (vx * ay - vy * ax) / (vx * vx + vy * vy)
-        r = self.cfg.yaw_gain * float(wrap_pi(target - yaw)) + ff
+        # frames.wrap_pi on a float, written out (it also takes arrays, at a cost per call)
+        err = -((math.pi - (target - yaw)) % (2 * math.pi)) + math.pi
+        r = self.cfg.yaw_gain * err + ff
         return max(-self.cfg.max_yaw_rate, min(self.cfg.max_yaw_rate, r))
 
     @property
@@ -495,7 +592,7 @@ class FlightLaw:
         return self._k * self.ctrl.g
 
     def _update_hover(
-        self, dt: float, n: Array, accel_frd: Array | None, drag_along_n: float = 0.0
+        self, dt: float, n: Vec3, accel_frd: ArrayLike | None, drag_along_n: float = 0.0
     ) -> None:
         """Thrust-model estimate from the IMU (:class:`HoverThrustKF`), on new samples only.
 
@@ -511,15 +608,19 @@ class FlightLaw:
         self._dt_since_imu += dt
         if not self.cfg.estimate_hover or accel_frd is None or dt <= 0:
             return
-        if self._last_imu is not None and np.array_equal(accel_frd, self._last_imu):
+        imu = floats3(accel_frd)
+        if imu == self._last_imu:
             return  # the same sample again (the IMU streams slower than the loop runs)
         dt_imu = min(self._dt_since_imu, 0.1)
-        self._last_imu = np.array(accel_frd, dtype=float)
+        self._last_imu = imu
         self._dt_since_imu = 0.0
-        f = -float(accel_frd[2]) + drag_along_n  # thrust per unit mass along the axis, m/s²
-        if f < 0.5 * self.ctrl.g or n[2] < math.cos(math.radians(35)) or self._thrust_lag < 0.05:
+        f = -imu[2] + drag_along_n  # thrust per unit mass along the axis, m/s²
+        if f < 0.5 * self.ctrl.g or n[2] < _COS_35 or self._thrust_lag < 0.05:
             return  # on the ground, in free fall or steeply tilted: no information
         self._kf.update(dt_imu, self._thrust_lag, f)
         g0 = self.ctrl.g
         lo, hi = self.cfg.hover_bounds[0] / g0, self.cfg.hover_bounds[1] / g0
-        self._k = float(np.clip(1.0 / self._kf.theta, lo, hi))
+        self._k = min(max(1.0 / self._kf.theta, lo), hi)
+
+
+_COS_35 = math.cos(math.radians(35))

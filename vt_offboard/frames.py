@@ -20,7 +20,7 @@ counter-clockwise: ``yaw_enu = π/2 − yaw_ned``.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -146,18 +146,43 @@ class PaperAttitude(NamedTuple):
     yaw: float
 
 
-def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
-    """``n = R e3`` and ``ω = Π(n) R Ω`` (Section V) of a MAVLink quaternion and FRD body rates."""
-    # Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate.
-    w, x, y, z = (float(c) for c in np.asarray(q_wxyz, dtype=float))
+Vec3 = tuple[float, float, float]
+#: a rotation matrix as its rows of floats
+Rows3 = tuple[Vec3, Vec3, Vec3]
+
+
+def floats3(v: Any) -> Vec3:
+    """A 3-vector as three Python floats (the per-cycle path: no numpy arithmetic after)."""
+    if type(v) is np.ndarray:
+        a, b, c = v.tolist()
+    else:
+        a, b, c = v
+    return (float(a), float(b), float(c))
+
+
+def ned_to_enu_floats(v_ned: ArrayLike) -> Vec3:
+    """:func:`ned_to_enu` of one vector, as floats."""
+    n, e, d = floats3(v_ned)
+    return (e, n, -d)
+
+
+def paper_attitude_floats(
+    q_wxyz: ArrayLike, rates_frd: ArrayLike
+) -> tuple[Vec3, Vec3, Vec3, Rows3, float]:
+    """:func:`paper_attitude` as floats: ``(n, ω, R Ω, R_enu_flu rows, yaw)``.
+
+    Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate."""
+    q: Any = q_wxyz
+    w, x, y, z = q.tolist() if type(q) is np.ndarray else (float(c) for c in q)
+    w, x, y, z = float(w), float(x), float(y), float(z)
     k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w * k, x * k, y * k, z * k
     r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
     # R_enu_flu = C R_ned_frd B: rows 0 and 1 swapped, row 2 negated; columns 1 and 2 negated
-    R = np.array([[r10, -r11, -r12], [r00, -r01, -r02], [-r20, r21, r22]])
-    p, q, r = (float(c) for c in np.asarray(rates_frd, dtype=float))
+    R = ((r10, -r11, -r12), (r00, -r01, -r02), (-r20, r21, r22))
+    p, q, r = floats3(rates_frd)
     wx, wy, wz = (
         r10 * p + r11 * q + r12 * r,
         r00 * p + r01 * q + r02 * r,
@@ -165,13 +190,29 @@ def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
     )
     nx, ny, nz = -r12, -r02, r22
     d = nx * wx + ny * wy + nz * wz
-    return PaperAttitude(
-        np.array([nx, ny, nz]),
-        np.array([wx - d * nx, wy - d * ny, wz - d * nz]),
-        np.array([wx, wy, wz]),
+    return (
+        (nx, ny, nz),
+        (wx - d * nx, wy - d * ny, wz - d * nz),
+        (wx, wy, wz),
         R,
         math.atan2(r00, r10),
     )
+
+
+def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
+    """``n = R e3`` and ``ω = Π(n) R Ω`` (Section V) of a MAVLink quaternion and FRD body rates."""
+    n, omega, omega_world, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)
+    return PaperAttitude(np.array(n), np.array(omega), np.array(omega_world), np.array(R), yaw)
+
+
+def body_rates_command_frd_floats(R_enu_flu: Rows3, omega_cmd: Vec3, yaw_rate_up: float) -> Vec3:
+    """:func:`body_rates_command_frd` with R as rows of floats and ``ω_cmd`` as floats."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_enu_flu
+    w0, w1, w2 = omega_cmd
+    d = a02 * w0 + a12 * w1 + a22 * w2  # nᵀω_cmd, n = R e3
+    p0, p1, p2 = w0 - a02 * d, w1 - a12 * d, w2 - a22 * d  # Π(n) ω_cmd
+    # Ω_flu = Rᵀ Π(n) ω_cmd with its z replaced by the yaw rate; Ω_frd = B Ω_flu
+    return (a00 * p0 + a10 * p1 + a20 * p2, -(a01 * p0 + a11 * p1 + a21 * p2), -yaw_rate_up)
 
 
 def body_rates_command_frd(R_enu_flu: Array, omega_cmd: ArrayLike, yaw_rate_up: float) -> Array:
@@ -181,12 +222,9 @@ def body_rates_command_frd(R_enu_flu: Array, omega_cmd: ArrayLike, yaw_rate_up: 
     paper's note under (25)); the rate about the thrust axis is the separate yaw law
     (``yaw_rate_up`` > 0 turns counter-clockwise seen from above). Then ``Ω_frd = B Ω_flu``.
     """
-    n = R_enu_flu[:, 2]
-    w = np.asarray(omega_cmd, dtype=float)
-    w_perp = w - n * (n @ w)
-    body = R_enu_flu.T @ w_perp
-    body[2] = yaw_rate_up
-    return frd_to_flu(body)
+    R = np.asarray(R_enu_flu, dtype=float).tolist()
+    rows: Rows3 = (floats3(R[0]), floats3(R[1]), floats3(R[2]))
+    return np.array(body_rates_command_frd_floats(rows, floats3(omega_cmd), yaw_rate_up))
 
 
 def q_wxyz_level(yaw_ned: float) -> Array:

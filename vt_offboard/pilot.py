@@ -18,6 +18,7 @@ Every FALLBACK reason shares one timer: lasting ``fallback_s`` it becomes LAND.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,7 @@ class AttitudeTarget:
     thrust_norm: float
 
     @classmethod
-    def rates(cls, rates_frd: np.ndarray, thrust_norm: float) -> AttitudeTarget:
+    def rates(cls, rates_frd: Sequence[float] | np.ndarray, thrust_norm: float) -> AttitudeTarget:
         """Body rates + thrust (type mask 128): what the law flies."""
         r = rates_frd
         return cls(

@@ -32,12 +32,28 @@ class Reference(NamedTuple):
     snap: Array
 
 
+Vec3 = tuple[float, float, float]
+#: ``p_d`` and its four derivatives at one time, as float 3-tuples
+ReferenceFloats = tuple[Vec3, Vec3, Vec3, Vec3, Vec3]
+
+
 class Trajectory(Protocol):
     """A reference with analytic derivatives to the 4th."""
 
     def sample(self, t_s: ArrayLike) -> Reference:
         """``p_d`` and derivatives at ``t_s`` (float → (3,) arrays, (N,) → (N, 3))."""
         ...
+
+
+def sample_floats(traj: Trajectory, t_s: float) -> ReferenceFloats:
+    """``traj`` at one time as float 3-tuples: its own ``sample_floats`` where it has one (no
+    numpy on the control loop's path), else its ``sample`` converted."""
+    fast = getattr(traj, "sample_floats", None)
+    if fast is not None:
+        out: ReferenceFloats = fast(t_s)
+        return out
+    p, v, a, j, s = (tuple(x.tolist()) for x in traj.sample(t_s))
+    return p, v, a, j, s
 
 
 def gravity(traj: Trajectory, t_s: ArrayLike, g: float = 9.81) -> tuple[Array, Array, Array]:
@@ -73,6 +89,13 @@ class Setpoint:
     def __post_init__(self) -> None:
         if len(self.position) != 3 or not all(math.isfinite(x) for x in self.position):
             raise ConfigError(f"setpoint must be 3 finite numbers, got {self.position!r}")
+
+    def sample_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`sample` at one time, as float 3-tuples."""
+        del t_s  # constant in time
+        z = (0.0, 0.0, 0.0)
+        x, y, h = self.position
+        return ((float(x), float(y), float(h)), z, z, z, z)
 
     def sample(self, t_s: ArrayLike) -> Reference:
         """Constant position, zero derivatives."""
@@ -132,27 +155,40 @@ class RampedHarmonic:
         return _pack(d, scalar)
 
     def _sample_scalar(self, t: float) -> Reference:
-        """The same numbers as the vectorised path, for one time (the control loop's case)."""
+        """The same numbers as the vectorised path, for one time, as arrays."""
+        return Reference(*(np.array(v) for v in self.sample_floats(t)))
+
+    def sample_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`sample` at one time as float 3-tuples (the control loop's case): Leibniz' sums
+        written out, in the order of the vectorised path's, so the numbers are its own."""
+        t = float(t_s)
         tau = self.ramp_s
         if tau > 0:
             e = math.exp(-t / tau)
             k = -1.0 / tau
-            r = [1.0 - e] + [-(k**j) * e for j in range(1, 5)]
+            r0, r1, r2, r3, r4 = 1.0 - e, -(k**1) * e, -(k**2) * e, -(k**3) * e, -(k**4) * e
         else:
-            r = [1.0, 0.0, 0.0, 0.0, 0.0]
-        out = [[0.0] * 3 for _ in range(5)]
+            r0, r1, r2, r3, r4 = 1.0, 0.0, 0.0, 0.0, 0.0
+        out = [[0.0, 0.0, 0.0] for _ in range(5)]
         for i in range(3):
             A, w, ph = self.amplitude[i], self.omega[i], self.phase[i]
             if A == 0.0:
-                out[0][i] = self.offset[i]
+                out[0][i] = float(self.offset[i])
                 continue
-            h = [w**m * math.cos(w * t + ph + m * math.pi / 2) for m in range(5)]
-            for order in range(5):
-                out[order][i] = A * sum(
-                    _COMB[order][j] * r[j] * h[order - j] for j in range(order + 1)
-                )
-            out[0][i] += self.offset[i]
-        return Reference(*(np.array(v) for v in out))
+            x = w * t + ph
+            # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2), (m π)/2 as the vectorised path forms it
+            h0 = w**0 * math.cos(x + 0 * math.pi / 2)
+            h1 = w**1 * math.cos(x + 1 * math.pi / 2)
+            h2 = w**2 * math.cos(x + 2 * math.pi / 2)
+            h3 = w**3 * math.cos(x + 3 * math.pi / 2)
+            h4 = w**4 * math.cos(x + 4 * math.pi / 2)
+            out[0][i] = A * (r0 * h0) + self.offset[i]
+            out[1][i] = A * (r0 * h1 + r1 * h0)
+            out[2][i] = A * ((r0 * h2 + 2 * r1 * h1) + r2 * h0)
+            out[3][i] = A * (((r0 * h3 + 3 * r1 * h2) + 3 * r2 * h1) + r3 * h0)
+            out[4][i] = A * ((((r0 * h4 + 4 * r1 * h3) + 6 * r2 * h2) + 4 * r3 * h1) + r4 * h0)
+        p, v, a, j, s = (tuple(o) for o in out)
+        return p, v, a, j, s  # type: ignore[return-value]
 
 
 def paper_trajectory() -> RampedHarmonic:
