@@ -24,7 +24,9 @@ estimated system. With ``drag_per_mass = 0`` and the observer off, ``g, ġ, g̈`
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -172,6 +174,8 @@ class Cycle(NamedTuple):
     w_hat: Vec3
 
 
+_new_cycle = functools.partial(tuple.__new__, Cycle)
+
 _SMOOTH = (126.0, -420.0, 540.0, -315.0, 70.0)  # s(x) = Σ c_k x^(k+5): s⁽¹⁻⁴⁾ = 0 at 0 and 1
 
 
@@ -219,6 +223,10 @@ class StartSegment:
         self.T2 = ramp_s
         self.p0 = traj.sample(0.0).position
         self._p0 = floats3(self.p0)
+        fast = getattr(traj, "sample_floats", None)
+        self._route_floats: Callable[[float], ReferenceFloats] = (
+            fast if fast is not None else functools.partial(sample_floats, traj)
+        )
         self.sigma_end = ramp_s * _smoothstep_integral(1.0) if ramp_s > 0 else 0.0
 
     def route_time(self, t_s: float) -> float:
@@ -246,12 +254,12 @@ class StartSegment:
             return out[0], out[1], out[2], out[3], out[4]
         t = t_s - self.T1
         if t >= self.T2:
-            return sample_floats(self.traj, self.route_time(t_s))
+            return self._route_floats(self.sigma_end + (t - self.T2))  # route_time(t_s)
         x = t / self.T2
         s1 = self.T2 * _smoothstep_integral(x)
         # σ⁽ᵏ⁾ = s⁽ᵏ⁻¹⁾(x) / T2^(k−1) for k ≥ 1
         d1, d2, d3, d4 = (_smoothstep(x, k - 1) / self.T2 ** (k - 1) for k in range(1, 5))
-        f0, f1, f2, f3, f4 = sample_floats(self.traj, s1)
+        f0, f1, f2, f3, f4 = self._route_floats(s1)
         # Faà di Bruno, per component
         c1, c2, c3 = d1**2, d1**3, d1**4
         vel = tuple(a * d1 for a in f1)
@@ -499,8 +507,11 @@ class FlightLaw:
         pos = ned_to_enu_floats(position_ned)
         vel = ned_to_enu_floats(velocity_ned)
         g0 = self.ctrl.g
-        dt_raw = 0.0 if self._t_prev is None else max(elapsed_s(t_s, self._t_prev), 0.0)
-        dt = min(dt_raw, 0.05)
+        # (conditional expressions, not min/max: a builtin call costs more than the comparison;
+        # the same results, NaN included)
+        d = 0.0 if self._t_prev is None else elapsed_s(t_s, self._t_prev)
+        dt_raw = 0.0 if d < 0.0 else d
+        dt = 0.05 if dt_raw > 0.05 else dt_raw
         self._t_prev = t_s
         kd = cfg.drag_per_mass
         dob = self._dob
@@ -533,7 +544,8 @@ class FlightLaw:
         v = (vel[0] - r_v[0], vel[1] - r_v[1], vel[2] - r_v[2])
         out = self.ctrl.evaluate(p, v, n, omega, g, g_dot, g_ddot)
         lo, hi = cfg.thrust_limits
-        thrust = min(max(out.thrust * self._k, lo), hi)
+        thrust = out.thrust * self._k
+        thrust = hi if thrust > hi else (lo if thrust < lo else thrust)  # NaN stays NaN, as clip
         self._last_thrust = thrust
         w_cmd: Vec3
         if cfg.rate_source == "tau-cl":
@@ -551,24 +563,30 @@ class FlightLaw:
         yaw_rate = self._yaw_rate(yaw, r_v, r_a)
         b0, b1, b2 = body_rates_command_frd_floats(R, w_cmd, yaw_rate)
         m = cfg.max_rate
-        rates = (min(max(b0, -m), m), min(max(b1, -m), m), min(max(b2, -m), m))
-        return Cycle(
-            elapsed_s(t_s, self.anchor.t0_s) - cfg.takeoff_s,
-            p,
-            v,
-            n,
-            omega,
-            g,
-            g_dot,
-            g_ddot,
-            r_p,
-            pos,
-            out,
-            thrust,
-            rates,
-            yaw_rate,
-            self._k * g0,
-            w_hat,
+        rates = (
+            m if b0 > m else (-m if b0 < -m else b0),
+            m if b1 > m else (-m if b1 < -m else b1),
+            m if b2 > m else (-m if b2 < -m else b2),
+        )
+        return _new_cycle(  # Cycle(...) without its Python-level __new__
+            (
+                elapsed_s(t_s, self.anchor.t0_s) - cfg.takeoff_s,
+                p,
+                v,
+                n,
+                omega,
+                g,
+                g_dot,
+                g_ddot,
+                r_p,
+                pos,
+                out,
+                thrust,
+                rates,
+                yaw_rate,
+                self._k * g0,
+                w_hat,
+            )
         )
 
     def _yaw_rate(self, yaw: float, ref_velocity: Vec3, ref_acceleration: Vec3) -> float:

@@ -151,12 +151,15 @@ Vec3 = tuple[float, float, float]
 Rows3 = tuple[Vec3, Vec3, Vec3]
 
 
+_F64 = np.dtype(np.float64)
+
+
 def floats3(v: Any) -> Vec3:
     """A 3-vector as three Python floats (the per-cycle path: no numpy arithmetic after)."""
-    if type(v) is np.ndarray:
+    if type(v) is np.ndarray and v.dtype is _F64 and v.shape == (3,):
         a, b, c = v.tolist()
-    else:
-        a, b, c = v
+        return (a, b, c)
+    a, b, c = v
     return (float(a), float(b), float(c))
 
 
@@ -173,8 +176,10 @@ def paper_attitude_floats(
 
     Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate."""
     q: Any = q_wxyz
-    w, x, y, z = q.tolist() if type(q) is np.ndarray else (float(c) for c in q)
-    w, x, y, z = float(w), float(x), float(y), float(z)
+    if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (4,):
+        w, x, y, z = q.tolist()
+    else:
+        w, x, y, z = (float(c) for c in q)
     k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w * k, x * k, y * k, z * k
     r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)

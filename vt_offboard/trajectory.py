@@ -166,29 +166,43 @@ class RampedHarmonic:
         if tau > 0:
             e = math.exp(-t / tau)
             k = -1.0 / tau
-            r0, r1, r2, r3, r4 = 1.0 - e, -(k**1) * e, -(k**2) * e, -(k**3) * e, -(k**4) * e
+            r = (1.0 - e, -(k**1) * e, -(k**2) * e, -(k**3) * e, -(k**4) * e)
         else:
-            r0, r1, r2, r3, r4 = 1.0, 0.0, 0.0, 0.0, 0.0
-        out = [[0.0, 0.0, 0.0] for _ in range(5)]
-        for i in range(3):
-            A, w, ph = self.amplitude[i], self.omega[i], self.phase[i]
-            if A == 0.0:
-                out[0][i] = float(self.offset[i])
-                continue
-            x = w * t + ph
-            # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2), (m π)/2 as the vectorised path forms it
-            h0 = w**0 * math.cos(x + 0 * math.pi / 2)
-            h1 = w**1 * math.cos(x + 1 * math.pi / 2)
-            h2 = w**2 * math.cos(x + 2 * math.pi / 2)
-            h3 = w**3 * math.cos(x + 3 * math.pi / 2)
-            h4 = w**4 * math.cos(x + 4 * math.pi / 2)
-            out[0][i] = A * (r0 * h0) + self.offset[i]
-            out[1][i] = A * (r0 * h1 + r1 * h0)
-            out[2][i] = A * ((r0 * h2 + 2 * r1 * h1) + r2 * h0)
-            out[3][i] = A * (((r0 * h3 + 3 * r1 * h2) + 3 * r2 * h1) + r3 * h0)
-            out[4][i] = A * ((((r0 * h4 + 4 * r1 * h3) + 6 * r2 * h2) + 4 * r3 * h1) + r4 * h0)
-        p, v, a, j, s = (tuple(o) for o in out)
-        return p, v, a, j, s  # type: ignore[return-value]
+            r = (1.0, 0.0, 0.0, 0.0, 0.0)
+        A, w, ph, c = self.amplitude, self.omega, self.phase, self.offset
+        x = _harmonic_axis(t, r, A[0], w[0], ph[0], c[0])
+        y = _harmonic_axis(t, r, A[1], w[1], ph[1], c[1])
+        z = _harmonic_axis(t, r, A[2], w[2], ph[2], c[2])
+        return (
+            (x[0], y[0], z[0]),
+            (x[1], y[1], z[1]),
+            (x[2], y[2], z[2]),
+            (x[3], y[3], z[3]),
+            (x[4], y[4], z[4]),
+        )
+
+
+def _harmonic_axis(
+    t: float, r: tuple[float, ...], A: float, w: float, ph: float, c: float
+) -> tuple[float, float, float, float, float]:
+    """One axis of :class:`RampedHarmonic` and its four derivatives at one time."""
+    if A == 0.0:
+        return float(c), 0.0, 0.0, 0.0, 0.0
+    r0, r1, r2, r3, r4 = r
+    x = w * t + ph
+    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2), (m π)/2 as the vectorised path forms it
+    h0 = w**0 * math.cos(x + 0 * math.pi / 2)
+    h1 = w**1 * math.cos(x + 1 * math.pi / 2)
+    h2 = w**2 * math.cos(x + 2 * math.pi / 2)
+    h3 = w**3 * math.cos(x + 3 * math.pi / 2)
+    h4 = w**4 * math.cos(x + 4 * math.pi / 2)
+    return (
+        A * (r0 * h0) + c,
+        A * (r0 * h1 + r1 * h0),
+        A * ((r0 * h2 + 2 * r1 * h1) + r2 * h0),
+        A * (((r0 * h3 + 3 * r1 * h2) + 3 * r2 * h1) + r3 * h0),
+        A * ((((r0 * h4 + 4 * r1 * h3) + 6 * r2 * h2) + 4 * r3 * h1) + r4 * h0),
+    )
 
 
 def paper_trajectory() -> RampedHarmonic:
