@@ -30,7 +30,7 @@ G_STANDARD = 9.81
 #: Tolerance on ``|‖n‖ − 1|`` for a state to be accepted.
 UNIT_TOL = 1e-6
 #: Rows per block in the vectorised evaluation: keeps each temporary inside the CPU cache.
-_BLOCK = 4096
+_BLOCK = 8192
 
 Array = NDArray[np.float64]
 
@@ -378,12 +378,14 @@ class VectorThrustController:
         if len(N) != 1:
             raise InvalidStateError(f"batch inputs have different lengths: {sorted(N)}")
         count = N.pop()
-        ok = np.isfinite(cols[0]).all(axis=1)
-        for c in cols[1:]:
-            ok &= np.isfinite(c).all(axis=1)
+        # the inputs component-major, (21, N) contiguous: each component a contiguous row for
+        # the kernel (strided views cost it ~10 %), and the checks reduce along whole rows
+        X = np.empty((21, count))
+        for i, c in enumerate(cols):
+            X[3 * i : 3 * i + 3] = c.T
+        ok = np.isfinite(X).all(axis=0)
         with np.errstate(invalid="ignore", over="ignore"):
-            nn, gg = cols[2], cols[4]
-            nx, ny, nz, gx, gy, gz = nn[:, 0], nn[:, 1], nn[:, 2], gg[:, 0], gg[:, 1], gg[:, 2]
+            nx, ny, nz, gx, gy, gz = X[6], X[7], X[8], X[12], X[13], X[14]
             ok &= np.abs(np.sqrt(nx * nx + ny * ny + nz * nz) - 1.0) <= UNIT_TOL
             ok &= gx * gx + gy * gy + gz * gz > 0.0
         bad = ~ok
@@ -391,19 +393,15 @@ class VectorThrustController:
         if invalid == "raise" and any_bad:
             i = int(np.flatnonzero(bad)[0])
             raise InvalidStateError(f"state {i} is invalid (non-finite input, |n| ≠ 1 or g = 0)")
-        if any_bad:  # a harmless state in the invalid rows (on copies: the inputs stay as given)
-            cols = [c.copy() for c in cols]
-            for c, safe in zip(cols, _safe_inputs(self.g), strict=True):
-                c[bad] = safe
+        if any_bad:  # a harmless state in the invalid rows (X is a copy: the inputs stay)
+            X[:, bad] = np.concatenate(_safe_inputs(self.g))[:, None]
         # one (28, N) output: the rows of each field, in LawOutput's order
         O = np.empty((_OUT_ROWS, count))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for lo in range(0, count, _BLOCK):
                 hi = min(lo + _BLOCK, count)
-                # the components as (strided) views of the inputs: no copy, no transpose
-                res = self._kernel(
-                    LawInput(*((c[lo:hi, 0], c[lo:hi, 1], c[lo:hi, 2]) for c in cols))
-                )
+                B = X[:, lo:hi]
+                res = self._kernel(LawInput(*((B[k], B[k + 1], B[k + 2]) for k in range(0, 21, 3))))
                 for (r0, r1), val in zip(_OUT_SLICES, res, strict=True):
                     if r1 - r0 == 1:
                         O[r0, lo:hi] = val
