@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -121,6 +121,7 @@ class RampedHarmonic:
     omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
     phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ramp_s: float = 0.0
+    _consts: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("offset", "amplitude", "omega", "phase"):
@@ -162,17 +163,19 @@ class RampedHarmonic:
         """:meth:`sample` at one time as float 3-tuples (the control loop's case): Leibniz' sums
         written out, in the order of the vectorised path's, so the numbers are its own."""
         t = float(t_s)
-        tau = self.ramp_s
-        if tau > 0:
-            e = math.exp(-t / tau)
-            k = -1.0 / tau
-            r = (1.0 - e, -(k**1) * e, -(k**2) * e, -(k**3) * e, -(k**4) * e)
+        c = self._consts
+        if c is None:
+            c = self._constants()
+        ramp, axes = c
+        if ramp is not None:
+            m1, m2, m3, m4 = ramp
+            e = math.exp(-t / self.ramp_s)
+            r = (1.0 - e, m1 * e, m2 * e, m3 * e, m4 * e)
         else:
             r = (1.0, 0.0, 0.0, 0.0, 0.0)
-        A, w, ph, c = self.amplitude, self.omega, self.phase, self.offset
-        x = _harmonic_axis(t, r, A[0], w[0], ph[0], c[0])
-        y = _harmonic_axis(t, r, A[1], w[1], ph[1], c[1])
-        z = _harmonic_axis(t, r, A[2], w[2], ph[2], c[2])
+        x = _harmonic_axis(t, r, *axes[0])
+        y = _harmonic_axis(t, r, *axes[1])
+        z = _harmonic_axis(t, r, *axes[2])
         return (
             (x[0], y[0], z[0]),
             (x[1], y[1], z[1]),
@@ -181,21 +184,54 @@ class RampedHarmonic:
             (x[4], y[4], z[4]),
         )
 
+    def _constants(self) -> tuple[Any, Any]:
+        """What :meth:`sample_floats` needs that does not depend on t, computed once: the
+        ramp's ``−k^j`` and per axis ``(A, ω, φ, c, ω⁰…ω⁴)`` (the same values it computed
+        each call before)."""
+        tau = self.ramp_s
+        ramp = None
+        if tau > 0:
+            k = -1.0 / tau
+            ramp = (-(k**1), -(k**2), -(k**3), -(k**4))
+        axes = tuple(
+            (A, w, ph, c, w**0, w**1, w**2, w**3, w**4)
+            for A, w, ph, c in zip(self.amplitude, self.omega, self.phase, self.offset, strict=True)
+        )
+        consts = (ramp, axes)
+        object.__setattr__(self, "_consts", consts)
+        return consts
+
+
+#: ``m π / 2`` for m = 0..4, as the vectorised path forms it
+_M_HALF_PI = tuple(m * math.pi / 2 for m in range(5))
+
 
 def _harmonic_axis(
-    t: float, r: tuple[float, ...], A: float, w: float, ph: float, c: float
+    t: float,
+    r: tuple[float, ...],
+    A: float,
+    w: float,
+    ph: float,
+    c: float,
+    w0: float,
+    w1: float,
+    w2: float,
+    w3: float,
+    w4: float,
 ) -> tuple[float, float, float, float, float]:
     """One axis of :class:`RampedHarmonic` and its four derivatives at one time."""
     if A == 0.0:
         return float(c), 0.0, 0.0, 0.0, 0.0
     r0, r1, r2, r3, r4 = r
     x = w * t + ph
-    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2), (m π)/2 as the vectorised path forms it
-    h0 = w**0 * math.cos(x + 0 * math.pi / 2)
-    h1 = w**1 * math.cos(x + 1 * math.pi / 2)
-    h2 = w**2 * math.cos(x + 2 * math.pi / 2)
-    h3 = w**3 * math.cos(x + 3 * math.pi / 2)
-    h4 = w**4 * math.cos(x + 4 * math.pi / 2)
+    cos = math.cos
+    _, q1, q2, q3, q4 = _M_HALF_PI
+    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2)
+    h0 = w0 * cos(x + 0.0)
+    h1 = w1 * cos(x + q1)
+    h2 = w2 * cos(x + q2)
+    h3 = w3 * cos(x + q3)
+    h4 = w4 * cos(x + q4)
     return (
         A * (r0 * h0) + c,
         A * (r0 * h1 + r1 * h0),
