@@ -224,7 +224,10 @@ class SaturatedPD:
         """The jet per axis, untransposed: for x, y, z the tuple ``(u, V, ∂V/∂p, ∂V/∂v, u_p,
         u_v, u_pp, u_vv, gv_p, gv_v)`` of :func:`_axis_A`. The controller's kernel reads these
         directly (the same numbers as :meth:`jet`, without building its ten 3-vectors)."""
-        axis, cxy, cz = self._plan
+        try:
+            axis, cxy, cz = self._cache["plan"]
+        except KeyError:
+            axis, cxy, cz = self._plan
         return axis(p[0], v[0], *cxy), axis(p[1], v[1], *cxy), axis(p[2], v[2], *cz)
 
     @property

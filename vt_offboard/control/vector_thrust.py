@@ -332,7 +332,8 @@ class VectorThrustController:
         Outputs are floats and float 3-tuples (:class:`LawOutput`). Raises
         :class:`InvalidStateError` on a non-finite input, ``|‖n‖ − 1| > 1e-6`` or ``ξ ≥ ε``.
         """
-        r = self._kernel(_validated(p, v, n, omega, g, g_dot, g_ddot))
+        # the checked values go to the kernel as they are (it unpacks seven 3-vectors)
+        r = self._kernel(_checked_values(p, v, n, omega, g, g_dot, g_ddot))  # type: ignore[arg-type]
         xi = r[5]  # .xi
         if not xi < self.v_theta.eps:  # also false for NaN
             self._check_result(xi, math.isfinite(xi))
@@ -462,12 +463,21 @@ def _as3(name: str, x: ArrayLike) -> Vec:
 
 
 def _validated(*args: ArrayLike) -> LawInput:
-    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked.
+    """The seven inputs of :meth:`VectorThrustController.evaluate` as float 3-vectors, checked
+    (:func:`_checked_values` as a :class:`LawInput`)."""
+    return _new_input(_checked_values(*args))
+
+
+def _checked_values(*args: ArrayLike) -> list[Any]:
+    """The seven inputs as float 3-vectors (lists or tuples), checked: the list of them.
 
     The per-cycle case first: (3,) float arrays (as lists) or float 3-tuples/lists, read
     without numpy; anything else (or anything wrong) goes through :func:`_as3`, which converts
     or names the fault."""
-    vals: list[Any] = [x.tolist() if type(x) is np.ndarray else x for x in args]
+    try:  # all arrays (the common case): one tolist each, no type test
+        vals: list[Any] = [x.tolist() for x in args]  # type: ignore[union-attr]
+    except AttributeError:
+        vals = [x.tolist() if type(x) is np.ndarray else x for x in args]
     try:
         # unpacking checks the lengths, and one sum the rest: it is a float only when every
         # component is a number (a nested list or an array component is not), and it catches
@@ -491,7 +501,7 @@ def _validated(*args: ArrayLike) -> LawInput:
         vals = [_as3(name, x) for name, x in zip(_INPUTS, args, strict=True)]
         total = sum(sum(x) for x in vals)
     finite = math.isfinite(total)
-    p, v, n, w, g, gd, gdd = vals
+    n, g = vals[2], vals[4]
     if not finite:  # the slow path only names the culprit
         bad = [n for n, x in zip(_INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
         raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
@@ -502,7 +512,7 @@ def _validated(*args: ArrayLike) -> LawInput:
         )
     if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] == 0.0:  # also an underflowing ‖g‖
         raise InvalidStateError("g(t) is zero: no reference gravity")
-    return _new_input((p, v, n, w, g, gd, gdd))
+    return vals
 
 
 _new_input = functools.partial(tuple.__new__, LawInput)
