@@ -31,6 +31,12 @@ ROTORS: tuple[tuple[float, float, float], ...] = (
 )
 
 
+def _clip01(x: float) -> float:
+    """``min(1, max(0, x))`` as comparisons: the same result without two builtin calls."""
+    m = x if x > 0.0 else 0.0
+    return m if m < 1.0 else 1.0
+
+
 @dataclass(frozen=True, slots=True)
 class BodyState:
     """A snapshot of the ground truth, NED/FRD, SI."""
@@ -204,7 +210,7 @@ class Quadrotor:
     ) -> None:
         """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1])."""
         self._snapshot = None
-        s_cmd = tuple(min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0 for c in rotor_cmd)
+        s_cmd = tuple(_clip01(c) if math.isfinite(c) else 0.0 for c in rotor_cmd)
         x = self._x
         f = self._deriv
         h2 = 0.5 * dt_s
@@ -219,8 +225,12 @@ class Quadrotor:
         ]
         qn = math.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
         xn[6], xn[7], xn[8], xn[9] = xn[6] / qn, xn[7] / qn, xn[8] / qn, xn[9] / qn
-        for i in range(13, 17):
-            xn[i] = min(1.0, max(0.0, xn[i]))
+        xn[13], xn[14], xn[15], xn[16] = (
+            _clip01(xn[13]),
+            _clip01(xn[14]),
+            _clip01(xn[15]),
+            _clip01(xn[16]),
+        )
         # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
         an = (xn[3] - x[3]) / dt_s
         ae = (xn[4] - x[4]) / dt_s

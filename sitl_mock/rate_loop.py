@@ -112,6 +112,18 @@ class Allocation:
     unallocated_torque: Vec3
 
 
+def _clip01(x: float) -> float:
+    """``min(1, max(0, x))``, written as comparisons (the same result, NaN → 0 included)."""
+    m = x if x > 0.0 else 0.0
+    return m if m < 1.0 else 1.0
+
+
+def _clip_sym(x: float, lim: float) -> float:
+    """``max(−lim, min(lim, x))``, written as comparisons (the same result, NaN → lim)."""
+    m = x if x < lim else lim
+    return m if m > -lim else -lim
+
+
 def _desaturation_gain(vec: tuple[float, ...], u: list[float], hi: float) -> float:
     k_min = k_max = 0.0
     for j in range(len(vec)):
@@ -119,14 +131,15 @@ def _desaturation_gain(vec: tuple[float, ...], u: list[float], hi: float) -> flo
         if -1e-7 < v < 1e-7:
             continue
         x = u[j]
+        # (comparisons, not min()/max(): the same result without a builtin call each)
         if x < 0.0:
             k = -x / v
-            k_min = min(k_min, k)
-            k_max = max(k_max, k)
+            k_min = k if k < k_min else k_min
+            k_max = k if k > k_max else k_max
         if x > hi:
             k = (hi - x) / v
-            k_min = min(k_min, k)
-            k_max = max(k_max, k)
+            k_min = k if k < k_min else k_min
+            k_max = k if k > k_max else k_max
     return k_min + k_max
 
 
@@ -149,7 +162,8 @@ def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
     """PX4's sequential desaturation with air-mode off: collective thrust (0..1, along −z body)
     and normalised torques in, motor commands out (see the module docstring)."""
     roll, pitch, yaw = torque_norm
-    thrust_z = -max(0.0, min(1.0, thrust_norm))
+    t = thrust_norm if thrust_norm < 1.0 else 1.0  # min(1, ·), then max(0, ·), as before
+    thrust_z = -(t if t > 0.0 else 0.0)
     r0, r1, r2, r3 = MIX_ROLL
     p0, p1, p2, p3 = MIX_PITCH
     y0, y1, y2, y3 = MIX_YAW
@@ -169,7 +183,7 @@ def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
     u[3] += y3 * yaw
     _desaturate(u, MIX_YAW, hi=1.15)  # some yaw authority at full thrust
     _desaturate(u, _MIX_THRUST_Z, increase_only=True)
-    m0, m1, m2, m3 = (min(1.0, max(0.0, x)) for x in u)
+    m0, m1, m2, m3 = (_clip01(x) for x in u)
     achieved_roll = (0.0 + r0 * m0 + r1 * m1 + r2 * m2 + r3 * m3) / 2.0
     achieved_pitch = (0.0 + p0 * m0 + p1 * m1 + p2 * m2 + p3 * m3) / 2.0
     achieved_yaw = (0.0 + y0 * m0 + y1 * m1 + y2 * m2 + y3 * m3) / 4.0
@@ -240,9 +254,9 @@ class RateController:
         g = self.gains
         lim = self.params.max_rate_rad_s
         sp_in = (
-            max(-lim, min(lim, rates_sp_frd[0])),
-            max(-lim, min(lim, rates_sp_frd[1])),
-            max(-lim, min(lim, rates_sp_frd[2])),
+            _clip_sym(rates_sp_frd[0], lim),
+            _clip_sym(rates_sp_frd[1], lim),
+            _clip_sym(rates_sp_frd[2], lim),
         )
         sp, thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
         if self._alphas_dt != dt_s:  # the filters' coefficients, once per step size
@@ -271,12 +285,13 @@ class RateController:
             if integrate:
                 ei = e
                 if unalloc[i] > 1e-7:  # saturated positive: no further positive
-                    ei = min(ei, 0.0)
+                    ei = 0.0 if ei > 0.0 else ei  # min(ei, 0)
                 elif unalloc[i] < -1e-7:
-                    ei = max(ei, 0.0)
-                i_factor = max(0.0, 1.0 - (ei / _I_FACTOR_RATE) ** 2)
+                    ei = 0.0 if ei < 0.0 else ei  # max(ei, 0)
+                f = 1.0 - (ei / _I_FACTOR_RATE) ** 2
+                i_factor = f if f > 0.0 else 0.0  # max(0, f)
                 integ = integ_s[i] + i_factor * gk[i] * gi[i] * ei * dt_s
-                integ_s[i] = max(-glim[i], min(glim[i], integ))
+                integ_s[i] = _clip_sym(integ, glim[i])
         # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
         self._yaw_torque_f += a_y * (torque[2] - self._yaw_torque_f)
         self.torque_sp = (torque[0], torque[1], self._yaw_torque_f)
