@@ -7,13 +7,19 @@ not a different machine.
   streams encoded and framed), with the default (PX4 SIH-like) config and ``MockConfig.ideal()``,
   hovering after a take-off (target ≥ 50×); the bare :class:`Autopilot` for scale;
 - over UDP in lockstep with the bridge answering every attitude sample (``MockConfig(lockstep=
-  True)``, ``FlyConfig(lockstep=True)``, as the e2e tests fly), while engaged (target ≥ 10×).
+  True)``, ``FlyConfig(lockstep=True)``, as the e2e tests fly), while engaged (target ≥ 10×):
+  with the mock as a thread of this process (the e2e tests' way: mock and bridge share one
+  GIL, and every call that releases it, a socket call or a numpy ``dot``, may hand the
+  interpreter to the other thread for up to ``sys.getswitchinterval()``), and with the mock in
+  its own process (the demo's way), measured from the bridge's flight log (autopilot seconds
+  per wall second over the flight's rows).
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 from tempfile import TemporaryDirectory
 
 from sitl_mock.autopilot import Autopilot
@@ -91,6 +97,31 @@ def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
     return (s1 - s0) / (w1 - w0), misses
 
 
+def lockstep_mock_process(duration_s: float = 10.0) -> float:
+    """A bridge flight in lockstep against ``sitl-mock`` in its own process (as the demo runs
+    it): autopilot seconds per wall second over the rows of the bridge's flight log."""
+    from sitl_mock.process import MockProcess
+    from vt_offboard.flightlog import read_flight_log
+
+    mock = MockProcess(["--ideal", "--lockstep", "--speedup", "4", "--yaw-deg", "30"])
+    mock.start()
+    tmp = TemporaryDirectory()
+    try:
+        host, port = mock.address
+        cmd = FlyCommand(
+            link=LinkSettings(connect=f"udpout:{host}:{port}"),
+            flight=FlightSettings(arm=True, log_dir=tmp.name, duration=duration_s, lockstep=True),
+            law=LawSettings(preset="paper", gravity=9.80665),
+        )
+        rep = Bridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build()).run()
+        log = read_flight_log(Path(rep.log_path))
+        t, wall = log.columns["t_s"], log.columns["wall_s"]
+        return float((t[-1] - t[0]) / (wall[-1] - wall[0]))
+    finally:
+        mock.stop()
+        tmp.cleanup()
+
+
 def main() -> None:
     f_ap = autopilot_only()
     f_default = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
@@ -101,7 +132,12 @@ def main() -> None:
     f_ls, misses = lockstep_with_bridge()
     print(
         f"UDP, lockstep, the bridge answering every sample:  {f_ls:6.1f}× real time while "
-        f"engaged (target ≥ 10×; {misses} misses)"
+        f"engaged (target ≥ 10×; {misses} misses), the mock a thread of this process"
+    )
+    f_proc = lockstep_mock_process()
+    print(
+        f"UDP, lockstep, the mock in its own process:        {f_proc:6.1f}× real time over "
+        "the flight (target ≥ 10×; from the bridge's log)"
     )
 
 

@@ -474,10 +474,15 @@ def _checked_values(*args: ArrayLike) -> list[Any]:
     The per-cycle case first: (3,) float arrays (as lists) or float 3-tuples/lists, read
     without numpy; anything else (or anything wrong) goes through :func:`_as3`, which converts
     or names the fault."""
-    try:  # all arrays (the common case): one tolist each, no type test
-        vals: list[Any] = [x.tolist() for x in args]  # type: ignore[union-attr]
-    except AttributeError:
-        vals = [x.tolist() if type(x) is np.ndarray else x for x in args]
+    vals: list[Any]
+    first: Any = args[0]
+    if type(first) is tuple:  # the bridge's cycle passes float 3-tuples: taken as they are
+        vals = list(args)
+    else:
+        try:  # all arrays (the common case): one tolist each, no type test
+            vals = [x.tolist() for x in args]  # type: ignore[union-attr]
+        except AttributeError:
+            vals = [x.tolist() if type(x) is np.ndarray else x for x in args]
     try:
         # unpacking checks the lengths, and one sum the rest: it is a float only when every
         # component is a number (a nested list or an array component is not), and it catches
