@@ -161,7 +161,8 @@ class RampedHarmonic:
 
     def sample_floats(self, t_s: float) -> ReferenceFloats:
         """:meth:`sample` at one time as float 3-tuples (the control loop's case): Leibniz' sums
-        written out, in the order of the vectorised path's, so the numbers are its own."""
+        written out in the vectorised path's order (only math.cos and numpy's cos may differ, in the
+        last bit)."""
         t = float(t_s)
         c = self._consts
         if c is None:
