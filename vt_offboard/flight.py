@@ -429,7 +429,7 @@ class FlightLaw:
         self.ctrl = controller
         self.traj = trajectory
         self.cfg = config
-        self.anchor: Anchor | None = None
+        self._anchor: Anchor | None = None
         self._k = config.hover_thrust / controller.g  # normalised thrust per m/s² of thrust
         self._kf = HoverThrustKF(
             config.hover_thrust, controller.g, config.hover_drift_per_s, config.imu_noise_m_s2
@@ -453,18 +453,30 @@ class FlightLaw:
         self._last_thrust = config.hover_thrust
         self._start = StartSegment(trajectory, config.takeoff_s, config.ramp_s)
 
+    @property
+    def anchor(self) -> Anchor | None:
+        """Where the route lives (None before :meth:`start`); settable (replay rebuilds it)."""
+        return self._anchor
+
+    @anchor.setter
+    def anchor(self, anchor: Anchor | None) -> None:
+        self._anchor = anchor
+        # the rotation Rz(yaw) of every reference sample: its cos and sin, once per anchor
+        yaw = 0.0 if anchor is None else anchor.yaw_enu
+        self._cos_sin = (math.cos(yaw), math.sin(yaw))
+
     def start(self, t_s: float, position_ned: Array, q_wxyz: Array) -> Anchor:
         """Start the trajectory clock at autopilot time ``t_s`` and anchor the trajectory."""
         if self.cfg.frame == "local":
-            self.anchor = Anchor((0.0, 0.0, 0.0), 0.0, t_s)
+            anchor = Anchor((0.0, 0.0, 0.0), 0.0, t_s)
         else:
             p = ned_to_enu_floats(position_ned)
             yaw = paper_attitude_floats(q_wxyz, (0.0, 0.0, 0.0))[4]
-            self.anchor = Anchor(p, yaw, t_s)
-        self._cos_sin = (math.cos(self.anchor.yaw_enu), math.sin(self.anchor.yaw_enu))
+            anchor = Anchor(p, yaw, t_s)
+        self.anchor = anchor
         self._omega_ref = None
         self._t_prev = None
-        return self.anchor
+        return anchor
 
     def reference(self, t_s: float) -> Reference:
         """``p_d`` and derivatives in the world (ENU) at autopilot time ``t_s``."""

@@ -14,13 +14,14 @@ import pytest
 
 from vt_offboard.control import paper_controller
 from vt_offboard.errors import InvalidStateError
+from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.frames import (
     body_rates_command_frd_batch,
     body_rates_command_frd_floats,
     paper_attitude_batch,
     paper_attitude_floats,
 )
-from vt_offboard.trajectory import circle, lissajous, paper_trajectory
+from vt_offboard.trajectory import Setpoint, circle, lissajous, paper_trajectory
 
 TRAJECTORIES = [paper_trajectory(), circle(radius_m=1.5, period_s=7.0), lissajous()]
 
@@ -112,3 +113,17 @@ def test_integer_and_numpy_scalar_components_are_read_as_floats() -> None:
     x_int[1] = (0, 0, 0)  # type: ignore[list-item]
     ref_zero = ctrl.evaluate(*[*x[:1], (0.0, 0.0, 0.0), *x[2:]])
     assert ctrl.evaluate(*x_int) == ref_zero
+
+
+def test_an_anchor_set_directly_rotates_the_route_as_start_does() -> None:
+    """Replay rebuilds the anchor by assignment, not start(): the route must turn with it.
+    By hand: the route's point (1, 0, 1) turned by 90° is (0, 1, 1); from the origin
+    (1, 2, 0.5) that is (1, 3, 1.5) once the transfer is over."""
+
+    law = FlightLaw(paper_controller(), Setpoint((1.0, 0.0, 1.0)), FlightConfig())
+    law.anchor = Anchor((1.0, 2.0, 0.5), math.pi / 2, 10.0)
+    p = law.reference(10.0 + 30.0).position
+    np.testing.assert_allclose(p, [1.0 + 0.0, 2.0 + 1.0, 0.5 + 1.0], atol=1e-12)
+    law.start(10.0, np.array([2.0, 1.0, -0.5]), np.array([math.cos(0.0), 0.0, 0.0, 0.0]))
+    # NED (2, 1, −0.5) is ENU (1, 2, 0.5); a heading of north is ENU yaw 90°
+    np.testing.assert_allclose(law.reference(40.0).position, p, atol=1e-12)
