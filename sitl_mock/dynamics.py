@@ -146,12 +146,30 @@ class Quadrotor:
         self._x[10:13] = rates_frd
 
     # -- dynamics -------------------------------------------------------------------------------
-    def _deriv(
-        self, x: list[float], s_cmd: tuple[float, ...], wind: tuple[float, float, float]
-    ) -> list[float]:
-        # Scalar and unrolled over the four rotors (the hot loop of the mock: four calls per
-        # step); the arithmetic is term for term that of the loop it replaced, so the results
-        # are the same to the last bit.
+    def _f(
+        self,
+        v0: float,
+        v1: float,
+        v2: float,
+        w: float,
+        qx: float,
+        qy: float,
+        qz: float,
+        p: float,
+        q: float,
+        r: float,
+        s0: float,
+        s1: float,
+        s2: float,
+        s3: float,
+        s_cmd: tuple[float, ...],
+        wind: tuple[float, float, float],
+    ) -> tuple[float, ...]:
+        """The derivative at a state given by its components (the position does not enter).
+
+        Scalar and unrolled over the four rotors (the hot loop of the mock: four calls per
+        step); the arithmetic is term for term that of the loop it replaced, so the results
+        are the same to the last bit."""
         (
             m,
             Tmax,
@@ -166,9 +184,6 @@ class Quadrotor:
             Iz,
         ) = self._consts
         (rx0, ry0, g0), (rx1, ry1, g1), (rx2, ry2, g2), (rx3, ry3, g3) = self._rotor_xy
-        w, qx, qy, qz = x[6], x[7], x[8], x[9]
-        p, q, r = x[10], x[11], x[12]
-        s0, s1, s2, s3 = x[13], x[14], x[15], x[16]
         f0 = k_lin * s0 + k_sq * s0 * s0  # T(u) / T_max
         f1 = k_lin * s1 + k_sq * s1 * s1
         f2 = k_lin * s2 + k_sq * s2 * s2
@@ -182,13 +197,13 @@ class Quadrotor:
         r13 = 2 * (qx * qz + w * qy)
         r23 = 2 * (qy * qz - w * qx)
         r33 = 1 - 2 * (qx * qx + qy * qy)
-        return [
-            x[3],
-            x[4],
-            x[5],
-            -F * r13 / m - kd * (x[3] - wind[0]),
-            -F * r23 / m - kd * (x[4] - wind[1]),
-            -F * r33 / m + GRAVITY - kd * (x[5] - wind[2]),
+        return (
+            v0,
+            v1,
+            v2,
+            -F * r13 / m - kd * (v0 - wind[0]),
+            -F * r23 / m - kd * (v1 - wind[1]),
+            -F * r33 / m + GRAVITY - kd * (v2 - wind[2]),
             0.5 * (-qx * p - qy * q - qz * r),  # q̇ = ½ q ⊗ (0, Ω)
             0.5 * (w * p + qy * r - qz * q),
             0.5 * (w * q + qz * p - qx * r),
@@ -200,7 +215,7 @@ class Quadrotor:
             (s_cmd[1] - s1) / tau_m,
             (s_cmd[2] - s2) / tau_m,
             (s_cmd[3] - s3) / tau_m,
-        ]
+        )
 
     def step(
         self,
@@ -212,12 +227,31 @@ class Quadrotor:
         self._snapshot = None
         s_cmd = tuple(_clip01(c) if math.isfinite(c) else 0.0 for c in rotor_cmd)
         x = self._x
-        f = self._deriv
+        f, u, wd = self._f, s_cmd, wind_ned
         h2 = 0.5 * dt_s
-        k1 = f(x, s_cmd, wind_ned)
-        k2 = f([a + h2 * b for a, b in zip(x, k1, strict=True)], s_cmd, wind_ned)
-        k3 = f([a + h2 * b for a, b in zip(x, k2, strict=True)], s_cmd, wind_ned)
-        k4 = f([a + dt_s * b for a, b in zip(x, k3, strict=True)], s_cmd, wind_ned)
+        # RK4; a stage's state x + h k is formed only where the derivative reads it (not the
+        # position), each component as the list comprehension it replaced formed it
+        _, _, _, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15, x16 = x
+        k1 = f(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15, x16, u, wd)
+        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k1
+        k2 = f(
+            x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
+            x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
+            x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd,
+        )  # fmt: skip
+        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k2
+        k3 = f(
+            x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
+            x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
+            x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd,
+        )  # fmt: skip
+        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k3
+        k4 = f(
+            x3 + dt_s * a3, x4 + dt_s * a4, x5 + dt_s * a5, x6 + dt_s * a6, x7 + dt_s * a7,
+            x8 + dt_s * a8, x9 + dt_s * a9, x10 + dt_s * a10, x11 + dt_s * a11,
+            x12 + dt_s * a12, x13 + dt_s * a13, x14 + dt_s * a14, x15 + dt_s * a15,
+            x16 + dt_s * a16, u, wd,
+        )  # fmt: skip
         h6 = dt_s / 6.0
         xn = [
             a + h6 * (b + 2 * c + 2 * d + e)

@@ -487,7 +487,11 @@ class FlightLaw:
         a = self.anchor
         if a is None:
             raise RuntimeError("FlightLaw.start() must be called before step()")
-        p, v, acc, j, sn = self._start.sample_floats(elapsed_s(t_s, a.t0_s))
+        return self._reference_after(elapsed_s(t_s, a.t0_s), a)
+
+    def _reference_after(self, t_rel_s: float, a: Anchor) -> ReferenceFloats:
+        """The reference ``t_rel_s`` after the anchor ``a``, in the world (floats)."""
+        p, v, acc, j, sn = self._start.sample_floats(t_rel_s)
         c, s = self._cos_sin
         ox, oy, oz = a.origin_enu
         return (
@@ -512,9 +516,11 @@ class FlightLaw:
 
         One state on floats throughout (float 3-tuples in the :class:`Cycle`): a small numpy
         array costs more to make than the arithmetic done with it."""
-        assert self.anchor is not None, "start() first"
+        anchor = self._anchor
+        assert anchor is not None, "start() first"
         cfg = self.cfg
-        r_p, r_v, r_a, r_j, r_s = self.reference_floats(t_s)
+        t_rel = elapsed_s(t_s, anchor.t0_s)
+        r_p, r_v, r_a, r_j, r_s = self._reference_after(t_rel, anchor)
         n, omega, _, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)
         pos = ned_to_enu_floats(position_ned)
         vel = ned_to_enu_floats(velocity_ned)
@@ -582,7 +588,7 @@ class FlightLaw:
         )
         return _new_cycle(  # Cycle(...) without its Python-level __new__
             (
-                elapsed_s(t_s, self.anchor.t0_s) - cfg.takeoff_s,
+                t_rel - cfg.takeoff_s,
                 p,
                 v,
                 n,
