@@ -174,9 +174,10 @@ class RampedHarmonic:
             r = (1.0 - e, m1 * e, m2 * e, m3 * e, m4 * e)
         else:
             r = (1.0, 0.0, 0.0, 0.0, 0.0)
-        x = _harmonic_axis(t, r, *axes[0])
-        y = _harmonic_axis(t, r, *axes[1])
-        z = _harmonic_axis(t, r, *axes[2])
+        (ax, kx), (ay, ky), (az, kz) = axes  # an axis without motion is its constant row
+        x = kx if kx is not None else _harmonic_axis(t, r, *ax)
+        y = ky if ky is not None else _harmonic_axis(t, r, *ay)
+        z = kz if kz is not None else _harmonic_axis(t, r, *az)
         return (
             (x[0], y[0], z[0]),
             (x[1], y[1], z[1]),
@@ -188,14 +189,17 @@ class RampedHarmonic:
     def _constants(self) -> tuple[Any, Any]:
         """What :meth:`sample_floats` needs that does not depend on t, computed once: the
         ramp's ``−k^j`` and per axis ``(A, ω, φ, c, ω⁰…ω⁴)`` (the same values it computed
-        each call before)."""
+        each call before), and the constant row of an axis with no amplitude."""
         tau = self.ramp_s
         ramp = None
         if tau > 0:
             k = -1.0 / tau
             ramp = (-(k**1), -(k**2), -(k**3), -(k**4))
         axes = tuple(
-            (A, w, ph, c, w**0, w**1, w**2, w**3, w**4)
+            (
+                (A, w, ph, c, w**0, w**1, w**2, w**3, w**4),
+                (float(c), 0.0, 0.0, 0.0, 0.0) if A == 0.0 else None,
+            )
             for A, w, ph, c in zip(self.amplitude, self.omega, self.phase, self.offset, strict=True)
         )
         consts = (ramp, axes)
