@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,12 +32,28 @@ class Reference(NamedTuple):
     snap: Array
 
 
+Vec3 = tuple[float, float, float]
+#: ``p_d`` and its four derivatives at one time, as float 3-tuples
+ReferenceFloats = tuple[Vec3, Vec3, Vec3, Vec3, Vec3]
+
+
 class Trajectory(Protocol):
     """A reference with analytic derivatives to the 4th."""
 
     def sample(self, t_s: ArrayLike) -> Reference:
         """``p_d`` and derivatives at ``t_s`` (float → (3,) arrays, (N,) → (N, 3))."""
         ...
+
+
+def sample_floats(traj: Trajectory, t_s: float) -> ReferenceFloats:
+    """``traj`` at one time as float 3-tuples: its own ``sample_floats`` where it has one (no
+    numpy on the control loop's path), else its ``sample`` converted."""
+    fast = getattr(traj, "sample_floats", None)
+    if fast is not None:
+        out: ReferenceFloats = fast(t_s)
+        return out
+    p, v, a, j, s = (tuple(x.tolist()) for x in traj.sample(t_s))
+    return p, v, a, j, s
 
 
 def gravity(traj: Trajectory, t_s: ArrayLike, g: float = 9.81) -> tuple[Array, Array, Array]:
@@ -74,6 +90,13 @@ class Setpoint:
         if len(self.position) != 3 or not all(math.isfinite(x) for x in self.position):
             raise ConfigError(f"setpoint must be 3 finite numbers, got {self.position!r}")
 
+    def sample_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`sample` at one time, as float 3-tuples."""
+        del t_s  # constant in time
+        z = (0.0, 0.0, 0.0)
+        x, y, h = self.position
+        return ((float(x), float(y), float(h)), z, z, z, z)
+
     def sample(self, t_s: ArrayLike) -> Reference:
         """Constant position, zero derivatives."""
         t, scalar = _times(t_s)
@@ -98,6 +121,7 @@ class RampedHarmonic:
     omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
     phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ramp_s: float = 0.0
+    _consts: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("offset", "amplitude", "omega", "phase"):
@@ -132,27 +156,94 @@ class RampedHarmonic:
         return _pack(d, scalar)
 
     def _sample_scalar(self, t: float) -> Reference:
-        """The same numbers as the vectorised path, for one time (the control loop's case)."""
-        tau = self.ramp_s
-        if tau > 0:
-            e = math.exp(-t / tau)
-            k = -1.0 / tau
-            r = [1.0 - e] + [-(k**j) * e for j in range(1, 5)]
+        """The same numbers as the vectorised path, for one time, as arrays."""
+        return Reference(*(np.array(v) for v in self.sample_floats(t)))
+
+    def sample_floats(self, t_s: float) -> ReferenceFloats:
+        """:meth:`sample` at one time as float 3-tuples (the control loop's case): Leibniz' sums
+        written out in the vectorised path's order (only math.cos and numpy's cos may differ, in the
+        last bit)."""
+        t = float(t_s)
+        c = self._consts
+        if c is None:
+            c = self._constants()
+        ramp, axes = c
+        if ramp is not None:
+            m1, m2, m3, m4 = ramp
+            e = math.exp(-t / self.ramp_s)
+            r = (1.0 - e, m1 * e, m2 * e, m3 * e, m4 * e)
         else:
-            r = [1.0, 0.0, 0.0, 0.0, 0.0]
-        out = [[0.0] * 3 for _ in range(5)]
-        for i in range(3):
-            A, w, ph = self.amplitude[i], self.omega[i], self.phase[i]
-            if A == 0.0:
-                out[0][i] = self.offset[i]
-                continue
-            h = [w**m * math.cos(w * t + ph + m * math.pi / 2) for m in range(5)]
-            for order in range(5):
-                out[order][i] = A * sum(
-                    _COMB[order][j] * r[j] * h[order - j] for j in range(order + 1)
-                )
-            out[0][i] += self.offset[i]
-        return Reference(*(np.array(v) for v in out))
+            r = (1.0, 0.0, 0.0, 0.0, 0.0)
+        (ax, kx), (ay, ky), (az, kz) = axes  # an axis without motion is its constant row
+        x = kx if kx is not None else _harmonic_axis(t, r, *ax)
+        y = ky if ky is not None else _harmonic_axis(t, r, *ay)
+        z = kz if kz is not None else _harmonic_axis(t, r, *az)
+        return (
+            (x[0], y[0], z[0]),
+            (x[1], y[1], z[1]),
+            (x[2], y[2], z[2]),
+            (x[3], y[3], z[3]),
+            (x[4], y[4], z[4]),
+        )
+
+    def _constants(self) -> tuple[Any, Any]:
+        """What :meth:`sample_floats` needs that does not depend on t, computed once: the
+        ramp's ``−k^j`` and per axis ``(A, ω, φ, c, ω⁰…ω⁴)`` (the same values it computed
+        each call before), and the constant row of an axis with no amplitude."""
+        tau = self.ramp_s
+        ramp = None
+        if tau > 0:
+            k = -1.0 / tau
+            ramp = (-(k**1), -(k**2), -(k**3), -(k**4))
+        axes = tuple(
+            (
+                (A, w, ph, c, w**0, w**1, w**2, w**3, w**4),
+                (float(c), 0.0, 0.0, 0.0, 0.0) if A == 0.0 else None,
+            )
+            for A, w, ph, c in zip(self.amplitude, self.omega, self.phase, self.offset, strict=True)
+        )
+        consts = (ramp, axes)
+        object.__setattr__(self, "_consts", consts)
+        return consts
+
+
+#: ``m π / 2`` for m = 0..4, as the vectorised path forms it
+_M_HALF_PI = tuple(m * math.pi / 2 for m in range(5))
+
+
+def _harmonic_axis(
+    t: float,
+    r: tuple[float, ...],
+    A: float,
+    w: float,
+    ph: float,
+    c: float,
+    w0: float,
+    w1: float,
+    w2: float,
+    w3: float,
+    w4: float,
+) -> tuple[float, float, float, float, float]:
+    """One axis of :class:`RampedHarmonic` and its four derivatives at one time."""
+    if A == 0.0:
+        return float(c), 0.0, 0.0, 0.0, 0.0
+    r0, r1, r2, r3, r4 = r
+    x = w * t + ph
+    cos = math.cos
+    _, q1, q2, q3, q4 = _M_HALF_PI
+    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2)
+    h0 = w0 * cos(x + 0.0)
+    h1 = w1 * cos(x + q1)
+    h2 = w2 * cos(x + q2)
+    h3 = w3 * cos(x + q3)
+    h4 = w4 * cos(x + q4)
+    return (
+        A * (r0 * h0) + c,
+        A * (r0 * h1 + r1 * h0),
+        A * ((r0 * h2 + 2 * r1 * h1) + r2 * h0),
+        A * (((r0 * h3 + 3 * r1 * h2) + 3 * r2 * h1) + r3 * h0),
+        A * ((((r0 * h4 + 4 * r1 * h3) + 6 * r2 * h2) + 4 * r3 * h1) + r4 * h0),
+    )
 
 
 def paper_trajectory() -> RampedHarmonic:
