@@ -89,8 +89,16 @@ class Link:
                 log.debug("sitl_mock: receive failed: %s", exc)
                 return None
             self.counters["rx_packets"] += 1
+            rx = self._rx
+            # one datagram holds whole frames: parse it on its own, so that a rogue datagram
+            # ending in a frame header cannot swallow the next one (pymavlink keeps the
+            # unfinished tail of a buffer for the next call)
+            rx.buf, rx.buf_index, rx.have_prefix_error = bytearray(), 0, False
+            rx.expected_length = mavlink.HEADER_LEN_V1 + 2
             try:
-                msgs = self._rx.parse_buffer(data) or []
+                msgs = rx.parse_buffer(data) or []
+                if rx.buf_len():
+                    self.counters["rx_truncated"] += 1
             except Exception as exc:  # pymavlink raises on some malformed frames
                 self.counters["rx_bad"] += 1
                 log.debug("sitl_mock: unparsable packet from %s: %s", addr, exc)

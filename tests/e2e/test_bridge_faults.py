@@ -140,11 +140,6 @@ def test_autopilot_reboot_stops_safely(tmp_path: Path) -> None:
             fly(mock, tmp_path, duration_s=20.0)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="intermittent 'no HEARTBEAT for 3 s' while foreign packets flood the bridge (seen in "
-    "clean-clone CI runs at the end of session 2, cause not found; see the session note)",
-)
 def test_malformed_and_foreign_packets_are_ignored(tmp_path: Path) -> None:
     from pymavlink.dialects.v20 import common as m
 

@@ -176,11 +176,6 @@ def test_ardupilot_fix_guid_options_sets_bit_3_by_value(tmp_path: Path) -> None:
 
 
 # -- udpin: pinned to the autopilot (defect 2) ----------------------------------------------------
-@pytest.mark.xfail(
-    strict=False,
-    reason="intermittent 'no HEARTBEAT for 3 s' while foreign packets flood the bridge (seen in "
-    "clean-clone CI runs at the end of session 2, cause not found; see the session note)",
-)
 def test_udpin_pinned_to_the_autopilot_ignores_another_sender(tmp_path: Path) -> None:
     """The bridge listens (``udpin``) and the mock sends to it, as PX4 SITL does. Once flying, a
     rogue sender floods our port with junk, a ground station's HEARTBEAT and a HEARTBEAT that

@@ -208,6 +208,26 @@ def open_transport(connection: str) -> Transport:
     )
 
 
+def parse_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
+    """The frames of one UDP datagram, parsed on their own, and the bytes left over (a truncated
+    frame at its end).
+
+    A datagram holds whole frames (MAVLink over UDP never splits one), so nothing of one
+    datagram may wait in the parser for the next: pymavlink's parser keeps the unfinished tail
+    of a buffer, and a rogue datagram that ends in a frame header (a 0xFD or 0xFE with a length
+    beyond its end) would otherwise swallow the next datagram, the autopilot's HEARTBEAT or the
+    attitude sample a lockstep autopilot waits on, into a frame whose CRC then fails."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    msgs = parser.parse_buffer(data) or []
+    left = parser.buf_len()
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    return msgs, left
+
+
 class Link:
     """The codec over a transport, with counters and an optional ``.tlog``.
 
@@ -300,7 +320,12 @@ class Link:
         for data, sender in datagrams:
             self.counters["rx_bytes"] += len(data)
             try:
-                msgs = self._rx.parse_buffer(data) or []
+                if sender is None:  # a byte stream (TCP, serial): frames span reads
+                    msgs = self._rx.parse_buffer(data) or []
+                else:
+                    msgs, left = parse_datagram(self._rx, data)
+                    if left:
+                        self.counters["rx_truncated"] += 1
             except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
                 self.counters["rx_bad"] += 1
                 self.last_error = f"parse: {exc}"
