@@ -118,7 +118,33 @@ def parser() -> argparse.ArgumentParser:
         "--duration", type=float, default=0.0, help="stop after this many wall seconds (0: never)"
     )
     ap.add_argument("-v", "--verbose", action="store_true", help="log every STATUSTEXT")
+    ap.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign like ArduPilot, "
+        "refuse unsigned, badly signed and replayed messages",
+    )
     return ap
+
+
+def read_signing_key(path: Path) -> bytes:
+    """The 32-byte key in ``path`` (raw, or 64 hex characters); ValueError otherwise (the
+    message never shows the key)."""
+    data = path.read_bytes()
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    try:
+        key = bytes.fromhex(text.decode("ascii")) if len(text) == 64 else b""
+    except (UnicodeDecodeError, ValueError):
+        key = b""
+    if len(key) != 32:
+        raise ValueError(
+            f"--signing-key {path}: {len(data)} bytes; a MAVLink 2 signing key is 32 raw bytes "
+            "or 64 hex characters"
+        )
+    return key
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -158,7 +184,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             noise=NoiseConfig(0.002, 0.005, 0.01, 0.02) if args.noise else NoiseConfig(),
             latency_s=args.latency_ms / 1000.0,
             truth_log=args.truth_log,
+            signing_key=read_signing_key(args.signing_key) if args.signing_key else None,
         )
+    except OSError as exc:
+        print(f"sitl-mock: {exc}", file=sys.stderr)
+        return 2
     except (VehicleConfigError, ValueError) as exc:
         print(f"sitl-mock: {exc}", file=sys.stderr)
         return 2
@@ -188,6 +218,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         stats = mock.stats()
         mock.stop()
         print(_clock_line(stats), flush=True)
+        c = mock.endpoint.link.counters
+        if args.signing_key or c["setup_signing"]:
+            print(
+                f"sitl-mock: signing refused {c['rx_unsigned']} unsigned, "
+                f"{c['rx_bad_signature']} badly signed, {c['rx_replayed']} replayed messages",
+                flush=True,
+            )
         if args.stats_json:
             args.stats_json.write_text(json.dumps(stats, indent=1), encoding="utf-8")
     return 0

@@ -110,6 +110,8 @@ class MockConfig:
     #: Free-running: how far (wall seconds) the mock may fall behind its schedule and catch up;
     #: beyond that its clock slows down (the real-time factor drops) instead of skipping ahead.
     max_catch_up_s: float = 0.005
+    #: MAVLink 2 signing key (32 bytes; None: no signing), as ArduPilot signs (sitl_mock.link)
+    signing_key: bytes | None = field(default=None, repr=False)
 
     @classmethod
     def ideal(cls, **overrides: Any) -> MockConfig:
@@ -157,7 +159,14 @@ class MockEndpoint:
         self.cfg = config
         self.env = Environment(config.wind, config.noise, config.seed)
         self.ap = self._new_autopilot()
-        self.link = Link(config.bind, config.target, config.system_id, config.component_id)
+        self.link = Link(
+            config.bind,
+            config.target,
+            config.system_id,
+            config.component_id,
+            signing_key=config.signing_key,
+            accept_setup_signing=config.flavour is Flavour.ARDUPILOT,  # PX4 v1.16 has none
+        )
         self._tx = self.link.tx
         self.lock = threading.RLock()
         self._stop = threading.Event()

@@ -4,16 +4,29 @@ counters.
 Network like PX4 SITL's onboard link: it binds a local port (PX4: 14580) and sends to a target
 (PX4: 127.0.0.1:14540), and it also answers whoever talks to it (a peer is added on its first
 well-formed message). Socket errors are counted (``rx_errors``, ``tx_errors``), never raised: a
-peer that goes away must not stop the simulation. Signing (MAVLink 2's ``SETUP_SIGNING``) would
-live here: the codec pair is the only place that packs and parses frames.
+peer that goes away must not stop the simulation.
+
+MAVLink 2 signing, the way ArduPilot does it (``GCS_Signing.cpp`` and the C library's
+``mavlink_signature_check``): with a key set, every frame sent is signed (timestamp in 10 µs
+units since 2015-01-01 from the wall clock, +1 per frame), and a frame that arrives unsigned
+(RADIO_STATUS excepted, as ArduPilot's ``accept_unsigned_callback``), with a wrong signature,
+or with a timestamp that does not increase on its stream (link id, system, component) is
+dropped before anything handles it (``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``,
+per message kind in ``refused``). The signature is checked before the timestamp, so a forgery
+cannot move a stream's timestamp. ``accept_setup_signing`` (the ArduPilot flavour): a
+SETUP_SIGNING for us sets the key (all zero: signing off); once a key is set it must itself be
+signed with the key in use. The codec pair is the only place that packs and parses frames.
 """
 
 from __future__ import annotations
 
 import collections
+import hashlib
+import hmac
 import logging
 import select
 import socket
+import time
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -21,6 +34,15 @@ from pymavlink.dialects.v20 import common as mavlink
 log = logging.getLogger("sitl_mock")
 
 Address = tuple[str, int]
+
+_EPOCH_2015_UNIX_S = 1420070400
+_NEW_STREAM_WINDOW = 60 * 100_000  # a new stream may be one minute behind us (10 µs units)
+_ALLOW_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+
+
+def signing_timestamp() -> int:
+    """Now in MAVLink 2 signing units: 10 µs since 2015-01-01 00:00 GMT."""
+    return int((time.time() - _EPOCH_2015_UNIX_S) * 100_000)
 
 
 class Link:
@@ -32,7 +54,10 @@ class Link:
         target: Address | None,
         system_id: int,
         component_id: int,
+        signing_key: bytes | None = None,
+        accept_setup_signing: bool = False,
     ) -> None:
+        self.system_id, self.component_id = system_id, component_id
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(bind)
@@ -44,6 +69,63 @@ class Link:
         self._rx.robust_parsing = True
         self.counters: collections.Counter[str] = collections.Counter()
         self.received: collections.Counter[str] = collections.Counter()
+        #: messages refused by signing, per kind
+        self.refused: collections.Counter[str] = collections.Counter()
+        self.accept_setup_signing = accept_setup_signing
+        self._key: bytes | None = None
+        self._streams: dict[tuple[int, int, int], int] = {}
+        self.set_key(signing_key)
+
+    @property
+    def signing(self) -> bool:
+        """Whether a signing key is set."""
+        return self._key is not None
+
+    def set_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """Sign with ``key`` from now on and refuse what is not signed with it (None or all
+        zero: signing off)."""
+        if key is not None and not any(key):
+            key = None
+        self._key = key
+        sig = self.tx.signing
+        sig.secret_key, sig.sign_outgoing = key, key is not None
+        sig.timestamp = max(sig.timestamp, signing_timestamp(), initial_timestamp)
+        self._streams.clear()
+
+    def _signature_refusal(self, msg: Any) -> str | None:
+        """Why signing refuses ``msg`` (None: accepted); see the module docstring."""
+        key = self._key
+        if key is None:
+            return None
+        buf = msg.get_msgbuf()
+        if not (len(buf) > 10 and buf[0] == 0xFD and buf[2] & 0x01):
+            return None if msg.get_msgId() in _ALLOW_UNSIGNED else "unsigned"
+        if len(buf) < 25 or not hmac.compare_digest(
+            hashlib.sha256(key + bytes(buf[:-6])).digest()[:6], bytes(buf[-6:])
+        ):
+            return "bad_signature"
+        stamp = int.from_bytes(buf[-12:-6], "little")
+        stream = (buf[-13], buf[5], buf[6])
+        last = self._streams.get(stream)
+        sig = self.tx.signing
+        if (last is None and stamp + _NEW_STREAM_WINDOW < sig.timestamp) or (
+            last is not None and stamp <= last
+        ):
+            return "replayed"
+        self._streams[stream] = stamp
+        sig.timestamp = max(sig.timestamp, stamp)
+        return None
+
+    def _setup_signing(self, msg: Any) -> None:
+        """SETUP_SIGNING (accepted by signing already): the key for this link."""
+        if msg.target_system != self.system_id or msg.target_component not in (
+            0,
+            self.component_id,
+        ):
+            return
+        self.counters["setup_signing"] += 1
+        self.set_key(bytes(msg.secret_key), int(msg.initial_timestamp))
+        log.info("sitl_mock: signing %s by SETUP_SIGNING", "on" if self.signing else "off")
 
     @property
     def address(self) -> Address:
@@ -58,6 +140,9 @@ class Link:
     # -- sending --------------------------------------------------------------------------------
     def send(self, msg: Any) -> None:
         """Frame ``msg`` and send it to every peer."""
+        if self._key is not None:
+            sig = self.tx.signing
+            sig.timestamp = max(sig.timestamp, signing_timestamp())
         buf = msg.pack(self.tx)
         sendto = self.sock.sendto
         for peer in self.peers:
@@ -109,6 +194,13 @@ class Link:
                 if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
                     self.counters["rx_bad" if kind == "BAD_DATA" else "rx_unknown"] += 1
                     continue
+                why = self._signature_refusal(msg)
+                if why is not None:
+                    self.counters[f"rx_{why}"] += 1
+                    self.refused[kind] += 1
+                    continue
+                if kind == "SETUP_SIGNING" and self.accept_setup_signing:
+                    self._setup_signing(msg)
                 good.append(msg)
             return good, addr
 

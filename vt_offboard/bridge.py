@@ -41,6 +41,7 @@ from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
+from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.pilot import AttitudeTarget, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
@@ -73,6 +74,8 @@ class FlyConfig:
     lockstep: bool = False
     flight: FlightConfig = field(default_factory=FlightConfig)
     limits: SafetyLimits = field(default_factory=SafetyLimits)
+    #: signing key, --setup-signing, --target-system (issue 10; the key is not in the repr)
+    security: LinkSecurity = field(default_factory=LinkSecurity)
 
     def __post_init__(self) -> None:
         if not 20.0 <= self.rate_hz <= 500.0:
@@ -158,7 +161,7 @@ class Bridge:
     def run(self) -> FlightReport:
         """Fly; raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted on failure."""
         link = self._link or self._open_link()
-        self.session = s = Session(link, lockstep=self.cfg.lockstep)
+        self.session = s = Session(link, lockstep=self.cfg.lockstep, security=self.cfg.security)
         try:
             self._fly(s)
         except BaseException as exc:
@@ -204,7 +207,14 @@ class Bridge:
             if log_dir is not None:
                 tlog = log_dir / "flight.tlog"
                 self.report.tlog_path = str(tlog)
-            return Link(transport, system_id=self.cfg.system_id, tlog=tlog)
+            sec = self.cfg.security
+            return Link(
+                transport,
+                system_id=self.cfg.system_id,
+                tlog=tlog,
+                signing_key=sec.signing_key,
+                link_id=sec.link_id,
+            )
         except BaseException as exc:
             transport.close()
             if isinstance(exc, OSError):  # the tlog's: the log directory's fault, not the link's
@@ -673,6 +683,7 @@ class Bridge:
             self.logw.meta["report"] = {
                 k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
             }
+            self.logw.meta["link_counters"] = dict(r.link_counters)  # signing drops among them
             r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
             w = self.logw
             if w.dropped_rows or w.lost_rows or w.write_errors:

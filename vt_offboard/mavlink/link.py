@@ -24,6 +24,7 @@ from typing import Any, Protocol
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
+from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
 log = logging.getLogger("vt_offboard.link")
@@ -235,6 +236,11 @@ class Link:
     message that carries the autopilot's system and component ids but comes from another address
     is dropped and counted (``rx_foreign_addr``), and nobody else can re-aim what we send.
     Messages from other systems still pass (the telemetry counts them as foreign).
+
+    With ``signing_key`` (MAVLink 2 signing, :mod:`vt_offboard.mavlink.signing`) every frame
+    sent is signed, and a frame that arrives unsigned, badly signed or replayed is dropped before
+    anything else looks at it (``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``), unless
+    :attr:`verify` is off (only while ``--setup-signing`` hands the key over).
     """
 
     def __init__(
@@ -243,11 +249,18 @@ class Link:
         system_id: int = 245,
         component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER,
         tlog: Path | None = None,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
     ) -> None:
         self.transport = transport
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True
+        #: the check of incoming signatures (None: no key); ``verify`` False skips it
+        self.verifier = Verifier(signing_key) if signing_key is not None else None
+        self.verify = self.verifier is not None
+        if signing_key is not None:
+            sign_outgoing(self.mav, signing_key, link_id)
         self.counters: collections.Counter[str] = collections.Counter()
         self.last_error: str = ""
         self._tlog: TlogWriter | None = TlogWriter(tlog) if tlog else None
@@ -285,6 +298,10 @@ class Link:
 
     def send(self, msg: Any) -> bool:
         """Encode and send; a socket error is counted and remembered, and False returned."""
+        sig = self.mav.signing
+        if sig.sign_outgoing:  # never behind the clock, nor behind what we accepted
+            v = self.verifier
+            sig.timestamp = max(sig.timestamp, timestamp_now(), v.timestamp + 1 if v else 0)
         data = msg.pack(self.mav)
         try:
             self.transport.send(data)
@@ -294,7 +311,8 @@ class Link:
             log.debug("link: %s", self.last_error)
             return False
         self.counters["tx"] += 1
-        self._log_frame(data)
+        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:  # it carries the key
+            self._log_frame(data)
         return True
 
     def recv(self, timeout_s: float) -> list[Any]:
@@ -344,6 +362,12 @@ class Link:
             if kind.startswith("UNKNOWN"):
                 self.counters["rx_unknown"] += 1
                 continue
+            if self.verify and self.verifier is not None:
+                why = self.verifier.check(m.get_msgbuf(), m.get_msgId())
+                if why is not None:
+                    self.counters[f"rx_{why}"] += 1
+                    continue
+                self.counters["rx_signed"] += m.get_msgbuf()[2] & 0x01
             if sender is not None:
                 ids = (m.get_srcSystem(), m.get_srcComponent())
                 p = self._pinned

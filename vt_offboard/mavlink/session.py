@@ -15,8 +15,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.errors import CommandRejected, LinkTimeout
+from vt_offboard.errors import CommandRejected, FlightRefused, LinkTimeout
 from vt_offboard.mavlink.link import Link
+from vt_offboard.mavlink.signing import LinkSecurity, timestamp_now
 from vt_offboard.mavlink.telemetry import Telemetry
 
 log = logging.getLogger("vt_offboard.session")
@@ -66,6 +67,11 @@ def encode_param(value: float, param_type: int, bytewise: bool) -> float:
     return float(struct.unpack("<f", data)[0])
 
 
+def _is_autopilot(m: Any) -> bool:
+    """A HEARTBEAT from an autopilot (not a GCS, camera, companion or gimbal)."""
+    return bool(m.type not in _NOT_AUTOPILOTS and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
+
+
 @dataclass(frozen=True, slots=True)
 class AutopilotInfo:
     """Who answered: system/component ids and the MAV_AUTOPILOT kind."""
@@ -93,9 +99,13 @@ class AutopilotInfo:
 class Session:
     """The link plus the state of the conversation with one autopilot."""
 
-    def __init__(self, link: Link, lockstep: bool = False) -> None:
+    def __init__(
+        self, link: Link, lockstep: bool = False, security: LinkSecurity | None = None
+    ) -> None:
         self.link = link
         self.lockstep = lockstep
+        self.security = security or LinkSecurity()
+        self._other_autopilots: set[tuple[int, int]] = set()
         self._held: list[Any] = []  # received, not yet dispatched (see spin)
         self.info: AutopilotInfo | None = None
         self.telem: Telemetry | None = None
@@ -144,7 +154,10 @@ class Session:
         kind = m.get_type()
         if self.telem is None:
             return False
-        mine = m.get_srcSystem() == self.telem.target_system
+        ids = (m.get_srcSystem(), m.get_srcComponent())
+        mine = ids == (self.telem.target_system, self.telem.target_component)
+        if kind == "HEARTBEAT" and not mine and _is_autopilot(m):
+            self._another_autopilot(ids)
         if kind == "COMMAND_ACK" and mine:
             self.acks[m.command] = (m.result, wall)
         elif kind == "STATUSTEXT" and mine:
@@ -158,21 +171,43 @@ class Session:
             self.landed_state = m.landed_state
         return self.telem.update(m, wall) is not None
 
+    def _another_autopilot(self, ids: tuple[int, int]) -> None:
+        """A HEARTBEAT of an autopilot that is not ours: reported once, counted, not followed."""
+        self.link.counters["rx_other_autopilot"] += 1
+        if ids not in self._other_autopilots:
+            self._other_autopilots.add(ids)
+            assert self.info is not None
+            log.warning(
+                "another autopilot (system %d, component %d) on the link: ignored; flying "
+                "system %d, component %d",
+                *ids,
+                self.info.system_id,
+                self.info.component_id,
+            )
+
     # -- discovery ------------------------------------------------------------------------------
     def discover(self, timeout_s: float) -> AutopilotInfo:
-        """Wait for the first autopilot HEARTBEAT (not a GCS, camera or companion)."""
+        """Wait for the first autopilot HEARTBEAT (not a GCS, camera or companion; of system
+        ``--target-system`` if given), pin the link to it and, with ``--setup-signing``, hand
+        it the signing key (:meth:`setup_signing`)."""
+        sec = self.security
+        if sec.setup_signing:
+            self.link.verify = False  # the autopilot does not sign until it has the key
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             for m in self.link.recv(min(0.2, max(0.0, end - time.monotonic()))):
-                if m.get_type() != "HEARTBEAT" or m.type in _NOT_AUTOPILOTS:
+                if m.get_type() != "HEARTBEAT" or not _is_autopilot(m):
                     continue
-                if m.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                if sec.target_system is not None and m.get_srcSystem() != sec.target_system:
+                    self.link.counters["rx_other_autopilot"] += 1
                     continue
                 info = AutopilotInfo(m.get_srcSystem(), m.get_srcComponent(), m.autopilot, m.type)
                 self.info = info
                 self.telem = Telemetry(info.system_id, info.component_id, self.lockstep)
                 self.telem.update(m, time.monotonic())
                 self.link.pin(info.system_id, info.component_id)  # udpin: answer only it
+                if sec.setup_signing:
+                    self.setup_signing(max(1.0, end - time.monotonic()))
                 return info
             if time.monotonic() - self._last_hb_sent >= 1.0:  # udpout peers hear us first
                 self._last_hb_sent = time.monotonic()
@@ -182,7 +217,54 @@ class Session:
                     )
                 )
         extra = f" (last link error: {self.link.last_error})" if self.link.last_error else ""
+        c = self.link.counters
+        dropped = c["rx_unsigned"] + c["rx_bad_signature"] + c["rx_replayed"]
+        if dropped:
+            extra += (
+                f"; signing: dropped {c['rx_unsigned']} unsigned, {c['rx_bad_signature']} "
+                f"badly signed, {c['rx_replayed']} replayed messages (does the autopilot sign "
+                "with this key? PX4 v1.16 does not sign; ArduPilot: --setup-signing)"
+            )
         raise LinkTimeout(f"no autopilot HEARTBEAT within {timeout_s:g} s{extra}")
+
+    def setup_signing(self, timeout_s: float) -> None:
+        """Send the key to the autopilot (SETUP_SIGNING, ArduPilot) and wait for its first
+        HEARTBEAT signed with it. SETUP_SIGNING has no ACK: the signed HEARTBEAT is the answer.
+        The key travels in clear: do this over a link you trust (USB, a wire), once."""
+        assert self.info is not None
+        key = self.link.verifier and self.security.signing_key
+        if not key:
+            raise FlightRefused("--setup-signing needs --signing-key FILE")
+        if self.info.kind != "ardupilot":
+            why = (
+                "PX4 v1.16 does not implement MAVLink 2 signing (no SETUP_SIGNING); fly it "
+                "without --signing-key"
+                if self.info.kind == "px4"
+                else f"autopilot type {self.info.autopilot} does not take SETUP_SIGNING"
+            )
+            raise FlightRefused(f"--setup-signing: {why}")
+        msg = self.link.mav.setup_signing_encode(
+            self.info.system_id, self.info.component_id, list(key), timestamp_now()
+        )
+        self.link.verify = True
+        end = time.monotonic() + timeout_s
+        next_send = -math.inf
+        while time.monotonic() < end:
+            if time.monotonic() >= next_send:  # no ACK: resent until the signed HEARTBEAT
+                self.link.send(msg)
+                next_send = time.monotonic() + 0.5
+            for m in self.link.recv(0.05):
+                mine = (m.get_srcSystem(), m.get_srcComponent()) == (
+                    self.info.system_id,
+                    self.info.component_id,
+                )
+                if mine and m.get_type() == "HEARTBEAT":
+                    log.info("signing: the autopilot signs with our key")
+                    return
+        raise LinkTimeout(
+            f"--setup-signing: no HEARTBEAT signed with our key within {timeout_s:.1f} s "
+            "(does the autopilot accept SETUP_SIGNING on this link?)"
+        )
 
     # -- commands -------------------------------------------------------------------------------
     def command(
