@@ -150,7 +150,8 @@ def main(minutes: float = 30.0, signed: bool = True) -> None:
         print(
             f"first 5 min vs last 5 min: setpoints/s {a[:, 0].mean():.1f} vs {b[:, 0].mean():.1f};"
             f" latency p50 {a[:, 1].mean():.2f} vs {b[:, 1].mean():.2f} ms, p99 "
-            f"{a[:, 2].mean():.2f} vs {b[:, 2].mean():.2f} ms; RSS {a[0, 3]:.1f} -> {b[-1, 3]:.1f} MB"
+            f"{a[:, 2].mean():.2f} vs {b[:, 2].mean():.2f} ms; "
+            f"RSS {a[0, 3]:.1f} -> {b[-1, 3]:.1f} MB"
         )
 
 

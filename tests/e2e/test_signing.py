@@ -171,8 +171,10 @@ def test_setup_signing_is_refused_for_px4_with_a_clear_message(
     with SitlMock(mock_config(SPEED)) as mock:
         host, port = mock.address
         rc = main(
-            ["fly", "--connect", f"udpout:{host}:{port}", "--arm", "--signing-key", str(key)]
-            + ["--setup-signing", "--lockstep"]
+            [
+                *("fly", "--connect", f"udpout:{host}:{port}", "--arm", "--lockstep"),
+                *("--signing-key", str(key), "--setup-signing"),
+            ]
         )
         assert not mock.autopilot.armed
     assert rc == 5
