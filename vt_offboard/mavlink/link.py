@@ -341,6 +341,9 @@ class Link:
                 if sender is None:  # a byte stream (TCP, serial): frames span reads
                     msgs = self._rx.parse_buffer(data) or []
                 else:
+                    self.counters["rx_datagrams"] += 1
+                    if self._pinned is not None and sender != self._pinned[2]:
+                        self.counters["rx_from_others"] += 1  # datagrams not from the autopilot
                     msgs, left = parse_datagram(self._rx, data)
                     if left:
                         self.counters["rx_truncated"] += 1
