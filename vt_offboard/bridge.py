@@ -10,6 +10,7 @@ each cycle whether the law may run; a stale or invalid state never produces a se
 
 from __future__ import annotations
 
+import array
 import contextlib
 import logging
 import math
@@ -143,7 +144,8 @@ class Bridge:
         self.logw: FlightLogWriter | None = None
         self.phase = "idle"
         self._next_out_ap = -math.inf
-        self._latencies: list[float] = []
+        # 8 bytes a cycle each, not a float object's 32 (the 30-minute soak: bench_soak.py)
+        self._latencies = array.array("d")
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
@@ -151,8 +153,8 @@ class Bridge:
         self.route: RouteSummary | None = None
         self._t_fly_end: float | None = None
         self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
-        self._errors: list[float] = []
-        self._err_t: list[float] = []
+        self._errors = array.array("d")
+        self._err_t = array.array("d")
         self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self.stop_requested = False

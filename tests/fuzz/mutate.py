@@ -83,6 +83,20 @@ def valid_frames(system_id: int = 1, component_id: int = 1) -> list[bytes]:
     ]
 
 
+def command_frames(mav: mavlink.MAVLink) -> list[bytes]:
+    """Well-formed frames of what a controller sends an autopilot (signed if ``mav`` signs)."""
+    return [
+        _frame(mav, mav.heartbeat_encode(18, 8, 0, 0, 4)),
+        _frame(mav, mav.command_long_encode(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)),
+        _frame(mav, mav.command_long_encode(1, 1, 176, 0, 1, 3 << 16 >> 16, 0, 0, 0, 0, 0)),
+        _frame(mav, mav.set_mode_encode(1, 1, 3 << 16)),
+        _frame(mav, mav.set_attitude_target_encode(1000, 1, 1, 128, [1, 0, 0, 0], 9, 0, 0, 1)),
+        _frame(mav, mav.param_set_encode(1, 1, b"COM_OF_LOSS_T", 60.0, 9)),
+        _frame(mav, mav.param_request_read_encode(1, 1, b"MPC_THR_HOVER", -1)),
+        _frame(mav, mav.timesync_encode(0, 12345)),
+    ]
+
+
 def _with_crc(head_payload: bytearray, msg_id: int) -> bytes:
     """A MAVLink 2 frame (header + payload, no CRC) with its CRC appended."""
     crc = x25crc(bytes(head_payload[1:]))
@@ -113,14 +127,16 @@ def datagrams(
     autopilot: tuple[int, int] = (1, 1),
     t_ms: int = 10**8,
     kinds: tuple[str, ...] = KINDS,
+    bank: list[bytes] | None = None,
 ) -> Iterator[tuple[str, bytes]]:
     """``n`` mutated datagrams, each with its kind (round robin over ``kinds``). Samples carry
     ``t_ms`` and later: ahead of any real flight, so that only their faults refuse them. With
     :data:`SAME_ADDRESS_KINDS`, NaN/Inf and non-unit quaternion samples carry the autopilot's
-    ids (every one a sample its telemetry must refuse)."""
+    ids (every one a sample its telemetry must refuse). ``bank``: the well-formed frames the
+    mutations start from (default: an autopilot's, :func:`valid_frames`)."""
     same_address = kinds == SAME_ADDRESS_KINDS
     rng = np.random.default_rng(seed)
-    bank = valid_frames(*autopilot) + valid_frames(77, 1)
+    bank = bank or (valid_frames(*autopilot) + valid_frames(77, 1))
     ap_mav = mavlink.MAVLink(None, srcSystem=autopilot[0], srcComponent=autopilot[1])
     others = [mavlink.MAVLink(None, srcSystem=s, srcComponent=1) for s in (2, 77, 200)]
     rand_lengths = rng.integers(1, 300, size=n)
