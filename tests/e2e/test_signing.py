@@ -306,6 +306,9 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
                 sniffed = []
                 while len(sniffed) < 200:
                     sniffed.append(sniffer.recv(65535))
+                assert bridge.session is not None and bridge.session.telem is not None
+                # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
+                seen["rejected_before"] = dict(bridge.session.telem.rejected)
                 at_mock = _attacks_on_the_mock(udp.sent[:2000])
                 at_bridge = _attacks_on_the_bridge(sniffed)
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -356,6 +359,7 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
     assert link.counters["rx_replayed"] == INJECTED // 4
     assert seen["views"] == {6 << 16}, "the mode we saw changed (OFFBOARD is 6 << 16)"
     assert bridge.session is not None and bridge.session.telem is not None
-    assert bridge.session.telem.foreign == 0 and not bridge.session.telem.rejected
+    assert bridge.session.telem.foreign == 0
+    assert dict(bridge.session.telem.rejected) == seen["rejected_before"]
     assert rep.outcome == "completed", rep.reason
     assert rep.rms_error_m < 0.03 and rep.fallback_cycles == 0

@@ -57,6 +57,7 @@ def _fuzz_flight(
     cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp, duration_s=6.0, lockstep=True)
     bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
     sent: Counter[str] = Counter()
+    sent["rejected_before"] = 0  # see below: the telemetry's refusals before the fuzzer began
     failures: list[str] = []
     views: set[tuple[int, bool]] = set()
 
@@ -69,6 +70,10 @@ def _fuzz_flight(
                 return bool(hb and hb.armed)
 
             _wait(armed_seen, "the armed HEARTBEAT")
+            telem = bridge.session.telem  # type: ignore[union-attr]
+            assert telem is not None
+            # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
+            before = sum(telem.rejected.values())
             gen = datagrams(n, seed=7, kinds=kinds) if kinds else datagrams(n, seed=7)
             for i, (kind, data) in enumerate(gen):
                 if i % 50 == 0:
@@ -83,6 +88,7 @@ def _fuzz_flight(
                 send(data)
                 sent[kind] += 1
             _wait(lambda: received() >= n, "the bridge to read the last")
+            sent["rejected_before"] = before
         except AssertionError as exc:
             failures.append(str(exc))
 
@@ -116,7 +122,7 @@ def test_100k_datagrams_from_another_socket_while_flying(tmp_path: Path) -> None
             sock.close()
         mock_crashes = mock.endpoint.counters["crashes"]
     assert not failures, failures
-    assert sum(sent.values()) == n
+    assert sum(sent.values()) - sent["rejected_before"] == n
     c = rep.link_counters  # type: ignore[attr-defined]
     assert c["rx_from_others"] == n, "a datagram was lost: the accounting below would not hold"
     telem = bridge.session.telem  # type: ignore[union-attr]
@@ -127,7 +133,7 @@ def test_100k_datagrams_from_another_socket_while_flying(tmp_path: Path) -> None
     assert c["rx_other_autopilot"] >= sent["spoofed_heartbeat_other_sysid"]
     assert telem.foreign >= sent["spoofed_heartbeat_other_sysid"]
     assert c["rx_bad"] > sent["bit_flips"] // 2 and c["rx_truncated"] >= sent["truncated_v2"] // 2
-    assert not telem.rejected, telem.rejected
+    assert sum(telem.rejected.values()) == sent["rejected_before"], telem.rejected
     assert views == {(PX4_OFFBOARD, True)}
     assert rep.outcome == "completed", rep.reason  # type: ignore[attr-defined]
     assert rep.fallback_cycles == 0 and rep.rms_error_m < 0.03  # type: ignore[attr-defined]
@@ -160,10 +166,10 @@ def test_20k_faulty_datagrams_from_the_autopilots_own_address(tmp_path: Path) ->
         )
         mock_crashes = mock.endpoint.counters["crashes"]
     assert not failures, failures
-    assert sum(sent.values()) == n
+    assert sum(sent.values()) - sent["rejected_before"] == n
     telem = bridge.session.telem  # type: ignore[union-attr]
     assert telem is not None
-    refused = sum(telem.rejected.values())
+    refused = sum(telem.rejected.values()) - sent["rejected_before"]
     # every faulty sample with the autopilot's ids refused by the telemetry (and counted)...
     assert refused == sum(sent[k] for k in REFUSED_SAMPLES), telem.rejected
     assert telem.rejected["ATTITUDE_QUATERNION"] > sent["non_unit_quaternion"]
