@@ -91,7 +91,9 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
     armed = [r["armed"] for r in rows]
     assert armed[first_land] == "1"  # (and it disarmed after landing: waited for above)
     gap = t[first_land] - t_last_sp
-    assert loss_t < gap <= loss_t + 0.05, f"left OFFBOARD {gap:.3f} s after the last setpoint"
+    # (the rule is t - t_sp > COM_OF_LOSS_T, met at the first step past it: one 2.5 ms physics
+    # step of slack below for floating point, one 20 ms truth row above)
+    assert loss_t - 0.0025 <= gap <= loss_t + 0.05, f"left OFFBOARD {gap:.4f} s after the last sp"
     z = [float(r["z_ned"]) for r in rows]  # NED
     assert z[first_land] < -0.5, "it was flying when the failsafe took over"
     assert rows[-1]["on_ground"] == "1" and z[-1] > -0.05, "on the ground at the end"

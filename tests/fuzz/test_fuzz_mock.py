@@ -64,6 +64,11 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
             duration_s=12.0,  # long enough for 100,000 datagrams on a loaded machine
             lockstep=True,
             security=LinkSecurity(signing_key=KEY),
+            # the mock, the bridge and the fuzzer share one process (and its GIL) here: on a
+            # loaded machine the mock's samples may pause for over a second of wall time, which
+            # a lockstep bridge reads as its clock running on (telemetry.ClockModel); this test
+            # is about the mock, not the bridge's link-loss timing (tests/e2e/test_bridge_faults)
+            heartbeat_timeout_s=10.0,
         )
         bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
         with mock.lock:
