@@ -9,6 +9,7 @@ file gives what could be read, with a note; anything else raises :class:`Unknown
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import sys
@@ -281,7 +282,13 @@ def read_ulog(path: Path) -> FlightData:
         except (KeyError, IndexError, ValueError):
             d.notes.append(f"topic {name} missing")
             return None
-        return {k: np.asarray(v, dtype=float) for k, v in found.data.items()}
+        # a corrupt file gives values no float holds (issue 10's replay fuzz): NaN, not a
+        # RuntimeWarning (an exception where warnings are errors)
+        if "timestamp" not in found.data:  # a corrupt format definition
+            d.notes.append(f"topic {name} without timestamps: skipped")
+            return None
+        with np.errstate(invalid="ignore", over="ignore"):
+            return {k: np.asarray(v, dtype=float) for k, v in found.data.items()}
 
     att = ds("vehicle_attitude")
     if att is not None and len(att["timestamp"]):
@@ -437,4 +444,7 @@ def _messages(mlog: Any, d: FlightData, why: str, **match: Any) -> Iterator[Any]
     finally:
         close = getattr(mlog, "close", None)
         if close is not None:
-            close()
+            # DFReader's close() raises BufferError when a message still holds a view of its
+            # mmap (a corrupt dataflash log, issue 10's replay fuzz); the file goes with it
+            with contextlib.suppress(BufferError):
+                close()
