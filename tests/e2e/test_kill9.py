@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl_mock.autopilot import Behaviour
@@ -64,6 +65,7 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
             _wait(lambda: mock.sim_time_s > t_armed + 8.0, "8 s of flight")
             _wait(lambda: len(list(chunks.glob("chunk-*.npy"))) >= 3, "three chunks")
             assert mock.autopilot.mode.behaviour is Behaviour.OFFBOARD
+            rows_on_disk = len(read_flight_log(log_dir))  # what the kill must not lose
             t_kill = mock.sim_time_s
             os.kill(proc.pid, signal.SIGKILL)
             assert proc.wait(timeout=30) == -signal.SIGKILL
@@ -102,9 +104,10 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
     assert lg.meta["complete"] is False
     assert any("did not close its log" in note for note in lg.meta["log_notes"])
     t_rows = lg.columns["t_s"]
-    assert len(lg) >= 300 and t_rows[0] >= t_armed
-    # the writer flushes a chunk a second (wall): at most the last ~2 s of flight are missing
-    assert t_kill - 3.0 < t_rows[-1] <= t_kill, (t_rows[-1], t_kill)
+    # everything on disk before the kill, whole and in order (the writer flushes a chunk a
+    # second of wall time: the rows after the last flush die with the process)
+    assert len(lg) >= max(rows_on_disk, 300) and t_rows[0] >= t_armed
+    assert t_rows[-1] <= t_kill and np.all(np.diff(t_rows) > 0)
     out = tmp_path / "replay"
     assert main(["replay", str(log_dir), "--out", str(out), "--no-plots"]) == 0
     m = json.loads((out / "metrics.json").read_text())
