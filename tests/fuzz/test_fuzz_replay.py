@@ -68,25 +68,33 @@ def test_mutated_logs_end_in_a_report_or_a_clear_error(name: str, tmp_path: Path
     outcomes: dict[str, list[str]] = {"report": [], "clear error": []}
     bad: list[str] = []
     ctx = multiprocessing.get_context("fork")
-    pool = ctx.Pool(2, maxtasksperchild=50)
-    try:
-        pending = [(p, pool.apply_async(replay_one, (p,))) for p in paths]
-        for p, res in pending:
-            try:
-                fname, rc, err = res.get(timeout=DEADLINE_S)
-            except multiprocessing.TimeoutError:
-                bad.append(f"{Path(p).name}: no answer within {DEADLINE_S:g} s (a hang)")
-                break
-            lines = [ln for ln in err.splitlines() if ln.startswith("vt-offboard:")]
-            if rc == 0:
-                outcomes["report"].append(fname)
-            elif rc == 2 and len(lines) == 1 and "Traceback" not in err:
-                outcomes["clear error"].append(fname)
-            else:
-                bad.append(f"{fname}: exit {rc}: {err[-2000:]}")
-    finally:
-        pool.terminate()
-        pool.join()
+    remaining = paths
+    while remaining:  # a hang costs its worker: a fresh pool goes on with the rest
+        pool = ctx.Pool(2, maxtasksperchild=50)
+        try:
+            pending = [(p, pool.apply_async(replay_one, (p,))) for p in remaining]
+            remaining = []
+            for k, (p, res) in enumerate(pending):
+                try:
+                    fname, rc, err = res.get(timeout=DEADLINE_S)
+                except multiprocessing.TimeoutError:
+                    bad.append(f"{Path(p).name}: no answer within {DEADLINE_S:g} s (a hang)")
+                    remaining = [q for q, _ in pending[k + 1 :]]
+                    break
+                lines = [ln for ln in err.splitlines() if ln.startswith("vt-offboard:")]
+                if rc == 0:
+                    outcomes["report"].append(fname)
+                elif rc == 2 and len(lines) == 1 and "Traceback" not in err:
+                    outcomes["clear error"].append(fname)
+                else:
+                    bad.append(f"{fname}: exit {rc}: {err[-2000:]}")
+        finally:
+            pool.terminate()
+            pool.join()
+    print(
+        f"{name}: {COUNT} mutated copies: {len(outcomes['report'])} reports, "
+        f"{len(outcomes['clear error'])} clear errors, {len(bad)} failures"
+    )
     assert not bad, "\n".join(bad)
     assert len(outcomes["report"]) + len(outcomes["clear error"]) == COUNT
     # the mutations reached the readers' parsing: not everything was refused at the door
