@@ -357,30 +357,38 @@ def read_bin(path: Path) -> FlightData:
     kf: list[list[float]] = []
     modes: list[tuple[float, str]] = []
     kinds = ["ATT", "RATE", "XKF1", "NKF1", "MODE"]
+    lacking: set[str] = set()
     for m in _messages(mlog, d, "truncated or corrupt after what was read", type=kinds):
-        kind = m.get_type()
-        t = getattr(m, "TimeUS", None)
-        if t is None:
-            continue
-        t *= 1e-6
-        if kind == "ATT":
-            att.append([t, math.radians(m.Roll), math.radians(m.Pitch), math.radians(m.Yaw)])
-        elif kind == "RATE":
-            rate.append(
-                [
-                    t,
-                    math.radians(m.R),
-                    math.radians(m.P),
-                    math.radians(m.Y),
-                    math.radians(m.RDes),
-                    math.radians(m.PDes),
-                    math.radians(m.YDes),
-                ]
-            )
-        elif kind in ("XKF1", "NKF1") and getattr(m, "C", 0) == 0:
-            kf.append([t, m.PN, m.PE, m.PD, m.VN, m.VE, m.VD])
-        elif kind == "MODE":
-            modes.append((t, str(getattr(m, "Mode", "?"))))
+        try:
+            kind = m.get_type()
+            t = getattr(m, "TimeUS", None)
+            if t is None:
+                continue
+            t *= 1e-6
+            if kind == "ATT":
+                att.append([t, math.radians(m.Roll), math.radians(m.Pitch), math.radians(m.Yaw)])
+            elif kind == "RATE":
+                rate.append(
+                    [
+                        t,
+                        math.radians(m.R),
+                        math.radians(m.P),
+                        math.radians(m.Y),
+                        math.radians(m.RDes),
+                        math.radians(m.PDes),
+                        math.radians(m.YDes),
+                    ]
+                )
+            elif kind in ("XKF1", "NKF1") and getattr(m, "C", 0) == 0:
+                kf.append([t, m.PN, m.PE, m.PD, m.VN, m.VE, m.VD])
+            elif kind == "MODE":
+                modes.append((t, str(getattr(m, "Mode", "?"))))
+        except (AttributeError, KeyError, TypeError, ValueError):
+            # a corrupt FMT definition: the message lacks its fields (issue 10's replay fuzz)
+            lacking.add(m.get_type())
+    if lacking:
+        d.notes.append(f"{', '.join(sorted(lacking))} messages without their fields: skipped")
+
     if path.stat().st_size % 4096 == 0 and not d.notes:
         d.notes.append("the file ends on a block boundary: it may be truncated")
     if att:
