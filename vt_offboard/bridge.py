@@ -10,6 +10,7 @@ each cycle whether the law may run; a stale or invalid state never produces a se
 
 from __future__ import annotations
 
+import array
 import contextlib
 import logging
 import math
@@ -41,6 +42,7 @@ from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
+from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.pilot import AttitudeTarget, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
@@ -73,6 +75,8 @@ class FlyConfig:
     lockstep: bool = False
     flight: FlightConfig = field(default_factory=FlightConfig)
     limits: SafetyLimits = field(default_factory=SafetyLimits)
+    #: signing key, --setup-signing, --target-system (issue 10; the key is not in the repr)
+    security: LinkSecurity = field(default_factory=LinkSecurity)
 
     def __post_init__(self) -> None:
         if not 20.0 <= self.rate_hz <= 500.0:
@@ -140,7 +144,8 @@ class Bridge:
         self.logw: FlightLogWriter | None = None
         self.phase = "idle"
         self._next_out_ap = -math.inf
-        self._latencies: list[float] = []
+        # 8 bytes a cycle each, not a float object's 32 (the 30-minute soak: bench_soak.py)
+        self._latencies = array.array("d")
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
@@ -148,8 +153,8 @@ class Bridge:
         self.route: RouteSummary | None = None
         self._t_fly_end: float | None = None
         self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
-        self._errors: list[float] = []
-        self._err_t: list[float] = []
+        self._errors = array.array("d")
+        self._err_t = array.array("d")
         self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self.stop_requested = False
@@ -158,7 +163,7 @@ class Bridge:
     def run(self) -> FlightReport:
         """Fly; raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted on failure."""
         link = self._link or self._open_link()
-        self.session = s = Session(link, lockstep=self.cfg.lockstep)
+        self.session = s = Session(link, lockstep=self.cfg.lockstep, security=self.cfg.security)
         try:
             self._fly(s)
         except BaseException as exc:
@@ -204,7 +209,14 @@ class Bridge:
             if log_dir is not None:
                 tlog = log_dir / "flight.tlog"
                 self.report.tlog_path = str(tlog)
-            return Link(transport, system_id=self.cfg.system_id, tlog=tlog)
+            sec = self.cfg.security
+            return Link(
+                transport,
+                system_id=self.cfg.system_id,
+                tlog=tlog,
+                signing_key=sec.signing_key,
+                link_id=sec.link_id,
+            )
         except BaseException as exc:
             transport.close()
             if isinstance(exc, OSError):  # the tlog's: the log directory's fault, not the link's
@@ -673,6 +685,7 @@ class Bridge:
             self.logw.meta["report"] = {
                 k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
             }
+            self.logw.meta["link_counters"] = dict(r.link_counters)  # signing drops among them
             r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
             w = self.logw
             if w.dropped_rows or w.lost_rows or w.write_errors:

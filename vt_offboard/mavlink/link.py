@@ -24,6 +24,7 @@ from typing import Any, Protocol
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
+from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
 log = logging.getLogger("vt_offboard.link")
@@ -208,6 +209,26 @@ def open_transport(connection: str) -> Transport:
     )
 
 
+def parse_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
+    """The frames of one UDP datagram, parsed on their own, and the bytes left over (a truncated
+    frame at its end).
+
+    A datagram holds whole frames (MAVLink over UDP never splits one), so nothing of one
+    datagram may wait in the parser for the next: pymavlink's parser keeps the unfinished tail
+    of a buffer, and a rogue datagram that ends in a frame header (a 0xFD or 0xFE with a length
+    beyond its end) would otherwise swallow the next datagram, the autopilot's HEARTBEAT or the
+    attitude sample a lockstep autopilot waits on, into a frame whose CRC then fails."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    msgs = parser.parse_buffer(data) or []
+    left = parser.buf_len()
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    return msgs, left
+
+
 class Link:
     """The codec over a transport, with counters and an optional ``.tlog``.
 
@@ -215,6 +236,11 @@ class Link:
     message that carries the autopilot's system and component ids but comes from another address
     is dropped and counted (``rx_foreign_addr``), and nobody else can re-aim what we send.
     Messages from other systems still pass (the telemetry counts them as foreign).
+
+    With ``signing_key`` (MAVLink 2 signing, :mod:`vt_offboard.mavlink.signing`) every frame
+    sent is signed, and a frame that arrives unsigned, badly signed or replayed is dropped before
+    anything else looks at it (``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``), unless
+    :attr:`verify` is off (only while ``--setup-signing`` hands the key over).
     """
 
     def __init__(
@@ -223,11 +249,18 @@ class Link:
         system_id: int = 245,
         component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER,
         tlog: Path | None = None,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
     ) -> None:
         self.transport = transport
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True
+        #: the check of incoming signatures (None: no key); ``verify`` False skips it
+        self.verifier = Verifier(signing_key) if signing_key is not None else None
+        self.verify = self.verifier is not None
+        if signing_key is not None:
+            sign_outgoing(self.mav, signing_key, link_id)
         self.counters: collections.Counter[str] = collections.Counter()
         self.last_error: str = ""
         self._tlog: TlogWriter | None = TlogWriter(tlog) if tlog else None
@@ -265,6 +298,10 @@ class Link:
 
     def send(self, msg: Any) -> bool:
         """Encode and send; a socket error is counted and remembered, and False returned."""
+        sig = self.mav.signing
+        if sig.sign_outgoing:  # never behind the clock, nor behind what we accepted
+            v = self.verifier
+            sig.timestamp = max(sig.timestamp, timestamp_now(), v.timestamp + 1 if v else 0)
         data = msg.pack(self.mav)
         try:
             self.transport.send(data)
@@ -274,7 +311,8 @@ class Link:
             log.debug("link: %s", self.last_error)
             return False
         self.counters["tx"] += 1
-        self._log_frame(data)
+        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:  # it carries the key
+            self._log_frame(data)
         return True
 
     def recv(self, timeout_s: float) -> list[Any]:
@@ -300,7 +338,15 @@ class Link:
         for data, sender in datagrams:
             self.counters["rx_bytes"] += len(data)
             try:
-                msgs = self._rx.parse_buffer(data) or []
+                if sender is None:  # a byte stream (TCP, serial): frames span reads
+                    msgs = self._rx.parse_buffer(data) or []
+                else:
+                    self.counters["rx_datagrams"] += 1
+                    if self._pinned is not None and sender != self._pinned[2]:
+                        self.counters["rx_from_others"] += 1  # datagrams not from the autopilot
+                    msgs, left = parse_datagram(self._rx, data)
+                    if left:
+                        self.counters["rx_truncated"] += 1
             except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
                 self.counters["rx_bad"] += 1
                 self.last_error = f"parse: {exc}"
@@ -319,6 +365,12 @@ class Link:
             if kind.startswith("UNKNOWN"):
                 self.counters["rx_unknown"] += 1
                 continue
+            if self.verify and self.verifier is not None:
+                why = self.verifier.check(m.get_msgbuf(), m.get_msgId())
+                if why is not None:
+                    self.counters[f"rx_{why}"] += 1
+                    continue
+                self.counters["rx_signed"] += m.get_msgbuf()[2] & 0x01
             if sender is not None:
                 ids = (m.get_srcSystem(), m.get_srcComponent())
                 p = self._pinned
