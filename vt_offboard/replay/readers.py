@@ -12,7 +12,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -343,15 +345,57 @@ def read_ulog(path: Path) -> FlightData:
 
 
 # -- ArduPilot dataflash -------------------------------------------------------------------
+_FMT_HEAD = b"\xa3\x95\x80"  # a dataflash FMT record: header, message type 128
+
+
+def _bad_format_records(data: bytes) -> list[int]:
+    """Offsets of FMT records that give a message a length below its own 3-byte header.
+
+    pymavlink's DFReader steps through a message of that type by ``length − 3`` bytes, so it never
+    gets past it: one corrupt byte in a FMT record hung the reader for good (found by the replay
+    fuzz, issue 10)."""
+    bad, i = [], data.find(_FMT_HEAD)
+    while 0 <= i <= len(data) - 5:
+        if data[i + 4] < 3:
+            bad.append(i)
+        i = data.find(_FMT_HEAD, i + 1)
+    return bad
+
+
 def read_bin(path: Path) -> FlightData:
     """An ArduPilot dataflash log through pymavlink's DFReader (ATT, RATE, XKF1/NKF1, MODE)."""
     from pymavlink.DFReader import DFReader_binary  # noqa: PLC0415
 
     d = FlightData("bin", path)
     try:
-        mlog = DFReader_binary(str(path))
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UnknownLogFormat(f"{path}: cannot read it: {exc.strerror or exc}") from exc
+    bad = _bad_format_records(data)
+    if bad:
+        # a copy with those records' headers broken: DFReader skips them as bad bytes, and the
+        # messages they would have described are not read (said in a note)
+        patched = bytearray(data)
+        for i in bad:
+            patched[i] = 0
+        with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as tmp:
+            tmp.write(patched)
+        d.notes.append(
+            f"{len(bad)} corrupt FMT record(s) (message length below 3 bytes, first at offset "
+            f"{bad[0]}) skipped: the messages they describe are not read"
+        )
+        try:
+            return _read_bin_file(Path(tmp.name), d, DFReader_binary)
+        finally:
+            os.unlink(tmp.name)
+    return _read_bin_file(path, d, DFReader_binary)
+
+
+def _read_bin_file(path: Path, d: FlightData, reader: Any) -> FlightData:
+    try:
+        mlog = reader(str(path))
     except Exception as exc:
-        raise UnknownLogFormat(f"{path}: not a readable dataflash log: {exc}") from exc
+        raise UnknownLogFormat(f"{d.path}: not a readable dataflash log: {exc}") from exc
     att: list[list[float]] = []
     rate: list[list[float]] = []
     kf: list[list[float]] = []
