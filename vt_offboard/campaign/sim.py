@@ -54,8 +54,8 @@ from vt_offboard.trajectory import Trajectory, gravity
 Array = NDArray[np.float64]
 
 #: Run status codes of :attr:`Outcome.status`.
-RUNNING, CONVERGED, DIVERGED, INADMISSIBLE, TIMEOUT = 0, 1, 2, 3, 4
-STATUS_NAMES = ("running", "converged", "diverged", "inadmissible", "timeout")
+RUNNING, CONVERGED, DIVERGED, INADMISSIBLE, TIMEOUT, SETTLED = 0, 1, 2, 3, 4, 5
+STATUS_NAMES = ("running", "converged", "diverged", "inadmissible", "timeout", "settled")
 #: The estimate noise parameters, in the order of the state's triples (p, v, n, ω).
 NOISE_KEYS = ("noise_position_m", "noise_velocity_m_s", "noise_attitude_rad", "noise_rate_rad_s")
 #: Sines per axis in a gust.
@@ -84,6 +84,18 @@ class SimSettings:
     div_rate_rad_s: float = 50.0
     #: Position-error radius of "time to 5 cm" (m).
     near_m: float = 0.05
+    #: The "settled" stop (0: off), checked at the end of each window of ``settle_window_s``
+    #: (windows aligned to t = 0): a run whose V_x (23) has not fallen by more than the
+    #: fraction ``settle_drop`` over the window (its minimum so far against the minimum at
+    #: the window's start) and that is stationary — position moved ≤ ``settle_position_m``
+    #: over the window, ‖v‖ and ‖ω‖ within the convergence thresholds, attitude tracking the
+    #: law's, ξ (22) ≤ ``settle_xi`` (not a start near upside down, not a run drifting away)
+    #: — has stopped converging: a steady offset under a disturbance the law does not
+    #: reject. It stops as SETTLED (not CONVERGED) with its state, so its error, then.
+    settle_window_s: float = 0.0
+    settle_drop: float = 0.01
+    settle_position_m: float = 0.01
+    settle_xi: float = 0.01
 
     def __post_init__(self) -> None:
         if not (self.dt_s > 0 and self.horizon_s > 0 and math.isfinite(self.horizon_s)):
@@ -92,6 +104,10 @@ class SimSettings:
             raise ConfigError(f"control must be continuous or sampled, got {self.control!r}")
         if self.delay_steps < 0 or (self.delay_steps and self.control != "sampled"):
             raise ConfigError("an estimate delay needs sampled control and must be ≥ 0 steps")
+        if not (self.settle_window_s >= 0 and 0 < self.settle_drop < 1):
+            raise ConfigError("settle_window_s must be ≥ 0 and settle_drop in (0, 1)")
+        if self.settle_window_s and round(self.settle_window_s / self.dt_s) < 1:
+            raise ConfigError("settle_window_s must be at least one step")
 
     @property
     def steps(self) -> int:
@@ -240,6 +256,15 @@ def gust(t_s: float, std: Array, freq: Array, phase: Array) -> Array:
 # ---------------------------------------------------------------------------------------------
 
 
+# Rows of _Live.acc: per-run statistics kept beside the live state (compacted with it) and
+# written to the Outcome once, when the run stops: no gather/scatter through the run index
+# at every step. (time to 5 cm, min e3ᵀn, max ‖ω‖², V at the start, max T^cl, max ξ, V at the
+# previous step, min V so far, min V and position at the settle window's start)
+_A_NEAR, _A_MINNZ, _A_MAXWW, _A_V0, _A_MAXT, _A_MAXXI, _A_VPREV, _A_VMIN, _A_VREF = range(9)
+_A_PREF = 9  # rows 9..11
+_ACC_INIT = (math.nan, 2.0, 0.0, math.nan, -math.inf, 0.0, math.inf, math.inf, math.inf, 0, 0, 0)
+
+
 @dataclass(slots=True)
 class _Live:
     """The arrays of the runs still flying (compacted together when runs stop)."""
@@ -248,7 +273,8 @@ class _Live:
     x: Array  # (12, M)
     par: dict[str, Array]  # (M,) or (3, M)
     seed: NDArray[np.uint64]
-    V_prev: Array
+    acc: Array  # (len(_ACC_INIT), M)
+    rose: NDArray[np.bool_]
     history: list[Array]
 
     def keep(self, mask: NDArray[np.bool_]) -> None:
@@ -256,7 +282,8 @@ class _Live:
         self.seed = self.seed[mask]
         self.x = self.x[:, mask]
         self.par = {k: v[..., mask] for k, v in self.par.items()}
-        self.V_prev = self.V_prev[mask]
+        self.acc = self.acc[:, mask]
+        self.rose = self.rose[mask]
         self.history = [h[:, mask] for h in self.history]
 
 
@@ -399,17 +426,54 @@ def _stack3(a: Array) -> Array:
     return np.ascontiguousarray(np.asarray(a, dtype=float).T)
 
 
+#: Runs flown together at most (a larger batch is flown in blocks of this many, one after the
+#: other; runs are independent, so the results are the same). Measured: the law's batch path
+#: costs ~1.6 µs a state on 25 000 states at once against ~1.0 µs on 8 192 (its temporaries
+#: stay in cache); below ~4 000 the per-call overhead grows.
+BLOCK_RUNS = 8192
+
+
+def _slice_runs(runs: Runs, a: int, b: int) -> Runs:
+    """Runs a..b−1 of ``runs``."""
+    kw = {f.name: getattr(runs, f.name) for f in fields(Runs)}
+    return Runs(**{k: None if v is None else v[a:b] for k, v in kw.items()})
+
+
 def simulate_batch(
     controller: VectorThrustController,
     runs: Runs,
     settings: SimSettings,
     trajectory: Trajectory | None = None,
+    *,
+    block_runs: int = BLOCK_RUNS,
 ) -> Outcome:
     """Fly every run of ``runs`` under ``controller`` (hover at the origin without a trajectory).
 
     Implements system (1) with ``T = T^cl`` (19), ``τ = τ^cl`` (31) and the vehicle options of
-    the module docstring; returns the per-run :class:`Outcome`.
+    the module docstring; returns the per-run :class:`Outcome`. The runs are flown in blocks
+    of at most ``block_runs`` (:data:`BLOCK_RUNS`).
     """
+    if block_runs < 1:
+        raise ConfigError(f"block_runs must be ≥ 1, got {block_runs}")
+    if runs.count <= block_runs:
+        return _simulate_block(controller, runs, settings, trajectory)
+    _Vehicle(runs, controller.g)  # the batch-wide checks (a block could pass them alone)
+    parts = [
+        _simulate_block(controller, _slice_runs(runs, a, a + block_runs), settings, trajectory)
+        for a in range(0, runs.count, block_runs)
+    ]
+    return Outcome(
+        **{f.name: np.concatenate([getattr(o, f.name) for o in parts]) for f in fields(Outcome)}
+    )
+
+
+def _simulate_block(
+    controller: VectorThrustController,
+    runs: Runs,
+    settings: SimSettings,
+    trajectory: Trajectory | None,
+) -> Outcome:
+    """:func:`simulate_batch` on one block of runs, all at once."""
     N, h, steps = runs.count, settings.dt_s, settings.steps
     g0 = controller.g
     eps = controller.v_theta.eps
@@ -463,9 +527,12 @@ def simulate_batch(
     par = dict(veh.par)
     if veh.noisy:
         par |= veh.noise
-    live = _Live(np.arange(N), x, par, runs.seed.astype(np.uint64), np.full(N, np.inf), [])
-    min_nz = np.full(N, 2.0)  # tilt tracked through e3ᵀn (arccos once at the end)
+    acc0 = np.empty((len(_ACC_INIT), N))
+    acc0[:] = np.array(_ACC_INIT)[:, None]  # tilt tracked through e3ᵀn (arccos at the end)
+    seeds = runs.seed.astype(np.uint64)
+    live = _Live(np.arange(N), x, par, seeds, acc0, np.zeros(N, bool), [])
     s = settings
+    settle_k = round(s.settle_window_s / h) if (s.settle_window_s and s.stop) else 0
     sampled = s.control == "sampled"
     law = controller.evaluate_batch
 
@@ -491,19 +558,26 @@ def simulate_batch(
         out.t_end_s[i] = t_s
         xs = live.x[:, mask]
         out.p[i], out.v[i], out.n[i], out.omega[i] = xs[0:3].T, xs[3:6].T, xs[6:9].T, xs[9:12].T
+        a = live.acc[:, mask]
+        out.t_near_s[i], out.max_tilt_rad[i], out.max_rate_rad_s[i] = (
+            a[_A_NEAR],
+            a[_A_MINNZ],
+            a[_A_MAXWW],
+        )
+        out.V0[i], out.max_thrust_m_s2[i], out.max_xi[i] = a[_A_V0], a[_A_MAXT], a[_A_MAXXI]
+        out.V_rose[i] = live.rose[mask]
 
     for k in range(steps + 1):
         t = k * h
         xs = live.x
         idx = live.idx
+        acc = live.acc
         pp = xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2]
         ww = xs[9] * xs[9] + xs[10] * xs[10] + xs[11] * xs[11]
         near = pp <= s.near_m * s.near_m
-        first = near & np.isnan(out.t_near_s[idx])
-        if first.any():
-            out.t_near_s[idx[first]] = t
-        min_nz[idx] = np.minimum(min_nz[idx], xs[8])
-        out.max_rate_rad_s[idx] = np.maximum(out.max_rate_rad_s[idx], ww)
+        np.copyto(acc[_A_NEAR], t, where=near & np.isnan(acc[_A_NEAR]))
+        np.minimum(acc[_A_MINNZ], xs[8], out=acc[_A_MINNZ])
+        np.maximum(acc[_A_MAXWW], ww, out=acc[_A_MAXWW])
         if s.stop or k == steps:
             vv = xs[3] * xs[3] + xs[4] * xs[4] + xs[5] * xs[5]
             G = refs(2 * k if k < steps else 2 * steps)[0]
@@ -543,26 +617,48 @@ def simulate_batch(
             T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xh, 2 * k)
         else:
             T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xs, 2 * k)
-        first_eval = np.isnan(out.V0[idx])
-        out.V0[idx[first_eval]] = V1[first_eval]
-        # fmax: a row the law rejected (NaN) keeps its maxima so far
-        out.max_thrust_m_s2[idx] = np.fmax(out.max_thrust_m_s2[idx], T1)
-        out.max_xi[idx] = np.fmax(out.max_xi[idx], xi1)
-        tol = 1e-9 * np.maximum(1.0, out.V0[idx])
-        rose = live.V_prev + tol < V1
-        if rose.any():
-            out.V_rose[idx[rose]] = True
-        live.V_prev = V1
+        acc = live.acc
+        if k == 0:
+            acc[_A_V0] = V1
+            acc[_A_VREF] = V1
+            acc[_A_PREF : _A_PREF + 3] = xs[0:3]
+        # fmax/fmin: a row the law rejected (NaN) keeps its extrema so far
+        np.fmax(acc[_A_MAXT], T1, out=acc[_A_MAXT])
+        np.fmax(acc[_A_MAXXI], xi1, out=acc[_A_MAXXI])
+        tol = 1e-9 * np.maximum(1.0, acc[_A_V0])
+        live.rose |= acc[_A_VPREV] + tol < V1
+        acc[_A_VPREV] = V1
+        if settle_k:
+            np.fmin(acc[_A_VMIN], V1, out=acc[_A_VMIN])
         if not ok1.all():
             if not s.stop:
                 raise ConfigError(f"run {int(idx[~ok1][0])} left the admissible set ξ < ε = {eps}")
-            out.max_xi[idx[~ok1]] = np.maximum(out.max_xi[idx[~ok1]], xi1[~ok1])
+            acc[_A_MAXXI, ~ok1] = np.maximum(acc[_A_MAXXI, ~ok1], xi1[~ok1])
             finish(~ok1, INADMISSIBLE, t)
             live.keep(ok1)
             xs, idx = live.x, live.idx
-            T1, tau1, wcl1 = T1[ok1], tau1[:, ok1], wcl1[:, ok1]
+            T1, tau1, wcl1, xi1 = T1[ok1], tau1[:, ok1], wcl1[:, ok1], xi1[ok1]
             if idx.shape[0] == 0:
                 break
+        if settle_k and k and k % settle_k == 0:
+            acc = live.acc
+            settled = acc[_A_VMIN] > (1.0 - s.settle_drop) * acc[_A_VREF]
+            settled &= xi1 <= s.settle_xi
+            dp = xs[0:3] - acc[_A_PREF : _A_PREF + 3]
+            settled &= (dp * dp).sum(axis=0) <= s.settle_position_m**2
+            vv = xs[3] * xs[3] + xs[4] * xs[4] + xs[5] * xs[5]
+            ww = xs[9] * xs[9] + xs[10] * xs[10] + xs[11] * xs[11]
+            settled &= (vv <= s.conv_velocity_m_s**2) & (ww <= s.conv_rate_rad_s**2)
+            acc[_A_VREF] = acc[_A_VMIN]
+            acc[_A_PREF : _A_PREF + 3] = xs[0:3]
+            if settled.any():
+                finish(settled, SETTLED, t)
+                keep = ~settled
+                live.keep(keep)
+                xs, idx = live.x, live.idx
+                T1, tau1, wcl1 = T1[keep], tau1[:, keep], wcl1[:, keep]
+                if idx.shape[0] == 0:
+                    break
         par = live.par
         G1, _, _, r1 = refs(2 * k)
         Gm, _, _, rm = refs(2 * k + 1)
@@ -594,12 +690,12 @@ def simulate_batch(
                 i = int(idx[~stage_ok][0])
                 raise ConfigError(f"run {i} left the admissible set ξ < ε = {eps}")
             live.x[:, ~stage_ok] = xs[:, ~stage_ok]
+            live.acc[_A_MAXXI, ~stage_ok] = np.maximum(live.acc[_A_MAXXI, ~stage_ok], eps)
             finish(~stage_ok, INADMISSIBLE, t)
-            out.max_xi[idx[~stage_ok]] = np.maximum(out.max_xi[idx[~stage_ok]], eps)
             live.keep(stage_ok)
             if live.idx.shape[0] == 0:
                 break
 
-    out.max_tilt_rad = np.arccos(np.clip(min_nz, -1.0, 1.0))
+    out.max_tilt_rad = np.arccos(np.clip(out.max_tilt_rad, -1.0, 1.0))  # from min e3ᵀn
     out.max_rate_rad_s = np.sqrt(out.max_rate_rad_s)
     return out

@@ -66,7 +66,7 @@ VEHICLE_PARAMS = (
     "noise_attitude_rad",
     "noise_rate_rad_s",
 )
-VEHICLE_KEYS = ("name", "share", "control", "delay_steps", "wind_m_s", *VEHICLE_PARAMS)
+VEHICLE_KEYS = ("name", "share", "control", "delay_steps", "wind_m_s", "settle_s", *VEHICLE_PARAMS)
 LAW_KEYS = (
     "name",
     "preset",
@@ -139,6 +139,7 @@ thrust_max_m_s2 = 19.6
 [[vehicle]]
 name = "mass-thrust-error"
 control = "sampled"
+settle_s = 1.0
 mass_scale = {uniform = [0.9, 1.1]}
 thrust_max_m_s2 = 19.6
 thrust_curve_quadratic = {uniform = [0.0, 0.2]}
@@ -146,6 +147,7 @@ thrust_curve_quadratic = {uniform = [0.0, 0.2]}
 [[vehicle]]
 name = "windy-noisy"
 control = "sampled"
+settle_s = 1.0
 delay_steps = 1
 drag_per_mass = 0.3
 wind_m_s = {uniform = [0.0, 0.3]}
@@ -237,7 +239,7 @@ class Group:
     def nominal(self) -> bool:
         """The paper's model (1) exactly: no vehicle option, continuous law (theorem checks)."""
         return self.settings_control == "continuous" and not any(
-            k in self.vehicle for k in (*VEHICLE_PARAMS, "wind_m_s", "delay_steps")
+            k in self.vehicle for k in (*VEHICLE_PARAMS, "wind_m_s", "delay_steps", "settle_s")
         )
 
 
@@ -294,6 +296,7 @@ class CampaignSpec:
             horizon_s=self.horizon_s,
             control=control,  # type: ignore[arg-type]
             delay_steps=int(group.vehicle.get("delay_steps", 0)),
+            settle_window_s=float(group.vehicle.get("settle_s", 0.0)),
         )
 
 
@@ -356,6 +359,8 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
             raise ConfigError(f"{where} law {g.law_name}: {exc}") from exc
         if "delay_steps" in ve:
             _number(f"{where} vehicle {g.vehicle_name}", "delay_steps", ve["delay_steps"], int)
+        if "settle_s" in ve:
+            _number(f"{where} vehicle {g.vehicle_name}", "settle_s", ve["settle_s"], float)
         for k in (*VEHICLE_PARAMS, "wind_m_s"):
             if k in ve:
                 Dist.parse(f"{where} vehicle {g.vehicle_name}.{k}", ve[k])
