@@ -5,6 +5,9 @@
   evaluations a step, model (1)) and sampled (1 a step, the bridge's way), against the issue's
   target of 2e6 and against the scalar ``simulate`` timed in the same run (the baseline);
 - the share of a sampled step spent in the law's batch path (``evaluate_batch``);
+- **the robustness preset's cost**: CPU seconds per run of each (law, vehicle) group on a
+  sample of its runs (its own spec: horizon, stops, control), weighted by the group's share
+  of the 10⁶ runs, and the wall time that makes on an idle two-core machine (CPU / 2);
 - **Dask scaling**: runs/s of the same campaign on a local cluster of 1 and of 2 worker
   processes (the ratio is the figure; absolute rates move with the machine's load).
 
@@ -25,7 +28,7 @@ import pyarrow.parquet as pq
 
 from vt_offboard.campaign.engine import local_cluster, run_campaign
 from vt_offboard.campaign.sim import Runs, SimSettings, simulate_batch
-from vt_offboard.campaign.spec import parse_spec
+from vt_offboard.campaign.spec import Chunk, chunk_runs, parse_spec, preset_spec
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.control.presets import FLIGHT
 from vt_offboard.simulate import InitialState, simulate
@@ -109,6 +112,29 @@ def per_core(rounds: int = 3) -> None:
     )
 
 
+def preset_cost(sample: int) -> None:
+    """CPU per run of the robustness preset, group by group on ``sample`` runs each."""
+    spec = preset_spec("robustness")
+    total_cpu = 0.0
+    for g in spec.groups:
+        cr = chunk_runs(spec, Chunk(10_000 + g.index, g.index, 0, sample, 0))
+        ctrl = g.controller()
+        c0 = time.process_time()
+        out = simulate_batch(ctrl, cr.runs, spec.settings(g))
+        cpu = (time.process_time() - c0) / sample
+        total_cpu += cpu * g.runs
+        steps = float(np.mean(out.t_end_s)) / spec.dt_s
+        print(
+            f"  {g.law_name:14s} {g.vehicle_name:18s} {g.runs:7d} runs  {cpu * 1e3:6.3f} ms CPU "
+            f"a run  ({steps:5.1f} steps a run on average)"
+        )
+    print(
+        f"robustness preset ({spec.runs} runs):   {total_cpu:8.0f} CPU-s, "
+        f"{total_cpu / spec.runs * 1e3:.3f} ms a run; on an idle 2-core machine "
+        f"~{total_cpu / 2 / 60:.1f} min (target 5 min; Dask, Parquet and the report not counted)"
+    )
+
+
 def scaling(total: int) -> None:
     """Runs/s of one campaign on 1 and 2 local Dask workers (cluster start-up not counted)."""
     spec = parse_spec(SCALING_SPEC.format(runs=total, chunk=max(1, total // 8)))
@@ -140,10 +166,12 @@ def main() -> None:
     """Print every figure."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=40_000, help="runs of the scaling campaign")
+    ap.add_argument("--sample", type=int, default=4000, help="runs per group of the preset cost")
     args = ap.parse_args()
     load = os.getloadavg()[0]
     print(f"{os.cpu_count()} cores, load average {load:.1f} (figures shrink with other work)")
     per_core()
+    preset_cost(args.sample)
     scaling(args.runs)
 
 

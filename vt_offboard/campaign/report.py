@@ -157,7 +157,12 @@ def write_report(
         f"<p>{n_rows} runs of {spec.runs} (digest {spec.digest}); RK4 step {spec.dt_s:g} s, "
         f"horizon {spec.horizon_s:g} s; this invocation: {_fmt(wall_s, 1)} s, "
         f"{_fmt(runs_per_s, 0)} runs/s. A run <b>converges</b> when ‖p‖ ≤ 5 cm, ‖v‖ ≤ 5 cm/s, "
-        "‖ω‖ ≤ 0.05 rad/s and 1 − nᵀn⋆ ≤ 10⁻³ within the horizon.</p>",
+        "‖ω‖ ≤ 0.05 rad/s and 1 − nᵀn⋆ ≤ 10⁻³ within the horizon. A vehicle with "
+        "<code>settle_s</code> stops a run as <b>settled</b> (not converged; its error is "
+        "the final ‖p‖) when over a window V_x fell by < 1 % while it stayed put (moved ≤ 1 cm, "
+        "‖v‖ and ‖ω‖ within the thresholds, ξ ≤ 0.01). The law runs at every RK4 stage on "
+        "a <code>continuous</code> vehicle and once per step, held (zero-order hold, as the "
+        "bridge flies it), on a <code>sampled</code> one.</p>",
     ]
 
     # comparison across presets and vehicles
@@ -175,6 +180,8 @@ def write_report(
         "inadmissible %",
         "diverged %",
         "timeout %",
+        "settled %",
+        "median settled error (m)",
     )
     body.append("".join(f"<th>{h}</th>" for h in heads) + "</tr>")
     for g in spec.groups:
@@ -195,7 +202,12 @@ def write_report(
             _fmt(100 * float(np.mean(cols["V_rose"][m])), 1),
             *(
                 _fmt(100 * float(np.mean(st == s)), 1)
-                for s in ("inadmissible", "diverged", "timeout")
+                for s in ("inadmissible", "diverged", "timeout", "settled")
+            ),
+            _fmt(
+                float(np.median(cols["final_position_error_m"][m][st == "settled"]))
+                if (st == "settled").any()
+                else math.nan
             ),
         )
         body.append("<tr>" + "".join(f"<td>{_esc(x)}</td>" for x in row) + "</tr>")

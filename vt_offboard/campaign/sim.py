@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -347,6 +347,8 @@ class _Vehicle:
         self.par = par
         self.seed = runs.seed
         self._gust_memo: dict[float, tuple[Array, Array]] = {}
+        self._half_s = 0.0
+        self._gust_i = 0
 
     def rhs(
         self,
@@ -403,9 +405,33 @@ class _Vehicle:
             return hit[1]
         if len(self._gust_memo) > 3:
             self._gust_memo.clear()
-        val = gust(t_s, std, par["gust_freq"], par["gust_phase"])
+        j = round(t_s / self._half_s) if self._half_s > 0 else -1
+        if "gust_sin" in par and j >= self._gust_i and abs(j * self._half_s - t_s) <= 1e-9:
+            # the sines' state (sin θ, cos θ), θ = f t + φ, rotated by f·h/2 per half step:
+            # 6 products and sums instead of a sine (a third of a sampled step's cost with
+            # np.sin); the rounding drift over 10³ rotations is ~1e-13
+            S, C, rs, rc = par["gust_sin"], par["gust_cos"], par["gust_rs"], par["gust_rc"]
+            for _ in range(j - self._gust_i):
+                S, C = S * rc + C * rs, C * rc - S * rs
+            par["gust_sin"], par["gust_cos"] = S, C
+            self._gust_i = j
+            amp = std * math.sqrt(2.0 / GUST_SINES)
+            val = np.asarray(amp * S.sum(axis=1), dtype=float)
+        else:
+            val = gust(t_s, std, par["gust_freq"], par["gust_phase"])
         self._gust_memo[t_s] = (std, val)
         return val
+
+    def start_gusts(self, par: dict[str, Array], dt_s: float) -> None:
+        """Put the sines' rotating state for steps of ``dt_s`` at t = 0 into ``par`` (the live
+        arrays, compacted with the runs)."""
+        if not self.gust_on:
+            return
+        self._half_s = 0.5 * dt_s
+        self._gust_i = 0
+        freq, phase = par["gust_freq"], par["gust_phase"]
+        par["gust_sin"], par["gust_cos"] = np.sin(phase), np.cos(phase)
+        par["gust_rs"], par["gust_rc"] = np.sin(freq * self._half_s), np.cos(freq * self._half_s)
 
     def estimate(
         self, x: Array, par_seed: NDArray[np.uint64], noise: dict[str, Array], k: int
@@ -435,8 +461,11 @@ BLOCK_RUNS = 8192
 
 def _slice_runs(runs: Runs, a: int, b: int) -> Runs:
     """Runs a..b−1 of ``runs``."""
-    kw = {f.name: getattr(runs, f.name) for f in fields(Runs)}
-    return Runs(**{k: None if v is None else v[a:b] for k, v in kw.items()})
+    kw: dict[str, Any] = {}
+    for f in fields(Runs):
+        v = getattr(runs, f.name)
+        kw[f.name] = None if v is None else v[a:b]
+    return Runs(**kw)
 
 
 def simulate_batch(
@@ -458,9 +487,10 @@ def simulate_batch(
     if runs.count <= block_runs:
         return _simulate_block(controller, runs, settings, trajectory)
     _Vehicle(runs, controller.g)  # the batch-wide checks (a block could pass them alone)
+    size = -(-runs.count // -(-runs.count // block_runs))  # equal blocks: no small last one
     parts = [
-        _simulate_block(controller, _slice_runs(runs, a, a + block_runs), settings, trajectory)
-        for a in range(0, runs.count, block_runs)
+        _simulate_block(controller, _slice_runs(runs, a, a + size), settings, trajectory)
+        for a in range(0, runs.count, size)
     ]
     return Outcome(
         **{f.name: np.concatenate([getattr(o, f.name) for o in parts]) for f in fields(Outcome)}
@@ -527,6 +557,7 @@ def _simulate_block(
     par = dict(veh.par)
     if veh.noisy:
         par |= veh.noise
+    veh.start_gusts(par, h)
     acc0 = np.empty((len(_ACC_INIT), N))
     acc0[:] = np.array(_ACC_INIT)[:, None]  # tilt tracked through e3ᵀn (arccos at the end)
     seeds = runs.seed.astype(np.uint64)
