@@ -68,7 +68,7 @@ def test_batch_equals_scalar_simulate_run_by_run(
     rng = np.random.default_rng(len(law) + 7 * len(trajectory))
     runs = _random_runs(rng, 6, max_tilt_deg)
     st = SimSettings(dt_s=0.01, horizon_s=2.0, stop=False)
-    out = simulate_batch(ctrl, runs, st, traj)
+    out = simulate_batch(ctrl, runs, st, traj, block_runs=4)  # two blocks of 3 runs
     for i in range(runs.count):
         init = InitialState(
             tuple(runs.p0[i]), tuple(runs.v0[i]), tuple(runs.n0[i]), tuple(runs.omega0[i])
