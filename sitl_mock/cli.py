@@ -216,9 +216,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         stats = mock.stats()
+        c = mock.endpoint.link.counters.copy()  # before stop(): the endpoint goes with it
         mock.stop()
         print(_clock_line(stats), flush=True)
-        c = mock.endpoint.link.counters
         if args.signing_key or c["setup_signing"]:
             print(
                 f"sitl-mock: signing refused {c['rx_unsigned']} unsigned, "

@@ -106,7 +106,10 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
     t_rows = lg.columns["t_s"]
     # everything on disk before the kill, whole and in order (the writer flushes a chunk a
     # second of wall time: the rows after the last flush die with the process)
-    assert len(lg) >= max(rows_on_disk, 300) and t_rows[0] >= t_armed
+    # (it starts after arming: the truth's first armed row is at most one 20 ms row late; the
+    # test's own t_armed, polled, can be later than the first logged row)
+    t_arm_truth = t[armed.index("1")]
+    assert len(lg) >= max(rows_on_disk, 300) and t_rows[0] > t_arm_truth - 0.02
     assert t_rows[-1] <= t_kill and np.all(np.diff(t_rows) > 0)
     out = tmp_path / "replay"
     assert main(["replay", str(log_dir), "--out", str(out), "--no-plots"]) == 0

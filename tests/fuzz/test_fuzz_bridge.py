@@ -53,8 +53,10 @@ def _fuzz_flight(
     kinds: tuple[str, ...] | None = None,
 ) -> tuple[Bridge, object, Counter[str], list[str], set[tuple[int, bool]]]:
     """Fly while ``send`` pushes ``n`` mutated datagrams; ``received()``: how many the bridge
-    has taken in so far."""
-    cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp, duration_s=6.0, lockstep=True)
+    has taken in so far. The flight lasts until the last datagram was read, then is stopped as
+    Ctrl-C stops it (its 120 s are a cap): how fast the fuzzer sends against how fast a lockstep
+    flight runs depends on the machine, and the fuzz must not outlast the flight."""
+    cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp, duration_s=120.0, lockstep=True)
     bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
     sent: Counter[str] = Counter()
     sent["rejected_before"] = 0  # see below: the telemetry's refusals before the fuzzer began
@@ -89,8 +91,12 @@ def _fuzz_flight(
                 sent[kind] += 1
             _wait(lambda: received() >= n, "the bridge to read the last")
             sent["rejected_before"] = before
+            # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
+            _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
+            bridge.stop_requested = True
         except AssertionError as exc:
             failures.append(str(exc))
+            bridge.stop_requested = True
 
     th = threading.Thread(target=fuzz, daemon=True)
     th.start()
@@ -135,7 +141,7 @@ def test_100k_datagrams_from_another_socket_while_flying(tmp_path: Path) -> None
     assert c["rx_bad"] > sent["bit_flips"] // 2 and c["rx_truncated"] >= sent["truncated_v2"] // 2
     assert sum(telem.rejected.values()) == sent["rejected_before"], telem.rejected
     assert views == {(PX4_OFFBOARD, True)}
-    assert rep.outcome == "completed", rep.reason  # type: ignore[attr-defined]
+    assert rep.outcome == "interrupted", rep.reason  # type: ignore[attr-defined]
     assert rep.fallback_cycles == 0 and rep.rms_error_m < 0.03  # type: ignore[attr-defined]
     assert mock_crashes == 0
 
@@ -175,7 +181,7 @@ def test_20k_faulty_datagrams_from_the_autopilots_own_address(tmp_path: Path) ->
     assert telem.rejected["ATTITUDE_QUATERNION"] > sent["non_unit_quaternion"]
     # ... none of them fed the law: no fallback, the route flown as without the fuzzer
     assert views == {(PX4_OFFBOARD, True)}
-    assert rep.outcome == "completed", rep.reason  # type: ignore[attr-defined]
+    assert rep.outcome == "interrupted", rep.reason  # type: ignore[attr-defined]
     assert rep.fallback_cycles == 0 and rep.rms_error_m < 0.03  # type: ignore[attr-defined]
     assert rep.link_counters["rx_truncated"] >= sent["truncated_v2"]  # type: ignore[attr-defined]
     assert mock_crashes == 0
