@@ -73,3 +73,37 @@ def test_lockstep_heartbeat_age_counts_wall_silence_when_the_clock_stands_still(
     assert tel.heartbeat_age_s(100.5) == pytest.approx(0.0, abs=1e-12)  # waiting for us: fine
     assert tel.heartbeat_age_s(104.0) >= 4.0 - 1e-9  # nothing at all for 4 s of wall time
     assert math.isinf(Telemetry(1, 1).heartbeat_age_s(0.0))
+
+
+def test_one_sample_from_the_past_is_refused_and_forgets_nothing() -> None:
+    """A stray (or forged) datagram from the autopilot's address with an old clock, amid its
+    real stream, is no reboot: the estimate and the clock stay."""
+    tel = Telemetry(1, 1)
+    for k in range(50):  # 5 s at 10 Hz (autopilot time 10.0 .. 14.9 s)
+        tel.update(_att(10_000 + 100 * k), 1.0 + 0.1 * k)
+        tel.update(_pos(10_000 + 100 * k), 1.0 + 0.1 * k)
+    assert tel.update(_att(2_000), 6.0) is None  # 13 s in the past
+    assert tel.update(_att(15_000), 6.01) == "ATTITUDE_QUATERNION"  # the real stream goes on
+    assert tel.reboots == 0
+    assert tel.est.t_att_s == pytest.approx(15.0) and tel.est.t_pos_s == pytest.approx(14.9)
+    # a burst of them, shorter than REBOOT_CONFIRM_S, between two real samples: still none
+    for i in range(20):
+        tel.update(_att(2_000 + i), 6.02 + 0.001 * i)
+    assert tel.update(_att(15_100), 6.05) == "ATTITUDE_QUATERNION"
+    assert tel.reboots == 0
+
+
+def test_a_reboot_is_believed_once_the_clock_stays_back() -> None:
+    from vt_offboard.mavlink.telemetry import REBOOT_CONFIRM_S
+
+    tel = Telemetry(1, 1)
+    for k in range(50):
+        tel.update(_att(10_000 + 100 * k), 1.0 + 0.1 * k)
+    # the autopilot reboots: silence, then only its new clock, from 0.5 s
+    kinds = [tel.update(_att(500 + 10 * i), 10.0 + 0.01 * i) for i in range(20)]
+    first = next(i for i, k in enumerate(kinds) if k is not None)
+    assert tel.reboots == 1
+    assert 0.01 * first == pytest.approx(REBOOT_CONFIRM_S, abs=0.011)  # believed after the wait
+    assert all(k == "ATTITUDE_QUATERNION" for k in kinds[first:])
+    assert tel.est.t_att_s == pytest.approx(0.5 + 0.01 * 19)
+    assert not tel.est.has_position  # everything of the old boot was forgotten

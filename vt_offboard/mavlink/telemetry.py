@@ -127,6 +127,10 @@ class Heartbeat:
         return bool(self.base_mode & 128)
 
 
+#: local time (s) a clock that went back must stay back before it is taken for a reboot
+REBOOT_CONFIRM_S = 0.05
+
+
 class Telemetry:
     """Feeds on messages from one autopilot (system/component) and keeps the estimate."""
 
@@ -145,6 +149,8 @@ class Telemetry:
         self._seen_quaternion_t = -math.inf  # autopilot time of the last quaternion sample
         self.last_wall_s = -math.inf  # local time of the last message from the autopilot
         self._max_t = -math.inf
+        #: local time a clock that went back was first seen, until it is believed (:meth:`_time`)
+        self._went_back: float | None = None
 
     def heartbeat_age_s(self, wall_s: float) -> float:
         """Age of the last HEARTBEAT in the autopilot's time (s; inf before the first).
@@ -170,10 +176,22 @@ class Telemetry:
         return False
 
     def _time(self, kind: str, t_s: float, wall_s: float, held_s: float) -> bool:
-        """Accept a sample time: not older than what is held; a big jump back is a reboot."""
+        """Accept a sample time: not older than what is held; a jump back is a reboot.
+
+        The clock going back by more than a second is believed only when it stays back: samples
+        of the new clock for ``REBOOT_CONFIRM_S`` of local time, with none of the old clock in
+        between. One stray or forged sample from the past (a replayed datagram
+        from the autopilot's address) is refused and forgets nothing; a rebooted autopilot,
+        which sends only its new clock, is believed after that short wait.
+        """
         if not math.isfinite(t_s):
             return self._reject(kind, "non-finite time")
         if t_s < self._max_t - 1.0:
+            back = self._went_back
+            if back is None:
+                self._went_back = back = wall_s
+            if wall_s - back < REBOOT_CONFIRM_S:
+                return self._reject(kind, "from the past (a reboot, or a stray sample)")
             self.reboots += 1
             self.last_reject_reason = (
                 f"{kind}: autopilot clock went back {self._max_t - t_s:.1f} s (reboot)"
@@ -183,6 +201,7 @@ class Telemetry:
             self._seen_quaternion_t = -math.inf
             self._max_t = -math.inf
             held_s = -math.inf
+        self._went_back = None  # a sample of the clock we follow: what went back was a stray
         if t_s <= held_s:
             return self._reject(kind, "out of order or repeated")
         self._max_t = max(self._max_t, t_s)
