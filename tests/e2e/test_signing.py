@@ -284,7 +284,10 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
             connect="unused",
             arm=True,
             log_dir=tmp_path,
-            duration_s=8.0,
+            # a cap: the flight is stopped (as Ctrl-C stops it) once the last injected datagram
+            # was refused, since how fast they go out against how fast a lockstep flight runs
+            # depends on the machine, and the attack must not outlast the flight
+            duration_s=120.0,
             lockstep=True,
             security=LinkSecurity(signing_key=KEY),
         )
@@ -331,8 +334,12 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
                     hb = bridge.session.telem.heartbeat
                     seen["views"].add(hb.custom_mode if hb else None)
                 sock.close()
+                # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
+                _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
             except AssertionError as exc:
                 failures.append(str(exc))
+            finally:
+                bridge.stop_requested = True
 
         th = threading.Thread(target=attack, daemon=True)
         th.start()
@@ -361,5 +368,5 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
     assert bridge.session is not None and bridge.session.telem is not None
     assert bridge.session.telem.foreign == 0
     assert dict(bridge.session.telem.rejected) == seen["rejected_before"]
-    assert rep.outcome == "completed", rep.reason
+    assert rep.outcome == "interrupted", rep.reason
     assert rep.rms_error_m < 0.03 and rep.fallback_cycles == 0

@@ -61,7 +61,10 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
             connect="unused",
             arm=True,
             log_dir=tmp_path,
-            duration_s=12.0,  # long enough for 100,000 datagrams on a loaded machine
+            # a cap: the flight is stopped (as Ctrl-C stops it) once the fuzzer's last datagram
+            # was read, since how fast the fuzzer sends against how fast a lockstep flight
+            # runs depends on the machine, and the fuzz must not outlast the flight
+            duration_s=120.0,
             lockstep=True,
             security=LinkSecurity(signing_key=KEY),
             # the mock, the bridge and the fuzzer share one process (and its GIL) here: on a
@@ -100,10 +103,13 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
                     sent[kind] += 1
                 _wait(lambda: fuzzed() - base >= N, "the mock to read the last")
                 received0.append(Counter(mock.endpoint.received))
+                # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
+                _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
             except AssertionError as exc:
                 failures.append(str(exc))
             finally:
                 sock.close()
+                bridge.stop_requested = True
 
         th = threading.Thread(target=fuzz, daemon=True)
         th.start()
@@ -128,7 +134,7 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
     assert c["rx_unsigned"] > N // 10 and c["rx_bad_signature"] > 100 and c["rx_bad"] > 0
     assert seen == {(Behaviour.OFFBOARD, True)}
     assert loss_t_after == loss_t
-    assert rep.outcome == "completed", rep.reason
+    assert rep.outcome == "interrupted", rep.reason
     assert rep.fallback_cycles == 0 and rep.rms_error_m < 0.03
 
 
