@@ -108,6 +108,10 @@ def test_mavsdk_connects_arms_flies_offboard_rates_and_lands() -> None:
         await drone.action.arm()
         hover = mock.config.vehicle.hover_thrust
         await drone.offboard.set_attitude_rate(offboard.AttitudeRate(0.0, 0.0, 0.0, hover * 1.15))
+        # PX4's rule (and the mock's): OFFBOARD needs setpoints at >= 2 Hz over the last second;
+        # mavsdk_server streams this one at 20 Hz from now, but a busy machine may not have
+        # sent the second before start() asks (seen once in CI: COMMAND_DENIED)
+        await asyncio.sleep(0.5)
         await drone.offboard.start()
         await asyncio.sleep(0.8)
         await drone.offboard.set_attitude_rate(offboard.AttitudeRate(0.0, 0.0, 0.0, hover))
