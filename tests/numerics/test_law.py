@@ -25,6 +25,7 @@ from vt_offboard.control import (
     VectorThrustController,
     paper_controller,
 )
+from vt_offboard.control.vector_thrust import _BLOCK
 
 CONTROLLERS = {
     "paper-A": paper_controller(),
@@ -193,7 +194,7 @@ def test_vectorised_form_gives_the_same_numbers(name: str) -> None:
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(14)
     states = [_random_state(rng, ctrl) for _ in range(40)]
-    states += states[:3] * 1400  # 4240 rows: more than one block of the vectorised loop (4096)
+    states += states[:3] * (_BLOCK // 2)  # 1.5 blocks of the vectorised loop, and a part
     cols = [np.array([s[i] for s in states]) for i in range(7)]
     batch = ctrl.evaluate_batch(*cols)
     assert batch.valid.all()
@@ -202,19 +203,21 @@ def test_vectorised_form_gives_the_same_numbers(name: str) -> None:
         assert_close(getattr(batch, field), single, 1e-13, 1e-13, field)
 
 
-def test_batch_masks_invalid_rows_and_keeps_the_rest() -> None:
+@pytest.mark.parametrize("N", [5, 2 * _BLOCK + 5], ids=["one-block", "three-blocks"])
+def test_batch_masks_invalid_rows_and_keeps_the_rest(N: int) -> None:
     ctrl = paper_controller()
-    N = 5
     p = np.zeros((N, 3))
     n = np.tile([0.0, 0.0, 1.0], (N, 1))
     g = np.tile([0.0, 0.0, 9.81], (N, 1))
-    p[1, 0] = np.nan
-    n[3] = [0.0, 0.0, 1.1]
+    bad_p, bad_n = N - 4, N - 2  # in the last block
+    p[bad_p, 0] = np.nan
+    n[bad_n] = [0.0, 0.0, 1.1]
     out = ctrl.evaluate_batch(p, p, n, p, g, p, p, invalid="mask")
-    assert out.valid.tolist() == [True, False, True, False, True]
-    assert np.isnan(out.tau[1]).all() and np.isnan(out.thrust[3])
+    assert np.flatnonzero(~out.valid).tolist() == [bad_p, bad_n]
+    assert np.isnan(out.tau[bad_p]).all() and np.isnan(out.thrust[bad_n])
     assert out.thrust[0] == pytest.approx(9.81)
-    with pytest.raises(ValueError, match="state 1 is invalid"):
+    assert out.thrust[N - 1] == pytest.approx(9.81)
+    with pytest.raises(ValueError, match=f"state {bad_p} is invalid"):
         ctrl.evaluate_batch(p, p, n, p, g, p, p)
 
 

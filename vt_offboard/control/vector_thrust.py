@@ -379,41 +379,45 @@ class VectorThrustController:
         if len(N) != 1:
             raise InvalidStateError(f"batch inputs have different lengths: {sorted(N)}")
         count = N.pop()
-        # the inputs component-major, (21, N) contiguous: each component a contiguous row for
-        # the kernel (strided views cost it ~10 %), and the checks reduce along whole rows
-        X = np.empty((21, count))
-        for i, c in enumerate(cols):
-            X[3 * i : 3 * i + 3] = c.T
-        ok = np.isfinite(X).all(axis=0)
-        with np.errstate(invalid="ignore", over="ignore"):
-            nx, ny, nz, gx, gy, gz = X[6], X[7], X[8], X[12], X[13], X[14]
-            ok &= np.abs(np.sqrt(nx * nx + ny * ny + nz * nz) - 1.0) <= UNIT_TOL
-            ok &= gx * gx + gy * gy + gz * gz > 0.0
-        bad = ~ok
-        any_bad = bool(bad.any())
-        if invalid == "raise" and any_bad:
-            i = int(np.flatnonzero(bad)[0])
-            raise InvalidStateError(f"state {i} is invalid (non-finite input, |n| ≠ 1 or g = 0)")
-        if any_bad:  # a harmless state in the invalid rows (X is a copy: the inputs stay)
-            X[:, bad] = np.concatenate(_safe_inputs(self.g))[:, None]
-        # one (28, N) output: the rows of each field, in LawOutput's order
+        # Block by block, start to end: each block's inputs are gathered component-major into
+        # one (21, B) buffer that stays in cache (each component a contiguous row for the
+        # kernel; strided views cost it ~10 %), and its outputs go straight to their rows of
+        # one (28, N) array. Transposing whole (N, 3) inputs first cost as much as the kernel.
         O = np.empty((_OUT_ROWS, count))
+        ok = np.empty(count, dtype=bool)
+        X = np.empty((21, min(_BLOCK, count)))
+        safe = np.concatenate(_safe_inputs(self.g))[:, None]
+        eps = self.v_theta.eps
+        xi_row = _OUT_SLICES[_FIELDS.index("xi")][0]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for lo in range(0, count, _BLOCK):
                 hi = min(lo + _BLOCK, count)
-                B = X[:, lo:hi]
+                B = X[:, : hi - lo]
+                for i, c in enumerate(cols):
+                    B[3 * i : 3 * i + 3] = c[lo:hi].T
+                good = np.isfinite(B).all(axis=0)
+                nx, ny, nz, gx, gy, gz = B[6], B[7], B[8], B[12], B[13], B[14]
+                good &= np.abs(np.sqrt(nx * nx + ny * ny + nz * nz) - 1.0) <= UNIT_TOL
+                good &= gx * gx + gy * gy + gz * gz > 0.0
+                if not good.all():
+                    if invalid == "raise":
+                        i = lo + int(np.flatnonzero(~good)[0])
+                        raise InvalidStateError(
+                            f"state {i} is invalid (non-finite input, |n| ≠ 1 or g = 0)"
+                        )
+                    B[:, ~good] = safe  # a harmless state in the invalid rows (B is a copy)
                 res = self._kernel(LawInput(*((B[k], B[k + 1], B[k + 2]) for k in range(0, 21, 3))))
                 for (r0, r1), val in zip(_OUT_SLICES, res, strict=True):
                     if r1 - r0 == 1:
                         O[r0, lo:hi] = val
                     else:
                         O[r0, lo:hi], O[r0 + 1, lo:hi], O[r0 + 2, lo:hi] = val
-        xi = O[_OUT_SLICES[_FIELDS.index("xi")][0]]
-        inside = np.isfinite(xi) & (xi < self.v_theta.eps)
-        if invalid == "raise" and not inside.all():
-            i = int(np.flatnonzero(~inside)[0])
-            self._check_result(float(xi[i]), bool(np.isfinite(xi[i])))
-        ok &= inside
+                xi = O[xi_row, lo:hi]
+                inside = xi < eps  # false for NaN
+                if invalid == "raise" and not inside.all():
+                    i = int(np.flatnonzero(~inside)[0])
+                    self._check_result(float(xi[i]), bool(np.isfinite(xi[i])))
+                ok[lo:hi] = good & inside
         if not ok.all():
             O[:, ~ok] = np.nan
         out = {
