@@ -113,7 +113,6 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_options(fly, FlyCommand)
     _add_config_option(fly)
-    _add_link_security_options(fly)
 
     demo = sub.add_parser(
         "demo",
@@ -180,8 +179,8 @@ def _trajectory_settings(args: argparse.Namespace, default: str = "paper") -> di
 def _fly_config(args: argparse.Namespace, connect: str | None = None) -> Any:
     """The bridge's FlyConfig for a parsed ``fly`` (or ``demo``, with ``connect``)."""
     cmd = _any_settings(args)
-    if isinstance(cmd, FlyCommand):  # with the link security options (issue 10's block)
-        return dataclasses.replace(cmd.fly_config(connect), security=_link_security(args))
+    if isinstance(cmd, FlyCommand):
+        return cmd.fly_config(connect)
     if isinstance(cmd, DemoCommand):
         return cmd.fly_config(connect or "udpout:127.0.0.1:14580")
     raise ConfigError(f"'{args.command}' does not fly")
@@ -296,43 +295,7 @@ def write_sim_log(run: SimResult, path: Path, meta: dict[str, Any]) -> Path:
     return write_flight_log(path, flight_log_columns(run), {"source": "simulate", **meta})
 
 
-# -- link security (issue 10): fly's --signing-key, --setup-signing, --target-system --------------
-def _add_link_security_options(ap: argparse.ArgumentParser) -> None:
-    """``fly``'s link security options (MAVLink 2 signing, the autopilot's system id)."""
-    g = ap.add_argument_group("link security")
-    g.add_argument(
-        "--signing-key",
-        metavar="FILE",
-        help="MAVLink 2 signing key file (32 raw bytes or 64 hex characters; chmod 600): sign "
-        "everything sent, drop (and count) what arrives unsigned, badly signed or replayed "
-        "(RADIO_STATUS excepted)",
-    )
-    g.add_argument(
-        "--setup-signing",
-        action="store_true",
-        help="first send the key to the autopilot (SETUP_SIGNING; ArduPilot, not PX4 v1.16), "
-        "over a link you trust, then fly signed",
-    )
-    g.add_argument(
-        "--target-system",
-        type=int,
-        metavar="ID",
-        help="the autopilot's MAVLink system id (none: the first autopilot HEARTBEAT's)",
-    )
-
-
-def _link_security(args: argparse.Namespace) -> Any:
-    """The :class:`LinkSecurity` the options ask for (the key read from its file)."""
-    from vt_offboard.mavlink.signing import LinkSecurity, load_key  # noqa: PLC0415
-
-    path = getattr(args, "signing_key", None)
-    return LinkSecurity(
-        signing_key=load_key(path) if path else None,
-        setup_signing=bool(getattr(args, "setup_signing", False)),
-        target_system=getattr(args, "target_system", None),
-    )
-
-
+# -- link security (issue 10): what the report says of signing and other autopilots -----------
 def _print_link_security(rep: Any) -> None:
     c = rep.link_counters
     if c.get("rx_signed") or c.get("rx_unsigned") or c.get("rx_bad_signature"):
@@ -366,14 +329,10 @@ def _print_report(rep: Any) -> None:
         print(f"  warning: {problem}")
 
 
-def _run_bridge(
-    cmd: FlyCommand | DemoCommand, connect: str | None = None, security: Any = None
-) -> Any:
+def _run_bridge(cmd: FlyCommand | DemoCommand, connect: str | None = None) -> Any:
     from vt_offboard.bridge import Bridge  # noqa: PLC0415
 
     cfg = cmd.fly_config(connect) if isinstance(cmd, FlyCommand) else cmd.fly_config(connect or "")
-    if security is not None:  # fly's link security options (issue 10's block)
-        cfg = dataclasses.replace(cfg, security=security)
     law = cmd.law.controller_kwargs()
     tsettings = cmd.trajectory.trajectory_kwargs()
     ctrl = controller_from_kwargs(law)
@@ -428,7 +387,7 @@ def _apply_realtime(realtime: bool) -> None:
 def _cmd_fly(args: argparse.Namespace) -> int:
     cmd = _settings(args, FlyCommand)
     _apply_realtime(cmd.flight.realtime)
-    rep = _run_bridge(cmd, security=_link_security(args))
+    rep = _run_bridge(cmd)
     _print_report(rep)
     return EXIT_OK
 

@@ -55,6 +55,7 @@ from vt_offboard.trajectory import (
 if typing.TYPE_CHECKING:
     from vt_offboard.bridge import FlyConfig
     from vt_offboard.flight import FlightConfig
+    from vt_offboard.mavlink.signing import LinkSecurity
     from vt_offboard.supervisor import SafetyLimits
 
 TRAJECTORIES = ("paper", "hover", "circle", "lissajous", "waypoints")
@@ -467,6 +468,36 @@ class LinkSettings(Checked):
     heartbeat_wait_s: float = setting(
         10.0, "how long to wait for the autopilot's first HEARTBEAT", "s", gt=0
     )
+    signing_key: str | None = setting(
+        None,
+        "MAVLink 2 signing key file (32 raw bytes or 64 hex characters; chmod 600): sign "
+        "everything sent, drop (and count) what arrives unsigned, badly signed or replayed "
+        "(RADIO_STATUS excepted)",
+        metavar="FILE",
+    )
+    setup_signing: bool = setting(
+        False,
+        "first send the key to the autopilot (SETUP_SIGNING; ArduPilot, not PX4 v1.16), over a "
+        "link you trust, then fly signed",
+    )
+    target_system: int | None = setting(
+        None,
+        "the autopilot's MAVLink system id (none: the first autopilot HEARTBEAT's)",
+        ge=1,
+        le=255,
+        metavar="ID",
+    )
+
+    def link_security(self) -> LinkSecurity:
+        """The bridge's :class:`~vt_offboard.mavlink.signing.LinkSecurity`: the key read from
+        its file (ConfigError, exit 2, when it cannot be read or is not a key)."""
+        from vt_offboard.mavlink.signing import LinkSecurity, load_key  # noqa: PLC0415
+
+        return LinkSecurity(
+            signing_key=load_key(self.signing_key) if self.signing_key else None,
+            setup_signing=self.setup_signing,
+            target_system=self.target_system,
+        )
 
 
 @dataclass(frozen=True)
@@ -724,6 +755,7 @@ class FlyCommand:
             self.law,
             connect or self.link.connect,
             self.link.heartbeat_wait_s,
+            self.link.link_security(),
         )
 
 
@@ -924,9 +956,11 @@ def fly_config(
     law: LawSettings,
     connect: str,
     discover_timeout_s: float,
+    security: LinkSecurity | None = None,
 ) -> FlyConfig:
     """The bridge's :class:`~vt_offboard.bridge.FlyConfig` from the typed settings."""
     from vt_offboard.bridge import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
+    from vt_offboard.mavlink.signing import LinkSecurity  # noqa: PLC0415
 
     return FlyConfig(
         connect=connect,
@@ -943,6 +977,7 @@ def fly_config(
         discover_timeout_s=discover_timeout_s,
         flight=flight.flight_config(law.preset),
         limits=limits.safety_limits(),
+        security=security if security is not None else LinkSecurity(),
     )
 
 

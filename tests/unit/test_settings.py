@@ -78,6 +78,9 @@ def _good(s: Setting) -> tuple[str | list[str] | None, Any, Any]:
         vals = [inside() + 0.25 * k for k in range(s.count)]
         return ",".join(map(repr, vals)), vals, tuple(vals)
     v = inside()
+    if s.kind == "int":
+        i = math.ceil(v)
+        return str(i), i, i
     return repr(v), v, v
 
 
@@ -118,6 +121,10 @@ def _bad(s: Setting) -> tuple[str, Any] | None:
     m = s.meta
     if s.kind == "choice":
         return "nonsense", "nonsense"
+    if s.kind == "int":
+        if m.high is None:
+            return None
+        return str(int(m.high) + 1), int(m.high) + 1
     if s.kind not in ("float", "floats"):
         return None
     if m.high is not None:
@@ -239,3 +246,21 @@ def test_law_settings_built_in_code_are_checked_too() -> None:
         LawSettings(k_theta=-1.0)
     with pytest.raises(ConfigError, match="--fence-xy must be in"):
         LimitsSettings(fence_xy=0.0)
+
+
+def test_link_security_comes_from_the_toml_link_table_as_from_the_options(tmp_path: Path) -> None:
+    key = bytes(range(1, 33))
+    key_file = tmp_path / "key.hex"
+    key_file.write_text(key.hex() + "\n")
+    key_file.chmod(0o600)
+    toml = {"link": {"signing_key": str(key_file), "setup_signing": True, "target_system": 7}}
+    by_toml = from_sources(FlyCommand, {}, toml).fly_config().security
+    argv = ["fly", f"--signing-key={key_file}", "--setup-signing", "--target-system=7"]
+    by_cli = from_namespace(_parser().parse_args(argv)).fly_config().security  # type: ignore[union-attr]
+    for sec in (by_toml, by_cli):
+        assert (sec.signing_key, sec.setup_signing, sec.target_system) == (key, True, 7)
+    assert key.hex() not in repr(by_toml)  # the key never shows in a repr
+    with pytest.raises(ConfigError, match="--setup-signing needs --signing-key"):
+        from_sources(FlyCommand, {}, {"link": {"setup_signing": True}}).fly_config()
+    with pytest.raises(ConfigError, match="--target-system must be in"):
+        from_sources(FlyCommand, {}, {"target_system": 256})
