@@ -84,10 +84,16 @@ class TimedBridge(Bridge):
     close_s: float = 0.0
     log_s: list[float]
 
-    def _log(self, *args: Any, **kw: Any) -> None:
-        t0 = time.perf_counter()
-        super()._log(*args, **kw)
-        self.log_s.append(time.perf_counter() - t0)
+    def time_the_log(self) -> None:
+        """Book each :meth:`FlightRecorder.record` (the row built and queued) in ``log_s``."""
+        record = self.recorder.record
+
+        def timed(*args: Any, **kw: Any) -> None:
+            t0 = time.perf_counter()
+            record(*args, **kw)
+            self.log_s.append(time.perf_counter() - t0)
+
+        self.recorder.record = timed  # type: ignore[method-assign]
 
     def _cycle(self, now: float, recv_wall: float) -> None:
         self.udp.flying = self.phase == "flying"
@@ -135,6 +141,7 @@ def main(minutes: float = 10.0, rate_hz: float = 100.0, log: bool = True) -> Non
         )
         bridge = TimedBridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build(), link=link)
         bridge.cycle_s, bridge.log_s, bridge.udp = [], [], udp
+        bridge.time_the_log()
         t0 = time.perf_counter()
         rep = bridge.run()
         wall = time.perf_counter() - t0

@@ -71,8 +71,8 @@ class Monitor(threading.Thread):
                     t_s,
                     time.monotonic(),
                     rss_mb(),
-                    b.report.cycles,
-                    len(b._latencies),
+                    b.recorder.cycles,
+                    len(b.recorder.latencies_s),
                     dir_bytes(self.log_dir),
                 )
             )
@@ -110,7 +110,7 @@ def main(minutes: float = 30.0, signed: bool = True) -> None:
         mon.stop.set()
         mon.join()
         link.close()
-        latencies = np.asarray(bridge._latencies) * 1e3
+        latencies = np.asarray(bridge.recorder.latencies_s) * 1e3
         log_mb = Path(rep.log_path).stat().st_size / 1e6
         tlog_mb = (Path(tmp) / "link.tlog").stat().st_size / 1e6
         mock_refused = dict(mock.endpoint.link.refused)

@@ -10,8 +10,6 @@ each cycle whether the law may run; a stale or invalid state never produces a se
 
 from __future__ import annotations
 
-import array
-import contextlib
 import logging
 import math
 import time
@@ -19,7 +17,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.control import VectorThrustController
@@ -30,14 +27,8 @@ from vt_offboard.errors import (
     FlightRefused,
     LinkTimeout,
 )
-from vt_offboard.flight import Cycle, FlightConfig, FlightLaw, elapsed_s
-from vt_offboard.flightlog import (
-    CHUNK_DIR_NAME,
-    FlightLogWriter,
-    LogDirError,
-    estimate_log_bytes,
-    prepare_log_dir,
-)
+from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
+from vt_offboard.flightlog import LogDirError
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
@@ -45,6 +36,7 @@ from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.pilot import AttitudeTarget, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
+from vt_offboard.recorder import FlightRecorder, FlightReport
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Trajectory
 
@@ -93,36 +85,11 @@ class FlyConfig:
             raise ConfigError(f"--hover-thrust must be in (0.05, 0.95), got {self.hover_thrust}")
 
 
-@dataclass
-class FlightReport:
-    """What happened: why the flight ended, and the figures."""
-
-    outcome: str = ""
-    reason: str = ""
-    autopilot: str = ""
-    cycles: int = 0
-    fallback_cycles: int = 0
-    flight_time_s: float = 0.0
-    output_rate_hz: float = 0.0
-    latency_p50_ms: float = math.nan
-    latency_p99_ms: float = math.nan
-    rms_error_m: float = math.nan
-    rms_error_last_5s_m: float = math.nan
-    hover_thrust: float = math.nan
-    log_path: str = ""
-    tlog_path: str = ""
-    link_counters: dict[str, int] = field(default_factory=dict)
-    rejected_samples: dict[str, int] = field(default_factory=dict)
-    #: what the logs lost, one line each (a full disk, a writer behind); empty when whole
-    log_problems: list[str] = field(default_factory=list)
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly."""
-        return asdict(self)
-
-
 class Bridge:
-    """One flight of the law through one autopilot."""
+    """One flight of the law through one autopilot: the session's sequence (discover, streams,
+    parameters, checks, pre-stream, mode and arming, the loop, the hand-over) and the sending.
+    Each cycle's decision is the :class:`~vt_offboard.pilot.Pilot`'s; the log and the report's
+    figures are the :class:`~vt_offboard.recorder.FlightRecorder`'s."""
 
     def __init__(
         self,
@@ -141,20 +108,16 @@ class Bridge:
         self.session: Session | None = None
         self.law: FlightLaw | None = None
         self.supervisor = Supervisor(config.limits)
-        self.logw: FlightLogWriter | None = None
+        flight_s = config.duration_s + config.flight.takeoff_s + 120.0  # + set-up, landing
+        self.recorder = FlightRecorder(config.log_dir, config.rate_hz, flight_s)
         self.phase = "idle"
         self._next_out_ap = -math.inf
-        # 8 bytes a cycle each, not a float object's 32 (the 30-minute soak: bench_soak.py)
-        self._latencies = array.array("d")
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
         self._handed_over = False
         self.route: RouteSummary | None = None
         self._t_fly_end: float | None = None
-        self._log_dir: Path | None = None  # picked and checked once: _log_dir_ready()
-        self._errors = array.array("d")
-        self._err_t = array.array("d")
         self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self.stop_requested = False
@@ -205,7 +168,7 @@ class Bridge:
         transport = open_transport(self.cfg.connect)  # ConfigError / LinkError name the link
         tlog = None
         try:
-            log_dir = self._log_dir_ready()
+            log_dir = self.recorder.log_dir()
             if log_dir is not None:
                 tlog = log_dir / "flight.tlog"
                 self.report.tlog_path = str(tlog)
@@ -341,22 +304,7 @@ class Bridge:
             f"{self.cfg.position_timeout_s:g} s"
         )
 
-    def _log_dir_ready(self) -> Path | None:
-        """The flight's log directory, picked, claimed and checked (writable, room for the whole
-        flight) once, before the link opens: ``--log DIR``, or ``DIR-2``, … when DIR already
-        holds a flight (:func:`~vt_offboard.flightlog.prepare_log_dir`). LogDirError: exit 2."""
-        if self.cfg.log_dir is None:
-            return None
-        if self._log_dir is None:
-            seconds = self.cfg.duration_s + self.cfg.flight.takeoff_s + 120.0  # + set-up, landing
-            need = estimate_log_bytes(self.cfg.rate_hz, seconds)
-            self._log_dir = prepare_log_dir(self.cfg.log_dir, need)
-        return self._log_dir
-
     def _open_log(self, kind: str) -> None:
-        log_dir = self._log_dir_ready()
-        if log_dir is None:
-            return
         meta = {
             "source": "fly",
             "autopilot": kind,
@@ -366,8 +314,7 @@ class Bridge:
             "limits": asdict(self.cfg.limits),
             **self.meta,
         }
-        self.logw = FlightLogWriter(log_dir / "flight.npz", meta)  # rows go to a writer thread
-        self.report.log_path = str(self.logw.path)
+        self.report.log_path = self.recorder.open(meta)
 
     def _start_flight(self, s: Session) -> None:
         assert s.telem is not None
@@ -377,8 +324,7 @@ class Bridge:
         anchor = self.law.start(now, e.position_ned, e.q_wxyz)
         self.supervisor.arm_fence(e.position_ned)
         self._t_fly0 = now
-        if self.logw:
-            self.logw.meta["anchor"] = asdict(anchor)
+        self.recorder.note_anchor(anchor)
         self.phase = "flying"
         log.info(
             "trajectory started at autopilot time %.3f s, anchored at %s, yaw %.1f°",
@@ -564,7 +510,7 @@ class Bridge:
         )
 
     def _cycle(self, now: float, recv_wall: float) -> None:
-        """One decision (:meth:`Pilot.decide`), sent; a LAND ends the flight."""
+        """One decision (:meth:`Pilot.decide`), sent and recorded; a LAND ends the flight."""
         s = self.session
         assert s is not None
         assert s.telem is not None
@@ -573,82 +519,13 @@ class Bridge:
         d = self.pilot.decide(e, now, s.landed_state)
         if d.command is not None:
             self._send(d.command)
-        if d.action is Action.FALLBACK:
-            self.report.fallback_cycles += 1
-            if self.report.fallback_cycles == 1 or self.report.fallback_cycles % 50 == 0:
-                log.warning("fallback (level, hover thrust): %s", d.reason)
-        elif d.action is Action.LAND:
+        if d.action is Action.LAND:
             log.error("abort: %s", d.reason)
             self._abort = d.reason
             self.phase = "ending"
         sent = time.monotonic()
-        self._latencies.append(sent - recv_wall)
-        self.report.cycles += 1
-        cyc = d.cycle
-        if cyc is not None:
-            self._errors.append(float(np.linalg.norm(cyc.p)))
-            self._err_t.append(cyc.t_traj_s)
-        self._log(now, sent, recv_wall, e, cyc, d.action, s)
-
-    def _log(
-        self,
-        now: float,
-        sent: float,
-        recv_wall: float,
-        e: Any,
-        cyc: Cycle | None,
-        action: Action,
-        s: Session,
-    ) -> None:
-        if self.logw is None:
-            return
-        hb = s.telem.heartbeat if s.telem else None
-        row: dict[str, Any] = {
-            "t_s": now,
-            "t_traj_s": now - (self._t_fly0 or now) - self.law_takeoff_s,
-            "wall_s": sent,
-            "latency_s": sent - recv_wall,
-            "x_ned": e.position_ned[0],
-            "y_ned": e.position_ned[1],
-            "z_ned": e.position_ned[2],
-            "vx_ned": e.velocity_ned[0],
-            "vy_ned": e.velocity_ned[1],
-            "vz_ned": e.velocity_ned[2],
-            "qw": e.q_wxyz[0],
-            "qx": e.q_wxyz[1],
-            "qy": e.q_wxyz[2],
-            "qz": e.q_wxyz[3],
-            "rollspeed": e.rates_frd[0],
-            "pitchspeed": e.rates_frd[1],
-            "yawspeed": e.rates_frd[2],
-            "action": {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2}[action],
-            "armed": float(hb.armed) if hb else math.nan,
-            "custom_mode": float(hb.custom_mode) if hb else math.nan,
-        }
-        if cyc is not None:
-            o = cyc.law
-            row.update(
-                p=cyc.p,
-                v=cyc.v,
-                n=cyc.n,
-                omega=cyc.omega,
-                g=cyc.g,
-                g_dot=cyc.g_dot,
-                g_ddot=cyc.g_ddot,
-                T=o.thrust,
-                omega_cl=o.omega_cl,
-                tau=o.tau,
-                V=o.V,
-                W=o.W,
-                xi=o.xi,
-                p_ref=cyc.p_ref_enu,
-                pos=cyc.position_enu,
-                thrust_norm=cyc.thrust_norm,
-                rate_cmd=cyc.rates_frd,
-                yaw_rate_up=cyc.yaw_rate_up,
-                hover_thrust=cyc.hover_thrust,
-            )
-        self.logw.append(row)
+        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        self.recorder.record(now, sent, recv_wall, e, d, s.telem.heartbeat, t_traj)
 
     # -- the report -----------------------------------------------------------------------------
     def _finish_report(self) -> None:
@@ -658,41 +535,8 @@ class Bridge:
             r.link_counters = dict(s.link.counters)
             if s.telem is not None:
                 r.rejected_samples = dict(s.telem.rejected)
-        if self._latencies:
-            lat = np.array(self._latencies) * 1000
-            r.latency_p50_ms = float(np.percentile(lat, 50))
-            r.latency_p99_ms = float(np.percentile(lat, 99))
         if self._t_fly0 is not None and self._t_fly_end is not None:
             r.flight_time_s = float(self._t_fly_end - self._t_fly0)
-            r.output_rate_hz = r.cycles / max(r.flight_time_s, 1e-9)
-        if self._errors:
-            err, t = np.array(self._errors), np.array(self._err_t)
-            on_route = t >= 0
-            r.rms_error_m = (
-                float(np.sqrt(np.mean(err[on_route] ** 2))) if on_route.any() else math.nan
-            )
-            last = t >= t[-1] - 5.0 - 1e-6  # slack: t in floating point
-            r.rms_error_last_5s_m = float(np.sqrt(np.mean(err[last] ** 2)))
         if self.law is not None:
             r.hover_thrust = self.law.hover
-        tl = s.link.tlog_stats() if s is not None else {}
-        if tl and (tl["write_errors"] or tl["dropped"]):
-            r.log_problems.append(
-                f"tlog: {tl['lost']} frames lost to write errors ({tl['last_error']}), "
-                f"{tl['dropped']} dropped (writer behind)"
-            )
-        if self.logw is not None:
-            self.logw.meta["report"] = {
-                k: v for k, v in r.as_dict().items() if k not in ("link_counters",)
-            }
-            self.logw.meta["link_counters"] = dict(r.link_counters)  # signing drops among them
-            r.log_path = str(self.logw.close())  # joins the writer, exports flight.npz
-            w = self.logw
-            if w.dropped_rows or w.lost_rows or w.write_errors:
-                r.log_problems.append(
-                    f"flight log: {w.lost_rows} rows lost to write errors ({w.last_error}), "
-                    f"{w.dropped_rows} dropped (writer behind)"
-                )
-        elif self._log_dir is not None:  # a failed start: only its .tlog stays, as a record
-            with contextlib.suppress(OSError):
-                (self._log_dir / CHUNK_DIR_NAME).rmdir()
+        self.recorder.finish(r, s.link.tlog_stats() if s is not None else {})

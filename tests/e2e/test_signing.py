@@ -335,7 +335,7 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
                     seen["views"].add(hb.custom_mode if hb else None)
                 sock.close()
                 # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-                _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
+                _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
             except AssertionError as exc:
                 failures.append(str(exc))
             finally:

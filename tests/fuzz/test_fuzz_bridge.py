@@ -92,7 +92,7 @@ def _fuzz_flight(
             _wait(lambda: received() >= n, "the bridge to read the last")
             sent["rejected_before"] = before
             # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-            _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
+            _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
             bridge.stop_requested = True
         except AssertionError as exc:
             failures.append(str(exc))

@@ -104,7 +104,7 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
                 _wait(lambda: fuzzed() - base >= N, "the mock to read the last")
                 received0.append(Counter(mock.endpoint.received))
                 # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-                _wait(lambda: bridge.report.cycles >= 1000, "5 s of the route", 120.0)
+                _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
             except AssertionError as exc:
                 failures.append(str(exc))
             finally:

@@ -1,0 +1,228 @@
+"""What a flight leaves behind: its columnar log and the figures of its report.
+
+:class:`FlightRecorder` owns everything the bridge used to keep on the side of flying: the log
+directory (picked and checked before the link opens), the flight log writer (one row a cycle,
+on its own thread), the per-cycle statistics (latency, tracking error, fallbacks) and, at the
+end, the report's figures and what each log lost. The bridge calls :meth:`record` once a cycle
+and :meth:`finish` once; it keeps only the session's sequence and the sending.
+
+Frames and units: rows are in MAVLink's NED / FRD for the telemetry (``x_ned`` … ``yawspeed``,
+m, m/s, rad/s) and in the paper's z-up frame for the law (``p`` … ``tau``); times in seconds of
+the autopilot's clock (``t_s``) or of the local monotonic clock (``wall_s``, ``latency_s``).
+"""
+
+from __future__ import annotations
+
+import array
+import contextlib
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from vt_offboard.flightlog import (
+    CHUNK_DIR_NAME,
+    FlightLogWriter,
+    estimate_log_bytes,
+    prepare_log_dir,
+)
+from vt_offboard.pilot import Decision
+from vt_offboard.supervisor import Action
+
+if TYPE_CHECKING:
+    from vt_offboard.flight import Anchor
+
+log = logging.getLogger("vt_offboard.bridge")
+
+
+@dataclass
+class FlightReport:
+    """What happened: why the flight ended, and the figures."""
+
+    outcome: str = ""
+    reason: str = ""
+    autopilot: str = ""
+    cycles: int = 0
+    fallback_cycles: int = 0
+    flight_time_s: float = 0.0
+    output_rate_hz: float = 0.0
+    latency_p50_ms: float = math.nan
+    latency_p99_ms: float = math.nan
+    rms_error_m: float = math.nan
+    rms_error_last_5s_m: float = math.nan
+    hover_thrust: float = math.nan
+    log_path: str = ""
+    tlog_path: str = ""
+    link_counters: dict[str, int] = field(default_factory=dict)
+    rejected_samples: dict[str, int] = field(default_factory=dict)
+    #: what the logs lost, one line each (a full disk, a writer behind); empty when whole
+    log_problems: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly."""
+        return asdict(self)
+
+
+#: the flight log's ``action`` column
+ACTION_CODES = {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2}
+
+
+class FlightRecorder:
+    """The flight log and the report's per-cycle figures of one flight.
+
+    ``log_dir`` None: no log files (the figures are still kept); ``rate_hz`` and ``flight_s``
+    size the space check of the log directory (the whole flight, with set-up and landing)."""
+
+    def __init__(self, log_dir: Path | None, rate_hz: float, flight_s: float) -> None:
+        self._asked_dir = log_dir
+        self._need_bytes = estimate_log_bytes(rate_hz, flight_s)
+        self._dir: Path | None = None
+        self.writer: FlightLogWriter | None = None
+        # 8 bytes a cycle each, not a float object's 32 (the 30-minute soak: bench_soak.py)
+        self.latencies_s = array.array("d")
+        self._errors_m = array.array("d")
+        self._err_t_s = array.array("d")
+        self.cycles = 0
+        self.fallback_cycles = 0
+
+    def log_dir(self) -> Path | None:
+        """The flight's log directory, picked, claimed and checked (writable, room for the whole
+        flight) once, before the link opens: ``--log DIR``, or ``DIR-2``, … when DIR already
+        holds a flight (:func:`~vt_offboard.flightlog.prepare_log_dir`). LogDirError: exit 2."""
+        if self._asked_dir is None:
+            return None
+        if self._dir is None:
+            self._dir = prepare_log_dir(self._asked_dir, self._need_bytes)
+        return self._dir
+
+    def open(self, meta: dict[str, Any]) -> str:
+        """Start the flight log (``flight.npz`` in :meth:`log_dir`) with ``meta``; its path, or
+        ``""`` without a log directory."""
+        d = self.log_dir()
+        if d is None:
+            return ""
+        self.writer = FlightLogWriter(d / "flight.npz", meta)  # rows go to a writer thread
+        return str(self.writer.path)
+
+    def note_anchor(self, anchor: Anchor) -> None:
+        """Where the route was anchored: the log's metadata (replay rebuilds it from there)."""
+        if self.writer is not None:
+            self.writer.meta["anchor"] = asdict(anchor)
+
+    def record(
+        self,
+        now: float,
+        sent: float,
+        recv_wall: float,
+        est: Any,
+        decision: Decision,
+        hb: Any,
+        t_traj_s: float,
+    ) -> None:
+        """One cycle: its figures, a warning on fallbacks (the first, then every 50th), a row.
+
+        ``now`` the cycle's autopilot time (s), ``sent``/``recv_wall`` the local monotonic times
+        of the setpoint and of the sample it answers, ``est`` the estimate decided on, ``hb`` the
+        last HEARTBEAT (or None), ``t_traj_s`` the time on the route."""
+        self.cycles += 1
+        if decision.action is Action.FALLBACK:
+            self.fallback_cycles += 1
+            if self.fallback_cycles == 1 or self.fallback_cycles % 50 == 0:
+                log.warning("fallback (level, hover thrust): %s", decision.reason)
+        self.latencies_s.append(sent - recv_wall)
+        cyc = decision.cycle
+        if cyc is not None:
+            p = cyc.p
+            self._errors_m.append(math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]))
+            self._err_t_s.append(cyc.t_traj_s)
+        if self.writer is None:
+            return
+        pos, vel, q, w = est.position_ned, est.velocity_ned, est.q_wxyz, est.rates_frd
+        row: dict[str, Any] = {
+            "t_s": now,
+            "t_traj_s": t_traj_s,
+            "wall_s": sent,
+            "latency_s": sent - recv_wall,
+            "x_ned": pos[0],
+            "y_ned": pos[1],
+            "z_ned": pos[2],
+            "vx_ned": vel[0],
+            "vy_ned": vel[1],
+            "vz_ned": vel[2],
+            "qw": q[0],
+            "qx": q[1],
+            "qy": q[2],
+            "qz": q[3],
+            "rollspeed": w[0],
+            "pitchspeed": w[1],
+            "yawspeed": w[2],
+            "action": ACTION_CODES[decision.action],
+            "armed": float(hb.armed) if hb else math.nan,
+            "custom_mode": float(hb.custom_mode) if hb else math.nan,
+        }
+        if cyc is not None:
+            o = cyc.law
+            row.update(
+                p=cyc.p,
+                v=cyc.v,
+                n=cyc.n,
+                omega=cyc.omega,
+                g=cyc.g,
+                g_dot=cyc.g_dot,
+                g_ddot=cyc.g_ddot,
+                T=o.thrust,
+                omega_cl=o.omega_cl,
+                tau=o.tau,
+                V=o.V,
+                W=o.W,
+                xi=o.xi,
+                p_ref=cyc.p_ref_enu,
+                pos=cyc.position_enu,
+                thrust_norm=cyc.thrust_norm,
+                rate_cmd=cyc.rates_frd,
+                yaw_rate_up=cyc.yaw_rate_up,
+                hover_thrust=cyc.hover_thrust,
+            )
+        self.writer.append(row)
+
+    def finish(self, r: FlightReport, tlog_stats: dict[str, Any]) -> None:
+        """The report's figures (cycles, latency percentiles, tracking error RMS on the route and
+        over its last 5 s), what the logs lost; then the flight log closed (``r`` is stored in its
+        metadata first, with the link counters already in ``r``)."""
+        r.cycles, r.fallback_cycles = self.cycles, self.fallback_cycles
+        if r.flight_time_s > 0:
+            r.output_rate_hz = r.cycles / r.flight_time_s
+        if self.latencies_s:
+            lat = np.asarray(self.latencies_s) * 1000
+            r.latency_p50_ms = float(np.percentile(lat, 50))
+            r.latency_p99_ms = float(np.percentile(lat, 99))
+        if self._errors_m:
+            err, t = np.asarray(self._errors_m), np.asarray(self._err_t_s)
+            on_route = t >= 0
+            r.rms_error_m = (
+                float(np.sqrt(np.mean(err[on_route] ** 2))) if on_route.any() else math.nan
+            )
+            last = t >= t[-1] - 5.0 - 1e-6  # slack: t in floating point
+            r.rms_error_last_5s_m = float(np.sqrt(np.mean(err[last] ** 2)))
+        tl = tlog_stats
+        if tl and (tl["write_errors"] or tl["dropped"]):
+            r.log_problems.append(
+                f"tlog: {tl['lost']} frames lost to write errors ({tl['last_error']}), "
+                f"{tl['dropped']} dropped (writer behind)"
+            )
+        w = self.writer
+        if w is not None:
+            w.meta["report"] = {k: v for k, v in r.as_dict().items() if k not in ("link_counters",)}
+            w.meta["link_counters"] = dict(r.link_counters)  # signing drops among them
+            r.log_path = str(w.close())  # joins the writer, exports flight.npz
+            if w.dropped_rows or w.lost_rows or w.write_errors:
+                r.log_problems.append(
+                    f"flight log: {w.lost_rows} rows lost to write errors ({w.last_error}), "
+                    f"{w.dropped_rows} dropped (writer behind)"
+                )
+        elif self._dir is not None:  # a failed start: only its .tlog stays, as a record
+            with contextlib.suppress(OSError):
+                (self._dir / CHUNK_DIR_NAME).rmdir()
