@@ -11,9 +11,6 @@ here depends on the machine's speed; every wait has a deadline.
 from __future__ import annotations
 
 import socket
-import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.autopilot import Behaviour, Flavour
 from sitl_mock.mock import SitlMock
 from sitl_mock.process import MockProcess
+from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import fly, mock_config, replace
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
@@ -159,7 +157,7 @@ def test_setup_signing_hands_the_key_to_an_ardupilot_mock(
         before = link.refused["COMMAND_LONG"]
         rogue = _codec(255, 190)
         _send([rogue.command_long_encode(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0).pack(rogue)], mock)
-        _wait(lambda: link.refused["COMMAND_LONG"] > before, "the unsigned command")
+        wait_for(lambda: link.refused["COMMAND_LONG"] > before, "the unsigned command")
     out = capsys.readouterr()
     assert KEY.hex() not in out.out + out.err
 
@@ -189,13 +187,6 @@ def _send(frames: list[bytes], mock: SitlMock) -> None:
             sock.sendto(f, mock.address)
     finally:
         sock.close()
-
-
-def _wait(cond: Callable[[], bool], what: str, timeout_s: float = 10.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < end, f"timed out waiting for {what}"
-        time.sleep(0.01)
 
 
 class RecordingUdpOut(UdpOut):
@@ -293,7 +284,6 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
         )
         bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
         seen: dict[str, Any] = {"modes": set(), "armed": set(), "views": set(), "sent": [0, 0]}
-        failures: list[str] = []
 
         def refused_by_mock() -> int:
             c = mlink.counters
@@ -304,52 +294,41 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
             return c["rx_unsigned"] + c["rx_bad_signature"] + c["rx_replayed"]
 
         def attack() -> None:
+            sniffed = []
+            while len(sniffed) < 200:
+                sniffed.append(sniffer.recv(65535))
+            assert bridge.session is not None and bridge.session.telem is not None
+            # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
+            seen["rejected_before"] = dict(bridge.session.telem.rejected)
+            at_mock = _attacks_on_the_mock(udp.sent[:2000])
+            at_bridge = _attacks_on_the_bridge(sniffed)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             try:
-                _wait(lambda: bridge.phase == "flying", "the flight", 60.0)
-                sniffed = []
-                while len(sniffed) < 200:
-                    sniffed.append(sniffer.recv(65535))
-                assert bridge.session is not None and bridge.session.telem is not None
-                # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
-                seen["rejected_before"] = dict(bridge.session.telem.rejected)
-                at_mock = _attacks_on_the_mock(udp.sent[:2000])
-                at_bridge = _attacks_on_the_bridge(sniffed)
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 for i in range(0, INJECTED, 50):
-                    if bridge.phase != "flying":
-                        failures.append(f"the flight ended after {i} injected datagrams")
-                        break
+                    still_flying(bridge, f"{i} injected datagrams")
                     for f in at_mock[i : i + 50]:
                         sock.sendto(f, (host, port))
                     for f in at_bridge[i : i + 50]:
                         sock.sendto(f, bridge_addr)
                     seen["sent"] = [i + 50, i + 50]
                     # flow control: never more than 200 in flight, so none is lost in a buffer
-                    _wait(lambda i=i: refused_by_mock() >= i - 150, "the mock's refusals")
-                    _wait(lambda i=i: dropped_by_bridge() >= i - 150, "the bridge's drops")
+                    wait_for(lambda i=i: refused_by_mock() >= i - 150, "the mock's refusals")
+                    wait_for(lambda i=i: dropped_by_bridge() >= i - 150, "the bridge's drops")
                     with mock.lock:
                         seen["modes"].add(mock.autopilot.mode.behaviour)
                         seen["armed"].add(mock.autopilot.armed)
                     assert bridge.session is not None and bridge.session.telem is not None
                     hb = bridge.session.telem.heartbeat
                     seen["views"].add(hb.custom_mode if hb else None)
-                sock.close()
-                # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-                _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
-            except AssertionError as exc:
-                failures.append(str(exc))
             finally:
-                bridge.stop_requested = True
+                sock.close()
 
-        th = threading.Thread(target=attack, daemon=True)
-        th.start()
         try:
-            rep = bridge.run()
+            rep, failures = fly_under_attack(bridge, attack, join_s=30.0)
         finally:
-            th.join(timeout=30.0)
             link.close()
             sniffer.close()
-        _wait(lambda: refused_by_mock() >= INJECTED, "the mock's last refusals")
+        wait_for(lambda: refused_by_mock() >= INJECTED, "the mock's last refusals")
         with mock.lock:
             loss_t_after = mock.autopilot.params["COM_OF_LOSS_T"]
         refused = dict(mlink.refused)

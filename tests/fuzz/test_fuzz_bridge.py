@@ -15,8 +15,6 @@ Lockstep: the outcome does not depend on the machine's speed; every wait has a d
 from __future__ import annotations
 
 import socket
-import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from sitl_mock.mock import SitlMock
+from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import mock_config, replace
 from tests.fuzz.mutate import REFUSED_SAMPLES, SAME_ADDRESS_KINDS, datagrams
 from vt_offboard.bridge import Bridge, FlyConfig
@@ -34,13 +33,6 @@ from vt_offboard.trajectory import paper_trajectory
 pytestmark = pytest.mark.e2e
 PX4_OFFBOARD = 6 << 16
 IN_FLIGHT = 200  # datagrams the fuzzer may have ahead of the bridge (none lost in a buffer)
-
-
-def _wait(cond: Callable[[], bool], what: str, timeout_s: float = 30.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < end, f"timed out waiting for {what}"
-        time.sleep(0.002)
 
 
 def _fuzz_flight(
@@ -60,50 +52,35 @@ def _fuzz_flight(
     bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
     sent: Counter[str] = Counter()
     sent["rejected_before"] = 0  # see below: the telemetry's refusals before the fuzzer began
-    failures: list[str] = []
     views: set[tuple[int, bool]] = set()
 
     def fuzz() -> None:
-        try:
-            _wait(lambda: bridge.phase == "flying", "the flight", 60.0)
+        def armed_seen() -> bool:  # the autopilot's first HEARTBEAT since it armed
+            hb = bridge.session and bridge.session.telem and bridge.session.telem.heartbeat
+            return bool(hb and hb.armed)
 
-            def armed_seen() -> bool:  # the autopilot's first HEARTBEAT since it armed
-                hb = bridge.session and bridge.session.telem and bridge.session.telem.heartbeat
-                return bool(hb and hb.armed)
+        wait_for(armed_seen, "the armed HEARTBEAT")
+        telem = bridge.session.telem  # type: ignore[union-attr]
+        assert telem is not None
+        # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
+        before = sum(telem.rejected.values())
+        gen = datagrams(n, seed=7, kinds=kinds) if kinds else datagrams(n, seed=7)
+        for i, (kind, data) in enumerate(gen):
+            if i % 50 == 0:
+                still_flying(bridge, f"{i} datagrams")
+                wait_for(lambda i=i: received() >= i - IN_FLIGHT, "the bridge to read")
+                assert bridge.session is not None and bridge.session.telem is not None
+                hb = bridge.session.telem.heartbeat
+                if hb is not None:
+                    views.add((hb.custom_mode, hb.armed))
+            send(data)
+            sent[kind] += 1
+        wait_for(lambda: received() >= n, "the bridge to read the last")
+        sent["rejected_before"] = before
 
-            _wait(armed_seen, "the armed HEARTBEAT")
-            telem = bridge.session.telem  # type: ignore[union-attr]
-            assert telem is not None
-            # the start-up may refuse one quaternion (its ATTITUDE came first; telemetry.py)
-            before = sum(telem.rejected.values())
-            gen = datagrams(n, seed=7, kinds=kinds) if kinds else datagrams(n, seed=7)
-            for i, (kind, data) in enumerate(gen):
-                if i % 50 == 0:
-                    if bridge.phase != "flying":
-                        failures.append(f"the flight ended after {i} datagrams")
-                        return
-                    _wait(lambda i=i: received() >= i - IN_FLIGHT, "the bridge to read")
-                    assert bridge.session is not None and bridge.session.telem is not None
-                    hb = bridge.session.telem.heartbeat
-                    if hb is not None:
-                        views.add((hb.custom_mode, hb.armed))
-                send(data)
-                sent[kind] += 1
-            _wait(lambda: received() >= n, "the bridge to read the last")
-            sent["rejected_before"] = before
-            # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-            _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
-            bridge.stop_requested = True
-        except AssertionError as exc:
-            failures.append(str(exc))
-            bridge.stop_requested = True
-
-    th = threading.Thread(target=fuzz, daemon=True)
-    th.start()
     try:
-        rep = bridge.run()
+        rep, failures = fly_under_attack(bridge, fuzz)
     finally:
-        th.join(timeout=60.0)
         link.close()
     return bridge, rep, sent, failures, views
 

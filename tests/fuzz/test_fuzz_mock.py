@@ -7,10 +7,8 @@ the flight are as without the fuzzer. Every wait has a deadline."""
 from __future__ import annotations
 
 import socket
-import threading
 import time
 from collections import Counter
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import Behaviour
 from sitl_mock.mock import SitlMock
+from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import mock_config
 from tests.fuzz.mutate import command_frames, datagrams
 from vt_offboard.bridge import Bridge, FlyConfig
@@ -30,13 +29,6 @@ pytestmark = pytest.mark.e2e
 KEY = bytes(range(3, 35))
 N = 100_000
 IN_FLIGHT = 200
-
-
-def _wait(cond: Callable[[], bool], what: str, timeout_s: float = 30.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < end, f"timed out waiting for {what}"
-        time.sleep(0.002)
 
 
 def _bank() -> list[bytes]:
@@ -78,7 +70,6 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
             loss_t = mock.autopilot.params["COM_OF_LOSS_T"]
         sent: Counter[str] = Counter()
         seen: set[tuple[Behaviour, bool]] = set()
-        failures: list[str] = []
         received0: list[Counter[str]] = []
 
         def fuzzed() -> int:  # the fuzzer's datagrams the mock has read
@@ -87,36 +78,25 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
         def fuzz() -> None:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             try:
-                _wait(lambda: bridge.phase == "flying", "the flight", 60.0)
-                _wait(lambda: mock.autopilot.armed, "arming")
+                wait_for(lambda: mock.autopilot.armed, "arming")
                 received0.append(Counter(mock.endpoint.received))
                 base = fuzzed()
                 for i, (kind, data) in enumerate(datagrams(N, seed=11, bank=_bank())):
                     if i % 50 == 0:
-                        if bridge.phase != "flying":
-                            failures.append(f"the flight ended after {i} datagrams")
-                            return
-                        _wait(lambda i=i: fuzzed() - base >= i - IN_FLIGHT, "the mock to read")
+                        still_flying(bridge, f"{i} datagrams")
+                        wait_for(lambda i=i: fuzzed() - base >= i - IN_FLIGHT, "the mock to read")
                         with mock.lock:
                             seen.add((mock.autopilot.mode.behaviour, mock.autopilot.armed))
                     sock.sendto(data, (host, port))
                     sent[kind] += 1
-                _wait(lambda: fuzzed() - base >= N, "the mock to read the last")
+                wait_for(lambda: fuzzed() - base >= N, "the mock to read the last")
                 received0.append(Counter(mock.endpoint.received))
-                # and at least 5 s of the route after the 5 s take-off (1000 cycles at 100 Hz)
-                _wait(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
-            except AssertionError as exc:
-                failures.append(str(exc))
             finally:
                 sock.close()
-                bridge.stop_requested = True
 
-        th = threading.Thread(target=fuzz, daemon=True)
-        th.start()
         try:
-            rep = bridge.run()
+            rep, failures = fly_under_attack(bridge, fuzz)
         finally:
-            th.join(timeout=60.0)
             link.close()
         c = Counter(mlink.counters)
         with mock.lock:
@@ -151,9 +131,9 @@ def test_100k_datagrams_at_an_idle_unsigned_mock(tmp_path: Path) -> None:
         try:
             for i, (_kind, data) in enumerate(datagrams(N, seed=5, bank=command_frames(plain))):
                 if i % 50 == 0:
-                    _wait(lambda i=i: mlink.counters["rx_packets"] >= i - IN_FLIGHT, "the mock")
+                    wait_for(lambda i=i: mlink.counters["rx_packets"] >= i - IN_FLIGHT, "the mock")
                 sock.sendto(data, mock.address)
-            _wait(lambda: mlink.counters["rx_packets"] >= N, "the mock to read the last")
+            wait_for(lambda: mlink.counters["rx_packets"] >= N, "the mock to read the last")
             crashes = mock.endpoint.counters["crashes"]
             handled = sum(mock.endpoint.received.values())
             req = plain.param_request_read_encode(1, 1, b"MPC_THR_HOVER", -1).pack(plain)
