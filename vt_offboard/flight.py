@@ -41,6 +41,7 @@ from vt_offboard.frames import (
     floats3,
     ned_to_enu_floats,
     paper_attitude_floats,
+    paper_state_floats,
 )
 from vt_offboard.trajectory import Reference, ReferenceFloats, Trajectory, sample_floats
 
@@ -491,7 +492,12 @@ class FlightLaw:
 
     def _reference_after(self, t_rel_s: float, a: Anchor) -> ReferenceFloats:
         """The reference ``t_rel_s`` after the anchor ``a``, in the world (floats)."""
-        p, v, acc, j, sn = self._start.sample_floats(t_rel_s)
+        st = self._start
+        t = t_rel_s - st.T1
+        if t >= st.T2 and t_rel_s >= st.T1:  # on the route: StartSegment.sample_floats' last case
+            p, v, acc, j, sn = st._route_floats(st.sigma_end + (t - st.T2))
+        else:
+            p, v, acc, j, sn = st.sample_floats(t_rel_s)
         c, s = self._cos_sin
         ox, oy, oz = a.origin_enu
         return (
@@ -521,9 +527,9 @@ class FlightLaw:
         cfg = self.cfg
         t_rel = elapsed_s(t_s, anchor.t0_s)
         r_p, r_v, r_a, r_j, r_s = self._reference_after(t_rel, anchor)
-        n, omega, _, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)
-        pos = ned_to_enu_floats(position_ned)
-        vel = ned_to_enu_floats(velocity_ned)
+        pos, vel, n, omega, R, yaw = paper_state_floats(
+            position_ned, velocity_ned, q_wxyz, rates_frd
+        )
         g0 = self.ctrl.g
         # (conditional expressions, not min/max: a builtin call costs more than the comparison;
         # the same results, NaN included)
@@ -620,7 +626,9 @@ class FlightLaw:
         # frames.wrap_pi on a float, written out (it also takes arrays, at a cost per call)
         err = -((math.pi - (target - yaw)) % (2 * math.pi)) + math.pi
         r = self.cfg.yaw_gain * err + ff
-        return max(-self.cfg.max_yaw_rate, min(self.cfg.max_yaw_rate, r))
+        m = self.cfg.max_yaw_rate
+        x = r if r < m else m  # max(-m, min(m, r)) written out, the same for NaN
+        return x if x > -m else -m
 
     @property
     def hover(self) -> float:

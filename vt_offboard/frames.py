@@ -204,6 +204,18 @@ def paper_attitude_floats(
     )
 
 
+def paper_state_floats(
+    position_ned: ArrayLike, velocity_ned: ArrayLike, q_wxyz: ArrayLike, rates_frd: ArrayLike
+) -> tuple[Vec3, Vec3, Vec3, Vec3, Rows3, float]:
+    """One estimate in the paper's frame, as floats: ``(p, v, n, ω, R_enu_flu rows, yaw)``
+    (:func:`ned_to_enu_floats` of the position and the velocity, m and m/s, and
+    :func:`paper_attitude_floats`), in one call: the control cycle's whole way in."""
+    n, omega, _, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)
+    pn, pe, pd = floats3(position_ned)
+    vn, ve, vd = floats3(velocity_ned)
+    return (pe, pn, -pd), (ve, vn, -vd), n, omega, R, yaw
+
+
 def paper_attitude(q_wxyz: ArrayLike, rates_frd: ArrayLike) -> PaperAttitude:
     """``n = R e3`` and ``ω = Π(n) R Ω`` (Section V) of a MAVLink quaternion and FRD body rates."""
     n, omega, omega_world, R, yaw = paper_attitude_floats(q_wxyz, rates_frd)

@@ -12,6 +12,7 @@ from vt_offboard.frames import (
     enu_to_ned,
     ned_to_enu,
     paper_attitude,
+    paper_state_floats,
     q_wxyz_from_euler_ned,
     rotation_enu_flu,
     wrap_pi,
@@ -33,6 +34,21 @@ def test_position_north_east_down_maps_to_enu() -> None:
     np.testing.assert_allclose(enu_to_ned(ned_to_enu([1.0, 2.0, -3.0])), [1.0, 2.0, -3.0])
     batch = ned_to_enu(np.array([[0, 0, 1.0], [1, 0, 0]]))
     np.testing.assert_allclose(batch, [[0, 0, -1.0], [0, 1, 0]])
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_the_cycles_way_in_maps_every_sign(sign: int) -> None:
+    """Hand-worked: 1 m north, 2 m east, 3 m up, climbing at 0.5 m/s while moving east, rolled
+    right by A while facing north: ENU p = (2, 1, 3), v = (1, 0, 0.5), n toward east, yaw π/2,
+    and a roll rate about the body's forward axis (north) turns n about +y ENU (north)."""
+    q = q_wxyz_from_euler_ned(sign * A, 0, 0)
+    p, v, n, omega, _R, yaw = paper_state_floats(
+        np.array([1.0, 2.0, -3.0]), np.array([0.0, 1.0, -0.5]), q, np.array([sign * 0.3, 0, 0])
+    )
+    assert p == (2.0, 1.0, 3.0) and v == (1.0, 0.0, 0.5)
+    np.testing.assert_allclose(n, [sign * math.sin(A), 0, math.cos(A)], atol=1e-12)
+    assert yaw == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(omega, [0, sign * 0.3, 0], atol=1e-12)
 
 
 @pytest.mark.parametrize("sign", [1, -1])
