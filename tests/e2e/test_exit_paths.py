@@ -38,27 +38,32 @@ def _wait_for(cond: Any, timeout_s: float, what: str) -> None:
     raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
+def _fly_argv(mock: SitlMock, log_dir: Path, duration_s: float) -> list[str]:
+    """``vt-offboard fly`` of a hover in lockstep against ``mock``, logging to ``log_dir``."""
+    host, port = mock.address
+    return [
+        sys.executable,
+        "-m",
+        "vt_offboard.cli",
+        "fly",
+        "--connect",
+        f"udpout:{host}:{port}",
+        "--arm",
+        "--trajectory",
+        "hover",
+        "--duration",
+        f"{duration_s:g}",
+        "--log",
+        str(log_dir),
+        "--lockstep",
+    ]
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
 def test_a_signal_mid_flight_lands_first_then_exits_0(tmp_path: Path, sig: signal.Signals) -> None:
     with SitlMock(mock_config(2.0)) as mock:  # lockstep: the outcome cannot hang on the load
-        host, port = mock.address
         proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "vt_offboard.cli",
-                "fly",
-                "--connect",
-                f"udpout:{host}:{port}",
-                "--arm",
-                "--trajectory",
-                "hover",
-                "--duration",
-                "60",
-                "--log",
-                str(tmp_path / "log"),
-                "--lockstep",
-            ],
+            _fly_argv(mock, tmp_path / "log", 60.0),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
@@ -173,24 +178,8 @@ def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
 ) -> None:
     truth_csv = tmp_path / "truth.csv"  # written by the mock, in this process: not limited
     with SitlMock(mock_config(4.0, truth_log=truth_csv)) as mock:
-        host, port = mock.address
         r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "vt_offboard.cli",
-                "fly",
-                "--connect",
-                f"udpout:{host}:{port}",
-                "--arm",
-                "--trajectory",
-                "hover",
-                "--duration",
-                "8",
-                "--log",
-                str(tmp_path / "log"),
-                "--lockstep",
-            ],
+            _fly_argv(mock, tmp_path / "log", 8.0),
             capture_output=True,
             text=True,
             timeout=180,
