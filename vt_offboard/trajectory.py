@@ -138,8 +138,10 @@ class RampedHarmonic:
         t, scalar = _times(t_s)
         tt = t[:, None]
         A, w, ph = np.array(self.amplitude), np.array(self.omega), np.array(self.phase)
-        # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2)
-        h = np.stack([w**m * np.cos(w * tt + ph + m * np.pi / 2) for m in range(5)])
+        # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2): ωᵐ times cos, −sin, −cos, sin, cos of ωt + φ
+        x = w * tt + ph
+        C, S = np.cos(x), np.sin(x)
+        h = np.stack([w**0 * C, -(w**1 * S), -(w**2 * C), w**3 * S, w**4 * C])
         if self.ramp_s > 0:
             e = np.exp(-tt / self.ramp_s)
             k = -1.0 / self.ramp_s
@@ -207,10 +209,6 @@ class RampedHarmonic:
         return consts
 
 
-#: ``m π / 2`` for m = 0..4, as the vectorised path forms it
-_M_HALF_PI = tuple(m * math.pi / 2 for m in range(5))
-
-
 def _harmonic_axis(
     t: float,
     r: tuple[float, ...],
@@ -229,14 +227,14 @@ def _harmonic_axis(
         return float(c), 0.0, 0.0, 0.0, 0.0
     r0, r1, r2, r3, r4 = r
     x = w * t + ph
-    cos = math.cos
-    _, q1, q2, q3, q4 = _M_HALF_PI
-    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2)
-    h0 = w0 * cos(x + 0.0)
-    h1 = w1 * cos(x + q1)
-    h2 = w2 * cos(x + q2)
-    h3 = w3 * cos(x + q3)
-    h4 = w4 * cos(x + q4)
+    C, S = math.cos(x), math.sin(x)
+    # h⁽ᵐ⁾ = ωᵐ cos(ωt + φ + mπ/2): ωᵐ times cos, −sin, −cos, sin, cos of ωt + φ (as the
+    # vectorised path forms them)
+    h0 = w0 * C
+    h1 = -(w1 * S)
+    h2 = -(w2 * C)
+    h3 = w3 * S
+    h4 = w4 * C
     return (
         A * (r0 * h0) + c,
         A * (r0 * h1 + r1 * h0),
