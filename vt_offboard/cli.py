@@ -414,7 +414,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     ]
     mock_args += ["--lockstep"] if flight.lockstep else []
     mock_args += ["--ideal"] if mock_s.mock_vehicle == "ideal" else []
-    clock = "lockstep" if flight.lockstep else f"{mock_s.speedup:g}x real time"
+    clock = "lockstep" if flight.lockstep else f"free-running at {mock_s.speedup:g}x real time"
     print(
         f"demo: sitl_mock ({flight.autopilot}, {mock_s.mock_vehicle} vehicle, {clock}) in its own "
         f"process; flying '{(cmd.trajectory.trajectory or ('paper',))[0]}' over UDP ..."
@@ -432,9 +432,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     _print_report(rep)
     st = mock.stats
     if st:
-        line = f"  mock: {st['real_time_factor']:.2f}x real time (asked {st['speedup']:g}x)" + (
-            f", fell behind {st['behind_events']:.0f} times" if st["behind_events"] else ""
-        )
+        if flight.lockstep:  # its pace is the round trip's, not --speedup's
+            line = f"  mock: {st['real_time_factor']:.2f}x real time (lockstep)"
+        else:
+            line = f"  mock: {st['real_time_factor']:.2f}x real time (asked {st['speedup']:g}x)"
+            if st["behind_events"]:
+                line += f", fell behind {st['behind_events']:.0f} times"
         if st["lockstep_answers"]:
             line += (
                 f"; lockstep answers {st['lockstep_answers']:.0f}, misses "

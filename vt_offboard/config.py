@@ -694,7 +694,9 @@ class DemoSettings(Checked):
 
     TITLE: ClassVar[str] = ""
 
-    speedup: float = setting(2.0, "mock simulated seconds per wall second", gt=0, le=100)
+    speedup: float = setting(
+        2.0, "mock simulated seconds per wall second (free-running, --no-lockstep)", gt=0, le=100
+    )
     yaw_deg: float = setting(30.0, "mock's initial heading (from north)", "deg")
     mock_vehicle: Literal["sih", "ideal"] = setting(
         "sih",
@@ -770,14 +772,15 @@ class DemoCommand:
         "autopilot": "mock's flavour",
         "realtime": FlightSettings.__dataclass_fields__["realtime"].metadata["setting"].help
         + " (the demo's mock process inherits it)",
-        "lockstep": FlightSettings.__dataclass_fields__["lockstep"].metadata["setting"].help
-        + "; the demo starts the mock in lockstep too",
+        "lockstep": "fly in lockstep with the mock (it waits for every answer, so the flight is "
+        "the same on a quiet or a loaded machine); --no-lockstep: free-running against the "
+        "mock's clock, as against a real autopilot",
     }
 
     demo: DemoSettings = field(default_factory=DemoSettings)
     flight: FlightSettings = field(
         default_factory=lambda: FlightSettings(
-            arm=True, autopilot="px4", log_dir="out/demo", wait_landed=True
+            arm=True, autopilot="px4", log_dir="out/demo", wait_landed=True, lockstep=True
         )
     )
     limits: LimitsSettings = field(default_factory=LimitsSettings)
@@ -835,14 +838,15 @@ def command_settings(cmd_cls: type) -> dict[str, tuple[Setting, ...]]:
 
 
 # -- argparse and TOML, generated -----------------------------------------------------------------
-def _help(s: Setting, cmd_cls: type) -> str:
+def _help(s: Setting, cmd_cls: type, default: Any) -> str:
+    """The option's help: its text, unit and the command's ``default``."""
     text: str = cmd_cls.HELP.get(s.name, s.meta.help)  # type: ignore[attr-defined]
     notes = [s.meta.unit] if s.meta.unit else []
-    if s.kind == "choice" and s.default is not None:
-        notes.append(f"default: {s.default}")
-    elif s.kind not in ("flag",) and s.default not in (None, ""):
-        notes.append(f"default: {_text(s.default)}")
-    elif s.kind == "flag" and s.default:
+    if s.kind == "choice" and default is not None:
+        notes.append(f"default: {default}")
+    elif s.kind not in ("flag",) and default not in (None, ""):
+        notes.append(f"default: {_text(default)}")
+    elif s.kind == "flag" and default:
         notes.append("default: on")
     return text + (f" ({'; '.join(notes)})" if notes else "")
 
@@ -859,13 +863,15 @@ def add_options(ap: argparse.ArgumentParser, cmd_cls: type) -> None:
         if title not in groups:
             groups[title] = ap.add_argument_group(title) if title else ap
         group = groups[title]
+        defaults = getattr(cmd_cls(), section)
         for s in settings:
-            kw: dict[str, Any] = {"help": _help(s, cmd_cls), "default": argparse.SUPPRESS}
+            default = getattr(defaults, s.name)
+            kw: dict[str, Any] = {"help": _help(s, cmd_cls, default), "default": argparse.SUPPRESS}
             if s.meta.positional:
                 group.add_argument(s.name, help=kw["help"])
                 continue
-            if s.kind == "flag":
-                kw["action"] = "store_true"
+            if s.kind == "flag":  # a flag the command turns on has its --no- form
+                kw["action"] = argparse.BooleanOptionalAction if default else "store_true"
             else:
                 kw["metavar"] = s.meta.metavar or (
                     "{" + ",".join(s.choices) + "}" if s.kind == "choice" else None

@@ -91,6 +91,7 @@ def test_free_running_demo_under_load_lands_and_tracks(tmp_path: Path, cpu_hog: 
             "-m",
             "vt_offboard.cli",
             "demo",
+            "--no-lockstep",
             "--out",
             str(out),
             "--duration",
