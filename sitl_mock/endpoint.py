@@ -33,7 +33,15 @@ from sitl_mock.environment import Environment, NoiseConfig, WindConfig
 from sitl_mock.estimator import Estimator, EstimatorConfig
 from sitl_mock.link import Link
 from sitl_mock.rate_loop import RateGains
-from sitl_mock.streams import DEFAULT_RATES_HZ, HEARTBEAT, SAMPLE, Frame, StreamTable, Telemetry
+from sitl_mock.streams import (
+    DEFAULT_RATES_HZ,
+    HEARTBEAT,
+    SAMPLE,
+    Frame,
+    Packed,
+    StreamTable,
+    Telemetry,
+)
 from sitl_mock.vehicle import VehicleParams
 
 __all__ = [
@@ -180,7 +188,7 @@ class MockEndpoint:
         #: ``time_boot_ms`` is an exact integer function of the step count
         self._ticks = 0
         self.streams = StreamTable(self.grid, config.stream_rates_hz)
-        self.telemetry = Telemetry(self._tx, config.local_origin_offset_ned, self.counters)
+        self.telemetry = Telemetry(config.local_origin_offset_ned, self.counters)
         self.clock = ClockStats(speedup=config.speedup)
         #: the truth log's rows: every ``_truth_every`` steps (50 Hz), in phase with lockstep
         self._truth_every = max(1, self._hz // 50)
@@ -373,7 +381,7 @@ class MockEndpoint:
                 history.popleft()
         if ap.mode_changed:
             ap.mode_changed = False
-            self._send(self.telemetry.heartbeat(ap))
+            self._send_packed(self.telemetry.heartbeat(ap))
             self.streams.heartbeat_sent(self._ticks)
         while ap.outbox:
             sev, text = ap.outbox.pop(0)
@@ -407,6 +415,11 @@ class MockEndpoint:
         if self._mute_all and self.ap.t_s < self._mute_until:
             return
         self.link.send(msg)
+
+    def _send_packed(self, packed: Packed) -> None:
+        if self._mute_all and self.ap.t_s < self._mute_until:
+            return
+        self.link.send_payload(*packed)
 
     def _estimated(self) -> BodyState:
         """The estimator's report now, without the extra noise: truth delayed by the latency,
@@ -457,7 +470,7 @@ class MockEndpoint:
         :meth:`_estimated`, if already made."""
         ap = self.ap
         if msg_id == HEARTBEAT:
-            self._send(self.telemetry.heartbeat(ap))
+            self._send_packed(self.telemetry.heartbeat(ap))
             return
         s = estimated if estimated is not None else self._estimated()
         if self.env.noisy:
@@ -466,9 +479,9 @@ class MockEndpoint:
         if encode is None:
             return
         ticks = self._ticks
-        msg = encode(Frame(ap, self.grid.t_ms(ticks), self.grid.t_us(ticks), s))
-        if msg is not None:
-            self._send(msg)
+        packed = encode(Frame(ap, self.grid.t_ms(ticks), self.grid.t_us(ticks), s))
+        if packed is not None:
+            self._send_packed(packed)
 
     # -- receiving ------------------------------------------------------------------------------
     def _drain_socket(self, until_answer: bool = False) -> None:

@@ -16,17 +16,27 @@ per message kind in ``refused``). The signature is checked before the timestamp,
 cannot move a stream's timestamp. ``accept_setup_signing`` (the ArduPilot flavour): a
 SETUP_SIGNING for us sets the key (all zero: signing off); once a key is set it must itself be
 signed with the key in use. The codec pair is the only place that packs and parses frames.
+
+Framing the streams (:class:`Wire`, :meth:`Link.send_payload`): a streamed message is packed by
+its message class's own precompiled ``struct`` (pymavlink's ``unpacker``) and framed here, with
+MAVLink 2's header, trailing-zero truncation, CRC-16/MCRF4XX with the class's CRC extra and, with
+a key, the signature exactly as pymavlink's ``sign_packet`` makes it. Byte for byte what
+``msg.pack(tx)`` gives (tests/mock/test_wire.py), without building a message object and its
+header object for each of the ~300 messages per simulated second.
 """
 
 from __future__ import annotations
 
+import binascii
 import collections
 import hashlib
 import hmac
 import logging
 import select
 import socket
+import struct
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -38,6 +48,37 @@ Address = tuple[str, int]
 _EPOCH_2015_UNIX_S = 1420070400
 _NEW_STREAM_WINDOW = 60 * 100_000  # a new stream may be one minute behind us (10 µs units)
 _ALLOW_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+
+
+#: Bit reversal of every byte value: a ``bytes.translate`` table and an int lookup.
+REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_SIGNATURE_HEAD = struct.Struct("<BQ")  # link id, then the 48-bit timestamp (first 6 bytes)
+
+
+def x25crc(data: bytes) -> int:
+    """CRC-16/MCRF4XX (MAVLink's X.25 checksum) of ``data``, at C speed.
+
+    The CRC is the reflected CCITT one (polynomial 0x1021, initial 0xFFFF); ``binascii.crc_hqx``
+    is the non-reflected one, and a reflected CRC is the bit-reversed non-reflected CRC of the
+    bit-reversed bytes (the initial value 0xFFFF is its own reversal)."""
+    c = binascii.crc_hqx(data.translate(REV8), 0xFFFF)
+    return (REV8[c & 0xFF] << 8) | REV8[c >> 8]
+
+
+@dataclass(frozen=True, slots=True)
+class Wire:
+    """One message kind's wire format: its id, CRC extra and payload ``struct`` (wire order,
+    arrays flattened, extensions included), taken from pymavlink's generated class."""
+
+    msg_id: int
+    crc_extra: int
+    payload: struct.Struct
+
+    @classmethod
+    def of(cls, message_class: Any) -> Wire:
+        """The wire format of a pymavlink message class (``mavlink.MAVLink_*_message``)."""
+        return cls(int(message_class.id), int(message_class.crc_extra), message_class.unpacker)
 
 
 def signing_timestamp() -> int:
@@ -143,7 +184,9 @@ class Link:
         if self._key is not None:
             sig = self.tx.signing
             sig.timestamp = max(sig.timestamp, signing_timestamp())
-        buf = msg.pack(self.tx)
+        self._send_buf(msg.pack(self.tx))
+
+    def _send_buf(self, buf: bytes) -> None:
         sendto = self.sock.sendto
         for peer in self.peers:
             try:
@@ -152,6 +195,40 @@ class Link:
             except OSError as exc:  # a peer that went away: count it, keep flying
                 self.counters["tx_errors"] += 1
                 log.debug("sitl_mock: send to %s failed: %s", peer, exc)
+
+    def frame(self, wire: Wire, payload: bytes) -> bytes:
+        """The MAVLink 2 frame of ``payload`` (packed by ``wire.payload``), as pymavlink's
+        ``MAVLink_message._pack`` makes it with the sending codec (sequence, ids, signing)."""
+        # MAVLink 2 drops the payload's trailing zero bytes, keeping at least one
+        body = payload.rstrip(b"\0") or payload[:1]
+        tx = self.tx
+        key = self._key
+        msg_id = wire.msg_id
+        head = _HEADER_V2.pack(
+            253,
+            len(body),
+            1 if key is not None else 0,  # MAVLINK_IFLAG_SIGNED
+            0,
+            tx.seq,
+            tx.srcSystem,
+            tx.srcComponent,
+            msg_id & 0xFFFF,
+            msg_id >> 16,
+        )
+        buf = head + body
+        crc = x25crc(buf[1:] + bytes((wire.crc_extra,)))
+        buf += bytes((crc & 0xFF, crc >> 8))
+        if key is None:
+            return buf
+        sig = tx.signing
+        sig.timestamp = max(sig.timestamp, signing_timestamp())
+        buf += _SIGNATURE_HEAD.pack(sig.link_id, sig.timestamp)[:7]
+        sig.timestamp += 1
+        return buf + hashlib.sha256(key + buf).digest()[:6]
+
+    def send_payload(self, wire: Wire, payload: bytes) -> None:
+        """Frame ``payload`` (:meth:`frame`) and send it to every peer."""
+        self._send_buf(self.frame(wire, payload))
 
     # -- receiving ------------------------------------------------------------------------------
     def wait(self, timeout_s: float) -> bool:

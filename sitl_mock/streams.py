@@ -14,13 +14,13 @@ from __future__ import annotations
 import collections
 import math
 from collections.abc import Callable
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import ACCEPTED, DENIED, UNSUPPORTED, Autopilot, Behaviour, Flavour
 from sitl_mock.clock import StepGrid
 from sitl_mock.dynamics import BodyState, euler_from_q, rotation_ned_frd
+from sitl_mock.link import Wire
 
 M = mavlink
 HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
@@ -160,8 +160,8 @@ class Frame:
         self.ap, self.t_ms, self.t_us, self.s = ap, t_ms, t_us, s
 
 
-#: An encoder: a :class:`Frame` -> a message, or None (nothing to report yet).
-Encoder = Callable[[Frame], Any]
+#: An encoder: a :class:`Frame` -> a packed message, or None (nothing to report yet).
+Encoder = Callable[[Frame], "Packed | None"]
 
 
 def heartbeat_fields(ap: Autopilot) -> tuple[int, int, int, int]:
@@ -189,16 +189,37 @@ def rate_mode(ap: Autopilot) -> bool:
     return bool(sp and sp.type_mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
 
 
+#: A packed message: its wire format and its payload (framed by :meth:`Link.send_payload`).
+Packed = tuple[Wire, bytes]
+
+W_HEARTBEAT = Wire.of(M.MAVLink_heartbeat_message)
+W_ATTITUDE = Wire.of(M.MAVLink_attitude_message)
+W_ATTITUDE_QUATERNION = Wire.of(M.MAVLink_attitude_quaternion_message)
+W_LOCAL_POSITION_NED = Wire.of(M.MAVLink_local_position_ned_message)
+W_ODOMETRY = Wire.of(M.MAVLink_odometry_message)
+W_HIGHRES_IMU = Wire.of(M.MAVLink_highres_imu_message)
+W_ATTITUDE_TARGET = Wire.of(M.MAVLink_attitude_target_message)
+W_EXTENDED_SYS_STATE = Wire.of(M.MAVLink_extended_sys_state_message)
+W_SYS_STATUS = Wire.of(M.MAVLink_sys_status_message)
+W_SYSTEM_TIME = Wire.of(M.MAVLink_system_time_message)
+W_GLOBAL_POSITION_INT = Wire.of(M.MAVLink_global_position_int_message)
+W_HOME_POSITION = Wire.of(M.MAVLink_home_position_message)
+W_AUTOPILOT_VERSION = Wire.of(M.MAVLink_autopilot_version_message)
+_ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
+_ZEROS_8 = (0,) * 8
+_ZEROS_18 = (0,) * 18
+
+
 class Telemetry:
-    """The encoders, bound to one sending codec and the reporting options."""
+    """The encoders, bound to the reporting options. Each packs its message's payload in wire
+    order (pymavlink's field order for the struct: by type size, arrays flattened, MAVLink 2
+    extensions last) with pymavlink's own precompiled struct; the link frames it."""
 
     def __init__(
         self,
-        tx: Any,
         local_origin_offset_ned: tuple[float, float, float],
         counters: collections.Counter[str],
     ) -> None:
-        self.tx = tx
         self.ofs = local_origin_offset_ned
         self.counters = counters
         self.encoders: dict[int, Encoder] = {
@@ -220,91 +241,108 @@ class Telemetry:
         p, o = s.position_ned, self.ofs
         return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
 
-    def heartbeat(self, ap: Autopilot) -> Any:
+    def heartbeat(self, ap: Autopilot) -> Packed:
         autopilot, base, custom, status = heartbeat_fields(ap)
-        return self.tx.heartbeat_encode(M.MAV_TYPE_QUADROTOR, autopilot, base, custom, status)
+        # (custom_mode, type, autopilot, base_mode, system_status, mavlink_version 3)
+        return W_HEARTBEAT, W_HEARTBEAT.payload.pack(
+            custom, M.MAV_TYPE_QUADROTOR, autopilot, base, status, 3
+        )
 
-    def attitude(self, f: Frame) -> Any:
+    def attitude(self, f: Frame) -> Packed:
         t_ms, s = f.t_ms, f.s
         r, p, y = euler_from_q(s.q_wxyz)
         w = s.rates_frd
-        return self.tx.attitude_encode(t_ms, r, p, y, w[0], w[1], w[2])
+        return W_ATTITUDE, W_ATTITUDE.payload.pack(t_ms, r, p, y, w[0], w[1], w[2])
 
-    def attitude_quaternion(self, f: Frame) -> Any:
+    def attitude_quaternion(self, f: Frame) -> Packed:
         t_ms, s = f.t_ms, f.s
         q, w = s.q_wxyz, s.rates_frd
-        return self.tx.attitude_quaternion_encode(t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
+        return W_ATTITUDE_QUATERNION, W_ATTITUDE_QUATERNION.payload.pack(
+            t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2], *_ZEROS_4
+        )
 
-    def local_position_ned(self, f: Frame) -> Any:
+    def local_position_ned(self, f: Frame) -> Packed | None:
         ap, t_ms, s = f.ap, f.t_ms, f.s
         if not ap.position_valid:
             return None
         p, v = self._pos(s), s.velocity_ned
-        return self.tx.local_position_ned_encode(t_ms, p[0], p[1], p[2], v[0], v[1], v[2])
+        return W_LOCAL_POSITION_NED, W_LOCAL_POSITION_NED.payload.pack(
+            t_ms, p[0], p[1], p[2], v[0], v[1], v[2]
+        )
 
-    def odometry(self, f: Frame) -> Any:
+    def odometry(self, f: Frame) -> Packed | None:
         ap, t_us, s = f.ap, f.t_us, f.s
         if not ap.position_valid:
             return None
         R = rotation_ned_frd(s.q_wxyz)
         v = s.velocity_ned
-        v_frd = tuple(R[0][i] * v[0] + R[1][i] * v[1] + R[2][i] * v[2] for i in range(3))
-        return self.tx.odometry_encode(
+        p = self._pos(s)
+        w = s.rates_frd
+        return W_ODOMETRY, W_ODOMETRY.payload.pack(
             t_us,
+            p[0],
+            p[1],
+            p[2],
+            *s.q_wxyz,
+            R[0][0] * v[0] + R[1][0] * v[1] + R[2][0] * v[2],  # v_frd = Rᵀ v_ned
+            R[0][1] * v[0] + R[1][1] * v[1] + R[2][1] * v[2],
+            R[0][2] * v[0] + R[1][2] * v[1] + R[2][2] * v[2],
+            w[0],
+            w[1],
+            w[2],
+            *_NAN_COV,
+            *_NAN_COV,
             M.MAV_FRAME_LOCAL_NED,
             M.MAV_FRAME_BODY_FRD,
-            *self._pos(s),
-            list(s.q_wxyz),
-            *v_frd,
-            *s.rates_frd,
-            _NAN_COV,
-            _NAN_COV,
             0,
             M.MAV_ESTIMATOR_TYPE_VIO,
             100,
         )
 
-    def highres_imu(self, f: Frame) -> Any:
+    def highres_imu(self, f: Frame) -> Packed:
         t_us, s = f.t_us, f.s
         a, w = s.accel_frd, s.rates_frd
         alt = -self._pos(s)[2]
-        return self.tx.highres_imu_encode(
-            t_us, a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, 954.0, 0.0, alt, 25.0, 0x1FFF
-        )
+        return W_HIGHRES_IMU, W_HIGHRES_IMU.payload.pack(
+            t_us, a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, 954.0, 0.0, alt, 25.0,
+            0x1FFF, 0,
+        )  # fmt: skip
 
-    def attitude_target(self, f: Frame) -> Any:
+    def attitude_target(self, f: Frame) -> Packed:
         ap, t_ms = f.ap, f.t_ms
         mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE if rate_mode(ap) else 0
         sp = ap.setpoint
         thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else 0.0
         w = ap.last_rates_sp
-        return self.tx.attitude_target_encode(
-            t_ms, mask, list(ap.last_q_sp), w[0], w[1], w[2], thrust
+        return W_ATTITUDE_TARGET, W_ATTITUDE_TARGET.payload.pack(
+            t_ms, *ap.last_q_sp, w[0], w[1], w[2], thrust, mask
         )
 
-    def extended_sys_state(self, f: Frame) -> Any:
+    def extended_sys_state(self, f: Frame) -> Packed:
         ap = f.ap
         landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
         if ap.armed and ap.mode.behaviour is Behaviour.LAND and not ap.landed:
             landed = M.MAV_LANDED_STATE_LANDING
-        return self.tx.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed)
+        return W_EXTENDED_SYS_STATE, W_EXTENDED_SYS_STATE.payload.pack(M.MAV_VTOL_STATE_MC, landed)
 
-    def sys_status(self, f: Frame) -> Any:
+    def sys_status(self, f: Frame) -> Packed:
         ap = f.ap
         health = SENSORS
         if ap.position_valid and ap.params["MOCK_PREARM_FAIL"] < 1:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
         present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
         drop = min(10000, self.counters["rx_bad"])
-        return self.tx.sys_status_encode(
-            present, present, health, 250, 16200, 500, 90, drop, 0, 0, 0, 0, 0
+        # present, enabled, health, load, voltage, current, drop_rate, errors ×5, battery, the
+        # extended sensor words (0)
+        return W_SYS_STATUS, W_SYS_STATUS.payload.pack(
+            present, present, health, 250, 16200, 500, drop, 0, 0, 0, 0, 0, 90, 0, 0, 0
         )
 
-    def system_time(self, f: Frame) -> Any:
+    def system_time(self, f: Frame) -> Packed:
         t_ms, t_us = f.t_ms, f.t_us
-        return self.tx.system_time_encode(EPOCH_US + t_us, t_ms)
+        return W_SYSTEM_TIME, W_SYSTEM_TIME.payload.pack(EPOCH_US + t_us, t_ms)
 
-    def global_position_int(self, f: Frame) -> Any:
+    def global_position_int(self, f: Frame) -> Packed | None:
         ap, t_ms, s = f.ap, f.t_ms, f.s
         if not ap.position_valid:
             return None
@@ -313,7 +351,7 @@ class Telemetry:
         lon = HOME_LON_DEG + math.degrees(pos[1] / _LAT_SCALE)
         v = s.velocity_ned
         hdg = int((math.degrees(euler_from_q(s.q_wxyz)[2]) % 360) * 100)
-        return self.tx.global_position_int_encode(
+        return W_GLOBAL_POSITION_INT, W_GLOBAL_POSITION_INT.payload.pack(
             t_ms,
             int(lat * 1e7),
             int(lon * 1e7),
@@ -325,37 +363,43 @@ class Telemetry:
             hdg,
         )
 
-    def home_position(self, f: Frame) -> Any:
+    def home_position(self, f: Frame) -> Packed | None:
         ap, t_us = f.ap, f.t_us
         if not ap.position_valid:
             return None
         o = self.ofs
-        return self.tx.home_position_encode(
+        return W_HOME_POSITION, W_HOME_POSITION.payload.pack(
             int(HOME_LAT_DEG * 1e7),
             int(HOME_LON_DEG * 1e7),
             int(HOME_ALT_M * 1000),
             o[0],
             o[1],
             o[2],
-            [1.0, 0.0, 0.0, 0.0],
+            1.0,
+            0.0,
+            0.0,
+            0.0,
             0.0,
             0.0,
             0.0,
             t_us,
         )
 
-    def autopilot_version(self, f: Frame) -> Any:
+    def autopilot_version(self, f: Frame) -> Packed:
         ap = f.ap
-        return self.tx.autopilot_version_encode(
+        # capabilities, uid, flight/middleware/os/board versions, vendor, product, the three
+        # custom versions (8 bytes each), uid2 (18 bytes)
+        return W_AUTOPILOT_VERSION, W_AUTOPILOT_VERSION.payload.pack(
             CAPABILITIES,
+            0x4D4F434B,
             0x010F0000 if ap.flavour is Flavour.PX4 else 0x04050000,
             0,
             0,
             0,
-            [0] * 8,
-            [0] * 8,
-            [0] * 8,
             0x26AC,
             0x11,
-            0x4D4F434B,
+            *_ZEROS_8,
+            *_ZEROS_8,
+            *_ZEROS_8,
+            *_ZEROS_18,
         )
