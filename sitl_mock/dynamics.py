@@ -11,15 +11,18 @@ rotor state ``u ∈ [0, 1]`` follows the motor command with the first-order lag 
 thrust ``T(u)`` (SIH: ``T_max u``, see :meth:`VehicleParams.rotor_thrust_n`) and yaw torque
 ``Q_max T(u) / T_max``; linear drag ``−KDV (v − wind)``; angular damping ``−KDW Ω``; ground contact
 at z = 0 (no sinking, no bouncing). Fixed-step classical RK4 with the
-quaternion re-normalised after each step. Plain floats: a 17-element state is far faster in
-scalar Python than in small numpy arrays.
+quaternion re-normalised after each step. Plain floats and tuples: a 17-element state is far
+faster in scalar Python than in small numpy arrays, and the same code is the numba kernel of the
+compiled path (:mod:`sitl_mock._jit`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
+from sitl_mock._jit import as_floats, buffer, kernel
 from sitl_mock.vehicle import GRAVITY, VehicleParams
 
 #: Rotor positions (x forward, y right, in units of arm/√2) and yaw-torque signs (+ for CCW).
@@ -91,22 +94,27 @@ class Quadrotor:
     def __init__(self, params: VehicleParams, yaw_rad: float = 0.0) -> None:
         self.params = params
         # Layout of the flat state: p(0:3) v(3:6) q(6:10) Ω(10:13) s(13:17).
-        self._x: list[float] = [0.0] * 6 + list(q_from_euler(0.0, 0.0, yaw_rad)) + [0.0] * 7
-        self._accel_frd = (0.0, 0.0, -GRAVITY)
+        # Layout of the kernel's buffers: the state as above, then the specific force (17:20).
+        q0 = q_from_euler(0.0, 0.0, yaw_rad)
+        self._x: Any = buffer((0.0,) * 6 + q0 + (0.0,) * 7 + (0.0, 0.0, -GRAVITY))
+        self._xn: Any = buffer([0.0] * 20)
         self.on_ground = True
         lx, ly = params.pitch_arm_m, params.roll_arm_m
-        self._rotor_xy = tuple((rx * lx, ry * ly, sgn) for rx, ry, sgn in ROTORS)
+        #: (x, y, yaw sign) of each rotor, flat (the kernel's argument)
+        self._rotors: Any = buffer(c for rx, ry, sgn in ROTORS for c in (rx * lx, ry * ly, sgn))
         P = params
-        self._consts: tuple[float, ...] = (
-            P.mass_kg,
-            P.max_thrust_per_rotor_n,
-            P.max_torque_per_rotor_nm,
-            P.motor_time_constant_s,
-            1.0 - P.thrust_curve_quadratic,
-            P.thrust_curve_quadratic,
-            P.linear_drag_n_per_m_s / P.mass_kg,
-            P.angular_damping_nm_per_rad_s,
-            *P.inertia_kg_m2,
+        self._consts: Any = buffer(
+            (
+                P.mass_kg,
+                P.max_thrust_per_rotor_n,
+                P.max_torque_per_rotor_nm,
+                P.motor_time_constant_s,
+                1.0 - P.thrust_curve_quadratic,
+                P.thrust_curve_quadratic,
+                P.linear_drag_n_per_m_s / P.mass_kg,
+                P.angular_damping_nm_per_rad_s,
+                *P.inertia_kg_m2,
+            )
         )
         #: the last snapshot, until the state moves (a step, a pose): a BodyState is immutable
         self._snapshot: BodyState | None = None
@@ -116,14 +124,14 @@ class Quadrotor:
         """A snapshot of the ground truth (the same object until the state moves)."""
         if self._snapshot is not None:
             return self._snapshot
-        x = self._x
+        x = as_floats(self._x)
         self._snapshot = BodyState(
             (x[0], x[1], x[2]),
             (x[3], x[4], x[5]),
             (x[6], x[7], x[8], x[9]),
             (x[10], x[11], x[12]),
             (x[13], x[14], x[15], x[16]),
-            self._accel_frd,
+            (x[17], x[18], x[19]),
             self.on_ground,
         )
         return self._snapshot
@@ -133,167 +141,206 @@ class Quadrotor:
     ) -> None:
         """Place the vehicle at rest (tests and initial conditions)."""
         self._snapshot = None
-        self._x[0:3] = position_ned
-        self._x[3:6] = (0.0, 0.0, 0.0)
         n = math.sqrt(sum(c * c for c in q_wxyz))
-        self._x[6:10] = [c / n for c in q_wxyz]
-        self._x[10:13] = (0.0, 0.0, 0.0)
+        x = self._x
+        x[0], x[1], x[2] = (float(c) for c in position_ned)
+        x[3], x[4], x[5] = 0.0, 0.0, 0.0
+        x[6], x[7], x[8], x[9] = (c / n for c in q_wxyz)
+        x[10], x[11], x[12] = 0.0, 0.0, 0.0
         self.on_ground = position_ned[2] >= 0.0
 
     def set_rates(self, rates_frd: tuple[float, float, float]) -> None:
         """Set the body rates directly (tests: torque-free spin)."""
         self._snapshot = None
-        self._x[10:13] = rates_frd
+        self._x[10], self._x[11], self._x[12] = (float(c) for c in rates_frd)
 
     # -- dynamics -------------------------------------------------------------------------------
-    def _f(
-        self,
-        v0: float,
-        v1: float,
-        v2: float,
-        w: float,
-        qx: float,
-        qy: float,
-        qz: float,
-        p: float,
-        q: float,
-        r: float,
-        s0: float,
-        s1: float,
-        s2: float,
-        s3: float,
-        s_cmd: tuple[float, ...],
-        wind: tuple[float, float, float],
-    ) -> tuple[float, ...]:
-        """The derivative at a state given by its components (the position does not enter).
-
-        Scalar and unrolled over the four rotors (the hot loop of the mock: four calls per
-        step); the arithmetic is term for term that of the loop it replaced, so the results
-        are the same to the last bit."""
-        (
-            m,
-            Tmax,
-            Qmax,
-            tau_m,
-            k_lin,
-            k_sq,
-            kd,
-            kw,
-            Ix,
-            Iy,
-            Iz,
-        ) = self._consts
-        (rx0, ry0, g0), (rx1, ry1, g1), (rx2, ry2, g2), (rx3, ry3, g3) = self._rotor_xy
-        f0 = k_lin * s0 + k_sq * s0 * s0  # T(u) / T_max
-        f1 = k_lin * s1 + k_sq * s1 * s1
-        f2 = k_lin * s2 + k_sq * s2 * s2
-        f3 = k_lin * s3 + k_sq * s3 * s3
-        T0, T1, T2, T3 = Tmax * f0, Tmax * f1, Tmax * f2, Tmax * f3
-        F = 0.0 + T0 + T1 + T2 + T3
-        tx = 0.0 - ry0 * T0 - ry1 * T1 - ry2 * T2 - ry3 * T3
-        ty = 0.0 + rx0 * T0 + rx1 * T1 + rx2 * T2 + rx3 * T3
-        tz = 0.0 + g0 * Qmax * f0 + g1 * Qmax * f1 + g2 * Qmax * f2 + g3 * Qmax * f3
-        # third column of R: body z (down) in NED; thrust is along −z_body
-        r13 = 2 * (qx * qz + w * qy)
-        r23 = 2 * (qy * qz - w * qx)
-        r33 = 1 - 2 * (qx * qx + qy * qy)
-        return (
-            v0,
-            v1,
-            v2,
-            -F * r13 / m - kd * (v0 - wind[0]),
-            -F * r23 / m - kd * (v1 - wind[1]),
-            -F * r33 / m + GRAVITY - kd * (v2 - wind[2]),
-            0.5 * (-qx * p - qy * q - qz * r),  # q̇ = ½ q ⊗ (0, Ω)
-            0.5 * (w * p + qy * r - qz * q),
-            0.5 * (w * q + qz * p - qx * r),
-            0.5 * (w * r + qx * q - qy * p),
-            (tx - kw * p - (Iz - Iy) * q * r) / Ix,  # I Ω̇ = τ − Ω × IΩ − k_w Ω
-            (ty - kw * q - (Ix - Iz) * r * p) / Iy,
-            (tz - kw * r - (Iy - Ix) * p * q) / Iz,
-            (s_cmd[0] - s0) / tau_m,
-            (s_cmd[1] - s1) / tau_m,
-            (s_cmd[2] - s2) / tau_m,
-            (s_cmd[3] - s3) / tau_m,
-        )
-
     def step(
         self,
         dt_s: float,
         rotor_cmd: tuple[float, ...],
         wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
-        """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1])."""
+        """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1]): one RK4 step
+        of :func:`rk4_step`, ground contact included."""
         self._snapshot = None
-        s_cmd = tuple(_clip01(c) if math.isfinite(c) else 0.0 for c in rotor_cmd)
-        x = self._x
-        f, u, wd = self._f, s_cmd, wind_ned
-        h2 = 0.5 * dt_s
-        # RK4; a stage's state x + h k is formed only where the derivative reads it (not the
-        # position), each component as the list comprehension it replaced formed it
-        _, _, _, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15, x16 = x
-        k1 = f(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15, x16, u, wd)
-        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k1
-        k2 = f(
-            x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
-            x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
-            x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd,
+        c0, c1, c2, c3 = (_clip01(c) if math.isfinite(c) else 0.0 for c in rotor_cmd)
+        w0, w1, w2 = wind_ned
+        x, xn = self._x, self._xn
+        self.on_ground = rk4_step(
+            x, c0, c1, c2, c3, float(w0), float(w1), float(w2),
+            self._consts, self._rotors, dt_s, self.on_ground, xn,
         )  # fmt: skip
-        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k2
-        k3 = f(
-            x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
-            x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
-            x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd,
-        )  # fmt: skip
-        _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k3
-        k4 = f(
-            x3 + dt_s * a3, x4 + dt_s * a4, x5 + dt_s * a5, x6 + dt_s * a6, x7 + dt_s * a7,
-            x8 + dt_s * a8, x9 + dt_s * a9, x10 + dt_s * a10, x11 + dt_s * a11,
-            x12 + dt_s * a12, x13 + dt_s * a13, x14 + dt_s * a14, x15 + dt_s * a15,
-            x16 + dt_s * a16, u, wd,
-        )  # fmt: skip
-        h6 = dt_s / 6.0
-        xn = [
-            a + h6 * (b + 2 * c + 2 * d + e)
-            for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
-        ]
-        qn = math.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
-        xn[6], xn[7], xn[8], xn[9] = xn[6] / qn, xn[7] / qn, xn[8] / qn, xn[9] / qn
-        xn[13], xn[14], xn[15], xn[16] = (
-            _clip01(xn[13]),
-            _clip01(xn[14]),
-            _clip01(xn[15]),
-            _clip01(xn[16]),
-        )
-        # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
-        an = (xn[3] - x[3]) / dt_s
-        ae = (xn[4] - x[4]) / dt_s
-        ad = (xn[5] - x[5]) / dt_s - GRAVITY
-        was_on_ground = self.on_ground
-        self._x = xn
-        self._ground_contact()
-        if was_on_ground and self.on_ground:
-            # static friction: a landed vehicle neither slides nor turns
-            xn[0], xn[1] = x[0], x[1]
-            xn[6:10] = x[6:10]
-        R = rotation_ned_frd((xn[6], xn[7], xn[8], xn[9]))
-        if self.on_ground:
-            an, ae, ad = 0.0, 0.0, -GRAVITY
-        self._accel_frd = (
-            R[0][0] * an + R[1][0] * ae + R[2][0] * ad,
-            R[0][1] * an + R[1][1] * ae + R[2][1] * ad,
-            R[0][2] * an + R[1][2] * ae + R[2][2] * ad,
-        )
+        self._x, self._xn = xn, x
 
-    def _ground_contact(self) -> None:
-        """At or below z = 0 moving down: sit on the ground, level, still (no sink, no bounce)."""
-        x = self._x
-        if x[2] < 0.0 or (x[2] == 0.0 and x[5] < 0.0):
-            self.on_ground = False
-            return
-        _, _, yaw = euler_from_q((x[6], x[7], x[8], x[9]))
-        x[2] = 0.0
-        x[3:6] = (0.0, 0.0, 0.0)
-        x[6:10] = q_from_euler(0.0, 0.0, yaw)
-        x[10:13] = (0.0, 0.0, 0.0)
-        self.on_ground = True
+
+# -- the kernels (sitl_mock._jit: compiled with numba when it is installed, plain Python else) ----
+_euler_k = kernel(euler_from_q)
+_q_from_euler_k = kernel(q_from_euler)
+
+
+@kernel
+def derivative(
+    v0: float,
+    v1: float,
+    v2: float,
+    w: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    p: float,
+    q: float,
+    r: float,
+    s0: float,
+    s1: float,
+    s2: float,
+    s3: float,
+    s_cmd: tuple[float, float, float, float],
+    wind: tuple[float, float, float],
+    consts: tuple[float, ...],
+    rotors: tuple[float, ...],
+) -> tuple[float, ...]:
+    """The state's derivative at a state given by its components (the position does not enter):
+    SIH's forces and moments (the module docstring), scalar and unrolled over the four rotors.
+    ``consts``: (m, T_max, Q_max, τ_m, 1 − k, k, KDV/m, KDW, Ix, Iy, Iz); ``rotors``: (x, y,
+    yaw sign) of each rotor, flat."""
+    m, Tmax, Qmax, tau_m, k_lin, k_sq, kd, kw, Ix, Iy, Iz = consts
+    rx0, ry0, g0, rx1, ry1, g1, rx2, ry2, g2, rx3, ry3, g3 = rotors
+    f0 = k_lin * s0 + k_sq * s0 * s0  # T(u) / T_max
+    f1 = k_lin * s1 + k_sq * s1 * s1
+    f2 = k_lin * s2 + k_sq * s2 * s2
+    f3 = k_lin * s3 + k_sq * s3 * s3
+    T0, T1, T2, T3 = Tmax * f0, Tmax * f1, Tmax * f2, Tmax * f3
+    F = 0.0 + T0 + T1 + T2 + T3
+    tx = 0.0 - ry0 * T0 - ry1 * T1 - ry2 * T2 - ry3 * T3
+    ty = 0.0 + rx0 * T0 + rx1 * T1 + rx2 * T2 + rx3 * T3
+    tz = 0.0 + g0 * Qmax * f0 + g1 * Qmax * f1 + g2 * Qmax * f2 + g3 * Qmax * f3
+    # third column of R: body z (down) in NED; thrust is along −z_body
+    r13 = 2 * (qx * qz + w * qy)
+    r23 = 2 * (qy * qz - w * qx)
+    r33 = 1 - 2 * (qx * qx + qy * qy)
+    return (
+        v0,
+        v1,
+        v2,
+        -F * r13 / m - kd * (v0 - wind[0]),
+        -F * r23 / m - kd * (v1 - wind[1]),
+        -F * r33 / m + GRAVITY - kd * (v2 - wind[2]),
+        0.5 * (-qx * p - qy * q - qz * r),  # q̇ = ½ q ⊗ (0, Ω)
+        0.5 * (w * p + qy * r - qz * q),
+        0.5 * (w * q + qz * p - qx * r),
+        0.5 * (w * r + qx * q - qy * p),
+        (tx - kw * p - (Iz - Iy) * q * r) / Ix,  # I Ω̇ = τ − Ω × IΩ − k_w Ω
+        (ty - kw * q - (Ix - Iz) * r * p) / Iy,
+        (tz - kw * r - (Iy - Ix) * p * q) / Iz,
+        (s_cmd[0] - s0) / tau_m,
+        (s_cmd[1] - s1) / tau_m,
+        (s_cmd[2] - s2) / tau_m,
+        (s_cmd[3] - s3) / tau_m,
+    )
+
+
+@kernel
+def _clip01_k(x: float) -> float:
+    m = x if x > 0.0 else 0.0
+    return m if m < 1.0 else 1.0
+
+
+@kernel
+def rk4_step(
+    x: Any,
+    u0: float,
+    u1: float,
+    u2: float,
+    u3: float,
+    w0: float,
+    w1: float,
+    w2: float,
+    consts: Any,
+    rotors: Any,
+    dt_s: float,
+    was_on_ground: bool,
+    out: Any,
+) -> bool:
+    """One classical RK4 step of the flat state ``x[0:17]`` = p(0:3) v(3:6) q(6:10) Ω(10:13)
+    s(13:17) under the clipped motor commands ``u`` and the wind ``w`` (NED), then the quaternion
+    re-normalised, the rotor states clipped to [0, 1] and the ground contact (at or below z = 0
+    moving down: on the ground, level, still; landed before and after: no sliding or turning).
+    Writes the new state to ``out[0:17]`` and the specific force (FRD) to ``out[17:20]``;
+    returns whether the vehicle is on the ground. ``x``, ``out``: :func:`sitl_mock._jit.buffer`
+    vectors of 20; ``consts``, ``rotors``: see :func:`derivative`."""
+    f = derivative
+    u = (u0, u1, u2, u3)
+    wd = (w0, w1, w2)
+    h2 = 0.5 * dt_s
+    x0, x1, x3, x4, x5, x6, x7 = x[0], x[1], x[3], x[4], x[5], x[6], x[7]
+    x8, x9, x10, x11, x12, x13, x14 = x[8], x[9], x[10], x[11], x[12], x[13], x[14]
+    x15, x16 = x[15], x[16]
+    c = (
+        consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
+        consts[7], consts[8], consts[9], consts[10],
+    )  # fmt: skip
+    r = (
+        rotors[0], rotors[1], rotors[2], rotors[3], rotors[4], rotors[5], rotors[6],
+        rotors[7], rotors[8], rotors[9], rotors[10], rotors[11],
+    )  # fmt: skip
+    k1 = f(x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15, x16, u, wd, c, r)
+    _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k1
+    k2 = f(
+        x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
+        x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
+        x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd, c, r,
+    )  # fmt: skip
+    _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k2
+    k3 = f(
+        x3 + h2 * a3, x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7,
+        x8 + h2 * a8, x9 + h2 * a9, x10 + h2 * a10, x11 + h2 * a11, x12 + h2 * a12,
+        x13 + h2 * a13, x14 + h2 * a14, x15 + h2 * a15, x16 + h2 * a16, u, wd, c, r,
+    )  # fmt: skip
+    _, _, _, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16 = k3
+    k4 = f(
+        x3 + dt_s * a3, x4 + dt_s * a4, x5 + dt_s * a5, x6 + dt_s * a6, x7 + dt_s * a7,
+        x8 + dt_s * a8, x9 + dt_s * a9, x10 + dt_s * a10, x11 + dt_s * a11,
+        x12 + dt_s * a12, x13 + dt_s * a13, x14 + dt_s * a14, x15 + dt_s * a15,
+        x16 + dt_s * a16, u, wd, c, r,
+    )  # fmt: skip
+    h6 = dt_s / 6.0
+    for i in range(17):
+        out[i] = x[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+    n2, n3, n4, n5 = out[2], out[3], out[4], out[5]
+    n6, n7, n8, n9 = out[6], out[7], out[8], out[9]
+    qn = math.sqrt(n6**2 + n7**2 + n8**2 + n9**2)
+    n6, n7, n8, n9 = n6 / qn, n7 / qn, n8 / qn, n9 / qn
+    for i in range(13, 17):
+        out[i] = _clip01_k(out[i])
+    # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
+    an = (n3 - x3) / dt_s
+    ae = (n4 - x4) / dt_s
+    ad = (n5 - x5) / dt_s - GRAVITY
+    on_ground = not (n2 < 0.0 or (n2 == 0.0 and n5 < 0.0))
+    if on_ground:  # at or below z = 0 moving down: sit on the ground, level, still
+        yaw = _euler_k((n6, n7, n8, n9))[2]
+        n6, n7, n8, n9 = _q_from_euler_k(0.0, 0.0, yaw)
+        for i in range(2, 6):
+            out[i] = 0.0
+        out[10], out[11], out[12] = 0.0, 0.0, 0.0
+        if was_on_ground:  # static friction: a landed vehicle neither slides nor turns
+            out[0], out[1] = x0, x1
+            n6, n7, n8, n9 = x6, x7, x8, x9
+        an, ae, ad = 0.0, 0.0, -GRAVITY
+    out[6], out[7], out[8], out[9] = n6, n7, n8, n9
+    w, qx, qy, qz = n6, n7, n8, n9
+    # Rᵀ (an, ae, ad) with R = rotation_ned_frd(q), column by column
+    out[17] = (
+        (1 - 2 * (qy * qy + qz * qz)) * an + (2 * (qx * qy + w * qz)) * ae
+        + (2 * (qx * qz - w * qy)) * ad
+    )  # fmt: skip
+    out[18] = (
+        (2 * (qx * qy - w * qz)) * an + (1 - 2 * (qx * qx + qz * qz)) * ae
+        + (2 * (qy * qz + w * qx)) * ad
+    )  # fmt: skip
+    out[19] = (
+        (2 * (qx * qz + w * qy)) * an + (2 * (qy * qz - w * qx)) * ae
+        + (1 - 2 * (qx * qx + qy * qy)) * ad
+    )  # fmt: skip
+    return on_ground

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
+from sitl_mock._jit import as_floats, buffer, kernel
 from sitl_mock.dynamics import BodyState, euler_from_q
 from sitl_mock.vehicle import GRAVITY
 
@@ -41,6 +43,7 @@ def attitude_rates(q: Quat, q_sp: Quat, gain: Vec3 = (6.5, 6.5, 2.8)) -> Vec3:
     return (gain[0] * s * qe[1], gain[1] * s * qe[2], gain[2] * s * qe[3])
 
 
+@kernel
 def q_from_thrust_dir(body_z_ned: Vec3, yaw: float) -> Quat:
     """The attitude whose body z (down) is ``body_z_ned`` (unit) with heading ``yaw`` (rad)."""
     zb = body_z_ned
@@ -70,13 +73,102 @@ def q_from_thrust_dir(body_z_ned: Vec3, yaw: float) -> Quat:
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
+@kernel
 def _cross(a: Vec3, b: Vec3) -> Vec3:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+@kernel
+def _pmin(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` (``a`` unless ``b < a``: the same NaN behaviour in both paths)."""
+    return b if b < a else a
+
+
+@kernel
+def _pmax(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` (``a`` unless ``b > a``)."""
+    return b if b > a else a
+
+
+@kernel
+def position_step(
+    dt_s: float,
+    p0: float,
+    p1: float,
+    p2: float,
+    v0: float,
+    v1: float,
+    v2: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    on_ground: bool,
+    has_pos: bool,
+    sp0: float,
+    sp1: float,
+    sp2: float,
+    ff0: float,
+    ff1: float,
+    ff2: float,
+    yaw_sp: float,
+    g: Any,
+    integ: Any,
+    out: Any,
+) -> None:
+    """One step of the position/velocity cascade (NED): position P → velocity PI → specific
+    force (always up, tilt-limited) → attitude with the heading ``yaw_sp`` and the collective
+    projected on the current body z, normalised by the hover thrust. A NaN setpoint axis (or no
+    position setpoint, ``has_pos`` false) is velocity-only. ``g``: position P (0:3), velocity P
+    (3:6), velocity I (6:9), the speed limits (9: horizontal, 10: up, 11: down), the tilt limit
+    (12, rad), the hover thrust (13); ``integ``: the velocity integrators, updated in the air.
+    Writes ``q_sp`` (0:4) and the thrust (4) to ``out``."""
+    vel_sp0, vel_sp1, vel_sp2 = ff0, ff1, ff2
+    if has_pos:
+        if not math.isnan(sp0):  # NaN: that axis is velocity-only
+            vel_sp0 += g[0] * (sp0 - p0)
+        if not math.isnan(sp1):
+            vel_sp1 += g[1] * (sp1 - p1)
+        if not math.isnan(sp2):
+            vel_sp2 += g[2] * (sp2 - p2)
+    vxy = math.hypot(vel_sp0, vel_sp1)
+    max_xy = g[9]
+    if vxy > max_xy:
+        vel_sp0 *= max_xy / vxy
+        vel_sp1 *= max_xy / vxy
+    vel_sp2 = _pmax(-g[10], _pmin(g[11], vel_sp2))
+    e0, e1, e2 = vel_sp0 - v0, vel_sp1 - v1, vel_sp2 - v2
+    if not on_ground:
+        integ[0] = _pmax(-3.0, _pmin(3.0, integ[0] + g[6] * e0 * dt_s))
+        integ[1] = _pmax(-3.0, _pmin(3.0, integ[1] + g[7] * e1 * dt_s))
+        integ[2] = _pmax(-3.0, _pmin(3.0, integ[2] + g[8] * e2 * dt_s))
+    acc0 = g[3] * e0 + integ[0]
+    acc1 = g[4] * e1 + integ[1]
+    acc2 = g[5] * e2 + integ[2]
+    # specific force wanted in NED: a − g e3, thrust along −body z
+    fz = _pmin(acc2 - GRAVITY, -0.2 * GRAVITY)  # always push up
+    fxy_max = abs(fz) * math.tan(g[12])
+    fxy = math.hypot(acc0, acc1)
+    fx, fy = acc0, acc1
+    if fxy > fxy_max:
+        fx, fy = fx * fxy_max / fxy, fy * fxy_max / fxy
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    body_z = (-fx / norm, -fy / norm, -fz / norm)  # thrust acts along −z_body
+    q_sp = q_from_thrust_dir(body_z, yaw_sp)
+    # collective projected on the current body z (R's third column), normalised by the hover
+    # thrust
+    w, x, y, z = qw, qx, qy, qz
+    proj = -(
+        fx * (2 * (x * z + w * y)) + fy * (2 * (y * z - w * x)) + fz * (1 - 2 * (x * x + y * y))
+    )
+    out[0], out[1], out[2], out[3] = q_sp
+    out[4] = _pmax(0.0, _pmin(1.0, proj / GRAVITY * g[13]))
+
+
 @dataclass
 class PositionController:
-    """Position/velocity cascade in NED giving an attitude and a normalised thrust."""
+    """Position/velocity cascade in NED giving an attitude and a normalised thrust
+    (:func:`position_step`). The gains are read when the controller is made."""
 
     hover_thrust: float
     kp_pos: Vec3 = (0.95, 0.95, 1.0)
@@ -86,11 +178,24 @@ class PositionController:
     max_vel_up_m_s: float = 3.0
     max_vel_down_m_s: float = 1.5
     max_tilt_rad: float = math.radians(35.0)
-    _integ: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _integ: Any = field(init=False)
+    _g: Any = field(init=False)
+    _out: Any = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._g = buffer(
+            (
+                *self.kp_pos, *self.kp_vel, *self.ki_vel, self.max_vel_xy_m_s,
+                self.max_vel_up_m_s, self.max_vel_down_m_s, self.max_tilt_rad,
+                self.hover_thrust,
+            )
+        )  # fmt: skip
+        self._integ = buffer((0.0, 0.0, 0.0))
+        self._out = buffer([0.0] * 5)
 
     def reset(self) -> None:
         """Clear the velocity integrators."""
-        self._integ = [0.0, 0.0, 0.0]
+        self._integ[0] = self._integ[1] = self._integ[2] = 0.0
 
     def update(
         self,
@@ -101,42 +206,19 @@ class PositionController:
         yaw_sp: float,
     ) -> tuple[Quat, float]:
         """``(q_sp, thrust_norm)``; ``pos_sp`` None on an axis means velocity control only."""
-        p, v = state.position_ned, state.velocity_ned
-        vel_sp = list(vel_ff)
-        if pos_sp is not None:
-            for i in range(3):
-                if pos_sp[i] == pos_sp[i]:  # NaN: that axis is velocity-only
-                    vel_sp[i] += self.kp_pos[i] * (pos_sp[i] - p[i])
-        vxy = math.hypot(vel_sp[0], vel_sp[1])
-        if vxy > self.max_vel_xy_m_s:
-            vel_sp[0] *= self.max_vel_xy_m_s / vxy
-            vel_sp[1] *= self.max_vel_xy_m_s / vxy
-        vel_sp[2] = max(-self.max_vel_up_m_s, min(self.max_vel_down_m_s, vel_sp[2]))
-        acc = []
-        for i in range(3):
-            e = vel_sp[i] - v[i]
-            if not state.on_ground:
-                self._integ[i] = max(-3.0, min(3.0, self._integ[i] + self.ki_vel[i] * e * dt_s))
-            acc.append(self.kp_vel[i] * e + self._integ[i])
-        # specific force wanted in NED: a − g e3, thrust along −body z
-        f = (acc[0], acc[1], acc[2] - GRAVITY)
-        fz = min(f[2], -0.2 * GRAVITY)  # always push up
-        fxy_max = abs(fz) * math.tan(self.max_tilt_rad)
-        fxy = math.hypot(f[0], f[1])
-        fx, fy = f[0], f[1]
-        if fxy > fxy_max:
-            fx, fy = fx * fxy_max / fxy, fy * fxy_max / fxy
-        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-        body_z = (-fx / norm, -fy / norm, -fz / norm)  # thrust acts along −z_body
-        q_sp = q_from_thrust_dir(body_z, yaw_sp)
-        # collective projected on the current body z (R's third column), normalised by the
-        # hover thrust
-        w, x, y, z = state.q_wxyz
-        proj = -(
-            fx * (2 * (x * z + w * y)) + fy * (2 * (y * z - w * x)) + fz * (1 - 2 * (x * x + y * y))
-        )
-        thrust = max(0.0, min(1.0, proj / GRAVITY * self.hover_thrust))
-        return q_sp, thrust
+        p0, p1, p2 = state.position_ned
+        v0, v1, v2 = state.velocity_ned
+        qw, qx, qy, qz = state.q_wxyz
+        sp0, sp1, sp2 = pos_sp if pos_sp is not None else (0.0, 0.0, 0.0)
+        ff0, ff1, ff2 = vel_ff
+        out = self._out
+        position_step(
+            dt_s, p0, p1, p2, v0, v1, v2, qw, qx, qy, qz, state.on_ground, pos_sp is not None,
+            float(sp0), float(sp1), float(sp2), float(ff0), float(ff1), float(ff2),
+            float(yaw_sp), self._g, self._integ, out,
+        )  # fmt: skip
+        o = as_floats(out)
+        return (o[0], o[1], o[2], o[3]), o[4]
 
 
 def heading(state: BodyState) -> float:

@@ -25,7 +25,9 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
+from sitl_mock._jit import buffer, kernel
 from sitl_mock.vehicle import VehicleParams
 
 Vec3 = tuple[float, float, float]
@@ -112,85 +114,174 @@ class Allocation:
     unallocated_torque: Vec3
 
 
+@kernel
 def _clip01(x: float) -> float:
     """``min(1, max(0, x))``, written as comparisons (the same result, NaN → 0 included)."""
     m = x if x > 0.0 else 0.0
     return m if m < 1.0 else 1.0
 
 
+@kernel
 def _clip_sym(x: float, lim: float) -> float:
     """``max(−lim, min(lim, x))``, written as comparisons (the same result, NaN → lim)."""
     m = x if x < lim else lim
     return m if m > -lim else -lim
 
 
-def _desaturation_gain(vec: tuple[float, ...], u: list[float], hi: float) -> float:
-    k_min = k_max = 0.0
-    for j in range(len(vec)):
-        v = vec[j]
-        if -1e-7 < v < 1e-7:
-            continue
-        x = u[j]
-        # (comparisons, not min()/max(): the same result without a builtin call each)
-        if x < 0.0:
-            k = -x / v
-            k_min = k if k < k_min else k_min
-            k_max = k if k > k_max else k_max
-        if x > hi:
-            k = (hi - x) / v
-            k_min = k if k < k_min else k_min
-            k_max = k if k > k_max else k_max
+@kernel
+def _gain_terms(v: float, x: float, hi: float, k_min: float, k_max: float) -> tuple[float, float]:
+    """One rotor's share of the desaturation gain: (k_min, k_max) updated."""
+    if -1e-7 < v < 1e-7:
+        return k_min, k_max
+    # (comparisons, not min()/max(): the same result without a builtin call each)
+    if x < 0.0:
+        k = -x / v
+        k_min = k if k < k_min else k_min
+        k_max = k if k > k_max else k_max
+    if x > hi:
+        k = (hi - x) / v
+        k_min = k if k < k_min else k_min
+        k_max = k if k > k_max else k_max
+    return k_min, k_max
+
+
+@kernel
+def _desaturation_gain(
+    vec: tuple[float, float, float, float], u: tuple[float, float, float, float], hi: float
+) -> float:
+    k_min, k_max = _gain_terms(vec[0], u[0], hi, 0.0, 0.0)
+    k_min, k_max = _gain_terms(vec[1], u[1], hi, k_min, k_max)
+    k_min, k_max = _gain_terms(vec[2], u[2], hi, k_min, k_max)
+    k_min, k_max = _gain_terms(vec[3], u[3], hi, k_min, k_max)
     return k_min + k_max
 
 
+@kernel
 def _desaturate(
-    u: list[float], vec: tuple[float, ...], increase_only: bool = False, hi: float = 1.0
-) -> None:
+    u: tuple[float, float, float, float],
+    vec: tuple[float, float, float, float],
+    increase_only: bool,
+    hi: float,
+) -> tuple[float, float, float, float]:
     gain = _desaturation_gain(vec, u, hi)
     if gain == 0.0:  # nothing saturated (the usual case): u stays as it is
-        return
+        return u
     if increase_only and gain < 0.0:
-        return
-    for j in range(len(vec)):
-        u[j] += gain * vec[j]
+        return u
+    u = (u[0] + gain * vec[0], u[1] + gain * vec[1], u[2] + gain * vec[2], u[3] + gain * vec[3])
     gain = 0.5 * _desaturation_gain(vec, u, hi)
-    for j in range(len(vec)):
-        u[j] += gain * vec[j]
+    return (u[0] + gain * vec[0], u[1] + gain * vec[1], u[2] + gain * vec[2], u[3] + gain * vec[3])
 
 
-def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
-    """PX4's sequential desaturation with air-mode off: collective thrust (0..1, along −z body)
-    and normalised torques in, motor commands out (see the module docstring)."""
-    roll, pitch, yaw = torque_norm
+@kernel
+def allocate_kernel(thrust_norm: float, roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """:func:`allocate` as a flat tuple: the four motor commands, then the unallocated roll,
+    pitch and yaw torque."""
     t = thrust_norm if thrust_norm < 1.0 else 1.0  # min(1, ·), then max(0, ·), as before
     thrust_z = -(t if t > 0.0 else 0.0)
     r0, r1, r2, r3 = MIX_ROLL
     p0, p1, p2, p3 = MIX_PITCH
     y0, y1, y2, y3 = MIX_YAW
     z0, z1, z2, z3 = _MIX_THRUST_Z
-    u = [
+    u = (
         r0 * roll + p0 * pitch + z0 * thrust_z,
         r1 * roll + p1 * pitch + z1 * thrust_z,
         r2 * roll + p2 * pitch + z2 * thrust_z,
         r3 * roll + p3 * pitch + z3 * thrust_z,
-    ]
-    _desaturate(u, _MIX_THRUST_Z, increase_only=True)  # only ever lower the collective
-    _desaturate(u, MIX_ROLL)
-    _desaturate(u, MIX_PITCH)
-    u[0] += y0 * yaw
-    u[1] += y1 * yaw
-    u[2] += y2 * yaw
-    u[3] += y3 * yaw
-    _desaturate(u, MIX_YAW, hi=1.15)  # some yaw authority at full thrust
-    _desaturate(u, _MIX_THRUST_Z, increase_only=True)
-    m0, m1, m2, m3 = (_clip01(x) for x in u)
+    )
+    u = _desaturate(u, _MIX_THRUST_Z, True, 1.0)  # only ever lower the collective
+    u = _desaturate(u, MIX_ROLL, False, 1.0)
+    u = _desaturate(u, MIX_PITCH, False, 1.0)
+    u = (u[0] + y0 * yaw, u[1] + y1 * yaw, u[2] + y2 * yaw, u[3] + y3 * yaw)
+    u = _desaturate(u, MIX_YAW, False, 1.15)  # some yaw authority at full thrust
+    u = _desaturate(u, _MIX_THRUST_Z, True, 1.0)
+    m0, m1, m2, m3 = _clip01(u[0]), _clip01(u[1]), _clip01(u[2]), _clip01(u[3])
     achieved_roll = (0.0 + r0 * m0 + r1 * m1 + r2 * m2 + r3 * m3) / 2.0
     achieved_pitch = (0.0 + p0 * m0 + p1 * m1 + p2 * m2 + p3 * m3) / 2.0
     achieved_yaw = (0.0 + y0 * m0 + y1 * m1 + y2 * m2 + y3 * m3) / 4.0
-    return Allocation(
-        (m0, m1, m2, m3),
-        (roll - achieved_roll, pitch - achieved_pitch, yaw - achieved_yaw),
+    return (
+        m0, m1, m2, m3, roll - achieved_roll, pitch - achieved_pitch, yaw - achieved_yaw,
+    )  # fmt: skip
+
+
+def allocate(thrust_norm: float, torque_norm: Vec3) -> Allocation:
+    """PX4's sequential desaturation with air-mode off: collective thrust (0..1, along −z body)
+    and normalised torques in, motor commands out (see the module docstring)."""
+    roll, pitch, yaw = torque_norm
+    m0, m1, m2, m3, ur, up, uy = allocate_kernel(
+        float(thrust_norm), float(roll), float(pitch), float(yaw)
     )
+    return Allocation((m0, m1, m2, m3), (ur, up, uy))
+
+
+@kernel
+def rate_step(
+    dt_s: float,
+    sp0: float,
+    sp1: float,
+    sp2: float,
+    thrust_norm: float,
+    w0: float,
+    w1: float,
+    w2: float,
+    integrate: bool,
+    st: Any,
+    g: Any,
+    out: Any,
+) -> None:
+    """One step of PX4's rate PID and the allocator (the module docstring) on the state buffer
+    ``st``: filtered rates (0:3), the previous gyro sample (3:6), the filtered angular
+    acceleration (6:9), the integrators (9:12), the unallocated torque (12:15), the filtered yaw
+    torque (15), 1 while the filters have no sample yet (16). ``g``: K (0:3), P (3:6), I (6:9),
+    D (9:12), FF (12:15), the integrator limits (15:18), the gyro, d-gyro and yaw-torque filter
+    coefficients (18, 19, 20) and the rate limit (21). Writes the motor commands (0:4) and the
+    torque setpoint (4:7) to ``out``."""
+    lim = g[21]
+    sp = (_clip_sym(sp0, lim), _clip_sym(sp1, lim), _clip_sym(sp2, lim))
+    w = (w0, w1, w2)
+    if st[16] != 0.0:  # the filters start at this sample
+        st[0], st[1], st[2] = w0, w1, w2
+        st[3], st[4], st[5] = w0, w1, w2
+        st[16] = 0.0
+    a_g, a_d, a_y = g[18], g[19], g[20]
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for i in range(3):
+        wi = w[i]
+        rf = st[i] + a_g * (wi - st[i])
+        st[i] = rf
+        af = st[6 + i] + a_d * ((wi - st[3 + i]) / dt_s - st[6 + i])
+        st[6 + i] = af
+        e = sp[i] - rf
+        gk = g[i]
+        # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
+        torque = gk * g[3 + i] * e + st[9 + i] - gk * g[9 + i] * af + g[12 + i] * sp[i]
+        if integrate:
+            ei = e
+            unalloc = st[12 + i]
+            if unalloc > 1e-7:  # saturated positive: no further positive
+                ei = 0.0 if ei > 0.0 else ei  # min(ei, 0)
+            elif unalloc < -1e-7:
+                ei = 0.0 if ei < 0.0 else ei  # max(ei, 0)
+            f = 1.0 - (ei / _I_FACTOR_RATE) ** 2
+            i_factor = f if f > 0.0 else 0.0  # max(0, f)
+            integ = st[9 + i] + i_factor * gk * g[6 + i] * ei * dt_s
+            st[9 + i] = _clip_sym(integ, g[15 + i])
+        if i == 0:
+            t0 = torque
+        elif i == 1:
+            t1 = torque
+        else:
+            t2 = torque
+    st[3], st[4], st[5] = w0, w1, w2
+    # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
+    yaw_f = st[15] + a_y * (t2 - st[15])
+    st[15] = yaw_f
+    m0, m1, m2, m3, ur, up, uy = allocate_kernel(thrust_norm, t0, t1, yaw_f)
+    st[12], st[13], st[14] = ur, up, uy
+    out[0], out[1], out[2], out[3] = m0, m1, m2, m3
+    out[4], out[5], out[6] = t0, t1, yaw_f
 
 
 @dataclass
@@ -199,29 +290,32 @@ class RateController:
 
     params: VehicleParams
     gains: RateGains = field(default_factory=RateGains)
-    _integ: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _rates_f: list[float] | None = None
-    _prev_raw: Vec3 | None = None
-    _accel_f: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _unallocated: Vec3 = (0.0, 0.0, 0.0)
-    _yaw_torque_f: float = 0.0
     _sp_queue: collections.deque[tuple[float, Vec3, float]] = field(
         default_factory=collections.deque
     )
     _t_s: float = 0.0
-    #: The last torque setpoint (normalised), for logs and tests.
-    torque_sp: Vec3 = (0.0, 0.0, 0.0)
     _alphas_dt: float = math.nan
-    _alphas: Vec3 = (1.0, 1.0, 1.0)
+    _st: Any = field(init=False)
+    _g: Any = field(init=False)
+    _out: Any = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._st = buffer([0.0] * 17)
+        self._out = buffer([0.0] * 7)
+        self.reset()
+
+    @property
+    def torque_sp(self) -> Vec3:
+        """The last torque setpoint (normalised), for logs and tests."""
+        o = self._out
+        return (float(o[4]), float(o[5]), float(o[6]))
 
     def reset(self) -> None:
         """Clear the integrators and filters (PX4 resets the integrators while landed)."""
-        self._integ = [0.0, 0.0, 0.0]
-        self._rates_f = None
-        self._prev_raw = None
-        self._accel_f = [0.0, 0.0, 0.0]
-        self._unallocated = (0.0, 0.0, 0.0)
-        self._yaw_torque_f = 0.0
+        st = self._st
+        for i in range(16):
+            st[i] = 0.0
+        st[16] = 1.0
 
     @staticmethod
     def _alpha(cutoff_hz: float, dt_s: float) -> float:
@@ -231,12 +325,10 @@ class RateController:
 
     def _delayed(self, dt_s: float, sp: Vec3, thrust: float) -> tuple[Vec3, float]:
         """The setpoint ``setpoint_delay_s`` ago (the first one until then)."""
-        delay = self.gains.setpoint_delay_s
-        if delay <= 0:
-            return sp, thrust
         self._t_s += dt_s
         q = self._sp_queue
         q.append((self._t_s, sp, thrust))
+        delay = self.gains.setpoint_delay_s
         while len(q) > 1 and q[1][0] <= self._t_s - delay + 1e-9:
             q.popleft()
         return q[0][1], q[0][2]
@@ -250,51 +342,28 @@ class RateController:
         integrate: bool = True,
     ) -> tuple[float, float, float, float]:
         """One control step: rate setpoint (FRD, rad/s), collective thrust (0..1) and the gyro
-        (FRD, rad/s) in; the motor commands out."""
-        g = self.gains
-        lim = self.params.max_rate_rad_s
-        sp_in = (
-            _clip_sym(rates_sp_frd[0], lim),
-            _clip_sym(rates_sp_frd[1], lim),
-            _clip_sym(rates_sp_frd[2], lim),
-        )
-        sp, thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
-        if self._alphas_dt != dt_s:  # the filters' coefficients, once per step size
+        (FRD, rad/s) in; the motor commands out (:func:`rate_step`)."""
+        if self._alphas_dt != dt_s:  # the gains and filter coefficients, once per step size
             self._alphas_dt = dt_s
-            self._alphas = (
-                self._alpha(g.gyro_cutoff_hz, dt_s),
-                self._alpha(g.dgyro_cutoff_hz, dt_s),
-                self._alpha(g.yaw_torque_cutoff_hz, dt_s),
-            )
-        a_g, a_d, a_y = self._alphas
-        rates_f = self._rates_f
-        if rates_f is None:
-            rates_f = self._rates_f = list(rates_frd)
-        prev = self._prev_raw or rates_frd
-        self._prev_raw = rates_frd
-        accel_f, integ_s, unalloc = self._accel_f, self._integ, self._unallocated
-        gk, gp, gi, gd, gff, glim = g.k, g.p, g.i, g.d, g.ff, g.i_limit
-        torque = [0.0, 0.0, 0.0]
-        for i in range(3):
-            w = rates_frd[i]
-            rates_f[i] += a_g * (w - rates_f[i])
-            accel_f[i] += a_d * ((w - prev[i]) / dt_s - accel_f[i])
-            e = sp[i] - rates_f[i]
-            # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
-            torque[i] = gk[i] * gp[i] * e + integ_s[i] - gk[i] * gd[i] * accel_f[i] + gff[i] * sp[i]
-            if integrate:
-                ei = e
-                if unalloc[i] > 1e-7:  # saturated positive: no further positive
-                    ei = 0.0 if ei > 0.0 else ei  # min(ei, 0)
-                elif unalloc[i] < -1e-7:
-                    ei = 0.0 if ei < 0.0 else ei  # max(ei, 0)
-                f = 1.0 - (ei / _I_FACTOR_RATE) ** 2
-                i_factor = f if f > 0.0 else 0.0  # max(0, f)
-                integ = integ_s[i] + i_factor * gk[i] * gi[i] * ei * dt_s
-                integ_s[i] = _clip_sym(integ, glim[i])
-        # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
-        self._yaw_torque_f += a_y * (torque[2] - self._yaw_torque_f)
-        self.torque_sp = (torque[0], torque[1], self._yaw_torque_f)
-        alloc = allocate(thrust_norm, self.torque_sp)
-        self._unallocated = alloc.unallocated_torque
-        return alloc.motors
+            g = self.gains
+            self._g = buffer(
+                (
+                    *g.k, *g.p, *g.i, *g.d, *g.ff, *g.i_limit,
+                    self._alpha(g.gyro_cutoff_hz, dt_s),
+                    self._alpha(g.dgyro_cutoff_hz, dt_s),
+                    self._alpha(g.yaw_torque_cutoff_hz, dt_s),
+                    self.params.max_rate_rad_s,
+                )
+            )  # fmt: skip
+        sp0, sp1, sp2 = rates_sp_frd
+        if self.gains.setpoint_delay_s > 0:
+            lim = self.params.max_rate_rad_s
+            sp_in = (_clip_sym(sp0, lim), _clip_sym(sp1, lim), _clip_sym(sp2, lim))
+            (sp0, sp1, sp2), thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
+        w0, w1, w2 = rates_frd
+        out = self._out
+        rate_step(
+            dt_s, float(sp0), float(sp1), float(sp2), float(thrust_norm),
+            float(w0), float(w1), float(w2), bool(integrate), self._st, self._g, out,
+        )  # fmt: skip
+        return (float(out[0]), float(out[1]), float(out[2]), float(out[3]))
