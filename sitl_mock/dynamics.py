@@ -34,12 +34,6 @@ ROTORS: tuple[tuple[float, float, float], ...] = (
 )
 
 
-def _clip01(x: float) -> float:
-    """``min(1, max(0, x))`` as comparisons: the same result without two builtin calls."""
-    m = x if x > 0.0 else 0.0
-    return m if m < 1.0 else 1.0
-
-
 @dataclass(frozen=True, slots=True)
 class BodyState:
     """A snapshot of the ground truth, NED/FRD, SI."""
@@ -164,11 +158,11 @@ class Quadrotor:
         """Advance by ``dt_s`` with normalised motor commands (clipped to [0, 1]): one RK4 step
         of :func:`rk4_step`, ground contact included."""
         self._snapshot = None
-        c0, c1, c2, c3 = (_clip01(c) if math.isfinite(c) else 0.0 for c in rotor_cmd)
+        c0, c1, c2, c3 = rotor_cmd
         w0, w1, w2 = wind_ned
         x, xn = self._x, self._xn
         self.on_ground = rk4_step(
-            x, c0, c1, c2, c3, float(w0), float(w1), float(w2),
+            x, float(c0), float(c1), float(c2), float(c3), float(w0), float(w1), float(w2),
             self._consts, self._rotors, dt_s, self.on_ground, xn,
         )  # fmt: skip
         self._x, self._xn = xn, x
@@ -263,14 +257,20 @@ def rk4_step(
     out: Any,
 ) -> bool:
     """One classical RK4 step of the flat state ``x[0:17]`` = p(0:3) v(3:6) q(6:10) Ω(10:13)
-    s(13:17) under the clipped motor commands ``u`` and the wind ``w`` (NED), then the quaternion
+    s(13:17) under the motor commands ``u`` (clipped to [0, 1], NaN/inf: 0) and the wind ``w``
+    (NED), then the quaternion
     re-normalised, the rotor states clipped to [0, 1] and the ground contact (at or below z = 0
     moving down: on the ground, level, still; landed before and after: no sliding or turning).
     Writes the new state to ``out[0:17]`` and the specific force (FRD) to ``out[17:20]``;
     returns whether the vehicle is on the ground. ``x``, ``out``: :func:`sitl_mock._jit.buffer`
     vectors of 20; ``consts``, ``rotors``: see :func:`derivative`."""
     f = derivative
-    u = (u0, u1, u2, u3)
+    u = (
+        _clip01_k(u0) if math.isfinite(u0) else 0.0,
+        _clip01_k(u1) if math.isfinite(u1) else 0.0,
+        _clip01_k(u2) if math.isfinite(u2) else 0.0,
+        _clip01_k(u3) if math.isfinite(u3) else 0.0,
+    )
     wd = (w0, w1, w2)
     h2 = 0.5 * dt_s
     x0, x1, x3, x4, x5, x6, x7 = x[0], x[1], x[3], x[4], x[5], x[6], x[7]

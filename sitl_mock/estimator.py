@@ -28,9 +28,10 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
+from typing import Any
 
+from sitl_mock._jit import buffer, kernel
 from sitl_mock.dynamics import BodyState
-from sitl_mock.flight_control import q_mul
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -118,7 +119,7 @@ class Estimator:
         self.seed = seed
         self._cache: tuple[float, BodyState, BodyState] | None = None
         table = random.Random(f"sitl_mock.estimator.white:{seed}")
-        self._normals = [table.gauss(0.0, 1.0) for _ in range(_TABLE)]
+        self._normals = buffer(table.gauss(0.0, 1.0) for _ in range(_TABLE))
         self._reset()
 
     def _reset(self) -> None:
@@ -142,12 +143,18 @@ class Estimator:
             for _ in range(2)
         ]
         self._fix_std = (c.position_noise_xy_m, c.position_noise_xy_m, c.position_noise_z_m)
+        self._fix_a = math.exp(-self._dt / c.fix_smoothing_s)
         self._k = 0  # GPS tick of the "now" sample below
         self._fix_filtered = [0.0, 0.0, 0.0]  # smoothed fix noise at tick k
         self._fix_target = [s * rng.gauss(0.0, 1.0) for s in self._fix_std]  # fix k's noise
         self._slow_now = self._slow_sample()
         self._slow_next = self._slow_advance()
         self._last_t = 0.0
+        # the kernels' view of the above: slow now (0:9), slow next (9:18), the smoothed fix
+        # noise (18:21) and fix k's noise (21:24), then the constants: the GPS period (24), the
+        # smoothing time (25), the start-up tilt (26, 27), the rate and accel noise (28, 29)
+        self._buf = buffer([0.0] * 30)
+        self._sync()
 
     def _slow_sample(self) -> tuple[float, ...]:
         return (
@@ -168,9 +175,22 @@ class Estimator:
             a.step(rng)
         return self._slow_sample()
 
+    def _sync(self) -> None:
+        """Copy the slow processes and the fix noise into the kernels' buffer."""
+        b, c = self._buf, self.cfg
+        values = (
+            *self._slow_now, *self._slow_next, *self._fix_filtered, *self._fix_target,
+            self._dt, c.fix_smoothing_s, *self._tilt0,
+            c.rates_noise_rad_s, c.accel_noise_m_s2,
+        )  # fmt: skip
+        for i, v in enumerate(values):
+            b[i] = v
+
     def _advance_to(self, t_s: float) -> None:
         k_now = int(t_s / self._dt)
-        a = math.exp(-self._dt / self.cfg.fix_smoothing_s)
+        if self._k >= k_now:
+            return
+        a = self._fix_a
         while self._k < k_now:
             # the filter converges on fix k's noise over one GPS period, then fix k+1 arrives
             self._fix_filtered = [
@@ -181,33 +201,27 @@ class Estimator:
             self._slow_now = self._slow_next
             self._slow_next = self._slow_advance()
             self._k += 1
+        self._sync()
 
     def errors(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
         """(position error NED m, velocity error NED m/s, attitude error rad) at ``t_s``: the
         attitude error is a rotation vector in NED (tilt about north and east, heading)."""
+        self._to(t_s)
+        e = errors_kernel(t_s, float(self._k), self._buf)
+        return (e[0], e[1], e[2]), (e[3], e[4], e[5]), (e[6], e[7], e[8])
+
+    def _to(self, t_s: float) -> None:
+        """The processes at ``t_s`` (time going backwards, a reboot, restarts them)."""
         if t_s < self._last_t:
             self._reset()
         self._last_t = t_s
         self._advance_to(t_s)
-        frac = t_s / self._dt - self._k
-        s0, s1 = self._slow_now, self._slow_next
-        slow = [a + frac * (b - a) for a, b in zip(s0, s1, strict=True)]
-        a = 1.0 - math.exp(-(t_s - self._k * self._dt) / self.cfg.fix_smoothing_s)
-        f, w = self._fix_filtered, self._fix_target
-        pos = (
-            slow[0] + f[0] + a * (w[0] - f[0]),
-            slow[1] + f[1] + a * (w[1] - f[1]),
-            slow[2] + f[2] + a * (w[2] - f[2]),
-        )
-        att = (self._tilt0[0] + slow[7], self._tilt0[1] + slow[8], slow[6])
-        return pos, (slow[3], slow[4], slow[5]), att
 
-    def _white(self, t_s: float) -> list[float]:
-        """Six standard normals that depend on the seed and the microsecond only: a slice of a
-        seeded table of normals at an index hashed from the time (cheap, and the same however
-        often they are asked for)."""
-        i = (round(t_s * 1e6) * 2654435761) % (_TABLE - 6)
-        return self._normals[i : i + 6]
+    def _white_index(self, t_s: float) -> int:
+        """Where the six standard normals of ``t_s`` start in the seeded table: they depend on
+        the seed and the microsecond only (cheap, and the same however often they are asked
+        for)."""
+        return (round(t_s * 1e6) * 2654435761) % (_TABLE - 6)
 
     def estimate(self, t_s: float, truth: BodyState) -> BodyState:
         """What the autopilot reports at simulated time ``t_s`` for the state ``truth``."""
@@ -216,23 +230,104 @@ class Estimator:
             return truth
         if self._cache is not None and self._cache[0] == t_s and self._cache[1] is truth:
             return self._cache[2]  # several messages of one step: one estimate
-        dp, dv, da = self.errors(t_s)
-        w = self._white(t_s)
-        angle = math.sqrt(da[0] ** 2 + da[1] ** 2 + da[2] ** 2)
-        k = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
-        q_err = (math.cos(0.5 * angle), k * da[0], k * da[1], k * da[2])
-        q = q_mul(q_err, truth.q_wxyz)  # the error rotates in the NED frame: R_est = R_err R
-        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        sr, sa = c.rates_noise_rad_s, c.accel_noise_m_s2
-        p, v, r, a = truth.position_ned, truth.velocity_ned, truth.rates_frd, truth.accel_frd
+        self._to(t_s)
+        p, v, q, r, a = (
+            truth.position_ned,
+            truth.velocity_ned,
+            truth.q_wxyz,
+            truth.rates_frd,
+            truth.accel_frd,
+        )
+        e = estimate_kernel(
+            t_s, float(self._k), self._buf, self._normals, self._white_index(t_s),
+            p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
+            r[0], r[1], r[2], a[0], a[1], a[2],
+        )  # fmt: skip
         est = BodyState(
-            (p[0] + dp[0], p[1] + dp[1], p[2] + dp[2]),
-            (v[0] + dv[0], v[1] + dv[1], v[2] + dv[2]),
-            (q[0] / n, q[1] / n, q[2] / n, q[3] / n),
-            (r[0] + sr * w[0], r[1] + sr * w[1], r[2] + sr * w[2]),
+            (e[0], e[1], e[2]),
+            (e[3], e[4], e[5]),
+            (e[6], e[7], e[8], e[9]),
+            (e[10], e[11], e[12]),
             truth.rotor_speed,
-            (a[0] + sa * w[3], a[1] + sa * w[4], a[2] + sa * w[5]),
+            (e[13], e[14], e[15]),
             truth.on_ground,
         )
         self._cache = (t_s, truth, est)
         return est
+
+
+@kernel
+def errors_kernel(t_s: float, k: float, b: Any) -> tuple[float, ...]:
+    """The error processes at ``t_s`` from the buffer of :class:`Estimator` at GPS tick ``k``:
+    the slow processes interpolated between ticks k and k + 1, the fix noise smoothed in since
+    tick k. Returns the position error (NED m), the velocity error (NED m/s) and the attitude
+    error (a rotation vector in NED, rad: tilt about north and east, heading), flat."""
+    dt = b[24]
+    frac = t_s / dt - k
+    s = (
+        b[0] + frac * (b[9] - b[0]), b[1] + frac * (b[10] - b[1]), b[2] + frac * (b[11] - b[2]),
+        b[3] + frac * (b[12] - b[3]), b[4] + frac * (b[13] - b[4]), b[5] + frac * (b[14] - b[5]),
+        b[6] + frac * (b[15] - b[6]), b[7] + frac * (b[16] - b[7]), b[8] + frac * (b[17] - b[8]),
+    )  # fmt: skip
+    a = 1.0 - math.exp(-(t_s - k * dt) / b[25])
+    f0, f1, f2, w0, w1, w2 = b[18], b[19], b[20], b[21], b[22], b[23]
+    return (
+        s[0] + f0 + a * (w0 - f0),
+        s[1] + f1 + a * (w1 - f1),
+        s[2] + f2 + a * (w2 - f2),
+        s[3],
+        s[4],
+        s[5],
+        b[26] + s[7],
+        b[27] + s[8],
+        s[6],
+    )
+
+
+@kernel
+def estimate_kernel(
+    t_s: float,
+    k: float,
+    b: Any,
+    normals: Any,
+    white: int,
+    p0: float,
+    p1: float,
+    p2: float,
+    v0: float,
+    v1: float,
+    v2: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    r0: float,
+    r1: float,
+    r2: float,
+    a0: float,
+    a1: float,
+    a2: float,
+) -> tuple[float, ...]:
+    """The estimate of the truth (p, v, q, Ω, specific force) at ``t_s``: the errors of
+    :func:`errors_kernel`, the attitude error applied in NED (``R_est = R_err R``) and white
+    noise on the rates and the specific force (``normals[white : white + 6]``). Flat: p, v, q,
+    Ω, specific force."""
+    dp0, dp1, dp2, dv0, dv1, dv2, da0, da1, da2 = errors_kernel(t_s, k, b)
+    angle = math.sqrt(da0**2 + da1**2 + da2**2)
+    kq = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
+    ew, ex, ey, ez = math.cos(0.5 * angle), kq * da0, kq * da1, kq * da2
+    # the error rotates in the NED frame: q = q_err ⊗ q_truth
+    w = ew * qw - ex * qx - ey * qy - ez * qz
+    x = ew * qx + ex * qw + ey * qz - ez * qy
+    y = ew * qy - ex * qz + ey * qw + ez * qx
+    z = ew * qz + ex * qy - ey * qx + ez * qw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    sr, sa = b[28], b[29]
+    i = white
+    return (
+        p0 + dp0, p1 + dp1, p2 + dp2,
+        v0 + dv0, v1 + dv1, v2 + dv2,
+        w / n, x / n, y / n, z / n,
+        r0 + sr * normals[i], r1 + sr * normals[i + 1], r2 + sr * normals[i + 2],
+        a0 + sa * normals[i + 3], a1 + sa * normals[i + 4], a2 + sa * normals[i + 5],
+    )  # fmt: skip

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from sitl_mock._jit import as_floats, buffer, kernel
+from sitl_mock._jit import buffer, kernel
 from sitl_mock.dynamics import BodyState, euler_from_q
 from sitl_mock.vehicle import GRAVITY
 
@@ -114,15 +114,14 @@ def position_step(
     yaw_sp: float,
     g: Any,
     integ: Any,
-    out: Any,
-) -> None:
+) -> tuple[float, float, float, float, float]:
     """One step of the position/velocity cascade (NED): position P → velocity PI → specific
     force (always up, tilt-limited) → attitude with the heading ``yaw_sp`` and the collective
     projected on the current body z, normalised by the hover thrust. A NaN setpoint axis (or no
     position setpoint, ``has_pos`` false) is velocity-only. ``g``: position P (0:3), velocity P
     (3:6), velocity I (6:9), the speed limits (9: horizontal, 10: up, 11: down), the tilt limit
     (12, rad), the hover thrust (13); ``integ``: the velocity integrators, updated in the air.
-    Writes ``q_sp`` (0:4) and the thrust (4) to ``out``."""
+    Returns ``q_sp`` (w, x, y, z) and the thrust."""
     vel_sp0, vel_sp1, vel_sp2 = ff0, ff1, ff2
     if has_pos:
         if not math.isnan(sp0):  # NaN: that axis is velocity-only
@@ -161,8 +160,7 @@ def position_step(
     proj = -(
         fx * (2 * (x * z + w * y)) + fy * (2 * (y * z - w * x)) + fz * (1 - 2 * (x * x + y * y))
     )
-    out[0], out[1], out[2], out[3] = q_sp
-    out[4] = _pmax(0.0, _pmin(1.0, proj / GRAVITY * g[13]))
+    return q_sp[0], q_sp[1], q_sp[2], q_sp[3], _pmax(0.0, _pmin(1.0, proj / GRAVITY * g[13]))
 
 
 @dataclass
@@ -180,7 +178,6 @@ class PositionController:
     max_tilt_rad: float = math.radians(35.0)
     _integ: Any = field(init=False)
     _g: Any = field(init=False)
-    _out: Any = field(init=False)
 
     def __post_init__(self) -> None:
         self._g = buffer(
@@ -191,7 +188,6 @@ class PositionController:
             )
         )  # fmt: skip
         self._integ = buffer((0.0, 0.0, 0.0))
-        self._out = buffer([0.0] * 5)
 
     def reset(self) -> None:
         """Clear the velocity integrators."""
@@ -211,14 +207,12 @@ class PositionController:
         qw, qx, qy, qz = state.q_wxyz
         sp0, sp1, sp2 = pos_sp if pos_sp is not None else (0.0, 0.0, 0.0)
         ff0, ff1, ff2 = vel_ff
-        out = self._out
-        position_step(
+        w, x, y, z, thrust = position_step(
             dt_s, p0, p1, p2, v0, v1, v2, qw, qx, qy, qz, state.on_ground, pos_sp is not None,
             float(sp0), float(sp1), float(sp2), float(ff0), float(ff1), float(ff2),
-            float(yaw_sp), self._g, self._integ, out,
+            float(yaw_sp), self._g, self._integ,
         )  # fmt: skip
-        o = as_floats(out)
-        return (o[0], o[1], o[2], o[3]), o[4]
+        return (w, x, y, z), thrust
 
 
 def heading(state: BodyState) -> float:

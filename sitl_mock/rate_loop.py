@@ -228,14 +228,14 @@ def rate_step(
     st: Any,
     g: Any,
     out: Any,
-) -> None:
+) -> tuple[float, float, float, float]:
     """One step of PX4's rate PID and the allocator (the module docstring) on the state buffer
     ``st``: filtered rates (0:3), the previous gyro sample (3:6), the filtered angular
     acceleration (6:9), the integrators (9:12), the unallocated torque (12:15), the filtered yaw
     torque (15), 1 while the filters have no sample yet (16). ``g``: K (0:3), P (3:6), I (6:9),
     D (9:12), FF (12:15), the integrator limits (15:18), the gyro, d-gyro and yaw-torque filter
-    coefficients (18, 19, 20) and the rate limit (21). Writes the motor commands (0:4) and the
-    torque setpoint (4:7) to ``out``."""
+    coefficients (18, 19, 20) and the rate limit (21). Returns the motor commands; writes them
+    (0:4) and the torque setpoint (4:7) to ``out``."""
     lim = g[21]
     sp = (_clip_sym(sp0, lim), _clip_sym(sp1, lim), _clip_sym(sp2, lim))
     w = (w0, w1, w2)
@@ -282,6 +282,7 @@ def rate_step(
     st[12], st[13], st[14] = ur, up, uy
     out[0], out[1], out[2], out[3] = m0, m1, m2, m3
     out[4], out[5], out[6] = t0, t1, yaw_f
+    return m0, m1, m2, m3
 
 
 @dataclass
@@ -361,9 +362,7 @@ class RateController:
             sp_in = (_clip_sym(sp0, lim), _clip_sym(sp1, lim), _clip_sym(sp2, lim))
             (sp0, sp1, sp2), thrust_norm = self._delayed(dt_s, sp_in, thrust_norm)
         w0, w1, w2 = rates_frd
-        out = self._out
-        rate_step(
+        return rate_step(
             dt_s, float(sp0), float(sp1), float(sp2), float(thrust_norm),
-            float(w0), float(w1), float(w2), bool(integrate), self._st, self._g, out,
+            float(w0), float(w1), float(w2), bool(integrate), self._st, self._g, self._out,
         )  # fmt: skip
-        return (float(out[0]), float(out[1]), float(out[2]), float(out[3]))
