@@ -13,15 +13,26 @@ not a different machine.
   interpreter to the other thread for up to ``sys.getswitchinterval()``), and with the mock in
   its own process (the demo's way), measured from the bridge's flight log (autopilot seconds
   per wall second over the flight's rows).
+
+The mock's kernels (:mod:`sitl_mock._jit`) run compiled when numba is installed (the ``fast``
+extra) and ``VT_PURE=1`` is not set: the first line says which path runs and how long loading the
+kernels took (compiling them on the very first run, reading numba's on-disk cache after); every
+figure is timed after a warm-up. The pure path's in-process figures are measured too, in a
+``VT_PURE=1`` subprocess.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
+from sitl_mock import _jit
 from sitl_mock.autopilot import Autopilot
 from sitl_mock.endpoint import MockConfig, MockEndpoint
 from sitl_mock.mock import SitlMock
@@ -30,23 +41,24 @@ from vt_offboard.bridge import Bridge
 from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 
 
-def autopilot_only(sim_s: float = 10.0) -> float:
-    """The bare autopilot (modes, rate loop, RK4), × real time."""
+def autopilot_only(sim_s: float = 10.0) -> tuple[float, float]:
+    """The bare autopilot (modes, rate loop, RK4): × real time, and simulated seconds per CPU
+    second of this process (the same figure without the other processes' load)."""
     ap = Autopilot(VehicleParams())
     dt = 1 / 400
     for _ in range(int(1.2 / dt)):
         ap.step(dt)
     ap.arm(True)
     ap.takeoff(3.0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(int(sim_s / dt)):
         ap.step(dt)
-    return sim_s / (time.perf_counter() - t0)
+    return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
 
 
-def in_process(config: MockConfig, sim_s: float = 10.0) -> float:
+def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float]:
     """:meth:`MockEndpoint._step` with its streams (no peer: encoded and framed, not sent), in
-    take-off and hover, × real time."""
+    take-off and hover: × real time, and simulated seconds per CPU second."""
     ep = MockEndpoint(config)
     try:
         ep.clock.start(time.monotonic())
@@ -55,21 +67,22 @@ def in_process(config: MockConfig, sim_s: float = 10.0) -> float:
         ep.ap.arm(True)
         ep.ap.takeoff(3.0)
         step, dt, n = ep._step, ep.grid.dt, int(sim_s * ep.grid.hz)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             step(dt)
-        return sim_s / (time.perf_counter() - t0)
+        return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
     finally:
         ep.link.close()
 
 
-def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
+def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, float, int]:
     """A bridge flight in lockstep (the e2e tests' ``fly``): simulated seconds per wall second
-    while lockstep is engaged, and the lockstep misses."""
+    and per CPU second of this process (mock and bridge) while lockstep is engaged, and the
+    lockstep misses."""
     cfg = MockConfig.ideal(
         bind=("127.0.0.1", 0), target=None, speedup=4.0, lockstep=True, initial_yaw_deg=30.0
     )
-    samples: list[tuple[float, float]] = []
+    samples: list[tuple[float, float, float]] = []
     done = threading.Event()
     with SitlMock(cfg) as mock, TemporaryDirectory() as tmp:
         ep = mock.endpoint
@@ -77,7 +90,7 @@ def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
         def watch() -> None:
             while not done.wait(0.05):
                 if ep._ls.engaged:
-                    samples.append((time.monotonic(), ep.clock.sim_s))
+                    samples.append((time.monotonic(), time.process_time(), ep.clock.sim_s))
 
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
@@ -92,9 +105,9 @@ def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, int]:
         watcher.join()
         misses = mock.endpoint.counters["lockstep_misses"]
     if len(samples) < 2:
-        return float("nan"), misses
-    (w0, s0), (w1, s1) = samples[0], samples[-1]
-    return (s1 - s0) / (w1 - w0), misses
+        return float("nan"), float("nan"), misses
+    (w0, c0, s0), (w1, c1, s1) = samples[0], samples[-1]
+    return (s1 - s0) / (w1 - w0), (s1 - s0) / (c1 - c0), misses
 
 
 def lockstep_mock_process(duration_s: float = 10.0) -> float:
@@ -122,16 +135,65 @@ def lockstep_mock_process(duration_s: float = 10.0) -> float:
         tmp.cleanup()
 
 
+def _python(code: str, pure: bool) -> str:
+    """The last line ``code`` prints, run in a fresh interpreter (``VT_PURE=1`` if ``pure``)."""
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    env.pop("VT_PURE", None)
+    if pure:
+        env["VT_PURE"] = "1"
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True,
+        check=True, timeout=600,
+    )  # fmt: skip
+    return out.stdout.strip().splitlines()[-1]
+
+
+def kernels_load_s() -> float:
+    """In a fresh interpreter: importing the mock plus the first call of every kernel (one step
+    of the default mock, armed: physics, rate loop, position cascade, estimator)."""
+    code = (
+        "import time; t = time.perf_counter(); "
+        "from sitl_mock.endpoint import MockConfig, MockEndpoint; "
+        "ep = MockEndpoint(MockConfig(bind=('127.0.0.1', 0), target=None)); "
+        "ep.ap.arm(True); ep._step(ep.grid.dt); ep.link.close(); "
+        "print(time.perf_counter() - t)"
+    )
+    return float(_python(code, pure=False))
+
+
+def pure_in_process() -> tuple[tuple[float, float], ...]:
+    """The three in-process figures on the pure path, in a ``VT_PURE=1`` subprocess."""
+    code = (
+        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_mock as b; "
+        "from sitl_mock.endpoint import MockConfig as C; "
+        "print(json.dumps([b.autopilot_only(), "
+        "b.in_process(C(bind=('127.0.0.1', 0), target=None)), "
+        "b.in_process(C.ideal(bind=('127.0.0.1', 0), target=None))]))"
+    )
+    a, d, i = json.loads(_python(code, pure=True))
+    return (a[0], a[1]), (d[0], d[1]), (i[0], i[1])
+
+
 def main() -> None:
-    f_ap = autopilot_only()
-    f_default = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
-    f_ideal = in_process(MockConfig.ideal(bind=("127.0.0.1", 0), target=None))
-    print(f"in-process, bare Autopilot.step (400 Hz):          {f_ap:6.1f}× real time")
-    print(f"in-process, MockEndpoint._step, default config:    {f_default:6.1f}× (target ≥ 50×)")
-    print(f"in-process, MockEndpoint._step, MockConfig.ideal(): {f_ideal:6.1f}× (target ≥ 50×)")
-    f_ls, misses = lockstep_with_bridge()
+    path = "compiled (numba)" if _jit.COMPILED else "pure (numba absent or VT_PURE=1)"
+    print(f"kernels: {path}; imports + first call of every kernel {kernels_load_s():.2f} s")
+    (w_ap, c_ap) = autopilot_only()
+    (w_def, c_def) = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
+    (w_id, c_id) = in_process(MockConfig.ideal(bind=("127.0.0.1", 0), target=None))
+    print("(× real time; in brackets: simulated s per CPU s of the process, without the load)")
+    print(f"in-process, bare Autopilot.step (400 Hz):          {w_ap:6.1f}× ({c_ap:.1f}×)")
+    print(f"in-process, MockEndpoint._step, default config:    {w_def:6.1f}× ({c_def:.1f}×) ≥ 50×?")
+    print(f"in-process, MockEndpoint._step, MockConfig.ideal(): {w_id:6.1f}× ({c_id:.1f}×) ≥ 50×?")
+    if _jit.COMPILED:
+        (pw_ap, _), (pw_def, _), (pw_id, _) = pure_in_process()
+        print(
+            f"  the same on the pure path (VT_PURE=1): {pw_ap:.1f}× bare, {pw_def:.1f}× "
+            f"default, {pw_id:.1f}× ideal"
+        )
+    f_ls, c_ls, misses = lockstep_with_bridge()
     print(
-        f"UDP, lockstep, the bridge answering every sample:  {f_ls:6.1f}× real time while "
+        f"UDP, lockstep, the bridge answering every sample:  {f_ls:6.1f}× ({c_ls:.1f}×) while "
         f"engaged (target ≥ 10×; {misses} misses), the mock a thread of this process"
     )
     f_proc = lockstep_mock_process()
