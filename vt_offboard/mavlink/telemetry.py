@@ -23,6 +23,12 @@ from numpy.typing import NDArray
 
 from vt_offboard.frames import q_wxyz_from_euler_ned, rotate_frd_to_ned
 
+
+def _finite(*values: float) -> bool:
+    """Every value finite (what ``np.all(np.isfinite(...))`` says, on plain floats)."""
+    return all(map(math.isfinite, values))
+
+
 Array = NDArray[np.float64]
 _UNIX_US = 1e15  # time_usec above this is UNIX time, not time since boot
 
@@ -220,13 +226,16 @@ class Telemetry:
         self.last_wall_s = wall_s
         e = self.est
         if kind == "ATTITUDE_QUATERNION":
-            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
-            rates = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(rates))):
+            # the checks on plain floats (a small numpy array costs microseconds per call)
+            q1, q2, q3, q4 = msg.q1, msg.q2, msg.q3, msg.q4
+            r1, r2, r3 = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+            if not _finite(q1, q2, q3, q4, r1, r2, r3):
                 self._reject(kind, "non-finite")
                 return None
-            if abs(np.linalg.norm(q) - 1.0) > 1e-2:
-                self._reject(kind, f"quaternion norm {np.linalg.norm(q):.3f}")
+            q = np.array([q1, q2, q3, q4], dtype=float)
+            norm = np.linalg.norm(q)
+            if abs(norm - 1.0) > 1e-2:
+                self._reject(kind, f"quaternion norm {norm:.3f}")
                 return None
             t = msg.time_boot_ms * 1e-3
             # Seen before the order check: the ATTITUDE of the same instant may have come first
@@ -236,17 +245,16 @@ class Telemetry:
             if not self._time(kind, t, wall_s, self.est.t_att_s):
                 return None
             e = self.est
-            e.t_att_s, e.q_wxyz = t, q / np.linalg.norm(q)
-            e.t_rates_s, e.rates_frd = t, rates
+            e.t_att_s, e.q_wxyz = t, q / norm
+            e.t_rates_s, e.rates_frd = t, np.array([r1, r2, r3], dtype=float)
             self.clock.sample(t, wall_s)
             return "ATTITUDE_QUATERNION"
         if kind == "ATTITUDE":
-            vals = np.array(
-                [msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed]
-            )
-            if not np.all(np.isfinite(vals)):
+            fields = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+            if not _finite(*fields):
                 self._reject(kind, "non-finite")
                 return None
+            vals = np.array(fields)
             t = msg.time_boot_ms * 1e-3
             # no quaternion stream for 0.5 s of the autopilot's time: attitude from the Euler angles
             use_att = t - self._seen_quaternion_t > 0.5
@@ -262,10 +270,11 @@ class Telemetry:
         if kind == "LOCAL_POSITION_NED":
             if e.position_source == "ODOMETRY" and e.t_pos_s > -math.inf:
                 return None  # ODOMETRY is preferred once seen
-            vals = np.array([msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz], dtype=float)
-            if not np.all(np.isfinite(vals)):
+            fields = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            if not _finite(*fields):
                 self._reject(kind, "non-finite")
                 return None
+            vals = np.array(fields, dtype=float)
             t = msg.time_boot_ms * 1e-3
             if not self._time(kind, t, wall_s, e.t_pos_s):
                 return None
@@ -277,9 +286,9 @@ class Telemetry:
             self._odometry(msg, wall_s)
             return None
         if kind == "HIGHRES_IMU":
-            acc = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=float)
-            if np.all(np.isfinite(acc)) and msg.time_usec < _UNIX_US:
-                e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, acc
+            ax, ay, az = msg.xacc, msg.yacc, msg.zacc
+            if _finite(ax, ay, az) and msg.time_usec < _UNIX_US:
+                e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, np.array([ax, ay, az], dtype=float)
             return None
         if kind == "HEARTBEAT":
             t_ap = self.clock.t_last_s
@@ -320,17 +329,18 @@ class Telemetry:
         if msg.time_usec >= _UNIX_US:
             self._reject(kind, "UNIX time stamps: using LOCAL_POSITION_NED")
             return
-        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
-        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
-        q = np.array(msg.q, dtype=float)
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        if not _finite(msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz):
             self._reject(kind, "non-finite")
             return
+        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         if msg.child_frame_id in body:  # velocity in the body: rotate it to NED
-            if not (np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1) < 1e-2):
+            q = np.array(msg.q, dtype=float)
+            norm = float(np.linalg.norm(q)) if _finite(*msg.q) else math.nan
+            if not abs(norm - 1) < 1e-2:  # (NaN: not finite)
                 self._reject(kind, "body velocity without a valid quaternion")
                 return
-            vel = rotate_frd_to_ned(q / np.linalg.norm(q), vel)
+            vel = rotate_frd_to_ned(q / norm, vel)
         t = msg.time_usec * 1e-6
         if not self._time(
             kind, t, wall_s, self.est.t_pos_s if self.est.position_source == kind else -math.inf
