@@ -19,8 +19,7 @@ compiled path (:mod:`sitl_mock._jit`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from sitl_mock._jit import as_floats, buffer, kernel
 from sitl_mock.vehicle import GRAVITY, VehicleParams
@@ -34,9 +33,9 @@ ROTORS: tuple[tuple[float, float, float], ...] = (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class BodyState:
-    """A snapshot of the ground truth, NED/FRD, SI."""
+class BodyState(NamedTuple):
+    """A snapshot of the ground truth, NED/FRD, SI (immutable; a named tuple, which CPython
+    builds several times faster than a frozen dataclass, and two are made every physics step)."""
 
     position_ned: tuple[float, float, float]
     velocity_ned: tuple[float, float, float]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 
 from sitl_mock.autopilot import Autopilot
@@ -23,7 +21,7 @@ def test_hold_holds_the_estimate_so_an_estimate_error_moves_the_truth() -> None:
 
     def estimate(truth: BodyState) -> BodyState:
         p = truth.position_ned
-        return replace(truth, position_ned=(p[0] + offset_north_m[0], p[1], p[2]))
+        return truth._replace(position_ned=(p[0] + offset_north_m[0], p[1], p[2]))
 
     ap = Autopilot(VehicleParams(), estimate=estimate)
     _run(ap, 1.2)  # the simulated EKF start-up
