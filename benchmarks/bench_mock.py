@@ -50,6 +50,8 @@ def autopilot_only(sim_s: float = 10.0) -> tuple[float, float]:
         ap.step(dt)
     ap.arm(True)
     ap.takeoff(3.0)
+    for _ in range(int(0.25 / dt)):  # warm-up: every kernel called (loaded) before the timing
+        ap.step(dt)
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(int(sim_s / dt)):
         ap.step(dt)
@@ -58,7 +60,8 @@ def autopilot_only(sim_s: float = 10.0) -> tuple[float, float]:
 
 def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float]:
     """:meth:`MockEndpoint._step` with its streams (no peer: encoded and framed, not sent), in
-    take-off and hover: × real time, and simulated seconds per CPU second."""
+    take-off and hover (timed from 0.25 s after the take-off command): × real time, and
+    simulated seconds per CPU second."""
     ep = MockEndpoint(config)
     try:
         ep.clock.start(time.monotonic())
@@ -67,6 +70,8 @@ def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float]:
         ep.ap.arm(True)
         ep.ap.takeoff(3.0)
         step, dt, n = ep._step, ep.grid.dt, int(sim_s * ep.grid.hz)
+        for _ in range(int(0.25 * ep.grid.hz)):  # warm-up: every kernel called before timing
+            step(dt)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             step(dt)
