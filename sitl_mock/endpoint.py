@@ -43,6 +43,7 @@ from sitl_mock.streams import (
     Telemetry,
 )
 from sitl_mock.vehicle import VehicleParams
+from sitl_mock.warm import warm_up
 
 __all__ = [
     "DEFAULT_RATES_HZ",
@@ -164,6 +165,7 @@ class MockEndpoint:
     _estimator_origin_s: float = 0.0
 
     def __init__(self, config: MockConfig) -> None:
+        warm_up()  # the compiled kernels ready before anything is served (sitl_mock.warm)
         self.cfg = config
         self.env = Environment(config.wind, config.noise, config.seed)
         self.ap = self._new_autopilot()

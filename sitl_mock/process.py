@@ -32,7 +32,14 @@ _ADDRESS = re.compile(r" on udp ([0-9.]+):(\d+) ")
 class MockProcess:
     """A ``sitl-mock`` child process on an ephemeral port (a context manager)."""
 
-    def __init__(self, args: list[str] | None = None, start_timeout_s: float = 20.0) -> None:
+    #: A guard against a hang, not a speed check: the child compiles the mock's kernels before it
+    #: listens (sitl_mock.warm), which takes tens of seconds on a loaded machine the first time
+    #: (numba's cache is empty), a second or two after.
+    START_TIMEOUT_S = 120.0
+
+    def __init__(
+        self, args: list[str] | None = None, start_timeout_s: float = START_TIMEOUT_S
+    ) -> None:
         self.args = list(args or [])
         self.start_timeout_s = start_timeout_s
         self.proc: subprocess.Popen[str] | None = None

@@ -21,7 +21,9 @@ from typing import Any
 import pytest
 
 from sitl_mock import _jit, dynamics, estimator, flight_control, rate_loop
+from sitl_mock.endpoint import MockConfig, MockEndpoint
 from sitl_mock.vehicle import VehicleParams
+from sitl_mock.warm import warm_up
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -207,3 +209,40 @@ def test_the_pure_path_runs_without_numba() -> None:
     # one RK4 step of u' = (1 − u) / 0.05 from 0: 1 − (1 − h + h²/2 − h³/6 + h⁴/24), h = dt/τ
     h = 0.0025 / 0.05
     assert float(out.stdout) == pytest.approx(h - h**2 / 2 + h**3 / 6 - h**4 / 24, rel=1e-12)
+
+
+def _signatures() -> dict[str, int]:
+    out = {}
+    for mod in (dynamics, estimator, flight_control, rate_loop):
+        for name, obj in vars(mod).items():
+            if hasattr(obj, "signatures"):
+                out[f"{mod.__name__}.{name}"] = len(obj.signatures)
+    return out
+
+
+@needs_numba
+def test_warm_up_compiles_everything_a_flight_calls() -> None:
+    """After :func:`sitl_mock.warm.warm_up`, a flight (boot, arm, take-off, hover, with the
+    estimator, and with the ideal config) compiles nothing more: no stall mid-flight."""
+    warm_up()
+    before = _signatures()
+    assert before["sitl_mock.dynamics.rk4_step"] >= 1
+    assert before["sitl_mock.rate_loop.rate_step"] >= 1
+    assert before["sitl_mock.flight_control.position_step"] >= 1
+    assert before["sitl_mock.estimator.estimate_kernel"] >= 1
+    for cfg in (
+        MockConfig(bind=("127.0.0.1", 0), target=None),
+        MockConfig.ideal(bind=("127.0.0.1", 0), target=None),
+    ):
+        ep = MockEndpoint(cfg)
+        try:
+            for _ in range(int(1.2 * ep.grid.hz)):
+                ep._step(ep.grid.dt)
+            assert ep.ap.arm(True) == 0
+            ep.ap.takeoff(3.0)
+            for _ in range(int(2.0 * ep.grid.hz)):
+                ep._step(ep.grid.dt)
+            assert ep.ap.armed and -ep.ap.state.position_ned[2] > 0.5  # it flew
+        finally:
+            ep.link.close()
+    assert _signatures() == before
