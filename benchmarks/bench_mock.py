@@ -58,10 +58,12 @@ def autopilot_only(sim_s: float = 10.0) -> tuple[float, float]:
     return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
 
 
-def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float]:
+def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float, float]:
     """:meth:`MockEndpoint._step` with its streams (no peer: encoded and framed, not sent), in
-    take-off and hover (timed from 0.25 s after the take-off command): × real time, and
-    simulated seconds per CPU second."""
+    take-off and hover (timed from 0.25 s after the take-off command): × real time over the
+    whole run, simulated seconds per CPU second, and × real time over its fastest simulated
+    second (the machine's speed with the least interference from the other processes, as
+    ``timeit`` takes the best of its repeats)."""
     ep = MockEndpoint(config)
     try:
         ep.clock.start(time.monotonic())
@@ -72,10 +74,16 @@ def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float]:
         step, dt, n = ep._step, ep.grid.dt, int(sim_s * ep.grid.hz)
         for _ in range(int(0.25 * ep.grid.hz)):  # warm-up: every kernel called before timing
             step(dt)
+        per_s = ep.grid.hz
+        best = 0.0
         t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(n):
-            step(dt)
-        return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
+        for _ in range(n // per_s):
+            t1 = time.perf_counter()
+            for _ in range(per_s):
+                step(dt)
+            best = max(best, 1.0 / (time.perf_counter() - t1))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return sim_s / wall, sim_s / cpu, best
     finally:
         ep.link.close()
 
@@ -167,7 +175,7 @@ def kernels_load_s() -> float:
     return float(_python(code, pure=False))
 
 
-def pure_in_process() -> tuple[tuple[float, float], ...]:
+def pure_in_process() -> tuple[tuple[float, ...], ...]:
     """The three in-process figures on the pure path, in a ``VT_PURE=1`` subprocess."""
     code = (
         "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_mock as b; "
@@ -177,21 +185,30 @@ def pure_in_process() -> tuple[tuple[float, float], ...]:
         "b.in_process(C.ideal(bind=('127.0.0.1', 0), target=None))]))"
     )
     a, d, i = json.loads(_python(code, pure=True))
-    return (a[0], a[1]), (d[0], d[1]), (i[0], i[1])
+    return tuple(a), tuple(d), tuple(i)
 
 
 def main() -> None:
     path = "compiled (numba)" if _jit.COMPILED else "pure (numba absent or VT_PURE=1)"
     print(f"kernels: {path}; imports + first call of every kernel {kernels_load_s():.2f} s")
     (w_ap, c_ap) = autopilot_only()
-    (w_def, c_def) = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
-    (w_id, c_id) = in_process(MockConfig.ideal(bind=("127.0.0.1", 0), target=None))
-    print("(× real time; in brackets: simulated s per CPU s of the process, without the load)")
+    (w_def, c_def, b_def) = in_process(MockConfig(bind=("127.0.0.1", 0), target=None))
+    (w_id, c_id, b_id) = in_process(MockConfig.ideal(bind=("127.0.0.1", 0), target=None))
+    print(
+        "(× real time over 10 simulated s; in brackets: simulated s per CPU s of the process, "
+        "and × real time over the fastest simulated second)"
+    )
     print(f"in-process, bare Autopilot.step (400 Hz):          {w_ap:6.1f}× ({c_ap:.1f}×)")
-    print(f"in-process, MockEndpoint._step, default config:    {w_def:6.1f}× ({c_def:.1f}×) ≥ 50×?")
-    print(f"in-process, MockEndpoint._step, MockConfig.ideal(): {w_id:6.1f}× ({c_id:.1f}×) ≥ 50×?")
+    print(
+        f"in-process, MockEndpoint._step, default config:    {w_def:6.1f}× ({c_def:.1f}×, "
+        f"best {b_def:.1f}×; target ≥ 50×)"
+    )
+    print(
+        f"in-process, MockEndpoint._step, MockConfig.ideal(): {w_id:6.1f}× ({c_id:.1f}×, "
+        f"best {b_id:.1f}×; target ≥ 50×)"
+    )
     if _jit.COMPILED:
-        (pw_ap, _), (pw_def, _), (pw_id, _) = pure_in_process()
+        (pw_ap, _), (pw_def, _, _), (pw_id, _, _) = pure_in_process()
         print(
             f"  the same on the pure path (VT_PURE=1): {pw_ap:.1f}× bare, {pw_def:.1f}× "
             f"default, {pw_id:.1f}× ideal"
