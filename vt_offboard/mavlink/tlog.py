@@ -2,9 +2,9 @@
 
 A ``.tlog`` is pymavlink's (and QGroundControl's) telemetry log: each frame as it was on the
 wire, after a big-endian 64-bit UNIX time stamp in microseconds. The loop only appends the
-frame to a bounded queue; a writer thread does the file I/O, so a slow or full disk never stalls
-the loop nor stops a command (a land command included) from going out. When the queue is full,
-frames are dropped and counted; when the disk refuses a write, the tlog stops there, its
+frame to a bounded queue; a writer thread does the file I/O every 50 ms (a kill -9 loses at
+most that much), so a slow or full disk never stalls the loop nor stops a command (a land
+command included) from going out. When the queue is full, frames are dropped and counted; when the disk refuses a write, the tlog stops there, its
 frames up to the failure stay readable, and the error is counted and said once.
 """
 
@@ -21,6 +21,10 @@ log = logging.getLogger(__name__)
 
 #: frames the queue holds before new ones are dropped (about 20 s of a 100 Hz flight's traffic)
 QUEUE_FRAMES = 20_000
+#: the writer wakes this often (s), or sooner when this many frames wait: not once a frame,
+#: which cost the loop a thread switch at every send and receive (the lockstep profile)
+FLUSH_S = 0.05
+WAKE_FRAMES = 256
 
 
 class TlogWriter:
@@ -43,16 +47,18 @@ class TlogWriter:
         self._thread.start()
 
     def write(self, frame: bytes) -> None:
-        """Queue one frame, stamped now (UNIX µs, as the format has it)."""
-        stamped = struct.pack(">Q", int(time.time() * 1e6)) + frame
-        with self._wake:
-            if self._closing:
-                return  # after close(): the link sends its last words, the file is done
-            if len(self._queue) >= self._max:
-                self.dropped += 1
-                return
-            self._queue.append(stamped)
-            self._wake.notify()
+        """Queue one frame, stamped now (UNIX µs, as the format has it). No lock: a deque's
+        append is atomic, and the writer drains it on its own beat (:data:`FLUSH_S`)."""
+        q = self._queue
+        if self._closing:
+            return  # after close(): the link sends its last words, the file is done
+        if len(q) >= self._max:
+            self.dropped += 1
+            return
+        q.append(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+        if len(q) == WAKE_FRAMES:  # a burst: write it now rather than at the next beat
+            with self._wake:
+                self._wake.notify()
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Write what is queued (at most ``timeout_s``), then close the file."""
@@ -66,13 +72,13 @@ class TlogWriter:
     def _run(self) -> None:
         f = self._file
         try:
+            q = self._queue
             while True:
                 with self._wake:
-                    while not self._queue and not self._closing:
-                        self._wake.wait()
-                    batch = list(self._queue)
-                    self._queue.clear()
+                    if not self._closing and len(q) < WAKE_FRAMES:
+                        self._wake.wait(FLUSH_S)
                     closing = self._closing
+                batch = [q.popleft() for _ in range(len(q))]  # popleft: atomic against append
                 if batch and self.write_errors == 0:
                     try:
                         f.write(b"".join(batch))
@@ -81,7 +87,7 @@ class TlogWriter:
                         self._failed(exc, len(batch))
                 elif batch:
                     self.lost += len(batch)
-                if closing and not self._queue:
+                if closing and not q:
                     return
         finally:
             try:
