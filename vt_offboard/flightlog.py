@@ -55,6 +55,7 @@ from __future__ import annotations
 import collections
 import json
 import logging
+import math
 import os
 import shutil
 import threading
@@ -253,7 +254,16 @@ class FlightLogWriter:
         self.chunks = 0
         self.last_error = ""
         self._index = {c: i for i, c in enumerate(COLUMNS)}
-        self._queue: collections.deque[Array] = collections.deque()
+        # a vector's three columns, by its name (``p`` → the indexes of p_x, p_y, p_z)
+        self._vec_index = {
+            c[:-2]: tuple(self._index[x] for x in _vec(c[:-2]))
+            for c in COLUMNS
+            if c.endswith("_x")
+        }
+        self._nan_row = [math.nan] * len(COLUMNS)
+        # rows as lists of floats: the loop fills a list (a numpy item assignment costs several
+        # times a list's); the writer thread makes the arrays
+        self._queue: collections.deque[list[float]] = collections.deque()
         self._stop = threading.Event()
         self._closed = False
         self._result: Path | None = None
@@ -276,14 +286,16 @@ class FlightLogWriter:
     def append(self, values: Mapping[str, float | Iterable[float]]) -> None:
         """One row; vector values fill ``name_x/_y/_z``; missing columns are NaN. Never blocks:
         a full queue (or a closed writer) drops the row and counts it."""
-        row = np.full(len(COLUMNS), np.nan)
+        row = self._nan_row.copy()
+        index, vec_index = self._index, self._vec_index
         for key, val in values.items():
-            i = self._index.get(key)
+            i = index.get(key)
             if i is not None:
                 row[i] = float(val)  # type: ignore[arg-type]
-            elif isinstance(val, Iterable):
-                for c, x in zip(_vec(key), val, strict=True):
-                    row[self._index[c]] = float(x)
+            elif key in vec_index and isinstance(val, Iterable):
+                ix, iy, iz = vec_index[key]
+                x, y, z = val  # a vector has three components: ValueError otherwise
+                row[ix], row[iy], row[iz] = float(x), float(y), float(z)
             else:
                 raise KeyError(f"unknown flight-log column {key!r}")
         if self._closed or len(self._queue) >= self.queue_rows:
@@ -354,7 +366,7 @@ class FlightLogWriter:
             self.last_error = f"writer thread: {exc!r}"
 
     def _drain_until_stopped(self) -> None:
-        pending: list[Array] = []
+        pending: list[list[float]] = []
         first = 0.0
         while True:
             stopping = self._stop.wait(self._poll_s)
@@ -374,8 +386,8 @@ class FlightLogWriter:
             elif not self._queue:
                 return
 
-    def _write_chunk(self, rows: list[Array]) -> None:
-        data = np.vstack(rows)
+    def _write_chunk(self, rows: list[list[float]]) -> None:
+        data = np.array(rows, dtype=float).reshape(len(rows), len(COLUMNS))
         name = self.chunk_dir / f"chunk-{self.chunks:06d}.npy"
         tmp = name.with_name(name.name + ".tmp")
         try:
