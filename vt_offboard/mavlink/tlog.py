@@ -4,8 +4,9 @@ A ``.tlog`` is pymavlink's (and QGroundControl's) telemetry log: each frame as i
 wire, after a big-endian 64-bit UNIX time stamp in microseconds. The loop only appends the
 frame to a bounded queue; a writer thread does the file I/O every 50 ms (a kill -9 loses at
 most that much), so a slow or full disk never stalls the loop nor stops a command (a land
-command included) from going out. When the queue is full, frames are dropped and counted; when the disk refuses a write, the tlog stops there, its
-frames up to the failure stay readable, and the error is counted and said once.
+command included) from going out. When the queue is full, frames are dropped and counted;
+when the disk refuses a write, the tlog stops there, its frames up to the failure stay
+readable, and the error is counted and said once.
 """
 
 from __future__ import annotations
