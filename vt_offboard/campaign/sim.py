@@ -47,6 +47,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtri
 
+from vt_offboard import _jit
+from vt_offboard.campaign import loop
+from vt_offboard.control.kernel_scalar import LawParams, law_params
 from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError
 from vt_offboard.trajectory import Trajectory, gravity
@@ -475,15 +478,31 @@ def simulate_batch(
     trajectory: Trajectory | None = None,
     *,
     block_runs: int = BLOCK_RUNS,
+    compiled: bool | None = None,
 ) -> Outcome:
     """Fly every run of ``runs`` under ``controller`` (hover at the origin without a trajectory).
 
     Implements system (1) with ``T = T^cl`` (19), ``τ = τ^cl`` (31) and the vehicle options of
-    the module docstring; returns the per-run :class:`Outcome`. The runs are flown in blocks
-    of at most ``block_runs`` (:data:`BLOCK_RUNS`).
+    the module docstring; returns the per-run :class:`Outcome`.
+
+    ``compiled``: ``None`` (default) flies the compiled loop (:mod:`vt_offboard.campaign.loop`,
+    one run at a time) when numba is there (:data:`vt_offboard._jit.ENABLED`) and the law is
+    one its kernel covers (saturated PD, linear or barrier ``V_θ``), else the numpy path;
+    ``True`` forces the per-run loop (uncompiled without numba: slow, for tests), ``False``
+    the numpy path, which flies the runs in blocks of at most ``block_runs``
+    (:data:`BLOCK_RUNS`). Both give the same outcomes to rounding.
     """
     if block_runs < 1:
         raise ConfigError(f"block_runs must be ≥ 1, got {block_runs}")
+    if compiled is None or compiled:
+        try:
+            lp = law_params(controller)
+        except ConfigError:
+            if compiled:
+                raise
+        else:
+            if compiled or _jit.ENABLED:
+                return _simulate_compiled(controller, lp, runs, settings, trajectory)
     if runs.count <= block_runs:
         return _simulate_block(controller, runs, settings, trajectory)
     _Vehicle(runs, controller.g)  # the batch-wide checks (a block could pass them alone)
@@ -494,6 +513,134 @@ def simulate_batch(
     ]
     return Outcome(
         **{f.name: np.concatenate([getattr(o, f.name) for o in parts]) for f in fields(Outcome)}
+    )
+
+
+def _references(
+    trajectory: Trajectory | None, g0: float, steps: int, h: float
+) -> tuple[Array, Array, Array, Array]:
+    """``g``, ``ġ``, ``g̈`` and ``ṗ_d`` at every half step, each (2 steps + 1, 3)."""
+    if trajectory is None:
+        G = np.zeros((2 * steps + 1, 3))
+        G[:, 2] = g0
+        z = np.zeros((2 * steps + 1, 3))
+        return G, z, z, z
+    t_stage = np.arange(2 * steps + 1) * (h / 2.0)
+    G, Gd, Gdd = gravity(trajectory, t_stage, g0)
+    vref = trajectory.sample(t_stage).velocity
+    if not all(np.isfinite(a).all() for a in (G, Gd, Gdd, vref)):
+        raise ConfigError("the trajectory gives a non-finite g(t), ġ or g̈ (assumption (2))")
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in (G, Gd, Gdd, vref))  # type: ignore[return-value]
+
+
+def _initial_state(runs: Runs, trajectory: Trajectory | None) -> Array:
+    """The (12, N) initial tracking errors, ``ω`` projected onto ``nᵀω = 0``."""
+    x = np.empty((12, runs.count))
+    x[0:3], x[3:6], x[6:9], x[9:12] = (_stack3(a) for a in (runs.p0, runs.v0, runs.n0, runs.omega0))
+    if trajectory is not None:
+        ref0 = trajectory.sample(0.0)
+        x[0:3] -= ref0.position[:, None]
+        x[3:6] -= ref0.velocity[:, None]
+    w = x[9:12]
+    w -= (x[6] * w[0] + x[7] * w[1] + x[8] * w[2]) * x[6:9]
+    return x
+
+
+def _simulate_compiled(
+    controller: VectorThrustController,
+    lp: LawParams,
+    runs: Runs,
+    settings: SimSettings,
+    trajectory: Trajectory | None,
+) -> Outcome:
+    """:func:`simulate_batch` through the per-run loop :func:`vt_offboard.campaign.loop.fly_runs`
+    (the same model, stops and outcome as :func:`_simulate_block`)."""
+    N, h, steps = runs.count, settings.dt_s, settings.steps
+    s = settings
+    veh = _Vehicle(runs, controller.g)
+    if veh.noisy and s.control != "sampled":
+        raise ConfigError("estimate noise needs sampled control")
+    G, Gd, Gdd, VR = _references(trajectory, controller.g, steps, h)
+    X0 = np.ascontiguousarray(_initial_state(runs, trajectory).T)
+    P = np.zeros((N, loop.P_COLS))
+    prm = {name: runs.param(name) for name in _NOMINAL}
+    P[:, loop.P_INV_MASS] = 1.0 / prm["mass_scale"]
+    P[:, loop.P_TMAX] = prm["thrust_max_m_s2"]
+    P[:, loop.P_KQ] = prm["thrust_curve_quadratic"]
+    P[:, loop.P_DRAG] = prm["drag_per_mass"]
+    if runs.wind_mean_m_s is not None:
+        P[:, loop.P_WIND : loop.P_WIND + 3] = np.asarray(runs.wind_mean_m_s, dtype=float)
+    P[:, loop.P_GUST_STD] = prm["gust_std_m_s"]
+    if veh.rate_mode:
+        P[:, loop.P_INV_LAG] = 1.0 / (prm["rate_lag_s"] * prm["inertia_scale"])
+    P[:, loop.P_MAX_RATE] = prm["max_rate_rad_s"]
+    P[:, loop.P_INV_INERTIA] = 1.0 / prm["inertia_scale"]
+    for j, name in enumerate(NOISE_KEYS):
+        P[:, loop.P_NOISE + j] = prm[name]
+    seeds = np.ascontiguousarray(runs.seed, dtype=np.uint64)
+    if veh.gust_on:
+        freq, phase = gust_parameters(seeds)  # (3, K, N), as the numpy path's start_gusts
+        half = 0.5 * h
+        sines = np.stack([np.sin(phase), np.cos(phase), np.sin(freq * half), np.cos(freq * half)])
+        gust_rows = np.ascontiguousarray(sines.transpose(3, 0, 1, 2))  # (N, 4, 3, K)
+    else:
+        gust_rows = np.zeros((1, 4, 3, GUST_SINES))
+    vf = loop.VehicleFlags(
+        veh.thrust_on,
+        veh.limited,
+        veh.drag_on,
+        veh.wind_on,
+        veh.gust_on,
+        veh.rate_mode,
+        veh.rate_limited,
+        veh.inertia_on,
+        veh.noisy,
+        *veh.noise_on,
+    )
+    settle_k = round(s.settle_window_s / h) if (s.settle_window_s and s.stop) else 0
+    eps = float(controller.v_theta.eps)
+    ls = loop.LoopSettings(
+        float(h),
+        int(steps),
+        s.control == "sampled",
+        int(s.delay_steps),
+        bool(s.stop),
+        s.near_m * s.near_m,
+        float(s.conv_velocity_m_s**2),
+        float(s.conv_rate_rad_s**2),
+        float(s.conv_xi),
+        float(s.div_position_m**2),
+        float(s.div_velocity_m_s**2),
+        float(s.div_rate_rad_s**2),
+        int(settle_k),
+        float(s.settle_drop),
+        float(s.settle_position_m**2),
+        float(s.settle_xi),
+        eps,
+    )
+    res = np.empty((N, loop.O_COLS))
+    status = np.zeros(N, np.int8)
+    rose = np.zeros(N, np.bool_)
+    with np.errstate(all="ignore"):  # the uncompiled loop's uint64 arithmetic wraps (the point)
+        loop.fly_runs(X0, P, gust_rows, seeds, G, Gd, Gdd, VR, lp, vf, ls, res, status, rose)
+    if not s.stop and (status == INADMISSIBLE).any():
+        i = int(np.flatnonzero(status == INADMISSIBLE)[0])
+        raise ConfigError(f"run {i} left the admissible set ξ < ε = {eps}")
+    xf = res[:, loop.O_X : loop.O_X + 12]
+    return Outcome(
+        status=status,
+        t_end_s=res[:, loop.O_T_END].copy(),
+        t_near_s=res[:, loop.O_T_NEAR].copy(),
+        max_tilt_rad=np.arccos(np.clip(res[:, loop.O_MIN_NZ], -1.0, 1.0)),  # from min e3ᵀn
+        max_thrust_m_s2=res[:, loop.O_MAX_T].copy(),
+        max_rate_rad_s=np.sqrt(res[:, loop.O_MAX_WW]),
+        max_xi=res[:, loop.O_MAX_XI].copy(),
+        V0=res[:, loop.O_V0].copy(),
+        V_rose=rose,
+        p=xf[:, 0:3].copy(),
+        v=xf[:, 3:6].copy(),
+        n=xf[:, 6:9].copy(),
+        omega=xf[:, 9:12].copy(),
     )
 
 
