@@ -46,7 +46,7 @@ def jit(fn: F) -> F:
     """
     if _NUMBA is None:
         return fn
-    compiled: F = _NUMBA.njit(cache=True, fastmath=False)(fn)
+    compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy")(fn)
     return compiled
 
 
@@ -57,7 +57,7 @@ def jit_inline(fn: F) -> F:
     """
     if _NUMBA is None:
         return fn
-    compiled: F = _NUMBA.njit(cache=True, fastmath=False, inline="always")(fn)
+    compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(fn)
     return compiled
 
 

@@ -1,18 +1,33 @@
-"""The vectorised closed loop against the scalar ``simulate`` (model (1)) and, for the vehicle
+"""The campaign's closed loop against the scalar ``simulate`` (model (1)) and, for the vehicle
 options ``simulate`` lacks, against an independent per-run RK4 written here from the model's
-description, with the law's scalar path (``evaluate``) instead of the batch path."""
+description, with the law's scalar path (``evaluate``) instead of the batch path. Both paths
+of ``simulate_batch`` are checked: ``compiled`` (the per-run loop of ``campaign/loop.py`` with
+the scalar law kernel, numba-compiled when numba is there) and ``numpy`` (the (12, N) arrays
+through ``evaluate_batch``); then the two against each other outcome by outcome, and the
+compiled loop against its own source run as plain Python in a ``VT_PURE=1`` process."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.special import ndtri
 
+from vt_offboard import _jit
+from vt_offboard.campaign import loop
 from vt_offboard.campaign.sim import (
     CONVERGED,
     DIVERGED,
     INADMISSIBLE,
+    SETTLED,
+    Outcome,
     Runs,
     SimSettings,
     gust_parameters,
@@ -23,6 +38,9 @@ from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.control.presets import PRESETS
 from vt_offboard.control.vector_thrust import VectorThrustController, paper_controller
 from vt_offboard.simulate import InitialState, simulate
+
+#: ``simulate_batch(compiled=...)`` of each path.
+PATHS = {"compiled": True, "numpy": False}
 
 
 def _controller(name: str) -> VectorThrustController:
@@ -49,6 +67,7 @@ def _random_runs(rng: np.random.Generator, n: int, max_tilt_deg: float) -> Runs:
     )
 
 
+@pytest.mark.parametrize("path", sorted(PATHS))
 @pytest.mark.parametrize(
     ("law", "trajectory", "max_tilt_deg"),
     [
@@ -59,7 +78,7 @@ def _random_runs(rng: np.random.Generator, n: int, max_tilt_deg: float) -> Runs:
     ],
 )
 def test_batch_equals_scalar_simulate_run_by_run(
-    law: str, trajectory: str, max_tilt_deg: float
+    law: str, trajectory: str, max_tilt_deg: float, path: str
 ) -> None:
     """Final state, max tilt and max T^cl (19) of every run agree with ``simulate`` to 1e-9."""
     ctrl = _controller(law)
@@ -68,7 +87,7 @@ def test_batch_equals_scalar_simulate_run_by_run(
     rng = np.random.default_rng(len(law) + 7 * len(trajectory))
     runs = _random_runs(rng, 6, max_tilt_deg)
     st = SimSettings(dt_s=0.01, horizon_s=2.0, stop=False)
-    out = simulate_batch(ctrl, runs, st, traj, block_runs=4)  # two blocks of 3 runs
+    out = simulate_batch(ctrl, runs, st, traj, block_runs=4, compiled=PATHS[path])
     for i in range(runs.count):
         init = InitialState(
             tuple(runs.p0[i]), tuple(runs.v0[i]), tuple(runs.n0[i]), tuple(runs.omega0[i])
@@ -83,7 +102,8 @@ def test_batch_equals_scalar_simulate_run_by_run(
         assert abs(out.V0[i] - r.V[0]) <= 1e-9 * max(1.0, r.V[0])
 
 
-def test_stops_match_the_scalar_trajectory() -> None:
+@pytest.mark.parametrize("path", sorted(PATHS))
+def test_stops_match_the_scalar_trajectory(path: str) -> None:
     """Time to 5 cm and the convergence time, from the rows of ``simulate`` (hand-applied
     thresholds), equal the batch's per-run stop; a start beyond the divergence bound and one
     outside the barrier's ξ < ε stop at t = 0 with their status."""
@@ -91,7 +111,8 @@ def test_stops_match_the_scalar_trajectory() -> None:
     rng = np.random.default_rng(3)
     runs = _random_runs(rng, 3, 60.0)
     st = SimSettings(dt_s=0.01, horizon_s=7.0)
-    out = simulate_batch(ctrl, runs, st)
+    compiled = PATHS[path]
+    out = simulate_batch(ctrl, runs, st, compiled=compiled)
     ref = build_trajectory("hover", altitude_m=0.0)
     for i in range(runs.count):
         init = InitialState(
@@ -119,7 +140,7 @@ def test_stops_match_the_scalar_trajectory() -> None:
         omega0=np.zeros((1, 3)),
         seed=np.zeros(1, np.uint64),
     )
-    o = simulate_batch(ctrl, far, st)
+    o = simulate_batch(ctrl, far, st, compiled=compiled)
     assert o.status[0] == DIVERGED
     assert o.t_end_s[0] == 0.0
     down = Runs(
@@ -129,7 +150,7 @@ def test_stops_match_the_scalar_trajectory() -> None:
         omega0=np.zeros((1, 3)),
         seed=np.zeros(1, np.uint64),
     )
-    o = simulate_batch(_controller("barrier"), down, st)  # ξ = 2 ≥ ε = 1.9
+    o = simulate_batch(_controller("barrier"), down, st, compiled=compiled)  # ξ = 2 ≥ ε = 1.9
     assert o.status[0] == INADMISSIBLE
     assert o.t_end_s[0] == 0.0
 
@@ -250,8 +271,9 @@ OPTION_CASES = {
 }
 
 
+@pytest.mark.parametrize("path", sorted(PATHS))
 @pytest.mark.parametrize("case", sorted(OPTION_CASES))
-def test_vehicle_options_against_an_independent_per_run_model(case: str) -> None:
+def test_vehicle_options_against_an_independent_per_run_model(case: str, path: str) -> None:
     """Each option of the module docstring, coded again per run with the scalar law: 1e-9."""
     control, delay, opts = OPTION_CASES[case]
     ctrl = _controller("flight")
@@ -270,7 +292,7 @@ def test_vehicle_options_against_an_independent_per_run_model(case: str) -> None
         **per_run,
     )
     st = SimSettings(dt_s=0.01, horizon_s=1.0, stop=False, control=control, delay_steps=delay)
-    out = simulate_batch(ctrl, runs, st)
+    out = simulate_batch(ctrl, runs, st, compiled=PATHS[path])
     for i in range(n):
         x = _reference_run(ctrl, runs, i, opts, st)
         got = np.concatenate([out.p[i], out.v[i], out.n[i], out.omega[i]])
@@ -280,7 +302,8 @@ def test_vehicle_options_against_an_independent_per_run_model(case: str) -> None
     assert np.abs(nominal.p - out.p).max() > 1e-4
 
 
-def test_noise_of_a_run_does_not_depend_on_its_batch() -> None:
+@pytest.mark.parametrize("path", sorted(PATHS))
+def test_noise_of_a_run_does_not_depend_on_its_batch(path: str) -> None:
     """A run's noise is a function of its seed and step alone: the same run alone or among
     others ends in the same state (what makes chunks deterministic and re-runnable)."""
     ctrl = _controller("flight")
@@ -289,7 +312,10 @@ def test_noise_of_a_run_does_not_depend_on_its_batch() -> None:
     noise = {"noise_position_m": np.full(5, 0.05), "noise_rate_rad_s": np.full(5, 0.05)}
     seeds = np.array([7, 8, 9, 10, 11], np.uint64)
     st = SimSettings(dt_s=0.02, horizon_s=2.0, stop=False, control="sampled")
-    full = simulate_batch(ctrl, Runs(runs.p0, runs.v0, runs.n0, runs.omega0, seeds, **noise), st)
+    compiled = PATHS[path]
+    full = simulate_batch(
+        ctrl, Runs(runs.p0, runs.v0, runs.n0, runs.omega0, seeds, **noise), st, compiled=compiled
+    )
     one = simulate_batch(
         ctrl,
         Runs(
@@ -301,8 +327,156 @@ def test_noise_of_a_run_does_not_depend_on_its_batch() -> None:
             **{k: v[3:4] for k, v in noise.items()},
         ),
         st,
+        compiled=compiled,
     )
     np.testing.assert_array_equal(one.p[0], full.p[3])
     e = normals(seeds, 4, 12)
     assert abs(float(e.mean())) < 0.6
     assert 0.5 < float(e.std()) < 1.5
+
+
+# ---------------------------------------------------------------------------------------------
+# the compiled loop against the numpy path, outcome by outcome, and against its plain Python
+
+#: Vehicle variants for the path comparison (every option, stops and settling on).
+MIXED_CASES = {
+    **OPTION_CASES,
+    "nominal-sampled": ("sampled", 0, {}),
+    "lag-limits-sampled": (
+        "sampled",
+        0,
+        {"inertia_scale": 1.3, "rate_lag_s": 0.03, "max_rate_rad_s": 6.0, "thrust_max_m_s2": 19.6},
+    ),
+    # small starts under a mass error: a steady offset, the settled stop
+    "offset-sampled": ("sampled", 0, {"mass_scale": 1.05}),
+    "windy-noisy-sampled": (
+        "sampled",
+        1,
+        {
+            "drag_per_mass": 0.3,
+            "gust_std_m_s": 0.2,
+            "noise_position_m": 0.01,
+            "noise_attitude_rad": 0.005,
+            "noise_rate_rad_s": 0.02,
+        },
+    ),
+}
+
+
+def _mixed_runs(case: str, n: int, seed: int) -> tuple[Runs, SimSettings]:
+    control, delay, opts = MIXED_CASES[case]
+    rng = np.random.default_rng(seed)
+    base = _random_runs(rng, n, 20.0 if case.startswith("offset") else 179.0)
+    if case.startswith("offset"):
+        base = Runs(0.1 * base.p0, 0.1 * base.v0, base.n0, 0.1 * base.omega0, base.seed)
+    wind = rng.uniform(-0.5, 0.5, (n, 3)) if "drag_per_mass" in opts else None
+    per_run = {k: np.full(n, v) * rng.uniform(0.9, 1.1, n) for k, v in opts.items()}
+    if "max_rate_rad_s" in per_run:
+        per_run["rate_lag_s"] = np.full(n, opts["rate_lag_s"])  # the batch-wide options
+    runs = Runs(
+        base.p0, base.v0, base.n0, base.omega0, np.arange(n, dtype=np.uint64) * 7 + 3,
+        wind_mean_m_s=wind, **per_run,
+    )  # fmt: skip
+    st = SimSettings(
+        dt_s=0.02, horizon_s=6.0, control=control, delay_steps=delay, settle_window_s=1.0
+    )
+    return runs, st
+
+
+def _assert_outcomes_agree(a: Outcome, b: Outcome, tol: float) -> None:
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.V_rose, b.V_rose)
+    np.testing.assert_array_equal(a.t_end_s, b.t_end_s)
+    for name in ("t_near_s", "max_tilt_rad", "max_thrust_m_s2", "max_rate_rad_s", "max_xi", "V0",
+                 "p", "v", "n", "omega"):  # fmt: skip
+        x, y = getattr(a, name), getattr(b, name)
+        ok = np.isfinite(y)
+        np.testing.assert_array_equal(x[~ok], y[~ok], err_msg=name)  # NaN, ±inf alike
+        scale = np.maximum(1.0, np.abs(y[ok]))
+        assert np.all(np.abs(x[ok] - y[ok]) <= tol * scale), name
+
+
+@pytest.mark.parametrize("law", ["flight", "barrier", "paper-B"])
+@pytest.mark.parametrize("case", sorted(MIXED_CASES))
+def test_compiled_loop_equals_the_numpy_path(case: str, law: str) -> None:
+    """Status, stop time, every statistic and the final state of every run, both paths, with
+    the stops on (converged, diverged, inadmissible, settled, timeout): 1e-9."""
+    runs, st = _mixed_runs(case, 40, len(case) + len(law))
+    ctrl = _controller(law)
+    a = simulate_batch(ctrl, runs, st, compiled=True)
+    b = simulate_batch(ctrl, runs, st, compiled=False)
+    _assert_outcomes_agree(a, b, 1e-9)
+
+
+def test_the_comparison_sees_every_way_a_run_ends() -> None:
+    """Across the cases above, each status occurs (so each stop rule was compared)."""
+    seen: set[int] = set()
+    for law in ("flight", "barrier"):
+        for case in ("nominal-sampled", "windy-noisy-sampled", "offset-sampled"):
+            runs, st = _mixed_runs(case, 40, len(case) + len(law))
+            seen |= set(simulate_batch(_controller(law), runs, st, compiled=True).status.tolist())
+    assert {CONVERGED, INADMISSIBLE, SETTLED, 4} <= seen  # 4: timeout
+
+
+def test_the_loops_noise_quantile_matches_scipy() -> None:
+    """The loop's inverse normal CDF against scipy's ndtri (Cephes), tails included."""
+    u = np.concatenate(
+        [np.linspace(1e-6, 1 - 1e-6, 2001), 10.0 ** -np.arange(6, 17), 1 - 2.0 ** -np.arange(20, 53)]
+    )
+    got = np.array([loop.ndtri(float(x)) for x in u])
+    want = ndtri(u)
+    assert np.all(np.abs(got - want) <= 4e-15 * np.maximum(1.0, np.abs(want)))
+
+
+_PURE_SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    sys.path.insert(0, sys.argv[1])
+    from tests.campaign.test_equivalence import _controller, _mixed_runs
+    from vt_offboard import _jit
+    from vt_offboard.campaign.sim import simulate_batch
+    out = {"enabled": _jit.ENABLED}
+    for case, law, n in (("windy-noisy-sampled", "flight", 3), ("lag-limits-sampled", "barrier", 2),
+                         ("drag-wind-gust-inertia", "paper-B", 2)):
+        runs, st = _mixed_runs(case, n, 5)
+        st = type(st)(dt_s=st.dt_s, horizon_s=0.6, control=st.control,
+                      delay_steps=st.delay_steps, settle_window_s=0.2)
+        res = {}
+        for name, compiled in (("loop", True), ("default", None)):
+            o = simulate_batch(_controller(law), runs, st, compiled=compiled)
+            res[name] = {k: getattr(o, k).tolist() for k in ("status", "t_end_s", "max_xi", "p", "omega")}
+        out[case] = res
+    print(json.dumps(out))
+    """
+)
+
+
+def test_the_pure_path_runs_and_agrees_with_the_compiled_loop(tmp_path: Path) -> None:
+    """In a ``VT_PURE=1`` process nothing is compiled: the per-run loop runs as plain Python
+    (the same source numba compiles) and the default path is the numpy one; both agree with
+    this process's (compiled, when numba is there) loop: the loop to 1e-12, numpy to 1e-9."""
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, VT_PURE="1")
+    proc = subprocess.run(
+        [sys.executable, "-c", _PURE_SCRIPT, str(root)],
+        capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    pure = json.loads(proc.stdout)
+    assert pure["enabled"] is False
+    for case, law, n in (("windy-noisy-sampled", "flight", 3), ("lag-limits-sampled", "barrier", 2),
+                         ("drag-wind-gust-inertia", "paper-B", 2)):  # fmt: skip
+        runs, st = _mixed_runs(case, n, 5)
+        st = SimSettings(dt_s=st.dt_s, horizon_s=0.6, control=st.control,
+                         delay_steps=st.delay_steps, settle_window_s=0.2)  # fmt: skip
+        mine = simulate_batch(_controller(law), runs, st, compiled=True)
+        for name, tol in (("loop", 1e-12), ("default", 1e-9)):
+            theirs = pure[case][name]
+            assert theirs["status"] == mine.status.tolist()
+            assert theirs["t_end_s"] == mine.t_end_s.tolist()
+            for key in ("max_xi", "p", "omega"):
+                np.testing.assert_allclose(
+                    np.array(theirs[key], dtype=float), getattr(mine, key), rtol=0, atol=tol
+                )
+    if not _jit.ENABLED:
+        pytest.skip("numba is not installed here: both processes ran the pure path")

@@ -251,14 +251,89 @@ def _normalise(x: State) -> State:
 
 
 @jit_inline
-def _gust_of(S: NDArray[np.float64], amp: float) -> Vec3:
-    """The gust ``amp Σ_j sin θ_aj`` per axis a (in order, as numpy sums the sines' axis)."""
-    gx, gy, gz = S[0, 0], S[1, 0], S[2, 0]
-    for j in range(1, S.shape[1]):
-        gx += S[0, j]
-        gy += S[1, j]
-        gz += S[2, j]
+def _gust_of(S: NDArray[np.float64], q: int, amp: float) -> Vec3:
+    """Run ``q``'s gust ``amp Σ_j sin θ_aj`` per axis a (summed in order, as numpy sums the
+    sines' axis)."""
+    gx, gy, gz = S[q, 0, 0], S[q, 1, 0], S[q, 2, 0]
+    for j in range(1, S.shape[2]):
+        gx += S[q, 0, j]
+        gy += S[q, 1, j]
+        gz += S[q, 2, j]
     return amp * gx, amp * gy, amp * gz
+
+
+@jit_inline
+def _row(A: NDArray[np.float64], r: int) -> State:
+    """Row ``r`` of an (M, 12) array as a state tuple."""
+    return (
+        A[r, 0], A[r, 1], A[r, 2], A[r, 3], A[r, 4], A[r, 5],
+        A[r, 6], A[r, 7], A[r, 8], A[r, 9], A[r, 10], A[r, 11],
+    )  # fmt: skip
+
+
+@jit_inline
+def _put(A: NDArray[np.float64], r: int, x: State) -> None:
+    """Row ``r`` of an (M, 12) array ← ``x``."""
+    A[r, 0], A[r, 1], A[r, 2], A[r, 3], A[r, 4], A[r, 5] = x[0], x[1], x[2], x[3], x[4], x[5]
+    A[r, 6], A[r, 7], A[r, 8], A[r, 9], A[r, 10], A[r, 11] = x[6], x[7], x[8], x[9], x[10], x[11]
+
+
+@jit_inline
+def _cmd(A: NDArray[np.float64], r: int) -> LawCmd:
+    """Row ``r`` of the (M, 10) command array as :func:`_law`'s tuple."""
+    return (
+        A[r, 0], A[r, 1], A[r, 2], A[r, 3], A[r, 4], A[r, 5], A[r, 6], A[r, 7], A[r, 8],
+        A[r, 9] != 0.0,
+    )  # fmt: skip
+
+
+@jit_inline
+def _put_cmd(A: NDArray[np.float64], r: int, c: LawCmd) -> None:
+    """Row ``r`` of the command array ← ``c``."""
+    A[r, 0], A[r, 1], A[r, 2], A[r, 3], A[r, 4] = c[0], c[1], c[2], c[3], c[4]
+    A[r, 5], A[r, 6], A[r, 7], A[r, 8] = c[5], c[6], c[7], c[8]
+    A[r, 9] = 1.0 if c[9] else 0.0
+
+
+@jit_inline
+def _prow(P: NDArray[np.float64], r: int) -> Any:
+    """Row ``r`` of the (N, P_COLS) parameter matrix as a tuple (no array view: a view costs
+    a reference count update)."""
+    return (
+        P[r, 0], P[r, 1], P[r, 2], P[r, 3], P[r, 4], P[r, 5], P[r, 6], P[r, 7],
+        P[r, 8], P[r, 9], P[r, 10], P[r, 11], P[r, 12], P[r, 13], P[r, 14],
+    )  # fmt: skip
+
+
+@jit_inline
+def _g3(A: NDArray[np.float64], q: int, j: int) -> Vec3:
+    """``A[q, j, 0:3]`` of the (M, 3, 3) gust array."""
+    return A[q, j, 0], A[q, j, 1], A[q, j, 2]
+
+
+@jit_inline
+def _hrow(H: NDArray[np.float64], q: int, j: int) -> State:
+    """``H[q, j]`` of the (M, D, 12) history as a state tuple."""
+    return (
+        H[q, j, 0], H[q, j, 1], H[q, j, 2], H[q, j, 3], H[q, j, 4], H[q, j, 5],
+        H[q, j, 6], H[q, j, 7], H[q, j, 8], H[q, j, 9], H[q, j, 10], H[q, j, 11],
+    )  # fmt: skip
+
+
+@jit_inline
+def _vec(A: NDArray[np.float64], i: int) -> Vec3:
+    """Row ``i`` of an (M, 3) array."""
+    return A[i, 0], A[i, 1], A[i, 2]
+
+
+#: Runs flown together by :func:`fly_runs` (each phase of a step loops over them; their
+#: arrays, ~20 × 12 floats a run, stay in the core's cache).
+BLOCK = 512
+
+# per-run statistics of :func:`fly_runs` (columns of its ``acc`` array)
+_T_NEAR, _MIN_NZ, _MAX_WW, _V0, _MAX_T, _MAX_XI, _V_PREV, _V_MIN, _V_REF = range(9)
+_P_REF = 9  # 9..11
+_ACC_COLS = 12
 
 
 @jit
@@ -282,206 +357,307 @@ def fly_runs(
     ``rose`` (N,). ``P`` (N, P_COLS) per-run parameters, ``gust`` (N, 4, 3, K) the sines'
     ``sin φ``, ``cos φ``, ``sin(f h/2)``, ``cos(f h/2)`` (one row of zeros without gusts);
     ``G``, ``Gd``, ``Gdd``, ``VR`` (2 steps + 1, 3) the reference ``g, ġ, g̈`` and ``ṗ_d`` at
-    every half step."""
+    every half step.
+
+    The runs are flown :data:`BLOCK` at a time, step by step: each phase of a step (the stop
+    checks and the law, then each RK4 stage and the law at it) is a loop over the block's
+    runs still flying. One run's step is a chain of dependent operations; runs side by side
+    let the processor overlap them (measured ~2.5x against flying each run to its end).
+    """
     N = X0.shape[0]
+    for b0 in range(0, N, BLOCK):
+        _fly_block(X0, P, gust, seed, G, Gd, Gdd, VR, lp, vf, st, out, status, rose,
+                   b0, min(N, b0 + BLOCK))  # fmt: skip
+
+
+@jit
+def _fly_block(
+    X0: NDArray[np.float64], P: NDArray[np.float64], gust: NDArray[np.float64],
+    seed: NDArray[np.uint64], G: NDArray[np.float64], Gd: NDArray[np.float64],
+    Gdd: NDArray[np.float64], VR: NDArray[np.float64], lp: LawParams, vf: VehicleFlags,
+    st: LoopSettings, out: NDArray[np.float64], status: NDArray[np.int8],
+    rose: NDArray[np.bool_], b0: int, b1: int,
+) -> None:  # fmt: skip
+    """:func:`fly_runs` for runs ``b0 .. b1 − 1``."""
+    M = b1 - b0
     h = st.h
     h2 = 0.5 * h
     h6 = h / 6.0
     nan = math.nan
     D = st.delay_steps + 1
-    hist = np.empty((D, 12))
     K = gust.shape[3]
-    S = np.empty((3, K))
-    C = np.empty((3, K))
     amp_k = math.sqrt(2.0 / K)
-    for r in range(N):
-        x = (
-            X0[r, 0], X0[r, 1], X0[r, 2], X0[r, 3], X0[r, 4], X0[r, 5],
-            X0[r, 6], X0[r, 7], X0[r, 8], X0[r, 9], X0[r, 10], X0[r, 11],
-        )  # fmt: skip
-        pr = (
-            P[r, 0], P[r, 1], P[r, 2], P[r, 3], P[r, 4], P[r, 5], P[r, 6], P[r, 7],
-            P[r, 8], P[r, 9], P[r, 10], P[r, 11], P[r, 12], P[r, 13], P[r, 14],
-        )  # fmt: skip
-        amp = pr[P_GUST_STD] * amp_k
-        rg = r if vf.gust_on else 0  # without gusts ``gust`` is one row of zeros
-        gs = gm = ge = (0.0, 0.0, 0.0)
+    x = np.empty((M, 12))
+    xs = np.empty((M, 12))  # a stage's state
+    k1 = np.empty((M, 12))
+    k2 = np.empty((M, 12))
+    k3 = np.empty((M, 12))
+    cmd = np.empty((M, 10))
+    acc = np.empty((M, _ACC_COLS))
+    hist = np.empty((M if D > 1 else 1, D, 12))
+    S = np.empty((M if vf.gust_on else 1, 3, K))
+    C = np.empty((M if vf.gust_on else 1, 3, K))
+    gst = np.zeros((M, 3, 3))  # the gust at the step's start, middle and end
+    act = np.empty(M, np.int64)  # the runs still flying (indices into the block)
+    for q in range(M):
+        r = b0 + q
+        for i in range(12):
+            x[q, i] = X0[r, i]
+        acc[q, _T_NEAR] = nan
+        acc[q, _MIN_NZ] = 2.0
+        acc[q, _MAX_WW] = 0.0
+        acc[q, _V0] = nan
+        acc[q, _MAX_T] = -math.inf
+        acc[q, _MAX_XI] = 0.0
+        acc[q, _V_PREV] = math.inf
+        acc[q, _V_MIN] = math.inf
+        acc[q, _V_REF] = math.inf
+        acc[q, _P_REF], acc[q, _P_REF + 1], acc[q, _P_REF + 2] = 0.0, 0.0, 0.0
+        act[q] = q
         if vf.gust_on:
+            amp = P[r, P_GUST_STD] * amp_k
             for a in range(3):
                 for j in range(K):
-                    S[a, j] = gust[rg, 0, a, j]
-                    C[a, j] = gust[rg, 1, a, j]
-            gs = _gust_of(S, amp)
-        t_near = nan
-        min_nz = 2.0
-        max_ww = 0.0
-        V0 = nan
-        max_T = -math.inf
-        max_xi = 0.0
-        v_prev = math.inf
-        v_min = math.inf
-        v_ref = math.inf
-        pr0 = pr1 = pr2 = 0.0
-        code = _RUNNING
-        t_end = st.steps * h
-        slot = 0  # the history's slot of this step (a ring of D states)
-        for k in range(st.steps + 1):
-            t = k * h
-            pp = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
-            ww = x[9] * x[9] + x[10] * x[10] + x[11] * x[11]
-            near = pp <= st.near2
-            if near and t_near != t_near:
-                t_near = t
-            if min_nz == min_nz and (x[8] < min_nz or x[8] != x[8]):  # np.minimum: NaN wins
-                min_nz = x[8]
-            if max_ww == max_ww and (ww > max_ww or ww != ww):
-                max_ww = ww
-            i0, i1 = 2 * k, 2 * k + 1
-            g1 = (G[i0, 0], G[i0, 1], G[i0, 2])
-            if st.stop or k == st.steps:
-                vv = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
-                gn = 1.0 / math.sqrt(g1[0] * g1[0] + g1[1] * g1[1] + g1[2] * g1[2])
-                xi_star = 1.0 - gn * (x[6] * g1[0] + x[7] * g1[1] + x[8] * g1[2])  # (15)
-                finite = True
-                for i in range(12):
-                    if not math.isfinite(x[i]):
-                        finite = False
-                bad = (not finite) or pp > st.div_p2 or vv > st.div_v2 or ww > st.div_w2
-                conv = (
-                    (not bad)
-                    and near
-                    and vv <= st.conv_v2
-                    and ww <= st.conv_w2
-                    and xi_star <= st.conv_xi
-                )
-                if k == st.steps:
-                    if conv:
-                        code = _CONVERGED
-                    elif bad and st.stop:
-                        code = _DIVERGED
-                    else:
-                        code = _TIMEOUT
-                    t_end = t
-                    break
-                if conv or bad:
-                    code = _CONVERGED if conv else _DIVERGED
-                    t_end = t
-                    break
-            gd1 = (Gd[i0, 0], Gd[i0, 1], Gd[i0, 2])
-            gdd1 = (Gdd[i0, 0], Gdd[i0, 1], Gdd[i0, 2])
-            # the law at the step's start: on the true state, or the (delayed, noisy) estimate
-            if st.sampled:
-                xe = x
-                if D > 1:  # the state delay_steps steps ago (the first one before that)
-                    for i in range(12):
-                        hist[slot, i] = x[i]
-                    j = slot + 1 if slot + 1 < D else 0  # the oldest slot
-                    if k < D - 1:
-                        j = 0
-                    xe = (
-                        hist[j, 0], hist[j, 1], hist[j, 2], hist[j, 3], hist[j, 4], hist[j, 5],
-                        hist[j, 6], hist[j, 7], hist[j, 8], hist[j, 9], hist[j, 10], hist[j, 11],
-                    )  # fmt: skip
-                    slot = slot + 1 if slot + 1 < D else 0
-                if vf.noisy:
-                    xe = _estimate(xe, seed[r], k, pr, vf)
-                c1 = _law(xe, g1, gd1, gdd1, lp)
+                    S[q, a, j] = gust[r, 0, a, j]
+                    C[q, a, j] = gust[r, 1, a, j]
+            gst[q, 0, 0], gst[q, 0, 1], gst[q, 0, 2] = _gust_of(S, q, amp)
+    n_act = M
+    slot = 0  # the history's slot of this step (a ring of D states)
+    for k in range(st.steps + 1):
+        if n_act == 0:
+            break
+        t = k * h
+        i0, i1 = 2 * k, 2 * k + 1
+        g1, gd1, gdd1 = _vec(G, i0), _vec(Gd, i0), _vec(Gdd, i0)
+        last = k == st.steps
+        # phase 1: statistics, the stop checks, the law at the step's start
+        n_new = 0
+        for qi in range(n_act):
+            q = act[qi]
+            r = b0 + q
+            xq = _row(x, q)
+            code = _step_start(xq, q, k, t, g1, st, acc)
+            if code == _RUNNING and not last:
+                if st.sampled:
+                    xe = xq
+                    if D > 1:  # the state delay_steps steps ago (the first one before that)
+                        for i in range(12):
+                            hist[q, slot, i] = xq[i]
+                        j = slot + 1 if slot + 1 < D else 0  # the oldest slot
+                        if k < D - 1:
+                            j = 0
+                        xe = _hrow(hist, q, j)
+                    if vf.noisy:
+                        xe = _estimate(xe, seed[r], k, _prow(P, r), vf)
+                    c1 = _law(xe, g1, gd1, gdd1, lp)
+                else:
+                    c1 = _law(xq, g1, gd1, gdd1, lp)
+                _put_cmd(cmd, q, c1)
+                code = _after_law(xq, q, k, c1, st, acc, rose, r)
+            if code != _RUNNING:
+                _finish(out, status, r, code, t, xq, acc, q)
             else:
-                c1 = _law(x, g1, gd1, gdd1, lp)
-            V1, xi1 = c1[7], c1[8]
-            if k == 0:
-                V0 = V1
-                v_ref = V1
-                pr0, pr1, pr2 = x[0], x[1], x[2]
-            if c1[0] > max_T:  # np.fmax: a NaN (rejected) row keeps its extremum
-                max_T = c1[0]
-            if xi1 > max_xi:
-                max_xi = xi1
-            tol = 1e-9 * (V0 if (V0 > 1.0 or V0 != V0) else 1.0)  # np.maximum(1, V0)
-            if v_prev + tol < V1:
-                rose[r] = True
-            v_prev = V1
-            if st.settle_k > 0 and V1 < v_min:
-                v_min = V1
-            if not c1[9]:
-                max_xi = nan  # np.maximum with the rejected row's NaN ξ, as the numpy path
-                code = _INADMISSIBLE
-                t_end = t
-                break
-            if st.settle_k > 0 and k > 0 and k % st.settle_k == 0:
-                dp0, dp1, dp2 = x[0] - pr0, x[1] - pr1, x[2] - pr2
-                vv = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
-                settled = (
-                    v_min > (1.0 - st.settle_drop) * v_ref
-                    and xi1 <= st.settle_xi
-                    and dp0 * dp0 + dp1 * dp1 + dp2 * dp2 <= st.settle_p2
-                    and vv <= st.conv_v2
-                    and ww <= st.conv_w2
-                )
-                v_ref = v_min
-                pr0, pr1, pr2 = x[0], x[1], x[2]
-                if settled:
-                    code = _SETTLED
-                    t_end = t
-                    break
-            if vf.gust_on:  # the gust at the mid-step and at the step's end: each sine's
-                # (sin θ, cos θ) rotated by f h/2, (S, C) ← (S rc + C rs, C rc − S rs)
-                for half in range(2):
-                    for a in range(3):
-                        for j in range(K):
-                            sa, ca = S[a, j], C[a, j]
-                            rs, rc = gust[rg, 2, a, j], gust[rg, 3, a, j]
-                            S[a, j] = sa * rc + ca * rs
-                            C[a, j] = ca * rc - sa * rs
-                    if half == 0:
-                        gm = _gust_of(S, amp)
-                    else:
-                        ge = _gust_of(S, amp)
-            gm_ = (G[i1, 0], G[i1, 1], G[i1, 2])
-            ge_ = (G[i1 + 1, 0], G[i1 + 1, 1], G[i1 + 1, 2])
-            v1 = (VR[i0, 0], VR[i0, 1], VR[i0, 2])
-            vm = (VR[i1, 0], VR[i1, 1], VR[i1, 2])
-            ve = (VR[i1 + 1, 0], VR[i1 + 1, 1], VR[i1 + 1, 2])
-            k1 = _rhs(x, c1, g1, v1, gs, pr, vf)
-            s2 = _axpy(x, h2, k1)
-            ok = True
-            c = c1
-            gdm = (Gd[i1, 0], Gd[i1, 1], Gd[i1, 2])
-            gddm = (Gdd[i1, 0], Gdd[i1, 1], Gdd[i1, 2])
-            gde = (Gd[i1 + 1, 0], Gd[i1 + 1, 1], Gd[i1 + 1, 2])
-            gdde = (Gdd[i1 + 1, 0], Gdd[i1 + 1, 1], Gdd[i1 + 1, 2])
-            if not st.sampled:
-                c = _law(s2, gm_, gdm, gddm, lp)
-                ok = ok and c[9]
-            k2 = _rhs(s2, c, gm_, vm, gm, pr, vf)
-            s3 = _axpy(x, h2, k2)
-            if not st.sampled:
-                c = _law(s3, gm_, gdm, gddm, lp)
-                ok = ok and c[9]
-            k3 = _rhs(s3, c, gm_, vm, gm, pr, vf)
-            s4 = _axpy(x, h, k3)
-            if not st.sampled:
-                c = _law(s4, ge_, gde, gdde, lp)
-                ok = ok and c[9]
-            k4 = _rhs(s4, c, ge_, ve, ge, pr, vf)
-            if not ok:  # a stage left the admissible set: the run stops in its last state
-                if max_xi == max_xi and max_xi < st.eps:  # np.maximum(max_xi, ε)
-                    max_xi = st.eps
-                code = _INADMISSIBLE
-                t_end = t
-                break
-            x = _rk4(x, h6, k1, k2, k3, k4)
-            gs = ge
-        status[r] = code
-        out[r, O_T_END] = t_end
-        out[r, O_T_NEAR] = t_near
-        out[r, O_MIN_NZ] = min_nz
-        out[r, O_MAX_WW] = max_ww
-        out[r, O_V0] = V0
-        out[r, O_MAX_T] = max_T
-        out[r, O_MAX_XI] = max_xi
-        for i in range(12):
-            out[r, O_X + i] = x[i]
+                act[n_new] = q
+                n_new += 1
+        n_act = n_new
+        if last or n_act == 0:
+            break
+        slot = slot + 1 if slot + 1 < D else 0
+        if vf.gust_on:  # the gust at the mid-step and at the step's end
+            for qi in range(n_act):
+                q = act[qi]
+                amp = P[b0 + q, P_GUST_STD] * amp_k
+                _rotate(S, C, gust, q, b0 + q)
+                gst[q, 1, 0], gst[q, 1, 1], gst[q, 1, 2] = _gust_of(S, q, amp)
+                _rotate(S, C, gust, q, b0 + q)
+                gst[q, 2, 0], gst[q, 2, 1], gst[q, 2, 2] = _gust_of(S, q, amp)
+        gm, gdm, gddm = _vec(G, i1), _vec(Gd, i1), _vec(Gdd, i1)
+        ge, gde, gdde = _vec(G, i1 + 1), _vec(Gd, i1 + 1), _vec(Gdd, i1 + 1)
+        v1, vm, ve = _vec(VR, i0), _vec(VR, i1), _vec(VR, i1 + 1)
+        if st.sampled:  # the command held over the step: RK4 in one pass
+            for qi in range(n_act):
+                q = act[qi]
+                pr = _prow(P, b0 + q)
+                xq = _row(x, q)
+                c = _cmd(cmd, q)
+                d1 = _rhs(xq, c, g1, v1, _g3(gst, q, 0), pr, vf)
+                d2 = _rhs(_axpy(xq, h2, d1), c, gm, vm, _g3(gst, q, 1), pr, vf)
+                d3 = _rhs(_axpy(xq, h2, d2), c, gm, vm, _g3(gst, q, 1), pr, vf)
+                d4 = _rhs(_axpy(xq, h, d3), c, ge, ve, _g3(gst, q, 2), pr, vf)
+                _put(x, q, _rk4(xq, h6, d1, d2, d3, d4))
+            for qi in range(n_act):
+                q = act[qi]
+                gst[q, 0, 0], gst[q, 0, 1], gst[q, 0, 2] = gst[q, 2, 0], gst[q, 2, 1], gst[q, 2, 2]
+            continue
+        # continuous: the law at every stage, each stage a pass over the runs
+        for qi in range(n_act):
+            q = act[qi]
+            xq = _row(x, q)
+            d1 = _rhs(xq, _cmd(cmd, q), g1, v1, _g3(gst, q, 0), _prow(P, b0 + q), vf)
+            _put(k1, q, d1)
+            _put(xs, q, _axpy(xq, h2, d1))
+        for qi in range(n_act):
+            q = act[qi]
+            sq = _row(xs, q)
+            c = _law(sq, gm, gdm, gddm, lp)
+            ok = c[9]
+            d2 = _rhs(sq, c, gm, vm, _g3(gst, q, 1), _prow(P, b0 + q), vf)
+            _put(k2, q, d2)
+            _put(xs, q, _axpy(_row(x, q), h2, d2))
+            cmd[q, 9] = 1.0 if ok else 0.0
+        for qi in range(n_act):
+            q = act[qi]
+            sq = _row(xs, q)
+            c = _law(sq, gm, gdm, gddm, lp)
+            ok = c[9] and cmd[q, 9] != 0.0
+            d3 = _rhs(sq, c, gm, vm, _g3(gst, q, 1), _prow(P, b0 + q), vf)
+            _put(k3, q, d3)
+            _put(xs, q, _axpy(_row(x, q), h, d3))
+            cmd[q, 9] = 1.0 if ok else 0.0
+        n_new = 0
+        for qi in range(n_act):
+            q = act[qi]
+            r = b0 + q
+            sq = _row(xs, q)
+            c = _law(sq, ge, gde, gdde, lp)
+            xq = _row(x, q)
+            if not (c[9] and cmd[q, 9] != 0.0):
+                # a stage left the admissible set: the run stops in its last state
+                mx = acc[q, _MAX_XI]
+                if mx == mx and mx < st.eps:  # np.maximum(max_xi, ε)
+                    acc[q, _MAX_XI] = st.eps
+                _finish(out, status, r, _INADMISSIBLE, t, xq, acc, q)
+                continue
+            d4 = _rhs(sq, c, ge, ve, _g3(gst, q, 2), _prow(P, b0 + q), vf)
+            _put(x, q, _rk4(xq, h6, _row(k1, q), _row(k2, q), _row(k3, q), d4))
+            gst[q, 0, 0], gst[q, 0, 1], gst[q, 0, 2] = gst[q, 2, 0], gst[q, 2, 1], gst[q, 2, 2]
+            act[n_new] = q
+            n_new += 1
+        n_act = n_new
+    for qi in range(n_act):  # a block with no steps (horizon 0) cannot occur; kept whole
+        q = act[qi]
+        _finish(out, status, b0 + q, _TIMEOUT, st.steps * h, _row(x, q), acc, q)
+
+
+@jit_inline
+def _step_start(
+    x: State, q: int, k: int, t: float, g: Vec3, st: LoopSettings, acc: NDArray[np.float64]
+) -> int:
+    """The statistics at the step's start and the stop checks (convergence, divergence,
+    the horizon): the run's new status (``_RUNNING`` to fly on)."""
+    pp = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    ww = x[9] * x[9] + x[10] * x[10] + x[11] * x[11]
+    near = pp <= st.near2
+    if near and acc[q, _T_NEAR] != acc[q, _T_NEAR]:
+        acc[q, _T_NEAR] = t
+    mn = acc[q, _MIN_NZ]
+    if mn == mn and (x[8] < mn or x[8] != x[8]):  # np.minimum: NaN wins
+        acc[q, _MIN_NZ] = x[8]
+    mw = acc[q, _MAX_WW]
+    if mw == mw and (ww > mw or ww != ww):
+        acc[q, _MAX_WW] = ww
+    last = k == st.steps
+    if not (st.stop or last):
+        return _RUNNING
+    vv = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
+    gn = 1.0 / math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    xi_star = 1.0 - gn * (x[6] * g[0] + x[7] * g[1] + x[8] * g[2])  # 1 − nᵀn⋆ (15)
+    finite = True
+    for i in range(12):
+        if not math.isfinite(x[i]):
+            finite = False
+    bad = (not finite) or pp > st.div_p2 or vv > st.div_v2 or ww > st.div_w2
+    conv = (not bad) and near and vv <= st.conv_v2 and ww <= st.conv_w2
+    conv = conv and xi_star <= st.conv_xi
+    if last:
+        if conv:
+            return _CONVERGED
+        if bad and st.stop:
+            return _DIVERGED
+        return _TIMEOUT
+    if conv:
+        return _CONVERGED
+    if bad:
+        return _DIVERGED
+    return _RUNNING
+
+
+@jit_inline
+def _after_law(
+    x: State, q: int, k: int, c: LawCmd, st: LoopSettings, acc: NDArray[np.float64],
+    rose: NDArray[np.bool_], r: int,
+) -> int:  # fmt: skip
+    """The statistics of the law's output at the step's start, the admissible-set and the
+    settled stops: the run's new status."""
+    V1, xi1 = c[7], c[8]
+    if k == 0:
+        acc[q, _V0] = V1
+        acc[q, _V_REF] = V1
+        acc[q, _P_REF], acc[q, _P_REF + 1], acc[q, _P_REF + 2] = x[0], x[1], x[2]
+    if c[0] > acc[q, _MAX_T]:  # np.fmax: a NaN (rejected) row keeps its extremum
+        acc[q, _MAX_T] = c[0]
+    if xi1 > acc[q, _MAX_XI]:
+        acc[q, _MAX_XI] = xi1
+    V0 = acc[q, _V0]
+    tol = 1e-9 * (V0 if (V0 > 1.0 or V0 != V0) else 1.0)  # np.maximum(1, V0)
+    if acc[q, _V_PREV] + tol < V1:
+        rose[r] = True
+    acc[q, _V_PREV] = V1
+    if st.settle_k > 0 and V1 < acc[q, _V_MIN]:
+        acc[q, _V_MIN] = V1
+    if not c[9]:
+        acc[q, _MAX_XI] = math.nan  # np.maximum with the rejected row's NaN ξ (numpy path)
+        return _INADMISSIBLE
+    if st.settle_k > 0 and k > 0 and k % st.settle_k == 0:
+        dp0 = x[0] - acc[q, _P_REF]
+        dp1 = x[1] - acc[q, _P_REF + 1]
+        dp2 = x[2] - acc[q, _P_REF + 2]
+        vv = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
+        ww = x[9] * x[9] + x[10] * x[10] + x[11] * x[11]
+        settled = (
+            acc[q, _V_MIN] > (1.0 - st.settle_drop) * acc[q, _V_REF]
+            and xi1 <= st.settle_xi
+            and dp0 * dp0 + dp1 * dp1 + dp2 * dp2 <= st.settle_p2
+            and vv <= st.conv_v2
+            and ww <= st.conv_w2
+        )
+        acc[q, _V_REF] = acc[q, _V_MIN]
+        acc[q, _P_REF], acc[q, _P_REF + 1], acc[q, _P_REF + 2] = x[0], x[1], x[2]
+        if settled:
+            return _SETTLED
+    return _RUNNING
+
+
+@jit_inline
+def _finish(
+    out: NDArray[np.float64], status: NDArray[np.int8], r: int, code: int, t: float, x: State,
+    acc: NDArray[np.float64], q: int,
+) -> None:  # fmt: skip
+    """Write run ``r``'s outcome (its status at ``t``, its state and statistics)."""
+    status[r] = code
+    out[r, O_T_END] = t
+    out[r, O_T_NEAR] = acc[q, _T_NEAR]
+    out[r, O_MIN_NZ] = acc[q, _MIN_NZ]
+    out[r, O_MAX_WW] = acc[q, _MAX_WW]
+    out[r, O_V0] = acc[q, _V0]
+    out[r, O_MAX_T] = acc[q, _MAX_T]
+    out[r, O_MAX_XI] = acc[q, _MAX_XI]
+    for i in range(12):
+        out[r, O_X + i] = x[i]
+
+
+@jit_inline
+def _rotate(
+    S: NDArray[np.float64], C: NDArray[np.float64], gust: NDArray[np.float64], q: int, r: int
+) -> None:
+    """Advance run ``q``'s sines by half a step, ``(S, C) ← (S rc + C rs, C rc − S rs)`` with
+    ``rs, rc = gust[r, 2], gust[r, 3]`` (``sin``, ``cos`` of ``f h/2``)."""
+    for a in range(3):
+        for j in range(S.shape[2]):
+            sa, ca = S[q, a, j], C[q, a, j]
+            rs, rc = gust[r, 2, a, j], gust[r, 3, a, j]
+            S[q, a, j] = sa * rc + ca * rs
+            C[q, a, j] = ca * rc - sa * rs
 
 
 @jit_inline

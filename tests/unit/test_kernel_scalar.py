@@ -1,0 +1,176 @@
+"""The scalar law kernel (``control/kernel_scalar.py``) against the law's own scalar path
+``VectorThrustController.evaluate`` (an independent implementation on 3-tuples through the
+``DoubleIntegratorLaw`` and ``VTheta`` objects), over random states including near-singular
+tilts, every law setting the campaigns vary, and its compiled form against the plain one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vt_offboard.config import build_controller
+from vt_offboard.control.barrier import BarrierVTheta
+from vt_offboard.control.double_integrator import AxisGains, SaturatedPD
+from vt_offboard.control.kernel_scalar import ScalarLawOutput, law_params, law_scalar
+from vt_offboard.control.presets import PRESETS
+from vt_offboard.control.vector_thrust import VectorThrustController
+from vt_offboard.errors import ConfigError, InvalidStateError
+
+#: Settings the campaigns vary: presets, Lyapunov versions, gains, V_θ families, ε and α.
+LAWS: dict[str, dict[str, object]] = {
+    "paper": dict(PRESETS["paper"]),
+    "paper-B": dict(PRESETS["paper"]) | {"lyapunov": "B"},
+    "flight": dict(PRESETS["flight"]),
+    "flight-barrier": dict(PRESETS["flight"]) | {"v_theta": "barrier", "v_theta_k": 10.0, "eps": 1.9},
+    "barrier-alpha2": dict(PRESETS["flight"]) | {"v_theta": "barrier", "eps": 1.2, "alpha": 2.0},
+    "gains-B-linear-eps": {
+        "gains_xy": [1.3, 0.7, 0.8, 1.6],
+        "gains_z": [0.9, 1.1, 0.4, 0.3],
+        "lyapunov": "B",
+        "v_theta": "linear",
+        "v_theta_k": 12.0,
+        "eps": 2.5,
+        "k_theta": 3.5,
+        "v_omega": 4.0,
+        "k_omega": 1.5,
+        "g_box": [2.0, 1.0],
+    },
+}
+
+
+def _controller(name: str) -> VectorThrustController:
+    kw = dict(LAWS[name])
+    kw["g_box"] = tuple(kw["g_box"])  # type: ignore[arg-type]
+    return build_controller(**kw)  # type: ignore[arg-type]
+
+
+def _fields(r: ScalarLawOutput) -> dict[str, tuple[float, ...]]:
+    """The kernel's named floats regrouped as LawOutput's fields."""
+    out: dict[str, tuple[float, ...]] = {}
+    for name in ("thrust", "V", "W", "xi"):
+        out[name] = (getattr(r, name),)
+    for name in ("omega_cl", "tau", "n_cl", "n_star", "omega_star", "omega_n_cl", "e_omega",
+                 "tau_omega_cl"):  # fmt: skip
+        out[name] = tuple(getattr(r, f"{name}_{ax}") for ax in "xyz")
+    return out
+
+
+def _states(rng: np.random.Generator, count: int) -> list[tuple[np.ndarray, ...]]:
+    """Random states: positions to 5 m, velocities to 3 m/s, any tilt, rates to 3 rad/s, a
+    moving reference (g within its box, ġ, g̈ nonzero); a third of them near-singular tilts
+    (n within 1e-6..1e-2 rad of −n_cl, or ξ within 0.1–3 % of a barrier's ε), set up by the
+    caller. Closer to ε the law itself is ill-conditioned (V_θ' ∝ (ε − ξ)⁻²): one ulp of ξ
+    moves V by more than 1e-12 relative, in either implementation."""
+    out = []
+    for _ in range(count):
+        p = rng.uniform(-5, 5, 3)
+        v = rng.uniform(-3, 3, 3)
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        w = rng.uniform(-3, 3, 3)
+        g = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), 9.81 + rng.uniform(-0.5, 0.5)])
+        gd = rng.uniform(-1, 1, 3)
+        gdd = rng.uniform(-1, 1, 3)
+        out.append((p, v, n, w, g, gd, gdd))
+    return out
+
+
+def _near_singular(ctrl: VectorThrustController, x: tuple[np.ndarray, ...], rng: np.random.Generator) -> np.ndarray:
+    """A unit ``n`` a small angle from ``−n_cl`` (ξ ≈ 2 − δ²/2: S(n_cl) n ≈ 0, the law's
+    direction ill-defined) or, for a barrier, just inside ξ = ε."""
+    n_cl = np.asarray(ctrl.evaluate(*x).n_cl)
+    perp = np.cross(n_cl, rng.normal(size=3))
+    perp /= np.linalg.norm(perp)
+    eps = ctrl.v_theta.eps
+    if math.isfinite(eps) and eps <= 2.0:
+        xi = eps * (1.0 - 10.0 ** rng.uniform(-3, -1.5))  # ξ = 1 − cos θ just below ε
+        theta = math.acos(1.0 - xi)
+    else:
+        theta = math.pi - 10.0 ** rng.uniform(-6, -2)
+    n = math.cos(theta) * n_cl + math.sin(theta) * perp
+    return n / np.linalg.norm(n)
+
+
+def _agree(kernel: ScalarLawOutput, ref: object, tol: float) -> None:
+    for name, vals in _fields(kernel).items():
+        want = np.atleast_1d(np.asarray(getattr(ref, name), dtype=float))
+        got = np.asarray(vals)
+        scale = np.maximum(1.0, np.abs(want))
+        assert np.all(np.abs(got - want) <= tol * scale), (name, got, want)
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+def test_kernel_equals_evaluate_over_random_and_near_singular_states(law: str) -> None:
+    ctrl = _controller(law)
+    lp = law_params(ctrl)
+    rng = np.random.default_rng(sum(map(ord, law)))
+    checked = singular = 0
+    for i, x in enumerate(_states(rng, 300)):
+        if i % 3 == 0:
+            try:
+                x = (x[0], x[1], _near_singular(ctrl, x, rng), *x[3:])
+            except InvalidStateError:
+                continue  # the start itself outside a barrier's set: drawn again next time
+            singular += 1
+        try:
+            ref = ctrl.evaluate(*x)
+        except InvalidStateError:
+            got = law_scalar(*(float(c) for a in x for c in a), lp)
+            assert not got.valid and math.isnan(got.thrust) and math.isnan(got.tau_x)
+            continue
+        got = law_scalar(*(float(c) for a in x for c in a), lp)
+        assert got.valid
+        _agree(got, ref, 1e-12)
+        checked += 1
+    assert checked >= 150 and singular >= 50  # a small ε leaves many random tilts outside
+
+
+@pytest.mark.parametrize("law", ["flight-barrier", "barrier-alpha2", "paper"])
+def test_compiled_kernel_equals_its_plain_python(law: str) -> None:
+    """The numba-compiled kernel against its own source run as plain Python (``py_func``)."""
+    py = getattr(law_scalar, "py_func", None)
+    if py is None:
+        pytest.skip("numba is not installed (or VT_PURE=1): the kernel is plain Python")
+    ctrl = _controller(law)
+    lp = law_params(ctrl)
+    rng = np.random.default_rng(4)
+    for x in _states(rng, 100):
+        args = [float(c) for a in x for c in a]
+        a, b = law_scalar(*args, lp), py(*args, lp)
+        assert a.valid == b.valid
+        if a.valid:
+            for u, w in zip(a[:-1], b[:-1], strict=True):
+                assert abs(u - w) <= 1e-12 * max(1.0, abs(w))
+
+
+def test_outside_the_barrier_is_invalid_not_an_error() -> None:
+    """ξ ≥ ε (22): evaluate raises; the kernel answers NaN with valid = False."""
+    ctrl = _controller("flight-barrier")
+    x = (np.zeros(3), np.zeros(3), np.array([0.0, 0.0, -1.0]), np.zeros(3),
+         np.array([0.0, 0.0, 9.81]), np.zeros(3), np.zeros(3))  # fmt: skip
+    with pytest.raises(InvalidStateError):
+        ctrl.evaluate(*x)
+    r = law_scalar(*(float(c) for a in x for c in a), law_params(ctrl))
+    assert not r.valid
+    assert all(math.isnan(v) for v in r[:-1])
+
+
+def test_hover_at_rest_by_hand() -> None:
+    """At the origin, level, at rest: T^cl = g (19), no torque, V = 0 (hand-worked)."""
+    ctrl = _controller("flight")
+    r = law_scalar(0, 0, 0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 9.81, 0, 0, 0, 0, 0, 0,
+                   law_params(ctrl))  # fmt: skip
+    assert r.thrust == 9.81
+    assert (r.tau_x, r.tau_y, r.tau_z) == (0.0, 0.0, 0.0)
+    assert r.V == 0.0 and r.xi == 0.0
+
+
+def test_laws_the_kernel_does_not_cover_are_refused() -> None:
+    class OtherVTheta(BarrierVTheta):
+        pass
+
+    ctrl = VectorThrustController(law=SaturatedPD(xy=AxisGains(), z=AxisGains()), v_theta=OtherVTheta())
+    with pytest.raises(ConfigError, match="linear and barrier"):
+        law_params(ctrl)
