@@ -1,10 +1,14 @@
 """Benchmark of campaigns: prints its figures (not a test; nothing here can fail).
 
-- **run-steps per second per core** of the vectorised closed loop (one process, 20 000 runs
-  of the flight law flying 1 s without stops), with the law applied continuously (4 law
-  evaluations a step, model (1)) and sampled (1 a step, the bridge's way), against the issue's
-  target of 2e6 and against the scalar ``simulate`` timed in the same run (the baseline);
-- the share of a sampled step spent in the law's batch path (``evaluate_batch``);
+- **run-steps per second per core** of the closed loop (one process, 20 000 runs of the
+  flight law flying 0.5 s without stops), with the law applied continuously (4 law
+  evaluations a step, model (1)) and sampled (1 a step, the bridge's way), on both paths:
+  ``compiled`` (numba, ``campaign/loop.py``) and ``pure`` (the numpy path that runs without
+  numba or with ``VT_PURE=1``), against the issue's target of 2e6 and against the scalar
+  ``simulate`` timed in the same run (the baseline); ``evaluate_batch`` alone beside them;
+- **the compile time** of the compiled loop, apart: a fresh process with an empty numba cache
+  (what the first campaign after an install pays, in each Dask worker that starts before the
+  cache is written) and a fresh process that loads the cache (every later worker);
 - **the robustness preset's cost**: CPU seconds per run of each (law, vehicle) group on a
   sample of its runs (its own spec: horizon, stops, control), weighted by the group's share
   of the 10⁶ runs, and the wall time that makes on an idle two-core machine (CPU / 2);
@@ -19,13 +23,17 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 
+from vt_offboard import _jit
 from vt_offboard.campaign.engine import local_cluster, run_campaign
 from vt_offboard.campaign.sim import Runs, SimSettings, simulate_batch
 from vt_offboard.campaign.spec import Chunk, chunk_runs, parse_spec, preset_spec
@@ -72,9 +80,9 @@ def _runs(n: int, seed: int = 1) -> Runs:
 
 
 def per_core(rounds: int = 3) -> None:
-    """Run-steps/s of one process, continuous and sampled, against the scalar baseline: the
-    best of ``rounds`` interleaved rounds (the machine is shared; interleaving lets a busy
-    moment hit every figure alike)."""
+    """Run-steps/s of one process, continuous and sampled, compiled and pure, against the
+    scalar baseline: the best of ``rounds`` interleaved rounds (the machine is shared;
+    interleaving lets a busy moment hit every figure alike)."""
     kw = dict(FLIGHT) | {"g_box": tuple(FLIGHT["g_box"])}
     ctrl = build_controller(**kw)
     hover = build_trajectory("hover", altitude_m=0.0)
@@ -83,33 +91,83 @@ def per_core(rounds: int = 3) -> None:
     p, v, n, w = (np.ascontiguousarray(a.T).T for a in (runs.p0, runs.v0, runs.n0, runs.omega0))
     g = np.broadcast_to(np.array([[0.0], [0.0], [ctrl.g]]), (3, runs.count)).T
     z = np.broadcast_to(np.zeros((3, 1)), (3, runs.count)).T
-    best = {"scalar": 0.0, "continuous": 0.0, "sampled": 0.0, "law": 0.0}
+    paths = {"compiled": True, "pure": False} if _jit.ENABLED else {"pure": False}
+    simulate_batch(ctrl, _runs(4), SimSettings(dt_s=0.01, horizon_s=0.05))  # compiled/loaded
+    best: dict[str, float] = {}
     for _ in range(rounds):
         t0 = time.perf_counter()
         r = simulate(ctrl, hover, 2.0, dt_s=0.01, output_dt_s=0.01, initial=InitialState())
-        best["scalar"] = max(best["scalar"], (r.t.shape[0] - 1) / (time.perf_counter() - t0))
-        for control in ("continuous", "sampled"):
-            st = SimSettings(dt_s=0.01, horizon_s=0.5, stop=False, control=control)  # type: ignore[arg-type]
-            t0 = time.perf_counter()
-            simulate_batch(ctrl, runs, st)
-            rate = runs.count * st.steps / (time.perf_counter() - t0)
-            best[control] = max(best[control], rate)
+        rate = (r.t.shape[0] - 1) / (time.perf_counter() - t0)
+        best["scalar"] = max(best.get("scalar", 0.0), rate)
+        for path, compiled in paths.items():
+            for control in ("continuous", "sampled"):
+                st = SimSettings(dt_s=0.01, horizon_s=0.5, stop=False, control=control)  # type: ignore[arg-type]
+                t0 = time.perf_counter()
+                simulate_batch(ctrl, runs, st, compiled=compiled)
+                rate = runs.count * st.steps / (time.perf_counter() - t0)
+                best[f"{path} {control}"] = max(best.get(f"{path} {control}", 0.0), rate)
         t0 = time.perf_counter()
         for _ in range(10):
             ctrl.evaluate_batch(p, v, n, w, g, z, z, invalid="mask")
-        best["law"] = max(best["law"], runs.count * 10 / (time.perf_counter() - t0))
+        rate = runs.count * 10 / (time.perf_counter() - t0)
+        best["law"] = max(best.get("law", 0.0), rate)
     scalar = best["scalar"]
-    print(f"scalar simulate (baseline):        {scalar:12.3g} run-steps/s")
-    for control in ("continuous", "sampled"):
-        rate = best[control]
-        print(
-            f"vectorised, {control:10s} law:   {rate:12.3g} run-steps/s per core "
-            f"({rate / scalar:5.0f}x the scalar loop; {rate / TARGET:5.2f} of the 2e6 target)"
-        )
+    print(f"scalar simulate (baseline):           {scalar:12.3g} run-steps/s")
+    for path in paths:
+        for control in ("continuous", "sampled"):
+            rate = best[f"{path} {control}"]
+            print(
+                f"{path:8s} {control:10s} law:          {rate:12.3g} run-steps/s per core "
+                f"({rate / scalar:5.0f}x the scalar loop; {rate / TARGET:5.2f} of the 2e6 target)"
+            )
+    if "compiled" in paths:
+        for control in ("continuous", "sampled"):
+            ratio = best[f"compiled {control}"] / best[f"pure {control}"]
+            print(f"compiled / pure, {control:10s}:        {ratio:12.1f}x")
+    else:
+        print("compiled path: numba is not installed (or VT_PURE=1); pip install '.[fast]'")
     print(
-        f"evaluate_batch alone:              {best['law']:12.3g} states/s (a sampled step "
+        f"evaluate_batch alone:                 {best['law']:12.3g} states/s (a sampled step "
         "evaluates the law once, a continuous one 4 times)"
     )
+
+
+_COMPILE_SCRIPT = textwrap.dedent(
+    """
+    import time
+    t0 = time.perf_counter()
+    import numpy as np
+    from vt_offboard.campaign.sim import Runs, SimSettings, simulate_batch
+    from vt_offboard.config import build_controller
+    t1 = time.perf_counter()
+    ctrl = build_controller()
+    runs = Runs(np.zeros((2, 3)), np.zeros((2, 3)), np.tile([0.0, 0.0, 1.0], (2, 1)),
+                np.zeros((2, 3)), np.arange(2, dtype=np.uint64))
+    simulate_batch(ctrl, runs, SimSettings(dt_s=0.01, horizon_s=0.05))
+    print(t1 - t0, time.perf_counter() - t1)
+    """
+)
+
+
+def compile_time() -> None:
+    """The compiled loop's first call in a fresh process: with an empty numba cache (compile
+    and write it) and then with that cache (load it); imports timed apart."""
+    if not _jit.ENABLED:
+        return
+    cache = tempfile.mkdtemp(prefix="bench-numba-cache-")
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    try:
+        for what in ("empty cache (compile)", "warm cache (load)  "):
+            out = subprocess.run(
+                [sys.executable, "-c", _COMPILE_SCRIPT],
+                env=env, capture_output=True, text=True, check=True, timeout=900,
+            ).stdout.split()  # fmt: skip
+            print(
+                f"first call, {what}:   {float(out[1]):8.1f} s "
+                f"(imports {float(out[0]):.1f} s before it)"
+            )
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
 
 
 def preset_cost(sample: int) -> None:
@@ -170,6 +228,7 @@ def main() -> None:
     args = ap.parse_args()
     load = os.getloadavg()[0]
     print(f"{os.cpu_count()} cores, load average {load:.1f} (figures shrink with other work)")
+    compile_time()
     per_core()
     preset_cost(args.sample)
     scaling(args.runs)

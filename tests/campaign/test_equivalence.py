@@ -421,7 +421,11 @@ def test_the_comparison_sees_every_way_a_run_ends() -> None:
 def test_the_loops_noise_quantile_matches_scipy() -> None:
     """The loop's inverse normal CDF against scipy's ndtri (Cephes), tails included."""
     u = np.concatenate(
-        [np.linspace(1e-6, 1 - 1e-6, 2001), 10.0 ** -np.arange(6, 17), 1 - 2.0 ** -np.arange(20, 53)]
+        [
+            np.linspace(1e-6, 1 - 1e-6, 2001),
+            10.0 ** -np.arange(6, 17),
+            1 - 2.0 ** -np.arange(20, 53),
+        ]
     )
     got = np.array([loop.ndtri(float(x)) for x in u])
     want = ndtri(u)
@@ -444,7 +448,8 @@ _PURE_SCRIPT = textwrap.dedent(
         res = {}
         for name, compiled in (("loop", True), ("default", None)):
             o = simulate_batch(_controller(law), runs, st, compiled=compiled)
-            res[name] = {k: getattr(o, k).tolist() for k in ("status", "t_end_s", "max_xi", "p", "omega")}
+            keys = ("status", "t_end_s", "max_xi", "p", "omega")
+            res[name] = {k: getattr(o, k).tolist() for k in keys}
         out[case] = res
     print(json.dumps(out))
     """

@@ -23,7 +23,8 @@ LAWS: dict[str, dict[str, object]] = {
     "paper": dict(PRESETS["paper"]),
     "paper-B": dict(PRESETS["paper"]) | {"lyapunov": "B"},
     "flight": dict(PRESETS["flight"]),
-    "flight-barrier": dict(PRESETS["flight"]) | {"v_theta": "barrier", "v_theta_k": 10.0, "eps": 1.9},
+    "flight-barrier": dict(PRESETS["flight"])
+    | {"v_theta": "barrier", "v_theta_k": 10.0, "eps": 1.9},
     "barrier-alpha2": dict(PRESETS["flight"]) | {"v_theta": "barrier", "eps": 1.2, "alpha": 2.0},
     "gains-B-linear-eps": {
         "gains_xy": [1.3, 0.7, 0.8, 1.6],
@@ -70,14 +71,18 @@ def _states(rng: np.random.Generator, count: int) -> list[tuple[np.ndarray, ...]
         n = rng.normal(size=3)
         n /= np.linalg.norm(n)
         w = rng.uniform(-3, 3, 3)
-        g = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), 9.81 + rng.uniform(-0.5, 0.5)])
+        g = np.array(
+            [rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), 9.81 + rng.uniform(-0.5, 0.5)]
+        )
         gd = rng.uniform(-1, 1, 3)
         gdd = rng.uniform(-1, 1, 3)
         out.append((p, v, n, w, g, gd, gdd))
     return out
 
 
-def _near_singular(ctrl: VectorThrustController, x: tuple[np.ndarray, ...], rng: np.random.Generator) -> np.ndarray:
+def _near_singular(
+    ctrl: VectorThrustController, x: tuple[np.ndarray, ...], rng: np.random.Generator
+) -> np.ndarray:
     """A unit ``n`` a small angle from ``−n_cl`` (ξ ≈ 2 − δ²/2: S(n_cl) n ≈ 0, the law's
     direction ill-defined) or, for a barrier, just inside ξ = ε."""
     n_cl = np.asarray(ctrl.evaluate(*x).n_cl)
@@ -107,10 +112,11 @@ def test_kernel_equals_evaluate_over_random_and_near_singular_states(law: str) -
     lp = law_params(ctrl)
     rng = np.random.default_rng(sum(map(ord, law)))
     checked = singular = 0
-    for i, x in enumerate(_states(rng, 300)):
+    for i, x0 in enumerate(_states(rng, 300)):
+        x = x0
         if i % 3 == 0:
             try:
-                x = (x[0], x[1], _near_singular(ctrl, x, rng), *x[3:])
+                x = (x0[0], x0[1], _near_singular(ctrl, x0, rng), *x0[3:])
             except InvalidStateError:
                 continue  # the start itself outside a barrier's set: drawn again next time
             singular += 1
@@ -171,6 +177,8 @@ def test_laws_the_kernel_does_not_cover_are_refused() -> None:
     class OtherVTheta(BarrierVTheta):
         pass
 
-    ctrl = VectorThrustController(law=SaturatedPD(xy=AxisGains(), z=AxisGains()), v_theta=OtherVTheta())
+    ctrl = VectorThrustController(
+        law=SaturatedPD(xy=AxisGains(), z=AxisGains()), v_theta=OtherVTheta()
+    )
     with pytest.raises(ConfigError, match="linear and barrier"):
         law_params(ctrl)

@@ -10,8 +10,8 @@ fixed-step RK4, and each run's stop on convergence, divergence, leaving the admi
 masks, no compaction, the law once per stage of one run.
 
 Per-run noise (the counter-based normals of ``sim.normals``) is computed here from the run's
-seed and the step: splitmix64 as there, and the inverse normal CDF by two Halley steps on
-``erfc`` (:func:`ndtri`, within a few ulp of scipy's ``ndtri``). Gusts rotate each sine's
+seed and the step: splitmix64 as there, and the inverse normal CDF by Wichura's AS 241
+(:func:`ndtri`, within a few ulp of scipy's ``ndtri``). Gusts rotate each sine's
 ``(sin, cos)`` by half a step as the numpy path does; their phases and step rotations come in
 precomputed by numpy, so both paths start from the same numbers.
 
@@ -45,8 +45,6 @@ _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
-_SQRT2 = math.sqrt(2.0)
-_SQRT2PI = math.sqrt(2.0 * math.pi)
 _TWO_M53 = 1.0 / 2.0**53
 
 
@@ -91,23 +89,47 @@ class VehicleFlags(NamedTuple):
     noise_w: bool
 
 
-@jit
+@jit_inline
 def ndtri(u: float) -> float:
-    """The standard normal quantile Φ⁻¹(u) for u in (0, 1): Abramowitz–Stegun 26.2.23
-    (|error| < 4.5e-4) refined by two Halley steps on ``Φ(x) − q`` with ``Φ`` from ``erfc``
-    (the lower tail, ``q = min(u, 1 − u)``, exact in binary)."""
-    q = u if u < 0.5 else 1.0 - u
-    t = math.sqrt(-2.0 * math.log(q))
-    x = -(
-        t
-        - (2.515517 + t * (0.802853 + t * 0.010328))
-        / (1.0 + t * (1.432788 + t * (0.189269 + t * 0.001308)))
-    )
-    for _ in range(2):
-        e = 0.5 * math.erfc(-x / _SQRT2) - q
-        d = e * _SQRT2PI * math.exp(0.5 * x * x)
-        x = x - d / (1.0 + 0.5 * x * d)
-    return x if u < 0.5 else -x
+    """The standard normal quantile Φ⁻¹(u) for u in (0, 1): Wichura's AS 241 (PPND16, Appl.
+    Statist. 37 (1988) 477), relative error ~1e-16; within a few ulp of scipy's ``ndtri``.
+    Rational functions of ``q = u − ½`` in the centre and of ``√(−log min(u, 1 − u))`` in the
+    tails (``1 − u`` is exact in binary for u ≥ ½)."""
+    q = u - 0.5
+    if abs(q) <= 0.425:
+        r = 0.180625 - q * q
+        num = (((((((2.5090809287301226727e3 * r + 3.3430575583588128105e4) * r
+                    + 6.7265770927008700853e4) * r + 4.5921953931549871457e4) * r
+                  + 1.3731693765509461125e4) * r + 1.9715909503065514427e3) * r
+                + 1.3314166789178437745e2) * r + 3.3871328727963666080e0)  # fmt: skip
+        den = (((((((5.2264952788528545610e3 * r + 2.8729085735721942674e4) * r
+                    + 3.9307895800092710610e4) * r + 2.1213794301586595867e4) * r
+                  + 5.3941960214247511077e3) * r + 6.8718700749205790830e2) * r
+                + 4.2313330701600911252e1) * r + 1.0)  # fmt: skip
+        return q * num / den
+    r = math.sqrt(-math.log(u if q < 0.0 else 1.0 - u))
+    if r <= 5.0:
+        r -= 1.6
+        num = (((((((7.74545014278341407640e-4 * r + 2.27238449892691845833e-2) * r
+                    + 2.41780725177450611770e-1) * r + 1.27045825245236838258e0) * r
+                  + 3.64784832476320460504e0) * r + 5.76949722146069140550e0) * r
+                + 4.63033784615654529590e0) * r + 1.42343711074968357734e0)  # fmt: skip
+        den = (((((((1.05075007164441684324e-9 * r + 5.47593808499534494600e-4) * r
+                    + 1.51986665636164571966e-2) * r + 1.48103976427480074590e-1) * r
+                  + 6.89767334985100004550e-1) * r + 1.67638483018380384940e0) * r
+                + 2.05319162663775882187e0) * r + 1.0)  # fmt: skip
+    else:
+        r -= 5.0
+        num = (((((((2.01033439929228813265e-7 * r + 2.71155556874348757815e-5) * r
+                    + 1.24266094738807843860e-3) * r + 2.65321895265761230930e-2) * r
+                  + 2.96560571828504891230e-1) * r + 1.78482653991729133580e0) * r
+                + 5.46378491116411436990e0) * r + 6.65790464350110377720e0)  # fmt: skip
+        den = (((((((2.04426310338993978564e-15 * r + 1.42151175831644588870e-7) * r
+                    + 1.84631831751005468180e-5) * r + 7.86869131145613259100e-4) * r
+                  + 1.48753612908506148525e-2) * r + 1.36929880922735805310e-1) * r
+                + 5.99832206555887937690e-1) * r + 1.0)  # fmt: skip
+    x = num / den
+    return -x if q < 0.0 else x
 
 
 @jit
@@ -126,9 +148,7 @@ def normal_at(seed: np.uint64, counter: int, m: int, j: int) -> float:
 #: helpers below take and return tuples of floats only. An array argument costs a reference
 #: count update (an atomic) at every call of a function with branches, which measured 5-10x
 #: the arithmetic of the vehicle model; tuples are passed in registers.
-State = tuple[
-    float, float, float, float, float, float, float, float, float, float, float, float
-]
+State = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
 Vec3 = tuple[float, float, float]
 LawCmd = tuple[float, float, float, float, float, float, float, float, float, bool]
 
@@ -154,7 +174,7 @@ def _law(x: State, g: Vec3, gd: Vec3, gdd: Vec3, lp: LawParams) -> LawCmd:
     )  # fmt: skip
 
 
-@jit_inline
+@jit
 def _rhs(x: State, c: LawCmd, g: Vec3, vref: Vec3, gust: Vec3, pr: Any, vf: VehicleFlags) -> State:
     """``ẋ`` of the vehicle model at ``x`` for the law's commands ``c`` (:func:`_law`),
     reference ``g`` and ``ṗ_d`` and the gust (``sim._Vehicle.rhs``, one run)."""
@@ -190,8 +210,7 @@ def _rhs(x: State, c: LawCmd, g: Vec3, vref: Vec3, gust: Vec3, pr: Any, vf: Vehi
         if vf.rate_limited:
             mag = math.sqrt(sp0 * sp0 + sp1 * sp1 + sp2 * sp2)
             f = pr[P_MAX_RATE] / (mag if mag > 1e-300 else 1e-300)
-            if f > 1.0:
-                f = 1.0
+            f = min(f, 1.0)  # f > 0 or NaN only where the law is NaN: the run stops
             sp0, sp1, sp2 = sp0 * f, sp1 * f, sp2 * f
         il = pr[P_INV_LAG]
         b0, b1, b2 = (sp0 - w0) * il, (sp1 - w1) * il, (sp2 - w2) * il
@@ -524,7 +543,7 @@ def _fly_block(
             if not (c[9] and cmd[q, 9] != 0.0):
                 # a stage left the admissible set: the run stops in its last state
                 mx = acc[q, _MAX_XI]
-                if mx == mx and mx < st.eps:  # np.maximum(max_xi, ε)
+                if not math.isnan(mx) and mx < st.eps:  # np.maximum(max_xi, ε)
                     acc[q, _MAX_XI] = st.eps
                 _finish(out, status, r, _INADMISSIBLE, t, xq, acc, q)
                 continue
@@ -551,10 +570,10 @@ def _step_start(
     if near and acc[q, _T_NEAR] != acc[q, _T_NEAR]:
         acc[q, _T_NEAR] = t
     mn = acc[q, _MIN_NZ]
-    if mn == mn and (x[8] < mn or x[8] != x[8]):  # np.minimum: NaN wins
+    if not math.isnan(mn) and (x[8] < mn or math.isnan(x[8])):  # np.minimum: NaN wins
         acc[q, _MIN_NZ] = x[8]
     mw = acc[q, _MAX_WW]
-    if mw == mw and (ww > mw or ww != ww):
+    if not math.isnan(mw) and (ww > mw or math.isnan(ww)):
         acc[q, _MAX_WW] = ww
     last = k == st.steps
     if not (st.stop or last):
@@ -594,16 +613,17 @@ def _after_law(
         acc[q, _V0] = V1
         acc[q, _V_REF] = V1
         acc[q, _P_REF], acc[q, _P_REF + 1], acc[q, _P_REF + 2] = x[0], x[1], x[2]
-    if c[0] > acc[q, _MAX_T]:  # np.fmax: a NaN (rejected) row keeps its extremum
+    # np.fmax: a NaN (rejected) row keeps its extremum (max() would not, with NaN first)
+    if c[0] > acc[q, _MAX_T]:  # noqa: PLR1730
         acc[q, _MAX_T] = c[0]
-    if xi1 > acc[q, _MAX_XI]:
+    if xi1 > acc[q, _MAX_XI]:  # noqa: PLR1730
         acc[q, _MAX_XI] = xi1
     V0 = acc[q, _V0]
-    tol = 1e-9 * (V0 if (V0 > 1.0 or V0 != V0) else 1.0)  # np.maximum(1, V0)
+    tol = 1e-9 * (V0 if (V0 > 1.0 or math.isnan(V0)) else 1.0)  # np.maximum(1, V0)
     if acc[q, _V_PREV] + tol < V1:
         rose[r] = True
     acc[q, _V_PREV] = V1
-    if st.settle_k > 0 and V1 < acc[q, _V_MIN]:
+    if st.settle_k > 0 and acc[q, _V_MIN] > V1:  # np.fmin: a NaN V keeps the minimum
         acc[q, _V_MIN] = V1
     if not c[9]:
         acc[q, _MAX_XI] = math.nan  # np.maximum with the rejected row's NaN ξ (numpy path)
@@ -661,9 +681,7 @@ def _rotate(
 
 
 @jit_inline
-def _noisy3(
-    a: float, b: float, c: float, std: float, seed: np.uint64, k: int, j: int
-) -> Vec3:
+def _noisy3(a: float, b: float, c: float, std: float, seed: np.uint64, k: int, j: int) -> Vec3:
     """``(a, b, c)`` plus ``std`` times rows ``j..j+2`` of the run's normals at step ``k``."""
     return (
         a + std * normal_at(seed, k, 12, j),
@@ -672,7 +690,7 @@ def _noisy3(
     )
 
 
-@jit_inline
+@jit
 def _estimate(x: State, seed: np.uint64, k: int, pr: Any, vf: VehicleFlags) -> State:
     """The estimate: ``x`` plus white noise of the run's seed and step ``k`` on the triples
     whose noise is on (``sim._Vehicle.estimate``), then ``n``, ``ω`` normalised."""

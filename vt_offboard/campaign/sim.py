@@ -1,10 +1,18 @@
-"""Vectorised closed loop of system (1): N runs at once, fixed-step RK4, per-run stop.
+"""The campaign's closed loop of system (1): N runs, fixed-step RK4, per-run stop.
 
 Frame: the paper's z-up inertial frame, SI. The integrated state of each run is the tracking
-error ``x = (p, v, n, ω)`` of :mod:`vt_offboard.simulate` (``p = p_Q − p_d``, ``v = v_Q − ṗ_d``),
-stored as a (12, N) array so that each component is a contiguous (N,) row; the law runs on it
-through :meth:`~vt_offboard.control.vector_thrust.VectorThrustController.evaluate_batch`
-(``invalid="mask"``: a run that leaves the admissible set ``ξ < ε`` (22) gets NaN and stops).
+error ``x = (p, v, n, ω)`` of :mod:`vt_offboard.simulate` (``p = p_Q − p_d``, ``v = v_Q − ṗ_d``).
+Two implementations of the one model below, chosen by :func:`simulate_batch`:
+
+- **compiled** (:mod:`vt_offboard.campaign.loop`, when numba is installed and ``VT_PURE`` is
+  not 1): the runs one by one in plain-Python floats compiled by numba, the law through the
+  scalar kernel :func:`vt_offboard.control.kernel_scalar.law_scalar` (~10x the numpy path);
+- **numpy** (this module; the pure path): the state as a (12, N) array so that each
+  component is a contiguous (N,) row, the law through
+  :meth:`~vt_offboard.control.vector_thrust.VectorThrustController.evaluate_batch`
+  (``invalid="mask"``: a run that leaves the admissible set ``ξ < ε`` (22) gets NaN and stops).
+
+They agree run by run to rounding (``tests/campaign/test_equivalence.py``: 1e-9).
 
 Two ways to apply the law (:attr:`SimSettings.control`):
 
