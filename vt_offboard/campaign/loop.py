@@ -132,7 +132,7 @@ def ndtri(u: float) -> float:
     return -x if q < 0.0 else x
 
 
-@jit
+@jit_inline
 def normal_at(seed: np.uint64, counter: int, m: int, j: int) -> float:
     """Row ``j`` of ``sim.normals(seed, counter, m)`` for one run (splitmix64, then
     :func:`ndtri` of the uniform in (0, 1))."""
@@ -227,7 +227,7 @@ def _rhs(x: State, c: LawCmd, g: Vec3, vref: Vec3, gust: Vec3, pr: Any, vf: Vehi
     )  # fmt: skip
 
 
-@jit_inline
+@jit
 def _axpy(x: State, c: float, k: State) -> State:
     """``x + c k`` (an RK4 stage)."""
     return (
@@ -237,7 +237,7 @@ def _axpy(x: State, c: float, k: State) -> State:
     )  # fmt: skip
 
 
-@jit_inline
+@jit
 def _rk4(x: State, h6: float, k1: State, k2: State, k3: State, k4: State) -> State:
     """``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``, then ``n`` and ``ω`` back on their invariants
     (``n ← n/‖n‖``, ``ω ← Π(n) ω``, as ``sim._normalise``)."""
@@ -257,7 +257,7 @@ def _rk4(x: State, h6: float, k1: State, k2: State, k3: State, k4: State) -> Sta
     ))  # fmt: skip
 
 
-@jit_inline
+@jit
 def _normalise(x: State) -> State:
     """``n ← n/‖n‖`` and ``ω ← Π(n) ω`` (``sim._normalise``, one run)."""
     m = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8])
@@ -418,6 +418,8 @@ def _fly_block(
     C = np.empty((M if vf.gust_on else 1, 3, K))
     gst = np.zeros((M, 3, 3))  # the gust at the step's start, middle and end
     act = np.empty(M, np.int64)  # the runs still flying (indices into the block)
+    nz = np.zeros((M if vf.noisy else 1, 12))  # the step's normals (estimate noise)
+    on = (vf.noise_p, vf.noise_v, vf.noise_n, vf.noise_w)
     for q in range(M):
         r = b0 + q
         for i in range(12):
@@ -449,6 +451,14 @@ def _fly_block(
         i0, i1 = 2 * k, 2 * k + 1
         g1, gd1, gdd1 = _vec(G, i0), _vec(Gd, i0), _vec(Gdd, i0)
         last = k == st.steps
+        if vf.noisy and not last:  # the step's normals of every run, in a pass of their own
+            for qi in range(n_act):
+                q = act[qi]
+                sd = seed[b0 + q]
+                for j in range(4):
+                    if on[j]:
+                        for i in range(3 * j, 3 * j + 3):
+                            nz[q, i] = normal_at(sd, k, 12, i)
         # phase 1: statistics, the stop checks, the law at the step's start
         n_new = 0
         for qi in range(n_act):
@@ -467,7 +477,7 @@ def _fly_block(
                             j = 0
                         xe = _hrow(hist, q, j)
                     if vf.noisy:
-                        xe = _estimate(xe, seed[r], k, _prow(P, r), vf)
+                        xe = _estimate(xe, _row(nz, q), _prow(P, r), vf)
                     c1 = _law(xe, g1, gd1, gdd1, lp)
                 else:
                     c1 = _law(xq, g1, gd1, gdd1, lp)
@@ -680,33 +690,25 @@ def _rotate(
             C[q, a, j] = ca * rc - sa * rs
 
 
-@jit_inline
-def _noisy3(a: float, b: float, c: float, std: float, seed: np.uint64, k: int, j: int) -> Vec3:
-    """``(a, b, c)`` plus ``std`` times rows ``j..j+2`` of the run's normals at step ``k``."""
-    return (
-        a + std * normal_at(seed, k, 12, j),
-        b + std * normal_at(seed, k, 12, j + 1),
-        c + std * normal_at(seed, k, 12, j + 2),
-    )
-
-
 @jit
-def _estimate(x: State, seed: np.uint64, k: int, pr: Any, vf: VehicleFlags) -> State:
-    """The estimate: ``x`` plus white noise of the run's seed and step ``k`` on the triples
-    whose noise is on (``sim._Vehicle.estimate``), then ``n``, ``ω`` normalised."""
-    p = (x[0], x[1], x[2])
-    v = (x[3], x[4], x[5])
-    n = (x[6], x[7], x[8])
-    w = (x[9], x[10], x[11])
+def _estimate(x: State, e: State, pr: Any, vf: VehicleFlags) -> State:
+    """The estimate: ``x`` plus the noise ``std · e`` (``e`` the run's normals of the step) on
+    the triples whose noise is on (``sim._Vehicle.estimate``), then ``n``, ``ω`` normalised."""
+    p0, p1, p2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    n0, n1, n2, w0, w1, w2 = x[6], x[7], x[8], x[9], x[10], x[11]
     if vf.noise_p:
-        p = _noisy3(p[0], p[1], p[2], pr[P_NOISE], seed, k, 0)
+        c = pr[P_NOISE]
+        p0, p1, p2 = p0 + c * e[0], p1 + c * e[1], p2 + c * e[2]
     if vf.noise_v:
-        v = _noisy3(v[0], v[1], v[2], pr[P_NOISE + 1], seed, k, 3)
+        c = pr[P_NOISE + 1]
+        v0, v1, v2 = v0 + c * e[3], v1 + c * e[4], v2 + c * e[5]
     if vf.noise_n:
-        n = _noisy3(n[0], n[1], n[2], pr[P_NOISE + 2], seed, k, 6)
+        c = pr[P_NOISE + 2]
+        n0, n1, n2 = n0 + c * e[6], n1 + c * e[7], n2 + c * e[8]
     if vf.noise_w:
-        w = _noisy3(w[0], w[1], w[2], pr[P_NOISE + 3], seed, k, 9)
-    return _normalise((p[0], p[1], p[2], v[0], v[1], v[2], n[0], n[1], n[2], w[0], w[1], w[2]))
+        c = pr[P_NOISE + 3]
+        w0, w1, w2 = w0 + c * e[9], w1 + c * e[10], w2 + c * e[11]
+    return _normalise((p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2))
 
 
 __all__ = ["LoopSettings", "VehicleFlags", "fly_runs", "ndtri", "normal_at"]
