@@ -12,8 +12,9 @@
 - **the robustness preset's cost**: CPU seconds per run of each (law, vehicle) group on a
   sample of its runs (its own spec: horizon, stops, control), weighted by the group's share
   of the 10⁶ runs, and the wall time that makes on an idle two-core machine (CPU / 2);
-- **Dask scaling**: runs/s of the same campaign on a local cluster of 1 and of 2 worker
-  processes (the ratio is the figure; absolute rates move with the machine's load).
+- **Dask scaling**: runs/s of the same campaign (200 000 runs of 3 s in 8 chunks) on a local
+  cluster of 1 and of 2 worker processes (the ratio is the figure; absolute rates move with
+  the machine's load; the workers load the numba cache the first figure wrote).
 
 Usage: ``python benchmarks/bench_campaign.py [--runs N]``.
 """
@@ -223,7 +224,7 @@ def scaling(total: int) -> None:
 def main() -> None:
     """Print every figure."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=40_000, help="runs of the scaling campaign")
+    ap.add_argument("--runs", type=int, default=200_000, help="runs of the scaling campaign")
     ap.add_argument("--sample", type=int, default=4000, help="runs per group of the preset cost")
     args = ap.parse_args()
     load = os.getloadavg()[0]

@@ -7,6 +7,10 @@ Each finished chunk is written to ``.chunk-NNNNN.parquet.tmp`` and renamed to
 crash leaves at most a temporary file, which the next run deletes and recomputes. The
 workers return tables to the client, which writes them (a remote cluster need not share the
 output directory's file system).
+
+With numba, each worker's first chunk compiles the closed loop (:mod:`vt_offboard.campaign.loop`,
+~30 s) unless numba's cache beside the source already holds it (loaded in under a second): a
+local cluster's workers share that cache; a remote worker writes its own on its first chunk.
 """
 
 from __future__ import annotations
