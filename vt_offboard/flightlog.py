@@ -256,9 +256,7 @@ class FlightLogWriter:
         self._index = {c: i for i, c in enumerate(COLUMNS)}
         # a vector's three columns, by its name (``p`` → the indexes of p_x, p_y, p_z)
         self._vec_index = {
-            c[:-2]: tuple(self._index[x] for x in _vec(c[:-2]))
-            for c in COLUMNS
-            if c.endswith("_x")
+            c[:-2]: tuple(self._index[x] for x in _vec(c[:-2])) for c in COLUMNS if c.endswith("_x")
         }
         self._nan_row = [math.nan] * len(COLUMNS)
         # rows as lists of floats: the loop fills a list (a numpy item assignment costs several
