@@ -370,6 +370,10 @@ class VectorThrustController:
 
         Same numbers as :meth:`evaluate` row by row. With ``invalid="mask"`` an invalid row gives
         NaN outputs and ``valid[i] = False`` instead of raising (log replay keeps what it can).
+
+        With numba installed (the extra ``fast``) the saturated PD with a linear or barrier
+        ``V_θ`` runs compiled (:mod:`vt_offboard.control.batch_compiled`, the same numbers to
+        rounding); otherwise, and for any other law, numpy runs the kernel block by block.
         """
         cols = [
             _as_n3(name, x)
@@ -379,6 +383,9 @@ class VectorThrustController:
         if len(N) != 1:
             raise InvalidStateError(f"batch inputs have different lengths: {sorted(N)}")
         count = N.pop()
+        compiled = self._batch_compiled(cols, count, invalid)
+        if compiled is not None:
+            return compiled
         # Block by block, start to end: each block's inputs are gathered component-major into
         # one (21, B) buffer that stays in cache (each component a contiguous row for the
         # kernel; strided views cost it ~10 %), and its outputs go straight to their rows of
@@ -420,6 +427,39 @@ class VectorThrustController:
                 ok[lo:hi] = good & inside
         if not ok.all():
             O[:, ~ok] = np.nan
+        out = {
+            name: O[r0] if r1 - r0 == 1 else O[r0:r1].T
+            for name, (r0, r1) in zip(_FIELDS, _OUT_SLICES, strict=True)
+        }
+        return LawOutputBatch(**out, valid=ok)
+
+    def _batch_compiled(
+        self, cols: list[Array], count: int, invalid: Literal["raise", "mask"]
+    ) -> LawOutputBatch | None:
+        """:meth:`evaluate_batch` by the compiled kernel; None when numba is absent (or
+        ``VT_PURE=1``) or the law is one the scalar kernel does not cover."""
+        from vt_offboard._jit import ENABLED  # noqa: PLC0415 (numba loads on first use)
+
+        if not ENABLED or type(self.law) is not SaturatedPD:
+            return None
+        if type(self.v_theta) not in (LinearVTheta, BarrierVTheta):
+            return None
+        from vt_offboard.control import batch_compiled as bc  # noqa: PLC0415
+        from vt_offboard.control.kernel_scalar import law_params  # noqa: PLC0415
+
+        O = np.empty((_OUT_ROWS, count))
+        status = np.empty(count, dtype=np.int8)
+        c = [np.ascontiguousarray(x) for x in cols]  # one array type for the compiled loop
+        bc.law_rows(*c, law_params(self), UNIT_TOL, O, status)
+        ok = status == bc.ROW_OK
+        if invalid == "raise" and not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            if status[i] == bc.ROW_BAD_INPUT:
+                raise InvalidStateError(
+                    f"state {i} is invalid (non-finite input, |n| ≠ 1 or g = 0)"
+                )
+            self.evaluate(*(x[i] for x in c))  # raises with this state's ξ (22)
+            raise InvalidStateError(f"state {i} is outside the admissible set (22)")
         out = {
             name: O[r0] if r1 - r0 == 1 else O[r0:r1].T
             for name, (r0, r1) in zip(_FIELDS, _OUT_SLICES, strict=True)
