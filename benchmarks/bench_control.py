@@ -225,18 +225,38 @@ def main() -> None:
     n = rng.normal(size=(N, 3)) * 0.1 + [0, 0, 1]
     n /= np.linalg.norm(n, axis=1)[:, None]
     G = rng.uniform(-2, 2, size=(N, 3)) * [1, 1, 0] + [0, 0, 9.81]
-    batch, fma = [], []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        ctrl.evaluate_batch(P, P, n, P, G, P, P)
-        batch.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        np.multiply(P, G, out=np.empty_like(P)) + n  # what one numpy op costs on (N, 3)
-        fma.append(time.perf_counter() - t0)
-    b = statistics.median(batch)
+    from vt_offboard import _jit
+
+    t0 = time.perf_counter()
+    ctrl.evaluate_batch(P[:8], P[:8], n[:8], P[:8], G[:8], P[:8], P[:8])  # numba: compile/load
+    load_s = time.perf_counter() - t0
+    compiled = _jit.ENABLED
+    fma: list[float] = []
+    per_path: dict[str, list[float]] = {"compiled": [], "numpy": []}
+    try:
+        for _ in range(5):
+            for path in ("compiled", "numpy") if compiled else ("numpy",):
+                _jit.ENABLED = path == "compiled"  # read at each call: the numpy path on demand
+                t0 = time.perf_counter()
+                ctrl.evaluate_batch(P, P, n, P, G, P, P)
+                per_path[path].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            np.multiply(P, G, out=np.empty_like(P)) + n  # what one numpy op costs on (N, 3)
+            fma.append(time.perf_counter() - t0)
+    finally:
+        _jit.ENABLED = compiled
+    for path, walls in per_path.items():
+        if not walls:
+            print(f"evaluate_batch, {path}: not run (numba not installed, or VT_PURE=1)")
+            continue
+        b = statistics.median(walls)
+        extra = f"; numba import and kernel load {load_s:.2f} s once" if path == "compiled" else ""
+        print(
+            f"evaluate_batch, {path:8s} (N = {N:,}): {N / b:10.3g} states/s   (goal ≥ 1e6/s{extra})"
+        )
     print(
-        f"evaluate_batch (N = {N:,}):    {N / b:10.3g} states/s   (goal ≥ 1e6/s; one numpy "
-        f"multiply-add over the same (N, 3) arrays: {N / statistics.median(fma):.3g}/s)"
+        f"  for scale, one numpy multiply-add over the same (N, 3) arrays: "
+        f"{N / statistics.median(fma):.3g}/s"
     )
 
     traj = paper_trajectory()
