@@ -189,8 +189,20 @@ def test_hand_worked_state_off_the_reference() -> None:
     assert pytest.approx(0.0301929 + 1.4044039, abs=2e-7) == out.W
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def batch_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """``evaluate_batch`` by the compiled kernel (numba) or by numpy: both checked against the
+    single-state law (``_jit.ENABLED`` is read at each call)."""
+    from vt_offboard import _jit
+
+    if request.param == "compiled" and not _jit.ENABLED:
+        pytest.skip("numba not installed (or VT_PURE=1): no compiled path")
+    monkeypatch.setattr(_jit, "ENABLED", request.param == "compiled")
+    return str(request.param)
+
+
 @pytest.mark.parametrize("name", CONTROLLERS)
-def test_vectorised_form_gives_the_same_numbers(name: str) -> None:
+def test_vectorised_form_gives_the_same_numbers(name: str, batch_path: str) -> None:
     ctrl = CONTROLLERS[name]
     rng = np.random.default_rng(14)
     states = [_random_state(rng, ctrl) for _ in range(40)]
@@ -204,7 +216,7 @@ def test_vectorised_form_gives_the_same_numbers(name: str) -> None:
 
 
 @pytest.mark.parametrize("N", [5, 2 * _BLOCK + 5], ids=["one-block", "three-blocks"])
-def test_batch_masks_invalid_rows_and_keeps_the_rest(N: int) -> None:
+def test_batch_masks_invalid_rows_and_keeps_the_rest(N: int, batch_path: str) -> None:
     ctrl = paper_controller()
     p = np.zeros((N, 3))
     n = np.tile([0.0, 0.0, 1.0], (N, 1))
@@ -238,3 +250,20 @@ def test_linear_vtheta_controller_accepts_any_tilt() -> None:
     # p = v = 0: u = 0, Tcl = g e3, so ξ = 1 − (−e3)ᵀe3 = 2 and T^cl = (−e3)ᵀ(9.81 e3) = −9.81
     assert out.xi == pytest.approx(2.0)
     assert out.thrust == pytest.approx(-9.81, abs=1e-12)
+
+
+def test_batch_outside_the_admissible_set_is_masked_or_named(batch_path: str) -> None:
+    """An upside-down row under a barrier ``V_θ`` (ε = 1.5): ξ ≈ 2 ≥ ε (22) is no state of the
+    law. Masked, it is NaN with the rest intact; raised, the message gives its ξ and ε."""
+    ctrl = CONTROLLERS["barrier-A"]
+    N = 7
+    z = np.zeros((N, 3))
+    n = np.tile([0.0, 0.0, 1.0], (N, 1))
+    n[3] = [0.0, 0.0, -1.0]
+    g = np.tile([0.0, 0.0, 9.81], (N, 1))
+    out = ctrl.evaluate_batch(z, z, n, z, g, z, z, invalid="mask")
+    assert np.flatnonzero(~out.valid).tolist() == [3]
+    assert np.isnan(out.xi[3]) and np.isnan(out.tau[3]).all()
+    assert out.thrust[2] == pytest.approx(9.81, abs=1e-12)
+    with pytest.raises(ValueError, match=r"ξ = 1 − nᵀn_cl = 2 ≥ ε = 1.5"):
+        ctrl.evaluate_batch(z, z, n, z, g, z, z)
