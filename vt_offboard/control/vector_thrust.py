@@ -450,7 +450,8 @@ class VectorThrustController:
         O = np.empty((_OUT_ROWS, count))
         status = np.empty(count, dtype=np.int8)
         c = [np.ascontiguousarray(x) for x in cols]  # one array type for the compiled loop
-        bc.law_rows(*c, law_params(self), UNIT_TOL, O, status)
+        cp, cv, cn, cw, cg, cgd, cgdd = c
+        bc.law_rows(cp, cv, cn, cw, cg, cgd, cgdd, law_params(self), UNIT_TOL, O, status)
         ok = status == bc.ROW_OK
         if invalid == "raise" and not ok.all():
             i = int(np.flatnonzero(~ok)[0])
