@@ -267,3 +267,21 @@ def test_batch_outside_the_admissible_set_is_masked_or_named(batch_path: str) ->
     assert out.thrust[2] == pytest.approx(9.81, abs=1e-12)
     with pytest.raises(ValueError, match=r"ξ = 1 − nᵀn_cl = 2 ≥ ε = 1.5"):
         ctrl.evaluate_batch(z, z, n, z, g, z, z)
+
+
+def test_batch_takes_read_only_and_strided_inputs(batch_path: str) -> None:
+    """Broadcast (read-only) and column-sliced (strided) inputs, as the campaign's numpy path
+    passes them, give the numbers of the same inputs made contiguous."""
+    ctrl = paper_controller()
+    rng = np.random.default_rng(21)
+    N = 50
+    wide = rng.normal(size=(N, 6)) * 0.3
+    p = wide[:, ::2]  # strided
+    n = rng.normal(size=(N, 3)) * 0.1 + [0.0, 0.0, 1.0]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    g = np.broadcast_to(np.array([0.2, -0.1, 9.81]), (N, 3))  # read-only
+    z = np.broadcast_to(np.zeros(3), (N, 3))
+    got = ctrl.evaluate_batch(p, p, n, z, g, z, z)
+    want = [ctrl.evaluate(p[i], p[i], n[i], z[i], g[i], z[i], z[i]) for i in range(N)]
+    assert_close(got.tau, [w.tau for w in want], 1e-13, 1e-13, "tau")
+    assert_close(got.thrust, [w.thrust for w in want], 1e-13, 1e-13, "thrust")

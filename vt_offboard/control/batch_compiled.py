@@ -30,6 +30,12 @@ ROW_OK, ROW_BAD_INPUT, ROW_OUTSIDE = 0, 1, 2
 
 
 @jit
+def _row_finite(a: Array, i: int) -> bool:
+    """Row ``i`` of an (N, 3) array is finite."""
+    return math.isfinite(a[i, 0]) and math.isfinite(a[i, 1]) and math.isfinite(a[i, 2])
+
+
+@jit
 def law_rows(
     p: Array,
     v: Array,
@@ -63,11 +69,11 @@ def law_rows(
         # checked one by one below so that only a real non-finite input is)
         bad = not math.isfinite(total)
         if bad:
-            bad = False
-            for a in (p, v, n, w, g, gd, gdd):
-                for k in range(3):
-                    if not math.isfinite(a[i, k]):
-                        bad = True
+            bad = not (
+                _row_finite(p, i) and _row_finite(v, i) and _row_finite(n, i)
+                and _row_finite(w, i) and _row_finite(g, i) and _row_finite(gd, i)
+                and _row_finite(gdd, i)
+            )  # fmt: skip
         if not bad:
             bad = not abs(math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) - 1.0) <= unit_tol
         if not bad:

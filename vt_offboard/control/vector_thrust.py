@@ -449,7 +449,9 @@ class VectorThrustController:
 
         O = np.empty((_OUT_ROWS, count))
         status = np.empty(count, dtype=np.int8)
-        c = [np.ascontiguousarray(x) for x in cols]  # one array type for the compiled loop
+        # one array type for the compiled loop (C order, writable: a read-only view, such as a
+        # broadcast, is copied), so it is compiled once, not once per kind of input
+        c = [np.require(x, dtype=np.float64, requirements=["C", "W"]) for x in cols]
         cp, cv, cn, cw, cg, cgd, cgdd = c
         bc.law_rows(cp, cv, cn, cw, cg, cgd, cgdd, law_params(self), UNIT_TOL, O, status)
         ok = status == bc.ROW_OK
