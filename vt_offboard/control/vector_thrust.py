@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
@@ -31,6 +32,8 @@ G_STANDARD = 9.81
 UNIT_TOL = 1e-6
 #: Rows per block in the vectorised evaluation: keeps each temporary inside the CPU cache.
 _BLOCK = 8192
+#: Below this many states ``evaluate_batch`` does not load numba for its compiled path.
+_COMPILED_MIN_ROWS = 100_000
 
 Array = NDArray[np.float64]
 
@@ -373,7 +376,8 @@ class VectorThrustController:
 
         With numba installed (the extra ``fast``) the saturated PD with a linear or barrier
         ``V_θ`` runs compiled (:mod:`vt_offboard.control.batch_compiled`, the same numbers to
-        rounding); otherwise, and for any other law, numpy runs the kernel block by block.
+        rounding) for 100 000 states or more, or once numba is loaded; otherwise, and for any
+        other law, numpy runs the kernel block by block.
         """
         cols = [
             _as_n3(name, x)
@@ -437,7 +441,11 @@ class VectorThrustController:
         self, cols: list[Array], count: int, invalid: Literal["raise", "mask"]
     ) -> LawOutputBatch | None:
         """:meth:`evaluate_batch` by the compiled kernel; None when numba is absent (or
-        ``VT_PURE=1``) or the law is one the scalar kernel does not cover."""
+        ``VT_PURE=1``), the law is one the scalar kernel does not cover, or the batch is small
+        and numba not loaded yet (importing it and loading the kernel, ~1 s, costs more than
+        numpy takes for :data:`_COMPILED_MIN_ROWS` states: a replay of a short log)."""
+        if count < _COMPILED_MIN_ROWS and "numba" not in sys.modules:
+            return None
         from vt_offboard._jit import ENABLED  # noqa: PLC0415 (numba loads on first use)
 
         if not ENABLED or type(self.law) is not SaturatedPD:
