@@ -4,8 +4,9 @@ A CPU hog per core, at normal priority (an ordinary busy laptop; each hog stops 
 its deadline), then:
 - the same lockstep flight, quiet and loaded: identical numbers (the flight log's tracking error
   and the mock's ground truth, to 1e-9), zero lockstep misses;
-- the README's main command, ``vt-offboard demo`` (the mock in its own process, free-running at
-  2× real time; the ideal vehicle under the paper's gains, so that the figure is about time):
+- the README's main command free-running, ``vt-offboard demo --no-lockstep`` (the mock in its
+  own process at 2× real time; the ideal vehicle under the paper's gains, so that the figure is
+  about time; the demo's default, lockstep, is load-proof by construction):
   it completes, lands, keeps RMS < 5 cm and falls back never. The mock slows its
   clock when it cannot keep up (its real-time factor is printed) instead of skipping ahead.
 """
