@@ -184,7 +184,10 @@ class Link:
         if self._key is not None:
             sig = self.tx.signing
             sig.timestamp = max(sig.timestamp, signing_timestamp())
-        self._send_buf(msg.pack(self.tx))
+        tx = self.tx
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256  # as pymavlink's MAVLink.send (pack alone leaves it)
+        self._send_buf(buf)
 
     def _send_buf(self, buf: bytes) -> None:
         sendto = self.sock.sendto
@@ -198,7 +201,8 @@ class Link:
 
     def frame(self, wire: Wire, payload: bytes) -> bytes:
         """The MAVLink 2 frame of ``payload`` (packed by ``wire.payload``), as pymavlink's
-        ``MAVLink_message._pack`` makes it with the sending codec (sequence, ids, signing)."""
+        ``MAVLink_message._pack`` makes it with the sending codec (sequence, ids, signing);
+        the sequence number then advances, as ``MAVLink.send`` advances it."""
         # MAVLink 2 drops the payload's trailing zero bytes, keeping at least one
         body = payload.rstrip(b"\0") or payload[:1]
         tx = self.tx
@@ -215,6 +219,7 @@ class Link:
             msg_id & 0xFFFF,
             msg_id >> 16,
         )
+        tx.seq = (tx.seq + 1) % 256  # each frame its own number, as PX4 and pymavlink send
         buf = head + body
         crc = x25crc(buf[1:] + bytes((wire.crc_extra,)))
         buf += bytes((crc & 0xFF, crc >> 8))

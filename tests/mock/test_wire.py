@@ -171,10 +171,13 @@ def _check_all(link: Link, signed: bool) -> int:
                     assert packed is not None
                     sig = link.tx.signing
                     t0 = sig.timestamp = max(sig.timestamp, 10**14)  # ahead of the wall clock
+                    seq = link.tx.seq
                     ours = link.frame(*packed)
                     assert sig.timestamp == t0 + (1 if signed else 0)
-                    sig.timestamp = t0
+                    assert link.tx.seq == (seq + 1) % 256  # the next frame, the next number
+                    sig.timestamp, link.tx.seq = t0, seq
                     theirs = bytes(_reference(link.tx, msg_id, f, counters).pack(link.tx))
+                    link.tx.seq = (seq + 1) % 256
                     assert ours == theirs, M.mavlink_map[msg_id].msgname
                     back = rx.parse_char(ours)  # pymavlink checks the CRC and signature
                     assert back is not None and back.get_msgId() == msg_id
@@ -207,9 +210,10 @@ def test_trailing_zeros_are_trimmed_as_pymavlink_does(payload: bytes) -> None:
 
         wire = Wire.of(M.MAVLink_system_time_message)  # 12 bytes: Q I
         full = payload + b"\0" * 3
-        buf = link.frame(wire, full)
         msg = M.MAVLink_system_time_message(*wire.payload.unpack(full))
-        assert buf == bytes(msg.pack(link.tx))
+        theirs = bytes(msg.pack(link.tx))  # before ours: framing advances the sequence
+        buf = link.frame(wire, full)
+        assert buf == theirs
         assert buf[1] == max(1, len(full.rstrip(b"\0")))
     finally:
         link.close()
@@ -227,6 +231,22 @@ def test_random_payloads_frame_as_pymavlink() -> None:
             if any(isinstance(x, float) and math.isnan(x) for x in fields):
                 continue  # NaN payloads do not round-trip bit for bit through a float
             msg = M.MAVLink_attitude_message(*fields)
-            assert link.frame(wire, wire.payload.pack(*fields)) == bytes(msg.pack(link.tx))
+            theirs = bytes(msg.pack(link.tx))  # before ours: framing advances the sequence
+            assert link.frame(wire, wire.payload.pack(*fields)) == theirs
+    finally:
+        link.close()
+
+
+def test_each_frame_gets_the_next_sequence_number_and_it_wraps() -> None:
+    """MAVLink's packet sequence (byte 4 of a v2 frame) counts frames per sender, modulo 256,
+    as PX4 sends it: a client counting losses by it sees none."""
+    link = Link(("127.0.0.1", 0), None, 1, 1)
+    try:
+        from sitl_mock.link import Wire
+
+        wire = Wire.of(M.MAVLink_system_time_message)
+        seq0 = link.tx.seq
+        seqs = [link.frame(wire, wire.payload.pack(k, k))[4] for k in range(300)]
+        assert seqs == [(seq0 + k) % 256 for k in range(300)]
     finally:
         link.close()
