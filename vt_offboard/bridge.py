@@ -34,6 +34,7 @@ from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
+from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ
 from vt_offboard.pilot import AttitudeTarget, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.recorder import FlightRecorder, FlightReport
@@ -231,6 +232,7 @@ class Bridge:
             self.pilot.guid_options = self._guid_options
         self._open_log(kind)
         self._prestream(s)
+        self._slow_redundant_streams(s)
         try:
             offboard.set_offboard_mode(s, kind)
             if cfg.arm and not (s.telem.heartbeat and s.telem.heartbeat.armed):
@@ -282,6 +284,19 @@ class Bridge:
             if t0 is not None and elapsed_s(now, t0) >= self.cfg.prestream_s:
                 return
         raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
+
+    def _slow_redundant_streams(self, s: Session) -> None:
+        """Ask for :meth:`Telemetry.redundant_streams` at ``REDUNDANT_STREAM_HZ``: after the
+        pre-stream, when the preferred streams have shown that they flow at the asked rate."""
+        assert s.telem is not None
+        for msg_id in s.telem.redundant_streams():
+            if s.set_interval(msg_id, REDUNDANT_STREAM_HZ):
+                log.info(
+                    "%s slowed to %g Hz: %s carries the same",
+                    mavlink.mavlink_map[msg_id].msgname,
+                    REDUNDANT_STREAM_HZ,
+                    "ATTITUDE_QUATERNION" if msg_id == MSG_ATTITUDE else "ODOMETRY",
+                )
 
     def _wait_position(self, s: Session) -> None:
         """Wait ``position_timeout_s`` of the autopilot's time for a position and an attitude (a

@@ -74,11 +74,37 @@ def test_px4_paper_trajectory_tracked_to_2cm(
     assert Path(rep.tlog_path).stat().st_size > 10_000
 
 
-def test_px4_circle_tracked(tmp_path: Path) -> None:
+def _rates_in_tlog(tlog: str, t0_s: float, t1_s: float) -> dict[str, float]:
+    """Messages per second of the autopilot's time in ``[t0_s, t1_s)``, by kind, as the
+    bridge's .tlog recorded them arriving (pymavlink reads it)."""
+    from pymavlink import mavutil
+
+    counts: dict[str, int] = {}
+    mlog = mavutil.mavlink_connection(tlog)
+    while (m := mlog.recv_match()) is not None:
+        if m.get_srcSystem() != 1:
+            continue
+        t = getattr(m, "time_boot_ms", None)
+        t_s = t * 1e-3 if t is not None else getattr(m, "time_usec", -1) * 1e-6
+        if t0_s <= t_s < t1_s:
+            counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    return {k: v / (t1_s - t0_s) for k, v in counts.items()}
+
+
+def test_px4_circle_tracked_with_redundant_streams_slowed(tmp_path: Path) -> None:
+    """The bridge flies on ATTITUDE_QUATERNION and ODOMETRY at 100 Hz and slows ATTITUDE and
+    LOCAL_POSITION_NED, which repeat them, to 10 Hz (``Telemetry.redundant_streams``): the
+    tracking is unchanged, and the mock's streams as they arrived say so."""
     with SitlMock(mock_config(4.0, initial_yaw_deg=-75.0)) as mock:
         _, rep = fly(mock, tmp_path, traj=circle(radius_m=1.5, period_s=10.0), duration_s=15.0)
         assert rep.outcome == "completed"
         assert rep.rms_error_m < 0.02
+    t = read_flight_log(Path(rep.log_path)).columns["t_s"]
+    rates = _rates_in_tlog(rep.tlog_path, float(t[-1]) - 10.0, float(t[-1]))
+    for kind in ("ATTITUDE_QUATERNION", "ODOMETRY"):
+        assert rates[kind] == pytest.approx(100.0, abs=1.0), (kind, rates)
+    for kind in ("ATTITUDE", "LOCAL_POSITION_NED"):
+        assert rates[kind] == pytest.approx(10.0, abs=1.0), (kind, rates)
 
 
 def test_px4_waypoint_route_tracked(tmp_path: Path) -> None:

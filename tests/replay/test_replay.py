@@ -357,3 +357,56 @@ def test_replay_with_other_gains_changes_the_law_but_not_the_state(tmp_path: Pat
     assert b["thrust_cl_range_m_s2"] == pytest.approx([9.81, 10.2572136], abs=1e-7)
     for m in (a, b):  # the flown state is the log's
         assert m["tracking_rms_m"] == pytest.approx({"x": 0.0, "y": 0.0, "z": math.sqrt(0.5)})
+
+
+def _tlog(path: Path, msgs_at: list[tuple[int, list[object]]]) -> Path:
+    """A .tlog of (time_boot_ms, messages) rows, each frame behind its UNIX µs stamp."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = []
+    for t_ms, msgs in msgs_at:
+        stamp = struct.pack(">Q", int((1_700_000_000.0 + t_ms / 1000) * 1e6))
+        frames.extend(stamp + msg.pack(mav) for msg in msgs)  # type: ignore[attr-defined]
+    path.write_bytes(b"".join(frames))
+    return path
+
+
+def test_tlog_position_from_the_denser_of_odometry_and_local_position(tmp_path: Path) -> None:
+    """ODOMETRY at 50 Hz beside LOCAL_POSITION_NED at 10 Hz (as the bridge slows it once
+    ODOMETRY flows): the position is ODOMETRY's, its body-frame velocity turned to NED. Hand-
+    worked: yaw 90° (q = (cos 45°, 0, 0, sin 45°)), the nose east: 1 m/s forward (FRD x) is
+    1 m/s east (NED y). Both at the same rate (older logs): LOCAL_POSITION_NED, as before."""
+    from pymavlink.dialects.v20 import common as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    c = math.sqrt(0.5)
+    q = [c, 0.0, 0.0, c]
+
+    def rows(lpn_every: int) -> list[tuple[int, list[object]]]:
+        out: list[tuple[int, list[object]]] = []
+        for k in range(100):
+            t_ms = 1000 + 20 * k
+            msgs: list[object] = [mav.heartbeat_encode(2, 12, 129, 6 << 16, 4)] if k == 0 else []
+            msgs.append(mav.attitude_quaternion_encode(t_ms, *q, 0.0, 0.0, 0.0))
+            odo = (1.0, 2.0, -3.0, q, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, [0.0] * 21, [0.0] * 21)
+            msgs.append(mav.odometry_encode(t_ms * 1000, 1, 12, *odo))  # LOCAL_NED, BODY_FRD
+            if k % lpn_every == 0:
+                msgs.append(mav.local_position_ned_encode(t_ms, 5.0, 6.0, -7.0, 0.0, 0.0, 0.5))
+            out.append((t_ms, msgs))
+        return out
+
+    d = read_log(_tlog(tmp_path / "odo.tlog", rows(lpn_every=5)))
+    assert d.position is not None
+    assert len(d.position) == 100
+    np.testing.assert_allclose(d.position.cols["position_ned"], np.tile([1.0, 2.0, -3.0], (100, 1)))
+    np.testing.assert_allclose(
+        d.position.cols["velocity_ned"], np.tile([0.0, 1.0, 0.0], (100, 1)), atol=1e-6
+    )
+    assert any("ODOMETRY" in n for n in d.notes)
+    same = read_log(_tlog(tmp_path / "both.tlog", rows(lpn_every=1)))
+    assert same.position is not None
+    np.testing.assert_allclose(same.position.cols["position_ned"][0], [5.0, 6.0, -7.0])
+    np.testing.assert_allclose(same.position.cols["velocity_ned"][0], [0.0, 0.0, 0.5])

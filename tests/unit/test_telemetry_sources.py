@@ -69,3 +69,37 @@ def test_attitude_takes_over_when_the_quaternion_stops() -> None:
     assert all(kinds[t] is None for t in kinds if t - 1090 <= 500)
     assert all(kinds[t] == "ATTITUDE" for t in kinds if t - 1090 > 500)
     assert abs(_yaw(tel) - _YAW_EULER) < 1e-6
+
+
+def _position(t_ms: int) -> Any:
+    return _rx(_TX.local_position_ned_encode(t_ms, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0))
+
+
+def _odometry(t_ms: int) -> Any:
+    args = (0.0, 0.0, -1.0, list(_Q), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, [0.0] * 21, [0.0] * 21)
+    return _rx(_TX.odometry_encode(t_ms * 1000, 1, 1, *args))
+
+
+def test_redundant_streams_are_the_ones_a_preferred_stream_repeats() -> None:
+    """ATTITUDE is redundant while the quaternion flows, LOCAL_POSITION_NED while ODOMETRY is
+    the position; each stops being so 0.5 s of the autopilot's time after its preferred stream
+    stopped (then the bridge must not slow what it flies on)."""
+    att, lpn = mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    tel = Telemetry(1, 1)
+    assert tel.redundant_streams() == []
+    for k in range(5):  # ATTITUDE and LOCAL_POSITION_NED only: both are needed
+        t = 1000 + 10 * k
+        tel.update(_attitude(t), 0.0)
+        tel.update(_position(t), 0.0)
+    assert tel.redundant_streams() == []
+    tel.update(_quaternion(1050), 0.0)
+    assert tel.redundant_streams() == [att]
+    tel.update(_odometry(1050), 0.0)
+    assert tel.est.position_source == "ODOMETRY"
+    assert tel.redundant_streams() == [att, lpn]
+    for k in range(1, 52):  # ATTITUDE and LOCAL_POSITION_NED go on, 510 ms past the others
+        tel.update(_attitude(1050 + 10 * k), 0.0)
+        tel.update(_position(1050 + 10 * k), 0.0)
+        if k == 50:
+            assert tel.redundant_streams() == [att, lpn]  # 500 ms: still within the window
+    assert tel.redundant_streams() == []

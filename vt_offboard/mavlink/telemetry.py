@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.frames import q_wxyz_from_euler_ned, rotate_frd_to_ned
 
@@ -133,6 +134,12 @@ class Heartbeat:
         return bool(self.base_mode & 128)
 
 
+#: MAVLink message ids of :meth:`Telemetry.redundant_streams`
+MSG_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
+MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+#: the rate (Hz) the bridge asks for a redundant stream: kept for the logs and ground tools
+REDUNDANT_STREAM_HZ = 10.0
+
 #: local time (s) a clock that went back must stay back before it is taken for a reboot
 REBOOT_CONFIRM_S = 0.05
 
@@ -157,6 +164,22 @@ class Telemetry:
         self._max_t = -math.inf
         #: local time a clock that went back was first seen, until it is believed (:meth:`_time`)
         self._went_back: float | None = None
+
+    def redundant_streams(self) -> list[int]:
+        """Streams that only repeat what a preferred one brings, now (MAVLink message ids):
+        ATTITUDE while ATTITUDE_QUATERNION flows (its rates are the same samples' and its angles
+        are not used), LOCAL_POSITION_NED while ODOMETRY is the position source (it is then
+        decoded and dropped). Both flowing: a sample within the last 0.5 s of the autopilot's
+        time. The bridge slows these (:data:`REDUNDANT_STREAM_HZ`): less to send, receive and
+        decode every cycle on both ends of the link."""
+        t = self._max_t
+        out = []
+        if t - self._seen_quaternion_t <= 0.5:
+            out.append(MSG_ATTITUDE)
+        e = self.est
+        if e.position_source == "ODOMETRY" and t - e.t_pos_s <= 0.5:
+            out.append(MSG_LOCAL_POSITION_NED)
+        return out
 
     def heartbeat_age_s(self, wall_s: float) -> float:
         """Age of the last HEARTBEAT in the autopilot's time (s; inf before the first).

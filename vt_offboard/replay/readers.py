@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from vt_offboard.errors import UnknownLogFormat
 from vt_offboard.flightlog import FlightLog, is_flight_log, read_flight_log
-from vt_offboard.frames import q_wxyz_from_euler_ned
+from vt_offboard.frames import q_wxyz_from_euler_ned, rotation_ned_frd
 
 log = logging.getLogger("vt_offboard.replay")
 Array = NDArray[np.float64]
@@ -163,6 +163,7 @@ def read_tlog(path: Path) -> FlightData:
     att: list[list[float]] = []
     eul: list[list[float]] = []
     pos: list[list[float]] = []
+    odo: list[list[float]] = []
     sp: list[list[float]] = []
     cmd: list[list[float]] = []
     modes: list[tuple[float, str]] = []
@@ -201,6 +202,10 @@ def read_tlog(path: Path) -> FlightData:
             eul.append([t, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed])
         elif kind == "LOCAL_POSITION_NED" and t is not None:
             pos.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
+        elif kind == "ODOMETRY" and t is not None and m.frame_id == _LOCAL_NED:
+            if m.child_frame_id in (_LOCAL_NED, *_BODY):
+                body = float(m.child_frame_id != _LOCAL_NED)
+                odo.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz, *m.q, body])
         elif kind == "POSITION_TARGET_LOCAL_NED" and t is not None:
             sp.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
         elif (
@@ -223,7 +228,13 @@ def read_tlog(path: Path) -> FlightData:
     if eul and d.rates is None:
         e = _arr(eul, 7)
         d.rates = Topic(e[:, 0], {"rates_frd": e[:, 4:7]})
-    if pos:
+    if len(odo) > len(pos):
+        d.position = _odometry_topic(_arr(odo, 12))
+        d.notes.append(
+            "position from ODOMETRY: denser than LOCAL_POSITION_NED "
+            f"({len(odo)} against {len(pos)} samples)"
+        )
+    elif pos:
         p = _arr(pos, 7)
         d.position = Topic(p[:, 0], {"position_ned": p[:, 1:4], "velocity_ned": p[:, 4:7]})
     if sp:
@@ -235,6 +246,28 @@ def read_tlog(path: Path) -> FlightData:
     if modes and t_first_boot is not None:
         d.modes = [(t0 + t_first_boot, name) for t0, name in modes]
     return d
+
+
+_LOCAL_NED, _BODY = 1, (8, 12)  # MAV_FRAME_LOCAL_NED; MAV_FRAME_BODY_NED, MAV_FRAME_BODY_FRD
+
+
+def _odometry_topic(rows: Array) -> Topic:
+    """ODOMETRY rows ``[t, x, y, z, vx, vy, vz, qw, qx, qy, qz, body]`` (pose in LOCAL_NED) as
+    the position topic, the velocity in NED: a body-frame one (``body`` 1) rotated by the
+    message's own quaternion, as :class:`~vt_offboard.mavlink.telemetry.Telemetry` takes it.
+
+    The tlog's position is the denser of ODOMETRY and LOCAL_POSITION_NED: the bridge slows
+    LOCAL_POSITION_NED once ODOMETRY flows (it flies on ODOMETRY then); a log with both at
+    the same rate keeps LOCAL_POSITION_NED, as it was read before ODOMETRY was."""
+    norm = np.linalg.norm(rows[:, 7:11], axis=1)
+    body = rows[:, 11] > 0.5
+    rows = rows[~body | (np.abs(norm - 1.0) < 1e-2)]  # a body velocity needs a unit quaternion
+    body, norm = rows[:, 11] > 0.5, np.linalg.norm(rows[:, 7:11], axis=1)
+    vel = rows[:, 4:7].copy()
+    if body.any():
+        q = rows[body, 7:11] / norm[body, None]
+        vel[body] = np.einsum("nij,nj->ni", rotation_ned_frd(q), vel[body])
+    return Topic(rows[:, 0], {"position_ned": rows[:, 1:4], "velocity_ned": vel})
 
 
 # -- PX4 ULog ------------------------------------------------------------------------------
