@@ -466,7 +466,7 @@ class FlightLaw:
         yaw = 0.0 if anchor is None else anchor.yaw_enu
         self._cos_sin = (math.cos(yaw), math.sin(yaw))
 
-    def start(self, t_s: float, position_ned: Array, q_wxyz: Array) -> Anchor:
+    def start(self, t_s: float, position_ned: ArrayLike, q_wxyz: ArrayLike) -> Anchor:
         """Start the trajectory clock at autopilot time ``t_s`` and anchor the trajectory."""
         if self.cfg.frame == "local":
             anchor = Anchor((0.0, 0.0, 0.0), 0.0, t_s)
@@ -511,11 +511,11 @@ class FlightLaw:
     def step(
         self,
         t_s: float,
-        position_ned: Array,
-        velocity_ned: Array,
-        q_wxyz: Array,
-        rates_frd: Array,
-        accel_frd: Array | None = None,
+        position_ned: ArrayLike,
+        velocity_ned: ArrayLike,
+        q_wxyz: ArrayLike,
+        rates_frd: ArrayLike,
+        accel_frd: ArrayLike | None = None,
         airborne: bool = True,
     ) -> Cycle:
         """Evaluate the law at autopilot time ``t_s`` (raises InvalidStateError on a bad state).

@@ -72,18 +72,19 @@ def rotation_ned_frd(q_wxyz: ArrayLike) -> Array:
 
 
 def rotate_frd_to_ned(q_wxyz: ArrayLike, v_frd: ArrayLike) -> Array:
-    """``R_ned_frd v`` for one (3,) vector: a body vector (FRD) into NED.
-
-    Scalar arithmetic: it runs on every ODOMETRY message, where small numpy calls dominate.
-    """
+    """``R_ned_frd v`` for one (3,) vector: a body vector (FRD) into NED."""
     w, x, y, z = (float(c) for c in np.asarray(q_wxyz, dtype=float))
-    a, b, c = (float(c) for c in np.asarray(v_frd, dtype=float))
-    return np.array(
-        [
-            (1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
-            2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
-            2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c,
-        ]
+    return np.array(rotate_frd_to_ned_floats((w, x, y, z), floats3(v_frd)))
+
+
+def rotate_frd_to_ned_floats(q_wxyz: tuple[float, float, float, float], v_frd: Vec3) -> Vec3:
+    """:func:`rotate_frd_to_ned` on floats (unit ``q``): it runs on every ODOMETRY message."""
+    w, x, y, z = q_wxyz
+    a, b, c = v_frd
+    return (
+        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
+        2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
+        2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c,
     )
 
 
@@ -156,7 +157,11 @@ _F64 = np.dtype(np.float64)
 
 def floats3(v: Any) -> Vec3:
     """A 3-vector as three Python floats (the per-cycle path: no numpy arithmetic after)."""
-    if type(v) is np.ndarray and v.dtype is _F64 and v.shape == (3,):
+    if type(v) is tuple:
+        a, b, c = v
+        if type(a) is float and type(b) is float and type(c) is float:
+            return (a, b, c)  # (three floats: a Vec3 already)
+    elif type(v) is np.ndarray and v.dtype is _F64 and v.shape == (3,):
         a, b, c = v.tolist()
         return (a, b, c)
     a, b, c = v
@@ -176,7 +181,11 @@ def paper_attitude_floats(
 
     Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate."""
     q: Any = q_wxyz
-    if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (4,):
+    if type(q) is tuple:
+        w, x, y, z = q
+        if not (type(w) is float and type(x) is float and type(y) is float and type(z) is float):
+            w, x, y, z = float(w), float(x), float(y), float(z)
+    elif type(q) is np.ndarray and q.dtype is _F64 and q.shape == (4,):
         w, x, y, z = q.tolist()
     else:
         w, x, y, z = (float(c) for c in q)

@@ -18,8 +18,9 @@ Every FALLBACK reason shares one timer: lasting ``fallback_s`` it becomes LAND.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -38,14 +39,16 @@ TYPE_MASK_ATTITUDE = (
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 )
+#: the attitude field of a rates command (ignored by the type mask)
+_Q_NONE = (1.0, 0.0, 0.0, 0.0)
 #: a position sample older than this is not brought forward to the cycle's time (s)
 _IMU_FRESH_S = 0.2
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeTarget:
+class AttitudeTarget(NamedTuple):
     """What one SET_ATTITUDE_TARGET carries: its type mask, the attitude ``q_wxyz`` (body FRD to
-    NED), the body rates (FRD, rad/s) and the normalised thrust (0..1)."""
+    NED), the body rates (FRD, rad/s) and the normalised thrust (0..1). (A NamedTuple: one is
+    made every cycle, and a frozen dataclass costs microseconds to make.)"""
 
     type_mask: int
     q_wxyz: tuple[float, float, float, float]
@@ -55,13 +58,8 @@ class AttitudeTarget:
     @classmethod
     def rates(cls, rates_frd: Sequence[float] | np.ndarray, thrust_norm: float) -> AttitudeTarget:
         """Body rates + thrust (type mask 128): what the law flies."""
-        r = rates_frd
-        return cls(
-            TYPE_MASK_RATES,
-            (1.0, 0.0, 0.0, 0.0),
-            (float(r[0]), float(r[1]), float(r[2])),
-            thrust_norm,
-        )
+        r0, r1, r2 = rates_frd
+        return cls(TYPE_MASK_RATES, _Q_NONE, (float(r0), float(r1), float(r2)), thrust_norm)
 
     @classmethod
     def level(cls, yaw_ned_rad: float, thrust_norm: float) -> AttitudeTarget:
@@ -80,8 +78,7 @@ class AttitudeTarget:
         return cls(TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
+class Decision(NamedTuple):
     """One cycle's outcome: the action, the command to send (None for LAND: hand over), why, and
     the law's evaluation when it ran (for the log)."""
 
@@ -129,31 +126,43 @@ class Pilot:
         if verdict.action is not Action.FLY:
             return self._unsafe(verdict, est)
         start = sup.start_enu
-        start_up = float(start[2]) if start is not None else 0.0
-        height = -float(est.position_ned[2]) - start_up
+        start_up = start[2] if start is not None else 0.0
+        pn, pe, pd = est.position_ned
+        vel = est.velocity_ned
+        vn, ve, vd = vel
+        height = -pd - start_up
         airborne = landed_state == mavlink.MAV_LANDED_STATE_IN_AIR or height > 0.3
         imu = est.accel_frd if now_s - est.t_imu_s < _IMU_FRESH_S else None
         # Position streams are slower than attitude: bring the position to the cycle's time with
         # its velocity (the supervisor bounds the age), or a moving reference would see a
         # saw-tooth error of v × (sample age).
-        pos_now = est.position_ned + est.velocity_ned * max(0.0, elapsed_s(now_s, est.t_pos_s))
+        age = elapsed_s(now_s, est.t_pos_s)
+        if age > 0.0:
+            pos_now = (pn + vn * age, pe + ve * age, pd + vd * age)
+        else:
+            pos_now = (pn + vn * 0.0, pe + ve * 0.0, pd + vd * 0.0)  # (NaN stays NaN)
         try:
-            cyc = self.law.step(
-                now_s, pos_now, est.velocity_ned, est.q_wxyz, est.rates_frd, imu, airborne
-            )
+            cyc = self.law.step(now_s, pos_now, vel, est.q_wxyz, est.rates_frd, imu, airborne)
         except InvalidStateError as exc:
             return self._unsafe(sup.refuse(str(exc), now_s), est)  # counts toward fallback_s
+        p0, p1, p2 = cyc.p
         guard = sup.guard(
-            float(np.linalg.norm(cyc.p)),
+            math.sqrt(p0 * p0 + p1 * p1 + p2 * p2),
             height,
-            -float(est.velocity_ned[2]),
-            float(cyc.p_ref_enu[2]) - start_up,
+            -vd,
+            cyc.p_ref_enu[2] - start_up,
             landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
             cyc.t_traj_s,
         )
         if guard is not None:
             return Decision(guard.action, None, guard.reason, cyc)
-        return Decision(Action.FLY, AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm), "", cyc)
+        r0, r1, r2 = cyc.rates_frd
+        return Decision(
+            Action.FLY,
+            AttitudeTarget(TYPE_MASK_RATES, _Q_NONE, (r0, r1, r2), cyc.thrust_norm),
+            "",
+            cyc,
+        )
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
         if verdict.action is Action.FALLBACK:

@@ -18,14 +18,11 @@ import math
 from dataclasses import dataclass, fields
 from enum import Enum
 
-import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
 
 from vt_offboard.errors import ConfigError
-from vt_offboard.frames import ned_to_enu
+from vt_offboard.frames import Vec3, ned_to_enu_floats
 from vt_offboard.mavlink.telemetry import Estimate
-
-Array = NDArray[np.float64]
 
 
 class Action(Enum):
@@ -82,6 +79,10 @@ class Verdict:
     reason: str = ""
 
 
+#: the verdict of a cycle that may fly (one object: it carries nothing else)
+_FLY = Verdict(Action.FLY)
+
+
 class Supervisor:
     """Applies :class:`SafetyLimits` to an estimate at an autopilot time.
 
@@ -93,15 +94,18 @@ class Supervisor:
 
     def __init__(self, limits: SafetyLimits) -> None:
         self.limits = limits
-        self.start_enu: Array | None = None
+        self.start_enu: Vec3 | None = None
         self._fallback_since: float | None = None
         self._fly_pending = False  # the last verdict was FLY and no refusal followed yet
         self._was_airborne = False
         self._up_since: float | None = None
+        # cos of the tilt limit, 1e-9 inside: above it the tilt is surely within the cone, and
+        # the exact test (acos, in degrees) runs only near or beyond it
+        self._n_up_surely_inside = math.cos(math.radians(limits.tilt_max_deg)) + 1e-9
 
-    def arm_fence(self, position_ned: Array) -> None:
+    def arm_fence(self, position_ned: ArrayLike) -> None:
         """Centre the geofence on the start position."""
-        self.start_enu = ned_to_enu(position_ned)
+        self.start_enu = ned_to_enu_floats(position_ned)
 
     def check(self, est: Estimate, now_s: float) -> Verdict:
         """The verdict for this cycle."""
@@ -109,16 +113,26 @@ class Supervisor:
             self._fallback_since = None
         self._fly_pending = False
         lim = self.limits
-        v = self._data_verdict(est, now_s)
-        if v is not None:
-            return self._fall_back(v, now_s)
-        qx, qy = float(est.q_wxyz[1]), float(est.q_wxyz[2])
+        stale = lim.stale_s
+        if not (  # every sample fresh (the usual cycle), else the reason (NaN: not fresh)
+            now_s - est.t_att_s <= stale
+            and now_s - est.t_rates_s <= stale
+            and now_s - est.t_pos_s <= stale
+        ):
+            v = self._data_verdict(est, now_s)
+            if v is not None:
+                return self._fall_back(v, now_s)
+        _, qx, qy, _ = est.q_wxyz
         n_up = 1.0 - 2.0 * (qx * qx + qy * qy)  # e3ᵀ n = the NED z of body z (Section V's n)
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, n_up))))
-        if tilt > lim.tilt_max_deg:
-            return Verdict(Action.LAND, f"tilt {tilt:.1f}° beyond the {lim.tilt_max_deg:g}° cone")
-        if self.start_enu is not None:
-            d = ned_to_enu(est.position_ned) - self.start_enu
+        if not n_up > self._n_up_surely_inside:  # near or beyond the cone: the exact test
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, n_up))))
+            if tilt > lim.tilt_max_deg:
+                why = f"tilt {tilt:.1f}° beyond the {lim.tilt_max_deg:g}° cone"
+                return Verdict(Action.LAND, why)
+        s = self.start_enu
+        if s is not None:
+            north, east, down = est.position_ned
+            d = (east - s[0], north - s[1], -down - s[2])
             if (
                 abs(d[0]) > lim.fence_xy_m
                 or abs(d[1]) > lim.fence_xy_m
@@ -129,7 +143,7 @@ class Supervisor:
                     f"geofence: {d[0]:+.1f}, {d[1]:+.1f}, {d[2]:+.1f} m from the start (ENU)",
                 )
         self._fly_pending = True
-        return Verdict(Action.FLY)
+        return _FLY
 
     def refuse(self, reason: str, now_s: float) -> Verdict:
         """The law refused this cycle's state (after a FLY verdict): fall back, and land once the

@@ -81,13 +81,16 @@ def _rates_in_tlog(tlog: str, t0_s: float, t1_s: float) -> dict[str, float]:
 
     counts: dict[str, int] = {}
     mlog = mavutil.mavlink_connection(tlog)
-    while (m := mlog.recv_match()) is not None:
-        if m.get_srcSystem() != 1:
-            continue
-        t = getattr(m, "time_boot_ms", None)
-        t_s = t * 1e-3 if t is not None else getattr(m, "time_usec", -1) * 1e-6
-        if t0_s <= t_s < t1_s:
-            counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    try:
+        while (m := mlog.recv_match()) is not None:
+            if m.get_srcSystem() != 1:
+                continue
+            t = getattr(m, "time_boot_ms", None)
+            t_s = t * 1e-3 if t is not None else getattr(m, "time_usec", -1) * 1e-6
+            if t0_s <= t_s < t1_s:
+                counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    finally:
+        mlog.close()
     return {k: v / (t1_s - t0_s) for k, v in counts.items()}
 
 

@@ -217,7 +217,7 @@ def fly_px4_cascade(
             s.spin(0.02)
         e = s.telem.est
         t_start = s.telem.clock.now(time.monotonic())
-        law.start(t_start, e.position_ned.copy(), e.q_wxyz.copy())
+        law.start(t_start, e.position_ned, e.q_wxyz)
         yaw_ned = math.pi / 2 - law.anchor.yaw_enu if law.anchor else 0.0
         state = {"next": -math.inf, "flying": False, "t0": t_start}
         t_end = route.duration_s + takeoff_s
@@ -231,7 +231,7 @@ def fly_px4_cascade(
             state["next"] = now + 1.0 / rate_hz
             if not state["flying"]:
                 # hold the start point until armed: the clock starts at arming (as the bridge's)
-                law.start(now, e.position_ned.copy(), e.q_wxyz.copy())
+                law.start(now, e.position_ned, e.q_wxyz)
             ref = law.reference(now)
             assert law.anchor is not None
             p, v, a = (enu_to_ned(x) for x in (ref.position, ref.velocity, ref.acceleration))

@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.frames import q_wxyz_from_euler_ned, rotate_frd_to_ned
+from vt_offboard.frames import q_wxyz_from_euler_ned, rotate_frd_to_ned_floats
 
 
 def _finite(*values: float) -> bool:
@@ -31,6 +31,8 @@ def _finite(*values: float) -> bool:
 
 
 Array = NDArray[np.float64]
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
 _UNIX_US = 1e15  # time_usec above this is UNIX time, not time since boot
 
 
@@ -89,30 +91,32 @@ class ClockModel:
         self.t_last_s, self._anchor, self.rate, self.t_sample_s = None, None, 1.0, None
 
 
-@dataclass
+@dataclass(slots=True)
 class Estimate:
-    """The latest accepted samples, NED/FRD, each with its autopilot time (s)."""
+    """The latest accepted samples, NED/FRD, each with its autopilot time (s). Vectors are
+    tuples of Python floats: the control cycle reads them as floats, and a small numpy array
+    costs more to make and to index than the arithmetic done with it."""
 
     t_att_s: float = -math.inf
-    q_wxyz: Array = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    q_wxyz: Quat = (1.0, 0.0, 0.0, 0.0)
     t_rates_s: float = -math.inf
-    rates_frd: Array = field(default_factory=lambda: np.zeros(3))
+    rates_frd: Vec3 = (0.0, 0.0, 0.0)
     t_pos_s: float = -math.inf
-    position_ned: Array = field(default_factory=lambda: np.zeros(3))
-    velocity_ned: Array = field(default_factory=lambda: np.zeros(3))
+    position_ned: Vec3 = (0.0, 0.0, 0.0)
+    velocity_ned: Vec3 = (0.0, 0.0, 0.0)
     position_source: str = ""
     t_imu_s: float = -math.inf
-    accel_frd: Array = field(default_factory=lambda: np.zeros(3))
+    accel_frd: Vec3 = (0.0, 0.0, 0.0)
 
     @property
     def has_attitude(self) -> bool:
         """At least one attitude sample."""
-        return math.isfinite(self.t_att_s)
+        return self.t_att_s > -math.inf
 
     @property
     def has_position(self) -> bool:
         """At least one position sample."""
-        return math.isfinite(self.t_pos_s)
+        return self.t_pos_s > -math.inf
 
 
 @dataclass
@@ -255,8 +259,7 @@ class Telemetry:
             if not _finite(q1, q2, q3, q4, r1, r2, r3):
                 self._reject(kind, "non-finite")
                 return None
-            q = np.array([q1, q2, q3, q4], dtype=float)
-            norm = np.linalg.norm(q)
+            norm = math.sqrt(q1 * q1 + q2 * q2 + q3 * q3 + q4 * q4)
             if abs(norm - 1.0) > 1e-2:
                 self._reject(kind, f"quaternion norm {norm:.3f}")
                 return None
@@ -268,8 +271,8 @@ class Telemetry:
             if not self._time(kind, t, wall_s, self.est.t_att_s):
                 return None
             e = self.est
-            e.t_att_s, e.q_wxyz = t, q / norm
-            e.t_rates_s, e.rates_frd = t, np.array([r1, r2, r3], dtype=float)
+            e.t_att_s, e.q_wxyz = t, (q1 / norm, q2 / norm, q3 / norm, q4 / norm)
+            e.t_rates_s, e.rates_frd = t, (float(r1), float(r2), float(r3))
             self.clock.sample(t, wall_s)
             return "ATTITUDE_QUATERNION"
         if kind == "ATTITUDE":
@@ -277,16 +280,17 @@ class Telemetry:
             if not _finite(*fields):
                 self._reject(kind, "non-finite")
                 return None
-            vals = np.array(fields)
+            roll, pitch, yaw, p, q, r = map(float, fields)
             t = msg.time_boot_ms * 1e-3
             # no quaternion stream for 0.5 s of the autopilot's time: attitude from the Euler angles
             use_att = t - self._seen_quaternion_t > 0.5
             if not self._time(kind, t, wall_s, self.est.t_rates_s):
                 return None
             e = self.est
-            e.t_rates_s, e.rates_frd = t, vals[3:]
+            e.t_rates_s, e.rates_frd = t, (p, q, r)
             if use_att:
-                e.t_att_s, e.q_wxyz = t, q_wxyz_from_euler_ned(*vals[:3])
+                qw, qx, qy, qz = q_wxyz_from_euler_ned(roll, pitch, yaw).tolist()
+                e.t_att_s, e.q_wxyz = t, (qw, qx, qy, qz)
                 self.clock.sample(t, wall_s)
                 return "ATTITUDE"
             return None
@@ -297,12 +301,12 @@ class Telemetry:
             if not _finite(*fields):
                 self._reject(kind, "non-finite")
                 return None
-            vals = np.array(fields, dtype=float)
+            x, y, z, vx, vy, vz = map(float, fields)
             t = msg.time_boot_ms * 1e-3
             if not self._time(kind, t, wall_s, e.t_pos_s):
                 return None
             e = self.est
-            e.t_pos_s, e.position_ned, e.velocity_ned = t, vals[:3], vals[3:]
+            e.t_pos_s, e.position_ned, e.velocity_ned = t, (x, y, z), (vx, vy, vz)
             e.position_source = kind
             return None
         if kind == "ODOMETRY":
@@ -311,7 +315,7 @@ class Telemetry:
         if kind == "HIGHRES_IMU":
             ax, ay, az = msg.xacc, msg.yacc, msg.zacc
             if _finite(ax, ay, az) and msg.time_usec < _UNIX_US:
-                e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, np.array([ax, ay, az], dtype=float)
+                e.t_imu_s, e.accel_frd = msg.time_usec * 1e-6, (float(ax), float(ay), float(az))
             return None
         if kind == "HEARTBEAT":
             t_ap = self.clock.t_last_s
@@ -355,15 +359,15 @@ class Telemetry:
         if not _finite(msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz):
             self._reject(kind, "non-finite")
             return
-        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
-        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        pos: Vec3 = (float(msg.x), float(msg.y), float(msg.z))
+        vel: Vec3 = (float(msg.vx), float(msg.vy), float(msg.vz))
         if msg.child_frame_id in body:  # velocity in the body: rotate it to NED
-            q = np.array(msg.q, dtype=float)
-            norm = float(np.linalg.norm(q)) if _finite(*msg.q) else math.nan
+            qw, qx, qy, qz = map(float, msg.q)
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # NaN if any is
             if not abs(norm - 1) < 1e-2:  # (NaN: not finite)
                 self._reject(kind, "body velocity without a valid quaternion")
                 return
-            vel = rotate_frd_to_ned(q / norm, vel)
+            vel = rotate_frd_to_ned_floats((qw / norm, qx / norm, qy / norm, qz / norm), vel)
         t = msg.time_usec * 1e-6
         if not self._time(
             kind, t, wall_s, self.est.t_pos_s if self.est.position_source == kind else -math.inf
