@@ -296,6 +296,16 @@ class FlightLogWriter:
                 row[ix], row[iy], row[iz] = float(x), float(y), float(z)
             else:
                 raise KeyError(f"unknown flight-log column {key!r}")
+        self._enqueue(row)
+
+    def append_row(self, row: list[float]) -> None:
+        """One whole row, its values in :data:`COLUMNS`' order (ValueError on a wrong length):
+        the control loop's way, with no lookup by name. Never blocks, as :meth:`append`."""
+        if len(row) != len(COLUMNS):
+            raise ValueError(f"a flight-log row has {len(COLUMNS)} values, got {len(row)}")
+        self._enqueue(row)
+
+    def _enqueue(self, row: list[float]) -> None:
         if self._closed or len(self._queue) >= self.queue_rows:
             self.dropped_rows += 1
             if self.dropped_rows == 1:

@@ -25,6 +25,7 @@ import numpy as np
 
 from vt_offboard.flightlog import (
     CHUNK_DIR_NAME,
+    COLUMNS,
     FlightLogWriter,
     estimate_log_bytes,
     prepare_log_dir,
@@ -68,6 +69,10 @@ class FlightReport:
 
 #: the flight log's ``action`` column
 ACTION_CODES = {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2}
+
+
+#: the law's columns of a row without a law evaluation (fallback, landing): NaN
+_NO_LAW = (math.nan,) * (COLUMNS.index("action") - COLUMNS.index("p_x"))
 
 
 class FlightRecorder:
@@ -140,53 +145,42 @@ class FlightRecorder:
             self._err_t_s.append(cyc.t_traj_s)
         if self.writer is None:
             return
-        pos, vel, q, w = est.position_ned, est.velocity_ned, est.q_wxyz, est.rates_frd
-        row: dict[str, Any] = {
-            "t_s": now,
-            "t_traj_s": t_traj_s,
-            "wall_s": sent,
-            "latency_s": sent - recv_wall,
-            "x_ned": pos[0],
-            "y_ned": pos[1],
-            "z_ned": pos[2],
-            "vx_ned": vel[0],
-            "vy_ned": vel[1],
-            "vz_ned": vel[2],
-            "qw": q[0],
-            "qx": q[1],
-            "qy": q[2],
-            "qz": q[3],
-            "rollspeed": w[0],
-            "pitchspeed": w[1],
-            "yawspeed": w[2],
-            "action": ACTION_CODES[decision.action],
-            "armed": float(hb.armed) if hb else math.nan,
-            "custom_mode": float(hb.custom_mode) if hb else math.nan,
-        }
+        # the row in COLUMNS' order, filled positionally (a dict by column name cost 3x as much
+        # per cycle; tests/unit/test_recorder.py checks every column against its source)
+        row = [now, t_traj_s, sent, sent - recv_wall]
+        extend = row.extend  # (not +=: a numpy vector would broadcast into the list)
+        extend(est.position_ned)
+        extend(est.velocity_ned)
+        extend(est.q_wxyz)
+        extend(est.rates_frd)
         if cyc is not None:
             o = cyc.law
-            row.update(
-                p=cyc.p,
-                v=cyc.v,
-                n=cyc.n,
-                omega=cyc.omega,
-                g=cyc.g,
-                g_dot=cyc.g_dot,
-                g_ddot=cyc.g_ddot,
-                T=o.thrust,
-                omega_cl=o.omega_cl,
-                tau=o.tau,
-                V=o.V,
-                W=o.W,
-                xi=o.xi,
-                p_ref=cyc.p_ref_enu,
-                pos=cyc.position_enu,
-                thrust_norm=cyc.thrust_norm,
-                rate_cmd=cyc.rates_frd,
-                yaw_rate_up=cyc.yaw_rate_up,
-                hover_thrust=cyc.hover_thrust,
+            extend(cyc.p)
+            extend(cyc.v)
+            extend(cyc.n)
+            extend(cyc.omega)
+            extend(cyc.g)
+            extend(cyc.g_dot)
+            extend(cyc.g_ddot)
+            row.append(o.thrust)
+            extend(o.omega_cl)
+            extend(o.tau)
+            extend((o.V, o.W, o.xi))
+            extend(cyc.p_ref_enu)
+            extend(cyc.position_enu)
+            row.append(cyc.thrust_norm)
+            extend(cyc.rates_frd)
+            extend((cyc.yaw_rate_up, cyc.hover_thrust))
+        else:
+            extend(_NO_LAW)
+        extend(
+            (
+                float(ACTION_CODES[decision.action]),
+                float(hb.armed) if hb else math.nan,
+                float(hb.custom_mode) if hb else math.nan,
             )
-        self.writer.append(row)
+        )
+        self.writer.append_row(row)
 
     def finish(self, r: FlightReport, tlog_stats: dict[str, Any]) -> None:
         """The report's figures (cycles, latency percentiles, tracking error RMS on the route and

@@ -116,3 +116,47 @@ def test_tlog_losses_are_reported() -> None:
     assert r.log_problems == [
         "tlog: 17 frames lost to write errors (No space left), 0 dropped (writer behind)"
     ]
+
+
+def test_every_column_of_a_row_is_its_named_source(tmp_path: Path) -> None:
+    """A flown cycle and a fallback cycle, read back column by column against the values they
+    were made of, named here (the recorder fills the row by position)."""
+    pilot = _pilot()
+    e = _est(0.5, (0.1, -0.2, -0.9))
+    e.velocity_ned, e.q_wxyz, e.rates_frd = (0.3, -0.1, 0.05), (0.9, 0.1, -0.2, 0.3), (1, 2, 3)
+    d = pilot.decide(e, 0.5, IN_AIR)
+    assert d.action is Action.FLY and d.cycle is not None, d.reason
+    rec = FlightRecorder(tmp_path / "log", rate_hz=100.0, flight_s=60.0)
+    rec.open({"source": "test"})
+    rec.record(0.5, 100.75, 100.5, e, d, _Hb(), 0.25)
+    rec.record(0.6, 100.85, 100.6, e, Decision(Action.FALLBACK, None, "x"), None, 0.35)
+    r = FlightReport(flight_time_s=1.0)
+    rec.finish(r, {})
+    lg = read_flight_log(Path(r.log_path))
+    c, o = d.cycle, d.cycle.law
+    want: dict[str, float] = {
+        "t_s": 0.5, "t_traj_s": 0.25, "wall_s": 100.75, "latency_s": 0.25,
+        "T": o.thrust, "V": o.V, "W": o.W, "xi": o.xi, "thrust_norm": c.thrust_norm,
+        "yaw_rate_up": c.yaw_rate_up, "hover_thrust": c.hover_thrust,
+        "action": 0.0, "armed": 1.0, "custom_mode": 393216.0,
+    }  # fmt: skip
+    for names, vals in (
+        (("x_ned", "y_ned", "z_ned"), e.position_ned),
+        (("vx_ned", "vy_ned", "vz_ned"), e.velocity_ned),
+        (("qw", "qx", "qy", "qz"), e.q_wxyz),
+        (("rollspeed", "pitchspeed", "yawspeed"), e.rates_frd),
+    ):
+        want.update(zip(names, map(float, vals), strict=True))
+    vectors = {"p": c.p, "v": c.v, "n": c.n, "omega": c.omega, "g": c.g, "g_dot": c.g_dot}
+    vectors |= {"g_ddot": c.g_ddot, "omega_cl": o.omega_cl, "tau": o.tau, "p_ref": c.p_ref_enu}
+    vectors |= {"pos": c.position_enu, "rate_cmd": c.rates_frd}
+    for name, vec in vectors.items():
+        want.update(zip((f"{name}_x", f"{name}_y", f"{name}_z"), vec, strict=True))
+    assert set(want) == set(lg.columns)
+    for col, val in want.items():
+        assert lg.columns[col][0] == val, col
+    law_cols = [k for k in want if k not in ("t_s", "t_traj_s", "wall_s", "latency_s")]
+    law_cols = [k for k in law_cols if k not in ("action", "armed", "custom_mode")]
+    law_cols = [k for k in law_cols if not k.endswith(("_ned", "speed")) and k[0] != "q"]
+    assert all(np.isnan(lg.columns[k][1]) for k in law_cols)  # the fallback: no law
+    assert lg.columns["action"][1] == 1.0 and np.isnan(lg.columns["armed"][1])
