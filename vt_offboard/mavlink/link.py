@@ -24,6 +24,7 @@ from typing import Any, Protocol
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
+from vt_offboard.mavlink.codec import decode_datagram, encode
 from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
@@ -241,6 +242,13 @@ class Link:
     sent is signed, and a frame that arrives unsigned, badly signed or replayed is dropped before
     anything else looks at it (``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``), unless
     :attr:`verify` is off (only while ``--setup-signing`` hands the key over).
+
+    Frames are encoded by :func:`~vt_offboard.mavlink.codec.encode` and datagrams of whole,
+    well-formed MAVLink 2 frames decoded by :func:`~vt_offboard.mavlink.codec.decode_datagram`
+    (pymavlink's bytes and messages, at C speed); every other datagram, and every byte stream,
+    goes through pymavlink's parser. ``fast_codec=False`` uses pymavlink for everything (the
+    tests' reference). Each frame sent takes the next sequence number (mod 256), as pymavlink's
+    ``MAVLink.send`` numbers them.
     """
 
     def __init__(
@@ -251,8 +259,10 @@ class Link:
         tlog: Path | None = None,
         signing_key: bytes | None = None,
         link_id: int = 0,
+        fast_codec: bool = True,
     ) -> None:
         self.transport = transport
+        self.fast_codec = fast_codec
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True
@@ -302,7 +312,7 @@ class Link:
         if sig.sign_outgoing:  # never behind the clock, nor behind what we accepted
             v = self.verifier
             sig.timestamp = max(sig.timestamp, timestamp_now(), v.timestamp + 1 if v else 0)
-        data = msg.pack(self.mav)
+        data = encode(msg, self.mav) if self.fast_codec else msg.pack(self.mav)
         try:
             self.transport.send(data)
         except OSError as exc:
@@ -310,6 +320,9 @@ class Link:
             self.last_error = f"send: {exc}"
             log.debug("link: %s", self.last_error)
             return False
+        # numbered as pymavlink's MAVLink.send numbers (pack alone leaves seq): a frame that
+        # never left does not use up a number, so the receiver sees no false loss
+        self.mav.seq = (self.mav.seq + 1) % 256
         self.counters["tx"] += 1
         if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:  # it carries the key
             self._log_frame(data)
@@ -344,9 +357,15 @@ class Link:
                     self.counters["rx_datagrams"] += 1
                     if self._pinned is not None and sender != self._pinned[2]:
                         self.counters["rx_from_others"] += 1  # datagrams not from the autopilot
-                    msgs, left = parse_datagram(self._rx, data)
-                    if left:
-                        self.counters["rx_truncated"] += 1
+                    fast = decode_datagram(data) if self.fast_codec else None
+                    if fast is None:  # not only whole good frames: pymavlink says what is wrong
+                        msgs, left = parse_datagram(self._rx, data)
+                        if left:
+                            self.counters["rx_truncated"] += 1
+                    else:
+                        msgs = fast
+                        self._rx.total_bytes_received += len(data)  # as pymavlink's parser
+                        self._rx.total_packets_received += len(fast)
             except Exception as exc:  # pymavlink raises on some malformed frames: count, carry on
                 self.counters["rx_bad"] += 1
                 self.last_error = f"parse: {exc}"
