@@ -64,7 +64,7 @@ Builder = Callable[[tuple[Any, ...]], list[Any]]
 class _RxPlan:
     """How to turn one message id's payload into its pymavlink message (precomputed)."""
 
-    __slots__ = ("cls", "extra_rev", "size", "unpack", "build")
+    __slots__ = ("build", "cls", "extra_rev", "size", "unpack")
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
@@ -80,29 +80,30 @@ def _builder(cls: Any) -> Builder:
     (bytes) with its trailing NULs stripped."""
     lengths: list[int] = list(cls.lengths)
     sample = cls.unpacker.unpack(bytes(cls.unpacker.size))
-    ops: list[tuple[int, int]] = []  # (first index in the tuple, count; 0: bytes, strip)
-    for order in cls.orders:
+    tips: list[int] = []  # each field's first index in the unpacked tuple
+    arrays: list[tuple[int, int, int]] = []  # (argument, first index, end index)
+    strings: list[int] = []  # arguments that are char arrays
+    for i, order in enumerate(cls.orders):
         n = lengths[order]
         tip = sum(lengths[:order])
+        tips.append(tip)
         if isinstance(sample[tip], bytes):
-            ops.append((tip, 0))
-        else:
-            ops.append((tip, 1 if n == 1 else n))
-    if all(n == 1 for _, n in ops):
-        pick = operator.itemgetter(*(tip for tip, _ in ops))
-        if len(ops) == 1:
-            return lambda t: [pick(t)]
+            strings.append(i)
+        elif n > 1:
+            arrays.append((i, tip, tip + n))
+    pick: Callable[[tuple[Any, ...]], tuple[Any, ...]] = operator.itemgetter(*tips)
+    if len(tips) == 1:  # itemgetter of one index gives the item, not a tuple
+        one = operator.itemgetter(tips[0])
+        pick = lambda t: (one(t),)  # noqa: E731
+    if not arrays and not strings:
         return lambda t: list(pick(t))
 
     def build(t: tuple[Any, ...]) -> list[Any]:
-        out: list[Any] = []
-        for tip, n in ops:
-            if n == 1:
-                out.append(t[tip])
-            elif n == 0:
-                out.append(t[tip].rstrip(b"\x00"))
-            else:
-                out.append(list(t[tip : tip + n]))
+        out = list(pick(t))
+        for i, a, b in arrays:
+            out[i] = list(t[a:b])
+        for i in strings:
+            out[i] = out[i].rstrip(b"\x00")
         return out
 
     return build
@@ -168,7 +169,7 @@ def decode_datagram(data: bytes) -> list[Any] | None:
 class _TxPlan:
     """How to pack one message class's payload (precomputed on first use)."""
 
-    __slots__ = ("msg_id", "extra_rev", "pack", "values")
+    __slots__ = ("extra_rev", "msg_id", "pack", "values")
 
     def __init__(self, cls: Any) -> None:
         self.msg_id: int = cls.id
@@ -195,7 +196,7 @@ def _values(cls: Any) -> Callable[[Any], tuple[Any, ...] | list[Any]]:
     if all(c == 1 for c in counts):
         if len(attrs) == 1:
             return lambda m: (get(m),)
-        return get  # type: ignore[no-any-return]
+        return get
     plan = list(zip(attrs, counts, strict=True))
 
     def values(m: Any) -> list[Any]:
