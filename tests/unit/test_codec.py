@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 import random
 import struct
-from collections import deque
+from collections import Counter, deque
 from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+import vt_offboard.mavlink.link as link_module
 from vt_offboard.mavlink.codec import crc_mcrf4xx, decode_datagram, encode
 from vt_offboard.mavlink.link import Address, Link, UdpIn
 from vt_offboard.mavlink.signing import Verifier, timestamp_now
@@ -275,15 +276,29 @@ def _pool(rng: random.Random, signed: bool) -> list[bytes]:
     ap = _sender(0, signed, ts=timestamp_now())
     ap.srcSystem = 1
     out = []
-    for _ in range(60):
-        msg = _random_message(rng.choice(CLASSES), rng)
+    for k in range(60):
+        msg = (
+            _random_message(rng.choice(CLASSES), rng)
+            if k % 10
+            else ap.heartbeat_encode(2, 12, 0, 0, 4)
+        )
         out.append(bytes(msg.pack(ap)))
         ap.seq = (ap.seq + 1) % 256
     return out
 
 
 @pytest.mark.parametrize("signed", [False, True])
-def test_fuzzed_datagrams_give_the_same_messages_and_counters_as_pymavlink(signed: bool) -> None:
+def test_fuzzed_datagrams_give_the_same_messages_and_counters_as_pymavlink(
+    signed: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fast_calls: Counter[bool] = Counter()  # how many datagrams the fast path took (True)
+
+    def counted(data: bytes) -> list[Any] | None:
+        got = decode_datagram(data)
+        fast_calls[got is not None] += 1
+        return got
+
+    monkeypatch.setattr(link_module, "decode_datagram", counted)
     rng = random.Random(99 + signed)
     pool = _pool(rng, signed)
     links = []
@@ -295,7 +310,18 @@ def test_fuzzed_datagrams_give_the_same_messages_and_counters_as_pymavlink(signe
         links.append(link)
     fast_link, ref_link = links
     senders: list[Address] = [("127.0.0.1", 14580), ("10.0.0.9", 5000)]
-    for _ in range(4000):
+    # one genuine HEARTBEAT first (its own signing stream, link id 4), so both can pin
+    hb_mav = _sender(0, signed, ts=timestamp_now())
+    hb_mav.srcSystem, hb_mav.signing.link_id = 1, 4
+    hb = bytes(hb_mav.heartbeat_encode(2, 12, 0, 0, 4).pack(hb_mav))
+    for link in links:
+        assert isinstance(link.transport, _Datagrams)
+        link.transport.queue.append((hb, senders[0]))
+        assert [m.get_type() for m in link.recv(0.0)] == ["HEARTBEAT"]
+    for k in range(4000):
+        if k == 2000:  # pin to where the autopilot's last HEARTBEAT came from
+            assert [link.pin(1, 7) for link in links] == [True, True]
+            assert fast_link.transport.pinned == ref_link.transport.pinned
         batch = [(_mutate(rng, pool), rng.choice(senders)) for _ in range(rng.randint(1, 4))]
         results = []
         for link in links:
@@ -309,8 +335,13 @@ def test_fuzzed_datagrams_give_the_same_messages_and_counters_as_pymavlink(signe
         assert fast_link.counters == ref_link.counters
         assert fast_link.last_error == ref_link.last_error
     counts = ref_link.counters
+    # both paths were taken by the fast link, and only by it
+    assert fast_calls[True] > 1000 and fast_calls[False] > 1000, fast_calls
+    assert fast_calls.total() == counts["rx_datagrams"]
     # the fuzz reached every kind of fault, and good messages too
-    for key in ("rx", "rx_bad", "rx_truncated", "rx_unknown"):
+    for key in ("rx", "rx_bad", "rx_truncated", "rx_unknown", "rx_from_others"):
         assert counts[key] > 0, (key, counts)
-    if signed:
+    if signed:  # a reused frame is a replay: few pass, so none from the other address
         assert counts["rx_replayed"] > 0 and counts["rx_signed"] > 0
+    else:
+        assert counts["rx_foreign_addr"] > 0
