@@ -1,4 +1,5 @@
-"""MAVLink transport and codec: pymavlink's generated codec over UDP, TCP or serial.
+"""MAVLink transport and codec: pymavlink's messages over UDP, TCP or serial (the frames of a
+well-formed datagram and every frame sent through :mod:`vt_offboard.mavlink.codec`).
 
 Connection strings as pymavlink users write them: ``udpin:0.0.0.0:14540`` (listen; answer the
 sender, as PX4 SITL's offboard port expects, until the autopilot's HEARTBEAT pins the peer, see
