@@ -181,32 +181,36 @@ class _TxPlan:
 def _values(cls: Any) -> Callable[[Any], tuple[Any, ...] | list[Any]]:
     """The arguments of ``cls.unpacker.pack`` from a message, as the class's generated ``pack``
     passes them: fields in wire order (``ordered_fieldnames``), a numeric array element by
-    element, a char array as its raw bytes (``_<name>_raw``)."""
+    element (``v[0] .. v[n-1]``, as ``pack`` indexes it), a char array as its raw bytes
+    (``_<name>_raw``)."""
     attrs: list[str] = []
-    counts: list[int] = []
-    for name, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+    arrays: list[tuple[int, Callable[[Any], Any]]] = []  # (argument, its elements' getter)
+    for i, (name, n) in enumerate(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)):
         kind = cls.fieldtypes[cls.fieldnames.index(name)]
         if kind == "char" and n > 0:
             attrs.append(f"_{name}_raw")
-            counts.append(1)
         else:
             attrs.append(name)
-            counts.append(n if n > 0 else 1)
-    get = operator.attrgetter(*attrs) if attrs else (lambda _m: ())
-    if all(c == 1 for c in counts):
-        if len(attrs) == 1:
-            return lambda m: (get(m),)
+            if n == 1:  # no such field in common; pack would pass v[0]
+                arrays.append((i, lambda v: (v[0],)))
+            elif n > 1:
+                arrays.append((i, operator.itemgetter(*range(n))))
+    if not attrs:
+        return lambda _m: ()
+    get: Callable[[Any], Any] = operator.attrgetter(*attrs)
+    if len(attrs) == 1 and not arrays:
+        return lambda m: (get(m),)
+    if not arrays:
         return get
-    plan = list(zip(attrs, counts, strict=True))
+    if len(attrs) == 1:
+        one = get
+        get = lambda m: (one(m),)  # noqa: E731
+    arrays.reverse()  # expand from the end, so the earlier arguments keep their places
 
     def values(m: Any) -> list[Any]:
-        out: list[Any] = []
-        for name, c in plan:
-            v = getattr(m, name)
-            if c == 1:
-                out.append(v)
-            else:
-                out.extend(v[i] for i in range(c))  # as ``pack`` indexes: v[0] .. v[c-1]
+        out = list(get(m))
+        for i, elements in arrays:
+            out[i : i + 1] = elements(out[i])
         return out
 
     return values
