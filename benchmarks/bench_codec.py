@@ -22,15 +22,17 @@ ROUNDS = 7
 KEY = bytes(range(1, 33))
 
 
-def _best_us(fn: Callable[[], Any], n: int) -> float:
-    """The best of :data:`ROUNDS` rounds of ``n`` calls, µs per call."""
-    best = float("inf")
+def _pair_us(fast: Callable[[], Any], ref: Callable[[], Any], n: int) -> tuple[float, float]:
+    """The best of :data:`ROUNDS` rounds of ``n`` calls, µs per call, of ``fast`` and of
+    ``ref``, their rounds interleaved (a load that comes and goes slows both alike)."""
+    best = [float("inf"), float("inf")]
     for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best * 1e6
+        for k, fn in enumerate((fast, ref)):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            best[k] = min(best[k], (time.perf_counter() - t0) / n)
+    return best[0] * 1e6, best[1] * 1e6
 
 
 def _frames(mav: Any) -> dict[str, bytes]:
@@ -96,31 +98,41 @@ def main() -> None:
         parser.robust_parsing = True
         print(f"decode one datagram of one frame{' (signed)' if signed else ''}:")
         for name, f in frames.items():
-            fast = _best_us(lambda f=f: decode_datagram(f), 3000)
-            ref = _best_us(lambda f=f, p=parser: parse_datagram(p, f), 3000)
+            fast, ref = _pair_us(
+                lambda f=f: decode_datagram(f), lambda f=f, p=parser: parse_datagram(p, f), 3000
+            )
             row = f"{name:20s} {len(f):3d} B  fast {fast:6.2f} µs  pymavlink {ref:6.2f} µs"
             print(f"  {row}  ×{ref / fast:.1f}")
 
         print(f"encode SET_ATTITUDE_TARGET{' (signed)' if signed else ''}:")
         msg = mav.set_attitude_target_encode(1234, 1, 1, 7, [0.9, 0.1, -0.2, 0.3], 0, 0, 0, 0.6)
-        fast = _best_us(lambda m=msg, v=mav: encode(m, v), 5000)
-        ref = _best_us(lambda m=msg, v=mav: m.pack(v), 5000)
+        fast, ref = _pair_us(
+            lambda m=msg, v=mav: encode(m, v), lambda m=msg, v=mav: m.pack(v), 5000
+        )
         print(f"  fast {fast:6.2f} µs  pymavlink pack {ref:6.2f} µs  ×{ref / fast:.1f}")
 
-        if signed:
-            continue  # the link's figures once: its verifier's cost is the same on both paths
-        cycle = [frames["ATTITUDE_QUATERNION"], frames["LOCAL_POSITION_NED"], frames["ODOMETRY"]]
-        links = [Link(_Queue(cycle), fast_codec=fast) for fast in (True, False)]
-        recv = [_best_us(lambda k=k: k.recv(0.0), 2000) / len(cycle) for k in links]
-        send = [_best_us(lambda k=k, m=msg: k.send(m), 3000) for k in links]
-        print(
-            f"Link.recv per datagram (no socket): fast {recv[0]:6.2f} µs  pymavlink "
-            f"{recv[1]:6.2f} µs  ×{recv[1] / recv[0]:.1f}"
-        )
-        print(
-            f"Link.send (no socket):              fast {send[0]:6.2f} µs  pymavlink "
-            f"{send[1]:6.2f} µs  ×{send[1] / send[0]:.1f}"
-        )
+        if not signed:  # the link's figures once: its verifier costs the same on both paths
+            _link_figures(
+                [frames["ATTITUDE_QUATERNION"], frames["LOCAL_POSITION_NED"], frames["ODOMETRY"]],
+                msg,
+            )
+
+
+def _link_figures(cycle: list[bytes], msg: Any) -> None:
+    """``Link.recv`` of the datagrams of a cycle and ``Link.send`` of ``msg``, without sockets:
+    the fast link against ``fast_codec=False``."""
+    fast_link, ref_link = (Link(_Queue(cycle), fast_codec=fast) for fast in (True, False))
+    recv = _pair_us(lambda: fast_link.recv(0.0), lambda: ref_link.recv(0.0), 2000)
+    send = _pair_us(lambda: fast_link.send(msg), lambda: ref_link.send(msg), 3000)
+    fast_us, ref_us = (t / len(cycle) for t in recv)
+    print(
+        f"Link.recv per datagram (no socket): fast {fast_us:6.2f} µs  pymavlink "
+        f"{ref_us:6.2f} µs  ×{ref_us / fast_us:.1f}"
+    )
+    print(
+        f"Link.send (no socket):              fast {send[0]:6.2f} µs  pymavlink "
+        f"{send[1]:6.2f} µs  ×{send[1] / send[0]:.1f}"
+    )
 
 
 if __name__ == "__main__":
