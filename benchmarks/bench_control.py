@@ -8,7 +8,10 @@ move with its load, ratios much less), the median of interleaved rounds:
   numpy, no validation, no function calls but one per axis (goal ≤ 1.5×);
 - ``evaluate_batch`` in states per second (goal ≥ 1e6/s), and numpy's own speed on this machine
   for scale (a fused multiply-add over the same arrays);
-- one ``FlightLaw.step`` (estimate → command, hover) against ``evaluate`` (goal ≤ 2×);
+- one ``FlightLaw.step`` (estimate → command, hover, on the route) against ``evaluate`` (goal
+  ≤ 2×), given the estimate as the bridge's telemetry holds it (tuples of floats); for scale,
+  the whole decision of a cycle, ``Pilot.decide`` (the supervisor's checks, the law, the
+  guards, the command), against ``evaluate`` too;
 - the wall time of the 20 s Section V run, RK4 at 5 ms (goal < 1 s).
 
 The floor is checked against ``evaluate`` before it is timed (every output to 1e-12): it is
@@ -28,7 +31,10 @@ from vt_offboard.config import FlightSettings
 from vt_offboard.control import LinearVTheta, SaturatedPD, paper_controller
 from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
 from vt_offboard.flight import FlightLaw
+from vt_offboard.mavlink.telemetry import Estimate
+from vt_offboard.pilot import Pilot
 from vt_offboard.simulate import simulate
+from vt_offboard.supervisor import SafetyLimits, Supervisor
 from vt_offboard.trajectory import paper_trajectory
 
 F3 = tuple[float, float, float]
@@ -197,28 +203,46 @@ def main() -> None:
     law = FlightLaw(
         ctrl, paper_trajectory(), FlightSettings().flight_config("paper")
     )  # on the route from t = 10 s
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    pos, vel, rates = np.array([0.1, -0.2, -1.9]), np.array([0.05, 0.0, 0.1]), np.zeros(3)
-    law.start(0.0, np.zeros(3), q)
+    # the estimate as Telemetry holds it: tuples of floats (NED/FRD)
+    q, rates = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    pos, vel = (0.1, -0.2, -1.9), (0.05, 0.0, 0.1)
+    law.start(0.0, (0.0, 0.0, 0.0), q)
     t_step = [10.0]
 
     def step() -> None:
         t_step[0] += 0.01
         law.step(t_step[0], pos, vel, q, rates)
 
+    # the whole decision: a second law on the same route, its supervisor, a fresh estimate
+    pilot_law = FlightLaw(ctrl, paper_trajectory(), FlightSettings().flight_config("paper"))
+    pilot_law.start(0.0, (0.0, 0.0, 0.0), q)
+    supervisor = Supervisor(SafetyLimits())
+    supervisor.arm_fence((0.0, 0.0, 0.0))
+    pilot = Pilot(pilot_law, supervisor)
+    est = Estimate(q_wxyz=q, rates_frd=rates, position_ned=pos, velocity_ned=vel)
+    t_decide = [10.0]
+    in_air = 2  # MAV_LANDED_STATE_IN_AIR
+
+    def decide() -> None:
+        t = t_decide[0] = t_decide[0] + 0.01
+        est.t_att_s = est.t_rates_s = est.t_pos_s = t
+        pilot.decide(est, t, in_air)
+
     med = _rounds(
         {
             "floor": lambda: floor_law(*vals, gains),
             "evaluate": lambda: ctrl.evaluate(*args),
             "step": step,
+            "decide": decide,
         },
         reps=1000,
         rounds=21,
     )
-    fl, ev, st = med["floor"], med["evaluate"], med["step"]
+    fl, ev, st, de = med["floor"], med["evaluate"], med["step"], med["decide"]
     print(f"floor (straight-line CPython):  {fl:7.2f} µs")
     print(f"evaluate (single state):        {ev:7.2f} µs   {ev / fl:5.2f}× the floor (goal ≤ 1.5×)")
     print(f"FlightLaw.step (one cycle):     {st:7.2f} µs   {st / ev:5.2f}× evaluate (goal ≤ 2×)")
+    print(f"  Pilot.decide (the decision):  {de:7.2f} µs   {de / ev:5.2f}× evaluate (for scale)")
 
     N = 1_000_000
     P = rng.normal(size=(N, 3))
