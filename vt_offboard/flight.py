@@ -453,6 +453,7 @@ class FlightLaw:
         self._thrust_lag = config.hover_thrust
         self._last_thrust = config.hover_thrust
         self._start = StartSegment(trajectory, config.takeoff_s, config.ramp_s)
+        self._yaw_follow = config.yaw == "follow"
 
     @property
     def anchor(self) -> Anchor | None:
@@ -500,12 +501,17 @@ class FlightLaw:
             p, v, acc, j, sn = st.sample_floats(t_rel_s)
         c, s = self._cos_sin
         ox, oy, oz = a.origin_enu
+        px, py, pz = p
+        vx, vy, vz = v
+        ax, ay, az = acc
+        jx, jy, jz = j
+        sx, sy, sz = sn
         return (
-            (c * p[0] - s * p[1] + ox, s * p[0] + c * p[1] + oy, p[2] + oz),
-            (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]),
-            (c * acc[0] - s * acc[1], s * acc[0] + c * acc[1], acc[2]),
-            (c * j[0] - s * j[1], s * j[0] + c * j[1], j[2]),
-            (c * sn[0] - s * sn[1], s * sn[0] + c * sn[1], sn[2]),
+            (c * px - s * py + ox, s * px + c * py + oy, pz + oz),
+            (c * vx - s * vy, s * vx + c * vy, vz),
+            (c * ax - s * ay, s * ax + c * ay, az),
+            (c * jx - s * jy, s * jx + c * jy, jz),
+            (c * sx - s * sy, s * sx + c * sy, sz),
         )
 
     def step(
@@ -533,7 +539,8 @@ class FlightLaw:
         g0 = self.ctrl.g
         # (conditional expressions, not min/max: a builtin call costs more than the comparison;
         # the same results, NaN included)
-        d = 0.0 if self._t_prev is None else elapsed_s(t_s, self._t_prev)
+        t_prev = self._t_prev
+        d = 0.0 if t_prev is None else elapsed_s(t_s, t_prev)
         dt_raw = 0.0 if d < 0.0 else d
         dt = 0.05 if dt_raw > 0.05 else dt_raw
         self._t_prev = t_s
@@ -584,7 +591,7 @@ class FlightLaw:
             self._omega_ref = w_cmd
         else:
             w_cmd = out.omega_cl
-        yaw_rate = self._yaw_rate(yaw, r_v, r_a)
+        yaw_rate = self._yaw_rate(yaw, r_v, r_a, anchor.yaw_enu)
         b0, b1, b2 = body_rates_command_frd_floats(R, w_cmd, yaw_rate)
         m = cfg.max_rate
         rates = (
@@ -613,13 +620,15 @@ class FlightLaw:
             )
         )
 
-    def _yaw_rate(self, yaw: float, ref_velocity: Vec3, ref_acceleration: Vec3) -> float:
-        """Yaw rate about the thrust axis (rad/s, counter-clockwise seen from above)."""
-        assert self.anchor is not None
-        target = self.anchor.yaw_enu
+    def _yaw_rate(
+        self, yaw: float, ref_velocity: Vec3, ref_acceleration: Vec3, anchor_yaw: float
+    ) -> float:
+        """Yaw rate about the thrust axis (rad/s, counter-clockwise seen from above): towards
+        the anchor's heading ``anchor_yaw`` (ENU, rad), or along the route (``yaw`` follow)."""
+        target = anchor_yaw
         ff = 0.0
         vx, vy = ref_velocity[0], ref_velocity[1]
-        if self.cfg.yaw == "follow" and math.hypot(vx, vy) > 0.2:
+        if self._yaw_follow and vx * vx + vy * vy > 0.04:  # moving faster than 0.2 m/s
             target = math.atan2(vy, vx)
             ax, ay = ref_acceleration[0], ref_acceleration[1]
             ff = (vx * ay - vy * ax) / (vx * vx + vy * vy)
@@ -648,9 +657,11 @@ class FlightLaw:
         ~1.5 % high on the paper's route).
         """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
-        self._thrust_lag += min(1.0, dt / 0.05) * (self._last_thrust - self._thrust_lag)
+        a = dt / 0.05
+        lag = self._thrust_lag
+        self._thrust_lag = lag + (a if a < 1.0 else 1.0) * (self._last_thrust - lag)
         self._dt_since_imu += dt
-        if not self.cfg.estimate_hover or accel_frd is None or dt <= 0:
+        if accel_frd is None or dt <= 0 or not self.cfg.estimate_hover:
             return
         imu = floats3(accel_frd)
         if imu == self._last_imu:
