@@ -23,6 +23,14 @@ MAVLink 2's header, trailing-zero truncation, CRC-16/MCRF4XX with the class's CR
 a key, the signature exactly as pymavlink's ``sign_packet`` makes it. Byte for byte what
 ``msg.pack(tx)`` gives (tests/mock/test_wire.py), without building a message object and its
 header object for each of the ~300 messages per simulated second.
+
+Reading (:class:`FastDecoder`, :meth:`Link.read`): a datagram that is exactly one well-formed
+MAVLink 2 frame of a kind a controller sends every cycle (SET_ATTITUDE_TARGET, HEARTBEAT), its
+CRC right, is decoded here into the very message object pymavlink's ``decode`` builds (fields,
+header, buffer, CRC; tests/mock/test_fast_decode.py). Anything else (another kind, MAVLink 1,
+a bad CRC, a short or long datagram, several frames, unknown flags) goes to pymavlink's parser
+as before, so malformed input is reported and counted exactly as it was. Signing is checked
+after either decoder, on the message, the same way.
 """
 
 from __future__ import annotations
@@ -81,6 +89,74 @@ class Wire:
         return cls(int(message_class.id), int(message_class.crc_extra), message_class.unpacker)
 
 
+class FastDecoder:
+    """Decodes a datagram holding exactly one well-formed MAVLink 2 frame of one of ``kinds``
+    (pymavlink message classes without string fields) into the message pymavlink's
+    ``MAVLink.decode`` makes of it; None for anything else (pymavlink's parser then reads it).
+
+    Why: pymavlink's byte-wise parser and generic decode take ~25 µs per setpoint in Python,
+    on the lockstep critical path of every cycle; this takes a few."""
+
+    def __init__(self, kinds: tuple[Any, ...]) -> None:
+        #: msg id -> (class, CRC extra as a byte, payload struct, its size, field plan); the
+        #: plan is pymavlink's field order: (start in the unpacked tuple, array length or 0)
+        self._plans: dict[int, tuple[Any, bytes, struct.Struct, int, tuple[tuple[int, int], ...]]]
+        self._plans = {}
+        for cls in kinds:
+            unpacker: struct.Struct = cls.unpacker
+            if "s" in unpacker.format:
+                raise ValueError(f"{cls.msgname}: string fields are not on the fast path")
+            lengths = cls.lengths
+            plan = tuple(
+                (sum(lengths[:order]), lengths[order] if lengths[order] > 1 else 0)
+                for order in cls.orders
+            )
+            self._plans[int(cls.id)] = (
+                cls, bytes((cls.crc_extra,)), unpacker, unpacker.size, plan,
+            )  # fmt: skip
+
+    def decode(self, data: bytes) -> Any:
+        """The message of ``data``, or None when it is not one well-formed frame of a fast
+        kind (see the class docstring)."""
+        n = len(data)
+        if n < 12 or data[0] != 0xFD:
+            return None
+        flags = data[2]
+        if flags == 0:
+            sig_len = 0
+        elif flags == 1:  # MAVLINK_IFLAG_SIGNED: the 13-byte signature block follows the CRC
+            sig_len = 13
+        else:
+            return None
+        mlen = data[1]
+        end = 10 + mlen
+        if n != end + 2 + sig_len:
+            return None
+        msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
+        plan = self._plans.get(msg_id)
+        if plan is None:
+            return None
+        cls, extra, unpacker, size, fields = plan
+        crc = data[end] | (data[end + 1] << 8)
+        if x25crc(data[1:end] + extra) != crc:
+            return None
+        # MAVLink 2 truncates trailing zeros: pad back (a longer payload is cut, as pymavlink)
+        payload = data[10:end] + bytes(size - mlen) if mlen < size else data[10 : 10 + size]
+        t = unpacker.unpack(payload)
+        m = cls(*[t[i] if k == 0 else list(t[i : i + k]) for i, k in fields])
+        msgbuf = bytearray(data)
+        m._signed = False  # as pymavlink's decoder without a key (Link checks signatures)
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:end]  # sic: pymavlink's slice for MAVLink 2 too
+        m._crc = crc
+        m._header = mavlink.MAVLink_header(msg_id, flags, data[3], mlen, data[4], data[5], data[6])
+        return m
+
+
+#: What a controller sends every lockstep cycle: the fast path of :meth:`Link.read`.
+FAST_KINDS = (mavlink.MAVLink_set_attitude_target_message, mavlink.MAVLink_heartbeat_message)
+
+
 def signing_timestamp() -> int:
     """Now in MAVLink 2 signing units: 10 µs since 2015-01-01 00:00 GMT."""
     return int((time.time() - _EPOCH_2015_UNIX_S) * 100_000)
@@ -108,6 +184,7 @@ class Link:
         self.tx = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True
+        self._fast = FastDecoder(FAST_KINDS)
         self.counters: collections.Counter[str] = collections.Counter()
         self.received: collections.Counter[str] = collections.Counter()
         #: messages refused by signing, per kind
@@ -257,19 +334,25 @@ class Link:
                 return None
             self.counters["rx_packets"] += 1
             rx = self._rx
-            # one datagram holds whole frames: parse it on its own, so that a rogue datagram
-            # ending in a frame header cannot swallow the next one (pymavlink keeps the
-            # unfinished tail of a buffer for the next call)
-            rx.buf, rx.buf_index, rx.have_prefix_error = bytearray(), 0, False
-            rx.expected_length = mavlink.HEADER_LEN_V1 + 2
-            try:
-                msgs = rx.parse_buffer(data) or []
-                if rx.buf_len():
-                    self.counters["rx_truncated"] += 1
-            except Exception as exc:  # pymavlink raises on some malformed frames
-                self.counters["rx_bad"] += 1
-                log.debug("sitl_mock: unparsable packet from %s: %s", addr, exc)
-                continue
+            fast = self._fast.decode(data)
+            if fast is not None:
+                rx.total_bytes_received += len(data)  # pymavlink's tallies, kept as it keeps them
+                rx.total_packets_received += 1
+                msgs = [fast]
+            else:
+                # one datagram holds whole frames: parse it on its own, so that a rogue
+                # datagram ending in a frame header cannot swallow the next one (pymavlink
+                # keeps the unfinished tail of a buffer for the next call)
+                rx.buf, rx.buf_index, rx.have_prefix_error = bytearray(), 0, False
+                rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+                try:
+                    msgs = rx.parse_buffer(data) or []
+                    if rx.buf_len():
+                        self.counters["rx_truncated"] += 1
+                except Exception as exc:  # pymavlink raises on some malformed frames
+                    self.counters["rx_bad"] += 1
+                    log.debug("sitl_mock: unparsable packet from %s: %s", addr, exc)
+                    continue
             good = []
             for msg in msgs:
                 kind = msg.get_type()
