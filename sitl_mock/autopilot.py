@@ -140,6 +140,7 @@ class Autopilot:
     _took_off: bool = False
     _landed_since: float | None = None
     _thrust_cmd: float = 0.0
+    _hover_thrust: float = field(init=False, default=0.0)
     _failsafe: bool = False
     _guided_timed_out: bool = False
     last_rates_sp: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -149,6 +150,7 @@ class Autopilot:
         self.body = Quadrotor(self.vehicle, yaw_rad=self.initial_yaw_rad)
         self.params = ParamStore(PX4_PARAMS if self.flavour is Flavour.PX4 else ARDUPILOT_PARAMS)
         hover = self.vehicle.hover_thrust
+        self._hover_thrust = hover  # the vehicle is frozen: its hover thrust, once
         if self.flavour is Flavour.ARDUPILOT:
             self.params.values["MOT_THST_HOVER"] = hover
         elif self.hover_param_exact:
@@ -345,7 +347,7 @@ class Autopilot:
     # -- the step -------------------------------------------------------------------------------
     def step(self, dt_s: float, wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         """Fly the current mode for ``dt_s`` of simulated time, then check the rules."""
-        s = self.state
+        s = self.body.state()
         rates_sp, thrust = self._control(dt_s, s)
         self.last_rates_sp = rates_sp
         self._thrust_cmd = thrust if self.armed else 0.0
@@ -372,20 +374,22 @@ class Autopilot:
             and last is not None
             and bool(last.type_mask & TYPE_MASK_ATTITUDE_IGNORE)
         )
-        if not rates_only:  # the position and attitude loops fly on the estimate
-            s = self._estimated(s)
+        estimate = self.estimate
+        if not rates_only and estimate is not None:
+            s = estimate(s)  # the position and attitude loops fly on the estimate
         if b is Behaviour.OFFBOARD:
             return self._offboard(dt_s, s)
         if b is Behaviour.LAND:
             sp = (self._hold_pos[0], self._hold_pos[1], math.nan)
+            values = self.params.values
             speed = (
-                self.params["MPC_LAND_SPEED"]
+                values["MPC_LAND_SPEED"]
                 if self.flavour is Flavour.PX4
-                else self.params["LAND_SPEED"] / 100
+                else values["LAND_SPEED"] / 100
             )
             q_sp, thrust = self._pos.update(dt_s, s, sp, (0.0, 0.0, speed), self._hold_yaw)
         elif b is Behaviour.TAKEOFF:
-            alt = self.params["MIS_TAKEOFF_ALT"]
+            alt = self.params.values["MIS_TAKEOFF_ALT"]
             target = (self._hold_pos[0], self._hold_pos[1], -alt)
             q_sp, thrust = self._pos.update(dt_s, s, target, (0.0, 0.0, 0.0), self._hold_yaw)
             if -s.position_ned[2] >= alt - 0.1:
@@ -399,8 +403,9 @@ class Autopilot:
 
     def _offboard(self, dt_s: float, s: BodyState) -> tuple[tuple[float, float, float], float]:
         sp = self.setpoint
+        values = self.params.values
         if self.flavour is Flavour.ARDUPILOT:
-            if sp is None or self.t_s - sp.t_s > self.params["GUID_TIMEOUT"]:
+            if sp is None or self.t_s - sp.t_s > values["GUID_TIMEOUT"]:
                 if not self._guided_timed_out and sp is not None:
                     self.say(SEV_WARNING, "Guided: setpoint timeout, levelling")
                 self._guided_timed_out = True
@@ -412,47 +417,41 @@ class Autopilot:
             return (0.0, 0.0, 0.0), 0.0
         thrust = sp.thrust
         if self.flavour is Flavour.ARDUPILOT and not (
-            int(self.params["GUID_OPTIONS"]) & GUID_OPTION_THRUST_AS_THRUST
+            int(values["GUID_OPTIONS"]) & GUID_OPTION_THRUST_AS_THRUST
         ):
             # ArduCopter: thrust is a climb rate, 0.5 = hold altitude, 0/1 = full descent/climb
-            up = self.params["WPNAV_SPEED_UP"] / 100
-            dn = self.params["WPNAV_SPEED_DN"] / 100
+            up = values["WPNAV_SPEED_UP"] / 100
+            dn = values["WPNAV_SPEED_DN"] / 100
             climb = (sp.thrust - 0.5) * 2 * (up if sp.thrust >= 0.5 else dn)
             _, thrust = self._pos.update(dt_s, s, (math.nan,) * 3, (0.0, 0.0, -climb), heading(s))
-        if sp.type_mask & TYPE_MASK_ATTITUDE_IGNORE:
-            rates = tuple(
-                0.0 if sp.type_mask & bit else r
-                for r, bit in zip(
-                    sp.rates_frd,
-                    (
-                        TYPE_MASK_ROLL_RATE_IGNORE,
-                        TYPE_MASK_PITCH_RATE_IGNORE,
-                        TYPE_MASK_YAW_RATE_IGNORE,
-                    ),
-                    strict=True,
-                )
-            )
-            return rates, thrust  # type: ignore[return-value]
+        mask = sp.type_mask
+        r0, r1, r2 = sp.rates_frd
+        # the rates the mask does not ignore (a feed-forward on top of an attitude setpoint)
+        f0 = 0.0 if mask & TYPE_MASK_ROLL_RATE_IGNORE else r0
+        f1 = 0.0 if mask & TYPE_MASK_PITCH_RATE_IGNORE else r1
+        f2 = 0.0 if mask & TYPE_MASK_YAW_RATE_IGNORE else r2
+        if mask & TYPE_MASK_ATTITUDE_IGNORE:
+            return (f0, f1, f2), thrust
         att = attitude_rates(s.q_wxyz, sp.q_wxyz)
-        ff = [
-            0.0 if sp.type_mask & bit else r for r, bit in zip(sp.rates_frd, (1, 2, 4), strict=True)
-        ]
         self.last_q_sp = sp.q_wxyz
-        return (att[0] + ff[0], att[1] + ff[1], att[2] + ff[2]), thrust
+        return (att[0] + f0, att[1] + f1, att[2] + f2), thrust
 
     def _rules(self) -> None:
         """Offboard loss, landing and auto-disarm, as the real autopilots apply them."""
-        s = self.state
-        if not s.on_ground:
+        on_ground = self.body.on_ground
+        if not on_ground:
             self._took_off = True
             self._landed_since = None
         if not self.armed:
             return
+        # the parameter values themselves (ParamStore.set writes this dict): one lookup each,
+        # not a method call, on every physics step
+        values = self.params.values
         if self.flavour is Flavour.PX4 and self.mode.behaviour is Behaviour.OFFBOARD:
             sp = self.setpoint
             last = sp.t_s if sp else self._armed_at
-            if self.t_s - last > self.params["COM_OF_LOSS_T"]:
-                act = int(self.params["COM_OBL_RC_ACT"])
+            if self.t_s - last > values["COM_OF_LOSS_T"]:
+                act = int(values["COM_OBL_RC_ACT"])
                 if act == 4:
                     self._enter(
                         PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LAND)], "Failsafe: no offboard, landing"
@@ -463,16 +462,15 @@ class Autopilot:
                     )
                 return
         low_thrust = (
-            self._thrust_cmd < 0.9 * self.vehicle.hover_thrust
-            or self.mode.behaviour is Behaviour.LAND
+            self._thrust_cmd < 0.9 * self._hover_thrust or self.mode.behaviour is Behaviour.LAND
         )
-        if s.on_ground and low_thrust:
+        if on_ground and low_thrust:
             if self._landed_since is None:
                 self._landed_since = self.t_s
         else:
             self._landed_since = None
         if self._took_off:
-            delay = self.params["COM_DISARM_LAND"] if self.flavour is Flavour.PX4 else 2.0
+            delay = values["COM_DISARM_LAND"] if self.flavour is Flavour.PX4 else 2.0
             if (
                 delay >= 0
                 and self._landed_since is not None
@@ -481,9 +479,9 @@ class Autopilot:
                 self._disarm("Landing detected, disarmed")
         else:
             delay = (
-                self.params["COM_DISARM_PRFLT"]
+                values["COM_DISARM_PRFLT"]
                 if self.flavour is Flavour.PX4
-                else self.params["DISARM_DELAY"]
+                else values["DISARM_DELAY"]
             )
             if delay > 0 and self.t_s - self._armed_at >= delay:
                 self._disarm("Disarmed: no takeoff")

@@ -118,16 +118,21 @@ class Quadrotor:
         if self._snapshot is not None:
             return self._snapshot
         x = as_floats(self._x)
-        self._snapshot = BodyState(
-            (x[0], x[1], x[2]),
-            (x[3], x[4], x[5]),
-            (x[6], x[7], x[8], x[9]),
-            (x[10], x[11], x[12]),
-            (x[13], x[14], x[15], x[16]),
-            (x[17], x[18], x[19]),
-            self.on_ground,
+        # BodyState(...) without the named tuple's Python-level __new__: the same object
+        snap: BodyState = tuple.__new__(
+            BodyState,
+            (
+                (x[0], x[1], x[2]),
+                (x[3], x[4], x[5]),
+                (x[6], x[7], x[8], x[9]),
+                (x[10], x[11], x[12]),
+                (x[13], x[14], x[15], x[16]),
+                (x[17], x[18], x[19]),
+                self.on_ground,
+            ),
         )
-        return self._snapshot
+        self._snapshot = snap
+        return snap
 
     def set_pose(
         self, position_ned: tuple[float, float, float], q_wxyz: tuple[float, float, float, float]

@@ -460,12 +460,25 @@ class MockEndpoint:
             return
         # one estimate for every message of this step (the noise, if any, is per message)
         estimated = self._estimated() if (emit_sample or due != [HEARTBEAT]) else None
-        for msg_id in due:
-            self._emit(msg_id, estimated)
-        if emit_sample:
-            self._emit(SAMPLE, estimated)
-            if self.cfg.lockstep and ls.engaged:
-                ls.sample_sent(self.t_ms, self.ap.mode.behaviour is Behaviour.OFFBOARD)
+        if estimated is None or self.env.noisy:
+            for msg_id in due:
+                self._emit(msg_id, estimated)
+            if emit_sample:
+                self._emit(SAMPLE, estimated)
+        else:  # what :meth:`_emit` does, with one Frame for every message of the step
+            ap = self.ap
+            frame = Frame(ap, self.grid.t_ms(tick), self.grid.t_us(tick), estimated)
+            encoders = self.telemetry.encoders
+            for msg_id in [*due, SAMPLE] if emit_sample else due:
+                if msg_id == HEARTBEAT:
+                    self._send_packed(self.telemetry.heartbeat(ap))
+                    continue
+                encode = encoders.get(msg_id)
+                packed = encode(frame) if encode is not None else None
+                if packed is not None:
+                    self._send_packed(packed)
+        if emit_sample and self.cfg.lockstep and ls.engaged:
+            ls.sample_sent(self.t_ms, self.ap.mode.behaviour is Behaviour.OFFBOARD)
 
     def _emit(self, msg_id: int, estimated: BodyState | None = None) -> None:
         """Send message ``msg_id`` now (a stream, or one asked for); ``estimated``: this step's

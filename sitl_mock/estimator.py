@@ -36,6 +36,8 @@ from sitl_mock.dynamics import BodyState
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 _TABLE = 8191  # seeded normals for the white noise
+#: ``BodyState(*fields)`` without the named tuple's Python-level ``__new__`` (the same object)
+_new_state = tuple.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,9 +230,15 @@ class Estimator:
         c = self.cfg
         if not c.enabled:
             return truth
-        if self._cache is not None and self._cache[0] == t_s and self._cache[1] is truth:
-            return self._cache[2]  # several messages of one step: one estimate
-        self._to(t_s)
+        cache = self._cache
+        if cache is not None and cache[0] == t_s and cache[1] is truth:
+            return cache[2]  # several messages of one step: one estimate
+        # :meth:`_to` only when the GPS tick moves or time goes back (once per GPS period;
+        # this runs on every physics step)
+        if t_s < self._last_t or self._k < int(t_s / self._dt):
+            self._to(t_s)
+        else:
+            self._last_t = t_s
         p, v, q, r, a = (
             truth.position_ned,
             truth.velocity_ned,
@@ -239,18 +247,22 @@ class Estimator:
             truth.accel_frd,
         )
         e = estimate_kernel(
-            t_s, float(self._k), self._buf, self._normals, self._white_index(t_s),
+            t_s, float(self._k), self._buf, self._normals,
+            (round(t_s * 1e6) * 2654435761) % (_TABLE - 6),  # :meth:`_white_index`
             p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
             r[0], r[1], r[2], a[0], a[1], a[2],
         )  # fmt: skip
-        est = BodyState(
-            (e[0], e[1], e[2]),
-            (e[3], e[4], e[5]),
-            (e[6], e[7], e[8], e[9]),
-            (e[10], e[11], e[12]),
-            truth.rotor_speed,
-            (e[13], e[14], e[15]),
-            truth.on_ground,
+        est = _new_state(
+            BodyState,
+            (
+                (e[0], e[1], e[2]),
+                (e[3], e[4], e[5]),
+                (e[6], e[7], e[8], e[9]),
+                (e[10], e[11], e[12]),
+                truth.rotor_speed,
+                (e[13], e[14], e[15]),
+                truth.on_ground,
+            ),
         )
         self._cache = (t_s, truth, est)
         return est

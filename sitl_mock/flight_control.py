@@ -37,10 +37,18 @@ def q_conj(q: Quat) -> Quat:
 
 
 def attitude_rates(q: Quat, q_sp: Quat, gain: Vec3 = (6.5, 6.5, 2.8)) -> Vec3:
-    """Body-rate setpoint (FRD, rad/s) from the quaternion error, as PX4's AttitudeControl (P)."""
-    qe = q_mul(q_conj(q), q_sp)
-    s = 2.0 if qe[0] >= 0 else -2.0
-    return (gain[0] * s * qe[1], gain[1] * s * qe[2], gain[2] * s * qe[3])
+    """Body-rate setpoint (FRD, rad/s) from the quaternion error, as PX4's AttitudeControl (P).
+
+    ``q_mul(q_conj(q), q_sp)`` written out (every physics step calls it: two calls fewer), the
+    very same floating-point operations in the same order."""
+    aw, ax, ay, az = q[0], -q[1], -q[2], -q[3]  # q_conj(q)
+    bw, bx, by, bz = q_sp
+    ew = aw * bw - ax * bx - ay * by - az * bz  # q_mul
+    ex = aw * bx + ax * bw + ay * bz - az * by
+    ey = aw * by - ax * bz + ay * bw + az * bx
+    ez = aw * bz + ax * by - ay * bx + az * bw
+    s = 2.0 if ew >= 0 else -2.0
+    return (gain[0] * s * ex, gain[1] * s * ey, gain[2] * s * ez)
 
 
 @kernel
