@@ -24,6 +24,7 @@ figure is timed after a warm-up. The pure path's in-process figures are measured
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -88,10 +89,11 @@ def in_process(config: MockConfig, sim_s: float = 10.0) -> tuple[float, float, f
         ep.link.close()
 
 
-def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, float, int]:
+def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, float, int, dict[str, float]]:
     """A bridge flight in lockstep (the e2e tests' ``fly``): simulated seconds per wall second
-    and per CPU second of this process (mock and bridge) while lockstep is engaged, and the
-    lockstep misses."""
+    and per CPU second of this process (mock and bridge) while lockstep is engaged, the
+    lockstep misses and the mock's :meth:`MockEndpoint.stats` (the bridge's answer latency and
+    the mock's turnaround, answer to next sample: its critical path)."""
     cfg = MockConfig.ideal(
         bind=("127.0.0.1", 0), target=None, speedup=4.0, lockstep=True, initial_yaw_deg=30.0
     )
@@ -117,15 +119,24 @@ def lockstep_with_bridge(duration_s: float = 10.0) -> tuple[float, float, int]:
         done.set()
         watcher.join()
         misses = mock.endpoint.counters["lockstep_misses"]
+        stats = mock.endpoint.stats()
     if len(samples) < 2:
-        return float("nan"), float("nan"), misses
+        return float("nan"), float("nan"), misses, stats
     (w0, c0, s0), (w1, c1, s1) = samples[0], samples[-1]
-    return (s1 - s0) / (w1 - w0), (s1 - s0) / (c1 - c0), misses
+    return (s1 - s0) / (w1 - w0), (s1 - s0) / (c1 - c0), misses, stats
 
 
-def lockstep_mock_process(duration_s: float = 10.0) -> float:
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) process ``pid`` has used (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep_mock_process(duration_s: float = 10.0) -> tuple[float, float]:
     """A bridge flight in lockstep against ``sitl-mock`` in its own process (as the demo runs
-    it): autopilot seconds per wall second over the rows of the bridge's flight log."""
+    it): autopilot seconds per wall second over the rows of the bridge's flight log, and the
+    mock process's CPU milliseconds per simulated second over the flight (its share of the
+    lockstep cycle, whatever the bridge takes)."""
     from sitl_mock.process import MockProcess
     from vt_offboard.flightlog import read_flight_log
 
@@ -139,10 +150,14 @@ def lockstep_mock_process(duration_s: float = 10.0) -> float:
             flight=FlightSettings(arm=True, log_dir=tmp.name, duration=duration_s, lockstep=True),
             law=LawSettings(preset="paper", gravity=9.80665),
         )
+        assert mock.proc is not None
+        cpu0 = _cpu_s(mock.proc.pid)
         rep = Bridge(cmd.fly_config(), cmd.law.build(), cmd.trajectory.build()).run()
+        cpu1 = _cpu_s(mock.proc.pid)
         log = read_flight_log(Path(rep.log_path))
         t, wall = log.columns["t_s"], log.columns["wall_s"]
-        return float((t[-1] - t[0]) / (wall[-1] - wall[0]))
+        sim_s = float(t[-1] - t[0])
+        return sim_s / float(wall[-1] - wall[0]), (cpu1 - cpu0) * 1e3 / sim_s
     finally:
         mock.stop()
         tmp.cleanup()
@@ -213,15 +228,23 @@ def main() -> None:
             f"  the same on the pure path (VT_PURE=1): {pw_ap:.1f}× bare, {pw_def:.1f}× "
             f"default, {pw_id:.1f}× ideal"
         )
-    f_ls, c_ls, misses = lockstep_with_bridge()
+    f_ls, c_ls, misses, st = lockstep_with_bridge()
     print(
         f"UDP, lockstep, the bridge answering every sample:  {f_ls:6.1f}× ({c_ls:.1f}×) while "
         f"engaged (target ≥ 10×; {misses} misses), the mock a thread of this process"
     )
-    f_proc = lockstep_mock_process()
+    turn_p50 = st.get("turnaround_p50_ms", math.nan)  # absent before the mock recorded it
+    turn_p99 = st.get("turnaround_p99_ms", math.nan)
+    print(
+        f"  per sample: the mock's turnaround (answer in -> next sample out) p50 {turn_p50:.3f}"
+        f" ms / p99 {turn_p99:.3f} ms; the bridge's answer p50 "
+        f"{st['answer_latency_p50_ms']:.3f} ms"
+    )
+    f_proc, cpu_ms = lockstep_mock_process()
     print(
         f"UDP, lockstep, the mock in its own process:        {f_proc:6.1f}× real time over "
-        "the flight (target ≥ 10×; from the bridge's log)"
+        f"the flight (target ≥ 10×; from the bridge's log); the mock's CPU {cpu_ms:.1f} ms "
+        "per simulated s"
     )
 
 

@@ -124,6 +124,12 @@ class LockstepState:
     answer_latency_s: collections.deque[float] = field(
         default_factory=lambda: collections.deque(maxlen=20000)
     )
+    #: the mock's own turn: wall seconds from an answer taken to the next sample sent (the
+    #: setpoint parsed and applied, the steps in between, their telemetry encoded and sent)
+    turnaround_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=20000)
+    )
+    answered_wall: float | None = None
 
     def take(self, stamp_ms: int, now_ms: int, counters: collections.Counter[str]) -> int:
         """Whether a setpoint stamped ``stamp_ms`` is applied (:class:`Take`). Engaged, only the
@@ -133,7 +139,8 @@ class LockstepState:
         another clock (a client that does not answer samples) is applied and leaves the mock
         free-running."""
         if self.awaiting_ms is not None and stamp_ms == self.awaiting_ms:
-            self.answer_latency_s.append(time.monotonic() - self.sent_wall)
+            now = self.answered_wall = time.monotonic()
+            self.answer_latency_s.append(now - self.sent_wall)
             self.awaiting_ms = None
             counters["lockstep_answers"] += 1
             return Take.APPLY
@@ -150,8 +157,19 @@ class LockstepState:
         self.awaiting_ms = t_ms
         self.sent_wall = time.monotonic()
         self.offboard_at_send = offboard
+        if self.answered_wall is not None:
+            self.turnaround_s.append(self.sent_wall - self.answered_wall)
+            self.answered_wall = None
 
     def latency_percentile_ms(self, q: float) -> float:
         """The answer latency's ``q`` quantile (ms; NaN before any answer)."""
-        lat = sorted(self.answer_latency_s)
-        return lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3 if lat else math.nan
+        return _percentile_ms(self.answer_latency_s, q)
+
+    def turnaround_percentile_ms(self, q: float) -> float:
+        """The mock's turnaround's ``q`` quantile (ms; NaN before any)."""
+        return _percentile_ms(self.turnaround_s, q)
+
+
+def _percentile_ms(values_s: collections.deque[float], q: float) -> float:
+    lat = sorted(values_s)
+    return lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3 if lat else math.nan

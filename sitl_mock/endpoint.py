@@ -587,7 +587,8 @@ class MockEndpoint:
 
     def stats(self) -> dict[str, float]:
         """The clock and lockstep figures: achieved real-time factor (overall and recent), wall
-        time given up when behind, lockstep answers, misses and answer latency (ms)."""
+        time given up when behind, lockstep answers, misses, answer latency (ms) and the mock's
+        turnaround from an answer to the next sample (ms)."""
         c, ls = self.clock, self._ls
         return {
             "sim_s": c.sim_s,
@@ -601,6 +602,8 @@ class MockEndpoint:
             "lockstep_ignored": float(self.counters["lockstep_ignored"]),
             "answer_latency_p50_ms": ls.latency_percentile_ms(0.5),
             "answer_latency_p99_ms": ls.latency_percentile_ms(0.99),
+            "turnaround_p50_ms": ls.turnaround_percentile_ms(0.5),
+            "turnaround_p99_ms": ls.turnaround_percentile_ms(0.99),
         }
 
     def _say_limited(self, key: str, text: str) -> None:

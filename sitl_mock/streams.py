@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import math
+import struct
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -117,17 +118,23 @@ class StreamTable:
         sample = False
         next_tick = self.next_tick
         after = self.grid.grain_after(tick)
+        soonest = 1 << 62  # :meth:`_refresh`, in the same pass
         for msg_id, period in self.period.items():
-            if period is None or tick < next_tick[msg_id]:
+            if period is None:
                 continue
-            next_tick[msg_id] = max(next_tick[msg_id] + period, after)
+            nt = next_tick[msg_id]
+            if tick < nt:
+                soonest = min(soonest, nt)
+                continue
+            nt = next_tick[msg_id] = max(nt + period, after)
+            soonest = min(soonest, nt)
             if muted and msg_id != HEARTBEAT:
                 continue
             if msg_id == SAMPLE:
                 sample = True
             else:
                 out.append(msg_id)
-        self._refresh()
+        self._soonest = soonest
         return out, sample
 
     def set_interval(self, msg_id_f: float, interval_us: float, tick: int) -> tuple[int, str]:
@@ -206,6 +213,19 @@ W_GLOBAL_POSITION_INT = Wire.of(M.MAVLink_global_position_int_message)
 W_HOME_POSITION = Wire.of(M.MAVLink_home_position_message)
 W_AUTOPILOT_VERSION = Wire.of(M.MAVLink_autopilot_version_message)
 _ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
+#: ODOMETRY's payload in two parts (little-endian, unpadded: the parts concatenate to the whole):
+#: time, position, attitude, velocity, rates; then what never changes (the covariances unknown,
+#: the frames, reset counter, estimator type and quality), packed once
+_ODOMETRY_HEAD = struct.Struct("<Qfff4fffffff")
+_ODOMETRY_TAIL = struct.Struct("<" + W_ODOMETRY.payload.format[len(_ODOMETRY_HEAD.format) :]).pack(
+    *_NAN_COV,
+    *_NAN_COV,
+    M.MAV_FRAME_LOCAL_NED,
+    M.MAV_FRAME_BODY_FRD,
+    0,
+    M.MAV_ESTIMATOR_TYPE_VIO,
+    100,
+)
 _ZEROS_8 = (0,) * 8
 _ZEROS_18 = (0,) * 18
 
@@ -278,7 +298,7 @@ class Telemetry:
         v = s.velocity_ned
         p = self._pos(s)
         w = s.rates_frd
-        return W_ODOMETRY, W_ODOMETRY.payload.pack(
+        return W_ODOMETRY, _ODOMETRY_HEAD.pack(
             t_us,
             p[0],
             p[1],
@@ -290,14 +310,7 @@ class Telemetry:
             w[0],
             w[1],
             w[2],
-            *_NAN_COV,
-            *_NAN_COV,
-            M.MAV_FRAME_LOCAL_NED,
-            M.MAV_FRAME_BODY_FRD,
-            0,
-            M.MAV_ESTIMATOR_TYPE_VIO,
-            100,
-        )
+        ) + _ODOMETRY_TAIL
 
     def highres_imu(self, f: Frame) -> Packed:
         t_us, s = f.t_us, f.s
