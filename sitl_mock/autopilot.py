@@ -330,12 +330,18 @@ class Autopilot:
     ) -> str | None:
         """A SET_ATTITUDE_TARGET for us; returns why it was rejected, or None."""
         use_att = not (type_mask & TYPE_MASK_ATTITUDE_IGNORE)
-        fields = list(rates_frd) + [thrust] + (list(q_wxyz) if use_att else [])
-        if not all(math.isfinite(x) for x in fields):
+        # every field checked by name, not through lists and generators (a setpoint arrives
+        # every lockstep cycle, on the mock's critical path); the same checks and arithmetic
+        finite = math.isfinite
+        r0, r1, r2 = rates_frd
+        qw, qx, qy, qz = q_wxyz
+        if not (finite(r0) and finite(r1) and finite(r2) and finite(thrust)) or (
+            use_att and not (finite(qw) and finite(qx) and finite(qy) and finite(qz))
+        ):
             return "non-finite field"
         if not (type_mask & TYPE_MASK_THRUST_IGNORE) and not 0.0 <= thrust <= 1.0:
             return f"thrust {thrust:.3g} outside [0, 1]"
-        if use_att and abs(math.sqrt(sum(c * c for c in q_wxyz)) - 1.0) > 1e-3:
+        if use_att and abs(math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz) - 1.0) > 1e-3:
             return "attitude quaternion not unit"
         prev = self.setpoint
         if type_mask & TYPE_MASK_THRUST_IGNORE:

@@ -21,8 +21,11 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-from sitl_mock._jit import as_floats, buffer, kernel
+from sitl_mock._jit import buffer, kernel
 from sitl_mock.vehicle import GRAVITY, VehicleParams
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
 
 #: Rotor positions (x forward, y right, in units of arm/√2) and yaw-torque signs (+ for CCW).
 ROTORS: tuple[tuple[float, float, float], ...] = (
@@ -117,20 +120,9 @@ class Quadrotor:
         """A snapshot of the ground truth (the same object until the state moves)."""
         if self._snapshot is not None:
             return self._snapshot
-        x = as_floats(self._x)
+        p, v, q, w, s, a = _snapshot_k(self._x)
         # BodyState(...) without the named tuple's Python-level __new__: the same object
-        snap: BodyState = tuple.__new__(
-            BodyState,
-            (
-                (x[0], x[1], x[2]),
-                (x[3], x[4], x[5]),
-                (x[6], x[7], x[8], x[9]),
-                (x[10], x[11], x[12]),
-                (x[13], x[14], x[15], x[16]),
-                (x[17], x[18], x[19]),
-                self.on_ground,
-            ),
-        )
+        snap: BodyState = tuple.__new__(BodyState, (p, v, q, w, s, a, self.on_ground))
         self._snapshot = snap
         return snap
 
@@ -235,6 +227,20 @@ def derivative(
         (s_cmd[1] - s1) / tau_m,
         (s_cmd[2] - s2) / tau_m,
         (s_cmd[3] - s3) / tau_m,
+    )
+
+
+@kernel
+def _snapshot_k(x: Any) -> tuple[Vec3, Vec3, Quat, Vec3, Quat, Vec3]:
+    """The flat state buffer (see :class:`Quadrotor`) as the BodyState's tuples: position,
+    velocity, attitude, rates, rotors, specific force (one call, not twenty Python indexings)."""
+    return (
+        (x[0], x[1], x[2]),
+        (x[3], x[4], x[5]),
+        (x[6], x[7], x[8], x[9]),
+        (x[10], x[11], x[12]),
+        (x[13], x[14], x[15], x[16]),
+        (x[17], x[18], x[19]),
     )
 
 

@@ -246,24 +246,13 @@ class Estimator:
             truth.rates_frd,
             truth.accel_frd,
         )
-        e = estimate_kernel(
+        e_p, e_v, e_q, e_r, e_a = estimate_kernel(
             t_s, float(self._k), self._buf, self._normals,
             (round(t_s * 1e6) * 2654435761) % (_TABLE - 6),  # :meth:`_white_index`
             p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
             r[0], r[1], r[2], a[0], a[1], a[2],
         )  # fmt: skip
-        est = _new_state(
-            BodyState,
-            (
-                (e[0], e[1], e[2]),
-                (e[3], e[4], e[5]),
-                (e[6], e[7], e[8], e[9]),
-                (e[10], e[11], e[12]),
-                truth.rotor_speed,
-                (e[13], e[14], e[15]),
-                truth.on_ground,
-            ),
-        )
+        est = _new_state(BodyState, (e_p, e_v, e_q, e_r, truth.rotor_speed, e_a, truth.on_ground))
         self._cache = (t_s, truth, est)
         return est
 
@@ -319,11 +308,11 @@ def estimate_kernel(
     a0: float,
     a1: float,
     a2: float,
-) -> tuple[float, ...]:
+) -> tuple[Vec3, Vec3, Quat, Vec3, Vec3]:
     """The estimate of the truth (p, v, q, Ω, specific force) at ``t_s``: the errors of
     :func:`errors_kernel`, the attitude error applied in NED (``R_est = R_err R``) and white
-    noise on the rates and the specific force (``normals[white : white + 6]``). Flat: p, v, q,
-    Ω, specific force."""
+    noise on the rates and the specific force (``normals[white : white + 6]``). Returns p, v, q,
+    Ω and the specific force, each a tuple (the BodyState's fields: no indexing in Python)."""
     dp0, dp1, dp2, dv0, dv1, dv2, da0, da1, da2 = errors_kernel(t_s, k, b)
     angle = math.sqrt(da0**2 + da1**2 + da2**2)
     kq = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
@@ -337,9 +326,9 @@ def estimate_kernel(
     sr, sa = b[28], b[29]
     i = white
     return (
-        p0 + dp0, p1 + dp1, p2 + dp2,
-        v0 + dv0, v1 + dv1, v2 + dv2,
-        w / n, x / n, y / n, z / n,
-        r0 + sr * normals[i], r1 + sr * normals[i + 1], r2 + sr * normals[i + 2],
-        a0 + sa * normals[i + 3], a1 + sa * normals[i + 4], a2 + sa * normals[i + 5],
+        (p0 + dp0, p1 + dp1, p2 + dp2),
+        (v0 + dv0, v1 + dv1, v2 + dv2),
+        (w / n, x / n, y / n, z / n),
+        (r0 + sr * normals[i], r1 + sr * normals[i + 1], r2 + sr * normals[i + 2]),
+        (a0 + sa * normals[i + 3], a1 + sa * normals[i + 4], a2 + sa * normals[i + 5]),
     )  # fmt: skip

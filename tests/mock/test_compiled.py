@@ -130,7 +130,9 @@ def test_estimate_kernel_compiled_equals_python() -> None:
         truth = [rng.uniform(-10, 10) for _ in range(6)] + list(_unit_q(rng))
         truth += [rng.uniform(-3, 3) for _ in range(6)]
         args = (t, float(est._k), est._buf, est._normals, est._white_index(t), *truth)
-        _close(estimator.estimate_kernel(*args), py(*args))
+        got, want = estimator.estimate_kernel(*args), py(*args)
+        assert [len(part) for part in got] == [len(part) for part in want] == [3, 3, 4, 3, 3]
+        _close([c for part in got for c in part], [c for part in want for c in part])
 
 
 _SCRIPT = """
@@ -246,3 +248,18 @@ def test_warm_up_compiles_everything_a_flight_calls() -> None:
         finally:
             ep.link.close()
     assert _signatures() == before
+
+
+def test_state_snapshot_is_the_buffer_in_order() -> None:
+    """The truth snapshot's tuples are the state buffer's 20 values in its layout (p, v, q, Ω,
+    rotors, specific force), on whichever path is active; as Python floats."""
+    rng = random.Random(9)
+    quad = dynamics.Quadrotor(VehicleParams())
+    values = [rng.uniform(-5, 5) for _ in range(20)]
+    quad._x = _jit.buffer(values)
+    quad._snapshot = None
+    s = quad.state()
+    flat = [*s.position_ned, *s.velocity_ned, *s.q_wxyz, *s.rates_frd, *s.rotor_speed]
+    flat += s.accel_frd
+    assert flat == values and all(type(c) is float for c in flat)
+    assert [len(f) for f in s[:6]] == [3, 3, 4, 3, 4, 3] and s.on_ground is quad.on_ground
