@@ -83,10 +83,14 @@ class StreamTable:
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
         self.next_tick: dict[int, int] = dict.fromkeys(self.period, 0)
         self._soonest = 0
+        #: the streams that are on and their periods, in ``period``'s order (what :meth:`due`
+        #: walks; made again by :meth:`_refresh`, which every change of ``period`` calls)
+        self._active: dict[int, int] = {k: p for k, p in self.period.items() if p is not None}
 
     def _refresh(self) -> None:
         """The first step anything is due (a quiet step costs one comparison)."""
-        due = [self.next_tick[k] for k, p in self.period.items() if p is not None]
+        self._active = {k: p for k, p in self.period.items() if p is not None}
+        due = [self.next_tick[k] for k in self._active]
         self._soonest = min(due) if due else 1 << 62
 
     def reset(self) -> None:
@@ -119,15 +123,15 @@ class StreamTable:
         next_tick = self.next_tick
         after = self.grid.grain_after(tick)
         soonest = 1 << 62  # :meth:`_refresh`, in the same pass
-        for msg_id, period in self.period.items():
-            if period is None:
-                continue
+        for msg_id, period in self._active.items():
             nt = next_tick[msg_id]
             if tick < nt:
-                soonest = min(soonest, nt)
+                if nt < soonest:  # noqa: PLR1730 (a comparison, not a call, per stream)
+                    soonest = nt
                 continue
             nt = next_tick[msg_id] = max(nt + period, after)
-            soonest = min(soonest, nt)
+            if nt < soonest:  # noqa: PLR1730
+                soonest = nt
             if muted and msg_id != HEARTBEAT:
                 continue
             if msg_id == SAMPLE:
