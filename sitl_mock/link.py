@@ -338,6 +338,8 @@ class Link:
             if fast is not None:
                 rx.total_bytes_received += len(data)  # pymavlink's tallies, kept as it keeps them
                 rx.total_packets_received += 1
+                if data[2]:  # signed (the only flag the fast path takes)
+                    rx.signing.sig_count += 1
                 msgs = [fast]
             else:
                 # one datagram holds whole frames: parse it on its own, so that a rogue

@@ -210,6 +210,9 @@ def _fuzz_counts(key: bytes | None, seed: int) -> None:
                     _same(a, b)
         assert fast.counters == ref.counters
         assert fast.refused == ref.refused
+        for tally in ("total_packets_received", "total_bytes_received", "total_receive_errors"):
+            assert getattr(fast._rx, tally) == getattr(ref._rx, tally), tally
+        assert fast._rx.signing.sig_count == ref._rx.signing.sig_count
         assert fast.counters["rx_bad"] > 0 and fast.counters["rx_packets"] == 400
         if key is not None:
             assert fast.counters["rx_replayed"] > 0 and fast.counters["rx_bad_signature"] > 0
