@@ -132,11 +132,13 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def lockstep_mock_process(duration_s: float = 10.0) -> tuple[float, float]:
+def lockstep_mock_process(duration_s: float = 10.0) -> tuple[float, float, float, float]:
     """A bridge flight in lockstep against ``sitl-mock`` in its own process (as the demo runs
-    it): autopilot seconds per wall second over the rows of the bridge's flight log, and the
-    mock process's CPU milliseconds per simulated second over the flight (its share of the
-    lockstep cycle, whatever the bridge takes)."""
+    it): autopilot seconds per wall second over the rows of the bridge's flight log; the mock
+    process's CPU milliseconds per simulated second of the flight (its CPU over the whole
+    bridge run, the free-running prologue included, over the flight's simulated span: its share
+    of the cycle, whatever the bridge takes); and the mock's turnaround p50 and p99 (ms, answer
+    in to next sample out: its critical path, without a GIL shared with the bridge)."""
     from sitl_mock.process import MockProcess
     from vt_offboard.flightlog import read_flight_log
 
@@ -157,10 +159,17 @@ def lockstep_mock_process(duration_s: float = 10.0) -> tuple[float, float]:
         log = read_flight_log(Path(rep.log_path))
         t, wall = log.columns["t_s"], log.columns["wall_s"]
         sim_s = float(t[-1] - t[0])
-        return sim_s / float(wall[-1] - wall[0]), (cpu1 - cpu0) * 1e3 / sim_s
+        factor, cpu_ms = sim_s / float(wall[-1] - wall[0]), (cpu1 - cpu0) * 1e3 / sim_s
     finally:
         mock.stop()
         tmp.cleanup()
+    st = mock.stats  # absent before the mock recorded its turnaround: NaN
+    return (
+        factor,
+        cpu_ms,
+        st.get("turnaround_p50_ms", math.nan),
+        st.get("turnaround_p99_ms", math.nan),
+    )
 
 
 def _python(code: str, pure: bool) -> str:
@@ -240,11 +249,14 @@ def main() -> None:
         f" ms / p99 {turn_p99:.3f} ms; the bridge's answer p50 "
         f"{st['answer_latency_p50_ms']:.3f} ms"
     )
-    f_proc, cpu_ms = lockstep_mock_process()
+    f_proc, cpu_ms, p_p50, p_p99 = lockstep_mock_process()
     print(
         f"UDP, lockstep, the mock in its own process:        {f_proc:6.1f}× real time over "
-        f"the flight (target ≥ 10×; from the bridge's log); the mock's CPU {cpu_ms:.1f} ms "
-        "per simulated s"
+        "the flight (target ≥ 10×; from the bridge's log)"
+    )
+    print(
+        f"  the mock's CPU {cpu_ms:.1f} ms per simulated s; its turnaround p50 {p_p50:.3f} ms / "
+        f"p99 {p_p99:.3f} ms"
     )
 
 
