@@ -186,6 +186,7 @@ class MockEndpoint:
         self.grid = StepGrid(config.physics_hz)
         self._hz = self.grid.hz
         self._dt = self.grid.dt
+        self._latency_s = config.latency_s  # the config is frozen: read once, not every step
         #: physics steps since (re)boot: simulated time is ``ticks / physics_hz`` exactly, so that
         #: ``time_boot_ms`` is an exact integer function of the step count
         self._ticks = 0
@@ -373,9 +374,10 @@ class MockEndpoint:
             self._history.clear()
             self._ls = LockstepState()
             self._estimator, self._estimator_origin_s = None, 0.0
-        ap.step(dt, self.env.wind(dt))
+        calm = self.env.calm
+        ap.step(dt, calm if calm is not None else self.env.wind(dt))
         ap.t_s = self._ticks / self._hz  # exact, not a running sum of dt
-        latency = self.cfg.latency_s
+        latency = self._latency_s
         if latency > 0:  # the delayed truth :meth:`_observed` reports
             history = self._history
             history.append((ap.t_s, ap.state))
@@ -455,6 +457,8 @@ class MockEndpoint:
         ls = self._ls
         if muted or self.streams.period[SAMPLE] is None:
             ls.engaged = False  # no sample to answer: lockstep has nothing to hold on to
+        if tick < self.streams.soonest:
+            return  # a quiet step (what StreamTable.due says first, without the call)
         due, emit_sample = self.streams.due(tick, muted)
         if not due and not emit_sample:
             return

@@ -61,14 +61,15 @@ class Environment:
         self.gust = [0.0, 0.0, 0.0]
         w = self.wind_cfg
         m = w.mean_ned  # + 0.0: the sum the gusts' path makes (-0.0 stays out of the physics)
-        self._calm: Vec3 | None = (
+        #: the constant wind without gusts (what :meth:`wind` returns then), None with gusts
+        self.calm: Vec3 | None = (
             None if w.gust_std_m_s > 0 else (m[0] + 0.0, m[1] + 0.0, m[2] + 0.0)
         )
 
     def wind(self, dt_s: float) -> Vec3:
         """The wind (NED, m/s) over the next step of ``dt_s``."""
-        if self._calm is not None:
-            return self._calm
+        if self.calm is not None:
+            return self.calm
         w = self.wind_cfg
         a = math.exp(-dt_s / w.gust_tau_s)
         k = w.gust_std_m_s * math.sqrt(1 - a * a)

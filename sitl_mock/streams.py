@@ -82,7 +82,9 @@ class StreamTable:
         for k, v in rates_hz.items():
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
         self.next_tick: dict[int, int] = dict.fromkeys(self.period, 0)
-        self._soonest = 0
+        #: the first step anything is due (before it, :meth:`due` has nothing: the endpoint
+        #: skips the call on a quiet step)
+        self.soonest = 0
         #: the streams that are on and their periods, in ``period``'s order (what :meth:`due`
         #: walks; made again by :meth:`_refresh`, which every change of ``period`` calls)
         self._active: dict[int, int] = {k: p for k, p in self.period.items() if p is not None}
@@ -91,12 +93,12 @@ class StreamTable:
         """The first step anything is due (a quiet step costs one comparison)."""
         self._active = {k: p for k, p in self.period.items() if p is not None}
         due = [self.next_tick[k] for k in self._active]
-        self._soonest = min(due) if due else 1 << 62
+        self.soonest = min(due) if due else 1 << 62
 
     def reset(self) -> None:
         """A boot: every stream is due at once."""
         self.next_tick = dict.fromkeys(self.period, 0)
-        self._soonest = 0
+        self.soonest = 0
 
     def rephase(self, t0: int, tick: int) -> None:
         """Put every stream in phase with step ``t0``: next due on ``t0 + k period`` after
@@ -116,7 +118,7 @@ class StreamTable:
     def due(self, tick: int, muted: bool) -> tuple[list[int], bool]:
         """The streams due at ``tick`` (their next step moves on) and whether the attitude
         sample is among them; muted, only the heartbeat is sent."""
-        if tick < self._soonest:
+        if tick < self.soonest:
             return [], False
         out: list[int] = []
         sample = False
@@ -138,7 +140,7 @@ class StreamTable:
                 sample = True
             else:
                 out.append(msg_id)
-        self._soonest = soonest
+        self.soonest = soonest
         return out, sample
 
     def set_interval(self, msg_id_f: float, interval_us: float, tick: int) -> tuple[int, str]:
