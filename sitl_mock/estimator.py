@@ -239,18 +239,13 @@ class Estimator:
             self._to(t_s)
         else:
             self._last_t = t_s
-        p, v, q, r, a = (
-            truth.position_ned,
-            truth.velocity_ned,
-            truth.q_wxyz,
-            truth.rates_frd,
-            truth.accel_frd,
-        )
+        # the truth's p, v, q, Ω and specific force spread into the arguments (in C, not by
+        # sixteen Python indexings)
         e_p, e_v, e_q, e_r, e_a = estimate_kernel(
             t_s, float(self._k), self._buf, self._normals,
             (round(t_s * 1e6) * 2654435761) % (_TABLE - 6),  # :meth:`_white_index`
-            p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
-            r[0], r[1], r[2], a[0], a[1], a[2],
+            *truth.position_ned, *truth.velocity_ned, *truth.q_wxyz, *truth.rates_frd,
+            *truth.accel_frd,
         )  # fmt: skip
         est = _new_state(BodyState, (e_p, e_v, e_q, e_r, truth.rotor_speed, e_a, truth.on_ground))
         self._cache = (t_s, truth, est)

@@ -210,15 +210,13 @@ class PositionController:
         yaw_sp: float,
     ) -> tuple[Quat, float]:
         """``(q_sp, thrust_norm)``; ``pos_sp`` None on an axis means velocity control only."""
-        p0, p1, p2 = state.position_ned
-        v0, v1, v2 = state.velocity_ned
-        qw, qx, qy, qz = state.q_wxyz
         sp0, sp1, sp2 = pos_sp if pos_sp is not None else (0.0, 0.0, 0.0)
         ff0, ff1, ff2 = vel_ff
+        # the state's p, v, q spread into the arguments (in C, not by ten Python unpackings)
         w, x, y, z, thrust = position_step(
-            dt_s, p0, p1, p2, v0, v1, v2, qw, qx, qy, qz, state.on_ground, pos_sp is not None,
-            float(sp0), float(sp1), float(sp2), float(ff0), float(ff1), float(ff2),
-            float(yaw_sp), self._g, self._integ,
+            dt_s, *state.position_ned, *state.velocity_ned, *state.q_wxyz, state.on_ground,
+            pos_sp is not None, float(sp0), float(sp1), float(sp2), float(ff0), float(ff1),
+            float(ff2), float(yaw_sp), self._g, self._integ,
         )  # fmt: skip
         return (w, x, y, z), thrust
 
