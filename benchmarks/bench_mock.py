@@ -12,7 +12,11 @@ not a different machine.
   GIL, and every call that releases it, a socket call or a numpy ``dot``, may hand the
   interpreter to the other thread for up to ``sys.getswitchinterval()``), and with the mock in
   its own process (the demo's way), measured from the bridge's flight log (autopilot seconds
-  per wall second over the flight's rows).
+  per wall second over the flight's rows);
+- the mock's share of the lockstep cycle, measured in the same flights: its turnaround per
+  sample (wall time from the answer it takes to the next sample it sends: parse the setpoint,
+  the physics steps in between, their telemetry; :meth:`MockEndpoint.stats`), and in its own
+  process its CPU milliseconds per simulated second (``/proc``).
 
 The mock's kernels (:mod:`sitl_mock._jit`) run compiled when numba is installed (the ``fast``
 extra) and ``VT_PURE=1`` is not set: the first line says which path runs and how long loading the
