@@ -186,6 +186,7 @@ class MockEndpoint:
         self.grid = StepGrid(config.physics_hz)
         self._hz = self.grid.hz
         self._dt = self.grid.dt
+        self._latency_s = config.latency_s  # the config is frozen: read once, not every step
         #: physics steps since (re)boot: simulated time is ``ticks / physics_hz`` exactly, so that
         #: ``time_boot_ms`` is an exact integer function of the step count
         self._ticks = 0
@@ -373,9 +374,10 @@ class MockEndpoint:
             self._history.clear()
             self._ls = LockstepState()
             self._estimator, self._estimator_origin_s = None, 0.0
-        ap.step(dt, self.env.wind(dt))
+        calm = self.env.calm
+        ap.step(dt, calm if calm is not None else self.env.wind(dt))
         ap.t_s = self._ticks / self._hz  # exact, not a running sum of dt
-        latency = self.cfg.latency_s
+        latency = self._latency_s
         if latency > 0:  # the delayed truth :meth:`_observed` reports
             history = self._history
             history.append((ap.t_s, ap.state))
@@ -455,17 +457,32 @@ class MockEndpoint:
         ls = self._ls
         if muted or self.streams.period[SAMPLE] is None:
             ls.engaged = False  # no sample to answer: lockstep has nothing to hold on to
+        if tick < self.streams.soonest:
+            return  # a quiet step (what StreamTable.due says first, without the call)
         due, emit_sample = self.streams.due(tick, muted)
         if not due and not emit_sample:
             return
         # one estimate for every message of this step (the noise, if any, is per message)
         estimated = self._estimated() if (emit_sample or due != [HEARTBEAT]) else None
-        for msg_id in due:
-            self._emit(msg_id, estimated)
-        if emit_sample:
-            self._emit(SAMPLE, estimated)
-            if self.cfg.lockstep and ls.engaged:
-                ls.sample_sent(self.t_ms, self.ap.mode.behaviour is Behaviour.OFFBOARD)
+        if estimated is None or self.env.noisy:
+            for msg_id in due:
+                self._emit(msg_id, estimated)
+            if emit_sample:
+                self._emit(SAMPLE, estimated)
+        else:  # what :meth:`_emit` does, with one Frame for every message of the step
+            ap = self.ap
+            frame = Frame(ap, self.grid.t_ms(tick), self.grid.t_us(tick), estimated)
+            encoders = self.telemetry.encoders
+            for msg_id in [*due, SAMPLE] if emit_sample else due:
+                if msg_id == HEARTBEAT:
+                    self._send_packed(self.telemetry.heartbeat(ap))
+                    continue
+                encode = encoders.get(msg_id)
+                packed = encode(frame) if encode is not None else None
+                if packed is not None:
+                    self._send_packed(packed)
+        if emit_sample and self.cfg.lockstep and ls.engaged:
+            ls.sample_sent(self.t_ms, self.ap.mode.behaviour is Behaviour.OFFBOARD)
 
     def _emit(self, msg_id: int, estimated: BodyState | None = None) -> None:
         """Send message ``msg_id`` now (a stream, or one asked for); ``estimated``: this step's
@@ -574,7 +591,8 @@ class MockEndpoint:
 
     def stats(self) -> dict[str, float]:
         """The clock and lockstep figures: achieved real-time factor (overall and recent), wall
-        time given up when behind, lockstep answers, misses and answer latency (ms)."""
+        time given up when behind, lockstep answers, misses, answer latency (ms) and the mock's
+        turnaround from an answer to the next sample (ms)."""
         c, ls = self.clock, self._ls
         return {
             "sim_s": c.sim_s,
@@ -588,6 +606,8 @@ class MockEndpoint:
             "lockstep_ignored": float(self.counters["lockstep_ignored"]),
             "answer_latency_p50_ms": ls.latency_percentile_ms(0.5),
             "answer_latency_p99_ms": ls.latency_percentile_ms(0.99),
+            "turnaround_p50_ms": ls.turnaround_percentile_ms(0.5),
+            "turnaround_p99_ms": ls.turnaround_percentile_ms(0.99),
         }
 
     def _say_limited(self, key: str, text: str) -> None:

@@ -36,6 +36,8 @@ from sitl_mock.dynamics import BodyState
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 _TABLE = 8191  # seeded normals for the white noise
+#: ``BodyState(*fields)`` without the named tuple's Python-level ``__new__`` (the same object)
+_new_state = tuple.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,30 +230,24 @@ class Estimator:
         c = self.cfg
         if not c.enabled:
             return truth
-        if self._cache is not None and self._cache[0] == t_s and self._cache[1] is truth:
-            return self._cache[2]  # several messages of one step: one estimate
-        self._to(t_s)
-        p, v, q, r, a = (
-            truth.position_ned,
-            truth.velocity_ned,
-            truth.q_wxyz,
-            truth.rates_frd,
-            truth.accel_frd,
-        )
-        e = estimate_kernel(
-            t_s, float(self._k), self._buf, self._normals, self._white_index(t_s),
-            p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
-            r[0], r[1], r[2], a[0], a[1], a[2],
+        cache = self._cache
+        if cache is not None and cache[0] == t_s and cache[1] is truth:
+            return cache[2]  # several messages of one step: one estimate
+        # :meth:`_to` only when the GPS tick moves or time goes back (once per GPS period;
+        # this runs on every physics step)
+        if t_s < self._last_t or self._k < int(t_s / self._dt):
+            self._to(t_s)
+        else:
+            self._last_t = t_s
+        # the truth's p, v, q, Ω and specific force spread into the arguments (in C, not by
+        # sixteen Python indexings)
+        e_p, e_v, e_q, e_r, e_a = estimate_kernel(
+            t_s, float(self._k), self._buf, self._normals,
+            (round(t_s * 1e6) * 2654435761) % (_TABLE - 6),  # :meth:`_white_index`
+            *truth.position_ned, *truth.velocity_ned, *truth.q_wxyz, *truth.rates_frd,
+            *truth.accel_frd,
         )  # fmt: skip
-        est = BodyState(
-            (e[0], e[1], e[2]),
-            (e[3], e[4], e[5]),
-            (e[6], e[7], e[8], e[9]),
-            (e[10], e[11], e[12]),
-            truth.rotor_speed,
-            (e[13], e[14], e[15]),
-            truth.on_ground,
-        )
+        est = _new_state(BodyState, (e_p, e_v, e_q, e_r, truth.rotor_speed, e_a, truth.on_ground))
         self._cache = (t_s, truth, est)
         return est
 
@@ -307,11 +303,11 @@ def estimate_kernel(
     a0: float,
     a1: float,
     a2: float,
-) -> tuple[float, ...]:
+) -> tuple[Vec3, Vec3, Quat, Vec3, Vec3]:
     """The estimate of the truth (p, v, q, Ω, specific force) at ``t_s``: the errors of
     :func:`errors_kernel`, the attitude error applied in NED (``R_est = R_err R``) and white
-    noise on the rates and the specific force (``normals[white : white + 6]``). Flat: p, v, q,
-    Ω, specific force."""
+    noise on the rates and the specific force (``normals[white : white + 6]``). Returns p, v, q,
+    Ω and the specific force, each a tuple (the BodyState's fields: no indexing in Python)."""
     dp0, dp1, dp2, dv0, dv1, dv2, da0, da1, da2 = errors_kernel(t_s, k, b)
     angle = math.sqrt(da0**2 + da1**2 + da2**2)
     kq = math.sin(0.5 * angle) / angle if angle > 0 else 0.5
@@ -325,9 +321,9 @@ def estimate_kernel(
     sr, sa = b[28], b[29]
     i = white
     return (
-        p0 + dp0, p1 + dp1, p2 + dp2,
-        v0 + dv0, v1 + dv1, v2 + dv2,
-        w / n, x / n, y / n, z / n,
-        r0 + sr * normals[i], r1 + sr * normals[i + 1], r2 + sr * normals[i + 2],
-        a0 + sa * normals[i + 3], a1 + sa * normals[i + 4], a2 + sa * normals[i + 5],
+        (p0 + dp0, p1 + dp1, p2 + dp2),
+        (v0 + dv0, v1 + dv1, v2 + dv2),
+        (w / n, x / n, y / n, z / n),
+        (r0 + sr * normals[i], r1 + sr * normals[i + 1], r2 + sr * normals[i + 2]),
+        (a0 + sa * normals[i + 3], a1 + sa * normals[i + 4], a2 + sa * normals[i + 5]),
     )  # fmt: skip

@@ -37,10 +37,18 @@ def q_conj(q: Quat) -> Quat:
 
 
 def attitude_rates(q: Quat, q_sp: Quat, gain: Vec3 = (6.5, 6.5, 2.8)) -> Vec3:
-    """Body-rate setpoint (FRD, rad/s) from the quaternion error, as PX4's AttitudeControl (P)."""
-    qe = q_mul(q_conj(q), q_sp)
-    s = 2.0 if qe[0] >= 0 else -2.0
-    return (gain[0] * s * qe[1], gain[1] * s * qe[2], gain[2] * s * qe[3])
+    """Body-rate setpoint (FRD, rad/s) from the quaternion error, as PX4's AttitudeControl (P).
+
+    ``q_mul(q_conj(q), q_sp)`` written out (every physics step calls it: two calls fewer), the
+    very same floating-point operations in the same order."""
+    aw, ax, ay, az = q[0], -q[1], -q[2], -q[3]  # q_conj(q)
+    bw, bx, by, bz = q_sp
+    ew = aw * bw - ax * bx - ay * by - az * bz  # q_mul
+    ex = aw * bx + ax * bw + ay * bz - az * by
+    ey = aw * by - ax * bz + ay * bw + az * bx
+    ez = aw * bz + ax * by - ay * bx + az * bw
+    s = 2.0 if ew >= 0 else -2.0
+    return (gain[0] * s * ex, gain[1] * s * ey, gain[2] * s * ez)
 
 
 @kernel
@@ -202,15 +210,13 @@ class PositionController:
         yaw_sp: float,
     ) -> tuple[Quat, float]:
         """``(q_sp, thrust_norm)``; ``pos_sp`` None on an axis means velocity control only."""
-        p0, p1, p2 = state.position_ned
-        v0, v1, v2 = state.velocity_ned
-        qw, qx, qy, qz = state.q_wxyz
         sp0, sp1, sp2 = pos_sp if pos_sp is not None else (0.0, 0.0, 0.0)
         ff0, ff1, ff2 = vel_ff
+        # the state's p, v, q spread into the arguments (in C, not by ten Python unpackings)
         w, x, y, z, thrust = position_step(
-            dt_s, p0, p1, p2, v0, v1, v2, qw, qx, qy, qz, state.on_ground, pos_sp is not None,
-            float(sp0), float(sp1), float(sp2), float(ff0), float(ff1), float(ff2),
-            float(yaw_sp), self._g, self._integ,
+            dt_s, *state.position_ned, *state.velocity_ned, *state.q_wxyz, state.on_ground,
+            pos_sp is not None, float(sp0), float(sp1), float(sp2), float(ff0), float(ff1),
+            float(ff2), float(yaw_sp), self._g, self._integ,
         )  # fmt: skip
         return (w, x, y, z), thrust
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import math
+import struct
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -81,17 +82,23 @@ class StreamTable:
         for k, v in rates_hz.items():
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
         self.next_tick: dict[int, int] = dict.fromkeys(self.period, 0)
-        self._soonest = 0
+        #: the first step anything is due (before it, :meth:`due` has nothing: the endpoint
+        #: skips the call on a quiet step)
+        self.soonest = 0
+        #: the streams that are on and their periods, in ``period``'s order (what :meth:`due`
+        #: walks; made again by :meth:`_refresh`, which every change of ``period`` calls)
+        self._active: dict[int, int] = {k: p for k, p in self.period.items() if p is not None}
 
     def _refresh(self) -> None:
         """The first step anything is due (a quiet step costs one comparison)."""
-        due = [self.next_tick[k] for k, p in self.period.items() if p is not None]
-        self._soonest = min(due) if due else 1 << 62
+        self._active = {k: p for k, p in self.period.items() if p is not None}
+        due = [self.next_tick[k] for k in self._active]
+        self.soonest = min(due) if due else 1 << 62
 
     def reset(self) -> None:
         """A boot: every stream is due at once."""
         self.next_tick = dict.fromkeys(self.period, 0)
-        self._soonest = 0
+        self.soonest = 0
 
     def rephase(self, t0: int, tick: int) -> None:
         """Put every stream in phase with step ``t0``: next due on ``t0 + k period`` after
@@ -111,23 +118,29 @@ class StreamTable:
     def due(self, tick: int, muted: bool) -> tuple[list[int], bool]:
         """The streams due at ``tick`` (their next step moves on) and whether the attitude
         sample is among them; muted, only the heartbeat is sent."""
-        if tick < self._soonest:
+        if tick < self.soonest:
             return [], False
         out: list[int] = []
         sample = False
         next_tick = self.next_tick
         after = self.grid.grain_after(tick)
-        for msg_id, period in self.period.items():
-            if period is None or tick < next_tick[msg_id]:
+        soonest = 1 << 62  # :meth:`_refresh`, in the same pass
+        for msg_id, period in self._active.items():
+            nt = next_tick[msg_id]
+            if tick < nt:
+                if nt < soonest:  # noqa: PLR1730 (a comparison, not a call, per stream)
+                    soonest = nt
                 continue
-            next_tick[msg_id] = max(next_tick[msg_id] + period, after)
+            nt = next_tick[msg_id] = max(nt + period, after)
+            if nt < soonest:  # noqa: PLR1730
+                soonest = nt
             if muted and msg_id != HEARTBEAT:
                 continue
             if msg_id == SAMPLE:
                 sample = True
             else:
                 out.append(msg_id)
-        self._refresh()
+        self.soonest = soonest
         return out, sample
 
     def set_interval(self, msg_id_f: float, interval_us: float, tick: int) -> tuple[int, str]:
@@ -206,6 +219,19 @@ W_GLOBAL_POSITION_INT = Wire.of(M.MAVLink_global_position_int_message)
 W_HOME_POSITION = Wire.of(M.MAVLink_home_position_message)
 W_AUTOPILOT_VERSION = Wire.of(M.MAVLink_autopilot_version_message)
 _ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
+#: ODOMETRY's payload in two parts (little-endian, unpadded: the parts concatenate to the whole):
+#: time, position, attitude, velocity, rates; then what never changes (the covariances unknown,
+#: the frames, reset counter, estimator type and quality), packed once
+_ODOMETRY_HEAD = struct.Struct("<Qfff4fffffff")
+_ODOMETRY_TAIL = struct.Struct("<" + W_ODOMETRY.payload.format[len(_ODOMETRY_HEAD.format) :]).pack(
+    *_NAN_COV,
+    *_NAN_COV,
+    M.MAV_FRAME_LOCAL_NED,
+    M.MAV_FRAME_BODY_FRD,
+    0,
+    M.MAV_ESTIMATOR_TYPE_VIO,
+    100,
+)
 _ZEROS_8 = (0,) * 8
 _ZEROS_18 = (0,) * 18
 
@@ -278,7 +304,7 @@ class Telemetry:
         v = s.velocity_ned
         p = self._pos(s)
         w = s.rates_frd
-        return W_ODOMETRY, W_ODOMETRY.payload.pack(
+        return W_ODOMETRY, _ODOMETRY_HEAD.pack(
             t_us,
             p[0],
             p[1],
@@ -290,14 +316,7 @@ class Telemetry:
             w[0],
             w[1],
             w[2],
-            *_NAN_COV,
-            *_NAN_COV,
-            M.MAV_FRAME_LOCAL_NED,
-            M.MAV_FRAME_BODY_FRD,
-            0,
-            M.MAV_ESTIMATOR_TYPE_VIO,
-            100,
-        )
+        ) + _ODOMETRY_TAIL
 
     def highres_imu(self, f: Frame) -> Packed:
         t_us, s = f.t_us, f.s
