@@ -46,9 +46,10 @@ def _fuzz_flight(
 ) -> tuple[Bridge, object, Counter[str], list[str], set[tuple[int, bool]]]:
     """Fly while ``send`` pushes ``n`` mutated datagrams; ``received()``: how many the bridge
     has taken in so far. The flight lasts until the last datagram was read, then is stopped as
-    Ctrl-C stops it (its 120 s are a cap): how fast the fuzzer sends against how fast a lockstep
+    Ctrl-C stops it (its 600 s are a cap): how fast the fuzzer sends against how fast a lockstep
     flight runs depends on the machine, and the fuzz must not outlast the flight."""
-    cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp, duration_s=120.0, lockstep=True)
+    # 600 s: only a cap (with the lockstep at 10-16x real time 100k datagrams took ~150 s)
+    cfg = FlyConfig(connect="unused", arm=True, log_dir=tmp, duration_s=600.0, lockstep=True)
     bridge = Bridge(cfg, build_controller(g=9.80665), paper_trajectory(), link=link)
     sent: Counter[str] = Counter()
     sent["rejected_before"] = 0  # see below: the telemetry's refusals before the fuzzer began

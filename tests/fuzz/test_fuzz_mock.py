@@ -55,8 +55,9 @@ def test_100k_datagrams_at_a_signing_mock_while_it_flies(tmp_path: Path) -> None
             log_dir=tmp_path,
             # a cap: the flight is stopped (as Ctrl-C stops it) once the fuzzer's last datagram
             # was read, since how fast the fuzzer sends against how fast a lockstep flight
-            # runs depends on the machine, and the fuzz must not outlast the flight
-            duration_s=120.0,
+            # runs depends on the machine, and the fuzz must not outlast the flight (with the
+            # lockstep at 10-16x real time the fuzz took ~150 s of the flight: 120 s was short)
+            duration_s=600.0,
             lockstep=True,
             security=LinkSecurity(signing_key=KEY),
             # the mock, the bridge and the fuzzer share one process (and its GIL) here: on a
@@ -143,8 +144,11 @@ def test_100k_datagrams_at_an_idle_unsigned_mock(tmp_path: Path) -> None:
             while "MPC_THR_HOVER" not in names:
                 assert time.monotonic() < end, "the mock no longer answers"
                 sock.sendto(req, mock.address)
+                # the mock streams to this socket too (a well-formed frame made it a peer): read
+                # until the answer, a quiet 50 ms or half a second, never on and on
+                stop = time.monotonic() + 0.5
                 try:
-                    while True:
+                    while "MPC_THR_HOVER" not in names and time.monotonic() < stop:
                         got = rx.parse_buffer(sock.recv(65535)) or []
                         names += [m.param_id for m in got if m.get_type() == "PARAM_VALUE"]
                 except TimeoutError:
