@@ -137,10 +137,8 @@ class Pilot:
         # its velocity (the supervisor bounds the age), or a moving reference would see a
         # saw-tooth error of v × (sample age).
         age = elapsed_s(now_s, est.t_pos_s)
-        if age > 0.0:
-            pos_now = (pn + vn * age, pe + ve * age, pd + vd * age)
-        else:
-            pos_now = (pn + vn * 0.0, pe + ve * 0.0, pd + vd * 0.0)  # (NaN stays NaN)
+        age = age if age > 0.0 else 0.0  # max(0, age), NaN included
+        pos_now = (pn + vn * age, pe + ve * age, pd + vd * age)
         try:
             cyc = self.law.step(now_s, pos_now, vel, est.q_wxyz, est.rates_frd, imu, airborne)
         except InvalidStateError as exc:
@@ -156,13 +154,7 @@ class Pilot:
         )
         if guard is not None:
             return Decision(guard.action, None, guard.reason, cyc)
-        r0, r1, r2 = cyc.rates_frd
-        return Decision(
-            Action.FLY,
-            AttitudeTarget(TYPE_MASK_RATES, _Q_NONE, (r0, r1, r2), cyc.thrust_norm),
-            "",
-            cyc,
-        )
+        return Decision(Action.FLY, AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm), "", cyc)
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
         if verdict.action is Action.FALLBACK:
