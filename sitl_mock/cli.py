@@ -215,9 +215,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        stats = mock.stats()
-        c = mock.endpoint.link.counters.copy()  # before stop(): the endpoint goes with it
+        # stopped first, then read: the simulation thread holds the lock nearly all the time
+        # when it runs behind (a busy machine, free-running), and a reader waiting on it could
+        # outlast the parent's patience (MockProcess kills after 10 s: no figures at all)
+        endpoint = mock.endpoint
         mock.stop()
+        stats = endpoint.stats()
+        c = endpoint.link.counters.copy()
         print(_clock_line(stats), flush=True)
         if args.signing_key or c["setup_signing"]:
             print(

@@ -8,6 +8,10 @@ mock.stats                             # the clock figures it wrote at exit
 The child binds an ephemeral port and prints it on its first line; the parent reads that line
 with a deadline. Stopping sends SIGINT (the CLI's Ctrl-C: it stops cleanly and writes its clock
 figures), then SIGKILL if it does not exit in time.
+
+The child runs in a session of its own, as a real autopilot is not in its client's process
+group: a Ctrl-C at the terminal reaches the client alone, which then hands the vehicle over
+before it stops the mock.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import sys
 import tempfile
 import time
 import types
+from collections.abc import Callable
 from pathlib import Path
 from typing import Self
 
@@ -38,10 +43,15 @@ class MockProcess:
     START_TIMEOUT_S = 120.0
 
     def __init__(
-        self, args: list[str] | None = None, start_timeout_s: float = START_TIMEOUT_S
+        self,
+        args: list[str] | None = None,
+        start_timeout_s: float = START_TIMEOUT_S,
+        stop: Callable[[], bool] | None = None,
     ) -> None:
         self.args = list(args or [])
         self.start_timeout_s = start_timeout_s
+        #: asked on every pass of the start's wait: True gives up starting (a user's Ctrl-C)
+        self.stop_requested = stop or (lambda: False)
         self.proc: subprocess.Popen[str] | None = None
         self.address: tuple[str, int] = ("", 0)
         self.output = ""
@@ -49,8 +59,9 @@ class MockProcess:
         self._dir = tempfile.TemporaryDirectory(prefix="sitl-mock-")
         self._stats_path = Path(self._dir.name) / "stats.json"
 
-    def start(self) -> None:
-        """Start the child and wait until it listens (raises RuntimeError with its output)."""
+    def start(self) -> bool:
+        """Start the child and wait until it listens (raises RuntimeError with its output);
+        False when a stop request ended the wait (the child is stopped)."""
         cmd = [
             sys.executable,
             "-m",
@@ -69,10 +80,14 @@ class MockProcess:
             stderr=subprocess.STDOUT,
             text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            start_new_session=True,
         )
         assert self.proc.stdout is not None
         deadline = time.monotonic() + self.start_timeout_s
         while time.monotonic() < deadline:
+            if self.stop_requested():
+                self.stop()
+                return False
             ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
             if ready:
                 line = self.proc.stdout.readline()
@@ -80,7 +95,7 @@ class MockProcess:
                 m = _ADDRESS.search(line)
                 if m:
                     self.address = (m.group(1), int(m.group(2)))
-                    return
+                    return True
                 if not line and self.proc.poll() is not None:
                     break
         self.stop()

@@ -1,31 +1,47 @@
 """The offboard bridge: telemetry in, the paper's law, SET_ATTITUDE_TARGET out, safely.
 
-Flow: discover the autopilot from its HEARTBEAT, request the streams, read the hover thrust,
-wait for a position estimate, pre-stream setpoints, enter OFFBOARD (PX4) or GUIDED (ArduPilot),
-arm when asked, start the trajectory clock (anchored at the vehicle), fly until the duration is
-over, then hand the vehicle to the autopilot's land (or hold) mode. The loop is event-driven on
-new attitude samples with a minimum output rate, in the autopilot's clock. The supervisor decides
-each cycle whether the law may run; a stale or invalid state never produces a setpoint.
+Flow: discover the autopilot from its HEARTBEAT (refusing a vehicle another controller flies),
+request the streams, read the hover thrust, wait for a position estimate, pre-stream setpoints,
+enter OFFBOARD (PX4) or GUIDED (ArduPilot), arm when asked, start the trajectory clock (anchored
+at the vehicle), fly until the duration is over, then hand the vehicle to the autopilot's land
+(or hold) mode. The loop is event-driven on new attitude samples with a minimum output rate, in
+the autopilot's clock. The supervisor decides each cycle whether the law may run; a stale or
+invalid state never produces a setpoint.
+
+Who controls the vehicle is :mod:`vt_offboard.authority`'s table: once someone else changes the
+mode, disarms, or streams setpoints, the bridge sends nothing more (:class:`TakenOver`, exit 7).
+Its own hand-over streams a level-attitude setpoint at the loop rate until the autopilot confirms
+the new mode. Stop requests (:mod:`vt_offboard.stop`) are looked at by every wait: before the
+vehicle is ours they end the run having commanded nothing; after, they start the hand-over.
 """
 
 from __future__ import annotations
 
+import collections
+import gc
 import logging
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from vt_offboard.authority import Control, Event, Stream
+from vt_offboard.authority import step as authority_step
 from vt_offboard.control import VectorThrustController
 from vt_offboard.errors import (
     CommandRejected,
     ConfigError,
     FlightAborted,
     FlightRefused,
+    ForcedExit,
     LinkTimeout,
+    StopRequested,
+    TakenOver,
 )
 from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
 from vt_offboard.flightlog import LogDirError
@@ -34,14 +50,27 @@ from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
-from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ
-from vt_offboard.pilot import AttitudeTarget, Pilot
+from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
+from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.recorder import FlightRecorder, FlightReport
+from vt_offboard.stop import StopRequest
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Trajectory
 
 log = logging.getLogger("vt_offboard.bridge")
+
+#: after our OFFBOARD/GUIDED was accepted, HEARTBEATs may still show the mode before it (PX4's
+#: lags by up to 1 s); one that still does after this long (s, local clock) is believed
+ENTRY_GRACE_S = 3.0
+#: after a take-over is seen, how long the bridge listens (sending nothing) for the clock going
+#: back that tells a reboot from a take-over (s, local clock)
+REBOOT_LISTEN_S = 0.2
+#: while the autopilot refuses every hand-over mode, ask again this often (s) and say so
+REFUSED_RETRY_S = 5.0
+#: how long ``--wait-landed`` watches for the disarm after a hand-over to land (s of the
+#: autopilot's time)
+WAIT_LANDED_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -58,9 +87,12 @@ class FlyConfig:
     log_dir: Path | None = None
     hover_thrust: float | None = None
     fix_guid_options: bool = False
+    #: start on a vehicle that is already armed in OFFBOARD/GUIDED (another controller flies it)
+    take_over: bool = False
     system_id: int = 245
     discover_timeout_s: float = 10.0
     position_timeout_s: float = 5.0
+    #: no message of any kind from the autopilot for this long (its time): the link is lost
     heartbeat_timeout_s: float = 3.0
     prestream_s: float = 1.0
     #: The autopilot's clock advances only when we answer its samples (``sitl-mock --lockstep``):
@@ -76,21 +108,87 @@ class FlyConfig:
             raise ConfigError(
                 f"--rate-hz must be in [20, 500] (MAVSDK resends at ≥ 20 Hz), got {self.rate_hz}"
             )
-        if not self.duration_s > 0:
-            raise ConfigError(f"--duration must be > 0 s, got {self.duration_s}")
+        if not 0 < self.duration_s < math.inf:
+            raise ConfigError(f"--duration must be > 0 s and finite, got {self.duration_s}")
         if self.autopilot not in ("auto", "px4", "ardupilot"):
             raise ConfigError(f"--autopilot must be auto, px4 or ardupilot, got {self.autopilot!r}")
         if self.on_exit not in ("land", "hold"):
             raise ConfigError(f"--on-exit must be land or hold, got {self.on_exit!r}")
         if self.hover_thrust is not None and not 0.05 < self.hover_thrust < 0.95:
             raise ConfigError(f"--hover-thrust must be in (0.05, 0.95), got {self.hover_thrust}")
+        for name in ("discover_timeout_s", "position_timeout_s", "heartbeat_timeout_s"):
+            v = getattr(self, name)
+            if not 0 < v <= 3600:
+                raise ConfigError(f"{name} must be in (0, 3600] s, got {v}")
+
+
+class SetpointEcho:
+    """Another controller, seen in the autopilot's report of the setpoint it follows.
+
+    An autopilot that reports ATTITUDE_TARGET with the body rates and thrust it is following
+    echoes our rates commands (float32 on the wire both ways). A report that matches none of
+    the commands we sent in the last second means somebody else's setpoints reached it. The rule
+    is armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches): one that
+    reports something else (its controller's output, a stale attitude setpoint) never trips it.
+    Reports of attitude setpoints (our fallback, the hand-over) are not compared."""
+
+    MIN_MATCHES = 3
+    WINDOW = 5  # the last reports looked at ...
+    MISMATCHES = 3  # ... of which this many matched none of ours: another controller
+    KEEP_S = 1.0
+
+    def __init__(self) -> None:
+        self._sent: collections.deque[tuple[float, tuple[float, float, float], float]] = (
+            collections.deque(maxlen=512)
+        )
+        self._recent: collections.deque[bool] = collections.deque(maxlen=self.WINDOW)
+        self.matches = 0
+        self._last_report_wall = -math.inf
+
+    def sent(self, wall_s: float, cmd: AttitudeTarget) -> None:
+        """A command we sent at local time ``wall_s``."""
+        if cmd.type_mask == AttitudeTarget.rates((0.0, 0.0, 0.0), 0.0).type_mask:
+            self._sent.append((wall_s, cmd.rates_frd, cmd.thrust_norm))
+        else:
+            self._sent.clear()  # an attitude command: the reports that follow are not echoes
+            self._recent.clear()
+
+    @staticmethod
+    def _close(a: float, b: float) -> bool:
+        # float32 on the wire: 2⁻²³ relative; a margin of 8 ulps
+        return abs(a - b) <= 1e-6 * max(1.0, abs(a))
+
+    def report(
+        self, wall_s: float, type_mask: int, rates_frd: tuple[float, float, float], thrust: float
+    ) -> bool:
+        """An ATTITUDE_TARGET received at ``wall_s``; True when another controller shows."""
+        if wall_s <= self._last_report_wall:
+            return False
+        self._last_report_wall = wall_s
+        if not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE or not self._sent:
+            return False
+        close = self._close
+        match = any(
+            close(r[0], rates_frd[0])
+            and close(r[1], rates_frd[1])
+            and close(r[2], rates_frd[2])
+            and close(t, thrust)
+            for w, r, t in self._sent
+            if wall_s - w <= self.KEEP_S
+        )
+        self.matches += match
+        self._recent.append(match)
+        if self.matches < self.MIN_MATCHES:
+            return False
+        return sum(not m for m in self._recent) >= self.MISMATCHES
 
 
 class Bridge:
     """One flight of the law through one autopilot: the session's sequence (discover, streams,
     parameters, checks, pre-stream, mode and arming, the loop, the hand-over) and the sending.
-    Each cycle's decision is the :class:`~vt_offboard.pilot.Pilot`'s; the log and the report's
-    figures are the :class:`~vt_offboard.recorder.FlightRecorder`'s."""
+    Each cycle's decision is the :class:`~vt_offboard.pilot.Pilot`'s; who may command the
+    vehicle is :mod:`vt_offboard.authority`'s; the log and the report's figures are the
+    :class:`~vt_offboard.recorder.FlightRecorder`'s."""
 
     def __init__(
         self,
@@ -99,40 +197,86 @@ class Bridge:
         trajectory: Trajectory,
         meta: dict[str, Any] | None = None,
         link: Link | None = None,
+        stop: StopRequest | None = None,
     ) -> None:
         self.cfg = config
         self.ctrl = controller
         self.traj = trajectory
         self.meta = meta or {}
         self._link = link
+        #: stop requests: the CLI's signal handlers record into it; tests call ``record``
+        self.stop = stop or StopRequest()
         self.report = FlightReport()
         self.session: Session | None = None
         self.law: FlightLaw | None = None
         self.supervisor = Supervisor(config.limits)
         flight_s = config.duration_s + config.flight.takeoff_s + 120.0  # + set-up, landing
         self.recorder = FlightRecorder(config.log_dir, config.rate_hz, flight_s)
+        #: what the bridge is doing, for logs, tests and the status line: idle, setup,
+        #: prestream, flying, handover, landing, done
         self.phase = "idle"
+        self.control = Control.SETUP
+        self._streaming = False  # the pre-stream has begun
         self._next_out_ap = -math.inf
         self._abort: str | None = None
         self._t_fly0: float | None = None
         self._prestream_t0: float | None = None
-        self._handed_over = False
         self.route: RouteSummary | None = None
         self._t_fly_end: float | None = None
         self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
-        self.stop_requested = False
+        self._kind = ""
+        self._echo = SetpointEcho()
+        self._hb_seen: Heartbeat | None = None  # the last HEARTBEAT the authority rules read
+        self._armed_seen = False
+        self._entered_wall = -math.inf
+        self._mode_before_entry: int | None = None
+        self._offboard_confirmed = False
+        self._handover_mode: offboard.HandOverMode | None = None
+        self._t_flight_start_wall = -math.inf
+        self._prev_wall = -math.inf
+        self._prev_sample = -math.inf
+
+    @property
+    def taken_over(self) -> bool:
+        """Someone else has the vehicle (:attr:`Control.TAKEN_OVER`)."""
+        return self.control is Control.TAKEN_OVER
+
+    @property
+    def stop_requested(self) -> bool:
+        """A stop request arrived (signals; tests record one with ``stop.record``)."""
+        return self.stop.requested
 
     # -- public ---------------------------------------------------------------------------------
     def run(self) -> FlightReport:
-        """Fly; raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted on failure."""
+        """Fly. Raises FlightRefused / CommandRejected / LinkTimeout / FlightAborted /
+        TakenOver / ForcedExit; a stop request before the vehicle was ours returns the report
+        (outcome ``stopped``), having commanded nothing."""
         link = self._link or self._open_link()
-        self.session = s = Session(link, lockstep=self.cfg.lockstep, security=self.cfg.security)
+        self.session = s = Session(
+            link, lockstep=self.cfg.lockstep, security=self.cfg.security, stop=self.stop
+        )
         try:
-            self._fly(s)
+            with _collector_paused():
+                self._fly(s)
+        except StopRequested:
+            self._stop_streaming()
+            self.report.outcome = "stopped"
+            self.report.reason = f"{self.stop.reason} before the flight: nothing commanded"
+            log.warning("%s", self.report.reason)
+        except ForcedExit:
+            self._stop_streaming()
+            self.report.outcome = "forced"
+            self.report.reason = (
+                f"{self.stop.reason}, then forced: nothing more sent, the vehicle was left to "
+                "the autopilot's offboard-loss failsafe"
+            )
+            raise
+        except TakenOver:
+            raise
         except BaseException as exc:
-            # Every way out (an exception anywhere, Ctrl-C or a signal during set-up) hands an
-            # armed vehicle to its land (or hold) mode before it propagates.
+            # Every other way out (an error anywhere) hands a vehicle that is ours to its land
+            # (or hold) mode before it propagates; a vehicle that is not ours is left alone.
             self._hand_over_on(exc, s)
             raise
         finally:
@@ -141,26 +285,24 @@ class Bridge:
             self._finish_report()
         return self.report
 
+    def _stop_streaming(self) -> None:
+        self._streaming = False
+        if self.control in (Control.SETUP, Control.OURS, Control.HANDING_OVER):
+            self.control = Control.HANDED_OVER if self.control is Control.SETUP else self.control
+        self.phase = "done"
+
     def _hand_over_on(self, exc: BaseException, s: Session) -> None:
-        """``exc`` ends the flight: unless already handed over (or never armed), land/hold now."""
-        if self._handed_over or s.telem is None or not self.report.autopilot:
+        """``exc`` ends the flight: a vehicle that is ours is handed over now."""
+        self._streaming = False
+        if self.control is not Control.OURS or s.telem is None:
+            self.phase = "done"
             return
-        hb = s.telem.heartbeat
-        if self.phase not in ("flying", "prestream") and not (hb and hb.armed):
-            return
-        if not (hb and hb.armed) and self.phase == "prestream":
-            self.phase = "idle"  # never armed: just stop streaming
-            return
-        interrupted = isinstance(exc, KeyboardInterrupt)
         if not self.report.outcome:
-            self.report.outcome = "interrupted" if interrupted else "error"
-        self.report.reason = self.report.reason or (
-            (str(exc) or "Ctrl-C") if interrupted else f"{type(exc).__name__}: {exc}"
-        )
+            self.report.outcome = "error"
+        self.report.reason = self.report.reason or f"{type(exc).__name__}: {exc}"
         log.error("flight ended by %s: handing the vehicle over", self.report.reason)
-        self.phase = "ending"
         try:
-            self._end(s, self.report.autopilot)
+            self._hand_over(s)
         except Exception as exc2:  # the hand-over itself failed: say so, keep the first error
             log.error("hand-over failed: %s", exc2)
 
@@ -189,14 +331,16 @@ class Bridge:
 
     def _fly(self, s: Session) -> None:
         cfg = self.cfg
+        self.phase = "setup"
         info = s.discover(cfg.discover_timeout_s)
-        kind = info.kind
+        kind = self._kind = info.kind
         self.report.autopilot = kind
         if kind == "other":
             raise FlightRefused(f"autopilot type {info.autopilot} is neither PX4 nor ArduPilot")
         if cfg.autopilot not in ("auto", kind):
             raise FlightRefused(f"--autopilot {cfg.autopilot} but the HEARTBEAT says {kind}")
         log.info("autopilot: %s (system %d, component %d)", kind, info.system_id, info.component_id)
+        self._refuse_if_flown_by_another(s)
         s.on_pass = self._on_pass
         for msg_id, hz in (
             (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, cfg.rate_hz),
@@ -204,6 +348,8 @@ class Bridge:
             (mavlink.MAVLINK_MSG_ID_ODOMETRY, cfg.rate_hz),
             (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
             (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
+            # the setpoint the autopilot follows: another controller's shows there
+            (mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, 10.0),
         ):
             s.set_interval(msg_id, hz)
         hover = cfg.hover_thrust
@@ -220,8 +366,10 @@ class Bridge:
         self.law = FlightLaw(self.ctrl, self.traj, fc)
         self.pilot = Pilot(self.law, self.supervisor, kind)
         self._wait_position(s)
-        assert s.telem is not None
-        hb = s.telem.heartbeat
+        telem = s.telem
+        if telem is None:
+            raise LinkTimeout("no telemetry from the autopilot")
+        hb = telem.heartbeat
         if not cfg.arm and not (hb and hb.armed):
             raise FlightRefused(
                 "the vehicle is not armed: arm it from the ground station or pass --arm"
@@ -233,15 +381,50 @@ class Bridge:
         self._open_log(kind)
         self._prestream(s)
         self._slow_redundant_streams(s)
+        self._enter(s, kind)
+        self._start_flight(s)
+        self._loop(s)
+
+    def _refuse_if_flown_by_another(self, s: Session) -> None:
+        """One controller at a time: a vehicle already armed in OFFBOARD/GUIDED is being flown
+        by another controller. Refused (exit 5) unless ``--take-over`` says to take it."""
+        hb = s.telem.heartbeat if s.telem else None
+        if hb is None or not (hb.armed and offboard.is_offboard(self._kind, hb.custom_mode)):
+            return
+        mode = offboard.mode_name(self._kind, hb.custom_mode)
+        if not self.cfg.take_over:
+            raise FlightRefused(
+                f"the vehicle is already armed in {mode}: another controller is flying it. "
+                "Stop that one first, or pass --take-over to take the vehicle from it"
+            )
+        log.warning("the vehicle is armed in %s under another controller: taking it over", mode)
+
+    def _enter(self, s: Session, kind: str) -> None:
+        """OFFBOARD/GUIDED, then arming when asked. Not interruptible: a stop request that
+        arrives meanwhile is acted on once the vehicle's state is known (armed: the hand-over;
+        not armed: nothing more is commanded)."""
+        telem = s.telem
+        assert telem is not None  # discover() made it
+        s.check_stop()
+        if self.control is Control.TAKEN_OVER:  # another controller showed during the set-up
+            raise TakenOver(self.report.reason)
+        s.interruptible = False
+        hb = telem.heartbeat
+        self._mode_before_entry = hb.custom_mode if hb else None
         try:
             offboard.set_offboard_mode(s, kind)
-            if cfg.arm and not (s.telem.heartbeat and s.telem.heartbeat.armed):
+            hb = telem.heartbeat
+            armed = bool(hb and hb.armed)
+            if self.stop.requested and not armed:
+                raise StopRequested(self.stop.reason)
+            if self.cfg.arm and not armed:
                 offboard.arm(s)
         except (CommandRejected, LinkTimeout):
-            self.phase = "idle"  # nothing is sent after a refusal
+            self._streaming = False  # nothing is sent after a refusal
+            self.phase = "done"
             raise
-        self._start_flight(s)
-        self._loop(s, kind)
+        self._entered_wall = time.monotonic()
+        self._apply(Event.ENTERED)
 
     def _check_route(self, s: Session) -> None:
         """The whole route, anchored where the vehicle is now, against the limits and the law's
@@ -275,6 +458,7 @@ class Bridge:
         the first sample answered (a wall-clock bound guards a clock that stands still)."""
         assert s.telem is not None
         self.phase = "prestream"
+        self._streaming = True
         self._prestream_t0 = None
         wall_end = time.monotonic() + 5.0 + 2.0 * self.cfg.prestream_s
         while time.monotonic() < wall_end:
@@ -353,115 +537,274 @@ class Bridge:
         """Length of the transfer before the route (s)."""
         return self.law.cfg.takeoff_s if self.law else 0.0
 
+    # -- authority --------------------------------------------------------------------------------
+    def _apply(self, event: Event, detail: str = "") -> None:
+        """Move the authority state by its table; a take-over is logged and reported once."""
+        rule = authority_step(self.control, event)
+        before, self.control = self.control, rule.next
+        if rule.next is before:
+            if rule.note and event is Event.WE_END:
+                log.warning("%s", rule.note)
+            return
+        log.info("authority: %s -> %s (%s)", before.value, rule.next.value, event.value)
+        if rule.next is Control.TAKEN_OVER:
+            self._streaming = False
+            self._note_take_over(f"{rule.note}: {detail}" if detail else rule.note)
+
+    def _note_take_over(self, why: str) -> None:
+        s = self.session
+        assert s is not None
+        self.report.outcome = "taken_over"
+        self.report.reason = why
+        recent = time.monotonic() - 5.0
+        self.report.taken_over = {
+            "why": why,
+            "mode": self._mode_now(),
+            "armed": bool(s.telem and s.telem.heartbeat and s.telem.heartbeat.armed),
+            "texts": [text for wall, _, text in s.texts if wall >= recent],
+            "acks": [
+                {"command": a.command, "result": a.result, "target_system": a.target_system}
+                for a in s.all_acks
+                if a.wall_s >= recent
+            ],
+            "other_setpoints": s.other_setpoint[1:] if s.other_setpoint else None,
+        }
+        log.error("taken over: %s; sending nothing more", why)
+
+    def _mode_now(self) -> str:
+        s = self.session
+        hb = s.telem.heartbeat if s and s.telem else None
+        return offboard.mode_name(self._kind, hb.custom_mode) if hb else "unknown"
+
+    def _watch_authority(self, wall: float) -> None:
+        """Every pass: the newest HEARTBEAT and the setpoints of others, read into events."""
+        s = self.session
+        if (
+            s is None
+            or s.telem is None
+            or self.control
+            in (
+                Control.HANDED_OVER,
+                Control.TAKEN_OVER,
+            )
+        ):
+            return
+        if s.other_setpoint is not None and s.other_setpoint[0] >= self._t_flight_start_wall:
+            _, sysid, kind = s.other_setpoint
+            self._apply(Event.OTHER_CONTROLLER, f"system {sysid} sends {kind}")
+            return
+        at = s.attitude_target
+        if at is not None and self.control is Control.OURS and self._echo.report(*at):
+            self._apply(
+                Event.OTHER_CONTROLLER,
+                "the autopilot follows setpoints that are not ours (ATTITUDE_TARGET)",
+            )
+            return
+        hb = s.telem.heartbeat
+        if hb is None or hb is self._hb_seen:
+            return
+        self._hb_seen = hb
+        if self.control is Control.SETUP:
+            return
+        if hb.armed:
+            self._armed_seen = True
+        elif self._armed_seen:
+            self._apply(Event.DISARMED, f"mode {self._mode_now()}")
+            return
+        kind = self._kind
+        if offboard.is_offboard(kind, hb.custom_mode):
+            self._offboard_confirmed = True
+            return
+        target = self._handover_mode
+        if target is not None and offboard.in_mode(kind, hb.custom_mode, target):
+            self._apply(Event.HANDOVER_CONFIRMED)
+            return
+        if (
+            not self._offboard_confirmed
+            and hb.custom_mode == self._mode_before_entry
+            and wall - self._entered_wall < ENTRY_GRACE_S
+        ):
+            return  # a HEARTBEAT sent before our mode change took: the mode is old, not new
+        self._apply(Event.OTHER_MODE, f"mode {self._mode_now()}")
+
     # -- the loop -------------------------------------------------------------------------------
-    def _loop(self, s: Session, kind: str) -> None:
+    def _loop(self, s: Session) -> None:
         assert s.telem is not None
         assert self._t_fly0 is not None
+        self._t_flight_start_wall = time.monotonic()
         reboots = s.telem.reboots
-        left_at: float | None = None
-        prev_wall = time.monotonic()
-        prev_sample = s.telem.est.t_att_s
-        try:
-            while True:
-                s.spin(self._wait_s())
-                wall = time.monotonic()
-                now = s.telem.clock.now(wall)
-                # A loop that stalls longer than the stale limit (in the autopilot's time) has
-                # let the vehicle fly on an old setpoint: land. A stall shows twice: as wall
-                # time between passes (scaled by the clock model's speed estimate) and as the
-                # autopilot's own time the samples queued meanwhile span; the smaller is taken,
-                # so that neither a wrong speed estimate nor an autopilot that paused (its
-                # silence is the stale rule's) is taken for a stall. In lockstep it waits.
-                t_sample = s.telem.est.t_att_s
-                queued = t_sample - prev_sample if math.isfinite(prev_sample) else 0.0
-                stall = min((wall - prev_wall) * s.telem.clock.rate, max(queued, 0.0))
-                prev_wall, prev_sample = wall, t_sample
-                if not self.cfg.lockstep and stall > self.cfg.limits.stale_s:
-                    self._abort = (
-                        f"the control loop stalled for {stall:.2f} s of the autopilot's time "
-                        f"(> --stale-s {self.cfg.limits.stale_s:g} s)"
-                    )
-                    self.report.outcome = "aborted"
-                    break
-                if s.telem.reboots != reboots:
-                    self._abort = "the autopilot rebooted (its clock went back)"
-                    self.report.outcome = "link"
-                    break
-                hb = s.telem.heartbeat
-                if hb is None or s.telem.heartbeat_age_s(wall) > self.cfg.heartbeat_timeout_s:
-                    self._abort = f"no HEARTBEAT for {self.cfg.heartbeat_timeout_s:g} s: link lost"
-                    self.report.outcome = "link"
-                    break
-                if (
-                    offboard.is_offboard(kind, hb.custom_mode)
-                    or elapsed_s(now, self._t_fly0) <= 1.0
-                ):
-                    left_at = None
-                elif left_at is None:
-                    left_at = wall
-                elif (
-                    wall - left_at > 0.1
-                ):  # a reboot shows first as a new mode: let its clock speak
-                    mode = offboard.mode_name(kind, hb.custom_mode)
-                    self._abort = f"the autopilot left offboard control (mode {mode})"
-                    self.report.outcome = "aborted"
-                    break
-                if self._abort:
-                    break
-                if self.stop_requested:
-                    self.report.outcome, self.report.reason = "interrupted", "stopped by the user"
-                    break
-                # elapsed_s: the same verdict at the same sample wherever the clock started; 1 µs
-                # of slack for a duration + take-off sum that lands a hair above a whole step
-                if elapsed_s(now, self._t_fly0) >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
-                    self.report.outcome, self.report.reason = (
-                        "completed",
-                        f"flew {self.cfg.duration_s:g} s",
-                    )
-                    break
-        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP through the CLI
-            self.report.outcome, self.report.reason = "interrupted", str(exc) or "Ctrl-C"
-        self.phase = "ending"
+        self._prev_wall = time.monotonic()
+        self._prev_sample = s.telem.est.t_att_s
+        end_reason: str | None = None
+        while self.control is Control.OURS:
+            s.spin(self._wait_s())  # ForcedExit propagates: nothing more is sent
+            if self.control is not Control.OURS:
+                break  # taken over during the pass: nothing more is sent
+            wall = time.monotonic()
+            now = s.telem.clock.now(wall)
+            self._note_stall(s, wall)
+            if s.telem.reboots != reboots:
+                self._abort = "the autopilot rebooted (its clock went back)"
+                self.report.outcome = "link"
+                break
+            age = s.telem.link_age_s(wall)
+            if age > self.cfg.heartbeat_timeout_s:
+                self._abort = (
+                    f"nothing from the autopilot for {self.cfg.heartbeat_timeout_s:g} s: link lost"
+                )
+                self.report.outcome = "link"
+                break
+            if self._abort:
+                self.report.outcome = "aborted"
+                end_reason = self._abort
+                break
+            if self.stop.requested:
+                self.report.outcome, end_reason = "interrupted", self.stop.reason
+                break
+            # elapsed_s: the same verdict at the same sample wherever the clock started; 1 µs
+            # of slack for a duration + take-off sum that lands a hair above a whole step
+            if elapsed_s(now, self._t_fly0) >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
+                self.report.outcome = "completed"
+                end_reason = f"flew {self.cfg.duration_s:g} s"
+                break
         self._t_fly_end = s.telem.clock.now(time.monotonic())
-        self._end(s, kind)
+        if self.control is Control.TAKEN_OVER:
+            # A rebooted autopilot shows first as a disarmed vehicle in its boot mode, before
+            # its clock is seen to go back (REBOOT_CONFIRM_S): listen a moment longer, sending
+            # nothing, to tell the two apart.
+            end = time.monotonic() + REBOOT_LISTEN_S
+            while time.monotonic() < end and s.telem.reboots == reboots:
+                s.spin(0.01)
+            if s.telem.reboots == reboots:
+                raise TakenOver(self.report.reason)
+            self.report.outcome = "link"
+            self._abort = "the autopilot rebooted (its clock went back)"
+        if self.report.outcome == "link":
+            # nothing to hand over through a dead link: silence lets the autopilot's own
+            # offboard-loss failsafe act (its timeouts are the ones it was configured with)
+            self._streaming = False
+            self.control = Control.HANDED_OVER
+            self.phase = "done"
+            self.report.reason = self._abort or ""
+            raise LinkTimeout(self.report.reason)
+        self.report.reason = end_reason or ""
+        self._hand_over(s)
+        if self.taken_over:
+            raise TakenOver(self.report.reason)
         if self._abort:
-            self.report.reason = self._abort
-            if self.report.outcome == "link":
-                raise LinkTimeout(self._abort)
             raise FlightAborted(self._abort)
 
-    def _end(self, s: Session, kind: str) -> None:
-        """Hand the vehicle to the autopilot: land (default) or hold."""
-        self._handed_over = True
-        if self.report.outcome == "link":
-            self.phase = "idle"
+    def _note_stall(self, s: Session, wall: float) -> None:
+        """A pass that came late: counted and reported, not a reason to end the flight (the
+        stale rule guards what the late pass computes from). A stall shows twice: as wall time
+        between passes (scaled by the clock model's speed estimate) and as the autopilot's own
+        time the samples queued meanwhile span; the smaller is taken, so that neither a wrong
+        speed estimate nor an autopilot that paused is taken for a stall."""
+        assert s.telem is not None
+        t_sample = s.telem.est.t_att_s
+        queued = t_sample - self._prev_sample if math.isfinite(self._prev_sample) else 0.0
+        stall = min((wall - self._prev_wall) * s.telem.clock.rate, max(queued, 0.0))
+        self._prev_wall, self._prev_sample = wall, t_sample
+        if not self.cfg.lockstep and stall > self.cfg.limits.stale_s:
+            self.report.loop_stalls += 1
+            self.report.max_stall_s = max(self.report.max_stall_s, stall)
+            log.warning("the control loop stalled for %.2f s of the autopilot's time", stall)
+
+    def _hand_over(self, s: Session) -> None:
+        """Hand the vehicle to the autopilot (land, or hold with ``--on-exit hold``): the safe
+        setpoint streams at the loop rate from now until the autopilot confirms the mode (an
+        accepted ACK or a HEARTBEAT in it); each mode is asked for on a short deadline, the
+        other one where it is refused; while everything is refused the safe setpoint keeps
+        streaming (never a disarm in the air) and the bridge says so."""
+        self._apply(Event.WE_END)
+        if self.control is not Control.HANDING_OVER:
             return
-        try:
-            if self.cfg.on_exit == "hold" and not self._abort:
-                offboard.hold(s, kind)
-            else:
-                offboard.land(s, kind)
-        except (CommandRejected, LinkTimeout) as exc:
-            log.error("could not hand the vehicle over: %s", exc)
-            assert s.telem is not None
-            hb = s.telem.heartbeat
-            age = s.telem.heartbeat_age_s(time.monotonic())
-            if isinstance(exc, LinkTimeout) and age > 1.0:
-                self.report.outcome = "link"
-                self._abort = (
-                    f"{self._abort or self.report.reason}; no HEARTBEAT for {age:.1f} s: link lost"
-                )
-            else:
-                self.report.reason += f"; handover failed: {exc}"
-        self.phase = "idle"
-        if self.cfg.wait_landed and (self.cfg.on_exit == "land" or self._abort):
-            assert s.telem is not None
-            end = time.monotonic() + 60.0 / max(s.telem.clock.rate, 1e-3)
-            while time.monotonic() < end:
-                s.spin(0.02)
-                hb = s.telem.heartbeat
-                if hb and not hb.armed:
+        self.phase = "handover"
+        self._streaming = True
+        self._next_out_ap = -math.inf  # the first safe setpoint goes out on the next pass
+        s.interruptible = False
+        preferred: offboard.HandOverMode = (
+            "hold" if self.cfg.on_exit == "hold" and not self._abort else "land"
+        )
+        refusals: list[str] = []
+        t_start = time.monotonic()
+        while self.control is Control.HANDING_OVER:
+            for mode in offboard.hand_over_order(preferred):
+                self._handover_mode = mode
+                answered = False
+                try:
+                    offboard.request_mode(
+                        s,
+                        self._kind,
+                        mode,
+                        done=lambda: self.control is not Control.HANDING_OVER
+                        or self._link_lost(),
+                    )
+                    answered = True
+                except (CommandRejected, LinkTimeout) as exc:
+                    refusals.append(str(exc))
+                    log.error("hand-over to %s: %s", mode, exc)
+                if self._link_lost():
+                    self._lost_during_hand_over(s)
+                if answered and self.control is Control.HANDING_OVER:
+                    self._apply(Event.HANDOVER_CONFIRMED)  # the accepted ACK
+                if self.control is not Control.HANDING_OVER:
                     break
+            else:
+                self.report.handover_refusals = refusals[-4:]
+                log.error(
+                    "the autopilot refuses every hand-over (%s): streaming a level hover; "
+                    "take the vehicle with the RC or the ground station (three Ctrl-C leave it "
+                    "to the autopilot's failsafe)",
+                    "; ".join(refusals[-2:]),
+                )
+                end = time.monotonic() + REFUSED_RETRY_S
+                while self.control is Control.HANDING_OVER and time.monotonic() < end:
+                    s.spin(self._wait_s())
+                    if self._link_lost():
+                        self._lost_during_hand_over(s)
+        self.report.handover_s = time.monotonic() - t_start
+        self._streaming = False
+        if self.control is Control.HANDED_OVER:
+            log.info("handed over: %s (%.2f s)", self._mode_now(), self.report.handover_s)
+            self._wait_landed(s)
+        self.phase = "done"
+
+    def _link_lost(self) -> bool:
+        """Nothing from the autopilot for ``heartbeat_timeout_s`` (its time): the link is lost."""
+        s = self.session
+        if s is None or s.telem is None:
+            return False
+        return s.telem.link_age_s(time.monotonic()) > self.cfg.heartbeat_timeout_s
+
+    def _lost_during_hand_over(self, s: Session) -> None:
+        """The link died while handing over: nothing can be confirmed through it; silence lets
+        the autopilot's own offboard-loss failsafe act. Raises LinkTimeout."""
+        assert s.telem is not None
+        age = s.telem.link_age_s(time.monotonic())
+        self.report.outcome = "link"
+        self._abort = (
+            f"{self._abort or self.report.reason}; nothing from the autopilot for {age:.1f} s "
+            "during the hand-over: link lost"
+        )
+        self._streaming = False
+        self.control = Control.HANDED_OVER
+        self.phase = "done"
+        self.report.reason = self._abort
+        raise LinkTimeout(self._abort)
+
+    def _wait_landed(self, s: Session) -> None:
+        """``--wait-landed``: watch (sending nothing) until the autopilot disarms."""
+        if not (self.cfg.wait_landed and (self._handover_mode == "land")):
+            return
+        assert s.telem is not None
+        self.phase = "landing"
+        end = time.monotonic() + WAIT_LANDED_S / max(s.telem.clock.rate, 1e-3)
+        while time.monotonic() < end:
+            s.spin(0.02)
+            hb = s.telem.heartbeat
+            if hb and not hb.armed:
+                break
 
     def _wait_s(self) -> float:
         """How long the loop may sleep in ``select``: until the next minimum-rate setpoint is due
@@ -476,7 +819,11 @@ class Bridge:
     # -- every pass of the receive loop -----------------------------------------------------------
     def _on_pass(self, new_att: bool, recv_wall: float, wall: float) -> None:
         s = self.session
-        if s is None or s.telem is None or self.phase in ("idle", "ending"):
+        if s is None or s.telem is None:
+            return
+        self._watch_authority(wall)
+        stream = self.control.stream
+        if stream is Stream.NOTHING or not self._streaming:
             return
         # A cycle on a new sample is computed for the sample's instant (the reference, the
         # position brought forward and the stale check all at its time); a cycle on the timer,
@@ -487,28 +834,48 @@ class Bridge:
         # after a sample-driven cycle the timer waits a little longer than one period, so that
         # telemetry at about the minimum rate does not get an extra timer cycle between samples
         self._next_out_ap = now + (1.2 if new_att else 1.0) / self.cfg.rate_hz
-        if self.phase == "prestream":
+        if stream is Stream.PRESTREAM:
             if self._prestream_t0 is None:
                 self._prestream_t0 = s.telem.est.t_att_s
-            self._send_idle()
-            return
-        self._cycle(now, recv_wall if new_att else wall)
+            self._send_prestream()
+        elif stream is Stream.SAFE:
+            self._send_safe(now, recv_wall if new_att else wall)
+        else:
+            self._cycle(now, recv_wall if new_att else wall)
 
-    def _send_idle(self) -> None:
+    def _send_prestream(self) -> None:
         """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
         s = self.session
         assert s is not None
         assert s.telem is not None
         assert self.pilot is not None
-        on_ground = s.landed_state in (0, mavlink.MAV_LANDED_STATE_ON_GROUND)
         hb = s.telem.heartbeat
-        self._send(self.pilot.prestream(s.telem.est, on_ground, bool(hb and hb.armed)))
+        self._send(self.pilot.prestream(s.telem.est, s.landed_state, bool(hb and hb.armed)))
 
-    def _send(self, cmd: AttitudeTarget) -> None:
+    def _send_safe(self, now: float, recv_wall: float) -> None:
+        """The hand-over's setpoint: level attitude at the hover thrust (:meth:`Pilot.off`)."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.pilot is not None
+        e = s.telem.est
+        cmd = self.pilot.off(e)
+        self._send(cmd)
+        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        d = Decision(Action.HANDOVER, cmd, "hand-over")
+        self.recorder.record(now, time.monotonic(), recv_wall, e, d, s.telem.heartbeat, t_traj)
+
+    def _send(self, cmd: AttitudeTarget) -> bool:
+        """SET_ATTITUDE_TARGET, unless a field is not finite (then nothing, counted: the last
+        check before the wire; :meth:`Pilot.decide` has already made such a cycle a fallback)."""
         s = self.session
         assert s is not None
         assert s.info is not None
         assert s.telem is not None
+        if not cmd.is_finite():
+            s.link.counters["tx_refused_non_finite"] += 1
+            log.error("a setpoint with a non-finite field was not sent: %s", cmd)
+            return False
         # stamped with the attitude sample it answers: a lockstep autopilot waits for exactly it
         t_att = s.telem.est.t_att_s
         t_ms = round(t_att * 1000) & 0xFFFFFFFF if math.isfinite(t_att) else 0
@@ -523,6 +890,8 @@ class Bridge:
                 cmd.thrust_norm,
             )
         )
+        self._echo.sent(time.monotonic(), cmd)
+        return True
 
     def _cycle(self, now: float, recv_wall: float) -> None:
         """One decision (:meth:`Pilot.decide`), sent and recorded; a LAND ends the flight."""
@@ -534,10 +903,11 @@ class Bridge:
         d = self.pilot.decide(e, now, s.landed_state)
         if d.command is not None:
             self._send(d.command)
-        if d.action is Action.LAND:
+        if d.action is Action.LAND and self._abort is None:
             log.error("abort: %s", d.reason)
             self._abort = d.reason
-            self.phase = "ending"
+            # the hand-over starts on this pass: its safe setpoint is the next thing sent
+            self._next_out_ap = -math.inf
         sent = time.monotonic()
         t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
         self.recorder.record(now, sent, recv_wall, e, d, s.telem.heartbeat, t_traj)
@@ -554,4 +924,24 @@ class Bridge:
             r.flight_time_s = float(self._t_fly_end - self._t_fly0)
         if self.law is not None:
             r.hover_thrust = self.law.hover
+        r.authority = self.control.value
         self.recorder.finish(r, s.link.tlog_stats() if s is not None else {})
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """No garbage-collector pauses while flying: a full collection of a process holding numpy,
+    scipy and pymavlink takes tens of milliseconds, and it comes at whatever pass allocates.
+    Everything alive before the flight is frozen out of the collector's view (``gc.freeze``) and
+    the automatic collector is off; the loop's own garbage is freed by reference counting (its
+    per-cycle objects hold no cycles). Restored afterwards."""
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()

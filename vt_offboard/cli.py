@@ -4,28 +4,34 @@ Commands: ``simulate`` (system (1) in-process), ``fly`` (the bridge, against any
 autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``.
 
 Exit codes:
-  0  success (a flight that completed, or was stopped with Ctrl-C and handed to the land mode)
+  0  success: a flight that completed; or stopped (Ctrl-C, SIGTERM, SIGHUP): before arming with
+     nothing commanded, armed after the hand-over to the land (or hold) mode
   1  unexpected error
   2  bad usage or configuration (argparse's and ConfigError)
   3  the state left the admissible set during a simulation
   4  link: no autopilot HEARTBEAT, a command unanswered, the link lost or the autopilot rebooted
-  5  refused: mode change or arming refused, not armed, no position estimate, GUID_OPTIONS
+  5  refused: mode change or arming refused, not armed, no position estimate, GUID_OPTIONS,
+     the vehicle already armed in OFFBOARD/GUIDED under another controller
   6  aborted by the safety supervisor (tilt cone, geofence, stale telemetry); land commanded
+  7  taken over: the vehicle left OFFBOARD/GUIDED not by our command (RC, ground station, the
+     autopilot's failsafe), was disarmed, or another controller's setpoints reached it; nothing
+     was sent or commanded after it was seen
+  8  forced exit: three stop requests within 2 s; nothing more was sent, the vehicle was left to
+     the autopilot's offboard-loss failsafe (PX4: COM_OF_LOSS_T then COM_OBL_RC_ACT; ArduPilot:
+     GUID_TIMEOUT then level and hold altitude)
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import dataclasses
 import json
 import logging
 import math
-import signal
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -49,15 +55,18 @@ from vt_offboard.errors import (
     ConfigError,
     FlightAborted,
     FlightRefused,
+    ForcedExit,
     InvalidStateError,
     LinkError,
     LinkTimeout,
+    TakenOver,
     UnknownLogFormat,
 )
 from vt_offboard.simulate import InitialState, SimResult, simulate
+from vt_offboard.stop import EXIT_FORCED, StopRequest, handling_stop_signals
 
 EXIT_OK, EXIT_ERROR, EXIT_CONFIG, EXIT_INADMISSIBLE = 0, 1, 2, 3
-EXIT_LINK, EXIT_REFUSED, EXIT_ABORTED = 4, 5, 6
+EXIT_LINK, EXIT_REFUSED, EXIT_ABORTED, EXIT_TAKEN_OVER = 4, 5, 6, 7
 
 RUN_COLUMNS = [
     "t",
@@ -108,8 +117,12 @@ def _parser() -> argparse.ArgumentParser:
         help="fly the law through a MAVLink autopilot (PX4 OFFBOARD / ArduPilot GUIDED)",
         description="Connect to an autopilot, stream SET_ATTITUDE_TARGET (normalised thrust + FRD "
         "body rates, type_mask 128) computed by the paper's law from its telemetry, and hand the "
-        "vehicle back to its land or hold mode at the end. Ctrl-C lands and exits 0. "
-        "Exit codes: 0 ok, 2 configuration, 4 link, 5 refused, 6 aborted by the supervisor.",
+        "vehicle back to its land or hold mode at the end. Ctrl-C (or SIGTERM, SIGHUP) before "
+        "arming stops having commanded nothing; armed, it hands over (land or hold) and exits "
+        "0; three within 2 s force the exit, leaving the vehicle to the autopilot's failsafe. "
+        "A mode change or disarm by anyone else ends the run at once, commanding nothing. "
+        "Exit codes: 0 ok, 1 unexpected error, 2 configuration, 4 link, 5 refused, 6 aborted "
+        "by the supervisor, 7 taken over by the pilot or another controller, 8 forced exit.",
     )
     add_options(fly, FlyCommand)
     _add_config_option(fly)
@@ -312,16 +325,30 @@ def _print_link_security(rep: Any) -> None:
 
 
 def _print_report(rep: Any) -> None:
-    print(f"flight {rep.outcome or 'ended'}: {rep.reason}")
+    print(f"flight {(rep.outcome or 'ended').replace('_', ' ')}: {rep.reason}")
+    if not rep.cycles:
+        return
     print(
         f"  cycles {rep.cycles} ({rep.output_rate_hz:.0f} Hz), "
         f"fallback cycles {rep.fallback_cycles}, "
         f"latency p50 {rep.latency_p50_ms:.2f} ms / p99 {rep.latency_p99_ms:.2f} ms"
     )
-    print(
-        f"  tracking error RMS on the route {rep.rms_error_m * 100:.2f} cm "
-        f"(last 5 s: {rep.rms_error_last_5s_m * 100:.2f} cm), hover thrust {rep.hover_thrust:.4f}"
-    )
+    if math.isfinite(rep.rms_error_m):
+        print(
+            f"  tracking error RMS on the route {rep.rms_error_m * 100:.2f} cm "
+            f"(last 5 s: {rep.rms_error_last_5s_m * 100:.2f} cm), "
+            f"hover thrust {rep.hover_thrust:.4f}"
+        )
+    else:
+        print(
+            f"  the route was not reached (stopped in the take-off); hover thrust "
+            f"{rep.hover_thrust:.4f}"
+        )
+    if rep.loop_stalls:
+        print(
+            f"  warning: the loop came late {rep.loop_stalls} times (longest "
+            f"{rep.max_stall_s:.2f} s of the autopilot's time)"
+        )
     _print_link_security(rep)
     if rep.log_path:
         print(f"  log: {rep.log_path}  tlog: {rep.tlog_path}")
@@ -329,7 +356,9 @@ def _print_report(rep: Any) -> None:
         print(f"  warning: {problem}")
 
 
-def _run_bridge(cmd: FlyCommand | DemoCommand, connect: str | None = None) -> Any:
+def _run_bridge(
+    cmd: FlyCommand | DemoCommand, stop: StopRequest, connect: str | None = None
+) -> Any:
     from vt_offboard.bridge import Bridge  # noqa: PLC0415
 
     cfg = cmd.fly_config(connect) if isinstance(cmd, FlyCommand) else cmd.fly_config(connect or "")
@@ -337,39 +366,12 @@ def _run_bridge(cmd: FlyCommand | DemoCommand, connect: str | None = None) -> An
     tsettings = cmd.trajectory.trajectory_kwargs()
     ctrl = controller_from_kwargs(law)
     traj = cmd.trajectory.build()
-    bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings})
-    with _signals_end_the_flight(bridge):
+    bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop)
+    try:
         return bridge.run()
-
-
-class Stopped(KeyboardInterrupt):
-    """SIGTERM or SIGHUP: ends a flight as Ctrl-C does (land or hold first, then exit 0)."""
-
-
-@contextlib.contextmanager
-def _signals_end_the_flight(bridge: Any) -> Iterator[None]:
-    """SIGTERM and SIGHUP end the flight the way Ctrl-C does: the bridge hands the vehicle over
-    (land or hold, acknowledged or timed out) before the process exits. Once the hand-over has
-    begun, further signals are noted and ignored so that they cannot cut it short."""
-
-    def handler(signum: int, _frame: object) -> None:
-        name = signal.Signals(signum).name
-        if bridge.phase in ("ending",) or getattr(bridge, "_handed_over", False):
-            logging.getLogger("vt_offboard").warning("%s during the hand-over: ignored", name)
-            return
-        raise Stopped(name)
-
-    old = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    try:
-        for sig in old:
-            signal.signal(sig, handler)
-    except ValueError:  # not the main thread (tests drive main() from threads): no handlers
-        old = {}
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
+    except (TakenOver, ForcedExit):
+        _print_report(bridge.report)  # what was flown, then the one line of the exit
+        raise
 
 
 def _apply_realtime(realtime: bool) -> None:
@@ -384,15 +386,15 @@ def _apply_realtime(realtime: bool) -> None:
         logging.getLogger("vt_offboard").warning("--realtime not permitted here (%s)", what)
 
 
-def _cmd_fly(args: argparse.Namespace) -> int:
+def _cmd_fly(args: argparse.Namespace, stop: StopRequest) -> int:
     cmd = _settings(args, FlyCommand)
     _apply_realtime(cmd.flight.realtime)
-    rep = _run_bridge(cmd)
+    rep = _run_bridge(cmd, stop)
     _print_report(rep)
     return EXIT_OK
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
+def _cmd_demo(args: argparse.Namespace, stop: StopRequest) -> int:
     from sitl_mock.process import MockProcess  # noqa: PLC0415
 
     cmd = _settings(args, DemoCommand)
@@ -419,17 +421,23 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         f"demo: sitl_mock ({flight.autopilot}, {mock_s.mock_vehicle} vehicle, {clock}) in its own "
         f"process; flying '{(cmd.trajectory.trajectory or ('paper',))[0]}' over UDP ..."
     )
-    mock = MockProcess(mock_args)
+    mock = MockProcess(mock_args, stop=lambda: stop.requested)
     try:
-        mock.start()
+        started = mock.start()
     except RuntimeError as exc:
         raise LinkError(str(exc)) from exc
+    if not started:
+        mock.stop()
+        print(f"demo: {stop.reason} while the mock started: nothing flown")
+        return EXIT_OK
     try:
         host, port = mock.address
-        rep = _run_bridge(cmd, connect=f"udpout:{host}:{port}")
+        rep = _run_bridge(cmd, stop, connect=f"udpout:{host}:{port}")
     finally:
         mock.stop()
     _print_report(rep)
+    if not rep.log_path or not rep.cycles:
+        return EXIT_OK
     st = mock.stats
     if st:
         if flight.lockstep:  # its pace is the round trip's, not --speedup's
@@ -460,8 +468,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return run_replay(_settings(args, ReplayCommand))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``vt-offboard`` console script."""
+def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> int:
+    """Entry point (the console script is :func:`vt_offboard.entry.main`, which installs the
+    stop handlers first). ``stop``: the stop requests to honour; None: this call installs its
+    own handlers for SIGINT, SIGTERM and SIGHUP (main thread only) for its duration."""
+    if stop is None:
+        own = StopRequest()
+        with handling_stop_signals(own):
+            return main(argv, own)
     args = _parser().parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
@@ -471,18 +485,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "simulate":
             return _cmd_simulate(args)
         if args.command == "fly":
-            return _cmd_fly(args)
+            return _cmd_fly(args, stop)
         if args.command == "demo":
-            return _cmd_demo(args)
+            return _cmd_demo(args, stop)
         if args.command == "replay":
             return _cmd_replay(args)
         if args.command == "campaign":  # issue 12
             from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415
 
             return campaign_cli.run(args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # only from code that is not ours to stop (simulate, replay)
         print("vt-offboard: interrupted", file=sys.stderr)
         return EXIT_OK
+    except TakenOver as exc:
+        print(f"vt-offboard: taken over: {exc}; nothing was commanded after", file=sys.stderr)
+        return EXIT_TAKEN_OVER
+    except ForcedExit as exc:
+        print(
+            f"vt-offboard: forced exit ({exc}): nothing more sent; the autopilot's "
+            "offboard-loss failsafe has the vehicle",
+            file=sys.stderr,
+        )
+        return EXIT_FORCED
     except (FlightRefused, CommandRejected) as exc:
         print(f"vt-offboard: refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED

@@ -586,6 +586,12 @@ class FlightSettings(Checked):
     fix_guid_options: bool = setting(
         False, "ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust"
     )
+    take_over: bool = setting(
+        False,
+        "start even though the vehicle is already armed in OFFBOARD/GUIDED, i.e. another "
+        "controller is flying it: this bridge takes the vehicle from it (without: refused, "
+        "exit 5)",
+    )
     lockstep: bool = setting(
         False,
         "the autopilot's simulated clock waits for our answers (sitl-mock --lockstep): take its "
@@ -767,7 +773,7 @@ class DemoCommand:
 
     NAME: ClassVar[str] = "demo"
     #: not options of the demo: it always arms the mock it started
-    HIDDEN: ClassVar[frozenset[str]] = frozenset({"arm"})
+    HIDDEN: ClassVar[frozenset[str]] = frozenset({"arm", "take_over"})
     HELP: ClassVar[Mapping[str, str]] = {
         "autopilot": "mock's flavour",
         "realtime": FlightSettings.__dataclass_fields__["realtime"].metadata["setting"].help
@@ -979,6 +985,7 @@ def fly_config(
         log_dir=Path(flight.log_dir) if flight.log_dir else None,
         hover_thrust=flight.hover_thrust,
         fix_guid_options=flight.fix_guid_options,
+        take_over=flight.take_over,
         lockstep=flight.lockstep,
         discover_timeout_s=discover_timeout_s,
         flight=flight.flight_config(law.preset),

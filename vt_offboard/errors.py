@@ -43,3 +43,19 @@ class FlightAborted(VtOffboardError, RuntimeError):
 
 class UnknownLogFormat(VtOffboardError, ValueError):
     """A log file is not in any format the replay can read."""
+
+
+class TakenOver(VtOffboardError, RuntimeError):
+    """Someone else has the vehicle: it left OFFBOARD/GUIDED not by our command (an RC switch, a
+    ground station, the autopilot's own failsafe), was disarmed, or another controller's
+    setpoints reached it. The bridge sent nothing after it saw this (exit 7)."""
+
+
+class StopRequested(VtOffboardError, RuntimeError):
+    """A stop request (SIGINT, SIGTERM, SIGHUP) seen by a wait of the bridge (never raised by a
+    signal handler: :mod:`vt_offboard.stop` records, the waits raise this)."""
+
+
+class ForcedExit(VtOffboardError, RuntimeError):
+    """Three stop requests within two seconds: the bridge leaves at once, sending nothing more;
+    the autopilot's offboard-loss failsafe takes the vehicle (exit 8)."""

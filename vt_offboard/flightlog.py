@@ -45,7 +45,8 @@ Columns (SI; ``*_ned``/``*_frd`` in MAVLink's frames, the rest in the paper's z-
 ``thrust_norm``     thrust sent (0..1); ``rate_cmd_x/y/z`` body rates sent (FRD, rad/s)
 ``yaw_rate_up``     the yaw law's rate about the thrust axis (rad/s, CCW from above)
 ``hover_thrust``    hover-thrust estimate in use (0..1)
-``action``          0 fly (law), 1 fallback (level, hover thrust), 2 land commanded
+``action``          0 fly (law), 1 fallback (level, hover thrust), 2 land commanded, 3 hand-over
+                    (level, hover thrust, until the autopilot confirms the mode handed to)
 ``armed``, ``custom_mode``  from the last HEARTBEAT
 ==================  ==========================================================================
 """

@@ -129,7 +129,8 @@ def yaw_enu_from_ned(yaw_ned: float | Array) -> float | Array:
 def wrap_pi(a: float | Array) -> float | Array:
     """An angle wrapped to (−π, π]."""
     if np.ndim(a):
-        return -((np.pi - np.asarray(a)) % (2 * np.pi)) + np.pi
+        wrapped: Array = -((np.pi - np.asarray(a, dtype=np.float64)) % (2 * np.pi)) + np.pi
+        return wrapped
     return -((math.pi - float(a)) % (2 * math.pi)) + math.pi
 
 

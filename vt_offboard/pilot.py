@@ -77,6 +77,11 @@ class AttitudeTarget(NamedTuple):
         """Zero rates, zero thrust: on the ground."""
         return cls(TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
 
+    def is_finite(self) -> bool:
+        """Every field finite (the attitude, the rates, the thrust): what may go on the wire."""
+        (q0, q1, q2, q3), (r0, r1, r2) = self.q_wxyz, self.rates_frd
+        return math.isfinite(q0 + q1 + q2 + q3 + r0 + r1 + r2 + self.thrust_norm)
+
 
 class Decision(NamedTuple):
     """One cycle's outcome: the action, the command to send (None for LAND: hand over), why, and
@@ -112,9 +117,11 @@ class Pilot:
         thrust = level_thrust(self.autopilot, self.guid_options, self.law.hover)
         return AttitudeTarget.level(float(yaw_ned_from_q(est.q_wxyz)), thrust)
 
-    def prestream(self, est: Estimate, on_ground: bool, armed: bool) -> AttitudeTarget:
-        """Before the flight: idle on the ground (or disarmed), the safe command aloft."""
-        if on_ground or not armed:
+    def prestream(self, est: Estimate, landed_state: int, armed: bool) -> AttitudeTarget:
+        """Before the flight: idle when disarmed or on the ground (MAV_LANDED_STATE_ON_GROUND),
+        the safe command otherwise. An armed vehicle whose landed state is unknown (0: no
+        EXTENDED_SYS_STATE yet) is taken to be airborne: zero thrust would drop it."""
+        if not armed or landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
             return AttitudeTarget.idle()
         return self.off(est)
 
@@ -154,9 +161,14 @@ class Pilot:
         )
         if guard is not None:
             return Decision(guard.action, None, guard.reason, cyc)
-        return Decision(Action.FLY, AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm), "", cyc)
+        cmd = AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm)
+        if not cmd.is_finite():  # the last check before the wire: never a NaN to the vehicle
+            why = f"non-finite setpoint (rates {cmd.rates_frd}, thrust {cmd.thrust_norm})"
+            return self._unsafe(sup.refuse(why, now_s), est)
+        return Decision(Action.FLY, cmd, "", cyc)
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
         if verdict.action is Action.FALLBACK:
-            return Decision(Action.FALLBACK, self.off(est), verdict.reason)
+            off = self.off(est)
+            return Decision(Action.FALLBACK, off if off.is_finite() else None, verdict.reason)
         return Decision(Action.LAND, None, verdict.reason)

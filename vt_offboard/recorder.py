@@ -61,6 +61,18 @@ class FlightReport:
     rejected_samples: dict[str, int] = field(default_factory=dict)
     #: what the logs lost, one line each (a full disk, a writer behind); empty when whole
     log_problems: list[str] = field(default_factory=list)
+    #: who had the vehicle at the end (:class:`vt_offboard.authority.Control`'s value)
+    authority: str = ""
+    #: when someone else took the vehicle: why, its mode then, armed, the STATUSTEXTs and
+    #: COMMAND_ACKs of the 5 s before, another system's setpoints; empty otherwise
+    taken_over: dict[str, Any] = field(default_factory=dict)
+    #: our own hand-over: how long from its decision to the autopilot's confirmation (s), and
+    #: the refusals met on the way
+    handover_s: float = math.nan
+    handover_refusals: list[str] = field(default_factory=list)
+    #: loop passes that came later than the stale limit, and the longest (s, autopilot time)
+    loop_stalls: int = 0
+    max_stall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly."""
@@ -68,7 +80,7 @@ class FlightReport:
 
 
 #: the flight log's ``action`` column
-ACTION_CODES = {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2}
+ACTION_CODES = {Action.FLY: 0, Action.FALLBACK: 1, Action.LAND: 2, Action.HANDOVER: 3}
 
 
 #: the law's columns of a row without a law evaluation (fallback, landing): NaN

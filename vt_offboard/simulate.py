@@ -174,7 +174,7 @@ def simulate(
             rows_x.append(x)
 
     X = np.array(rows_x)
-    t = np.arange(X.shape[0]) * (every * dt_s)
+    t = np.arange(X.shape[0], dtype=np.float64) * (every * dt_s)
     gs, gds, gdds = gravity(trajectory, t, g0)
     out = controller.evaluate_batch(X[:, 0:3], X[:, 3:6], X[:, 6:9], X[:, 9:12], gs, gds, gdds)
     return SimResult(

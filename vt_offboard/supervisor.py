@@ -31,6 +31,9 @@ class Action(Enum):
     FLY = "fly"
     FALLBACK = "fallback"  # level, hover thrust; land if it lasts
     LAND = "land"  # abort: switch the autopilot to its land mode now
+    #: not a verdict of the supervisor: the bridge's own hand-over, level at the hover thrust
+    #: until the autopilot confirms the mode it was handed (the flight log's action 3)
+    HANDOVER = "handover"
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,7 +47,7 @@ def fly_under_attack(
         except AssertionError as exc:
             failures.append(str(exc))
         finally:
-            bridge.stop_requested = True
+            bridge.stop.record("SIGINT")
 
     th = threading.Thread(target=run, daemon=True)
     th.start()

@@ -122,7 +122,7 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
     with SitlMock(mock_config(SPEED, lockstep=False)) as mock:
         _after(mock, 8.0, lambda: mock.endpoint.mute(60.0, heartbeat=True))
         t0 = time.monotonic()
-        with pytest.raises(LinkTimeout, match="HEARTBEAT"):
+        with pytest.raises(LinkTimeout, match="link lost"):
             fly(mock, tmp_path, duration_s=20.0)
         assert time.monotonic() - t0 < 30
         time.sleep(0.1)  # what was already on the wire lands

@@ -272,7 +272,7 @@ def fly_px4_cascade(
                 mode = offboard.mode_name("px4", hb.custom_mode)
                 raise RuntimeError(f"PX4 left the flight (armed {hb.armed}, mode {mode})")
         s.on_pass = None
-        offboard.land(s, "px4")
+        offboard.request_mode(s, "px4", "land")
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline:
             s.spin(0.02)

@@ -5,6 +5,7 @@ functions): no cycle, nothing outside the command line imports ``vt_offboard.cli
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,7 +93,24 @@ def test_vt_offboard_has_no_import_cycle() -> None:
 def test_only_the_command_line_imports_the_command_line() -> None:
     graph = import_graph("vt_offboard")
     users = sorted(m for m, deps in graph.items() if "vt_offboard.cli" in deps)
-    assert users == [], users
+    # the console script's entry: it installs the stop handlers, then imports the CLI
+    assert users == ["vt_offboard.entry"], users
+
+
+def test_the_console_entry_installs_its_handlers_before_anything_slow() -> None:
+    """A Ctrl-C in the first seconds must meet our handler, not Python's KeyboardInterrupt:
+    the entry and what it imports before the handlers are the standard library alone."""
+    graph = import_graph("vt_offboard")
+    assert graph["vt_offboard.stop"] == set(), graph["vt_offboard.stop"]
+    assert graph["vt_offboard.entry"] == {"vt_offboard.stop", "vt_offboard.cli"}
+    tree = ast.parse((ROOT / "vt_offboard" / "stop.py").read_text(encoding="utf-8"))
+    top = {
+        (a.name if isinstance(n, ast.Import) else n.module or "").split(".")[0]
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Import | ast.ImportFrom)
+        for a in n.names
+    }
+    assert top - {"__future__"} <= set(sys.stdlib_module_names), top
 
 
 def test_sitl_mock_never_imports_vt_offboard() -> None:

@@ -141,9 +141,21 @@ def test_prestream_idles_on_the_ground_and_holds_level_aloft() -> None:
     p = _pilot()
     psi = math.radians(90.0)  # facing east
     e = _est(0.0, q=(math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)))
-    idle = p.prestream(e, on_ground=True, armed=True)
+    idle = p.prestream(e, mavlink.MAV_LANDED_STATE_ON_GROUND, armed=True)
     assert idle.thrust_norm == 0.0 and idle.type_mask == TYPE_MASK_RATES
-    aloft = p.prestream(e, on_ground=False, armed=True)
+    aloft = p.prestream(e, mavlink.MAV_LANDED_STATE_IN_AIR, armed=True)
     assert aloft.type_mask == TYPE_MASK_ATTITUDE and aloft.thrust_norm == HOVER
     assert aloft.q_wxyz == pytest.approx((math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)))
-    assert p.prestream(e, on_ground=False, armed=False).thrust_norm == 0.0
+    assert p.prestream(e, mavlink.MAV_LANDED_STATE_IN_AIR, armed=False).thrust_norm == 0.0
+
+
+def test_unknown_landed_state_with_an_armed_vehicle_is_airborne() -> None:
+    """No EXTENDED_SYS_STATE yet (landed state 0) and armed: the vehicle may be in the air, so
+    the pre-stream holds it level at the hover thrust; zero thrust would drop it."""
+    p = _pilot()
+    e = _est(0.0)
+    unknown = mavlink.MAV_LANDED_STATE_UNDEFINED
+    assert unknown == 0
+    cmd = p.prestream(e, unknown, armed=True)
+    assert cmd.type_mask == TYPE_MASK_ATTITUDE and cmd.thrust_norm == HOVER
+    assert p.prestream(e, unknown, armed=False).thrust_norm == 0.0  # disarmed: idle

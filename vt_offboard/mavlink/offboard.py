@@ -15,6 +15,8 @@ GUID_TIMEOUT (3 s) the vehicle levels and holds altitude.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Literal
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -77,24 +79,46 @@ def arm(session: Session) -> None:
     session.command("ARM", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0))
 
 
-def land(session: Session, kind: str) -> None:
-    """The autopilot's own landing: PX4 MAV_CMD_NAV_LAND (AUTO.LAND), ArduPilot LAND."""
-    if kind == "px4":
-        session.command(
-            "NAV_LAND",
-            mavlink.MAV_CMD_NAV_LAND,
-            (0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan")),
-        )
-    else:
-        session.command("DO_SET_MODE LAND", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_LAND))
+#: the modes the bridge may hand a vehicle over to when it ends a flight itself
+HandOverMode = Literal["land", "hold"]
 
 
-def hold(session: Session, kind: str) -> None:
-    """Hold position: PX4 AUTO.LOITER, ArduPilot BRAKE (needs no GPS, unlike LOITER)."""
+def in_mode(kind: str, custom_mode: int, mode: HandOverMode) -> bool:
+    """Whether a HEARTBEAT's custom_mode is the hand-over ``mode`` (PX4 AUTO.LAND / AUTO.LOITER,
+    ArduPilot LAND / BRAKE)."""
     if kind == "px4":
-        session.command("DO_SET_MODE HOLD", mavlink.MAV_CMD_DO_SET_MODE, (1, *PX4_HOLD))
+        return px4_main_sub(custom_mode) == (PX4_LAND if mode == "land" else PX4_HOLD)
+    return custom_mode == (AP_LAND if mode == "land" else AP_BRAKE)
+
+
+def hand_over_order(preferred: HandOverMode) -> tuple[HandOverMode, HandOverMode]:
+    """The hand-over modes in the order they are asked for: the preferred one, then the other
+    where the autopilot refuses it (hold → land; land → hold, rather than nothing)."""
+    return ("hold", "land") if preferred == "hold" else ("land", "hold")
+
+
+def request_mode(
+    session: Session, kind: str, mode: HandOverMode, done: Callable[[], bool] | None = None
+) -> None:
+    """Ask for a hand-over mode: land (PX4 MAV_CMD_NAV_LAND, ArduPilot LAND) or hold (PX4
+    AUTO.LOITER, ArduPilot BRAKE, which needs no GPS unlike LOITER). Raises CommandRejected or
+    LinkTimeout; ``done`` ends the wait early (:meth:`Session.command`)."""
+    if mode == "land":
+        if kind == "px4":
+            session.command(
+                "NAV_LAND",
+                mavlink.MAV_CMD_NAV_LAND,
+                (0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan")),
+                done=done,
+            )
+        else:
+            session.command(
+                "DO_SET_MODE LAND", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_LAND), done=done
+            )
+    elif kind == "px4":
+        session.command("DO_SET_MODE HOLD", mavlink.MAV_CMD_DO_SET_MODE, (1, *PX4_HOLD), done=done)
     else:
-        session.command("DO_SET_MODE BRAKE", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_BRAKE))
+        session.command("DO_SET_MODE BRAKE", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_BRAKE), done=done)
 
 
 def check_ardupilot_thrust(session: Session, fix: bool) -> int:

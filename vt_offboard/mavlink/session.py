@@ -5,6 +5,7 @@ streams (setpoints) keeps flowing while a command waits for its ACK.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import struct
@@ -15,10 +16,17 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.errors import CommandRejected, FlightRefused, LinkTimeout
+from vt_offboard.errors import (
+    CommandRejected,
+    FlightRefused,
+    ForcedExit,
+    LinkTimeout,
+    StopRequested,
+)
 from vt_offboard.mavlink.link import Link
 from vt_offboard.mavlink.signing import LinkSecurity, timestamp_now
 from vt_offboard.mavlink.telemetry import Telemetry
+from vt_offboard.stop import StopRequest
 
 log = logging.getLogger("vt_offboard.session")
 
@@ -26,6 +34,25 @@ RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
 _RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
 #: Replies that a caller of :meth:`Session.command` / :meth:`Session.read_param` waits for.
 _ANSWERS = frozenset({"COMMAND_ACK", "PARAM_VALUE"})
+#: Setpoint messages a controller sends: seen from a system other than ours and aimed at our
+#: autopilot (a shared bus, a router), they are another controller's.
+SETPOINT_MESSAGES = frozenset(
+    {
+        "SET_ATTITUDE_TARGET",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "SET_POSITION_TARGET_GLOBAL_INT",
+        "SET_ACTUATOR_CONTROL_TARGET",
+    }
+)
+#: How many STATUSTEXTs a session keeps (a long flight must not grow without bound).
+MAX_TEXTS = 256
+#: A command's ACK is waited for this long before the command is sent again (s, local clock).
+#: Short, so that a lost datagram costs a fraction of a second, not a second and a half (over a
+#: link losing 35 % each way one try in 2.4 gets through); resending is harmless: every command
+#: the bridge sends means the same when repeated (a mode, arming, a stream rate, land).
+COMMAND_RETRY_S = 0.25
+#: ... and given up on after this long without an answer (s): 12 tries.
+COMMAND_DEADLINE_S = 3.0
 _NOT_AUTOPILOTS = (
     mavlink.MAV_TYPE_GCS,
     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -73,6 +100,16 @@ def _is_autopilot(m: Any) -> bool:
 
 
 @dataclass(frozen=True, slots=True)
+class Ack:
+    """A COMMAND_ACK the autopilot sent, to us or to anyone (the report of a take-over)."""
+
+    wall_s: float
+    command: int
+    result: int
+    target_system: int
+
+
+@dataclass(frozen=True, slots=True)
 class AutopilotInfo:
     """Who answered: system/component ids and the MAV_AUTOPILOT kind."""
 
@@ -100,9 +137,17 @@ class Session:
     """The link plus the state of the conversation with one autopilot."""
 
     def __init__(
-        self, link: Link, lockstep: bool = False, security: LinkSecurity | None = None
+        self,
+        link: Link,
+        lockstep: bool = False,
+        security: LinkSecurity | None = None,
+        stop: StopRequest | None = None,
     ) -> None:
         self.link = link
+        #: stop requests (signals): a forced exit ends every wait; any request ends the waits
+        #: that are :attr:`interruptible` (set-up, before anything was commanded)
+        self.stop = stop or StopRequest()
+        self.interruptible = True
         self.lockstep = lockstep
         self.security = security or LinkSecurity()
         self._other_autopilots: set[tuple[int, int]] = set()
@@ -111,14 +156,32 @@ class Session:
         self.telem: Telemetry | None = None
         self.on_pass: Callable[[bool, float, float], None] | None = None
         self.acks: dict[int, tuple[int, float]] = {}
+        #: every COMMAND_ACK of the autopilot, to whomever (bounded: the last 64)
+        self.all_acks: collections.deque[Ack] = collections.deque(maxlen=64)
         self.params: dict[str, float] = {}
-        self.texts: list[tuple[float, int, str]] = []
+        self.texts: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=MAX_TEXTS)
+        #: (wall s, system id, message type) of the last setpoint another system sent our
+        #: autopilot (:data:`SETPOINT_MESSAGES`), None if none
+        self.other_setpoint: tuple[float, int, str] | None = None
+        #: the autopilot's last ATTITUDE_TARGET: (wall s, type_mask, body rates FRD, thrust)
+        self.attitude_target: tuple[float, int, tuple[float, float, float], float] | None = None
         self.landed_state = 0
         self._last_hb_sent = -math.inf
 
     # -- the loop -------------------------------------------------------------------------------
+    def check_stop(self) -> None:
+        """Raise ForcedExit on a forced exit; StopRequested on any stop request while the
+        session is :attr:`interruptible`. Every wait calls it on every pass."""
+        if self.stop.requested:
+            if self.stop.forced:
+                raise ForcedExit(self.stop.reason)
+            if self.interruptible:
+                raise StopRequested(self.stop.reason)
+
     def spin(self, timeout_s: float) -> bool:
-        """Receive for at most ``timeout_s``, dispatch, send our heartbeat; True on new attitude."""
+        """Receive for at most ``timeout_s``, dispatch, send our heartbeat; True on new attitude.
+        A stop request is looked at first (:meth:`check_stop`)."""
+        self.check_stop()
         msgs, self._held = self._held or self.link.recv(timeout_s), []
         wall = time.monotonic()
         recv_wall = wall
@@ -158,8 +221,19 @@ class Session:
         mine = ids == (self.telem.target_system, self.telem.target_component)
         if kind == "HEARTBEAT" and not mine and _is_autopilot(m):
             self._another_autopilot(ids)
+        if kind in SETPOINT_MESSAGES and not mine:
+            if getattr(m, "target_system", 0) in (0, self.telem.target_system):
+                self.other_setpoint = (wall, ids[0], kind)
+                self.link.counters["rx_other_setpoints"] += 1
+            return False
         if kind == "COMMAND_ACK" and mine:
-            self.acks[m.command] = (m.result, wall)
+            target = getattr(m, "target_system", 0)
+            self.all_acks.append(Ack(wall, m.command, m.result, target))
+            if target in (0, self.link.mav.srcSystem):  # an ACK to a ground station is not ours
+                self.acks[m.command] = (m.result, wall)
+        elif kind == "ATTITUDE_TARGET" and mine:
+            rates = (float(m.body_roll_rate), float(m.body_pitch_rate), float(m.body_yaw_rate))
+            self.attitude_target = (wall, m.type_mask, rates, float(m.thrust))
         elif kind == "STATUSTEXT" and mine:
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
             self.texts.append((wall, m.severity, text))
@@ -195,7 +269,8 @@ class Session:
             self.link.verify = False  # the autopilot does not sign until it has the key
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            for m in self.link.recv(min(0.2, max(0.0, end - time.monotonic()))):
+            self.check_stop()
+            for m in self.link.recv(min(0.05, max(0.0, end - time.monotonic()))):
                 if m.get_type() != "HEARTBEAT" or not _is_autopilot(m):
                     continue
                 if sec.target_system is not None and m.get_srcSystem() != sec.target_system:
@@ -272,32 +347,46 @@ class Session:
         name: str,
         cmd: int,
         params: tuple[float, ...],
-        timeout_s: float = 1.5,
-        retries: int = 2,
+        retry_s: float = COMMAND_RETRY_S,
+        deadline_s: float = COMMAND_DEADLINE_S,
+        done: Callable[[], bool] | None = None,
     ) -> int:
-        """COMMAND_LONG and its ACK (retried); raises CommandRejected unless ACCEPTED."""
+        """COMMAND_LONG and its ACK: sent again every ``retry_s`` without an answer, given up
+        after ``deadline_s`` (LinkTimeout); raises CommandRejected unless ACCEPTED.
+
+        ``done``, looked at on every pass of the wait, ends it early as if accepted (a HEARTBEAT
+        that already shows the mode asked for confirms a mode change whose ACK was lost; a
+        take-over ends the wait for good). Every pass of the wait is a pass of :meth:`spin`, so
+        whatever the caller streams (setpoints) keeps flowing while it waits."""
         assert self.info is not None
         p = list(params) + [math.nan] * (7 - len(params))
         sent_at = time.monotonic()
-        for attempt in range(retries + 1):
+        give_up = sent_at + deadline_s
+        attempt = 0
+        while True:
             self.acks.pop(cmd, None)
             self.link.send(
                 self.link.mav.command_long_encode(
-                    self.info.system_id, self.info.component_id, cmd, attempt, *p
+                    self.info.system_id, self.info.component_id, cmd, attempt & 0xFF, *p
                 )
             )
-            end = time.monotonic() + timeout_s
-            while time.monotonic() < end:
+            attempt += 1
+            resend = min(time.monotonic() + retry_s, give_up)
+            while time.monotonic() < resend:
                 self.spin(0.01)
+                if done is not None and done():
+                    return int(mavlink.MAV_RESULT_ACCEPTED)
                 if cmd in self.acks:
                     result = self.acks[cmd][0]
                     if result == mavlink.MAV_RESULT_IN_PROGRESS:
+                        resend = give_up  # it is being done: wait for the final answer
                         continue
                     if result != mavlink.MAV_RESULT_ACCEPTED:
                         why = self._reason_since(sent_at)
                         raise CommandRejected(name, result, _RESULT_BY_VALUE.get(result, "?"), why)
-                    return result
-        raise LinkTimeout(f"{name}: no COMMAND_ACK after {retries + 1} tries")
+                    return int(result)
+            if time.monotonic() >= give_up:
+                raise LinkTimeout(f"{name}: no COMMAND_ACK in {deadline_s:g} s ({attempt} tries)")
 
     def _reason_since(self, t0: float, wait_s: float = 0.3) -> str:
         """The autopilot's STATUSTEXT explaining a refusal: sent before or just after the ACK."""
@@ -319,18 +408,18 @@ class Session:
                 f"SET_MESSAGE_INTERVAL({msg_id})",
                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                 (msg_id, 1e6 / rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0),
-                timeout_s=0.5,
+                deadline_s=1.5,
             )
         except (CommandRejected, LinkTimeout) as exc:
             log.warning("stream rate not set: %s", exc)
             return False
         return True
 
-    def read_param(self, name: str, timeout_s: float = 1.0) -> float | None:
-        """PARAM_REQUEST_READ; None when it does not come."""
+    def read_param(self, name: str, timeout_s: float = 0.3, tries: int = 7) -> float | None:
+        """PARAM_REQUEST_READ, asked again every ``timeout_s``; None when it does not come."""
         assert self.info is not None
         self.params.pop(name, None)
-        for _ in range(2):
+        for _ in range(tries):
             self.link.send(
                 self.link.mav.param_request_read_encode(
                     self.info.system_id, self.info.component_id, name.encode(), -1
@@ -343,20 +432,24 @@ class Session:
                     return self.params[name]
         return None
 
-    def set_param(self, name: str, value: float, is_int: bool, timeout_s: float = 1.0) -> bool:
-        """PARAM_SET, encoded the autopilot's way, confirmed by the echoed PARAM_VALUE."""
+    def set_param(
+        self, name: str, value: float, is_int: bool, timeout_s: float = 0.3, tries: int = 7
+    ) -> bool:
+        """PARAM_SET, encoded the autopilot's way, confirmed by the echoed PARAM_VALUE (sent
+        again every ``timeout_s`` without an echo: setting a value twice is setting it)."""
         assert self.info is not None
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
         raw = encode_param(value, ptype, self.info.params_bytewise)
         self.params.pop(name, None)
-        self.link.send(
-            self.link.mav.param_set_encode(
-                self.info.system_id, self.info.component_id, name.encode(), raw, ptype
+        for _ in range(tries):
+            self.link.send(
+                self.link.mav.param_set_encode(
+                    self.info.system_id, self.info.component_id, name.encode(), raw, ptype
+                )
             )
-        )
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            self.spin(0.01)
-            if name in self.params:
-                return abs(self.params[name] - value) < 1e-6
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end:
+                self.spin(0.01)
+                if name in self.params:
+                    return abs(self.params[name] - value) < 1e-6
         return False

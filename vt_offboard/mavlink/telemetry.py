@@ -203,6 +203,17 @@ class Telemetry:
             return max(ap_age, wall_s - hb.wall_s)
         return ap_age
 
+    def link_age_s(self, wall_s: float) -> float:
+        """Time since the autopilot's last message of any kind (s; inf before the first): the
+        link is alive while the autopilot talks, whichever of its messages get through (at 1 Hz
+        alone, a link losing 35 % of its datagrams misses three HEARTBEATs in a row every
+        minute or so). In the autopilot's time as far as the clock model knows its speed; a
+        lockstep autopilot that stops talking also stops its clock, so there wall time counts."""
+        if not math.isfinite(self.last_wall_s):
+            return math.inf
+        silent = max(wall_s - self.last_wall_s, 0.0)
+        return silent if self.clock.lockstep else silent * max(self.clock.rate, 1.0)
+
     def _reject(self, kind: str, why: str) -> bool:
         self.rejected[kind] += 1
         self.last_reject_reason = f"{kind}: {why}"
