@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from vt_offboard.errors import UnknownLogFormat
 from vt_offboard.flightlog import FlightLog, is_flight_log, read_flight_log
 from vt_offboard.frames import q_wxyz_from_euler_ned, rotation_ned_frd
+from vt_offboard.replay.clock import AutopilotClock, boot_stamp
 
 log = logging.getLogger("vt_offboard.replay")
 Array = NDArray[np.float64]
@@ -152,7 +153,11 @@ def _segments_from_values(
 
 # -- MAVLink .tlog ---------------------------------------------------------------------------------
 def read_tlog(path: Path) -> FlightData:
-    """A MAVLink telemetry log (QGroundControl, MAVProxy, our ``flight.tlog``)."""
+    """A MAVLink telemetry log (QGroundControl, MAVProxy, our ``flight.tlog``).
+
+    Times are the autopilot's (:mod:`vt_offboard.replay.clock`): a message's own
+    ``time_boot_ms``/``time_usec``, and for HEARTBEAT (the modes), which has none, its tlog
+    wall time through the map built from the autopilot's stamped messages."""
     from pymavlink import mavutil  # noqa: PLC0415 (mavutil's import is slow and only needed here)
 
     d = FlightData("tlog", path)
@@ -166,56 +171,75 @@ def read_tlog(path: Path) -> FlightData:
     odo: list[list[float]] = []
     sp: list[list[float]] = []
     cmd: list[list[float]] = []
-    modes: list[tuple[float, str]] = []
+    clock = AutopilotClock()
+    stamp_fields: dict[type, tuple[str, float, float] | None] = {}
+    # rows whose time is known only once the whole file is read: (row, stamp id or -1, index,
+    # wall time); row[0] is set then
+    pending: list[tuple[list[float], int, int, float]] = []
+    mode_events: list[tuple[int, float, str]] = []  # (index, wall time, mode) of each HEARTBEAT
     target: int | None = None
+    target_source: int | None = None
     bad = 0
-    t_first_boot: float | None = None
-    for m in _messages(mlog, d, "stopped reading at a corrupt frame"):
+    for index, m in enumerate(_messages(mlog, d, "stopped reading at a corrupt frame")):
         kind = m.get_type()
         if kind == "BAD_DATA":
             bad += 1
             continue
         src = m.get_srcSystem()
+        wall_s = float(getattr(m, "_timestamp", 0.0))
         if (
             kind == "HEARTBEAT"
             and m.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID
             and m.type not in (6, 18)
         ):
             if target is None:
-                target = src
+                target, target_source = src, src * 256 + m.get_srcComponent()
             if src == target:
-                name = mavutil.mode_string_v10(m)
-                if not modes or modes[-1][1] != name:
-                    modes.append((getattr(m, "_timestamp", 0.0), name))
+                mode_events.append((index, wall_s, mavutil.mode_string_v10(m)))
             continue
         if target is not None and src != target and kind not in ("SET_ATTITUDE_TARGET",):
             continue
-        tb = getattr(m, "time_boot_ms", None)
-        if tb is None and hasattr(m, "time_usec"):
-            tb = m.time_usec / 1000.0 if m.time_usec < 1e15 else None
-        t = tb / 1000.0 if tb is not None else None
-        if t is not None and t_first_boot is None:
-            t_first_boot = t - getattr(m, "_timestamp", 0.0)  # boot time ↔ log time, for HEARTBEATs
-        if kind == "ATTITUDE_QUATERNION" and t is not None:
-            att.append([t, m.q1, m.q2, m.q3, m.q4, m.rollspeed, m.pitchspeed, m.yawspeed])
-        elif kind == "ATTITUDE" and t is not None:
-            eul.append([t, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed])
-        elif kind == "LOCAL_POSITION_NED" and t is not None:
-            pos.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
-        elif kind == "ODOMETRY" and t is not None and m.frame_id == _LOCAL_NED:
+        t_boot_s, wrap_s = boot_stamp(m, stamp_fields)
+        sid = -1
+        if math.isfinite(t_boot_s):
+            sid = clock.stamp(index, wall_s, t_boot_s, wrap_s, src * 256 + m.get_srcComponent())
+        row: list[float] | None = None
+        if kind == "ATTITUDE_QUATERNION":
+            row = [math.nan, m.q1, m.q2, m.q3, m.q4, m.rollspeed, m.pitchspeed, m.yawspeed]
+            att.append(row)
+        elif kind == "ATTITUDE":
+            row = [math.nan, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed]
+            eul.append(row)
+        elif kind == "LOCAL_POSITION_NED":
+            row = [math.nan, m.x, m.y, m.z, m.vx, m.vy, m.vz]
+            pos.append(row)
+        elif kind == "ODOMETRY" and m.frame_id == _LOCAL_NED:
             if m.child_frame_id in (_LOCAL_NED, *_BODY):
                 body = float(m.child_frame_id != _LOCAL_NED)
-                odo.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz, *m.q, body])
-        elif kind == "POSITION_TARGET_LOCAL_NED" and t is not None:
-            sp.append([t, m.x, m.y, m.z, m.vx, m.vy, m.vz])
-        elif (
-            kind in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET")
-            and t is not None
-            and (m.type_mask & 128)
-        ):
-            cmd.append([t, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust])
+                row = [math.nan, m.x, m.y, m.z, m.vx, m.vy, m.vz, *m.q, body]
+                odo.append(row)
+        elif kind == "POSITION_TARGET_LOCAL_NED":
+            row = [math.nan, m.x, m.y, m.z, m.vx, m.vy, m.vz]
+            sp.append(row)
+        elif kind in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET") and (m.type_mask & 128):
+            row = [math.nan, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust]
+            cmd.append(row)
+        if row is not None:
+            pending.append((row, sid, index, wall_s))
     if bad:
         d.notes.append(f"{bad} corrupt frames skipped")
+    clock.build(target_source)
+    d.notes.extend(clock.notes)
+    for (
+        row,
+        sid,
+        index,
+        wall_s,
+    ) in pending:  # a row without its own stamp is placed like a HEARTBEAT
+        row[0] = clock.time_of(sid) if sid >= 0 else clock.place(index, wall_s)
+    att, eul, pos, odo, sp, cmd = (
+        [r for r in rows if math.isfinite(r[0])] for rows in (att, eul, pos, odo, sp, cmd)
+    )
     if att:
         a = _arr(att, 8)
         d.attitude = Topic(a[:, 0], {"q_wxyz": a[:, 1:5]})
@@ -243,8 +267,12 @@ def read_tlog(path: Path) -> FlightData:
     if cmd:
         c = _arr(cmd, 5)
         d.command = Topic(c[:, 0], {"rates_frd": c[:, 1:4], "thrust": c[:, 4]})
-    if modes and t_first_boot is not None:
-        d.modes = [(t0 + t_first_boot, name) for t0, name in modes]
+    for index, wall_s, name in mode_events:
+        t_s = clock.place(index, wall_s)
+        if math.isfinite(t_s) and (not d.modes or d.modes[-1][1] != name):
+            d.modes.append((t_s, name))
+    if mode_events and not d.modes:
+        d.notes.append("no autopilot time stamps: the HEARTBEATs' modes cannot be placed")
     return d
 
 
