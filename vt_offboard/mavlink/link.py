@@ -1,10 +1,14 @@
 """MAVLink transport and codec: pymavlink's messages over UDP, TCP or serial (the frames of a
 well-formed datagram and every frame sent through :mod:`vt_offboard.mavlink.codec`).
 
-Connection strings as pymavlink users write them: ``udpin:0.0.0.0:14540`` (listen; answer the
+Connection strings (:func:`parse_connection`), as pymavlink and MAVSDK users write them:
+``udpin:0.0.0.0:14540``, ``udp://:14540`` or ``udpin://0.0.0.0:14540`` (listen; answer the
 sender, as PX4 SITL's offboard port expects, until the autopilot's HEARTBEAT pins the peer, see
-:meth:`Link.pin`), ``udpout:127.0.0.1:14580`` (send first),
-``tcp:127.0.0.1:5760`` and serial ``/dev/ttyACM0,921600`` (needs pyserial). Every receive has a
+:meth:`Link.pin`), ``udpout:127.0.0.1:14580`` or ``udpout://...`` (send first),
+``tcp:127.0.0.1:5760`` or ``tcp://...``, and serial ``/dev/ttyACM0,921600``,
+``/dev/ttyUSB0:57600``, ``serial:///dev/ttyUSB0:57600`` or any character device (a
+``/dev/serial/by-id/...`` link, a pty), 57600 baud by default (needs the ``serial`` extra,
+pyserial). Every receive has a
 timeout; socket errors are counted and surfaced (``counters``, :class:`LinkError`), never
 swallowed. Optionally every packet in both directions goes to a ``.tlog`` (pymavlink's format: a
 big-endian 64-bit UNIX time in µs before each frame), which QGroundControl, MAVExplorer and
@@ -16,9 +20,12 @@ from __future__ import annotations
 import collections
 import errno
 import logging
+import os
 import select
 import socket
+import stat
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -150,65 +157,192 @@ class Tcp:
 
 
 class Serial:
-    """A serial port (``/dev/ttyACM0,921600``) through pyserial."""
+    """A serial port (``/dev/ttyACM0,921600``, a USB radio, a pty) through pyserial.
+
+    A byte stream: a read may end inside a frame, so :class:`Link` keeps one parser across
+    reads. Writes are whole frames: the port is blocking for writes (with a timeout, so a peer
+    that stopped reading cannot hang the loop), non-blocking for reads (``recv`` waits on the
+    descriptor with a deadline)."""
+
+    #: a write that cannot leave within this long fails (OSError) instead of hanging the loop
+    WRITE_TIMEOUT_S = 0.5
 
     def __init__(self, device: str, baud: int) -> None:
         try:
-            import serial  # type: ignore[import-untyped]  # noqa: PLC0415 (optional dependency)
+            import serial  # noqa: PLC0415 (optional dependency: the serial extra)
         except ImportError as exc:
             raise ConfigError(
-                f"serial link {device}: needs pyserial, which vt-offboard does not install: "
-                "pip install pyserial"
+                f"serial link {device}: needs pyserial: pip install 'vt-offboard[serial]'"
             ) from exc
-        self.port = serial.Serial(device, baud, timeout=0)
+        self.device, self.baud = device, baud
+        self._timeout_error: type[Exception] = serial.SerialTimeoutException
+        try:  # exclusive: a second bridge on the same radio fails instead of sharing it
+            self.port = serial.Serial(
+                device, baud, timeout=0, write_timeout=self.WRITE_TIMEOUT_S, exclusive=True
+            )
+        except serial.SerialException as exc:  # an OSError subclass in pyserial 3
+            raise LinkError(f"cannot open serial {device} at {baud} baud: {exc}") from exc
+        self._fd: int | None = None
+        try:
+            self._fd = int(self.port.fileno())
+        except (AttributeError, OSError, ValueError):  # no descriptor to wait on (Windows)
+            self._fd = None
 
     def send(self, data: bytes) -> None:
-        self.port.write(data)
+        try:
+            self.port.write(data)
+        except self._timeout_error as exc:  # pyserial's is not an OSError
+            raise OSError(f"serial {self.device}: write timed out (peer not reading?)") from exc
 
     def recv(self, timeout_s: float) -> bytes:
+        data: bytes = self.port.read(4096)
+        if data or timeout_s <= 0:
+            return data
+        if self._fd is not None:
+            r, _, _ = select.select([self._fd], [], [], timeout_s)
+            return bytes(self.port.read(4096)) if r else b""
         end = time.monotonic() + timeout_s
-        while True:
-            data: bytes = self.port.read(4096)
-            if data or time.monotonic() >= end:
-                return data
-            time.sleep(0.0005)
+        while not data and time.monotonic() < end:
+            time.sleep(0.0005)  # no descriptor: poll, with the deadline
+            data = self.port.read(4096)
+        return data
 
     def close(self) -> None:
         self.port.close()
 
 
-def _host_port(connection: str, lowest: int) -> tuple[str, int]:
-    """``KIND:HOST:PORT`` → (host, port), the port in ``lowest..65535``; ValueError otherwise."""
-    host, port_text = connection.split(":", 1)[1].rsplit(":", 1)
-    port = int(port_text)
+#: What ``open_transport`` accepts, for the error that refuses anything else.
+CONNECTION_FORMS = (
+    "udpin:HOST:PORT, udp:HOST:PORT, udp://[HOST]:PORT, udpin://HOST:PORT (listen); "
+    "udpout:HOST:PORT, udpout://HOST:PORT (send first); tcp:HOST:PORT, tcp://HOST:PORT; "
+    "serial DEVICE[,BAUD], DEVICE[:BAUD] or serial://DEVICE[:BAUD] (DEVICE a character "
+    "device such as /dev/ttyACM0; default 57600 baud)"
+)
+
+DEFAULT_BAUD = 57600
+_MAX_BAUD = 20_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    """A parsed connection string: ``kind`` is ``udpin``, ``udpout``, ``tcp`` or ``serial``;
+    ``host``/``port`` for the network kinds, ``device``/``baud`` for serial."""
+
+    kind: str
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 0
+
+    @property
+    def link_bytes_per_s(self) -> float | None:
+        """The link's capacity: a UART's 10 bits a byte (8N1) for serial; None (unlimited) for
+        the network kinds."""
+        return self.baud / 10 if self.kind == "serial" else None
+
+
+# scheme -> (kind, the lowest port: 0 lets a listener take an ephemeral one)
+_NET_SCHEMES = {
+    "udpin": ("udpin", 0),
+    "udp": ("udpin", 0),  # pymavlink's udp: listens
+    "udpout": ("udpout", 1),
+    "tcp": ("tcp", 1),
+}
+#: MAVSDK's URL schemes: ``udp://`` listens as MAVSDK's does; ``tcp://``/``tcpout://`` connect
+_URL_SCHEMES = {**_NET_SCHEMES, "tcpout": ("tcp", 1)}
+
+
+def _bad(connection: str, why: str) -> ConfigError:
+    return ConfigError(f"connection {connection!r}: {why}; accepted: {CONNECTION_FORMS}")
+
+
+def _port(connection: str, text: str, lowest: int) -> int:
+    if not text.isdigit():
+        raise _bad(connection, f"port {text!r} is not a number")
+    port = int(text)
     if not lowest <= port <= 65535:
-        raise ValueError(f"port {port} out of range ({lowest}..65535)")
-    return host, port
+        raise _bad(connection, f"port {port} out of range ({lowest}..65535)")
+    return port
+
+
+def _serial(connection: str, spec: str) -> Endpoint:
+    """``DEVICE``, ``DEVICE,BAUD`` or ``DEVICE:BAUD`` (a baud is digits after the last comma
+    or colon) → a serial endpoint; the device must be a character device where it exists."""
+    device, baud_text = spec, ""
+    for sep in (",", ":"):
+        head, found, tail = spec.rpartition(sep)
+        if found and head:
+            device, baud_text = head, tail
+            break
+    if baud_text and not baud_text.isdigit():
+        raise _bad(connection, f"baud {baud_text!r} is not a number")
+    baud = int(baud_text) if baud_text else DEFAULT_BAUD
+    if not 1 <= baud <= _MAX_BAUD:
+        raise _bad(connection, f"baud {baud} out of range (1..{_MAX_BAUD})")
+    if not device:
+        raise _bad(connection, "no serial device")
+    try:
+        mode = os.stat(device).st_mode  # follows symlinks: /dev/serial/by-id/..., a pty's link
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise _bad(connection, f"cannot inspect {device}: {exc.strerror}") from exc
+    if mode is not None and not stat.S_ISCHR(mode):
+        raise _bad(connection, f"{device} exists but is not a character device")
+    if mode is None and not device.startswith(("/dev/", "COM")):
+        raise _bad(connection, f"no such device {device}")
+    return Endpoint("serial", device=device, baud=baud)
+
+
+def parse_connection(connection: str) -> Endpoint:
+    """The endpoint a connection string names (the forms of :data:`CONNECTION_FORMS`), or one
+    ConfigError line that says what is wrong and what is accepted. Touches no socket; a serial
+    device is only ``stat``-ed (a missing ``/dev/...`` is left to the open: a radio unplugged
+    is a link error, not a typo)."""
+    text = connection.strip()
+    scheme, sep, rest = text.partition(":")
+    if sep and rest.startswith("//"):  # MAVSDK's URL forms
+        rest = rest[2:]
+        if scheme == "serial":
+            return _serial(connection, rest)
+        net = _URL_SCHEMES.get(scheme)
+    elif sep and scheme in _NET_SCHEMES:  # pymavlink's forms
+        net = _NET_SCHEMES[scheme]
+    elif text.startswith(("/", ".", "COM")) or os.path.exists(text.partition(",")[0]):
+        return _serial(connection, text)
+    else:
+        raise _bad(connection, f"unknown scheme {scheme!r}" if sep else "not a known form")
+    if net is None:
+        raise _bad(connection, f"unknown scheme {scheme + '://'!r}")
+    kind, lowest = net
+    host, sep, port_text = rest.rpartition(":")
+    if not sep:
+        raise _bad(connection, "no port (HOST:PORT)")
+    if not host:
+        if kind != "udpin":
+            raise _bad(connection, "no host (HOST:PORT)")
+        host = "0.0.0.0"  # listen on every interface, as MAVSDK's udp://:14540
+    return Endpoint(kind, host=host, port=_port(connection, port_text, lowest))
 
 
 def open_transport(connection: str) -> Transport:
-    """A transport from a pymavlink-style connection string (see the module docstring)."""
+    """A transport from a connection string (see :func:`parse_connection`): ConfigError for a
+    malformed one, LinkError when it cannot be opened."""
+    ep = parse_connection(connection)
     try:
-        if connection.startswith(("udpin:", "udp:")):
-            host, port = _host_port(connection, 0)
-            return UdpIn(host or "0.0.0.0", port)
-        if connection.startswith("udpout:"):
-            return UdpOut(*_host_port(connection, 1))
-        if connection.startswith("tcp:"):
-            return Tcp(*_host_port(connection, 1))
-        if connection.startswith(("/dev/", "COM")):
-            device, _, baud = connection.partition(",")
-            return Serial(device, int(baud or 57600))
+        if ep.kind == "udpin":
+            return UdpIn(ep.host, ep.port)
+        if ep.kind == "udpout":
+            return UdpOut(ep.host, ep.port)
+        if ep.kind == "tcp":
+            return Tcp(ep.host, ep.port)
+        return Serial(ep.device, ep.baud)
     except (ConfigError, LinkError):
         raise
-    except ValueError as exc:
-        raise ConfigError(f"malformed connection string {connection!r}: {exc}") from exc
     except OSError as exc:
         raise LinkError(f"cannot open {connection}: {exc}") from exc
-    raise ConfigError(
-        f"unknown connection string {connection!r}: use udpin:HOST:PORT, udpout:HOST:PORT, "
-        "tcp:HOST:PORT or /dev/ttyXXX,BAUD"
-    )
+    except (ValueError, OverflowError) as exc:  # e.g. a host name the resolver refuses
+        raise _bad(connection, str(exc)) from exc
 
 
 def parse_datagram(parser: Any, data: bytes) -> tuple[list[Any], int]:
