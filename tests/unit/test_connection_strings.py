@@ -15,7 +15,6 @@ import pytest
 from vt_offboard.errors import ConfigError
 from vt_offboard.mavlink.link import Endpoint, open_transport, parse_connection
 
-
 _BY_ID = "/dev/serial/by-id/usb-3D_Robotics_PX4_FMU_v2.x_0-if00"
 
 
