@@ -63,6 +63,20 @@ def parser() -> argparse.ArgumentParser:
         help="HOST:PORT to send to before anyone talks to the mock",
     )
     ap.add_argument("--no-target", action="store_true", help="send only to peers that talk first")
+    ap.add_argument(
+        "--serial",
+        metavar="PATH",
+        help="talk MAVLink over this tty instead of UDP, through a radio paced at baud/10 "
+        "bytes per simulated second each way; 'pty': make a pty pair and print the path to "
+        "connect to (vt-offboard fly --connect PATH,BAUD)",
+    )
+    ap.add_argument("--baud", type=int, default=57600, help="the serial link's rate (bits/s, 8N1)")
+    ap.add_argument(
+        "--radio-fifo-bytes",
+        type=int,
+        default=1024,
+        help="the radio's buffer each way: a frame that does not fit is dropped (as a SiK radio)",
+    )
     ap.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
     ap.add_argument(
         "--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second"
@@ -185,6 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             latency_s=args.latency_ms / 1000.0,
             truth_log=args.truth_log,
             signing_key=read_signing_key(args.signing_key) if args.signing_key else None,
+            serial=args.serial,
+            baud=args.baud,
+            radio_fifo_bytes=args.radio_fifo_bytes,
         )
     except OSError as exc:
         print(f"sitl-mock: {exc}", file=sys.stderr)
@@ -196,11 +213,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         mock = SitlMock(cfg)
         mock.start()
     except OSError as exc:
-        print(f"sitl-mock: cannot bind {args.bind[0]}:{args.bind[1]}: {exc}", file=sys.stderr)
+        where = args.serial if args.serial else f"{args.bind[0]}:{args.bind[1]}"
+        print(f"sitl-mock: cannot open {where}: {exc}", file=sys.stderr)
         return 1
     host, port = mock.address
+    link = (
+        f"serial {host} at {port} baud (radio FIFO {args.radio_fifo_bytes} B)"
+        if args.serial
+        else f"udp {host}:{port} -> {cfg.target}"
+    )
     print(
-        f"sitl-mock ({args.autopilot}) on udp {host}:{port} -> {cfg.target}, "
+        f"sitl-mock ({args.autopilot}) on {link}, "
         f"speedup {args.speedup:g}x{', lockstep' if args.lockstep else ''}; Ctrl-C stops",
         flush=True,
     )
@@ -219,6 +242,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         c = mock.endpoint.link.counters.copy()  # before stop(): the endpoint goes with it
         mock.stop()
         print(_clock_line(stats), flush=True)
+        if args.serial:
+            print(_radio_line(stats), flush=True)
         if args.signing_key or c["setup_signing"]:
             print(
                 f"sitl-mock: signing refused {c['rx_unsigned']} unsigned, "
@@ -228,6 +253,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.stats_json:
             args.stats_json.write_text(json.dumps(stats, indent=1), encoding="utf-8")
     return 0
+
+
+def _radio_line(st: dict[str, float]) -> str:
+    """One line of the radio's figures, both ways."""
+    return (
+        f"sitl-mock: radio {st['link_bytes_per_s']:.0f} B/s each way; down "
+        f"{st['radio_down_bytes_per_s']:.0f} B/s carried, {st['radio_down_frames_dropped']:.0f} "
+        f"frames dropped; up {st['radio_up_bytes_per_s']:.0f} B/s carried, "
+        f"{st['radio_up_frames_dropped']:.0f} frames dropped"
+    )
 
 
 def _clock_line(st: dict[str, float]) -> str:

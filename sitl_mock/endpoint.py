@@ -31,7 +31,8 @@ from sitl_mock.clock import ClockStats, LockstepState, StepGrid, Take
 from sitl_mock.dynamics import BodyState
 from sitl_mock.environment import Environment, NoiseConfig, WindConfig
 from sitl_mock.estimator import Estimator, EstimatorConfig
-from sitl_mock.link import Link
+from sitl_mock.link import Link, SerialLink
+from sitl_mock.radio import DEFAULT_FIFO_BYTES
 from sitl_mock.rate_loop import RateGains
 from sitl_mock.streams import (
     DEFAULT_RATES_HZ,
@@ -121,6 +122,12 @@ class MockConfig:
     max_catch_up_s: float = 0.005
     #: MAVLink 2 signing key (32 bytes; None: no signing), as ArduPilot signs (sitl_mock.link)
     signing_key: bytes | None = field(default=None, repr=False)
+    #: Talk over this tty instead of UDP ("pty": make a pty pair and offer its slave), through
+    #: a radio paced at ``baud / 10`` bytes per simulated second with a FIFO of
+    #: ``radio_fifo_bytes`` each way (:class:`sitl_mock.link.SerialLink`); None: UDP.
+    serial: str | None = None
+    baud: int = 57600
+    radio_fifo_bytes: int = DEFAULT_FIFO_BYTES
 
     @classmethod
     def ideal(cls, **overrides: Any) -> MockConfig:
@@ -149,6 +156,11 @@ class MockConfig:
             raise ValueError(f"max catch-up must be in [0, 1] s, got {self.max_catch_up_s}")
         if self.latency_s < 0:
             raise ValueError("latency must be ≥ 0 s")
+        if self.baud <= 0 or self.radio_fifo_bytes < 1:
+            raise ValueError(
+                f"baud must be > 0 and the radio FIFO ≥ 1 byte, got {self.baud} and "
+                f"{self.radio_fifo_bytes}"
+            )
         if self.wind.windy and self.vehicle.linear_drag_n_per_m_s <= 0:
             raise ValueError(
                 "wind acts through linear drag: give the vehicle linear_drag_n_per_m_s > 0"
@@ -169,14 +181,29 @@ class MockEndpoint:
         self.cfg = config
         self.env = Environment(config.wind, config.noise, config.seed)
         self.ap = self._new_autopilot()
-        self.link = Link(
-            config.bind,
-            config.target,
-            config.system_id,
-            config.component_id,
-            signing_key=config.signing_key,
-            accept_setup_signing=config.flavour is Flavour.ARDUPILOT,  # PX4 v1.16 has none
-        )
+        setup_signing = config.flavour is Flavour.ARDUPILOT  # PX4 v1.16 has none
+        self.link: Link
+        if config.serial is not None:
+            self.link = SerialLink(
+                config.serial,
+                config.baud,
+                config.system_id,
+                config.component_id,
+                fifo_bytes=config.radio_fifo_bytes,
+                signing_key=config.signing_key,
+                accept_setup_signing=setup_signing,
+            )
+        else:
+            self.link = Link(
+                config.bind,
+                config.target,
+                config.system_id,
+                config.component_id,
+                signing_key=config.signing_key,
+                accept_setup_signing=setup_signing,
+            )
+        #: the radio's clock, told every step (None over UDP: nothing is paced)
+        self._radio_tick = self.link.tick if config.serial is not None else None
         self._tx = self.link.tx
         self.lock = threading.RLock()
         self._stop = threading.Event()
@@ -322,7 +349,16 @@ class MockEndpoint:
 
     def _await_answer(self) -> None:
         """Lockstep: read datagrams one at a time until the awaited sample is answered, the
-        autopilot leaves offboard control (the controller handed over), or the timeout."""
+        autopilot leaves offboard control (the controller handed over), or the timeout.
+        Simulated time stops meanwhile: a radio link lets what it holds cross at once
+        (:meth:`SerialLink.freeze`), charged to its future."""
+        self.link.freeze(True)
+        try:
+            self._await_answer_frozen()
+        finally:
+            self.link.freeze(False)
+
+    def _await_answer_frozen(self) -> None:
         ls = self._ls
         deadline = ls.sent_wall + self.cfg.lockstep_timeout_s
         while not self._stop.is_set() and ls.awaiting_ms is not None:
@@ -391,6 +427,8 @@ class MockEndpoint:
             sev, text = ap.outbox.pop(0)
             self._send(self._tx.statustext_encode(sev, text.encode()))
         self._streams()
+        if self._radio_tick is not None:
+            self._radio_tick(dt)
         if (
             self._truth_csv is not None
             and (self._ticks - self._truth_phase) % self._truth_every == 0
@@ -481,7 +519,8 @@ class MockEndpoint:
                 packed = encode(frame) if encode is not None else None
                 if packed is not None:
                     self._send_packed(packed)
-        if emit_sample and self.cfg.lockstep and ls.engaged:
+        # a sample the radio dropped never reaches the controller: nothing to wait for
+        if emit_sample and self.cfg.lockstep and ls.engaged and self.link.last_sent:
             ls.sample_sent(self.t_ms, self.ap.mode.behaviour is Behaviour.OFFBOARD)
 
     def _emit(self, msg_id: int, estimated: BodyState | None = None) -> None:
@@ -592,9 +631,11 @@ class MockEndpoint:
     def stats(self) -> dict[str, float]:
         """The clock and lockstep figures: achieved real-time factor (overall and recent), wall
         time given up when behind, lockstep answers, misses, answer latency (ms) and the mock's
-        turnaround from an answer to the next sample (ms)."""
+        turnaround from an answer to the next sample (ms); over serial, the radio's figures
+        (:meth:`SerialLink.radio_stats`)."""
         c, ls = self.clock, self._ls
-        return {
+        radio = self.link.radio_stats() if isinstance(self.link, SerialLink) else {}
+        return radio | {
             "sim_s": c.sim_s,
             "real_time_factor": c.real_time_factor,
             "recent_factor": c.recent_factor,

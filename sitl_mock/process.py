@@ -3,6 +3,8 @@
 with MockProcess(["--lockstep", "--speedup", "4"]) as mock:
     host, port = mock.address          # connect with udpout:host:port
     ...
+with MockProcess(["--serial", "pty", "--baud", "57600"]) as mock:
+    path, baud = mock.address          # connect with path,baud
 mock.stats                             # the clock figures it wrote at exit
 
 The child binds an ephemeral port and prints it on its first line; the parent reads that line
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Self
 
 _ADDRESS = re.compile(r" on udp ([0-9.]+):(\d+) ")
+_SERIAL = re.compile(r" on serial (\S+) at (\d+) baud")
 
 
 class MockProcess:
@@ -77,7 +80,7 @@ class MockProcess:
             if ready:
                 line = self.proc.stdout.readline()
                 self.output += line
-                m = _ADDRESS.search(line)
+                m = _ADDRESS.search(line) or _SERIAL.search(line)
                 if m:
                     self.address = (m.group(1), int(m.group(2)))
                     return

@@ -1,0 +1,104 @@
+"""Flights over a serial link (issue 20): the bridge on one end of a pty, the mock's serial
+endpoint (a modelled radio, paced in simulated time) on the other. Pure Python: the mock makes
+the pty pair itself (``--serial pty``), so nothing beyond pyserial is needed.
+
+Lockstep, so the outcome does not depend on the machine's load; the byte counts are the
+bridge's own (what it read off its tty) against the mock's simulated seconds, and the bound is
+the radio's definition (baud / 10 bytes a simulated second, plus at most one FIFO of bytes
+sent ahead while lockstep held the clock, plus what the pty held before the bridge opened it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from sitl_mock.mock import SitlMock
+from sitl_mock.process import MockProcess
+from tests.e2e.conftest import mock_config
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.cli import main
+from vt_offboard.config import build_controller
+from vt_offboard.errors import FlightAborted, LinkTimeout
+from vt_offboard.flightlog import read_flight_log
+from vt_offboard.trajectory import Setpoint
+
+pytestmark = pytest.mark.e2e
+
+PTY_BUFFER_BYTES = 4096  # Linux's pty input queue: what can wait before the bridge opens it
+
+
+def test_fly_hover_over_a_921600_serial_link_completes(tmp_path: Path) -> None:
+    cfg = replace(mock_config(4.0), serial="pty", baud=921600)
+    with SitlMock(cfg) as mock:
+        path, baud = mock.address
+        assert baud == 921600
+        rc = main(
+            [
+                "fly",
+                "--connect",
+                f"{path},921600",
+                "--arm",
+                "--trajectory",
+                "hover",
+                "--duration",
+                "5",
+                "--lockstep",
+                "--log",
+                str(tmp_path / "log"),
+            ]
+        )
+        stats = mock.stats()
+    assert rc == 0, "the flight over serial did not complete (see the log above)"
+    log = read_flight_log(tmp_path / "log" / "flight.npz")
+    assert log.meta["report"]["outcome"] == "completed"
+    counters = log.meta["link_counters"]
+    assert counters["rx"] > 1000
+    # every frame whole, however the reads cut them; one bad frame at most where the bridge
+    # opened the tty mid-stream (pyserial flushes what waited, the rest of a frame follows)
+    assert counters.get("rx_bad", 0) <= 1
+    assert stats["lockstep_answers"] > 200  # it flew in lockstep: the serial path answered
+    assert stats["radio_down_frames_dropped"] == 0  # 92160 B/s carries everything asked
+
+
+def test_at_57600_baud_the_link_carries_no_more_than_the_radio_rate(tmp_path: Path) -> None:
+    rate_bytes_s = 57600 / 10
+    fifo = 1024
+    with MockProcess(
+        ["--serial", "pty", "--baud", "57600", "--lockstep", "--ideal", "--speedup", "4"]
+    ) as mock:
+        path, baud = mock.address
+
+        bridge = Bridge(
+            FlyConfig(
+                connect=f"{path},{baud}",
+                arm=True,
+                log_dir=tmp_path,
+                duration_s=3.0,
+                lockstep=True,
+                rate_hz=20.0,
+            ),
+            build_controller(g=9.80665),
+            Setpoint(),
+        )
+        # Not asserted: without the link budget (vt_offboard.mavlink.budget, not yet used by
+        # the bridge) more is asked than 57600 baud carries, the radio drops frames and the
+        # flight may well end on stale telemetry. What is checked is the pacing.
+        with contextlib.suppress(FlightAborted, LinkTimeout):
+            bridge.run()
+    st = mock.stats
+    rx = bridge.report.link_counters["rx_bytes"]
+    sim_s = st["sim_s"]
+    assert sim_s > 1.0
+    # the bridge read no more than the radio can carry in the simulated time it ran
+    assert rx <= rate_bytes_s * sim_s + fifo + PTY_BUFFER_BYTES
+    assert st["radio_down_bytes_per_s"] <= rate_bytes_s + fifo / sim_s
+    # and the link was busy: more was asked (100 Hz ATTITUDE, 30 Hz ODOMETRY, ...) than fits
+    assert st["radio_down_frames_dropped"] > 0
+    assert st["radio_down_bytes_per_s"] >= 0.9 * rate_bytes_s
+    # the uplink: the bridge's setpoints and commands, paced the same way
+    assert st["radio_up_bytes_per_s"] <= rate_bytes_s + fifo / sim_s
+    assert st["radio_up_frames"] > 0
