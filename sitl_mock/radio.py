@@ -89,7 +89,7 @@ class Radio(Generic[T]):
         left whole."""
         self.stats.sim_s += dt_s
         self._credit += self.bytes_per_s * dt_s
-        budget = min(math.floor(self._credit), self._queued)
+        budget = min(math.floor(self._credit + 1e-9), self._queued)  # 40 x 14.4 is 576
         out, done = self._take(max(0, budget))
         if not self._queue and self._credit > 1.0:
             self._credit -= math.floor(self._credit)  # an idle line banks nothing
