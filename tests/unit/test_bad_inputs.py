@@ -155,7 +155,7 @@ CASES = [
         "fly-serial-without-pyserial",
         ["fly", "--connect", "/dev/ttyACM9,921600"],
         2,
-        "needs pyserial, which vt-offboard does not install: pip install pyserial",
+        "needs pyserial: pip install 'vt-offboard[serial]'",
     ),
 ]
 
