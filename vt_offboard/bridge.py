@@ -47,7 +47,8 @@ from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
 from vt_offboard.flightlog import LogDirError
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
-from vt_offboard.mavlink.link import Link, open_transport
+from vt_offboard.mavlink.budget import POSITION_STREAMS, LinkPlan, capacity_bytes_s, plan_link
+from vt_offboard.mavlink.link import Link, open_transport, parse_connection
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
@@ -89,6 +90,9 @@ class FlyConfig:
     fix_guid_options: bool = False
     #: start on a vehicle that is already armed in OFFBOARD/GUIDED (another controller flies it)
     take_over: bool = False
+    #: the link's capacity where the connection does not say it (UDP through a radio bridge);
+    #: None: a serial port's baud / 10, or unlimited
+    link_bytes_per_s: float | None = None
     system_id: int = 245
     discover_timeout_s: float = 10.0
     position_timeout_s: float = 5.0
@@ -120,6 +124,17 @@ class FlyConfig:
             v = getattr(self, name)
             if not 0 < v <= 3600:
                 raise ConfigError(f"{name} must be in (0, 3600] s, got {v}")
+
+
+def link_plan(cfg: FlyConfig) -> LinkPlan | None:
+    """The link budget for ``cfg``'s connection: None over a link of unknown (unlimited)
+    capacity, else the plan; ConfigError when the link cannot carry the law at the lowest rate
+    it is stable at (:data:`~vt_offboard.mavlink.budget.DEFAULT_MIN_RATE_HZ`)."""
+    ep = parse_connection(cfg.connect)
+    cap = capacity_bytes_s(ep.baud if ep.kind == "serial" else None, cfg.link_bytes_per_s)
+    if not math.isfinite(cap):
+        return None
+    return plan_link(cap, cfg.rate_hz, signed=cfg.security.signing_key is not None)
 
 
 class SetpointEcho:
@@ -207,6 +222,11 @@ class Bridge:
         #: stop requests: the CLI's signal handlers record into it; tests call ``record``
         self.stop = stop or StopRequest()
         self.report = FlightReport()
+        #: the link budget over a link of known capacity (None: unlimited, UDP); ConfigError
+        #: (exit 2) before anything connects when the link cannot carry the law
+        self.link_plan = link_plan(config)
+        #: the setpoint rate flown (Hz): ``--rate-hz``, or what the link budget leaves
+        self.rate_hz = self.link_plan.setpoint_rate_hz if self.link_plan else config.rate_hz
         self.session: Session | None = None
         self.law: FlightLaw | None = None
         self.supervisor = Supervisor(config.limits)
@@ -340,18 +360,11 @@ class Bridge:
         if cfg.autopilot not in ("auto", kind):
             raise FlightRefused(f"--autopilot {cfg.autopilot} but the HEARTBEAT says {kind}")
         log.info("autopilot: %s (system %d, component %d)", kind, info.system_id, info.component_id)
+        if self.link_plan is not None:
+            log.info("link budget:\n%s", self.link_plan)
         self._refuse_if_flown_by_another(s)
         s.on_pass = self._on_pass
-        for msg_id, hz in (
-            (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, cfg.rate_hz),
-            (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, cfg.rate_hz),
-            (mavlink.MAVLINK_MSG_ID_ODOMETRY, cfg.rate_hz),
-            (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
-            (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
-            # the setpoint the autopilot follows: another controller's shows there
-            (mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, 10.0),
-        ):
-            s.set_interval(msg_id, hz)
+        self._request_streams(s)
         hover = cfg.hover_thrust
         if hover is None:
             name = "MPC_THR_HOVER" if kind == "px4" else "MOT_THST_HOVER"
@@ -384,6 +397,42 @@ class Bridge:
         self._enter(s, kind)
         self._start_flight(s)
         self._loop(s)
+
+    def _request_streams(self, s: Session) -> None:
+        """The streams the law flies on at the setpoint rate and the others at theirs: over a
+        link of known capacity (a serial port's baud, ``--link-bytes-per-s``) the link budget's
+        plan (:func:`~vt_offboard.mavlink.budget.plan_link`, made before the link opened);
+        over UDP every position stream at the setpoint rate, the redundant one slowed once the
+        preferred one shows that it flows (:meth:`_slow_redundant_streams`)."""
+        plan = self.link_plan
+        r = self.rate_hz
+        if plan is None:
+            wanted = [
+                (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, r),
+                (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, r),
+                (mavlink.MAVLINK_MSG_ID_ODOMETRY, r),
+                (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
+                (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
+                (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 2.0),
+                (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),
+                # the setpoint the autopilot follows: another controller's shows there
+                (mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, 10.0),
+            ]
+        else:
+            # the position stream not flown on is stopped, not slowed: the telemetry would take
+            # ODOMETRY, once seen, over the LOCAL_POSITION_NED the plan flies on
+            wanted = [
+                (i, 0.0 if i in POSITION_STREAMS and i != plan.position_msg_id else hz)
+                for i, hz in plan.stream_rates_hz.items()
+                if i != mavlink.MAVLINK_MSG_ID_HEARTBEAT
+            ]
+        for msg_id, hz in wanted:
+            ok = s.set_interval(msg_id, hz)
+            if not ok and plan is not None and msg_id == plan.position_msg_id:
+                # the planned position stream refused (ArduPilot has no ODOMETRY): the other
+                other = next(i for i in POSITION_STREAMS if i != msg_id)
+                log.warning("flying on %s instead", mavlink.mavlink_map[other].msgname)
+                s.set_interval(other, r)
 
     def _refuse_if_flown_by_another(self, s: Session) -> None:
         """One controller at a time: a vehicle already armed in OFFBOARD/GUIDED is being flown
@@ -473,6 +522,8 @@ class Bridge:
         """Ask for :meth:`Telemetry.redundant_streams` at ``REDUNDANT_STREAM_HZ``: after the
         pre-stream, when the preferred streams have shown that they flow at the asked rate."""
         assert s.telem is not None
+        if self.link_plan is not None:
+            return  # the plan has set every stream's rate already
         for msg_id in s.telem.redundant_streams():
             if s.set_interval(msg_id, REDUNDANT_STREAM_HZ):
                 log.info(
@@ -737,8 +788,7 @@ class Bridge:
                         s,
                         self._kind,
                         mode,
-                        done=lambda: self.control is not Control.HANDING_OVER
-                        or self._link_lost(),
+                        done=lambda: self.control is not Control.HANDING_OVER or self._link_lost(),
                     )
                     answered = True
                 except (CommandRejected, LinkTimeout) as exc:
@@ -833,7 +883,7 @@ class Bridge:
             return
         # after a sample-driven cycle the timer waits a little longer than one period, so that
         # telemetry at about the minimum rate does not get an extra timer cycle between samples
-        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.cfg.rate_hz
+        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.rate_hz
         if stream is Stream.PRESTREAM:
             if self._prestream_t0 is None:
                 self._prestream_t0 = s.telem.est.t_att_s

@@ -462,11 +462,22 @@ class LinkSettings(Checked):
 
     connect: str = setting(
         "udpin:0.0.0.0:14540",
-        "pymavlink-style connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
-        "/dev/ttyACM0,921600",
+        "connection: pymavlink's udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+        "/dev/ttyACM0,921600 or /dev/ttyUSB0:57600 (any character device, symlinks such as "
+        "/dev/serial/by-id/... included), or MAVSDK's udp://:14540, udpin://0.0.0.0:14540, "
+        "serial:///dev/ttyUSB0:57600",
     )
     heartbeat_wait_s: float = setting(
-        10.0, "how long to wait for the autopilot's first HEARTBEAT", "s", gt=0
+        10.0, "how long to wait for the autopilot's first HEARTBEAT", "s", gt=0, le=3600
+    )
+    link_bytes_per_s: float | None = setting(
+        None,
+        "the link's capacity where the connection does not say it (UDP through a telemetry "
+        "radio bridge): the setpoint and stream rates are planned to use at most 60 %% of it "
+        "each way (default: a serial port's baud / 10; UDP unlimited)",
+        "B/s",
+        ge=100,
+        le=1e9,
     )
     signing_key: str | None = setting(
         None,
@@ -764,6 +775,7 @@ class FlyCommand:
             connect or self.link.connect,
             self.link.heartbeat_wait_s,
             self.link.link_security(),
+            self.link.link_bytes_per_s,
         )
 
 
@@ -969,6 +981,7 @@ def fly_config(
     connect: str,
     discover_timeout_s: float,
     security: LinkSecurity | None = None,
+    link_bytes_per_s: float | None = None,
 ) -> FlyConfig:
     """The bridge's :class:`~vt_offboard.bridge.FlyConfig` from the typed settings."""
     from vt_offboard.bridge import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
@@ -986,6 +999,7 @@ def fly_config(
         hover_thrust=flight.hover_thrust,
         fix_guid_options=flight.fix_guid_options,
         take_over=flight.take_over,
+        link_bytes_per_s=link_bytes_per_s,
         lockstep=flight.lockstep,
         discover_timeout_s=discover_timeout_s,
         flight=flight.flight_config(law.preset),

@@ -10,7 +10,6 @@ sent ahead while lockstep held the clock, plus what the pty held before the brid
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,7 +21,6 @@ from tests.e2e.conftest import mock_config
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
 from vt_offboard.config import build_controller
-from vt_offboard.errors import FlightAborted, LinkTimeout
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.trajectory import Setpoint
 
@@ -64,41 +62,38 @@ def test_fly_hover_over_a_921600_serial_link_completes(tmp_path: Path) -> None:
     assert stats["radio_down_frames_dropped"] == 0  # 92160 B/s carries everything asked
 
 
-def test_at_57600_baud_the_link_carries_no_more_than_the_radio_rate(tmp_path: Path) -> None:
+def test_at_57600_baud_the_budget_flies_within_the_radio_rate(tmp_path: Path) -> None:
+    """A telemetry radio's 57600 baud: the link budget plans the setpoint and stream rates
+    within 60 % of 5760 B/s each way (vt_offboard.mavlink.budget), the hover completes, and the
+    radio model's own counts (the mock's) show no more carried than the link's rate."""
     rate_bytes_s = 57600 / 10
     fifo = 1024
     with MockProcess(
         ["--serial", "pty", "--baud", "57600", "--lockstep", "--ideal", "--speedup", "4"]
     ) as mock:
         path, baud = mock.address
-
         bridge = Bridge(
             FlyConfig(
-                connect=f"{path},{baud}",
-                arm=True,
-                log_dir=tmp_path,
-                duration_s=3.0,
-                lockstep=True,
-                rate_hz=20.0,
+                connect=f"{path},{baud}", arm=True, log_dir=tmp_path, duration_s=4.0, lockstep=True
             ),
             build_controller(g=9.80665),
             Setpoint(),
         )
-        # Not asserted: without the link budget (vt_offboard.mavlink.budget, not yet used by
-        # the bridge) more is asked than 57600 baud carries, the radio drops frames and the
-        # flight may well end on stale telemetry. What is checked is the pacing.
-        with contextlib.suppress(FlightAborted, LinkTimeout):
-            bridge.run()
+        rep = bridge.run()
+    assert rep.outcome == "completed", rep.reason
+    plan = bridge.link_plan
+    assert plan is not None and plan.capacity_bytes_s == rate_bytes_s
+    assert 20.0 <= bridge.rate_hz < 100.0  # slowed from --rate-hz 100 to what fits
+    assert plan.uplink_bytes_s <= 0.6 * rate_bytes_s
+    assert plan.downlink_bytes_s <= 0.6 * rate_bytes_s
     st = mock.stats
     rx = bridge.report.link_counters["rx_bytes"]
     sim_s = st["sim_s"]
-    assert sim_s > 1.0
+    assert sim_s > 5.0
     # the bridge read no more than the radio can carry in the simulated time it ran
     assert rx <= rate_bytes_s * sim_s + fifo + PTY_BUFFER_BYTES
     assert st["radio_down_bytes_per_s"] <= rate_bytes_s + fifo / sim_s
-    # and the link was busy: more was asked (100 Hz ATTITUDE, 30 Hz ODOMETRY, ...) than fits
-    assert st["radio_down_frames_dropped"] > 0
-    assert st["radio_down_bytes_per_s"] >= 0.9 * rate_bytes_s
-    # the uplink: the bridge's setpoints and commands, paced the same way
-    assert st["radio_up_bytes_per_s"] <= rate_bytes_s + fifo / sim_s
+    # the uplink: the bridge's setpoints and commands, paced the same way, within its share
+    # over the whole run (set-up commands included: a few hundred bytes over seconds)
+    assert st["radio_up_bytes_per_s"] <= 0.6 * rate_bytes_s + fifo / sim_s
     assert st["radio_up_frames"] > 0

@@ -4,6 +4,7 @@ link stamped on it. The verdicts of the authority tests come from here and from 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,9 @@ def read_frames(path: Path) -> list[Frame]:
 
 def sent_after(frames: list[Frame], t_wall: float, kinds: tuple[str, ...]) -> list[Frame]:
     """The frames of ``kinds`` that we sent after ``t_wall``."""
-    return [f for f in frames if f.src_system == OUR_SYSTEM and f.type in kinds and f.wall_s > t_wall]
+    return [
+        f for f in frames if f.src_system == OUR_SYSTEM and f.type in kinds and f.wall_s > t_wall
+    ]
 
 
 def first_heartbeat(frames: list[Frame], pred: Any) -> Frame:
@@ -54,4 +57,4 @@ def longest_gap_s(frames: list[Frame], kind: str, t0: float, t1: float) -> float
     t = [f.wall_s for f in frames if f.src_system == OUR_SYSTEM and f.type == kind]
     t = [x for x in t if t0 <= x <= t1]
     edges = [t0, *t, t1]
-    return max(b - a for a, b in zip(edges, edges[1:], strict=False))
+    return max(b - a for a, b in itertools.pairwise(edges))

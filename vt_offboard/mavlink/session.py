@@ -402,12 +402,14 @@ class Session:
             self.spin(0.01)
 
     def set_interval(self, msg_id: int, rate_hz: float) -> bool:
-        """SET_MESSAGE_INTERVAL; False (and a log line) when the autopilot refuses it."""
+        """SET_MESSAGE_INTERVAL (``rate_hz`` ≤ 0: stop the stream, interval −1); False (and a
+        log line) when the autopilot refuses it."""
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0
         try:
             self.command(
                 f"SET_MESSAGE_INTERVAL({msg_id})",
                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                (msg_id, 1e6 / rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0),
+                (msg_id, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0),
                 deadline_s=1.5,
             )
         except (CommandRejected, LinkTimeout) as exc:
