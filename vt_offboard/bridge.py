@@ -148,8 +148,8 @@ class SetpointEcho:
     Reports of attitude setpoints (our fallback, the hand-over) are not compared."""
 
     MIN_MATCHES = 3
-    WINDOW = 5  # the last reports looked at ...
-    MISMATCHES = 3  # ... of which this many matched none of ours: another controller
+    WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
+    MISMATCHES = 2  # ... of which this many matched none of ours: another controller
     KEEP_S = 1.0
 
     def __init__(self) -> None:

@@ -5,6 +5,7 @@ link stamped on it. The verdicts of the authority tests come from here and from 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,12 +45,23 @@ def sent_after(frames: list[Frame], t_wall: float, kinds: tuple[str, ...]) -> li
     ]
 
 
-def first_heartbeat(frames: list[Frame], pred: Any) -> Frame:
-    """The autopilot's first HEARTBEAT for which ``pred(msg)`` holds (AssertionError if none)."""
+def first_heartbeat(frames: list[Frame], pred: Any, after_s: float = -math.inf) -> Frame:
+    """The autopilot's first HEARTBEAT after ``after_s`` (wall) for which ``pred(msg)`` holds
+    (AssertionError if none)."""
     for f in frames:
-        if f.type == "HEARTBEAT" and f.src_system != OUR_SYSTEM and pred(f.msg):
+        if (
+            f.type == "HEARTBEAT"
+            and f.src_system != OUR_SYSTEM
+            and f.wall_s > after_s
+            and pred(f.msg)
+        ):
             return f
     raise AssertionError("no such HEARTBEAT in the tlog")
+
+
+def offboard_armed(m: Any) -> bool:
+    """A PX4 HEARTBEAT in OFFBOARD (main mode 6), armed."""
+    return bool(m.base_mode & 128) and (m.custom_mode >> 16) & 0xFF == 6
 
 
 def longest_gap_s(frames: list[Frame], kind: str, t0: float, t1: float) -> float:

@@ -1,0 +1,263 @@
+"""The pilot always wins, against the mock (issue 19): a mode change or a disarm by someone
+else, or another controller's setpoints, and the bridge sends nothing more and commands
+nothing; one controller at a time; a NaN never reaches the wire.
+
+Verdicts come from the mock's own state (its mode and arming, the setpoints and commands it
+received, with their simulated times) and from the bridge's tlog read by pymavlink
+(tests/e2e/tlog_frames.py), not from the bridge's report alone. Lockstep: the instant each
+event happens at is the same on any machine.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl_mock.autopilot import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
+from sitl_mock.mock import SitlMock
+from tests.e2e.conftest import mock_config
+from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, read_frames, sent_after
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.cli import EXIT_REFUSED, EXIT_TAKEN_OVER, main
+from vt_offboard.config import build_controller
+from vt_offboard.errors import FlightRefused, TakenOver
+from vt_offboard.flightlog import read_flight_log
+from vt_offboard.trajectory import paper_trajectory
+
+pytestmark = pytest.mark.e2e
+PX4_HOLD_MODE = (PX4_MAIN_AUTO << 16) | (PX4_SUB_LOITER << 24)
+OURS = ("SET_ATTITUDE_TARGET", "COMMAND_LONG", "SET_MODE", "PARAM_SET")
+#: one loop period at the default 100 Hz, the slack for a setpoint already on its way (s)
+PERIOD_S = 0.01
+
+
+def _at_sim_time(mock: SitlMock, t_after_arm_s: float, action: Any) -> threading.Thread:
+    """Run ``action()`` under the mock's lock once its clock is ``t_after_arm_s`` past arming
+    (the mock's time: in lockstep the same instant of the flight on any machine)."""
+
+    def run() -> None:
+        end = time.monotonic() + 120.0
+        while time.monotonic() < end:
+            with mock.lock:
+                ap = mock.autopilot
+                if ap.armed and ap.t_s >= ap.armed_since_s + t_after_arm_s:
+                    action(ap)
+                    return
+            time.sleep(0.002)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def _bridge(mock: SitlMock, tmp: Path, **kw: Any) -> Bridge:
+    host, port = mock.address
+    cfg = FlyConfig(
+        connect=f"udpout:{host}:{port}",
+        arm=kw.pop("arm", True),
+        log_dir=tmp,
+        duration_s=kw.pop("duration_s", 12.0),
+        lockstep=mock.config.lockstep,
+        **kw,
+    )
+    return Bridge(cfg, build_controller(g=9.80665), paper_trajectory())
+
+
+def _received_after(mock: SitlMock, kind: str) -> int:
+    with mock.lock:
+        return int(mock.endpoint.received[kind])
+
+
+def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An RC switch to HOLD 8 s after arming (on the route): exit 7, the mock stays in HOLD (no
+    LAND, no OFFBOARD again), and the tlog holds nothing of ours after the first HEARTBEAT in
+    HOLD but what was already on its way (one loop period)."""
+    switched: list[float] = []
+    with SitlMock(mock_config(4.0)) as mock:
+
+        def pilot(ap: Any) -> None:
+            ap.set_mode_raw(PX4_HOLD_MODE)  # as an RC mode switch does: not over MAVLink
+            switched.append(ap.t_s)
+
+        _at_sim_time(mock, 8.0, pilot)
+        host, port = mock.address
+        connect = f"udpout:{host}:{port}"
+        rc = main(
+            [
+                *("fly", "--connect", connect, "--arm", "--duration", "20", "--lockstep"),
+                *("--log", str(tmp_path)),
+            ]
+        )
+        time.sleep(0.3)  # anything still in flight arrives
+        commands_at_end = _received_after(mock, "COMMAND_LONG")
+        with mock.lock:
+            mode, armed = mock.autopilot.mode.name, mock.autopilot.armed
+            mode_since = mock.autopilot.mode_since_s
+    assert switched, "the pilot's switch never happened"
+    assert rc == EXIT_TAKEN_OVER
+    assert mode == "AUTO.LOITER" and armed  # the pilot's HOLD stands
+    assert mode_since == pytest.approx(switched[0])  # and no mode came after it
+    err = capsys.readouterr().err
+    assert "taken over" in err and "Traceback" not in err
+    frames = read_frames(tmp_path / "flight.tlog")
+    flying = first_heartbeat(frames, offboard_armed)
+    hold = first_heartbeat(
+        frames, lambda m: (m.custom_mode >> 16) & 0xFF == PX4_MAIN_AUTO, flying.wall_s
+    )
+    late = sent_after(frames, hold.wall_s + PERIOD_S, OURS)
+    assert late == [], [f.type for f in late]
+    log = read_flight_log(tmp_path / "flight.npz")
+    rep = log.meta["report"]
+    assert rep["outcome"] == "taken_over"
+    assert rep["taken_over"]["mode"] == "HOLD"
+    assert commands_at_end == _count_commands_before(frames, hold.wall_s)
+
+
+def _count_commands_before(frames: list[Any], t_wall: float) -> int:
+    """Our COMMAND_LONGs in the tlog up to ``t_wall`` (what the mock may have received)."""
+    return sum(1 for f in frames if f.type == "COMMAND_LONG" and f.src_system == 245)
+
+
+def test_a_disarm_in_flight_ends_the_run_commanding_nothing(tmp_path: Path) -> None:
+    """A kill switch (forced disarm) on the route: TakenOver, the mock stays disarmed, nothing
+    of ours in the tlog after the first disarmed HEARTBEAT (one period of slack)."""
+    with SitlMock(mock_config(4.0)) as mock:
+        _at_sim_time(mock, 7.0, lambda ap: ap.arm(False, force=True))
+        bridge = _bridge(mock, tmp_path)
+        with pytest.raises(TakenOver, match="disarmed"):
+            bridge.run()
+        time.sleep(0.3)
+        with mock.lock:
+            armed = mock.autopilot.armed
+    assert not armed
+    frames = read_frames(tmp_path / "flight.tlog")
+    flying = first_heartbeat(frames, offboard_armed)
+    disarmed = first_heartbeat(frames, lambda m: not m.base_mode & 128, flying.wall_s)
+    assert sent_after(frames, disarmed.wall_s + PERIOD_S, OURS) == []
+
+
+def test_a_second_controller_is_noticed_and_the_bridge_yields(tmp_path: Path) -> None:
+    """Another client streams SET_ATTITUDE_TARGET (a different command) to the mock from 6 s
+    after arming, at the bridge's own rate; the mock reports the setpoint it follows in
+    ATTITUDE_TARGET, and the bridge, seeing setpoints that are not its own, yields (TakenOver)
+    and sends nothing more. Free-running at 2x, so that the intruder's 200 Hz of wall time is
+    100 Hz of the mock's, as ours (in lockstep the mock's clock runs as fast as we answer)."""
+    from pymavlink import mavutil
+
+    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
+        host, port = mock.address
+        other = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=200)
+        stop = threading.Event()
+
+        def intruder() -> None:
+            while not stop.is_set():
+                with mock.lock:
+                    ap = mock.autopilot
+                    go = ap.armed and ap.t_s >= ap.armed_since_s + 6.0
+                if go:
+                    other.mav.set_attitude_target_send(
+                        0, 1, 1, 128, [1, 0, 0, 0], 0.0, 0.0, 0.3, 0.47
+                    )
+                time.sleep(0.005)
+
+        th = threading.Thread(target=intruder, daemon=True)
+        th.start()
+        bridge = _bridge(mock, tmp_path, duration_s=20.0)
+        try:
+            with pytest.raises(TakenOver, match="not ours"):
+                bridge.run()
+        finally:
+            stop.set()
+            th.join(5.0)
+            other.close()
+        flown_s = bridge.report.flight_time_s
+        # the intruder has stopped: what the mock receives now would be ours
+        n = _received_after(mock, "SET_ATTITUDE_TARGET")
+        time.sleep(0.5)
+        assert _received_after(mock, "SET_ATTITUDE_TARGET") == n  # silent once it yielded
+    assert 6.0 < flown_s < 20.0  # it flew until the intruder came, and not to the end
+    frames = read_frames(tmp_path / "flight.tlog")
+    flying = first_heartbeat(frames, offboard_armed)
+    # no command of any kind once the flight was on (no LAND over the other controller)
+    assert sent_after(frames, flying.wall_s, ("COMMAND_LONG", "SET_MODE")) == []
+    assert bridge.report.taken_over["why"].startswith("another controller")
+
+
+def test_fly_refuses_a_vehicle_armed_in_offboard_under_another_controller(tmp_path: Path) -> None:
+    """One controller at a time: a first bridge flies; a second `fly` to the same vehicle is
+    refused (exit 5) with the reason, and never sends a setpoint; `--take-over` is named."""
+    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
+        first = _bridge(mock, tmp_path / "first", duration_s=12.0)
+        th = threading.Thread(target=lambda: _swallow(first.run), daemon=True)
+        th.start()
+        end = time.monotonic() + 60
+        while first.phase != "flying" and time.monotonic() < end:
+            time.sleep(0.01)
+        assert first.phase == "flying"
+        second = _bridge(mock, tmp_path / "second", arm=False, system_id=246)
+        with pytest.raises(FlightRefused, match=r"another controller.*--take-over"):
+            second.run()
+        th.join(60)
+    frames = read_frames(tmp_path / "second" / "flight.tlog")
+    mine = [f for f in frames if f.src_system == 246 and f.type in OURS[:1]]
+    assert mine == []
+    assert first.report.outcome == "completed"
+
+
+def _swallow(fn: Any) -> None:
+    with contextlib.suppress(Exception):  # the thread's outcome is read from the bridge
+        fn()
+
+
+def test_fly_refuses_the_take_over_by_cli_exit_code(tmp_path: Path) -> None:
+    """The same refusal through the command line: exit 5, before any setpoint."""
+    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
+        with mock.lock:
+            ap = mock.autopilot
+            ap.arm(True, force=True)
+            ap.mode = PX4_MODES[(PX4_MAIN_OFFBOARD, 0)]  # as another controller left it
+        host, port = mock.address
+        before = _received_after(mock, "SET_ATTITUDE_TARGET")
+        rc = main(["fly", "--connect", f"udpout:{host}:{port}", "--log", str(tmp_path)])
+        assert rc == EXIT_REFUSED
+        assert _received_after(mock, "SET_ATTITUDE_TARGET") == before
+
+
+def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) -> None:
+    """The law made to return a NaN rate for 20 cycles on the route: those cycles are level
+    fallbacks, the mock receives no non-finite setpoint (it would count and refuse it), and
+    the flight goes on to complete."""
+    from vt_offboard.flight import FlightLaw
+
+    real = FlightLaw.step
+    calls = {"n": 0}
+
+    def poisoned(self: FlightLaw, *a: Any, **kw: Any) -> Any:
+        cyc = real(self, *a, **kw)
+        calls["n"] += 1
+        if 700 <= calls["n"] < 720:
+            return cyc._replace(rates_frd=(float("nan"), 0.0, 0.0))
+        return cyc
+
+    monkeypatch.setattr(FlightLaw, "step", poisoned)
+    with SitlMock(mock_config(4.0)) as mock:
+        rep = _bridge(mock, tmp_path, duration_s=4.0).run()
+        with mock.lock:
+            refused = mock.endpoint.counters["setpoints_rejected"]
+    assert calls["n"] > 720
+    assert rep.outcome == "completed"
+    assert refused == 0
+    frames = read_frames(tmp_path / "flight.tlog")
+    sat = [f.msg for f in frames if f.src_system == 245 and f.type == "SET_ATTITUDE_TARGET"]
+    values = np.array([[*m.q, m.body_roll_rate, m.body_pitch_rate, m.thrust] for m in sat])
+    assert np.isfinite(values).all()
+    log = read_flight_log(tmp_path / "flight.npz")
+    assert (log.columns["action"] == 1).sum() >= 20  # the poisoned cycles fell back
