@@ -140,12 +140,15 @@ def link_plan(cfg: FlyConfig) -> LinkPlan | None:
 class SetpointEcho:
     """Another controller, seen in the autopilot's report of the setpoint it follows.
 
-    An autopilot that reports ATTITUDE_TARGET with the body rates and thrust it is following
-    echoes our rates commands (float32 on the wire both ways). A report that matches none of
-    the commands we sent in the last second means somebody else's setpoints reached it. The rule
-    is armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches): one that
-    reports something else (its controller's output, a stale attitude setpoint) never trips it.
-    Reports of attitude setpoints (our fallback, the hand-over) are not compared."""
+    PX4 v1.16 and the mock report in ATTITUDE_TARGET the body rates they follow, bit for bit
+    the float32 of one of our recent rates commands (measured on PX4 SIH: 372 of 372 samples,
+    0.1–10.5 ms after we sent; its thrust and attitude fields are stale in rates mode, and its
+    type_mask is always 0, so only the rates are compared). A report whose rates match none of
+    the rates commands we sent in the last second means somebody else's setpoints — another
+    controller's, or the autopilot's own after a mode change — are being followed. The rule is
+    armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches), so one
+    that reports something else never trips it; while we send attitude commands (the fallback,
+    the hand-over) nothing is compared."""
 
     MIN_MATCHES = 3
     WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
@@ -153,17 +156,24 @@ class SetpointEcho:
     KEEP_S = 1.0
 
     def __init__(self) -> None:
-        self._sent: collections.deque[tuple[float, tuple[float, float, float], float]] = (
-            collections.deque(maxlen=512)
+        self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
+            maxlen=512
         )
         self._recent: collections.deque[bool] = collections.deque(maxlen=self.WINDOW)
         self.matches = 0
         self._last_report_wall = -math.inf
+        #: reports before this (local s) may still show what was followed before our rates
+        self._compare_from = -math.inf
+
+    #: after a switch from attitude to rates commands, reports are compared from this long on
+    SETTLE_S = 0.2
 
     def sent(self, wall_s: float, cmd: AttitudeTarget) -> None:
         """A command we sent at local time ``wall_s``."""
-        if cmd.type_mask == AttitudeTarget.rates((0.0, 0.0, 0.0), 0.0).type_mask:
-            self._sent.append((wall_s, cmd.rates_frd, cmd.thrust_norm))
+        if cmd.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            if not self._sent:
+                self._compare_from = wall_s + self.SETTLE_S
+            self._sent.append((wall_s, cmd.rates_frd))
         else:
             self._sent.clear()  # an attitude command: the reports that follow are not echoes
             self._recent.clear()
@@ -174,21 +184,16 @@ class SetpointEcho:
         return abs(a - b) <= 1e-6 * max(1.0, abs(a))
 
     def report(
-        self, wall_s: float, type_mask: int, rates_frd: tuple[float, float, float], thrust: float
+        self, wall_s: float, _type_mask: int, rates_frd: tuple[float, float, float], _thrust: float
     ) -> bool:
         """An ATTITUDE_TARGET received at ``wall_s``; True when another controller shows."""
-        if wall_s <= self._last_report_wall:
+        if wall_s <= self._last_report_wall or not self._sent or wall_s < self._compare_from:
             return False
         self._last_report_wall = wall_s
-        if not type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE or not self._sent:
-            return False
         close = self._close
         match = any(
-            close(r[0], rates_frd[0])
-            and close(r[1], rates_frd[1])
-            and close(r[2], rates_frd[2])
-            and close(t, thrust)
-            for w, r, t in self._sent
+            close(r[0], rates_frd[0]) and close(r[1], rates_frd[1]) and close(r[2], rates_frd[2])
+            for w, r in self._sent
             if wall_s - w <= self.KEEP_S
         )
         self.matches += match
@@ -224,7 +229,7 @@ class Bridge:
         self.report = FlightReport()
         #: the link budget over a link of known capacity (None: unlimited, UDP); ConfigError
         #: (exit 2) before anything connects when the link cannot carry the law
-        self.link_plan = link_plan(config)
+        self.link_plan = link_plan(config) if link is None else None
         #: the setpoint rate flown (Hz): ``--rate-hz``, or what the link budget leaves
         self.rate_hz = self.link_plan.setpoint_rate_hz if self.link_plan else config.rate_hz
         self.session: Session | None = None

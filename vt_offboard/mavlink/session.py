@@ -364,6 +364,7 @@ class Session:
         give_up = sent_at + deadline_s
         attempt = 0
         while True:
+            self.check_stop()  # a forced exit sends nothing more, not even this command
             self.acks.pop(cmd, None)
             self.link.send(
                 self.link.mav.command_long_encode(
