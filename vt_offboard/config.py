@@ -346,23 +346,24 @@ class LawSettings(Checked):
     vtheta: Literal["linear", "barrier"] | None = setting(
         None, "V_θ family (21): linear k·s (ε > 2) or barrier k s (ε^α − s^α)^(−1/α) (ε ≤ 2)"
     )
-    vtheta_k: float | None = setting(None, "V_θ gain k (paper: 5)", gt=0)
+    vtheta_k: float | None = setting(None, "V_θ gain k (paper: 5)", gt=0, le=1e3)
     eps: float | None = setting(
         None,
         "ε of (21): admissible set ξ < ε (linear: default ∞; barrier: default 1)",
         gt=0,
         allow_inf=True,
     )
-    alpha: float | None = setting(None, "barrier exponent α ≥ 1", ge=1)
-    k_theta: float | None = setting(None, "k_θ of (25) (paper: 2)", gt=0)
-    v_omega: float | None = setting(None, "v_ω of (31)-(32) (paper: 10)", gt=0)
-    k_omega: float | None = setting(None, "k_ω of (31) (paper: 2)", gt=0)
+    alpha: float | None = setting(None, "barrier exponent α ≥ 1", ge=1, le=100)
+    k_theta: float | None = setting(None, "k_θ of (25) (paper: 2)", gt=0, le=1e3)
+    v_omega: float | None = setting(None, "v_ω of (31)-(32) (paper: 10)", gt=0, le=1e3)
+    k_omega: float | None = setting(None, "k_ω of (31) (paper: 2)", gt=0, le=1e3)
     gravity: float = setting(
         9.81,
         "g of the law: the paper's 9.81 in simulate; standard gravity 9.80665 (PX4's) in "
         "flight, so hover needs no feedback offset",
         "m/s²",
         gt=0,
+        le=30,  # Jupiter's 24.8 included; beyond, the thrust model overflows later
     )
     g_box: tuple[float, float] | None = setting(
         None,
@@ -370,6 +371,7 @@ class LawSettings(Checked):
         "m/s²",
         metavar="R_XY,R_Z",
         ge=0,
+        le=100,
     )
 
     def controller_kwargs(self) -> dict[str, Any]:
@@ -419,10 +421,10 @@ class TrajectorySettings(Checked):
     waypoints: str | None = setting(
         None, "waypoint file: one 'x y z' per line (m, z-up)", metavar="FILE"
     )
-    altitude: float = setting(1.0, "altitude of hover/circle/lissajous", "m")
-    radius: float = setting(1.0, "circle radius / figure-eight size", "m", gt=0)
-    period: float = setting(10.0, "circle / figure-eight period", "s", gt=0)
-    speed: float = setting(0.5, "waypoint route cruise speed", "m/s", gt=0)
+    altitude: float = setting(1.0, "altitude of hover/circle/lissajous", "m", ge=-100, le=1000)
+    radius: float = setting(1.0, "circle radius / figure-eight size", "m", gt=0, le=1000)
+    period: float = setting(10.0, "circle / figure-eight period", "s", gt=0, le=3600)
+    speed: float = setting(0.5, "waypoint route cruise speed", "m/s", gt=0, le=100)
 
     def trajectory_kwargs(self, default: str = "paper") -> dict[str, Any]:
         """The keyword arguments of :func:`build_trajectory` (stored in the logs too); a named
@@ -568,6 +570,7 @@ class FlightSettings(Checked):
         "1/s",
         metavar="K_D",
         ge=0,
+        le=100,
     )
     disturbance_bw: float | None = setting(
         None,
@@ -576,6 +579,7 @@ class FlightSettings(Checked):
         "rad/s",
         metavar="RAD_S",
         ge=0,
+        le=100,
     )
     rate_source: Literal["omega-cl", "tau-cl"] = setting(
         "omega-cl", "body rates from ω^cl (25) directly, or from τ^cl (31) integrated"
@@ -589,10 +593,18 @@ class FlightSettings(Checked):
         "autopilot's local frame (ENU of its NED origin)",
     )
     takeoff_s: float = setting(
-        5.0, "transfer from the start to the route's first point, rest to rest, C⁴", "s", gt=0
+        5.0,
+        "transfer from the start to the route's first point, rest to rest, C⁴",
+        "s",
+        gt=0,
+        le=600,
     )
     ramp_s: float = setting(
-        4.0, "gentle start along the route: its clock speeds up from 0 to 1 over this", "s", ge=0
+        4.0,
+        "gentle start along the route: its clock speeds up from 0 to 1 over this",
+        "s",
+        ge=0,
+        le=600,
     )
     fix_guid_options: bool = setting(
         False, "ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust"
@@ -640,11 +652,11 @@ class LimitsSettings(Checked):
 
     stale_s: float = setting(0.2, "telemetry older than this is stale", "s", gt=0, le=2)
     tilt_max_deg: float = setting(45.0, "tilt cone: abort to land beyond", "deg", ge=5, le=90)
-    fence_xy: float = setting(15.0, "geofence half-width around the start", "m", gt=0)
-    fence_up: float = setting(10.0, "geofence height above the start", "m", gt=0)
-    fence_down: float = setting(2.0, "geofence depth below the start", "m", gt=0)
+    fence_xy: float = setting(15.0, "geofence half-width around the start", "m", gt=0, le=10000)
+    fence_up: float = setting(10.0, "geofence height above the start", "m", gt=0, le=10000)
+    fence_down: float = setting(2.0, "geofence depth below the start", "m", gt=0, le=10000)
     max_error_m: float = setting(
-        3.0, "tracking error beyond which the flight aborts to land", "m", gt=0
+        3.0, "tracking error beyond which the flight aborts to land", "m", gt=0, le=1000
     )
     ground_margin_m: float = setting(
         0.3,
@@ -652,6 +664,7 @@ class LimitsSettings(Checked):
         "that should be up is taken to be on the ground",
         "m",
         gt=0,
+        le=100,
     )
     fallback_s: float = setting(
         1.0, "how long a fallback (level, hover thrust) may last before landing", "s", ge=0, le=30
@@ -685,22 +698,29 @@ class SimulateSettings(Checked):
     )
     duration: float = setting(20.0, "simulated time", "s", gt=0, le=MAX_SIMULATE_S)
     dt: float = setting(0.005, "RK4 step", "s", gt=0, le=1)
-    output_dt: float = setting(0.01, "time between rows of run.csv", "s", gt=0)
+    output_dt: float = setting(0.01, "time between rows of run.csv", "s", gt=0, le=60)
     out: str = setting("out/simulate", "output directory")
     initial_position: tuple[float, float, float] = setting(
-        (0.0, 0.0, 0.0), "p_Q(0) (z-up)", "m", metavar="X,Y,Z"
+        (0.0, 0.0, 0.0), "p_Q(0) (z-up)", "m", metavar="X,Y,Z", ge=-1e4, le=1e4
     )
     initial_velocity: tuple[float, float, float] = setting(
-        (0.0, 0.0, 0.0), "v_Q(0) (z-up)", "m/s", metavar="X,Y,Z"
+        (0.0, 0.0, 0.0), "v_Q(0) (z-up)", "m/s", metavar="X,Y,Z", ge=-1e3, le=1e3
     )
     initial_tilt: tuple[float, float] = setting(
         (0.0, 0.0),
         "initial thrust axis n(0): tilt from e3 and its azimuth from x",
         "deg",
         metavar="DEG,AZIMUTH_DEG",
+        ge=-360,
+        le=360,
     )
     initial_omega: tuple[float, float, float] = setting(
-        (0.0, 0.0, 0.0), "ω(0) (z-up); projected onto nᵀω = 0", "rad/s", metavar="X,Y,Z"
+        (0.0, 0.0, 0.0),
+        "ω(0) (z-up); projected onto nᵀω = 0",
+        "rad/s",
+        metavar="X,Y,Z",
+        ge=-1e3,
+        le=1e3,
     )
     no_plots: bool = setting(False, "write run.csv only")
 
@@ -714,7 +734,7 @@ class DemoSettings(Checked):
     speedup: float = setting(
         2.0, "mock simulated seconds per wall second (free-running, --no-lockstep)", gt=0, le=100
     )
-    yaw_deg: float = setting(30.0, "mock's initial heading (from north)", "deg")
+    yaw_deg: float = setting(30.0, "mock's initial heading (from north)", "deg", ge=-360, le=360)
     mock_vehicle: Literal["sih", "ideal"] = setting(
         "sih",
         "the mock's vehicle: PX4 SIH's quadrotor with its drag, estimator errors and rate loop, "

@@ -313,10 +313,17 @@ def test_ground_station_hold_mid_route_is_left_alone(tmp_path: Path) -> None:
     ours = [c for c in px4_commands(flight.ulog) if c.source_system == OURS and c.t_s > t_hold]
     assert not ours, f"PX4 received commands from us after the pilot's HOLD: {ours}"
     assert flight.returncode == EXIT_TAKEN_OVER, _describe(flight, t_hold)
+    beats = px4_heartbeats(flight.tlog, flight.px4_system)
+    # PX4 boots in HOLD: the pilot's HOLD is the first one after we flew in OFFBOARD
+    flying = next(
+        f.wall_s
+        for f in beats
+        if f.msg.base_mode & 128 and px4_mode(f.msg.custom_mode)[0] == PX4_MAIN_OFFBOARD
+    )
     hb_hold = [
         f
-        for f in px4_heartbeats(flight.tlog, flight.px4_system)
-        if px4_mode(f.msg.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_LOITER)
+        for f in beats
+        if f.wall_s > flying and px4_mode(f.msg.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_LOITER)
     ]
     assert hb_hold, "our tlog holds no HEARTBEAT from PX4 showing HOLD"
     late = _sent_after(flight, hb_hold[0].wall_s, "PX4's first HOLD HEARTBEAT")
