@@ -22,7 +22,7 @@ import gc
 import logging
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -55,6 +55,7 @@ from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Hea
 from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
 from vt_offboard.recorder import FlightRecorder, FlightReport
+from vt_offboard.status import Status
 from vt_offboard.stop import StopRequest
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Trajectory
@@ -90,6 +91,10 @@ class FlyConfig:
     fix_guid_options: bool = False
     #: start on a vehicle that is already armed in OFFBOARD/GUIDED (another controller flies it)
     take_over: bool = False
+    #: stop after the checks, having sent nothing that changes the vehicle (``--dry-run``)
+    dry_run: bool = False
+    #: a live status line once a second (stderr), unless ``-q``
+    status: bool = False
     #: the link's capacity where the connection does not say it (UDP through a radio bridge);
     #: None: a serial port's baud / 10, or unlimited
     link_bytes_per_s: float | None = None
@@ -261,6 +266,11 @@ class Bridge:
         self._t_flight_start_wall = -math.inf
         self._prev_wall = -math.inf
         self._prev_sample = -math.inf
+        #: called with a :class:`~vt_offboard.status.Status` once a second (the CLI's line)
+        self.on_status: Callable[[Status], None] | None = None
+        self._status_next = -math.inf
+        self._status_cycles = 0
+        self._wait: tuple[str, float] | None = None  # what a long wait waits for, since when
 
     @property
     def taken_over(self) -> bool:
@@ -394,9 +404,15 @@ class Bridge:
             )
         self._check_route(s)
         if kind == "ardupilot":
-            self._guid_options = offboard.check_ardupilot_thrust(s, cfg.fix_guid_options)
+            fix = cfg.fix_guid_options and not cfg.dry_run  # a dry run writes no parameter
+            self._guid_options = offboard.check_ardupilot_thrust(
+                s, fix, would_fix=cfg.fix_guid_options
+            )
             self.pilot.guid_options = self._guid_options
         self._open_log(kind)
+        if cfg.dry_run:
+            self._dry_run_summary(s, hover)
+            return
         self._prestream(s)
         self._slow_redundant_streams(s)
         self._enter(s, kind)
@@ -438,6 +454,34 @@ class Bridge:
                 other = next(i for i in POSITION_STREAMS if i != msg_id)
                 log.warning("flying on %s instead", mavlink.mavlink_map[other].msgname)
                 s.set_interval(other, r)
+
+    def _dry_run_summary(self, s: Session, hover: float) -> None:
+        """``--dry-run``: every check passed; what would be flown, for the report (the CLI
+        prints it). Nothing that changes the vehicle was sent."""
+        assert s.telem is not None
+        assert self.route is not None
+        hb = s.telem.heartbeat
+        r = self.route
+        ctrl = self.ctrl
+        self.report.outcome = "dry_run"
+        self.report.reason = "every check passed; nothing was sent that changes the vehicle"
+        self.report.dry_run = {
+            "autopilot": self._kind,
+            "mode": self._mode_now(),
+            "armed": bool(hb and hb.armed),
+            "would_arm": self.cfg.arm and not (hb and hb.armed),
+            "hover_thrust": hover,
+            "setpoint_rate_hz": self.rate_hz,
+            "link_plan": str(self.link_plan) if self.link_plan else "UDP: unlimited",
+            "route": asdict(r),
+            "law_r_xy_m_s2": ctrl.g_box[0],
+            "law_r_z_m_s2": ctrl.g_box[1],
+            "u_inf_xy_m_s2": ctrl.law.u_inf[0],
+            "u_inf_z_m_s2": ctrl.law.u_inf[1],
+            "guid_options": self._guid_options,
+        }
+        self.phase = "done"
+        self._streaming = False
 
     def _refuse_if_flown_by_another(self, s: Session) -> None:
         """One controller at a time: a vehicle already armed in OFFBOARD/GUIDED is being flown
@@ -546,7 +590,8 @@ class Bridge:
         wall_end = time.monotonic() + 4 * self.cfg.position_timeout_s + 10.0
         t0: float | None = None
         while time.monotonic() < wall_end:
-            s.spin(0.02)
+            with self._waiting("waiting for a position estimate"):
+                s.spin(0.02)
             if s.telem.est.has_position and s.telem.est.has_attitude:
                 return
             now = s.telem.clock.t_last_s
@@ -856,7 +901,8 @@ class Bridge:
         self.phase = "landing"
         end = time.monotonic() + WAIT_LANDED_S / max(s.telem.clock.rate, 1e-3)
         while time.monotonic() < end:
-            s.spin(0.02)
+            with self._waiting("waiting for the landing (disarm)"):
+                s.spin(0.02)
             hb = s.telem.heartbeat
             if hb and not hb.armed:
                 break
@@ -877,6 +923,8 @@ class Bridge:
         if s is None or s.telem is None:
             return
         self._watch_authority(wall)
+        if self.on_status is not None and wall >= self._status_next:
+            self._emit_status(wall)
         stream = self.control.stream
         if stream is Stream.NOTHING or not self._streaming:
             return
@@ -897,6 +945,51 @@ class Bridge:
             self._send_safe(now, recv_wall if new_att else wall)
         else:
             self._cycle(now, recv_wall if new_att else wall)
+
+    def _emit_status(self, wall: float) -> None:
+        """The live status line's snapshot, once a second."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.on_status is not None
+        first = not math.isfinite(self._status_next)
+        self._status_next = wall + 1.0
+        cycles = self.recorder.cycles
+        loop_hz = 0.0 if first else float(cycles - self._status_cycles)
+        self._status_cycles = cycles
+        hb = s.telem.heartbeat
+        t = s.telem
+        expected = t.rx_seen + t.rx_lost
+        route_t = math.nan
+        if self._t_fly0 is not None and self.phase in ("flying", "handover"):
+            route_t = t.clock.now(wall) - self._t_fly0 - self.law_takeoff_s
+        phase, waiting = self.phase, math.nan
+        if self._wait is not None:
+            phase, waiting = self._wait[0], wall - self._wait[1]
+        self.on_status(
+            Status(
+                phase=phase,
+                mode=self._mode_now() if hb else "",
+                armed=bool(hb and hb.armed),
+                route_t_s=route_t,
+                duration_s=self.cfg.duration_s,
+                error_m=self.recorder.error_now_m if self.phase == "flying" else math.nan,
+                rms_m=self.recorder.rms_so_far_m,
+                loop_hz=loop_hz,
+                fallbacks=self.recorder.fallback_cycles,
+                rx_lost_pct=100.0 * t.rx_lost / expected if expected else 0.0,
+                waiting_s=waiting,
+            )
+        )
+
+    @contextmanager
+    def _waiting(self, what: str) -> Iterator[None]:
+        """A long wait, shown in the status line as what it waits for and for how long."""
+        self._wait = (what, time.monotonic())
+        try:
+            yield
+        finally:
+            self._wait = None
 
     def _send_prestream(self) -> None:
         """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""

@@ -24,6 +24,7 @@ Exit codes:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import json
@@ -367,11 +368,25 @@ def _run_bridge(
     ctrl = controller_from_kwargs(law)
     traj = cmd.trajectory.build()
     bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop)
+    if cfg.status:
+        bridge.on_status = _StatusLine()
+    if cfg.log_dir is None:
+        print("fly: --no-log: this flight writes no log", file=sys.stderr)
     try:
         return bridge.run()
     except (TakenOver, ForcedExit):
+        _close_status(bridge)
         _print_report(bridge.report)  # what was flown, then the one line of the exit
         raise
+    finally:
+        _close_status(bridge)
+
+
+def _close_status(bridge: Any) -> None:
+    line = bridge.on_status
+    if isinstance(line, _StatusLine):
+        line.close()
+        bridge.on_status = None
 
 
 def _apply_realtime(realtime: bool) -> None:
@@ -386,11 +401,77 @@ def _apply_realtime(realtime: bool) -> None:
         logging.getLogger("vt_offboard").warning("--realtime not permitted here (%s)", what)
 
 
+class _StatusLine:
+    """The live status line on stderr: rewritten in place on a terminal, once a second; a line
+    every 5 s when stderr is a file or a pipe (a log stays readable)."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self._n = 0
+
+    def __call__(self, status: Any) -> None:
+        from vt_offboard.status import format_status  # noqa: PLC0415
+
+        self._n += 1
+        line = format_status(status)
+        with contextlib.suppress(OSError, ValueError):
+            if self.tty:
+                print(f"\r\033[K{line}", end="", file=sys.stderr, flush=True)
+            elif self._n % 5 == 1:
+                print(line, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """End the line a terminal was rewriting."""
+        if self.tty and self._n:
+            print(file=sys.stderr)
+
+
+def _print_dry_run(rep: Any) -> None:
+    d = rep.dry_run
+    r = d["route"]
+    print(f"dry run: {rep.reason}")
+    print(
+        f"  {d['autopilot']} in {d['mode']}, {'armed' if d['armed'] else 'disarmed'}"
+        f"{' (fly would arm it)' if d['would_arm'] else ''}; hover thrust {d['hover_thrust']:.3f}"
+    )
+    print(
+        f"  route from where the vehicle stands: {r['min_height_m']:.2f}..{r['max_height_m']:.2f}"
+        f" m up, {r['max_horizontal_m']:.2f} m out; g(t) needs r = ({r['r_xy_needed']:.2f}, "
+        f"{r['r_z_needed']:.2f}) m/s² of the law's ({d['law_r_xy_m_s2']:g}, "
+        f"{d['law_r_z_m_s2']:g}); u∞ = ({d['u_inf_xy_m_s2']:g}, {d['u_inf_z_m_s2']:g}) m/s²; "
+        f"cone α⋆ {r['alpha_star_deg']:.1f}°"
+    )
+    print(f"  setpoints at {d['setpoint_rate_hz']:g} Hz; link: {d['link_plan']}")
+    if d.get("guid_options") is not None:
+        print(f"  GUID_OPTIONS {d['guid_options']}")
+
+
+def _after_flight(rep: Any, no_plots: bool) -> None:
+    """The flight's plots and the replay report in its log directory (unless ``no_plots``)."""
+    if no_plots or not rep.log_path or not rep.cycles:
+        return
+    from vt_offboard.flightlog import read_flight_log  # noqa: PLC0415
+    from vt_offboard.plots import plot_flight  # noqa: PLC0415
+
+    out = Path(rep.log_path).parent
+    try:
+        paths = plot_flight(read_flight_log(Path(rep.log_path)), out)
+    except (OSError, ValueError) as exc:  # the flight is over; a plot that fails loses nothing
+        print(f"  plots failed: {exc}", file=sys.stderr)
+        return
+    print("  plots: " + ", ".join(str(p) for p in paths))
+    print(f"  replay it: vt-offboard replay {rep.log_path} --out {out / 'replay'}")
+
+
 def _cmd_fly(args: argparse.Namespace, stop: StopRequest) -> int:
     cmd = _settings(args, FlyCommand)
     _apply_realtime(cmd.flight.realtime)
     rep = _run_bridge(cmd, stop)
+    if rep.outcome == "dry_run":
+        _print_dry_run(rep)
+        return EXIT_OK
     _print_report(rep)
+    _after_flight(rep, cmd.flight.no_plots)
     return EXIT_OK
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
 import math
 import types
 import typing
@@ -542,10 +543,24 @@ class FlightSettings(Checked):
         None,
         "directory for flight.npz (columnar log) and flight.tlog (all MAVLink traffic); never "
         "overwritten: when it already holds a flight, DIR-2, DIR-3, … is used; checked writable "
-        "and with room for the flight before anything is sent (exit 2)",
+        "and with room for the flight before anything is sent (exit 2). Default: a new "
+        "logs/YYYY-MM-DD/HH-MM-SS/ under the current directory, as PX4 and ArduPilot log every "
+        "flight",
         option="--log",
         aliases=("--out",),
     )
+    no_log: bool = setting(False, "write no log at all (said at the start and the end)")
+    no_plots: bool = setting(
+        False, "after the flight, no plots and no replay report in the log directory"
+    )
+    dry_run: bool = setting(
+        False,
+        "connect, read the parameters, run every pre-flight check, plan the link, check the "
+        "route where the vehicle stands, print what would be flown, and exit (0, or the "
+        "refusal's code) having sent nothing that changes the vehicle: no mode, arming, "
+        "parameter write or setpoint",
+    )
+    quiet: bool = setting(False, "no live status line", option="--quiet", aliases=("-q",))
     on_exit: Literal["land", "hold"] = setting(
         "land", "what the autopilot does when the flight ends"
     )
@@ -805,7 +820,7 @@ class DemoCommand:
 
     NAME: ClassVar[str] = "demo"
     #: not options of the demo: it always arms the mock it started
-    HIDDEN: ClassVar[frozenset[str]] = frozenset({"arm", "take_over"})
+    HIDDEN: ClassVar[frozenset[str]] = frozenset({"arm", "take_over", "no_log", "dry_run"})
     HELP: ClassVar[Mapping[str, str]] = {
         "autopilot": "mock's flavour",
         "realtime": FlightSettings.__dataclass_fields__["realtime"].metadata["setting"].help
@@ -1015,10 +1030,12 @@ def fly_config(
         arm=flight.arm,
         on_exit=flight.on_exit,
         wait_landed=flight.wait_landed,
-        log_dir=Path(flight.log_dir) if flight.log_dir else None,
+        log_dir=None if flight.no_log else Path(flight.log_dir or default_log_dir()),
         hover_thrust=flight.hover_thrust,
         fix_guid_options=flight.fix_guid_options,
         take_over=flight.take_over,
+        dry_run=flight.dry_run,
+        status=not flight.quiet,
         link_bytes_per_s=link_bytes_per_s,
         lockstep=flight.lockstep,
         discover_timeout_s=discover_timeout_s,
@@ -1026,6 +1043,13 @@ def fly_config(
         limits=limits.safety_limits(),
         security=security if security is not None else LinkSecurity(),
     )
+
+
+def default_log_dir(now: datetime.datetime | None = None) -> Path:
+    """Where a flight logs when not told: ``logs/YYYY-MM-DD/HH-MM-SS`` (local time), a new
+    directory per flight (a second flight in the same second gets ``-2``: prepare_log_dir)."""
+    t = now or datetime.datetime.now()
+    return Path("logs") / t.strftime("%Y-%m-%d") / t.strftime("%H-%M-%S")
 
 
 def check_text_file(path: str, what: str) -> None:

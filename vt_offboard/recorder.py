@@ -70,6 +70,8 @@ class FlightReport:
     #: the refusals met on the way
     handover_s: float = math.nan
     handover_refusals: list[str] = field(default_factory=list)
+    #: ``--dry-run``: what would be flown (the route's needs, the cone, the rates, the link)
+    dry_run: dict[str, Any] = field(default_factory=dict)
     #: loop passes that came later than the stale limit, and the longest (s, autopilot time)
     loop_stalls: int = 0
     max_stall_s: float = 0.0
@@ -104,6 +106,9 @@ class FlightRecorder:
         self._err_t_s = array.array("d")
         self.cycles = 0
         self.fallback_cycles = 0
+        #: the live figures: the last tracking error (m) and the sum of squares on the route
+        self.error_now_m = math.nan
+        self._sq_sum, self._sq_n = 0.0, 0
 
     def log_dir(self) -> Path | None:
         """The flight's log directory, picked, claimed and checked (writable, room for the whole
@@ -153,8 +158,13 @@ class FlightRecorder:
         cyc = decision.cycle
         if cyc is not None:
             p = cyc.p
-            self._errors_m.append(math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]))
+            sq = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+            self.error_now_m = err = math.sqrt(sq)
+            self._errors_m.append(err)
             self._err_t_s.append(cyc.t_traj_s)
+            if cyc.t_traj_s >= 0:
+                self._sq_sum += sq
+                self._sq_n += 1
         if self.writer is None:
             return
         # the row in COLUMNS' order, filled positionally (a dict by column name cost 3x as much
@@ -193,6 +203,11 @@ class FlightRecorder:
             )
         )
         self.writer.append_row(row)
+
+    @property
+    def rms_so_far_m(self) -> float:
+        """Tracking error RMS on the route so far (m; NaN before the route)."""
+        return math.sqrt(self._sq_sum / self._sq_n) if self._sq_n else math.nan
 
     def finish(self, r: FlightReport, tlog_stats: dict[str, Any]) -> None:
         """The report's figures (cycles, latency percentiles, tracking error RMS on the route and

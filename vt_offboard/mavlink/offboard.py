@@ -121,7 +121,7 @@ def request_mode(
         session.command("DO_SET_MODE BRAKE", mavlink.MAV_CMD_DO_SET_MODE, (1, AP_BRAKE), done=done)
 
 
-def check_ardupilot_thrust(session: Session, fix: bool) -> int:
+def check_ardupilot_thrust(session: Session, fix: bool, would_fix: bool = False) -> int:
     """ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3.
 
     The law commands a thrust, so bit 3 must be set; with ``fix`` the bridge sets it (and says so),
@@ -135,6 +135,9 @@ def check_ardupilot_thrust(session: Session, fix: bool) -> int:
     if opts & GUID_OPTION_THRUST_AS_THRUST:
         log.info("GUID_OPTIONS = %d: bit 3 set, thrust is read as thrust", opts)
         return opts
+    if would_fix and not fix:  # a dry run: say what the flight would do, change nothing
+        log.warning("GUID_OPTIONS = %d: --fix-guid-options would set bit 3 (value 8)", opts)
+        return opts | GUID_OPTION_THRUST_AS_THRUST
     if not fix:
         raise FlightRefused(
             f"GUID_OPTIONS = {opts}: bit 3 is clear, so ArduPilot would read our thrust as a climb "

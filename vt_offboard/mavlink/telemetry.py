@@ -165,6 +165,10 @@ class Telemetry:
         self.last_reject_reason = ""
         self._seen_quaternion_t = -math.inf  # autopilot time of the last quaternion sample
         self.last_wall_s = -math.inf  # local time of the last message from the autopilot
+        #: messages of the autopilot that arrived, and that never did (sequence-number gaps)
+        self.rx_seen = 0
+        self.rx_lost = 0
+        self._last_seq = -1
         self._max_t = -math.inf
         #: local time a clock that went back was first seen, until it is believed (:meth:`_time`)
         self._went_back: float | None = None
@@ -262,6 +266,12 @@ class Telemetry:
             return None
         kind = msg.get_type()
         self.last_wall_s = wall_s
+        # link quality: MAVLink's 8-bit sequence number counts what never arrived
+        seq = msg.get_seq()
+        if self._last_seq >= 0:
+            self.rx_lost += (seq - self._last_seq - 1) & 0xFF
+        self._last_seq = seq
+        self.rx_seen += 1
         e = self.est
         if kind == "ATTITUDE_QUATERNION":
             # the checks on plain floats (a small numpy array costs microseconds per call)
