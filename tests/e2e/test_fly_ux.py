@@ -76,10 +76,8 @@ def test_no_log_writes_nothing_and_says_so(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     with SitlMock(mock_config(4.0)) as mock:
-        rc = main(
-            ["fly", "--connect", _connect(mock), "--arm", "--lockstep", "--duration", "2"]
-            + ["--no-log"]
-        )
+        args = ["fly", "--connect", _connect(mock), "--arm", "--lockstep", "--duration", "2"]
+        rc = main([*args, "--no-log"])
     err = capsys.readouterr().err
     assert rc == 0
     assert not (tmp_path / "logs").exists()
