@@ -80,6 +80,9 @@ PX4_MODES: dict[tuple[int, int], Mode] = {
     ),
     (PX4_MAIN_OFFBOARD, 0): Mode(px4_custom_mode(6), "OFFBOARD", Behaviour.OFFBOARD),
 }
+#: PX4's offboard-loss failsafe with COM_OBL_RC_ACT 0 or 1 and no RC: the HEARTBEAT says POSCTL,
+#: the vehicle descends and lands as in Land
+POSCTL_FAILSAFE_DESCEND = Mode(px4_custom_mode(3), "POSCTL", Behaviour.LAND)
 AP_MODES: dict[int, Mode] = {
     AP_STABILIZE: Mode(AP_STABILIZE, "STABILIZE", Behaviour.HOLD),
     AP_ALT_HOLD: Mode(AP_ALT_HOLD, "ALT_HOLD", Behaviour.HOLD),
@@ -462,6 +465,11 @@ class Autopilot:
                     self._enter(
                         PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LAND)], "Failsafe: no offboard, landing"
                     )
+                elif act in (0, 1):
+                    # PX4 v1.16 SIH, defaults, no RC (measured): nav_state POSCTL with the
+                    # failsafe flag 1.1 s after the last setpoint, descending (~0.85 m/s) until
+                    # "Landing detected", disarmed by landing
+                    self._enter(POSCTL_FAILSAFE_DESCEND, "Failsafe: no offboard, descending")
                 else:
                     self._enter(
                         PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)], "Failsafe: no offboard, holding"

@@ -28,7 +28,13 @@ PX4_PARAMS: dict[str, ParamSpec] = {
     ),
     "COM_OF_LOSS_T": ParamSpec(1.0, False, 0.0, 60.0, "offboard loss timeout (s)"),
     "COM_OBL_RC_ACT": ParamSpec(
-        5, True, 0, 7, "offboard loss action: 4 Land, 5 Hold (others: Hold)"
+        0,
+        True,
+        0,
+        7,
+        "offboard loss action, PX4 v1.16's default 0: 0 Position / 1 Altitude (with no RC, as "
+        "PX4 SIH does: POSCTL reported, in failsafe, descending to land), 4 Land, 5 Hold "
+        "(others: Hold)",
     ),
     "COM_DISARM_PRFLT": ParamSpec(
         10.0, False, -1.0, 20.0, "auto-disarm if no takeoff within (s); < 0 off"
