@@ -118,12 +118,10 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
     rep = log.meta["report"]
     assert rep["outcome"] == "taken_over"
     assert rep["taken_over"]["mode"] == "HOLD"
-    assert commands_at_end == _count_commands_before(frames, hold.wall_s)
-
-
-def _count_commands_before(frames: list[Any], t_wall: float) -> int:
-    """Our COMMAND_LONGs in the tlog up to ``t_wall`` (what the mock may have received)."""
-    return sum(1 for f in frames if f.type == "COMMAND_LONG" and f.src_system == 245)
+    # every command the mock received is one the tlog shows before the pilot's HOLD
+    before = [f for f in frames if f.type == "COMMAND_LONG" and f.src_system == 245]
+    assert commands_at_end == len(before)
+    assert all(f.wall_s <= hold.wall_s for f in before)
 
 
 def test_a_disarm_in_flight_ends_the_run_commanding_nothing(tmp_path: Path) -> None:

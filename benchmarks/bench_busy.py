@@ -1,0 +1,104 @@
+"""A flight on a busy machine (not a test): does the loop keep its time with every core busy?
+
+Issue 19, item 7. A free-running flight (as against a real autopilot: the mock's clock runs at
+real time, in its own process, and the bridge must keep up) of the paper route at 100 Hz, for
+``minutes`` of wall time each, in four runs interleaved: quiet / one CPU hog per core (the load
+tests' stressor, normal priority), each with the garbage collector paused while flying (what
+``fly`` does, ``bridge._collector_paused``) and with it left on (the baseline, timed in the same
+run). Printed per run: the outcome, the loop's latency (a sample's arrival to our setpoint sent:
+p50 / p99 / p99.9 / max, ms), the passes that came later than the stale limit, fallbacks.
+
+Goal: no abort with every core busy, and p99 < 2 ms busy, < 1 ms quiet.
+
+``python benchmarks/bench_busy.py [minutes]`` (default 10; ``1`` for a quick look).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+
+from sitl_mock.process import MockProcess
+from vt_offboard import bridge as bridge_mod
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.config import build_controller
+from vt_offboard.trajectory import paper_trajectory
+
+HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
+
+
+@contextlib.contextmanager
+def hogs(on: bool, seconds: float) -> Iterator[None]:
+    """One busy process per core (for at most ``seconds``), or nothing."""
+    procs = (
+        [
+            subprocess.Popen([sys.executable, "-c", HOG.format(s=seconds)])
+            for _ in range(os.cpu_count() or 2)
+        ]
+        if on
+        else []
+    )
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(10)
+
+
+def fly(minutes: float, busy: bool, gc_paused: bool) -> str:
+    """One flight; its figures as one line."""
+    real = bridge_mod._collector_paused
+    if not gc_paused:
+        bridge_mod._collector_paused = contextlib.nullcontext  # type: ignore[assignment]
+    try:
+        with (
+            hogs(busy, 60 * minutes + 120),
+            MockProcess(["--speedup", "1", "--yaw-deg", "30"]) as mock,
+            TemporaryDirectory() as tmp,
+        ):
+            host, port = mock.address
+            cfg = FlyConfig(
+                connect=f"udpout:{host}:{port}",
+                arm=True,
+                log_dir=Path(tmp),
+                duration_s=60 * minutes,
+                rate_hz=100.0,
+            )
+            b = Bridge(cfg, build_controller(g=9.80665), paper_trajectory())
+            try:
+                rep = b.run()
+                outcome = f"{rep.outcome}"
+            except Exception as exc:
+                rep, outcome = b.report, f"{type(exc).__name__}: {exc}"
+            lat = np.asarray(b.recorder.latencies_s) * 1000
+    finally:
+        bridge_mod._collector_paused = real
+    if not len(lat):
+        return f"{outcome}: no cycles"
+    p50, p99, p999 = np.percentile(lat, [50, 99, 99.9])
+    return (
+        f"{outcome:<10} cycles {rep.cycles:6d}  latency p50 {p50:5.2f}  p99 {p99:5.2f}  "
+        f"p99.9 {p999:6.2f}  max {lat.max():7.2f} ms  late passes {rep.loop_stalls} "
+        f"(max {rep.max_stall_s * 1000:.0f} ms)  fallbacks {rep.fallback_cycles}"
+    )
+
+
+def main() -> None:
+    minutes = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    print(f"{minutes:g} min each, the paper route at 100 Hz, the mock free-running at 1x")
+    for busy in (False, True):
+        for gc_paused in (True, False):
+            name = f"{'busy' if busy else 'quiet'}, gc {'paused' if gc_paused else 'on'}"
+            print(f"{name:<18} {fly(minutes, busy, gc_paused)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
