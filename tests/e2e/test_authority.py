@@ -259,3 +259,48 @@ def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) 
     assert np.isfinite(values).all()
     log = read_flight_log(tmp_path / "flight.npz")
     assert (log.columns["action"] == 1).sum() >= 20  # the poisoned cycles fell back
+
+
+def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path: Path) -> None:
+    """The paper route through a seeded relay that drops 35 % of the datagrams each way (a
+    radio at the edge of its range): the flight reaches its end and hands over to AUTO.LAND;
+    between the first HEARTBEAT of the flight and the hand-over's confirmation the longest gap
+    between our setpoints (the tlog, as sent) is at most 3 loop periods; the mock's offboard-loss
+    failsafe never acts (its mode goes OFFBOARD → AUTO.LAND and nothing else). Free-running at
+    1x: a lost sample cannot stall a lockstep clock here."""
+    from tests.e2e.tlog_frames import longest_gap_s
+    from tests.lossy_relay import LossyRelay
+
+    modes: list[str] = []
+    with SitlMock(mock_config(1.0, lockstep=False)) as mock:
+        stop = threading.Event()
+
+        def watch() -> None:  # the mock's own mode timeline
+            while not stop.is_set():
+                with mock.lock:
+                    m = mock.autopilot.mode.name
+                if not modes or modes[-1] != m:
+                    modes.append(m)
+                time.sleep(0.002)
+
+        th = threading.Thread(target=watch, daemon=True)
+        th.start()
+        with LossyRelay(mock.address, 0.35, 0.35, seed=35).start() as relay:
+            host, port = relay.client_side
+            cfg = FlyConfig(
+                connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp_path, duration_s=12.0
+            )
+            rep = Bridge(cfg, build_controller(g=9.80665), paper_trajectory()).run()
+            dropped = relay.counts.up_dropped, relay.counts.down_dropped
+        stop.set()
+        th.join(5)
+    assert rep.outcome == "completed", rep.reason
+    assert min(dropped) > 100  # the relay did drop, both ways
+    flown = modes[modes.index("OFFBOARD") :]
+    assert flown[:2] == ["OFFBOARD", "AUTO.LAND"], modes
+    frames = read_frames(tmp_path / "flight.tlog")
+    t0 = first_heartbeat(frames, offboard_armed).wall_s
+    # to our last setpoint: the hand-over's confirmation (what came after is the autopilot's
+    # LAND, which the mode timeline above shows came straight from OFFBOARD)
+    last = max(f.wall_s for f in sent_after(frames, t0, ("SET_ATTITUDE_TARGET",)))
+    assert longest_gap_s(frames, "SET_ATTITUDE_TARGET", t0, last) <= 3 * PERIOD_S
