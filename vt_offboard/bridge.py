@@ -866,7 +866,11 @@ class Bridge:
         self.report.handover_s = time.monotonic() - t_start
         self._streaming = False
         if self.control is Control.HANDED_OVER:
-            log.info("handed over: %s (%.2f s)", self._mode_now(), self.report.handover_s)
+            log.info(
+                "handed over to %s, confirmed in %.2f s",
+                self._handover_mode,
+                self.report.handover_s,
+            )
             self._wait_landed(s)
         self.phase = "done"
 
