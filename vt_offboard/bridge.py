@@ -375,6 +375,10 @@ class Bridge:
         if cfg.autopilot not in ("auto", kind):
             raise FlightRefused(f"--autopilot {cfg.autopilot} but the HEARTBEAT says {kind}")
         log.info("autopilot: %s (system %d, component %d)", kind, info.system_id, info.component_id)
+        if cfg.lockstep and getattr(s.link.transport, "pacer", None) is not None:
+            # a lockstep simulator's link model paces in its own (simulated) time; pacing in
+            # wall time as well would slow the answers it waits for
+            s.link.transport.pacer = None  # type: ignore[attr-defined]
         if self.link_plan is not None:
             log.info("link budget:\n%s", self.link_plan)
         self._refuse_if_flown_by_another(s)

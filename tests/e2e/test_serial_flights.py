@@ -45,6 +45,9 @@ def test_fly_hover_over_a_921600_serial_link_completes(tmp_path: Path) -> None:
                 "--duration",
                 "5",
                 "--lockstep",
+                # the link is what is checked: no plots after the flight, while the mock's
+                # radio would go on filling a port nobody reads any more
+                "--no-plots",
                 "--log",
                 str(tmp_path / "log"),
             ]

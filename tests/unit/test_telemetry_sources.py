@@ -103,3 +103,31 @@ def test_redundant_streams_are_the_ones_a_preferred_stream_repeats() -> None:
         if k == 50:
             assert tel.redundant_streams() == [att, lpn]  # 500 ms: still within the window
     assert tel.redundant_streams() == []
+
+
+def _odometry_x(t_ms: int, x: float) -> Any:
+    q = [1.0, 0.0, 0.0, 0.0]
+    return _rx(
+        _TX.odometry_encode(
+            t_ms * 1000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED,
+            x, 0.0, -1.0, q, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, [math.nan] * 21, [math.nan] * 21,
+        )
+    )  # fmt: skip
+
+
+def _local(t_ms: int, x: float) -> Any:
+    return _rx(_TX.local_position_ned_encode(t_ms, x, 0.0, -1.0, 0.0, 0.0, 0.0))
+
+
+def test_local_position_takes_over_when_odometry_stops() -> None:
+    """ODOMETRY wins while it flows; a link budget that turns it off (or an autopilot that drops
+    it) must not leave the position stale: 0.5 s of the autopilot's time after its last
+    sample, LOCAL_POSITION_NED is the source again. Positions differ by source (x = 1 / 2)."""
+    tel = Telemetry(1, 1)
+    tel.update(_odometry_x(1000, 1.0), 0.0)
+    assert tel.est.position_source == "ODOMETRY"
+    tel.update(_local(1200, 2.0), 0.2)  # ODOMETRY 0.2 s old: still preferred
+    assert tel.est.position_ned[0] == 1.0
+    tel.update(_local(1600, 2.0), 0.6)  # 0.6 s old: stopped
+    assert tel.est.position_source == "LOCAL_POSITION_NED"
+    assert tel.est.position_ned[0] == 2.0 and tel.est.t_pos_s == 1.6

@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
 from vt_offboard.mavlink.codec import decode_datagram, encode
+from vt_offboard.mavlink.pacing import SendPacer
 from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
@@ -187,19 +188,41 @@ class Serial:
             self._fd = int(self.port.fileno())
         except (AttributeError, OSError, ValueError):  # no descriptor to wait on (Windows)
             self._fd = None
+        #: writes paced at the line's rate (8N1: baud / 10 bytes a second of the wall clock),
+        #: the newest setpoint replacing an unsent older one (:mod:`vt_offboard.mavlink.pacing`);
+        #: None: written at once (a simulator whose link model keeps its own, simulated, time)
+        self.pacer: SendPacer | None = SendPacer(baud / 10.0)
 
     def send(self, data: bytes) -> None:
+        if self.pacer is None:
+            self._write(data)
+            return
+        self.pacer.offer(data)
+        self._flush()
+
+    def _flush(self) -> None:
+        if self.pacer is None:
+            return
+        for frame in self.pacer.due(time.monotonic()):
+            self._write(frame)
+
+    def _write(self, frame: bytes) -> None:
         try:
-            self.port.write(data)
+            self.port.write(frame)
         except self._timeout_error as exc:  # pyserial's is not an OSError
             raise OSError(f"serial {self.device}: write timed out (peer not reading?)") from exc
 
     def recv(self, timeout_s: float) -> bytes:
+        self._flush()
         data: bytes = self.port.read(4096)
         if data or timeout_s <= 0:
             return data
+        due = self.pacer.next_due_s(time.monotonic()) if self.pacer is not None else None
+        if due is not None:  # wake to write what waits, not only to read
+            timeout_s = min(timeout_s, max(due - time.monotonic(), 0.0))
         if self._fd is not None:
             r, _, _ = select.select([self._fd], [], [], timeout_s)
+            self._flush()
             return bytes(self.port.read(4096)) if r else b""
         end = time.monotonic() + timeout_s
         while not data and time.monotonic() < end:

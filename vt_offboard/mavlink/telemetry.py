@@ -144,6 +144,10 @@ MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 #: the rate (Hz) the bridge asks for a redundant stream: kept for the logs and ground tools
 REDUNDANT_STREAM_HZ = 10.0
 
+#: ODOMETRY is the position source while its last sample is at most this old (s, autopilot time)
+#: when a LOCAL_POSITION_NED arrives; older, LOCAL_POSITION_NED takes over
+ODOMETRY_PREFERRED_S = 0.5
+
 #: local time (s) a clock that went back must stay back before it is taken for a reboot
 REBOOT_CONFIRM_S = 0.05
 
@@ -316,8 +320,13 @@ class Telemetry:
                 return "ATTITUDE"
             return None
         if kind == "LOCAL_POSITION_NED":
-            if e.position_source == "ODOMETRY" and e.t_pos_s > -math.inf:
-                return None  # ODOMETRY is preferred once seen
+            # ODOMETRY is preferred while it flows; once it stops (a link budget that turned it
+            # off, an autopilot that dropped it) LOCAL_POSITION_NED takes over again
+            if (
+                e.position_source == "ODOMETRY"
+                and msg.time_boot_ms * 1e-3 - e.t_pos_s <= ODOMETRY_PREFERRED_S
+            ):
+                return None
             fields = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             if not _finite(*fields):
                 self._reject(kind, "non-finite")
