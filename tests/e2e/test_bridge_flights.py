@@ -117,7 +117,8 @@ def test_px4_waypoint_route_tracked(tmp_path: Path) -> None:
         assert rep.outcome == "completed"
         assert rep.rms_error_m < 0.02
         log = read_flight_log(Path(rep.log_path))
-        pos, ref = log.vec("pos"), log.vec("p_ref")
+        law = log.columns["action"] == 0  # the law's rows (the hand-over's come after them)
+        pos, ref = log.vec("pos")[law], log.vec("p_ref")[law]
         assert np.linalg.norm(pos[-1] - ref[-1]) < 0.03  # arrived at the last waypoint
 
 

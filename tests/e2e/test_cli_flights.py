@@ -47,7 +47,8 @@ def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:
     log = read_flight_log(tmp_path / "log" / "flight.npz")
     assert log.meta["trajectory"]["name"] == "waypoints"
     assert log.meta["rate_hz"] == 80
-    pos, ref = log.vec("pos"), log.vec("p_ref")
+    law = log.columns["action"] == 0  # the law's rows (the hand-over's come after them)
+    pos, ref = log.vec("pos")[law], log.vec("p_ref")[law]
     # the route is anchored at the start (x along the heading): its last waypoint is (1.5, 1, 1)
     assert np.linalg.norm(ref[-1] - ref[0]) == pytest.approx(
         np.linalg.norm([1.5, 1.0, 1.0]), abs=1e-6

@@ -242,7 +242,7 @@ def test_demo_has_no_arm_option_and_no_arm_key() -> None:
 
 
 def test_law_settings_built_in_code_are_checked_too() -> None:
-    with pytest.raises(ConfigError, match=r"--k-theta must be in \(0, ∞\), got -1"):
+    with pytest.raises(ConfigError, match=r"--k-theta must be in \(0, 1000\], got -1"):
         LawSettings(k_theta=-1.0)
     with pytest.raises(ConfigError, match="--fence-xy must be in"):
         LimitsSettings(fence_xy=0.0)
