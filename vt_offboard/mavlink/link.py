@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError, LinkError
 from vt_offboard.mavlink.codec import decode_datagram, encode
+from vt_offboard.mavlink.dialect import decode_extra
 from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
@@ -511,7 +512,10 @@ class Link:
     def _accept(self, msgs: list[Any], sender: Address | None) -> list[Any]:
         """The good messages of one datagram; the pinned autopilot's ids only from its address."""
         out = []
-        for m in msgs:
+        for raw in msgs:
+            # ArduPilot's EKF_STATUS_REPORT, UNKNOWN to the common dialect (mavlink.dialect)
+            unknown = raw.get_msgId() == mavlink.MAVLINK_MSG_ID_UNKNOWN
+            m = (decode_extra(raw) or raw) if unknown else raw
             kind = m.get_type()
             if kind == "BAD_DATA":
                 self.counters["rx_bad"] += 1
