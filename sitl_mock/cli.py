@@ -139,6 +139,38 @@ def parser() -> argparse.ArgumentParser:
         help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign like ArduPilot, "
         "refuse unsigned, badly signed and replayed messages",
     )
+    ap.add_argument(
+        "--battery-pct",
+        type=float,
+        default=100.0,
+        metavar="P",
+        help="the battery's level at boot (%%, 0..100), in SYS_STATUS and BATTERY_STATUS",
+    )
+    ap.add_argument(
+        "--battery-drain-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the battery falls linearly by 100 %% over S simulated seconds, to 0 (default: "
+        "it does not drain)",
+    )
+    ap.add_argument(
+        "--ekf-fail-at",
+        type=float,
+        default=None,
+        metavar="S",
+        help="from S simulated seconds on, the estimator reports its horizontal velocity and "
+        "position invalid (ESTIMATOR_STATUS / EKF_STATUS_REPORT); the position messages keep "
+        "coming, as a real EKF's do (default: never)",
+    )
+    ap.add_argument(
+        "--gps-fix",
+        type=int,
+        default=3,
+        metavar="N",
+        help="the fix type GPS_RAW_INT reports (GPS_FIX_TYPE 0..8; 3: 3D); below 3 the "
+        "estimator has no horizontal position either",
+    )
     return ap
 
 
@@ -202,6 +234,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             serial=args.serial,
             baud=args.baud,
             radio_fifo_bytes=args.radio_fifo_bytes,
+            battery_pct=args.battery_pct,
+            battery_drain_s=args.battery_drain_s,
+            ekf_fail_at_s=args.ekf_fail_at,
+            gps_fix_type=args.gps_fix,
         )
     except OSError as exc:
         print(f"sitl-mock: {exc}", file=sys.stderr)

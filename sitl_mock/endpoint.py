@@ -39,9 +39,11 @@ from sitl_mock.streams import (
     HEARTBEAT,
     SAMPLE,
     Frame,
+    HealthFaults,
     Packed,
     StreamTable,
     Telemetry,
+    default_rates_hz,
 )
 from sitl_mock.vehicle import VehicleParams
 from sitl_mock.warm import warm_up
@@ -128,6 +130,21 @@ class MockConfig:
     serial: str | None = None
     baud: int = 57600
     radio_fifo_bytes: int = DEFAULT_FIFO_BYTES
+    #: The health the streams report (:class:`sitl_mock.streams.HealthFaults`): the battery's
+    #: start level (%) and the simulated seconds it takes to fall by 100 % (None: never); the
+    #: simulated second from which the estimator reports its position invalid (None: never);
+    #: GPS_RAW_INT's fix type (GPS_FIX_TYPE; 3: 3D).
+    battery_pct: float = 100.0
+    battery_drain_s: float | None = None
+    ekf_fail_at_s: float | None = None
+    gps_fix_type: int = 3
+
+    @property
+    def health(self) -> HealthFaults:
+        """The health options as the streams take them."""
+        return HealthFaults(
+            self.battery_pct, self.battery_drain_s, self.ekf_fail_at_s, self.gps_fix_type
+        )
 
     @classmethod
     def ideal(cls, **overrides: Any) -> MockConfig:
@@ -161,6 +178,7 @@ class MockConfig:
                 f"baud must be > 0 and the radio FIFO ≥ 1 byte, got {self.baud} and "
                 f"{self.radio_fifo_bytes}"
             )
+        self.health  # noqa: B018 (checks the health options: one ValueError line)
         if self.wind.windy and self.vehicle.linear_drag_n_per_m_s <= 0:
             raise ValueError(
                 "wind acts through linear drag: give the vehicle linear_drag_n_per_m_s > 0"
@@ -217,8 +235,10 @@ class MockEndpoint:
         #: physics steps since (re)boot: simulated time is ``ticks / physics_hz`` exactly, so that
         #: ``time_boot_ms`` is an exact integer function of the step count
         self._ticks = 0
-        self.streams = StreamTable(self.grid, config.stream_rates_hz)
-        self.telemetry = Telemetry(config.local_origin_offset_ned, self.counters)
+        self.streams = StreamTable(
+            self.grid, config.stream_rates_hz, default_rates_hz(config.flavour)
+        )
+        self.telemetry = Telemetry(config.local_origin_offset_ned, self.counters, config.health)
         self.clock = ClockStats(speedup=config.speedup)
         #: the truth log's rows: every ``_truth_every`` steps (50 Hz), in phase with lockstep
         self._truth_every = max(1, self._hz // 50)

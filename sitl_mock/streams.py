@@ -15,7 +15,9 @@ import collections
 import math
 import struct
 from collections.abc import Callable
+from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import ACCEPTED, DENIED, UNSUPPORTED, Autopilot, Behaviour, Flavour
@@ -41,7 +43,26 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 30.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    # PX4's onboard mode: BATTERY_STATUS 0.5 Hz; GPS_RAW_INT at each GPS sample ("unlimited"),
+    # the mock's GPS at 8 Hz as its estimator's (sitl_mock.estimator)
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 8.0,
 }
+EKF_STATUS_REPORT = ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+#: The estimator's status, each flavour its own: PX4's ESTIMATOR_STATUS (onboard mode 1 Hz);
+#: ArduPilot's EKF_STATUS_REPORT (ardupilotmega; streamed with EXTRA3, here at 1 Hz). PX4 has
+#: no EKF_STATUS_REPORT, ArduPilot no ESTIMATOR_STATUS: each refuses the other's.
+FLAVOUR_RATES_HZ: dict[Flavour, dict[int, float]] = {
+    Flavour.PX4: {M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0},
+    Flavour.ARDUPILOT: {EKF_STATUS_REPORT: 1.0},
+}
+
+
+def default_rates_hz(flavour: Flavour) -> dict[int, float]:
+    """What the mock streams unasked, as ``flavour``: :data:`DEFAULT_RATES_HZ` and the
+    flavour's estimator status."""
+    return {**DEFAULT_RATES_HZ, **FLAVOUR_RATES_HZ[flavour]}
+
 
 #: Sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK reads these).
 SENSORS = (
@@ -74,10 +95,17 @@ class StreamTable:
     """Which message is due on which physics step: a period (steps; None: off) and the next due
     step per stream, in :data:`DEFAULT_RATES_HZ` order."""
 
-    def __init__(self, grid: StepGrid, rates_hz: dict[int, float]) -> None:
+    def __init__(
+        self,
+        grid: StepGrid,
+        rates_hz: dict[int, float],
+        defaults_hz: dict[int, float] = DEFAULT_RATES_HZ,
+    ) -> None:
         self.grid = grid
+        #: the streams and their rates unasked (:func:`default_rates_hz`)
+        self.defaults_hz = defaults_hz
         self.period: dict[int, int | None] = {
-            k: grid.ticks_of(1.0 / v) for k, v in DEFAULT_RATES_HZ.items()
+            k: grid.ticks_of(1.0 / v) for k, v in defaults_hz.items()
         }
         for k, v in rates_hz.items():
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
@@ -148,12 +176,12 @@ class StreamTable:
         if not (math.isfinite(msg_id_f) and math.isfinite(interval_us)):
             return DENIED, ""
         mid = int(msg_id_f)
-        if mid not in DEFAULT_RATES_HZ:
+        if mid not in self.defaults_hz:
             return UNSUPPORTED, f"Message {mid} cannot be streamed"
         if interval_us == -1:
             self.period[mid] = None
         elif interval_us == 0:
-            self.period[mid] = self.grid.ticks_of(1.0 / DEFAULT_RATES_HZ[mid])
+            self.period[mid] = self.grid.ticks_of(1.0 / self.defaults_hz[mid])
         elif interval_us > 0:
             self.period[mid] = self.grid.ticks_of(interval_us * 1e-6)
         else:
@@ -161,6 +189,97 @@ class StreamTable:
         self.next_tick[mid] = self.grid.grain_after(tick)
         self._refresh()
         return ACCEPTED, ""
+
+
+# -- the health the mock reports ---------------------------------------------------------------
+#: PX4's battery thresholds (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR: 15, 7, 5 %)
+BATTERY_LOW_PCT, BATTERY_CRITICAL_PCT, BATTERY_EMERGENCY_PCT = 15.0, 7.0, 5.0
+BATTERY_CELLS = 4
+#: the mock's cell voltage: linear from 3.5 V (0 %) to 4.2 V (100 %), unloaded
+CELL_EMPTY_V, CELL_FULL_V = 3.5, 4.2
+ATT, VEL_H, VEL_V = M.ESTIMATOR_ATTITUDE, M.ESTIMATOR_VELOCITY_HORIZ, M.ESTIMATOR_VELOCITY_VERT
+POS_H_REL, POS_H_ABS = M.ESTIMATOR_POS_HORIZ_REL, M.ESTIMATOR_POS_HORIZ_ABS
+POS_V_ABS, CONST_POS = M.ESTIMATOR_POS_VERT_ABS, M.ESTIMATOR_CONST_POS_MODE
+PRED_REL, PRED_ABS = M.ESTIMATOR_PRED_POS_HORIZ_REL, M.ESTIMATOR_PRED_POS_HORIZ_ABS
+#: what a working horizontal aiding (GPS) adds to the estimator's flags
+HORIZONTAL = VEL_H | POS_H_REL | POS_H_ABS | PRED_REL | PRED_ABS
+
+
+@dataclass(frozen=True, slots=True)
+class HealthFaults:
+    """What the health streams say and how they fail (``MockConfig``'s options): the battery
+    starts at ``battery_pct`` and, with ``battery_drain_s``, falls linearly by 100 % over that
+    many simulated seconds (to 0); from ``ekf_fail_at_s`` (simulated s) on the estimator reports
+    its horizontal velocity and position invalid while the position messages keep coming, as a
+    real EKF's do; GPS_RAW_INT reports ``gps_fix_type`` (GPS_FIX_TYPE), and below a 3D fix the
+    estimator has no horizontal aiding either."""
+
+    battery_pct: float = 100.0
+    battery_drain_s: float | None = None
+    ekf_fail_at_s: float | None = None
+    gps_fix_type: int = M.GPS_FIX_TYPE_3D_FIX
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.battery_pct, int | float) and 0 <= self.battery_pct <= 100):
+            raise ValueError(f"battery level must be in [0, 100] %, got {self.battery_pct}")
+        d = self.battery_drain_s
+        if d is not None and not (math.isfinite(d) and d > 0):
+            raise ValueError(f"battery drain time must be > 0 s, got {d}")
+        f = self.ekf_fail_at_s
+        if f is not None and not (math.isfinite(f) and f >= 0):
+            raise ValueError(f"EKF failure time must be ≥ 0 s, got {f}")
+        if self.gps_fix_type not in range(M.GPS_FIX_TYPE_PPP + 1):
+            raise ValueError(f"GPS fix type must be 0..8 (GPS_FIX_TYPE), got {self.gps_fix_type}")
+
+    def battery_at(self, t_s: float) -> float:
+        """The battery level (%) at simulated time ``t_s``."""
+        if self.battery_drain_s is None:
+            return float(self.battery_pct)
+        return max(0.0, self.battery_pct - 100.0 * t_s / self.battery_drain_s)
+
+    def horizontal_ok(self, ap: Autopilot) -> bool:
+        """The estimator has a horizontal velocity and position: it has initialised, the GPS
+        has a 3D fix, and the injected failure has not begun."""
+        failed = self.ekf_fail_at_s is not None and ap.t_s >= self.ekf_fail_at_s
+        return ap.position_valid and self.gps_fix_type >= M.GPS_FIX_TYPE_3D_FIX and not failed
+
+    def estimator_flags(self, ap: Autopilot) -> int:
+        """ESTIMATOR_STATUS/EKF_STATUS_REPORT flags (bits 1..512 mean the same in both). EKF2
+        and EKF3 keep attitude, vertical velocity and (baro) height; without horizontal aiding
+        both say CONST_POS_MODE (EKF2: fake position; EKF3: AID_NONE). EKF2 also sets it at rest
+        (``vehicle_at_rest``), EKF3 does not."""
+        flags: int = ATT | VEL_V | POS_V_ABS
+        flags |= HORIZONTAL if self.horizontal_ok(ap) else CONST_POS
+        if ap.flavour is Flavour.PX4 and ap.landed:
+            flags |= CONST_POS
+        return flags
+
+
+def cell_mv(pct: float) -> int:
+    """One cell's voltage (mV) at ``pct`` %, the mock's linear model."""
+    return round(1000 * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * pct / 100.0))
+
+
+def charge_state(pct: float) -> int:
+    """MAV_BATTERY_CHARGE_STATE by PX4's thresholds."""
+    if pct < BATTERY_EMERGENCY_PCT:
+        return int(M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)
+    if pct < BATTERY_CRITICAL_PCT:
+        return int(M.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+    if pct < BATTERY_LOW_PCT:
+        return int(M.MAV_BATTERY_CHARGE_STATE_LOW)
+    return int(M.MAV_BATTERY_CHARGE_STATE_OK)
+
+
+def reported_pct(flavour: Flavour, pct: float) -> int:
+    """``battery_remaining`` as each reports it: PX4 rounds up (``ceilf(remaining * 100)``),
+    ArduPilot truncates to a whole percent (``capacity_remaining_pct``)."""
+    return math.ceil(pct - 1e-9) if flavour is Flavour.PX4 else math.floor(pct + 1e-9)
+
+
+def gps_satellites(fix_type: int) -> int:
+    """The mock's satellite count for a fix type (ArduPilot SITL's default is 10)."""
+    return 10 if fix_type >= M.GPS_FIX_TYPE_3D_FIX else 5 if fix_type == 2 else 3
 
 
 # -- the encoders -------------------------------------------------------------------------------
@@ -218,6 +337,11 @@ W_SYSTEM_TIME = Wire.of(M.MAVLink_system_time_message)
 W_GLOBAL_POSITION_INT = Wire.of(M.MAVLink_global_position_int_message)
 W_HOME_POSITION = Wire.of(M.MAVLink_home_position_message)
 W_AUTOPILOT_VERSION = Wire.of(M.MAVLink_autopilot_version_message)
+W_BATTERY_STATUS = Wire.of(M.MAVLink_battery_status_message)
+W_GPS_RAW_INT = Wire.of(M.MAVLink_gps_raw_int_message)
+W_ESTIMATOR_STATUS = Wire.of(M.MAVLink_estimator_status_message)
+W_EKF_STATUS_REPORT = Wire.of(ardupilotmega.MAVLink_ekf_status_report_message)
+_NO_CELLS = (0xFFFF,) * (10 - BATTERY_CELLS)
 _ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
 #: ODOMETRY's payload in two parts (little-endian, unpadded: the parts concatenate to the whole):
 #: time, position, attitude, velocity, rates; then what never changes (the covariances unknown,
@@ -245,9 +369,11 @@ class Telemetry:
         self,
         local_origin_offset_ned: tuple[float, float, float],
         counters: collections.Counter[str],
+        faults: HealthFaults | None = None,
     ) -> None:
         self.ofs = local_origin_offset_ned
         self.counters = counters
+        self.faults = faults if faults is not None else HealthFaults()
         self.encoders: dict[int, Encoder] = {
             M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
             M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
@@ -261,6 +387,10 @@ class Telemetry:
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
+            EKF_STATUS_REPORT: self.ekf_status_report,
         }
 
     def _pos(self, s: BodyState) -> tuple[float, float, float]:
@@ -345,16 +475,85 @@ class Telemetry:
         return W_EXTENDED_SYS_STATE, W_EXTENDED_SYS_STATE.payload.pack(M.MAV_VTOL_STATE_MC, landed)
 
     def sys_status(self, f: Frame) -> Packed:
-        ap = f.ap
-        health = SENSORS
+        """The sensors present, enabled and healthy as PX4's health report marks them (a
+        component is healthy without error or warning): the battery bit unhealthy below PX4's
+        low threshold, the GPS without a 3D fix, the position estimate (PX4: XY position
+        control; ArduPilot: AHRS) without horizontal aiding. The battery: its level and the
+        voltage of the mock's 4S model."""
+        ap, faults = f.ap, self.faults
+        pct = faults.battery_at(ap.t_s)
+        estimate_bit = (
+            M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            if ap.flavour is Flavour.PX4
+            else M.MAV_SYS_STATUS_AHRS
+        )
+        present = SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY | estimate_bit
+        health = present
+        if pct < BATTERY_LOW_PCT:
+            health &= ~M.MAV_SYS_STATUS_SENSOR_BATTERY
+        if faults.gps_fix_type < M.GPS_FIX_TYPE_3D_FIX:
+            health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+        if not faults.horizontal_ok(ap):
+            health &= ~estimate_bit
         if ap.position_valid and ap.params["MOCK_PREARM_FAIL"] < 1:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
-        present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+        present |= M.MAV_SYS_STATUS_PREARM_CHECK
         drop = min(10000, self.counters["rx_bad"])
         # present, enabled, health, load, voltage, current, drop_rate, errors ×5, battery, the
         # extended sensor words (0)
         return W_SYS_STATUS, W_SYS_STATUS.payload.pack(
-            present, present, health, 250, 16200, 500, drop, 0, 0, 0, 0, 0, 90, 0, 0, 0
+            present, present, health, 250, BATTERY_CELLS * cell_mv(pct), 500, drop, 0, 0, 0, 0,
+            0, reported_pct(ap.flavour, pct), 0, 0, 0,
+        )  # fmt: skip
+
+    def battery_status(self, f: Frame) -> Packed:
+        """One 4S LiPo: its cells' voltages, 5 A, the level and PX4's charge state; consumed
+        charge and energy, temperature and time remaining unknown."""
+        ap = f.ap
+        pct = self.faults.battery_at(ap.t_s)
+        cell = cell_mv(pct)
+        # current_consumed, energy_consumed, temperature, voltages ×10, current, id, function,
+        # type, remaining, time_remaining, charge_state, voltages_ext ×4, mode, fault_bitmask
+        return W_BATTERY_STATUS, W_BATTERY_STATUS.payload.pack(
+            -1, -1, 0x7FFF, *(cell,) * BATTERY_CELLS, *_NO_CELLS, 500, 0,
+            M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, reported_pct(ap.flavour, pct),
+            0, charge_state(pct), 0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+
+    def gps_raw_int(self, f: Frame) -> Packed:
+        """The fix type asked for, the reported position (no fix: none), HDOP 0.7."""
+        t_us, s, fix = f.t_us, f.s, self.faults.gps_fix_type
+        lat = lon = alt = 0
+        if fix >= M.GPS_FIX_TYPE_2D_FIX:
+            pos = self._pos(s)
+            lat = int((HOME_LAT_DEG + math.degrees(pos[0] / EARTH_R)) * 1e7)
+            lon = int((HOME_LON_DEG + math.degrees(pos[1] / _LAT_SCALE)) * 1e7)
+            alt = int((HOME_ALT_M - pos[2]) * 1000)
+        v = s.velocity_ned
+        vel = int(math.hypot(v[0], v[1]) * 100)
+        cog = int((math.degrees(math.atan2(v[1], v[0])) % 360) * 100)
+        # time, lat, lon, alt, eph, epv, vel, cog, fix, satellites, the extensions (alt
+        # ellipsoid, h/v/vel/hdg accuracy, yaw: 0, unknown)
+        return W_GPS_RAW_INT, W_GPS_RAW_INT.payload.pack(
+            t_us, lat, lon, alt, 70, 110, vel, cog, fix, gps_satellites(fix), 0, 0, 0, 0, 0, 0
+        )
+
+    def estimator_status(self, f: Frame) -> Packed:
+        """PX4's: EKF2's solution flags, small test ratios, 0.5 m / 0.7 m accuracy."""
+        flags = self.faults.estimator_flags(f.ap)
+        return W_ESTIMATOR_STATUS, W_ESTIMATOR_STATUS.payload.pack(
+            f.t_us, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.5, 0.7, flags
+        )
+
+    def ekf_status_report(self, f: Frame) -> Packed:
+        """ArduPilot's: EKF3's flags and its normalised variances (1 and above: failing)."""
+        flags = self.faults.estimator_flags(f.ap)
+        ok = self.faults.horizontal_ok(f.ap)
+        var = 0.1 if ok else 1.0
+        # velocity, horizontal position, vertical position, compass, terrain variances, flags,
+        # airspeed variance
+        return W_EKF_STATUS_REPORT, W_EKF_STATUS_REPORT.payload.pack(
+            var, var, 0.1, 0.1, 0.0, flags, 0.0
         )
 
     def system_time(self, f: Frame) -> Packed:

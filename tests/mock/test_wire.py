@@ -14,6 +14,7 @@ import random
 from typing import Any
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import AttitudeSetpoint, Autopilot, Flavour
@@ -119,10 +120,35 @@ def _reference(tx: Any, msg_id: int, f: Frame, counters: dict[str, int]) -> Any:
         landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
         return tx.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed)
     if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-        present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+        # healthy, the position estimate's bit PX4's or ArduPilot's; a full 4S battery: 4.2 V
+        estimate = 0x4000 if ap.flavour is Flavour.PX4 else M.MAV_SYS_STATUS_AHRS
+        present = SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY | estimate
+        present |= M.MAV_SYS_STATUS_PREARM_CHECK
         return tx.sys_status_encode(
-            present, present, present, 250, 16200, 500, 90, counters["rx_bad"], 0, 0, 0, 0, 0
+            present, present, present, 250, 16800, 500, 100, counters["rx_bad"], 0, 0, 0, 0, 0
         )
+    if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
+        return tx.battery_status_encode(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 0x7FFF,
+            [4200] * 4 + [0xFFFF] * 6, 500, -1, -1, 100, 0, M.MAV_BATTERY_CHARGE_STATE_OK,
+            [0] * 4, 0, 0,
+        )  # fmt: skip
+    if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+        lat = HOME_LAT_DEG + math.degrees(p[0] / EARTH_R)
+        lon = HOME_LON_DEG + math.degrees(p[1] / (EARTH_R * math.cos(math.radians(HOME_LAT_DEG))))
+        vel = int(math.hypot(v[0], v[1]) * 100)
+        cog = int((math.degrees(math.atan2(v[1], v[0])) % 360) * 100)
+        return tx.gps_raw_int_encode(
+            t_us, 3, int(lat * 1e7), int(lon * 1e7), int((HOME_ALT_M - p[2]) * 1000), 70, 110,
+            vel, cog, 10,
+        )  # fmt: skip
+    # attitude, both velocities, both horizontal positions, height, both predictions: 0x33F;
+    # PX4 at rest on the ground adds CONST_POS_MODE (0x80)
+    good = 0x33F | (0x80 if ap.flavour is Flavour.PX4 and ap.landed else 0)
+    if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+        return tx.estimator_status_encode(t_us, good, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.5, 0.7)
+    if msg_id == ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+        return ardupilotmega.MAVLink_ekf_status_report_message(good, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
     if msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
         return tx.system_time_encode(EPOCH_US + t_us, t_ms)
     if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
@@ -151,7 +177,7 @@ def _check_all(link: Link, signed: bool) -> int:
     counters: Any = {"rx_bad": 7}
     tel = Telemetry(OFS, counters)
     ids = [M.MAVLINK_MSG_ID_HEARTBEAT, *tel.encoders]
-    rx = M.MAVLink(None)
+    rx = ardupilotmega.MAVLink(None)  # common and EKF_STATUS_REPORT
     if signed:
         rx.signing.secret_key = KEY
     checked = 0
@@ -189,7 +215,7 @@ def _check_all(link: Link, signed: bool) -> int:
 def test_streamed_frames_equal_pymavlinks_unsigned() -> None:
     link = Link(("127.0.0.1", 0), None, 1, 1)
     try:
-        assert _check_all(link, signed=False) == 4 * 5 * 13
+        assert _check_all(link, signed=False) == 4 * 5 * 17
     finally:
         link.close()
 
@@ -197,7 +223,7 @@ def test_streamed_frames_equal_pymavlinks_unsigned() -> None:
 def test_streamed_frames_equal_pymavlinks_signed() -> None:
     link = Link(("127.0.0.1", 0), None, 3, 7, signing_key=KEY)
     try:
-        assert _check_all(link, signed=True) == 4 * 5 * 13
+        assert _check_all(link, signed=True) == 4 * 5 * 17
     finally:
         link.close()
 
