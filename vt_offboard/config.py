@@ -55,6 +55,7 @@ from vt_offboard.trajectory import (
 if typing.TYPE_CHECKING:
     from vt_offboard.bridge import FlyConfig
     from vt_offboard.flight import FlightConfig
+    from vt_offboard.mavlink.health import HealthOptions
     from vt_offboard.mavlink.signing import LinkSecurity
     from vt_offboard.supervisor import SafetyLimits
 
@@ -621,6 +622,68 @@ class FlightSettings(Checked):
         "time from its attitude samples alone, never from the wall clock; every setpoint is "
         "stamped with the time_boot_ms of the sample it answers",
     )
+    # -- health gates (vt_offboard.mavlink.health) -----------------------------------------
+    min_battery_pct: float = setting(
+        30.0,
+        "refuse to start below this battery level (SYS_STATUS / BATTERY_STATUS; a level the "
+        "autopilot does not report is not checked)",
+        "percent",  # not "%": argparse formats the help
+        ge=0,
+        le=100,
+    )
+    land_battery_pct: float = setting(
+        20.0,
+        "in flight, below this battery level: hand over and land (must be below --min-battery-pct)",
+        "percent",  # not "%": argparse formats the help
+        ge=0,
+        le=100,
+    )
+    wait_ready_s: float = setting(
+        60.0,
+        "how long fly waits for the vehicle to become ready (sensors, battery, GPS fix, "
+        "estimator), saying what it waits for, before it refuses (exit 5)",
+        "s",
+        ge=0,
+        le=3600,
+    )
+    skip_sensors_check: bool = setting(
+        False, "do not refuse for a sensor SYS_STATUS reports unhealthy (gyro, accelerometer, …)"
+    )
+    skip_battery_check: bool = setting(
+        False, "ignore the battery: neither --min-battery-pct nor --land-battery-pct"
+    )
+    skip_gps_check: bool = setting(
+        False, "fly without a 3D GPS fix (indoors, on vision): GPS_RAW_INT not checked"
+    )
+    skip_estimator_check: bool = setting(
+        False,
+        "do not wait for the estimator's attitude, velocity and position flags, nor hand over "
+        "when they are lost in flight (the supervisor's staleness checks remain)",
+    )
+
+    def health_options(self) -> HealthOptions:
+        """The health gates' options (:class:`~vt_offboard.mavlink.health.HealthOptions`);
+        ConfigError when ``--land-battery-pct`` is not below ``--min-battery-pct`` (checked
+        here, not per field: each alone is valid, and a group built one field at a time must
+        be)."""
+        from vt_offboard.mavlink.health import HealthOptions  # noqa: PLC0415 (pymavlink)
+
+        if not self.skip_battery_check and self.land_battery_pct >= self.min_battery_pct:
+            raise ConfigError(
+                f"--land-battery-pct ({self.land_battery_pct:g}) must be below "
+                f"--min-battery-pct ({self.min_battery_pct:g})"
+            )
+        skipped = {
+            "sensors": self.skip_sensors_check,
+            "battery": self.skip_battery_check,
+            "gps": self.skip_gps_check,
+            "estimator": self.skip_estimator_check,
+        }
+        return HealthOptions(
+            min_battery_pct=self.min_battery_pct,
+            land_battery_pct=self.land_battery_pct,
+            skip=frozenset(name for name, skip in skipped.items() if skip),
+        )
 
     def flight_config(self, preset: str) -> FlightConfig:
         """The :class:`~vt_offboard.flight.FlightConfig` (extensions: the option, else the

@@ -94,7 +94,7 @@ class HealthOptions:
             v = getattr(self, name)
             if not 0.0 <= v <= 100.0:
                 raise ValueError(f"{name} must be in [0, 100] %, got {v}")
-        if self.land_battery_pct >= self.min_battery_pct:
+        if "battery" not in self.skip and self.land_battery_pct >= self.min_battery_pct:
             raise ValueError(
                 f"land_battery_pct ({self.land_battery_pct:g}) must be below min_battery_pct "
                 f"({self.min_battery_pct:g})"
