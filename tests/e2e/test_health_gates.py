@@ -1,0 +1,70 @@
+"""The health gates in the bridge, against the mock (issue 20 item 3). PENDING: needs the
+bridge hook (FlyConfig.health / wait_ready_s, Session feeding Health.update, the gate before
+OFFBOARD/GUIDED and the check each loop pass); see the health branch's report. The verdicts
+are the mock's (its mode, armed state and simulated time) and the refusal's one line; the
+numbers are simulated time (lockstep), never wall-clock thresholds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sitl_mock.autopilot import Behaviour, Flavour
+from tests.e2e.conftest import SitlMock, fly, mock_config
+from vt_offboard.errors import FlightRefused
+from vt_offboard.mavlink.health import HealthOptions
+
+pytestmark = pytest.mark.skip(reason="needs the bridge hook (health branch report)")
+SPEED = 4.0
+
+
+def test_a_low_battery_is_refused_before_anything_is_commanded(tmp_path: Path) -> None:
+    with SitlMock(mock_config(SPEED, battery_pct=25.0)) as mock:
+        with pytest.raises(FlightRefused, match=r"battery 25 % < --min-battery-pct 30"):
+            fly(mock, tmp_path, wait_ready_s=2.0)
+        assert not mock.autopilot.armed
+        assert mock.autopilot.mode.behaviour is not Behaviour.OFFBOARD
+
+
+def test_no_3d_fix_is_refused_with_what_was_awaited(tmp_path: Path) -> None:
+    with SitlMock(mock_config(SPEED, gps_fix_type=1)) as mock:
+        with pytest.raises(FlightRefused, match=r"no 3D GPS fix \(fix type 1, 3 satellites\)"):
+            fly(mock, tmp_path, wait_ready_s=2.0)
+        assert not mock.autopilot.armed
+
+
+def test_a_skipped_gate_flies(tmp_path: Path) -> None:
+    with SitlMock(mock_config(SPEED, battery_pct=25.0)) as mock:
+        _, rep = fly(
+            mock,
+            tmp_path,
+            duration_s=3.0,
+            health=HealthOptions(skip=frozenset({"battery"})),
+        )
+        assert rep.outcome == "completed", rep.reason
+
+
+@pytest.mark.parametrize("flavour", [Flavour.PX4, Flavour.ARDUPILOT])
+def test_estimate_lost_in_flight_hands_over_and_lands(tmp_path: Path, flavour: Flavour) -> None:
+    """The estimator fails at 20 s simulated; its status comes at 1 Hz (PX4's onboard default;
+    the hook asks for 5 Hz): the hand-over no later than 20 + 0.2 + 1.0 s plus one loop pass."""
+    fail_s = 20.0
+    with SitlMock(mock_config(SPEED, flavour, ekf_fail_at_s=fail_s)) as mock:
+        _, rep = fly(mock, tmp_path, duration_s=60.0)
+        ap = mock.autopilot
+        assert rep.outcome == "health", rep.reason
+        assert rep.reason.startswith("estimator: velocity, horizontal position invalid")
+        assert ap.mode.behaviour is Behaviour.LAND
+        assert fail_s + 1.0 <= rep.handover_t_s <= fail_s + 0.2 + 1.0 + 0.05
+
+
+def test_a_draining_battery_lands_at_the_land_level(tmp_path: Path) -> None:
+    """40 % draining 100 % per 100 s reaches 19.x % (reported 20 by PX4's ceil) at 20 s and 19
+    after 21 s: the hand-over at the first SYS_STATUS (2 Hz asked) saying 19, by 21.5 s."""
+    with SitlMock(mock_config(SPEED, battery_pct=40.0, battery_drain_s=100.0)) as mock:
+        _, rep = fly(mock, tmp_path, duration_s=60.0)
+        assert rep.outcome == "health", rep.reason
+        assert rep.reason == "battery 19 % < --land-battery-pct 20"
+        assert 21.0 <= rep.handover_t_s <= 21.0 + 0.5 + 0.05
+        assert mock.autopilot.mode.behaviour is Behaviour.LAND
