@@ -46,7 +46,8 @@ def test_a_land_level_not_below_the_start_level_is_one_line() -> None:
 
 
 def test_out_of_range_is_refused_where_declared() -> None:
-    with pytest.raises(ConfigError, match=r"^--min-battery-pct must be in \[0, 100\] percent, got 101"):
+    too_high = r"^--min-battery-pct must be in \[0, 100\] percent, got 101"
+    with pytest.raises(ConfigError, match=too_high):
         FlightSettings(min_battery_pct=101.0)
     with pytest.raises(ConfigError, match=r"^--wait-ready-s must be in \[0, 3600\] s, got -1"):
         FlightSettings(wait_ready_s=-1.0)
