@@ -48,6 +48,7 @@ from vt_offboard.flightlog import LogDirError
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.budget import POSITION_STREAMS, LinkPlan, capacity_bytes_s, plan_link
+from vt_offboard.mavlink.health import HealthOptions
 from vt_offboard.mavlink.link import Link, open_transport, parse_connection
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
@@ -65,6 +66,9 @@ log = logging.getLogger("vt_offboard.bridge")
 #: after our OFFBOARD/GUIDED was accepted, HEARTBEATs may still show the mode before it (PX4's
 #: lags by up to 1 s); one that still does after this long (s, local clock) is believed
 ENTRY_GRACE_S = 3.0
+#: the estimator's status message: PX4's ESTIMATOR_STATUS, ArduPilot's EKF_STATUS_REPORT (193,
+#: its own dialect)
+ESTIMATOR_STATUS_ID = {"px4": mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "ardupilot": 193}
 #: after a take-over is seen, how long the bridge listens (sending nothing) for the clock going
 #: back that tells a reboot from a take-over (s, local clock)
 REBOOT_LISTEN_S = 0.2
@@ -91,6 +95,10 @@ class FlyConfig:
     fix_guid_options: bool = False
     #: start on a vehicle that is already armed in OFFBOARD/GUIDED (another controller flies it)
     take_over: bool = False
+    #: the health gates' options (battery levels, what to skip) and how long to wait for a
+    #: vehicle that is not ready yet (its position estimate, its gates; s of its time)
+    health: HealthOptions = field(default_factory=HealthOptions)
+    wait_ready_s: float = 60.0
     #: stop after the checks, having sent nothing that changes the vehicle (``--dry-run``)
     dry_run: bool = False
     #: a live status line once a second (stderr), unless ``-q``
@@ -201,10 +209,14 @@ class SetpointEcho:
             for w, r in self._sent
             if wall_s - w <= self.KEEP_S
         )
+        if self.matches < self.MIN_MATCHES:
+            # not judged yet: an autopilot reports its own target until it follows ours
+            # (ArduCopter on the ground after arming: rates ~1e-5, thrust 0, for seconds), and
+            # those reports are not another controller's
+            self.matches += match
+            return False
         self.matches += match
         self._recent.append(match)
-        if self.matches < self.MIN_MATCHES:
-            return False
         return sum(not m for m in self._recent) >= self.MISMATCHES
 
 
@@ -398,6 +410,7 @@ class Bridge:
         self.law = FlightLaw(self.ctrl, self.traj, fc)
         self.pilot = Pilot(self.law, self.supervisor, kind)
         self._wait_position(s)
+        self._wait_ready(s)
         telem = s.telem
         if telem is None:
             raise LinkTimeout("no telemetry from the autopilot")
@@ -438,8 +451,11 @@ class Bridge:
                 (mavlink.MAVLINK_MSG_ID_ODOMETRY, r),
                 (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50.0),
                 (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
+                # the health gates: sensors and battery, the GPS fix, the estimator's flags
                 (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 2.0),
                 (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),
+                (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, 2.0),
+                (ESTIMATOR_STATUS_ID[self._kind], 5.0),
                 # the setpoint the autopilot follows: another controller's shows there
                 (mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, 10.0),
             ]
@@ -608,6 +624,36 @@ class Bridge:
             f"{self.cfg.position_timeout_s:g} s"
         )
 
+    def _wait_ready(self, s: Session) -> None:
+        """The health gates (:meth:`~vt_offboard.mavlink.health.Health.not_ready`): a vehicle
+        that is not ready yet is waited for, up to ``wait_ready_s`` of its time from the start
+        of the wait, saying what is awaited; then FlightRefused (exit 5) with every reason."""
+        assert s.telem is not None
+        opts = self.cfg.health
+        t0 = s.telem.clock.now(time.monotonic())
+        wall_end = time.monotonic() + 4 * self.cfg.wait_ready_s + 10.0
+        said: list[str] = []
+        # a moment for the streams just asked for to bring their first samples
+        settle_end = t0 + 1.5
+        while True:
+            now = s.telem.clock.now(time.monotonic())
+            reasons = s.health.not_ready(self._kind, opts)
+            if not reasons and now >= settle_end:
+                break
+            if reasons and reasons != said and now >= settle_end:
+                log.warning("waiting for the vehicle to be ready: %s", "; ".join(reasons))
+                said = reasons
+            if now - t0 >= self.cfg.wait_ready_s or time.monotonic() > wall_end:
+                raise FlightRefused(
+                    f"not ready after {self.cfg.wait_ready_s:g} s: {'; '.join(reasons)}"
+                )
+            what = f"waiting for: {reasons[0]}" if reasons else "reading the vehicle's health"
+            with self._waiting(what):
+                s.spin(0.02)
+        for note in s.health.notes(self._kind, opts):
+            log.info("health: %s", note)
+        self.report.health_start = s.health.snapshot()
+
     def _open_log(self, kind: str) -> None:
         meta = {
             "source": "fly",
@@ -759,6 +805,11 @@ class Bridge:
                 )
                 self.report.outcome = "link"
                 break
+            why = s.health.in_flight(now, self.cfg.health)
+            if why is not None and self._abort is None:
+                log.error("health: %s: handing the vehicle over", why)
+                self.report.outcome, end_reason = "health", why
+                break
             if self._abort:
                 self.report.outcome = "aborted"
                 end_reason = self._abort
@@ -825,11 +876,17 @@ class Bridge:
         if self.control is not Control.HANDING_OVER:
             return
         self.phase = "handover"
+        if s.telem is not None:
+            self.report.handover_t_s = s.telem.clock.now(time.monotonic())
+        preferred_land = self.report.outcome == "health"
         self._streaming = True
         self._next_out_ap = -math.inf  # the first safe setpoint goes out on the next pass
         s.interruptible = False
+        # an abort or a health reason lands, whatever --on-exit says
         preferred: offboard.HandOverMode = (
-            "hold" if self.cfg.on_exit == "hold" and not self._abort else "land"
+            "hold"
+            if self.cfg.on_exit == "hold" and not self._abort and not preferred_land
+            else "land"
         )
         refusals: list[str] = []
         t_start = time.monotonic()

@@ -70,6 +70,10 @@ class FlightReport:
     #: the refusals met on the way
     handover_s: float = math.nan
     handover_refusals: list[str] = field(default_factory=list)
+    #: the autopilot's time the hand-over began (s), NaN when there was none
+    handover_t_s: float = math.nan
+    #: the vehicle's health when the gates passed (battery, GPS, estimator)
+    health_start: dict[str, Any] = field(default_factory=dict)
     #: ``--dry-run``: what would be flown (the route's needs, the cone, the rates, the link)
     dry_run: dict[str, Any] = field(default_factory=dict)
     #: loop passes that came later than the stale limit, and the longest (s, autopilot time)

@@ -1,6 +1,6 @@
-"""The health gates in the bridge, against the mock (issue 20 item 3). PENDING: needs the
-bridge hook (FlyConfig.health / wait_ready_s, Session feeding Health.update, the gate before
-OFFBOARD/GUIDED and the check each loop pass); see the health branch's report. The verdicts
+"""The health gates in the bridge, against the mock (issue 20 item 3): FlyConfig.health and
+wait_ready_s, Session feeding Health.update, the gate before OFFBOARD/GUIDED and the check on
+each loop pass. The verdicts
 are the mock's (its mode, armed state and simulated time) and the refusal's one line; the
 numbers are simulated time (lockstep), never wall-clock thresholds."""
 
@@ -15,7 +15,7 @@ from tests.e2e.conftest import SitlMock, fly, mock_config
 from vt_offboard.errors import FlightRefused
 from vt_offboard.mavlink.health import HealthOptions
 
-pytestmark = pytest.mark.skip(reason="needs the bridge hook (health branch report)")
+pytestmark = pytest.mark.e2e
 SPEED = 4.0
 
 
@@ -51,7 +51,8 @@ def test_estimate_lost_in_flight_hands_over_and_lands(tmp_path: Path, flavour: F
     the hook asks for 5 Hz): the hand-over no later than 20 + 0.2 + 1.0 s plus one loop pass."""
     fail_s = 20.0
     with SitlMock(mock_config(SPEED, flavour, ekf_fail_at_s=fail_s)) as mock:
-        _, rep = fly(mock, tmp_path, duration_s=60.0)
+        ap_only = {"fix_guid_options": True} if flavour is Flavour.ARDUPILOT else {}
+        _, rep = fly(mock, tmp_path, duration_s=60.0, **ap_only)
         ap = mock.autopilot
         assert rep.outcome == "health", rep.reason
         assert rep.reason.startswith("estimator: velocity, horizontal position invalid")

@@ -178,3 +178,19 @@ def test_huge_values_are_exit_2_before_anything_connects(
     assert rc == EXIT_CONFIG
     err = capsys.readouterr().err
     assert option in err and "Traceback" not in err
+
+
+def test_the_echo_is_not_judged_on_what_came_before_it_was_armed() -> None:
+    """ArduCopter on the ground after arming reports its own target (rates ~1e-5) for seconds
+    before it follows ours: those reports must not count once the echo is armed."""
+    echo = SetpointEcho()
+    t = 0.0
+    for k in range(25):  # ours go out; the autopilot reports its own
+        echo.sent(t, _rates((0.1 + k / 1000, 0.0, 0.0)))
+        t += 0.1
+        assert not echo.report(t, 0, (1e-5, 0.0, 0.0), 0.0)
+    for k in range(10):  # it follows ours from now on
+        r = (0.2 + k / 1000, 0.0, 0.0)
+        echo.sent(t, _rates(r))
+        t += 0.1
+        assert not echo.report(t, 0, (_f32(r[0]), 0.0, 0.0), 0.5)

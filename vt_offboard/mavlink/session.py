@@ -23,6 +23,7 @@ from vt_offboard.errors import (
     LinkTimeout,
     StopRequested,
 )
+from vt_offboard.mavlink.health import Health
 from vt_offboard.mavlink.link import Link
 from vt_offboard.mavlink.signing import LinkSecurity, timestamp_now
 from vt_offboard.mavlink.telemetry import Telemetry
@@ -163,6 +164,8 @@ class Session:
         #: (wall s, system id, message type) of the last setpoint another system sent our
         #: autopilot (:data:`SETPOINT_MESSAGES`), None if none
         self.other_setpoint: tuple[float, int, str] | None = None
+        #: the autopilot's health: battery, estimator, GPS, sensors (the gates of ``fly``)
+        self.health = Health()
         #: the autopilot's last ATTITUDE_TARGET: (wall s, type_mask, body rates FRD, thrust)
         self.attitude_target: tuple[float, int, tuple[float, float, float], float] | None = None
         self.landed_state = 0
@@ -243,7 +246,12 @@ class Session:
             self.params[str(m.param_id).rstrip("\x00")] = value
         elif kind == "EXTENDED_SYS_STATE" and mine:
             self.landed_state = m.landed_state
-        return self.telem.update(m, wall) is not None
+        new_att = self.telem.update(m, wall) is not None
+        if mine:
+            # in the autopilot's time, as every other rule of the flight (a lockstep or sped-up
+            # simulator's estimate-loss time is its own, not the wall clock's)
+            self.health.update(m, self.telem.clock.now(wall))
+        return new_att
 
     def _another_autopilot(self, ids: tuple[int, int]) -> None:
         """A HEARTBEAT of an autopilot that is not ours: reported once, counted, not followed."""

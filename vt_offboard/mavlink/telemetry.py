@@ -262,20 +262,21 @@ class Telemetry:
 
     def update(self, msg: Any, wall_s: float) -> str | None:
         """Take one message; returns its kind when it brought a new attitude sample."""
-        if (
-            msg.get_srcSystem() != self.target_system
-            or msg.get_srcComponent() != self.target_component
-        ):
+        if msg.get_srcSystem() != self.target_system:
             self.foreign += 1
             return None
-        kind = msg.get_type()
-        self.last_wall_s = wall_s
-        # link quality: MAVLink's 8-bit sequence number counts what never arrived
+        # link quality: MAVLink's 8-bit sequence number counts what never arrived; the autopilot
+        # numbers every frame it sends on a link, whichever of its components it is from
         seq = msg.get_seq()
         if self._last_seq >= 0:
             self.rx_lost += (seq - self._last_seq - 1) & 0xFF
         self._last_seq = seq
         self.rx_seen += 1
+        if msg.get_srcComponent() != self.target_component:
+            self.foreign += 1
+            return None
+        kind = msg.get_type()
+        self.last_wall_s = wall_s
         e = self.est
         if kind == "ATTITUDE_QUATERNION":
             # the checks on plain floats (a small numpy array costs microseconds per call)

@@ -132,7 +132,9 @@ def read_own(path: Path) -> FlightData:
     if "thrust_norm" in c and np.isfinite(c["thrust_norm"]).any():
         d.command = Topic(t, {"rates_frd": lg.vec("rate_cmd"), "thrust": c["thrust_norm"]})
     if "custom_mode" in c:
-        d.modes = _segments_from_values(t, c["action"], {0: "law", 1: "fallback", 2: "land", 3: "handover"})
+        d.modes = _segments_from_values(
+            t, c["action"], {0: "law", 1: "fallback", 2: "land", 3: "handover"}
+        )
     return d
 
 
