@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from tests.ardupilot.gcs import GUIDED, LAND, GroundStation, mode_name
 from tests.ardupilot.records import Dataflash, TlogFrame, read_tlog
-from tests.ardupilot.sitl import REPO, ArduCopterSitl
+from tests.ardupilot.sitl import ArduCopterSitl
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.flightlog import read_flight_log
@@ -157,7 +157,7 @@ def fly(
     out_path = log_dir.with_name(log_dir.name + ".out")
     flight = Flight(name, args, -1, "", log_dir, gcs.ap_time_s(), math.nan, [])
     with out_path.open("wb") as out:
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT)
         try:
             if pilot is not None:
                 try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,14 @@ from vt_offboard.flightlog import read_flight_log
 from vt_offboard.trajectory import WaypointRoute, circle
 
 pytestmark = pytest.mark.e2e
+
+
+def _until_sim(mock: SitlMock, t_s: float, timeout_s: float = 30.0) -> None:
+    """Wait until the mock's simulated clock reaches ``t_s`` (a wall-clock deadline guards it)."""
+    end = time.monotonic() + timeout_s
+    while mock.sim_time_s < t_s:
+        assert time.monotonic() < end, f"the mock's clock did not reach {t_s:.2f} s"
+        time.sleep(0.002)
 
 
 def _route_rms(log_path: str, after_s: float = 0.0) -> float:
@@ -63,6 +72,9 @@ def test_px4_paper_trajectory_tracked_to_2cm(
             assert mock.endpoint.counters["lockstep_answers"] >= rep.cycles
         assert _route_rms(rep.log_path) == pytest.approx(rep.rms_error_m, rel=1e-6)
         _V_decreases_once_converged(rep.log_path)
+        # the hand-over is confirmed by the mock's ACK, within a millisecond on loopback: let
+        # the truth log (a row every 20 ms of the mock's time) record the mode it took
+        _until_sim(mock, mock.sim_time_s + 0.1)
     # the mock's truth log (its columns: t_s, NED position, …, custom_mode): the hand-over to
     # AUTO.LAND (PX4 main mode 4, sub mode 6: custom_mode (4 << 16) | (6 << 24)) came while the
     # vehicle was still flying near the route's 1 m (afterwards it lands, disarms, and PX4

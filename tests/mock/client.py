@@ -14,8 +14,13 @@ class Client:
     """pymavlink over ``udpout`` to the mock; a thread records every message with its arrival."""
 
     def __init__(self, address: tuple[str, int], sysid: int = 250) -> None:
+        # the dialect said, not left to pymavlink's global (another test's dialect="common"
+        # would leave ArduPilot's EKF_STATUS_REPORT undecodable here)
         self.conn = mavutil.mavlink_connection(
-            f"udpout:{address[0]}:{address[1]}", source_system=sysid, source_component=190
+            f"udpout:{address[0]}:{address[1]}",
+            source_system=sysid,
+            source_component=190,
+            dialect="ardupilotmega",
         )
         self.msgs: list[tuple[float, Any]] = []
         self._lock = threading.Lock()

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog
 
-from tests.px4.sitl import REPO, Px4Sitl, realtime_prefix
+from tests.px4.sitl import Px4Sitl, realtime_prefix
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.frames import enu_to_ned
@@ -167,9 +167,7 @@ def fly_ours(
         *route.args,
         *extra,
     ]
-    r = subprocess.run(
-        cmd, capture_output=True, text=True, timeout=timeout_s, check=False, cwd=REPO
-    )
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
     px4.stop()
     if r.returncode != 0 or not out.is_file():
         raise RuntimeError(f"the flight failed ({r.returncode}):\n{r.stdout}\n{r.stderr[-3000:]}")

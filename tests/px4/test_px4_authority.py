@@ -56,7 +56,7 @@ from tests.px4.records import (
     sent_by,
     topic,
 )
-from tests.px4.sitl import REPO, Px4Sitl, px4_missing_reason, realtime_prefix, start_px4
+from tests.px4.sitl import Px4Sitl, px4_missing_reason, realtime_prefix, start_px4
 from vt_offboard.flightlog import read_flight_log
 
 pytestmark = [
@@ -150,7 +150,7 @@ def _flight(
                 gcs.wait("PX4's HEARTBEAT", lambda h: h.heartbeats > 0, 20.0)
                 proc = subprocess.Popen(
                     _fly_command(connect, log_dir, duration_s),
-                    cwd=REPO,
+                    # the test's own working directory (tests/conftest.py), never the checkout
                     stdout=subprocess.DEVNULL,
                     stderr=err,
                 )

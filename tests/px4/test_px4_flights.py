@@ -41,28 +41,16 @@ PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)
 GUARD_M = {"hover": 0.15, "paper": 0.20, "waypoints": 0.20, "lissajous": 0.25}
 
 
-#: what the bridge reports when the *machine* failed the flight, not the law: its loop was not
-#: scheduled for longer than the stale limit, or PX4's heartbeats went unread for 3 s
-MACHINE_FAULTS = ("the control loop stalled", "link lost")
-
-
 def _fly(route: Route, workdir: Path, instance: int) -> Flight | str:
-    """One flight on a fresh PX4; flown again (on another fresh PX4, at most twice more) only
-    when it ended on a machine fault (:data:`MACHINE_FAULTS`), never when the law or the
-    supervisor's tilt, fence or state checks ended it."""
-    why = ""
-    for attempt in (1, 2, 3):
-        wd = workdir / f"{route.name}-{attempt}"
-        wd.mkdir(parents=True, exist_ok=True)
-        try:
-            with start_px4(wd, instance=instance, speed=SPEED, tries=3, nice=NICE) as px4:
-                return fly_ours(px4, route, wd, nice=NICE)
-        except (RuntimeError, OSError) as exc:
-            why = f"{route.name} (attempt {attempt}): {exc}"
-            if not any(m in str(exc) for m in MACHINE_FAULTS):
-                break
-            print(f"{route.name}: machine fault, flying it again on a fresh PX4: {exc!s:.300}")
-    return why
+    """One flight on a fresh PX4, never flown again: a flight that ends on a stall or a lost
+    link is what a user would see, and fails the test (its logs are kept in ``workdir``)."""
+    wd = workdir / route.name
+    wd.mkdir(parents=True, exist_ok=True)
+    try:
+        with start_px4(wd, instance=instance, speed=SPEED, tries=3, nice=NICE) as px4:
+            return fly_ours(px4, route, wd, nice=NICE)
+    except (RuntimeError, OSError) as exc:
+        return f"{route.name}: {exc} (logs in {wd})"
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog
 
-from tests.px4.sitl import REPO, px4_missing_reason, realtime_prefix, start_px4
+from tests.px4.sitl import px4_missing_reason, realtime_prefix, start_px4
 from vt_offboard.cli import main
 from vt_offboard.flightlog import UnknownLogFormat, read_flight_log
 
@@ -69,7 +69,7 @@ def _fly_and_kill(workdir: Path, log_dir: Path) -> tuple[list[tuple[int, int]], 
         ]
         err_path = workdir / "fly.err"
         err = err_path.open("wb")
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
         modes: list[tuple[int, int]] = []
         try:
             deadline = time.monotonic() + 120.0
@@ -115,18 +115,14 @@ def _fly_and_kill(workdir: Path, log_dir: Path) -> tuple[list[tuple[int, int]], 
 
 
 def test_kill_9_mid_flight_px4_fails_safe_and_the_log_replays(tmp_path: Path) -> None:
-    why = ""
-    for attempt in (1, 2, 3):  # again only on a machine fault before the kill, never after
-        wd = tmp_path / f"attempt-{attempt}"
-        wd.mkdir()
-        log_dir = wd / "log"
-        try:
-            modes, ulogs = _fly_and_kill(wd, log_dir)
-            break
-        except MachineFault as exc:
-            why = str(exc)
-    else:
-        pytest.fail(f"three flights ended on machine faults before the kill: {why}")
+    # one flight, never flown again: a flight that ends before the kill fails the test
+    wd = tmp_path / "flight"
+    wd.mkdir()
+    log_dir = wd / "log"
+    try:
+        modes, ulogs = _fly_and_kill(wd, log_dir)
+    except MachineFault as exc:
+        pytest.fail(f"the flight ended before the kill: {exc} (logs in {wd})")
     assert modes, "no HEARTBEAT from PX4 after the kill"
     main_mode = (modes[-1][0] >> 16) & 0xFF
     assert main_mode != PX4_MAIN_OFFBOARD, "PX4 stayed in OFFBOARD without setpoints"
