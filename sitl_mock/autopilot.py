@@ -191,6 +191,28 @@ class Autopilot:
         """A failsafe is active (reported as MAV_STATE_CRITICAL)."""
         return self._failsafe
 
+    @property
+    def thrust_cmd(self) -> float:
+        """The normalised thrust the mock commands now (its own loops' or the setpoint's; 0
+        disarmed): what PX4's ATTITUDE_TARGET reports outside rates-only offboard."""
+        return self._thrust_cmd
+
+    def position_target(self) -> tuple[tuple[float, float, float], float] | None:
+        """The position setpoint the mock's own position loop flies (NED, m; NaN: that axis not
+        position-controlled) and its yaw (rad), as PX4's ``vehicle_local_position_setpoint``;
+        None when no position loop runs (disarmed, or offboard on attitude setpoints)."""
+        if not self.armed:
+            return None
+        b = self.mode.behaviour
+        hx, hy, _ = self._hold_pos
+        if b is Behaviour.OFFBOARD:
+            return None
+        if b is Behaviour.LAND:
+            return (hx, hy, math.nan), self._hold_yaw
+        if b is Behaviour.TAKEOFF:
+            return (hx, hy, -self.params.values["MIS_TAKEOFF_ALT"]), self._hold_yaw
+        return self._hold_pos, self._hold_yaw
+
     def offboard_signal_ok(self) -> bool:
         """PX4's rule: setpoints at ≥ 2 Hz over the last second, the last within the timeout."""
         recent = [t for t in self._sp_times if self.t_s - t <= 1.0]

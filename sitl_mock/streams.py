@@ -41,6 +41,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 30.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    # off unless asked for (SET_MESSAGE_INTERVAL): what a ground station or `shadow` asks for
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.0,
 }
 
 #: Sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK reads these).
@@ -77,7 +79,7 @@ class StreamTable:
     def __init__(self, grid: StepGrid, rates_hz: dict[int, float]) -> None:
         self.grid = grid
         self.period: dict[int, int | None] = {
-            k: grid.ticks_of(1.0 / v) for k, v in DEFAULT_RATES_HZ.items()
+            k: grid.ticks_of(1.0 / v) if v > 0 else None for k, v in DEFAULT_RATES_HZ.items()
         }
         for k, v in rates_hz.items():
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
@@ -153,7 +155,8 @@ class StreamTable:
         if interval_us == -1:
             self.period[mid] = None
         elif interval_us == 0:
-            self.period[mid] = self.grid.ticks_of(1.0 / DEFAULT_RATES_HZ[mid])
+            hz = DEFAULT_RATES_HZ[mid]
+            self.period[mid] = self.grid.ticks_of(1.0 / hz) if hz > 0 else None
         elif interval_us > 0:
             self.period[mid] = self.grid.ticks_of(interval_us * 1e-6)
         else:
@@ -218,6 +221,18 @@ W_SYSTEM_TIME = Wire.of(M.MAVLink_system_time_message)
 W_GLOBAL_POSITION_INT = Wire.of(M.MAVLink_global_position_int_message)
 W_HOME_POSITION = Wire.of(M.MAVLink_home_position_message)
 W_AUTOPILOT_VERSION = Wire.of(M.MAVLink_autopilot_version_message)
+W_POSITION_TARGET_LOCAL_NED = Wire.of(M.MAVLink_position_target_local_ned_message)
+#: POSITION_TARGET_LOCAL_NED's type mask: velocity, acceleration and yaw rate not given (the
+#: mock's position loop has no feed-forward to report); z also when it is not controlled
+_PT_IGNORE = (
+    M.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
 _ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
 #: ODOMETRY's payload in two parts (little-endian, unpadded: the parts concatenate to the whole):
 #: time, position, attitude, velocity, rates; then what never changes (the covariances unknown,
@@ -261,6 +276,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
         }
 
     def _pos(self, s: BodyState) -> tuple[float, float, float]:
@@ -331,11 +347,28 @@ class Telemetry:
         ap, t_ms = f.ap, f.t_ms
         mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE if rate_mode(ap) else 0
         sp = ap.setpoint
-        thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else 0.0
+        # offboard: the setpoint's thrust (PX4's is stale there); otherwise the thrust the mock's
+        # own loops command, as PX4 reports its position controller's
+        thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else ap.thrust_cmd
         w = ap.last_rates_sp
         return W_ATTITUDE_TARGET, W_ATTITUDE_TARGET.payload.pack(
             t_ms, *ap.last_q_sp, w[0], w[1], w[2], thrust, mask
         )
+
+    def position_target_local_ned(self, f: Frame) -> Packed | None:
+        """The position setpoint of the mock's own position loop (PX4 sends its
+        ``vehicle_local_position_setpoint``); nothing while no position loop runs."""
+        pt = f.ap.position_target()
+        if pt is None:
+            return None
+        (x, y, z), yaw = pt
+        o = self.ofs
+        mask = _PT_IGNORE | (M.POSITION_TARGET_TYPEMASK_Z_IGNORE if math.isnan(z) else 0)
+        nan = math.nan
+        return W_POSITION_TARGET_LOCAL_NED, W_POSITION_TARGET_LOCAL_NED.payload.pack(
+            f.t_ms, x + o[0], y + o[1], z + o[2], nan, nan, nan, nan, nan, nan, yaw, 0.0, mask,
+            M.MAV_FRAME_LOCAL_NED,
+        )  # fmt: skip
 
     def extended_sys_state(self, f: Frame) -> Packed:
         ap = f.ap

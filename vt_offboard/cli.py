@@ -1,7 +1,8 @@
 """``vt-offboard``: a thin command line over the library. Parses, calls, maps errors to exit codes.
 
 Commands: ``simulate`` (system (1) in-process), ``fly`` (the bridge, against any MAVLink
-autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``.
+autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``,
+``shadow`` (the law beside an autopilot that flies itself, commanding nothing).
 
 Exit codes:
   0  success: a flight that completed; or stopped (Ctrl-C, SIGTERM, SIGHUP): before arming with
@@ -43,6 +44,7 @@ from vt_offboard.config import (
     DemoCommand,
     FlyCommand,
     ReplayCommand,
+    ShadowCommand,
     SimulateCommand,
     add_options,
     controller_from_kwargs,
@@ -143,6 +145,21 @@ def _parser() -> argparse.ArgumentParser:
         "sample and report metrics (JSON and a table), plots and an HTML report.",
     )
     add_options(rep, ReplayCommand)
+    # --- shadow (issue 21): vt_offboard/shadow.py ---
+    sh = sub.add_parser(
+        "shadow",
+        help="run the law beside an autopilot that flies itself, commanding nothing; compare",
+        description="Listen to an autopilot someone else flies (a pilot, a mission, another "
+        "offboard program; PX4's GCS link: --connect udpin:0.0.0.0:14550), run the law at the "
+        "loop rate on its estimate with its own position setpoint (or --trajectory) as the "
+        "reference, and log what the law would have commanded beside what the autopilot's "
+        "controller commanded (ATTITUDE_TARGET), with the law's V, W, ξ and the supervisor's "
+        "verdicts (computed, not acted on). Sends only its HEARTBEAT, SET_MESSAGE_INTERVAL and "
+        "PARAM_REQUEST_READ. Ctrl-C ends it with the log written, exit 0. Exit codes: 0 ok, "
+        "1 unexpected error, 2 configuration, 4 link.",
+    )
+    add_options(sh, ShadowCommand)
+    _add_config_option(sh)
     # --- campaign (issue 12): its options live in vt_offboard/campaign/cli.py ---
     from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415 (a separate block)
 
@@ -161,7 +178,7 @@ def _add_config_option(ap: argparse.ArgumentParser) -> None:
     )
 
 
-C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand, ShadowCommand)
 
 
 def _settings(args: argparse.Namespace, command: type[C]) -> C:
@@ -462,6 +479,22 @@ def _cmd_demo(args: argparse.Namespace, stop: StopRequest) -> int:
     return EXIT_OK
 
 
+def _cmd_shadow(args: argparse.Namespace, stop: StopRequest) -> int:
+    from vt_offboard.shadow import Shadow, summary_lines  # noqa: PLC0415
+
+    cmd = _settings(args, ShadowCommand)
+    law = cmd.law.controller_kwargs()
+    given = cmd.trajectory.trajectory is not None
+    traj = cmd.trajectory.build() if given else None
+    meta = {"controller": law, "trajectory": cmd.trajectory.trajectory_kwargs() if given else None}
+    shadow = Shadow(cmd.shadow_config(), controller_from_kwargs(law), traj, meta, stop=stop)
+    try:
+        shadow.run()
+    finally:  # what was seen, also when the link failed (then the exit 4 line follows)
+        print("\n".join(summary_lines(shadow.report)))
+    return EXIT_OK
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from vt_offboard.replay.report import run_replay  # noqa: PLC0415
 
@@ -490,6 +523,8 @@ def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> 
             return _cmd_demo(args, stop)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "shadow":
+            return _cmd_shadow(args, stop)
         if args.command == "campaign":  # issue 12
             from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415
 

@@ -56,6 +56,7 @@ if typing.TYPE_CHECKING:
     from vt_offboard.bridge import FlyConfig
     from vt_offboard.flight import FlightConfig
     from vt_offboard.mavlink.signing import LinkSecurity
+    from vt_offboard.shadow import ShadowConfig
     from vt_offboard.supervisor import SafetyLimits
 
 TRAJECTORIES = ("paper", "hover", "circle", "lissajous", "waypoints")
@@ -848,11 +849,102 @@ class ReplayCommand:
         return self.law.controller_kwargs() != ReplayCommand().law.controller_kwargs()
 
 
-Command = SimulateCommand | FlyCommand | DemoCommand | ReplayCommand
+# -- shadow (issue 21): the law beside an autopilot that flies itself ---------------------------
+@dataclass(frozen=True)
+class ShadowSettings(Checked):
+    """What only ``shadow`` has (:class:`vt_offboard.shadow.ShadowConfig`)."""
+
+    TITLE: ClassVar[str] = "shadow"
+
+    target_hz: float = setting(
+        50.0,
+        "rate asked for the autopilot's ATTITUDE_TARGET and POSITION_TARGET_LOCAL_NED (PX4 "
+        "sends ATTITUDE_TARGET at ~10 Hz on its onboard link unless asked)",
+        "Hz",
+        ge=1,
+        le=500,
+    )
+    setpoint_derivatives: Literal["auto", "message", "fit"] = setting(
+        "auto",
+        "the reference's velocity and acceleration: 'message' the setpoint's fields where its "
+        "type_mask gives them, 'fit' a least-squares quadratic through the last "
+        "--fit-window-s of setpoints; 'auto': fit for PX4 (its fields are its loops' outputs, "
+        "not the reference's derivatives), message otherwise",
+    )
+    fit_window_s: float = setting(
+        0.3, "window of the setpoint fit (at least 3 setpoints wide)", "s", gt=0.01, le=5
+    )
+
+
+def _shadow_link() -> LinkSettings:
+    return LinkSettings(connect="udpin:0.0.0.0:14550")  # PX4's GCS link, beside a ground station
+
+
+@dataclass(frozen=True)
+class ShadowCommand:
+    """``shadow``'s settings: ``fly``'s law, limits and trajectory; of ``fly``'s flight and link
+    settings those that do not command the vehicle."""
+
+    NAME: ClassVar[str] = "shadow"
+    #: what would command or change the vehicle, or makes no sense without flying it
+    HIDDEN: ClassVar[frozenset[str]] = frozenset(
+        {
+            "arm",
+            "on_exit",
+            "wait_landed",
+            "fix_guid_options",
+            "take_over",
+            "lockstep",
+            "realtime",
+            "setup_signing",
+            "link_bytes_per_s",
+        }
+    )
+    HELP: ClassVar[Mapping[str, str]] = {
+        "duration": "how long to shadow (the autopilot's clock)",
+        "rate_hz": "minimum decision rate (20..500); decisions also follow each attitude sample",
+        "log_dir": "directory for flight.npz (the law's would-be commands beside the "
+        "autopilot's, SHADOW_COLUMNS of vt_offboard/shadow.py) and flight.tlog; never "
+        "overwritten (DIR-2, … instead)",
+        "trajectory": "reference instead of the autopilot's position setpoint, anchored at the "
+        f"vehicle as fly anchors it ({', '.join(TRAJECTORIES)}, or 'waypoints FILE'); "
+        "default: the autopilot's POSITION_TARGET_LOCAL_NED",
+    }
+
+    link: LinkSettings = field(default_factory=_shadow_link)
+    flight: FlightSettings = field(default_factory=FlightSettings)
+    shadow: ShadowSettings = field(default_factory=ShadowSettings)
+    limits: LimitsSettings = field(default_factory=LimitsSettings)
+    law: LawSettings = field(default_factory=_flight_law)
+    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+
+    def shadow_config(self) -> ShadowConfig:
+        """The :class:`~vt_offboard.shadow.ShadowConfig` of these settings."""
+        from vt_offboard.shadow import ShadowConfig  # noqa: PLC0415 (pymavlink: only here)
+
+        f = self.flight
+        return ShadowConfig(
+            connect=self.link.connect,
+            duration_s=f.duration,
+            rate_hz=f.rate_hz,
+            log_dir=Path(f.log_dir) if f.log_dir else None,
+            autopilot=f.autopilot,
+            hover_thrust=f.hover_thrust,
+            target_hz=self.shadow.target_hz,
+            setpoint_derivatives=self.shadow.setpoint_derivatives,
+            fit_window_s=self.shadow.fit_window_s,
+            discover_timeout_s=self.link.heartbeat_wait_s,
+            flight=f.flight_config(self.law.preset),
+            limits=self.limits.safety_limits(),
+            security=self.link.link_security(),
+        )
+
+
+Command = SimulateCommand | FlyCommand | DemoCommand | ReplayCommand | ShadowCommand
 COMMANDS: dict[str, type[Command]] = {
-    c.NAME: c for c in (SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+    c.NAME: c for c in (SimulateCommand, FlyCommand, DemoCommand, ReplayCommand, ShadowCommand)
 }
-C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand, ShadowCommand)
 
 
 def groups_of(cmd_cls: type) -> dict[str, type]:

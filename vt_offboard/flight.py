@@ -639,6 +639,14 @@ class FlightLaw:
         x = r if r < m else m  # max(-m, min(m, r)) written out, the same for NaN
         return x if x > -m else -m
 
+    def thrust_flown(self, thrust_norm: float) -> None:
+        """The normalised thrust (0..1) the vehicle was commanded since the last step, when that
+        was not this law's own command (``shadow``: the autopilot flies, the law only watches):
+        the motor lag, the hover-thrust estimator and the disturbance observer then model the
+        thrust that was flown, not the one the law would have sent. Call before :meth:`step`."""
+        if math.isfinite(thrust_norm):
+            self._last_thrust = thrust_norm
+
     @property
     def hover(self) -> float:
         """The hover thrust in use (normalised, at the law's ``g``)."""

@@ -229,7 +229,9 @@ class FlightLogWriter:
     thread and exports ``flight.npz``.
 
     ``path`` is the export (``DIR/flight.npz``); the chunks go to ``DIR/flight.chunks``, which
-    must hold no chunks yet."""
+    must hold no chunks yet. ``extra_columns``: named columns after :data:`COLUMNS` (the
+    metadata's ``columns`` lists them, so every reader takes them; ``shadow`` logs the
+    autopilot's own commands there, :data:`vt_offboard.shadow.SHADOW_COLUMNS`)."""
 
     def __init__(
         self,
@@ -240,7 +242,13 @@ class FlightLogWriter:
         chunk_rows: int = CHUNK_ROWS,
         flush_s: float = FLUSH_S,
         poll_s: float = POLL_S,
+        extra_columns: Iterable[str] = (),
     ) -> None:
+        #: the columns of every row: :data:`COLUMNS`, then ``extra_columns``
+        extra = tuple(extra_columns)
+        self.columns: tuple[str, ...] = COLUMNS + extra
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError(f"flight-log columns repeat: {extra}")
         if not (queue_rows >= 1 and chunk_rows >= 1 and flush_s > 0 and poll_s > 0):
             raise ValueError("queue_rows and chunk_rows ≥ 1, flush_s and poll_s > 0")
         self.path = Path(path)
@@ -254,12 +262,14 @@ class FlightLogWriter:
         self.write_errors = 0
         self.chunks = 0
         self.last_error = ""
-        self._index = {c: i for i, c in enumerate(COLUMNS)}
+        self._index = {c: i for i, c in enumerate(self.columns)}
         # a vector's three columns, by its name (``p`` → the indexes of p_x, p_y, p_z)
         self._vec_index = {
-            c[:-2]: tuple(self._index[x] for x in _vec(c[:-2])) for c in COLUMNS if c.endswith("_x")
+            c[:-2]: tuple(self._index[x] for x in _vec(c[:-2]))
+            for c in self.columns
+            if c.endswith("_x")
         }
-        self._nan_row = [math.nan] * len(COLUMNS)
+        self._nan_row = [math.nan] * len(self.columns)
         # rows as lists of floats: the loop fills a list (a numpy item assignment costs several
         # times a list's); the writer thread makes the arrays
         self._queue: collections.deque[list[float]] = collections.deque()
@@ -300,10 +310,10 @@ class FlightLogWriter:
         self._enqueue(row)
 
     def append_row(self, row: list[float]) -> None:
-        """One whole row, its values in :data:`COLUMNS`' order (ValueError on a wrong length):
+        """One whole row, its values in :attr:`columns`' order (ValueError on a wrong length):
         the control loop's way, with no lookup by name. Never blocks, as :meth:`append`."""
-        if len(row) != len(COLUMNS):
-            raise ValueError(f"a flight-log row has {len(COLUMNS)} values, got {len(row)}")
+        if len(row) != len(self.columns):
+            raise ValueError(f"a flight-log row has {len(self.columns)} values, got {len(row)}")
         self._enqueue(row)
 
     def _enqueue(self, row: list[float]) -> None:
@@ -396,7 +406,7 @@ class FlightLogWriter:
                 return
 
     def _write_chunk(self, rows: list[list[float]]) -> None:
-        data = np.array(rows, dtype=float).reshape(len(rows), len(COLUMNS))
+        data = np.array(rows, dtype=float).reshape(len(rows), len(self.columns))
         name = self.chunk_dir / f"chunk-{self.chunks:06d}.npy"
         tmp = name.with_name(name.name + ".tmp")
         try:
@@ -430,7 +440,7 @@ class FlightLogWriter:
                 "format": FORMAT,
                 "version": VERSION,
                 "layout": "chunks",
-                "columns": list(COLUMNS),
+                "columns": list(self.columns),
                 "dtype": "float64",
                 "complete": complete,
                 **snapshot,

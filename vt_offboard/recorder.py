@@ -115,13 +115,15 @@ class FlightRecorder:
             self._dir = prepare_log_dir(self._asked_dir, self._need_bytes)
         return self._dir
 
-    def open(self, meta: dict[str, Any]) -> str:
+    def open(self, meta: dict[str, Any], extra_columns: tuple[str, ...] = ()) -> str:
         """Start the flight log (``flight.npz`` in :meth:`log_dir`) with ``meta``; its path, or
-        ``""`` without a log directory."""
+        ``""`` without a log directory. ``extra_columns`` follow :data:`COLUMNS` in every row
+        (:meth:`record`'s ``extra``)."""
         d = self.log_dir()
         if d is None:
             return ""
-        self.writer = FlightLogWriter(d / "flight.npz", meta)  # rows go to a writer thread
+        # rows go to a writer thread
+        self.writer = FlightLogWriter(d / "flight.npz", meta, extra_columns=extra_columns)
         return str(self.writer.path)
 
     def note_anchor(self, anchor: Anchor) -> None:
@@ -138,12 +140,14 @@ class FlightRecorder:
         decision: Decision,
         hb: Any,
         t_traj_s: float,
+        extra: tuple[float, ...] = (),
     ) -> None:
         """One cycle: its figures, a warning on fallbacks (the first, then every 50th), a row.
 
         ``now`` the cycle's autopilot time (s), ``sent``/``recv_wall`` the local monotonic times
         of the setpoint and of the sample it answers, ``est`` the estimate decided on, ``hb`` the
-        last HEARTBEAT (or None), ``t_traj_s`` the time on the route."""
+        last HEARTBEAT (or None), ``t_traj_s`` the time on the route; ``extra`` the values of the
+        log's extra columns (:meth:`open`)."""
         self.cycles += 1
         if decision.action is Action.FALLBACK:
             self.fallback_cycles += 1
@@ -192,6 +196,8 @@ class FlightRecorder:
                 float(hb.custom_mode) if hb else math.nan,
             )
         )
+        if extra:
+            extend(extra)
         self.writer.append_row(row)
 
     def finish(self, r: FlightReport, tlog_stats: dict[str, Any]) -> None:

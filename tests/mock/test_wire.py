@@ -113,7 +113,7 @@ def _reference(tx: Any, msg_id: int, f: Frame, counters: dict[str, int]) -> Any:
         sp = ap.setpoint
         assert sp is not None
         mask = 128 if sp.type_mask & 128 else 0
-        thrust = sp.thrust if ap.mode.behaviour.value == "offboard" else 0.0
+        thrust = sp.thrust if ap.mode.behaviour.value == "offboard" else ap.thrust_cmd
         return tx.attitude_target_encode(t_ms, mask, list(ap.last_q_sp), *ap.last_rates_sp, thrust)
     if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
         landed = M.MAV_LANDED_STATE_ON_GROUND if ap.landed else M.MAV_LANDED_STATE_IN_AIR
@@ -143,6 +143,16 @@ def _reference(tx: Any, msg_id: int, f: Frame, counters: dict[str, int]) -> Any:
         return tx.autopilot_version_encode(
             CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x11, 0x4D4F434B
         )
+    if msg_id == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+        pt = ap.position_target()
+        assert pt is not None  # armed, holding
+        (x, y, z), yaw = pt
+        ignore = 8 | 16 | 32 | 64 | 128 | 256 | 2048  # velocity, acceleration, yaw rate
+        nan = math.nan
+        return tx.position_target_local_ned_encode(
+            t_ms, M.MAV_FRAME_LOCAL_NED, ignore | (4 if math.isnan(z) else 0),
+            x + OFS[0], y + OFS[1], z + OFS[2], nan, nan, nan, nan, nan, nan, yaw, 0.0,
+        )  # fmt: skip
     raise AssertionError(f"no reference for message {msg_id}")
 
 
@@ -189,7 +199,7 @@ def _check_all(link: Link, signed: bool) -> int:
 def test_streamed_frames_equal_pymavlinks_unsigned() -> None:
     link = Link(("127.0.0.1", 0), None, 1, 1)
     try:
-        assert _check_all(link, signed=False) == 4 * 5 * 13
+        assert _check_all(link, signed=False) == 4 * 5 * 14  # 13 streams + the heartbeat
     finally:
         link.close()
 
@@ -197,7 +207,7 @@ def test_streamed_frames_equal_pymavlinks_unsigned() -> None:
 def test_streamed_frames_equal_pymavlinks_signed() -> None:
     link = Link(("127.0.0.1", 0), None, 3, 7, signing_key=KEY)
     try:
-        assert _check_all(link, signed=True) == 4 * 5 * 13
+        assert _check_all(link, signed=True) == 4 * 5 * 14
     finally:
         link.close()
 

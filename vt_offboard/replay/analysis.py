@@ -413,6 +413,10 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
             "roll": float(np.sqrt(np.mean(d[:, 0] ** 2))),
             "pitch": float(np.sqrt(np.mean(d[:, 1] ** 2))),
         }
+    if data.own is not None and data.own.meta.get("source") == "shadow":
+        from vt_offboard.replay.shadow import compare  # noqa: PLC0415 (shadow logs only)
+
+        m["shadow"] = compare(data.own.columns, data.own.meta.get("shadow", {}))
     m["phases"] = _phase_metrics(data, rep)
     m["notes"] = data.notes + rep.notes
     return m

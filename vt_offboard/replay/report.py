@@ -108,6 +108,10 @@ def print_table(m: dict[str, Any]) -> None:
             + " / ".join(f"{r[a]:.3f}" for a in "xyz")
             + " m"
         )
+    if "shadow" in m:  # a shadow log: the law's would-be commands against the autopilot's
+        from vt_offboard.replay.shadow import comparison_lines  # noqa: PLC0415
+
+        print("\n".join(comparison_lines(m["shadow"])))
     for n in m["notes"]:
         print(f"  note: {n}")
 

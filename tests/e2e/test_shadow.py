@@ -1,0 +1,213 @@
+"""``vt-offboard shadow`` against the mock (issue 21, item 6): the mock flies itself (armed and
+taken off by its pilot, holding position in AUTO.LOITER), shadow listens for 10 s of the mock's
+time, and commands nothing.
+
+Verdicts come from the mock (what its endpoint received, by message and by command id, recorded
+by a wrapper around its own COMMAND_LONG handler; its mode and arming, and when they last
+changed), from our tlog read with pymavlink (``tests/e2e/tlog_frames.py``: what we sent; the
+mock's ATTITUDE_TARGET thrust), and from the mock's hold point; the log's would-have thrust is
+judged against the mock's own thrust command and its vehicle's true hover thrust. Free-running
+(shadow answers no sample, so a lockstep mock would never engage): the verdicts are bounds
+that do not depend on timing.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl_mock.mock import SitlMock
+from tests.e2e.conftest import mock_config
+from tests.e2e.tlog_frames import OUR_SYSTEM, read_frames
+from vt_offboard.cli import EXIT_OK, main
+from vt_offboard.flightlog import read_flight_log
+from vt_offboard.stop import StopRequest
+
+pytestmark = pytest.mark.e2e
+
+SPEEDUP = 2.0
+SHADOW_S = 10.0
+#: what shadow may send, and the one command among them
+ALLOWED = {"HEARTBEAT", "COMMAND_LONG", "PARAM_REQUEST_READ"}
+SET_MESSAGE_INTERVAL = 511
+MAV_FRAME_LOCAL_NED = 1
+
+
+def _until(mock: SitlMock, what: str, pred: Callable[[Any], bool], wall_s: float = 60.0) -> None:
+    """Wait (with a deadline) until ``pred(autopilot)`` holds, looked at under the mock's lock."""
+    end = time.monotonic() + wall_s
+    while time.monotonic() < end:
+        with mock.lock:
+            if pred(mock.autopilot):
+                return
+        time.sleep(0.005)
+    raise AssertionError(f"the mock never got to: {what}")
+
+
+def _fly_itself(mock: SitlMock, altitude_m: float = 2.0) -> None:
+    """The pilot arms and takes off (on the mock, not over MAVLink, as an RC would): the mock
+    climbs in AUTO.TAKEOFF and holds in AUTO.LOITER."""
+    _until(mock, "a position estimate", lambda ap: ap.position_valid)
+    with mock.lock:
+        assert mock.autopilot.arm(True) == 0
+        assert mock.autopilot.takeoff(altitude_m) == 0
+    _until(
+        mock,
+        "holding at altitude",
+        lambda ap: ap.mode.name == "AUTO.LOITER" and -ap.state.position_ned[2] > altitude_m - 0.2,
+    )
+
+
+def _record_commands(mock: SitlMock) -> list[tuple[int, int]]:
+    """Every COMMAND_LONG the mock's endpoint handles, as (sender's system, command id)."""
+    seen: list[tuple[int, int]] = []
+    handlers = mock.endpoint._handlers
+    original = handlers["COMMAND_LONG"]
+
+    def record(msg: Any) -> None:
+        seen.append((msg.get_srcSystem(), int(msg.command)))
+        original(msg)
+
+    handlers["COMMAND_LONG"] = record
+    return seen
+
+
+def _shadow(mock: SitlMock, log_dir: Path, stop: StopRequest, *extra: str) -> int:
+    host, port = mock.address
+    return main(
+        [
+            *("shadow", "--connect", f"udpout:{host}:{port}", "--duration", f"{SHADOW_S:g}"),
+            *("--log", str(log_dir), "--stale-s", f"{0.2 * SPEEDUP:g}", *extra),
+        ],
+        stop=stop,
+    )
+
+
+def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """10 s of shadow beside the mock holding position: exit 0, both files; the mock received
+    nothing but HEARTBEATs, PARAM_REQUEST_READs and COMMAND_LONG 511 (SET_MESSAGE_INTERVAL),
+    its mode and arming never changed; our tlog holds nothing else of ours; the reference is the
+    mock's hold point; the would-have thrust is within a sane band of the mock's own thrust."""
+    with SitlMock(mock_config(SPEEDUP, ideal=False, lockstep=False)) as mock:
+        _fly_itself(mock)
+        with mock.lock:
+            received_before = dict(mock.endpoint.received)
+            mode_since, armed_since = mock.autopilot.mode_since_s, mock.autopilot.armed_since_s
+            hold_ned = mock.autopilot.position_target()
+            hover_true = mock.autopilot.vehicle.hover_thrust
+        commands = _record_commands(mock)
+        rc = _shadow(mock, tmp_path, StopRequest())
+        time.sleep(0.2)  # anything still on its way arrives
+        with mock.lock:
+            received = {k: v - received_before.get(k, 0) for k, v in mock.endpoint.received.items()}
+            ap = mock.autopilot
+            mode, armed = ap.mode.name, ap.armed
+            still = (ap.mode_since_s, ap.armed_since_s) == (mode_since, armed_since)
+    out = capsys.readouterr().out
+    assert rc == EXIT_OK
+    assert (tmp_path / "flight.npz").is_file() and (tmp_path / "flight.tlog").is_file()
+    # the mock's verdict: what reached it, what it did
+    got = {k for k, v in received.items() if v}
+    assert got <= ALLOWED, got - ALLOWED
+    assert commands, "no SET_MESSAGE_INTERVAL reached the mock: the streams were never asked for"
+    assert {c for _, c in commands} == {SET_MESSAGE_INTERVAL}, commands
+    assert mode == "AUTO.LOITER" and armed and still
+    # our tlog's verdict (pymavlink's reader): nothing else of ours went out
+    frames = read_frames(tmp_path / "flight.tlog")
+    ours = [f for f in frames if f.src_system == OUR_SYSTEM]
+    assert {f.type for f in ours} <= ALLOWED
+    assert all(f.msg.command == SET_MESSAGE_INTERVAL for f in ours if f.type == "COMMAND_LONG")
+    # the log: 10 s of the mock's time, the law's certificate, the reference = the hold point
+    lg = read_flight_log(tmp_path / "flight.npz")
+    c = lg.columns
+    t = c["t_s"]
+    assert t[-1] - t[0] >= SHADOW_S - 0.1
+    law = c["action"] == 0
+    assert law.sum() > 0.9 * len(t)
+    for k in ("V", "W", "xi"):
+        assert np.isfinite(c[k][law]).all(), k
+    assert hold_ned is not None
+    # the hold point as the mock reports positions: in its local frame (origin offset)
+    (n, e, d), _ = hold_ned
+    on, oe, od = mock.config.local_origin_offset_ned
+    hold_enu = [e + oe, n + on, -(d + od)]
+    np.testing.assert_allclose(lg.vec("p_ref")[law], np.tile(hold_enu, (law.sum(), 1)), atol=1e-5)
+    # the autopilot's columns are the mock's ATTITUDE_TARGETs as sent (float32 on the wire)
+    sent_targets = {
+        round(f.msg.time_boot_ms): f.msg.thrust
+        for f in frames
+        if f.type == "ATTITUDE_TARGET" and f.src_system != OUR_SYSTEM
+    }
+    ap_t = c["ap_t_s"][np.isfinite(c["ap_t_s"])]
+    ap_thrust = c["ap_thrust_norm"][np.isfinite(c["ap_t_s"])]
+    for tk, thrust in zip(ap_t, ap_thrust, strict=True):
+        assert sent_targets[round(tk * 1000)] == pytest.approx(thrust, abs=1e-7)
+    # the would-have thrust against the mock's own: in its band, and both near the true hover
+    in_span = [v for k, v in sent_targets.items() if t[0] <= k / 1000 <= t[-1]]
+    mock_thrust = float(np.median(in_span))
+    would = float(np.median(c["thrust_norm"][law]))
+    assert abs(mock_thrust - hover_true) < 0.03, (mock_thrust, hover_true)
+    assert abs(would - mock_thrust) < 0.05, (would, mock_thrust)
+    assert "compared" in out and "nothing that commands" in out
+    rep = lg.meta["report"]
+    assert rep["outcome"] == "completed" and rep["cycles"] == len(t)
+
+
+def test_replay_of_a_shadow_log_compares_the_two(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``replay DIR`` of a shadow log prints the comparison, and its metrics.json holds it:
+    the same targets compared as the shadow's own summary, from the log alone."""
+    with SitlMock(mock_config(SPEEDUP, ideal=False, lockstep=False)) as mock:
+        _fly_itself(mock)
+        assert _shadow(mock, tmp_path / "log", StopRequest()) == EXIT_OK
+    summary = capsys.readouterr().out
+    rc = main(["replay", str(tmp_path / "log"), "--out", str(tmp_path / "replay"), "--no-plots"])
+    printed = capsys.readouterr().out
+    assert rc == 0
+    m = json.loads((tmp_path / "replay" / "metrics.json").read_text(encoding="utf-8"))
+    cmp = m["shadow"]
+    assert cmp["compared"] > 0.8 * SHADOW_S * 50  # the mock's ATTITUDE_TARGET asked at 50 Hz
+    line = f"compared {cmp['compared']} of the autopilot's {cmp['targets']} ATTITUDE_TARGETs"
+    assert line in printed and line in summary
+    assert cmp["rate_diff_rad_s"]["roll"]["rms"] < 1.0  # a hover: rates of a few 0.1 rad/s
+
+
+def test_ctrl_c_ends_shadow_with_exit_0_and_the_log_written(tmp_path: Path) -> None:
+    """A stop request 3 s (the mock's time) into shadowing: exit 0, flight.npz and flight.tlog
+    written, its rows ending after the request and well before the 10 s, outcome 'stopped'."""
+    stop = StopRequest()
+    with SitlMock(mock_config(SPEEDUP, ideal=False, lockstep=False)) as mock:
+        _fly_itself(mock)
+        with mock.lock:
+            t_start = mock.autopilot.t_s
+        asked: list[float] = []
+
+        def ctrl_c() -> None:
+            _until(mock, "3 s of shadowing", lambda ap: ap.t_s >= t_start + 3.0 + 1.0)
+            with mock.lock:
+                asked.append(mock.autopilot.t_s)
+            stop.record("SIGINT")
+
+        th = threading.Thread(target=ctrl_c, daemon=True)
+        th.start()
+        rc = _shadow(mock, tmp_path, stop)
+        th.join(5.0)
+    assert asked, "the stop request never came"
+    assert rc == EXIT_OK
+    assert (tmp_path / "flight.npz").is_file() and (tmp_path / "flight.tlog").is_file()
+    lg = read_flight_log(tmp_path / "flight.npz")
+    t = lg.columns["t_s"]
+    assert len(t) > 0
+    assert t[-1] >= asked[0] - 0.5  # it shadowed until the request ...
+    assert t[-1] - t[0] < SHADOW_S - 2.0  # ... and stopped there, not at the end
+    assert lg.meta["report"]["outcome"] == "stopped"
