@@ -54,7 +54,7 @@ from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
 from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
 from vt_offboard.preflight import RouteSummary, check_route
-from vt_offboard.recorder import FlightRecorder, FlightReport
+from vt_offboard.recorder import FlightRecorder, FlightReport, LiveSink
 from vt_offboard.status import Status
 from vt_offboard.stop import StopRequest
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
@@ -223,6 +223,7 @@ class Bridge:
         meta: dict[str, Any] | None = None,
         link: Link | None = None,
         stop: StopRequest | None = None,
+        live: LiveSink | None = None,
     ) -> None:
         self.cfg = config
         self.ctrl = controller
@@ -241,7 +242,8 @@ class Bridge:
         self.law: FlightLaw | None = None
         self.supervisor = Supervisor(config.limits)
         flight_s = config.duration_s + config.flight.takeoff_s + 120.0  # + set-up, landing
-        self.recorder = FlightRecorder(config.log_dir, config.rate_hz, flight_s)
+        #: ``live``: the live view (``--live``), fed every logged row off the loop
+        self.recorder = FlightRecorder(config.log_dir, config.rate_hz, flight_s, live=live)
         #: what the bridge is doing, for logs, tests and the status line: idle, setup,
         #: prestream, flying, handover, landing, done
         self.phase = "idle"
@@ -612,6 +614,7 @@ class Bridge:
             "rate_hz": self.cfg.rate_hz,
             "flight": asdict(self.cfg.flight),
             "limits": asdict(self.cfg.limits),
+            "xi_eps": self.ctrl.v_theta.eps,  # ξ's bound, for the Foxglove views (issue 21)
             **self.meta,
         }
         self.report.log_path = self.recorder.open(meta)
@@ -624,7 +627,7 @@ class Bridge:
         anchor = self.law.start(now, e.position_ned, e.q_wxyz)
         self.supervisor.arm_fence(e.position_ned)
         self._t_fly0 = now
-        self.recorder.note_anchor(anchor)
+        self.recorder.note_anchor(anchor, self.supervisor.start_enu)
         self.phase = "flying"
         log.info(
             "trajectory started at autopilot time %.3f s, anchored at %s, yaw %.1f°",

@@ -353,6 +353,8 @@ def _print_report(rep: Any) -> None:
     _print_link_security(rep)
     if rep.log_path:
         print(f"  log: {rep.log_path}  tlog: {rep.tlog_path}")
+    if getattr(rep, "mcap_path", ""):  # issue 21: the flight for Foxglove
+        print(f"  foxglove: {rep.mcap_path}")
     for problem in getattr(rep, "log_problems", ()):
         print(f"  warning: {problem}")
 
@@ -367,7 +369,10 @@ def _run_bridge(
     tsettings = cmd.trajectory.trajectory_kwargs()
     ctrl = controller_from_kwargs(law)
     traj = cmd.trajectory.build()
-    bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop)
+    live = _start_live(cmd.live.live)
+    bridge = Bridge(
+        cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop, live=live
+    )
     if cfg.status:
         bridge.on_status = _StatusLine()
     if cfg.log_dir is None:
@@ -380,6 +385,20 @@ def _run_bridge(
         raise
     finally:
         _close_status(bridge)
+        if live is not None:
+            live.close()
+
+
+def _start_live(address: str | None) -> Any:
+    """``--live [HOST:]PORT`` (issue 21): the Foxglove server, started before the link opens
+    (ConfigError, exit 2: a bad address, a port in use, foxglove-sdk missing); None without."""
+    if address is None:
+        return None
+    from vt_offboard.viewer.live import LAYOUT, LiveView  # noqa: PLC0415
+
+    view = LiveView(address)
+    print(f"live: {view.url} (open {LAYOUT} in Foxglove)", flush=True)
+    return view
 
 
 def _close_status(bridge: Any) -> None:
@@ -546,7 +565,13 @@ def _cmd_demo(args: argparse.Namespace, stop: StopRequest) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from vt_offboard.replay.report import run_replay  # noqa: PLC0415
 
-    return run_replay(_settings(args, ReplayCommand))
+    cmd = _settings(args, ReplayCommand)
+    code = run_replay(cmd)
+    if cmd.live.live is not None:  # issue 21: then the log, played to Foxglove
+        from vt_offboard.viewer.live import play_file  # noqa: PLC0415
+
+        play_file(Path(cmd.replay.log), cmd.live.live, cmd.live.live_speed)
+    return code
 
 
 def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> int:

@@ -769,6 +769,29 @@ class ReplaySettings(Checked):
     no_plots: bool = setting(False, "metrics only")
 
 
+@dataclass(frozen=True)
+class LiveSettings(Checked):
+    """``--live``: the Foxglove live view (issue 21; the ``live`` extra)."""
+
+    TITLE: ClassVar[str] = "live view (Foxglove)"
+
+    live: str | None = setting(
+        None,
+        "serve the flight live to Foxglove on [HOST:]PORT (WebSocket; HOST 127.0.0.1 unless "
+        "given, PORT 0: any free port); open docs/foxglove/vt-offboard.json there",
+        metavar="[HOST:]PORT",
+    )
+
+
+@dataclass(frozen=True)
+class LiveReplaySettings(LiveSettings):
+    """``replay --live``: the view, and the pace the log is played at."""
+
+    live_speed: float = setting(
+        1.0, "with --live: play the log this many times faster than it was flown", gt=0, le=1000
+    )
+
+
 # -- the commands ---------------------------------------------------------------------------------
 def _flight_law() -> LawSettings:
     return LawSettings(preset="flight", gravity=9.80665)
@@ -800,6 +823,7 @@ class FlyCommand:
     limits: LimitsSettings = field(default_factory=LimitsSettings)
     law: LawSettings = field(default_factory=_flight_law)
     trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+    live: LiveSettings = field(default_factory=LiveSettings)
 
     def fly_config(self, connect: str | None = None) -> FlyConfig:
         """The bridge's :class:`~vt_offboard.bridge.FlyConfig`."""
@@ -839,6 +863,7 @@ class DemoCommand:
     limits: LimitsSettings = field(default_factory=LimitsSettings)
     law: LawSettings = field(default_factory=_flight_law)
     trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+    live: LiveSettings = field(default_factory=LiveSettings)
 
     def fly_config(self, connect: str) -> FlyConfig:
         """The bridge's :class:`~vt_offboard.bridge.FlyConfig` for the mock at ``connect``."""
@@ -856,6 +881,7 @@ class ReplayCommand:
     replay: ReplaySettings = field(default_factory=ReplaySettings)
     law: LawSettings = field(default_factory=LawSettings)
     trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+    live: LiveReplaySettings = field(default_factory=LiveReplaySettings)
 
     def law_given(self) -> bool:
         """Whether any law setting differs from its default (replay then overrides the log's

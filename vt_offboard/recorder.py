@@ -19,7 +19,7 @@ import logging
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -34,9 +34,22 @@ from vt_offboard.pilot import Decision
 from vt_offboard.supervisor import Action
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
     from vt_offboard.flight import Anchor
 
 log = logging.getLogger("vt_offboard.bridge")
+#: supervisor decisions kept for the log (``meta["decisions"]``): the reason of each change
+MAX_DECISIONS = 10_000
+
+
+class LiveSink(Protocol):
+    """Where the rows go besides the log while flying (:class:`vt_offboard.viewer.live.LiveView`):
+    every method returns at once, never blocking the loop."""
+
+    def start_flight(self, meta: Mapping[str, Any]) -> None: ...
+    def note_start(self, fence_center_enu: Sequence[float] | None) -> None: ...
+    def offer(self, row: Sequence[float], reason: str = "") -> None: ...
 
 
 @dataclass
@@ -57,6 +70,8 @@ class FlightReport:
     hover_thrust: float = math.nan
     log_path: str = ""
     tlog_path: str = ""
+    #: ``flight.mcap`` (Foxglove) beside the log; "" when not written (no log, no foxglove-sdk)
+    mcap_path: str = ""
     link_counters: dict[str, int] = field(default_factory=dict)
     rejected_samples: dict[str, int] = field(default_factory=dict)
     #: what the logs lost, one line each (a full disk, a writer behind); empty when whole
@@ -95,8 +110,16 @@ class FlightRecorder:
     ``log_dir`` None: no log files (the figures are still kept); ``rate_hz`` and ``flight_s``
     size the space check of the log directory (the whole flight, with set-up and landing)."""
 
-    def __init__(self, log_dir: Path | None, rate_hz: float, flight_s: float) -> None:
+    def __init__(
+        self, log_dir: Path | None, rate_hz: float, flight_s: float, live: LiveSink | None = None
+    ) -> None:
         self._asked_dir = log_dir
+        #: the live view's sink (``--live``), fed the same rows as the log
+        self.live = live
+        #: ``[wall_s, reason]`` at each change of the supervisor's reason (the MCAP's reasons)
+        self.decisions: list[list[Any]] = []
+        self.decisions_dropped = 0
+        self._last_reason: str | None = None
         self._need_bytes = estimate_log_bytes(rate_hz, flight_s)
         self._dir: Path | None = None
         self.writer: FlightLogWriter | None = None
@@ -123,16 +146,24 @@ class FlightRecorder:
     def open(self, meta: dict[str, Any]) -> str:
         """Start the flight log (``flight.npz`` in :meth:`log_dir`) with ``meta``; its path, or
         ``""`` without a log directory."""
+        if self.live is not None:
+            self.live.start_flight(meta)
         d = self.log_dir()
         if d is None:
             return ""
         self.writer = FlightLogWriter(d / "flight.npz", meta)  # rows go to a writer thread
         return str(self.writer.path)
 
-    def note_anchor(self, anchor: Anchor) -> None:
-        """Where the route was anchored: the log's metadata (replay rebuilds it from there)."""
+    def note_anchor(self, anchor: Anchor, fence_center_enu: Sequence[float] | None = None) -> None:
+        """Where the route was anchored: the log's metadata (replay rebuilds it from there); and
+        the geofence's centre (ENU, m) when given (the views draw the fence)."""
+        fence = None if fence_center_enu is None else [float(x) for x in fence_center_enu]
         if self.writer is not None:
             self.writer.meta["anchor"] = asdict(anchor)
+            if fence is not None:
+                self.writer.meta["fence_center_enu"] = fence
+        if self.live is not None:
+            self.live.note_start(fence)
 
     def record(
         self,
@@ -165,7 +196,14 @@ class FlightRecorder:
             if cyc.t_traj_s >= 0:
                 self._sq_sum += sq
                 self._sq_n += 1
-        if self.writer is None:
+        reason = decision.reason
+        if reason != self._last_reason:  # a change: rare (the reason is a constant while flying)
+            self._last_reason = reason
+            if len(self.decisions) < MAX_DECISIONS:
+                self.decisions.append([sent, reason])
+            else:
+                self.decisions_dropped += 1
+        if self.writer is None and self.live is None:
             return
         # the row in COLUMNS' order, filled positionally (a dict by column name cost 3x as much
         # per cycle; tests/unit/test_recorder.py checks every column against its source)
@@ -202,7 +240,10 @@ class FlightRecorder:
                 float(hb.custom_mode) if hb else math.nan,
             )
         )
-        self.writer.append_row(row)
+        if self.writer is not None:
+            self.writer.append_row(row)
+        if self.live is not None:
+            self.live.offer(row, reason)  # the same list: neither side modifies it
 
     @property
     def rms_so_far_m(self) -> float:
@@ -238,7 +279,11 @@ class FlightRecorder:
         if w is not None:
             w.meta["report"] = {k: v for k, v in r.as_dict().items() if k not in ("link_counters",)}
             w.meta["link_counters"] = dict(r.link_counters)  # signing drops among them
+            w.meta["decisions"] = self.decisions
+            w.meta["decisions_dropped"] = self.decisions_dropped
             r.log_path = str(w.close())  # joins the writer, exports flight.npz
+            if r.log_path == str(w.path):
+                r.mcap_path = _write_mcap(w.path, r)
             if w.dropped_rows or w.lost_rows or w.write_errors:
                 r.log_problems.append(
                     f"flight log: {w.lost_rows} rows lost to write errors ({w.last_error}), "
@@ -247,3 +292,20 @@ class FlightRecorder:
         elif self._dir is not None:  # a failed start: only its .tlog stays, as a record
             with contextlib.suppress(OSError):
                 (self._dir / CHUNK_DIR_NAME).rmdir()
+
+
+def _write_mcap(npz: Path, r: FlightReport) -> str:
+    """``flight.mcap`` from the exported log (the loop is over); its path, or "" when it could
+    not be written (said, and in ``r.log_problems`` when it failed: the .npz is the record)."""
+    from vt_offboard.flightlog import read_flight_log  # noqa: PLC0415
+    from vt_offboard.viewer import MissingExtra  # noqa: PLC0415
+    from vt_offboard.viewer.mcap_file import MCAP_NAME, write_flight_mcap  # noqa: PLC0415
+
+    try:
+        return str(write_flight_mcap(read_flight_log(npz), npz.with_name(MCAP_NAME)))
+    except MissingExtra as exc:
+        log.warning("%s not written: %s", MCAP_NAME, exc)
+    except Exception as exc:  # the flight is over and logged: a view that fails loses nothing
+        log.error("%s not written: %r", MCAP_NAME, exc)
+        r.log_problems.append(f"{MCAP_NAME}: not written ({exc!r})")
+    return ""

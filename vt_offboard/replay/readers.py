@@ -3,8 +3,10 @@
 Formats, detected from the content (not the suffix): our flight log (``.npz`` with ``__meta__``),
 MAVLink telemetry logs (``.tlog``: 8-byte big-endian UNIX µs, then a MAVLink frame), PX4 ULog
 (magic ``ULog``) through pyulog, ArduPilot dataflash (``.bin``: ``0xA3 0x95`` headers) through
-pymavlink's DFReader. A missing topic leaves its field None and a note; a corrupt or truncated
-file gives what could be read, with a note; anything else raises :class:`UnknownLogFormat`.
+pymavlink's DFReader, and our own ``flight.mcap`` (magic ``\x89MCAP0\r\n``: the flight log's
+columns, read back exactly from its channels; needs the ``mcap`` package). A missing topic
+leaves its field None and a note; a corrupt or truncated file gives what could be read, with a
+note; anything else raises :class:`UnknownLogFormat`.
 """
 
 from __future__ import annotations
@@ -60,8 +62,9 @@ class FlightData:
 
 
 def detect_format(path: Path) -> str:
-    """``own``, ``tlog``, ``ulog`` or ``bin`` from the first bytes; UnknownLogFormat otherwise.
-    A directory (or a ``flight.npz`` that a crash never wrote) is ours when it holds our chunks."""
+    """``own``, ``mcap``, ``tlog``, ``ulog`` or ``bin`` from the first bytes; UnknownLogFormat
+    otherwise. A directory (or a ``flight.npz`` that a crash never wrote) is ours when it holds
+    our chunks."""
     if path.is_dir() or not path.exists():
         if is_flight_log(path):
             return "own"
@@ -74,6 +77,8 @@ def detect_format(path: Path) -> str:
         raise UnknownLogFormat(f"cannot read {path}: {exc}") from exc
     if head.startswith(b"ULog"):
         return "ulog"
+    if head.startswith(b"\x89MCAP0\r\n"):  # the MCAP magic (vt_offboard.viewer.mcap_file)
+        return "mcap"
     if head.startswith(b"PK\x03\x04"):
         return "own"  # the reader says why when it is not one of ours (or truncated)
     if len(head) >= 3 and head[0] == 0xA3 and head[1] == 0x95:
@@ -83,15 +88,21 @@ def detect_format(path: Path) -> str:
         if 946_684_800_000_000 < t_us < 4_102_444_800_000_000:  # a plausible UNIX time (2000–2100)
             return "tlog"
     raise UnknownLogFormat(
-        f"{path}: not a known log format (expected a vt-offboard .npz, a MAVLink .tlog, a PX4 .ulg "
-        "or an ArduPilot .bin)"
+        f"{path}: not a known log format (expected a vt-offboard .npz or .mcap, a MAVLink .tlog, "
+        "a PX4 .ulg or an ArduPilot .bin)"
     )
 
 
 def read_log(path: Path) -> FlightData:
     """Read any supported log."""
     fmt = detect_format(path)
-    reader = {"own": read_own, "tlog": read_tlog, "ulog": read_ulog, "bin": read_bin}[fmt]
+    reader = {
+        "own": read_own,
+        "mcap": read_mcap,
+        "tlog": read_tlog,
+        "ulog": read_ulog,
+        "bin": read_bin,
+    }[fmt]
     data = reader(path)
     for name in ("attitude", "rates", "position"):
         if getattr(data, name) is None:
@@ -108,9 +119,20 @@ def _arr(rows: list[list[float]], k: int) -> Array:
 # -- our own logs ---------------------------------------------------------------------------------
 def read_own(path: Path) -> FlightData:
     """Our flight logs (``fly``, ``demo``, ``simulate``)."""
-    lg = read_flight_log(path)
+    return _own_data(path, read_flight_log(path), "own")
+
+
+def read_mcap(path: Path) -> FlightData:
+    """Our ``flight.mcap``: the flight log read back from its channels, then as :func:`read_own`
+    (an MCAP we did not write: UnknownLogFormat, saying so)."""
+    from vt_offboard.viewer.mcap_file import read_flight_mcap  # noqa: PLC0415 (the live extra)
+
+    return _own_data(path, read_flight_mcap(path), "mcap")
+
+
+def _own_data(path: Path, lg: FlightLog, fmt: str) -> FlightData:
     c = lg.columns
-    d = FlightData("own", path, own=lg)
+    d = FlightData(fmt, path, own=lg)
     d.notes.extend(lg.meta.get("log_notes", []))
     if "t_s" not in c:
         raise UnknownLogFormat(f"{path}: a vt-offboard log without its time column t_s")
