@@ -47,6 +47,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     # the mock's GPS at 8 Hz as its estimator's (sitl_mock.estimator)
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
     M.MAVLINK_MSG_ID_GPS_RAW_INT: 8.0,
+    # off unless asked for (SET_MESSAGE_INTERVAL): what a ground station or `shadow` asks for
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.0,
 }
 EKF_STATUS_REPORT = ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT
 #: The estimator's status, each flavour its own: PX4's ESTIMATOR_STATUS (onboard mode 1 Hz);
@@ -105,7 +107,7 @@ class StreamTable:
         #: the streams and their rates unasked (:func:`default_rates_hz`)
         self.defaults_hz = defaults_hz
         self.period: dict[int, int | None] = {
-            k: grid.ticks_of(1.0 / v) for k, v in defaults_hz.items()
+            k: grid.ticks_of(1.0 / v) if v > 0 else None for k, v in defaults_hz.items()
         }
         for k, v in rates_hz.items():
             self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
@@ -181,7 +183,8 @@ class StreamTable:
         if interval_us == -1:
             self.period[mid] = None
         elif interval_us == 0:
-            self.period[mid] = self.grid.ticks_of(1.0 / self.defaults_hz[mid])
+            hz = self.defaults_hz[mid]
+            self.period[mid] = self.grid.ticks_of(1.0 / hz) if hz > 0 else None
         elif interval_us > 0:
             self.period[mid] = self.grid.ticks_of(interval_us * 1e-6)
         else:
@@ -342,6 +345,18 @@ W_GPS_RAW_INT = Wire.of(M.MAVLink_gps_raw_int_message)
 W_ESTIMATOR_STATUS = Wire.of(M.MAVLink_estimator_status_message)
 W_EKF_STATUS_REPORT = Wire.of(ardupilotmega.MAVLink_ekf_status_report_message)
 _NO_CELLS = (0xFFFF,) * (10 - BATTERY_CELLS)
+W_POSITION_TARGET_LOCAL_NED = Wire.of(M.MAVLink_position_target_local_ned_message)
+#: POSITION_TARGET_LOCAL_NED's type mask: velocity, acceleration and yaw rate not given (the
+#: mock's position loop has no feed-forward to report); z also when it is not controlled
+_PT_IGNORE = (
+    M.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
 _ZEROS_4 = (0.0, 0.0, 0.0, 0.0)
 #: ODOMETRY's payload in two parts (little-endian, unpadded: the parts concatenate to the whole):
 #: time, position, attitude, velocity, rates; then what never changes (the covariances unknown,
@@ -391,6 +406,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
             M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
             EKF_STATUS_REPORT: self.ekf_status_report,
+            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
         }
 
     def _pos(self, s: BodyState) -> tuple[float, float, float]:
@@ -461,11 +477,28 @@ class Telemetry:
         ap, t_ms = f.ap, f.t_ms
         mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE if rate_mode(ap) else 0
         sp = ap.setpoint
-        thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else 0.0
+        # offboard: the setpoint's thrust (PX4's is stale there); otherwise the thrust the mock's
+        # own loops command, as PX4 reports its position controller's
+        thrust = sp.thrust if sp and ap.mode.behaviour is Behaviour.OFFBOARD else ap.thrust_cmd
         w = ap.last_rates_sp
         return W_ATTITUDE_TARGET, W_ATTITUDE_TARGET.payload.pack(
             t_ms, *ap.last_q_sp, w[0], w[1], w[2], thrust, mask
         )
+
+    def position_target_local_ned(self, f: Frame) -> Packed | None:
+        """The position setpoint of the mock's own position loop (PX4 sends its
+        ``vehicle_local_position_setpoint``); nothing while no position loop runs."""
+        pt = f.ap.position_target()
+        if pt is None:
+            return None
+        (x, y, z), yaw = pt
+        o = self.ofs
+        mask = _PT_IGNORE | (M.POSITION_TARGET_TYPEMASK_Z_IGNORE if math.isnan(z) else 0)
+        nan = math.nan
+        return W_POSITION_TARGET_LOCAL_NED, W_POSITION_TARGET_LOCAL_NED.payload.pack(
+            f.t_ms, x + o[0], y + o[1], z + o[2], nan, nan, nan, nan, nan, nan, yaw, 0.0, mask,
+            M.MAV_FRAME_LOCAL_NED,
+        )  # fmt: skip
 
     def extended_sys_state(self, f: Frame) -> Packed:
         ap = f.ap

@@ -1,7 +1,8 @@
 """``vt-offboard``: a thin command line over the library. Parses, calls, maps errors to exit codes.
 
 Commands: ``simulate`` (system (1) in-process), ``fly`` (the bridge, against any MAVLink
-autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``.
+autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots), ``replay``,
+``shadow`` (the law beside an autopilot that flies itself, commanding nothing).
 
 Exit codes:
   0  success: a flight that completed; or stopped (Ctrl-C, SIGTERM, SIGHUP): before arming with
@@ -44,6 +45,7 @@ from vt_offboard.config import (
     DemoCommand,
     FlyCommand,
     ReplayCommand,
+    ShadowCommand,
     SimulateCommand,
     add_options,
     controller_from_kwargs,
@@ -144,6 +146,21 @@ def _parser() -> argparse.ArgumentParser:
         "sample and report metrics (JSON and a table), plots and an HTML report.",
     )
     add_options(rep, ReplayCommand)
+    # --- shadow (issue 21): vt_offboard/shadow.py ---
+    sh = sub.add_parser(
+        "shadow",
+        help="run the law beside an autopilot that flies itself, commanding nothing; compare",
+        description="Listen to an autopilot someone else flies (a pilot, a mission, another "
+        "offboard program; PX4's GCS link: --connect udpin:0.0.0.0:14550), run the law at the "
+        "loop rate on its estimate with its own position setpoint (or --trajectory) as the "
+        "reference, and log what the law would have commanded beside what the autopilot's "
+        "controller commanded (ATTITUDE_TARGET), with the law's V, W, ξ and the supervisor's "
+        "verdicts (computed, not acted on). Sends only its HEARTBEAT, SET_MESSAGE_INTERVAL and "
+        "PARAM_REQUEST_READ. Ctrl-C ends it with the log written, exit 0. Exit codes: 0 ok, "
+        "1 unexpected error, 2 configuration, 4 link.",
+    )
+    add_options(sh, ShadowCommand)
+    _add_config_option(sh)
     # --- campaign (issue 12): its options live in vt_offboard/campaign/cli.py ---
     from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415 (a separate block)
 
@@ -162,7 +179,7 @@ def _add_config_option(ap: argparse.ArgumentParser) -> None:
     )
 
 
-C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand)
+C = TypeVar("C", SimulateCommand, FlyCommand, DemoCommand, ReplayCommand, ShadowCommand)
 
 
 def _settings(args: argparse.Namespace, command: type[C]) -> C:
@@ -353,6 +370,8 @@ def _print_report(rep: Any) -> None:
     _print_link_security(rep)
     if rep.log_path:
         print(f"  log: {rep.log_path}  tlog: {rep.tlog_path}")
+    if getattr(rep, "mcap_path", ""):  # issue 21: the flight for Foxglove
+        print(f"  foxglove: {rep.mcap_path}")
     for problem in getattr(rep, "log_problems", ()):
         print(f"  warning: {problem}")
 
@@ -367,7 +386,10 @@ def _run_bridge(
     tsettings = cmd.trajectory.trajectory_kwargs()
     ctrl = controller_from_kwargs(law)
     traj = cmd.trajectory.build()
-    bridge = Bridge(cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop)
+    live = _start_live(cmd.live.live)
+    bridge = Bridge(
+        cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop, live=live
+    )
     if cfg.status:
         bridge.on_status = _StatusLine()
     if cfg.log_dir is None:
@@ -380,6 +402,20 @@ def _run_bridge(
         raise
     finally:
         _close_status(bridge)
+        if live is not None:
+            live.close()
+
+
+def _start_live(address: str | None) -> Any:
+    """``--live [HOST:]PORT`` (issue 21): the Foxglove server, started before the link opens
+    (ConfigError, exit 2: a bad address, a port in use, foxglove-sdk missing); None without."""
+    if address is None:
+        return None
+    from vt_offboard.viewer.live import LAYOUT, LiveView  # noqa: PLC0415
+
+    view = LiveView(address)
+    print(f"live: {view.url} (open {LAYOUT} in Foxglove)", flush=True)
+    return view
 
 
 def _close_status(bridge: Any) -> None:
@@ -543,10 +579,32 @@ def _cmd_demo(args: argparse.Namespace, stop: StopRequest) -> int:
     return EXIT_OK
 
 
+def _cmd_shadow(args: argparse.Namespace, stop: StopRequest) -> int:
+    from vt_offboard.shadow import Shadow, summary_lines  # noqa: PLC0415
+
+    cmd = _settings(args, ShadowCommand)
+    law = cmd.law.controller_kwargs()
+    given = cmd.trajectory.trajectory is not None
+    traj = cmd.trajectory.build() if given else None
+    meta = {"controller": law, "trajectory": cmd.trajectory.trajectory_kwargs() if given else None}
+    shadow = Shadow(cmd.shadow_config(), controller_from_kwargs(law), traj, meta, stop=stop)
+    try:
+        shadow.run()
+    finally:  # what was seen, also when the link failed (then the exit 4 line follows)
+        print("\n".join(summary_lines(shadow.report)))
+    return EXIT_OK
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from vt_offboard.replay.report import run_replay  # noqa: PLC0415
 
-    return run_replay(_settings(args, ReplayCommand))
+    cmd = _settings(args, ReplayCommand)
+    code = run_replay(cmd)
+    if cmd.live.live is not None:  # issue 21: then the log, played to Foxglove
+        from vt_offboard.viewer.live import play_file  # noqa: PLC0415
+
+        play_file(Path(cmd.replay.log), cmd.live.live, cmd.live.live_speed)
+    return code
 
 
 def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> int:
@@ -571,6 +629,8 @@ def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> 
             return _cmd_demo(args, stop)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "shadow":
+            return _cmd_shadow(args, stop)
         if args.command == "campaign":  # issue 12
             from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415
 
