@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -97,6 +98,12 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--stats-json", type=Path, help="at exit, write the clock figures (real-time factor…) here"
+    )
+    ap.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop when the process that started this one is gone (as ArduPilot's SITL does): "
+        "a mock in a session of its own outlives a parent killed with SIGKILL otherwise",
     )
     ap.add_argument(
         "--lockstep-timeout-s",
@@ -265,9 +272,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     t_end = time.monotonic() + args.duration if args.duration > 0 else None
     next_report = time.monotonic() + 10.0
+    parent = os.getppid()
     try:
         while t_end is None or time.monotonic() < t_end:
             time.sleep(0.2)
+            if args.exit_with_parent and os.getppid() != parent:
+                print("sitl-mock: the parent process is gone: stopping", flush=True)
+                break
             if args.verbose and time.monotonic() >= next_report:
                 next_report += 10.0
                 print(_clock_line(mock.stats()), flush=True)

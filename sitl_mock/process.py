@@ -74,6 +74,9 @@ class MockProcess:
             "--no-target",
             "--stats-json",
             str(self._stats_path),
+            # its own session (a terminal's Ctrl-C is its client's), so it must notice a client
+            # killed with SIGKILL by itself
+            "--exit-with-parent",
             *self.args,
         ]
         self.proc = subprocess.Popen(
