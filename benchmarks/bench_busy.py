@@ -4,7 +4,7 @@ Issue 19, item 7. A free-running flight (as against a real autopilot: the mock's
 real time, in its own process, and the bridge must keep up) of the paper route at 100 Hz, for
 ``minutes`` of wall time each, in four runs interleaved: quiet / one CPU hog per core (the load
 tests' stressor, normal priority), each with the garbage collector paused while flying (what
-``fly`` does, ``bridge._collector_paused``) and with it left on (the baseline, timed in the same
+``fly`` does, ``realtime.collector_paused``) and with it left on (the baseline, timed in the same
 run). Printed per run: the outcome, the loop's latency (a sample's arrival to our setpoint sent:
 p50 / p99 / p99.9 / max, ms), the passes that came later than the stale limit, fallbacks.
 
@@ -55,9 +55,9 @@ def hogs(on: bool, seconds: float) -> Iterator[None]:
 
 def fly(minutes: float, busy: bool, gc_paused: bool) -> str:
     """One flight; its figures as one line."""
-    real = bridge_mod._collector_paused
+    real = bridge_mod.collector_paused
     if not gc_paused:
-        bridge_mod._collector_paused = contextlib.nullcontext  # type: ignore[assignment]
+        bridge_mod.collector_paused = contextlib.nullcontext  # type: ignore[assignment]
     try:
         with (
             hogs(busy, 60 * minutes + 120),
@@ -80,7 +80,7 @@ def fly(minutes: float, busy: bool, gc_paused: bool) -> str:
                 rep, outcome = b.report, f"{type(exc).__name__}: {exc}"
             lat = np.asarray(b.recorder.latencies_s) * 1000
     finally:
-        bridge_mod._collector_paused = real
+        bridge_mod.collector_paused = real
     if not len(lat):
         return f"{outcome}: no cycles"
     p50, p99, p999 = np.percentile(lat, [50, 99, 99.9])

@@ -16,8 +16,14 @@ lets the bridge do on the wire is :attr:`Control.stream` (what the loop sends ev
 
 from __future__ import annotations
 
+import collections
+import math
 from enum import Enum
 from typing import NamedTuple
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from vt_offboard.pilot import AttitudeTarget
 
 
 class Stream(Enum):
@@ -131,3 +137,73 @@ RULES: dict[tuple[Control, Event], Rule] = {
 def step(state: Control, event: Event) -> Rule:
     """The outcome of ``event`` in ``state`` (the table, :data:`RULES`)."""
     return RULES[state, event]
+
+
+class SetpointEcho:
+    """Another controller, seen in the autopilot's report of the setpoint it follows.
+
+    PX4 v1.16 and the mock report in ATTITUDE_TARGET the body rates they follow, bit for bit
+    the float32 of one of our recent rates commands (measured on PX4 SIH: 372 of 372 samples,
+    0.1–10.5 ms after we sent; its thrust and attitude fields are stale in rates mode, and its
+    type_mask is always 0, so only the rates are compared). A report whose rates match none of
+    the rates commands we sent in the last second means somebody else's setpoints — another
+    controller's, or the autopilot's own after a mode change — are being followed. The rule is
+    armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches), so one
+    that reports something else never trips it; while we send attitude commands (the fallback,
+    the hand-over) nothing is compared."""
+
+    MIN_MATCHES = 3
+    WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
+    MISMATCHES = 2  # ... of which this many matched none of ours: another controller
+    KEEP_S = 1.0
+
+    def __init__(self) -> None:
+        self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
+            maxlen=512
+        )
+        self._recent: collections.deque[bool] = collections.deque(maxlen=self.WINDOW)
+        self.matches = 0
+        self._last_report_wall = -math.inf
+        #: reports before this (local s) may still show what was followed before our rates
+        self._compare_from = -math.inf
+
+    #: after a switch from attitude to rates commands, reports are compared from this long on
+    SETTLE_S = 0.2
+
+    def sent(self, wall_s: float, cmd: AttitudeTarget) -> None:
+        """A command we sent at local time ``wall_s``."""
+        if cmd.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            if not self._sent:
+                self._compare_from = wall_s + self.SETTLE_S
+            self._sent.append((wall_s, cmd.rates_frd))
+        else:
+            self._sent.clear()  # an attitude command: the reports that follow are not echoes
+            self._recent.clear()
+
+    @staticmethod
+    def _close(a: float, b: float) -> bool:
+        # float32 on the wire: 2⁻²³ relative; a margin of 8 ulps
+        return abs(a - b) <= 1e-6 * max(1.0, abs(a))
+
+    def report(
+        self, wall_s: float, _type_mask: int, rates_frd: tuple[float, float, float], _thrust: float
+    ) -> bool:
+        """An ATTITUDE_TARGET received at ``wall_s``; True when another controller shows."""
+        if wall_s <= self._last_report_wall or not self._sent or wall_s < self._compare_from:
+            return False
+        self._last_report_wall = wall_s
+        close = self._close
+        match = any(
+            close(r[0], rates_frd[0]) and close(r[1], rates_frd[1]) and close(r[2], rates_frd[2])
+            for w, r in self._sent
+            if wall_s - w <= self.KEEP_S
+        )
+        if self.matches < self.MIN_MATCHES:
+            # not judged yet: an autopilot reports its own target until it follows ours
+            # (ArduCopter on the ground after arming: rates ~1e-5, thrust 0, for seconds), and
+            # those reports are not another controller's
+            self.matches += match
+            return False
+        self.matches += match
+        self._recent.append(match)
+        return sum(not m for m in self._recent) >= self.MISMATCHES

@@ -17,25 +17,19 @@ vehicle is ours they end the run having commanded nothing; after, they start the
 
 from __future__ import annotations
 
-import collections
-import gc
 import logging
 import math
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any, Literal
+from collections.abc import Callable
+from dataclasses import asdict
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.authority import Control, Event, Stream
-from vt_offboard.authority import step as authority_step
+from vt_offboard.authority import Control, Event, SetpointEcho
 from vt_offboard.control import VectorThrustController
 from vt_offboard.errors import (
     CommandRejected,
-    ConfigError,
     FlightAborted,
     FlightRefused,
     ForcedExit,
@@ -45,182 +39,36 @@ from vt_offboard.errors import (
 )
 from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
 from vt_offboard.flightlog import LogDirError
+from vt_offboard.fly_config import FlyConfig, link_plan
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
-from vt_offboard.mavlink.budget import POSITION_STREAMS, LinkPlan, capacity_bytes_s, plan_link
-from vt_offboard.mavlink.health import HealthOptions
-from vt_offboard.mavlink.link import Link, open_transport, parse_connection
+from vt_offboard.mavlink.budget import POSITION_STREAMS
+from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
-from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
-from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
+from vt_offboard.pilot import Pilot
 from vt_offboard.preflight import RouteSummary, check_route
+from vt_offboard.realtime import collector_paused
 from vt_offboard.recorder import FlightRecorder, FlightReport, LiveSink
 from vt_offboard.status import Status
 from vt_offboard.stop import StopRequest
-from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
+from vt_offboard.streaming import StreamingMixin
+from vt_offboard.supervisor import Supervisor
 from vt_offboard.trajectory import Trajectory
+
+__all__ = ["Bridge", "FlyConfig", "SetpointEcho", "link_plan"]
 
 log = logging.getLogger("vt_offboard.bridge")
 
-#: after our OFFBOARD/GUIDED was accepted, HEARTBEATs may still show the mode before it (PX4's
-#: lags by up to 1 s); one that still does after this long (s, local clock) is believed
-ENTRY_GRACE_S = 3.0
 #: the estimator's status message: PX4's ESTIMATOR_STATUS, ArduPilot's EKF_STATUS_REPORT (193,
 #: its own dialect)
 ESTIMATOR_STATUS_ID = {"px4": mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "ardupilot": 193}
 #: after a take-over is seen, how long the bridge listens (sending nothing) for the clock going
 #: back that tells a reboot from a take-over (s, local clock)
 REBOOT_LISTEN_S = 0.2
-#: while the autopilot refuses every hand-over mode, ask again this often (s) and say so
-REFUSED_RETRY_S = 5.0
-#: how long ``--wait-landed`` watches for the disarm after a hand-over to land (s of the
-#: autopilot's time)
-WAIT_LANDED_S = 60.0
 
 
-@dataclass(frozen=True)
-class FlyConfig:
-    """Everything ``vt-offboard fly`` is told (units in the names; see ``--help``)."""
-
-    connect: str = "udpin:0.0.0.0:14540"
-    autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
-    duration_s: float = 20.0
-    rate_hz: float = 100.0
-    arm: bool = False
-    on_exit: Literal["land", "hold"] = "land"
-    wait_landed: bool = False
-    log_dir: Path | None = None
-    hover_thrust: float | None = None
-    fix_guid_options: bool = False
-    #: start on a vehicle that is already armed in OFFBOARD/GUIDED (another controller flies it)
-    take_over: bool = False
-    #: the health gates' options (battery levels, what to skip) and how long to wait for a
-    #: vehicle that is not ready yet (its position estimate, its gates; s of its time)
-    health: HealthOptions = field(default_factory=HealthOptions)
-    wait_ready_s: float = 60.0
-    #: stop after the checks, having sent nothing that changes the vehicle (``--dry-run``)
-    dry_run: bool = False
-    #: a live status line once a second (stderr), unless ``-q``
-    status: bool = False
-    #: the link's capacity where the connection does not say it (UDP through a radio bridge);
-    #: None: a serial port's baud / 10, or unlimited
-    link_bytes_per_s: float | None = None
-    system_id: int = 245
-    discover_timeout_s: float = 10.0
-    position_timeout_s: float = 5.0
-    #: no message of any kind from the autopilot for this long (its time): the link is lost
-    heartbeat_timeout_s: float = 3.0
-    prestream_s: float = 1.0
-    #: The autopilot's clock advances only when we answer its samples (``sitl-mock --lockstep``):
-    #: take its time from its telemetry alone, never extrapolated from the wall clock.
-    lockstep: bool = False
-    flight: FlightConfig = field(default_factory=FlightConfig)
-    limits: SafetyLimits = field(default_factory=SafetyLimits)
-    #: signing key, --setup-signing, --target-system (issue 10; the key is not in the repr)
-    security: LinkSecurity = field(default_factory=LinkSecurity)
-
-    def __post_init__(self) -> None:
-        if not 20.0 <= self.rate_hz <= 500.0:
-            raise ConfigError(
-                f"--rate-hz must be in [20, 500] (MAVSDK resends at ≥ 20 Hz), got {self.rate_hz}"
-            )
-        if not 0 < self.duration_s < math.inf:
-            raise ConfigError(f"--duration must be > 0 s and finite, got {self.duration_s}")
-        if self.autopilot not in ("auto", "px4", "ardupilot"):
-            raise ConfigError(f"--autopilot must be auto, px4 or ardupilot, got {self.autopilot!r}")
-        if self.on_exit not in ("land", "hold"):
-            raise ConfigError(f"--on-exit must be land or hold, got {self.on_exit!r}")
-        if self.hover_thrust is not None and not 0.05 < self.hover_thrust < 0.95:
-            raise ConfigError(f"--hover-thrust must be in (0.05, 0.95), got {self.hover_thrust}")
-        for name in ("discover_timeout_s", "position_timeout_s", "heartbeat_timeout_s"):
-            v = getattr(self, name)
-            if not 0 < v <= 3600:
-                raise ConfigError(f"{name} must be in (0, 3600] s, got {v}")
-
-
-def link_plan(cfg: FlyConfig) -> LinkPlan | None:
-    """The link budget for ``cfg``'s connection: None over a link of unknown (unlimited)
-    capacity, else the plan; ConfigError when the link cannot carry the law at the lowest rate
-    it is stable at (:data:`~vt_offboard.mavlink.budget.DEFAULT_MIN_RATE_HZ`)."""
-    ep = parse_connection(cfg.connect)
-    cap = capacity_bytes_s(ep.baud if ep.kind == "serial" else None, cfg.link_bytes_per_s)
-    if not math.isfinite(cap):
-        return None
-    return plan_link(cap, cfg.rate_hz, signed=cfg.security.signing_key is not None)
-
-
-class SetpointEcho:
-    """Another controller, seen in the autopilot's report of the setpoint it follows.
-
-    PX4 v1.16 and the mock report in ATTITUDE_TARGET the body rates they follow, bit for bit
-    the float32 of one of our recent rates commands (measured on PX4 SIH: 372 of 372 samples,
-    0.1–10.5 ms after we sent; its thrust and attitude fields are stale in rates mode, and its
-    type_mask is always 0, so only the rates are compared). A report whose rates match none of
-    the rates commands we sent in the last second means somebody else's setpoints — another
-    controller's, or the autopilot's own after a mode change — are being followed. The rule is
-    armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches), so one
-    that reports something else never trips it; while we send attitude commands (the fallback,
-    the hand-over) nothing is compared."""
-
-    MIN_MATCHES = 3
-    WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
-    MISMATCHES = 2  # ... of which this many matched none of ours: another controller
-    KEEP_S = 1.0
-
-    def __init__(self) -> None:
-        self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
-            maxlen=512
-        )
-        self._recent: collections.deque[bool] = collections.deque(maxlen=self.WINDOW)
-        self.matches = 0
-        self._last_report_wall = -math.inf
-        #: reports before this (local s) may still show what was followed before our rates
-        self._compare_from = -math.inf
-
-    #: after a switch from attitude to rates commands, reports are compared from this long on
-    SETTLE_S = 0.2
-
-    def sent(self, wall_s: float, cmd: AttitudeTarget) -> None:
-        """A command we sent at local time ``wall_s``."""
-        if cmd.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
-            if not self._sent:
-                self._compare_from = wall_s + self.SETTLE_S
-            self._sent.append((wall_s, cmd.rates_frd))
-        else:
-            self._sent.clear()  # an attitude command: the reports that follow are not echoes
-            self._recent.clear()
-
-    @staticmethod
-    def _close(a: float, b: float) -> bool:
-        # float32 on the wire: 2⁻²³ relative; a margin of 8 ulps
-        return abs(a - b) <= 1e-6 * max(1.0, abs(a))
-
-    def report(
-        self, wall_s: float, _type_mask: int, rates_frd: tuple[float, float, float], _thrust: float
-    ) -> bool:
-        """An ATTITUDE_TARGET received at ``wall_s``; True when another controller shows."""
-        if wall_s <= self._last_report_wall or not self._sent or wall_s < self._compare_from:
-            return False
-        self._last_report_wall = wall_s
-        close = self._close
-        match = any(
-            close(r[0], rates_frd[0]) and close(r[1], rates_frd[1]) and close(r[2], rates_frd[2])
-            for w, r in self._sent
-            if wall_s - w <= self.KEEP_S
-        )
-        if self.matches < self.MIN_MATCHES:
-            # not judged yet: an autopilot reports its own target until it follows ours
-            # (ArduCopter on the ground after arming: rates ~1e-5, thrust 0, for seconds), and
-            # those reports are not another controller's
-            self.matches += match
-            return False
-        self.matches += match
-        self._recent.append(match)
-        return sum(not m for m in self._recent) >= self.MISMATCHES
-
-
-class Bridge:
+class Bridge(StreamingMixin):
     """One flight of the law through one autopilot: the session's sequence (discover, streams,
     parameters, checks, pre-stream, mode and arming, the loop, the hand-over) and the sending.
     Each cycle's decision is the :class:`~vt_offboard.pilot.Pilot`'s; who may command the
@@ -306,7 +154,7 @@ class Bridge:
             link, lockstep=self.cfg.lockstep, security=self.cfg.security, stop=self.stop
         )
         try:
-            with _collector_paused():
+            with collector_paused():
                 self._fly(s)
         except StopRequested:
             self._stop_streaming()
@@ -333,27 +181,6 @@ class Bridge:
                 link.close()  # first: the tlog's last frames are written, its losses known
             self._finish_report()
         return self.report
-
-    def _stop_streaming(self) -> None:
-        self._streaming = False
-        if self.control in (Control.SETUP, Control.OURS, Control.HANDING_OVER):
-            self.control = Control.HANDED_OVER if self.control is Control.SETUP else self.control
-        self.phase = "done"
-
-    def _hand_over_on(self, exc: BaseException, s: Session) -> None:
-        """``exc`` ends the flight: a vehicle that is ours is handed over now."""
-        self._streaming = False
-        if self.control is not Control.OURS or s.telem is None:
-            self.phase = "done"
-            return
-        if not self.report.outcome:
-            self.report.outcome = "error"
-        self.report.reason = self.report.reason or f"{type(exc).__name__}: {exc}"
-        log.error("flight ended by %s: handing the vehicle over", self.report.reason)
-        try:
-            self._hand_over(s)
-        except Exception as exc2:  # the hand-over itself failed: say so, keep the first error
-            log.error("hand-over failed: %s", exc2)
 
     # -- setup ----------------------------------------------------------------------------------
     def _open_link(self) -> Link:
@@ -686,100 +513,7 @@ class Bridge:
             math.degrees(anchor.yaw_enu),
         )
 
-    @property
-    def law_takeoff_s(self) -> float:
-        """Length of the transfer before the route (s)."""
-        return self.law.cfg.takeoff_s if self.law else 0.0
-
     # -- authority --------------------------------------------------------------------------------
-    def _apply(self, event: Event, detail: str = "") -> None:
-        """Move the authority state by its table; a take-over is logged and reported once."""
-        rule = authority_step(self.control, event)
-        before, self.control = self.control, rule.next
-        if rule.next is before:
-            if rule.note and event is Event.WE_END:
-                log.warning("%s", rule.note)
-            return
-        log.info("authority: %s -> %s (%s)", before.value, rule.next.value, event.value)
-        if rule.next is Control.TAKEN_OVER:
-            self._streaming = False
-            self._note_take_over(f"{rule.note}: {detail}" if detail else rule.note)
-
-    def _note_take_over(self, why: str) -> None:
-        s = self.session
-        assert s is not None
-        self.report.outcome = "taken_over"
-        self.report.reason = why
-        recent = time.monotonic() - 5.0
-        self.report.taken_over = {
-            "why": why,
-            "mode": self._mode_now(),
-            "armed": bool(s.telem and s.telem.heartbeat and s.telem.heartbeat.armed),
-            "texts": [text for wall, _, text in s.texts if wall >= recent],
-            "acks": [
-                {"command": a.command, "result": a.result, "target_system": a.target_system}
-                for a in s.all_acks
-                if a.wall_s >= recent
-            ],
-            "other_setpoints": s.other_setpoint[1:] if s.other_setpoint else None,
-        }
-        log.error("taken over: %s; sending nothing more", why)
-
-    def _mode_now(self) -> str:
-        s = self.session
-        hb = s.telem.heartbeat if s and s.telem else None
-        return offboard.mode_name(self._kind, hb.custom_mode) if hb else "unknown"
-
-    def _watch_authority(self, wall: float) -> None:
-        """Every pass: the newest HEARTBEAT and the setpoints of others, read into events."""
-        s = self.session
-        if (
-            s is None
-            or s.telem is None
-            or self.control
-            in (
-                Control.HANDED_OVER,
-                Control.TAKEN_OVER,
-            )
-        ):
-            return
-        if s.other_setpoint is not None and s.other_setpoint[0] >= self._t_flight_start_wall:
-            _, sysid, kind = s.other_setpoint
-            self._apply(Event.OTHER_CONTROLLER, f"system {sysid} sends {kind}")
-            return
-        at = s.attitude_target
-        if at is not None and self.control is Control.OURS and self._echo.report(*at):
-            self._apply(
-                Event.OTHER_CONTROLLER,
-                "the autopilot follows setpoints that are not ours (ATTITUDE_TARGET)",
-            )
-            return
-        hb = s.telem.heartbeat
-        if hb is None or hb is self._hb_seen:
-            return
-        self._hb_seen = hb
-        if self.control is Control.SETUP:
-            return
-        if hb.armed:
-            self._armed_seen = True
-        elif self._armed_seen:
-            self._apply(Event.DISARMED, f"mode {self._mode_now()}")
-            return
-        kind = self._kind
-        if offboard.is_offboard(kind, hb.custom_mode):
-            self._offboard_confirmed = True
-            return
-        target = self._handover_mode
-        if target is not None and offboard.in_mode(kind, hb.custom_mode, target):
-            self._apply(Event.HANDOVER_CONFIRMED)
-            return
-        if (
-            not self._offboard_confirmed
-            and hb.custom_mode == self._mode_before_entry
-            and wall - self._entered_wall < ENTRY_GRACE_S
-        ):
-            return  # a HEARTBEAT sent before our mode change took: the mode is old, not new
-        self._apply(Event.OTHER_MODE, f"mode {self._mode_now()}")
 
     # -- the loop -------------------------------------------------------------------------------
     def _loop(self, s: Session) -> None:
@@ -869,264 +603,7 @@ class Bridge:
             self.report.max_stall_s = max(self.report.max_stall_s, stall)
             log.warning("the control loop stalled for %.2f s of the autopilot's time", stall)
 
-    def _hand_over(self, s: Session) -> None:
-        """Hand the vehicle to the autopilot (land, or hold with ``--on-exit hold``): the safe
-        setpoint streams at the loop rate from now until the autopilot confirms the mode (an
-        accepted ACK or a HEARTBEAT in it); each mode is asked for on a short deadline, the
-        other one where it is refused; while everything is refused the safe setpoint keeps
-        streaming (never a disarm in the air) and the bridge says so."""
-        self._apply(Event.WE_END)
-        if self.control is not Control.HANDING_OVER:
-            return
-        self.phase = "handover"
-        if s.telem is not None:
-            self.report.handover_t_s = s.telem.clock.now(time.monotonic())
-        preferred_land = self.report.outcome == "health"
-        self._streaming = True
-        self._next_out_ap = -math.inf  # the first safe setpoint goes out on the next pass
-        s.interruptible = False
-        # an abort or a health reason lands, whatever --on-exit says
-        preferred: offboard.HandOverMode = (
-            "hold"
-            if self.cfg.on_exit == "hold" and not self._abort and not preferred_land
-            else "land"
-        )
-        refusals: list[str] = []
-        t_start = time.monotonic()
-        while self.control is Control.HANDING_OVER:
-            for mode in offboard.hand_over_order(preferred):
-                self._handover_mode = mode
-                answered = False
-                try:
-                    offboard.request_mode(
-                        s,
-                        self._kind,
-                        mode,
-                        done=lambda: self.control is not Control.HANDING_OVER or self._link_lost(),
-                    )
-                    answered = True
-                except (CommandRejected, LinkTimeout) as exc:
-                    refusals.append(str(exc))
-                    log.error("hand-over to %s: %s", mode, exc)
-                if self._link_lost():
-                    self._lost_during_hand_over(s)
-                if answered and self.control is Control.HANDING_OVER:
-                    self._apply(Event.HANDOVER_CONFIRMED)  # the accepted ACK
-                if self.control is not Control.HANDING_OVER:
-                    break
-            else:
-                self.report.handover_refusals = refusals[-4:]
-                log.error(
-                    "the autopilot refuses every hand-over (%s): streaming a level hover; "
-                    "take the vehicle with the RC or the ground station (three Ctrl-C leave it "
-                    "to the autopilot's failsafe)",
-                    "; ".join(refusals[-2:]),
-                )
-                end = time.monotonic() + REFUSED_RETRY_S
-                while self.control is Control.HANDING_OVER and time.monotonic() < end:
-                    s.spin(self._wait_s())
-                    if self._link_lost():
-                        self._lost_during_hand_over(s)
-        self.report.handover_s = time.monotonic() - t_start
-        self._streaming = False
-        if self.control is Control.HANDED_OVER:
-            log.info(
-                "handed over to %s, confirmed in %.2f s",
-                self._handover_mode,
-                self.report.handover_s,
-            )
-            self._wait_landed(s)
-        self.phase = "done"
-
-    def _link_lost(self) -> bool:
-        """Nothing from the autopilot for ``heartbeat_timeout_s`` (its time): the link is lost."""
-        s = self.session
-        if s is None or s.telem is None:
-            return False
-        return s.telem.link_age_s(time.monotonic()) > self.cfg.heartbeat_timeout_s
-
-    def _lost_during_hand_over(self, s: Session) -> None:
-        """The link died while handing over: nothing can be confirmed through it; silence lets
-        the autopilot's own offboard-loss failsafe act. Raises LinkTimeout."""
-        assert s.telem is not None
-        age = s.telem.link_age_s(time.monotonic())
-        self.report.outcome = "link"
-        self._abort = (
-            f"{self._abort or self.report.reason}; nothing from the autopilot for {age:.1f} s "
-            "during the hand-over: link lost"
-        )
-        self._streaming = False
-        self.control = Control.HANDED_OVER
-        self.phase = "done"
-        self.report.reason = self._abort
-        raise LinkTimeout(self._abort)
-
-    def _wait_landed(self, s: Session) -> None:
-        """``--wait-landed``: watch (sending nothing) until the autopilot disarms."""
-        if not (self.cfg.wait_landed and (self._handover_mode == "land")):
-            return
-        assert s.telem is not None
-        self.phase = "landing"
-        end = time.monotonic() + WAIT_LANDED_S / max(s.telem.clock.rate, 1e-3)
-        while time.monotonic() < end:
-            with self._waiting("waiting for the landing (disarm)"):
-                s.spin(0.02)
-            hb = s.telem.heartbeat
-            if hb and not hb.armed:
-                break
-
-    def _wait_s(self) -> float:
-        """How long the loop may sleep in ``select``: until the next minimum-rate setpoint is due
-        (converted to local time with the clock model), at most 20 ms; new data wakes it at once."""
-        s = self.session
-        if s is None or s.telem is None:
-            return 0.005
-        now = s.telem.clock.now(time.monotonic())
-        due = (self._next_out_ap - now) / max(s.telem.clock.rate, 1e-3)
-        return min(max(due, 0.0), 0.02)
-
     # -- every pass of the receive loop -----------------------------------------------------------
-    def _on_pass(self, new_att: bool, recv_wall: float, wall: float) -> None:
-        s = self.session
-        if s is None or s.telem is None:
-            return
-        self._watch_authority(wall)
-        if self.on_status is not None and wall >= self._status_next:
-            self._emit_status(wall)
-        stream = self.control.stream
-        if stream is Stream.NOTHING or not self._streaming:
-            return
-        # A cycle on a new sample is computed for the sample's instant (the reference, the
-        # position brought forward and the stale check all at its time); a cycle on the timer,
-        # when samples stop, at the autopilot's time now, so that staleness shows.
-        now = s.telem.est.t_att_s if new_att else s.telem.clock.now(wall)
-        if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
-            return
-        # after a sample-driven cycle the timer waits a little longer than one period, so that
-        # telemetry at about the minimum rate does not get an extra timer cycle between samples
-        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.rate_hz
-        if stream is Stream.PRESTREAM:
-            if self._prestream_t0 is None:
-                self._prestream_t0 = s.telem.est.t_att_s
-            self._send_prestream()
-        elif stream is Stream.SAFE:
-            self._send_safe(now, recv_wall if new_att else wall)
-        else:
-            self._cycle(now, recv_wall if new_att else wall)
-
-    def _emit_status(self, wall: float) -> None:
-        """The live status line's snapshot, once a second."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.on_status is not None
-        first = not math.isfinite(self._status_next)
-        self._status_next = wall + 1.0
-        cycles = self.recorder.cycles
-        loop_hz = 0.0 if first else float(cycles - self._status_cycles)
-        self._status_cycles = cycles
-        hb = s.telem.heartbeat
-        t = s.telem
-        expected = t.rx_seen + t.rx_lost
-        route_t = math.nan
-        if self._t_fly0 is not None and self.phase in ("flying", "handover"):
-            route_t = t.clock.now(wall) - self._t_fly0 - self.law_takeoff_s
-        phase, waiting = self.phase, math.nan
-        if self._wait is not None:
-            phase, waiting = self._wait[0], wall - self._wait[1]
-        self.on_status(
-            Status(
-                phase=phase,
-                mode=self._mode_now() if hb else "",
-                armed=bool(hb and hb.armed),
-                route_t_s=route_t,
-                duration_s=self.cfg.duration_s,
-                error_m=self.recorder.error_now_m if self.phase == "flying" else math.nan,
-                rms_m=self.recorder.rms_so_far_m,
-                loop_hz=loop_hz,
-                fallbacks=self.recorder.fallback_cycles,
-                rx_lost_pct=100.0 * t.rx_lost / expected if expected else 0.0,
-                waiting_s=waiting,
-            )
-        )
-
-    @contextmanager
-    def _waiting(self, what: str) -> Iterator[None]:
-        """A long wait, shown in the status line as what it waits for and for how long."""
-        self._wait = (what, time.monotonic())
-        try:
-            yield
-        finally:
-            self._wait = None
-
-    def _send_prestream(self) -> None:
-        """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        hb = s.telem.heartbeat
-        self._send(self.pilot.prestream(s.telem.est, s.landed_state, bool(hb and hb.armed)))
-
-    def _send_safe(self, now: float, recv_wall: float) -> None:
-        """The hand-over's setpoint: level attitude at the hover thrust (:meth:`Pilot.off`)."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        e = s.telem.est
-        cmd = self.pilot.off(e)
-        self._send(cmd)
-        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
-        d = Decision(Action.HANDOVER, cmd, "hand-over")
-        self.recorder.record(now, time.monotonic(), recv_wall, e, d, s.telem.heartbeat, t_traj)
-
-    def _send(self, cmd: AttitudeTarget) -> bool:
-        """SET_ATTITUDE_TARGET, unless a field is not finite (then nothing, counted: the last
-        check before the wire; :meth:`Pilot.decide` has already made such a cycle a fallback)."""
-        s = self.session
-        assert s is not None
-        assert s.info is not None
-        assert s.telem is not None
-        if not cmd.is_finite():
-            s.link.counters["tx_refused_non_finite"] += 1
-            log.error("a setpoint with a non-finite field was not sent: %s", cmd)
-            return False
-        # stamped with the attitude sample it answers: a lockstep autopilot waits for exactly it
-        t_att = s.telem.est.t_att_s
-        t_ms = round(t_att * 1000) & 0xFFFFFFFF if math.isfinite(t_att) else 0
-        s.link.send(
-            s.link.mav.set_attitude_target_encode(
-                t_ms,
-                s.info.system_id,
-                s.info.component_id,
-                cmd.type_mask,
-                list(cmd.q_wxyz),
-                *cmd.rates_frd,
-                cmd.thrust_norm,
-            )
-        )
-        self._echo.sent(time.monotonic(), cmd)
-        return True
-
-    def _cycle(self, now: float, recv_wall: float) -> None:
-        """One decision (:meth:`Pilot.decide`), sent and recorded; a LAND ends the flight."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        e = s.telem.est
-        d = self.pilot.decide(e, now, s.landed_state)
-        if d.command is not None:
-            self._send(d.command)
-        if d.action is Action.LAND and self._abort is None:
-            log.error("abort: %s", d.reason)
-            self._abort = d.reason
-            # the hand-over starts on this pass: its safe setpoint is the next thing sent
-            self._next_out_ap = -math.inf
-        sent = time.monotonic()
-        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
-        self.recorder.record(now, sent, recv_wall, e, d, s.telem.heartbeat, t_traj)
 
     # -- the report -----------------------------------------------------------------------------
     def _finish_report(self) -> None:
@@ -1142,22 +619,3 @@ class Bridge:
             r.hover_thrust = self.law.hover
         r.authority = self.control.value
         self.recorder.finish(r, s.link.tlog_stats() if s is not None else {})
-
-
-@contextmanager
-def _collector_paused() -> Iterator[None]:
-    """No garbage-collector pauses while flying: a full collection of a process holding numpy,
-    scipy and pymavlink takes tens of milliseconds, and it comes at whatever pass allocates.
-    Everything alive before the flight is frozen out of the collector's view (``gc.freeze``) and
-    the automatic collector is off; the loop's own garbage is freed by reference counting (its
-    per-cycle objects hold no cycles). Restored afterwards."""
-    was_enabled = gc.isenabled()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
-        if was_enabled:
-            gc.enable()

@@ -491,7 +491,11 @@ def _after_flight(rep: Any, no_plots: bool) -> None:
 
     out = Path(rep.log_path).parent
     try:
-        paths = plot_flight(read_flight_log(Path(rep.log_path)), out)
+        flown = read_flight_log(Path(rep.log_path))
+        if not (flown.columns["action"] == 0).any():
+            print("  no plots: the law never ran (stopped before the take-off)")
+            return
+        paths = plot_flight(flown, out)
     except (OSError, ValueError) as exc:  # the flight is over; a plot that fails loses nothing
         print(f"  plots failed: {exc}", file=sys.stderr)
         return

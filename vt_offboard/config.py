@@ -54,7 +54,7 @@ from vt_offboard.trajectory import (
 )
 
 if typing.TYPE_CHECKING:
-    from vt_offboard.bridge import FlyConfig
+    from vt_offboard.fly_config import FlyConfig
     from vt_offboard.flight import FlightConfig
     from vt_offboard.mavlink.health import HealthOptions
     from vt_offboard.mavlink.signing import LinkSecurity
@@ -1200,7 +1200,7 @@ def fly_config(
     link_bytes_per_s: float | None = None,
 ) -> FlyConfig:
     """The bridge's :class:`~vt_offboard.bridge.FlyConfig` from the typed settings."""
-    from vt_offboard.bridge import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
+    from vt_offboard.fly_config import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
     from vt_offboard.mavlink.signing import LinkSecurity  # noqa: PLC0415
 
     return FlyConfig(

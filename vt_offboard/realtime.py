@@ -1,4 +1,5 @@
-"""Raise this process's scheduling priority for the control loop, where the OS allows it.
+"""What keeps the control loop on time: this process's scheduling priority, where the OS allows
+it, and no garbage-collector pauses while flying (:func:`collector_paused`).
 
 A companion computer's bridge shares its cores with other work; a setpoint that waits behind a
 compile job is a late setpoint. Linux offers two steps: the real-time class (SCHED_FIFO, which
@@ -9,8 +10,11 @@ and the flight goes on at normal priority.
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 log = logging.getLogger("vt_offboard.realtime")
 
@@ -42,3 +46,22 @@ def raise_priority(fifo_priority: int = FIFO_PRIORITY, nice: int = NICE) -> tupl
     else:
         return True, f"nice {os.nice(0)}"
     return False, "; ".join(why_not)
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """No garbage-collector pauses while flying: a full collection of a process holding numpy,
+    scipy and pymavlink takes tens of milliseconds, and it comes at whatever pass allocates.
+    Everything alive before the flight is frozen out of the collector's view (``gc.freeze``) and
+    the automatic collector is off; the loop's own garbage is freed by reference counting (its
+    per-cycle objects hold no cycles). Restored afterwards."""
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()

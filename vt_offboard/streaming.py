@@ -1,0 +1,176 @@
+"""Every pass of the bridge's receive loop: what is sent (the pre-stream, the law's decision, the
+hand-over's safe setpoint, nothing), when (on each attitude sample, at least at the loop rate),
+and the last check before the wire; the live status line's snapshot once a second.
+
+A part of :class:`vt_offboard.bridge.Bridge` (its state is the bridge's, declared below).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+
+from vt_offboard.authority import Stream
+from vt_offboard.flight import FlightLaw
+from vt_offboard.handover import HandOverMixin
+from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
+from vt_offboard.recorder import FlightRecorder
+from vt_offboard.status import Status
+from vt_offboard.supervisor import Action
+
+log = logging.getLogger("vt_offboard.bridge")
+
+
+class StreamingMixin(HandOverMixin):
+    """The per-pass sending and the status line, on the bridge's state."""
+
+    # the bridge's state these read and write (set in Bridge.__init__)
+    law: FlightLaw | None
+    pilot: Pilot | None
+    recorder: FlightRecorder
+    rate_hz: float
+    _t_fly0: float | None
+    _prestream_t0: float | None
+    on_status: Callable[[Status], None] | None
+    _status_next: float
+    _status_cycles: int
+
+    @property
+    def law_takeoff_s(self) -> float:
+        """Length of the transfer before the route (s)."""
+        return self.law.cfg.takeoff_s if self.law else 0.0
+
+    def _on_pass(self, new_att: bool, recv_wall: float, wall: float) -> None:
+        s = self.session
+        if s is None or s.telem is None:
+            return
+        self._watch_authority(wall)
+        if self.on_status is not None and wall >= self._status_next:
+            self._emit_status(wall)
+        stream = self.control.stream
+        if stream is Stream.NOTHING or not self._streaming:
+            return
+        # A cycle on a new sample is computed for the sample's instant (the reference, the
+        # position brought forward and the stale check all at its time); a cycle on the timer,
+        # when samples stop, at the autopilot's time now, so that staleness shows.
+        now = s.telem.est.t_att_s if new_att else s.telem.clock.now(wall)
+        if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
+            return
+        # after a sample-driven cycle the timer waits a little longer than one period, so that
+        # telemetry at about the minimum rate does not get an extra timer cycle between samples
+        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.rate_hz
+        if stream is Stream.PRESTREAM:
+            if self._prestream_t0 is None:
+                self._prestream_t0 = s.telem.est.t_att_s
+            self._send_prestream()
+        elif stream is Stream.SAFE:
+            self._send_safe(now, recv_wall if new_att else wall)
+        else:
+            self._cycle(now, recv_wall if new_att else wall)
+
+    def _emit_status(self, wall: float) -> None:
+        """The live status line's snapshot, once a second."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.on_status is not None
+        first = not math.isfinite(self._status_next)
+        self._status_next = wall + 1.0
+        cycles = self.recorder.cycles
+        loop_hz = 0.0 if first else float(cycles - self._status_cycles)
+        self._status_cycles = cycles
+        hb = s.telem.heartbeat
+        t = s.telem
+        expected = t.rx_seen + t.rx_lost
+        route_t = math.nan
+        if self._t_fly0 is not None and self.phase in ("flying", "handover"):
+            route_t = t.clock.now(wall) - self._t_fly0 - self.law_takeoff_s
+        phase, waiting = self.phase, math.nan
+        if self._wait is not None:
+            phase, waiting = self._wait[0], wall - self._wait[1]
+        self.on_status(
+            Status(
+                phase=phase,
+                mode=self._mode_now() if hb else "",
+                armed=bool(hb and hb.armed),
+                route_t_s=route_t,
+                duration_s=self.cfg.duration_s,
+                error_m=self.recorder.error_now_m if self.phase == "flying" else math.nan,
+                rms_m=self.recorder.rms_so_far_m,
+                loop_hz=loop_hz,
+                fallbacks=self.recorder.fallback_cycles,
+                rx_lost_pct=100.0 * t.rx_lost / expected if expected else 0.0,
+                waiting_s=waiting,
+            )
+        )
+
+    def _send_prestream(self) -> None:
+        """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.pilot is not None
+        hb = s.telem.heartbeat
+        self._send(self.pilot.prestream(s.telem.est, s.landed_state, bool(hb and hb.armed)))
+
+    def _send_safe(self, now: float, recv_wall: float) -> None:
+        """The hand-over's setpoint: level attitude at the hover thrust (:meth:`Pilot.off`)."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.pilot is not None
+        e = s.telem.est
+        cmd = self.pilot.off(e)
+        self._send(cmd)
+        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        d = Decision(Action.HANDOVER, cmd, "hand-over")
+        self.recorder.record(now, time.monotonic(), recv_wall, e, d, s.telem.heartbeat, t_traj)
+
+    def _send(self, cmd: AttitudeTarget) -> bool:
+        """SET_ATTITUDE_TARGET, unless a field is not finite (then nothing, counted: the last
+        check before the wire; :meth:`Pilot.decide` has already made such a cycle a fallback)."""
+        s = self.session
+        assert s is not None
+        assert s.info is not None
+        assert s.telem is not None
+        if not cmd.is_finite():
+            s.link.counters["tx_refused_non_finite"] += 1
+            log.error("a setpoint with a non-finite field was not sent: %s", cmd)
+            return False
+        # stamped with the attitude sample it answers: a lockstep autopilot waits for exactly it
+        t_att = s.telem.est.t_att_s
+        t_ms = round(t_att * 1000) & 0xFFFFFFFF if math.isfinite(t_att) else 0
+        s.link.send(
+            s.link.mav.set_attitude_target_encode(
+                t_ms,
+                s.info.system_id,
+                s.info.component_id,
+                cmd.type_mask,
+                list(cmd.q_wxyz),
+                *cmd.rates_frd,
+                cmd.thrust_norm,
+            )
+        )
+        self._echo.sent(time.monotonic(), cmd)
+        return True
+
+    def _cycle(self, now: float, recv_wall: float) -> None:
+        """One decision (:meth:`Pilot.decide`), sent and recorded; a LAND ends the flight."""
+        s = self.session
+        assert s is not None
+        assert s.telem is not None
+        assert self.pilot is not None
+        e = s.telem.est
+        d = self.pilot.decide(e, now, s.landed_state)
+        if d.command is not None:
+            self._send(d.command)
+        if d.action is Action.LAND and self._abort is None:
+            log.error("abort: %s", d.reason)
+            self._abort = d.reason
+            # the hand-over starts on this pass: its safe setpoint is the next thing sent
+            self._next_out_ap = -math.inf
+        sent = time.monotonic()
+        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        self.recorder.record(now, sent, recv_wall, e, d, s.telem.heartbeat, t_traj)
