@@ -54,8 +54,8 @@ from vt_offboard.trajectory import (
 )
 
 if typing.TYPE_CHECKING:
-    from vt_offboard.fly_config import FlyConfig
     from vt_offboard.flight import FlightConfig
+    from vt_offboard.fly_config import FlyConfig
     from vt_offboard.mavlink.health import HealthOptions
     from vt_offboard.mavlink.signing import LinkSecurity
     from vt_offboard.shadow import ShadowConfig

@@ -11,8 +11,7 @@ import signal
 import pytest
 
 from vt_offboard import config
-from vt_offboard.authority import RULES, Control, Event, Stream, step
-from vt_offboard.authority import SetpointEcho
+from vt_offboard.authority import RULES, Control, Event, SetpointEcho, Stream, step
 from vt_offboard.cli import EXIT_CONFIG, main
 from vt_offboard.pilot import AttitudeTarget
 from vt_offboard.stop import FORCE_WINDOW_S, StopRequest, handling_stop_signals
