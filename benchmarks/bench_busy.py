@@ -8,6 +8,9 @@ tests' stressor, normal priority), each with the garbage collector paused while 
 run). Printed per run: the outcome, the loop's latency (a sample's arrival to our setpoint sent:
 p50 / p99 / p99.9 / max, ms), the passes that came later than the stale limit, fallbacks.
 
+A fifth run flies busy with ``--realtime``'s SCHED_FIFO (the bridge and the mock it starts):
+what a companion computer that runs other work should use. Each run is a process of its own.
+
 Goal: no abort with every core busy, and p99 < 2 ms busy, < 1 ms quiet.
 
 ``python benchmarks/bench_busy.py [minutes]`` (default 10; ``1`` for a quick look).
@@ -29,6 +32,7 @@ from sitl_mock.process import MockProcess
 from vt_offboard import bridge as bridge_mod
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.config import build_controller
+from vt_offboard.realtime import raise_priority
 from vt_offboard.trajectory import paper_trajectory
 
 HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
@@ -53,8 +57,13 @@ def hogs(on: bool, seconds: float) -> Iterator[None]:
             p.wait(10)
 
 
-def fly(minutes: float, busy: bool, gc_paused: bool) -> str:
-    """One flight; its figures as one line."""
+def fly(minutes: float, busy: bool, gc_paused: bool, realtime: bool = False) -> str:
+    """One flight; its figures as one line. ``realtime``: SCHED_FIFO for this process (and the
+    mock it starts, which inherits it), as ``fly --realtime`` and ``demo --realtime`` do."""
+    if realtime:
+        raised, what = raise_priority()
+        if not raised:
+            return f"--realtime not permitted here: {what}"
     real = bridge_mod.collector_paused
     if not gc_paused:
         bridge_mod.collector_paused = contextlib.nullcontext  # type: ignore[assignment]
@@ -91,13 +100,36 @@ def fly(minutes: float, busy: bool, gc_paused: bool) -> str:
     )
 
 
+RUNS = (  # (busy, gc paused, realtime)
+    (False, True, False),
+    (False, False, False),
+    (True, True, False),
+    (True, False, False),
+    (True, True, True),
+)
+
+
 def main() -> None:
+    if len(sys.argv) > 2 and sys.argv[1] == "--one":  # one run, in a process of its own
+        minutes, busy, gc_paused, rt = float(sys.argv[2]), *(a == "1" for a in sys.argv[3:6])
+        print(fly(minutes, busy, gc_paused, rt), flush=True)
+        return
     minutes = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     print(f"{minutes:g} min each, the paper route at 100 Hz, the mock free-running at 1x")
-    for busy in (False, True):
-        for gc_paused in (True, False):
-            name = f"{'busy' if busy else 'quiet'}, gc {'paused' if gc_paused else 'on'}"
-            print(f"{name:<18} {fly(minutes, busy, gc_paused)}", flush=True)
+    for busy, gc_paused, rt in RUNS:
+        name = (
+            f"{'busy' if busy else 'quiet'}, gc {'paused' if gc_paused else 'on'}"
+            f"{', realtime' if rt else ''}"
+        )
+        flags = [str(int(x)) for x in (busy, gc_paused, rt)]
+        out = subprocess.run(
+            [sys.executable, __file__, "--one", f"{minutes:g}", *flags],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else out.stderr[-300:]
+        print(f"{name:<28} {line}", flush=True)
 
 
 if __name__ == "__main__":
