@@ -206,6 +206,7 @@ class HandOverMixin:
                     answered = True
                 except (CommandRejected, LinkTimeout) as exc:
                     refusals.append(str(exc))
+                    self.report.handover_refusals = refusals[-4:]
                     log.error("hand-over to %s: %s", mode, exc)
                 if self._link_lost():
                     self._lost_during_hand_over(s)
@@ -214,7 +215,6 @@ class HandOverMixin:
                 if self.control is not Control.HANDING_OVER:
                     break
             else:
-                self.report.handover_refusals = refusals[-4:]
                 log.error(
                     "the autopilot refuses every hand-over (%s): streaming a level hover; "
                     "take the vehicle with the RC or the ground station (three Ctrl-C leave it "

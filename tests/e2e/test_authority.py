@@ -304,3 +304,100 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
     # LAND, which the mode timeline above shows came straight from OFFBOARD)
     last = max(f.wall_s for f in sent_after(frames, t0, ("SET_ATTITUDE_TARGET",)))
     assert longest_gap_s(frames, "SET_ATTITUDE_TARGET", t0, last) <= 3 * PERIOD_S
+
+
+def test_when_every_hand_over_is_refused_the_level_setpoint_streams_until_the_pilot_acts(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The route ends; the autopilot refuses LAND and HOLD (as a vehicle in a state that
+    allows neither). The bridge never goes silent and never disarms: a level attitude at the
+    hover thrust streams until the pilot takes the vehicle (POSCTL), then nothing more (exit
+    7). Verdicts from the mock: its last setpoint came at the pilot's switch, attitude not
+    rates, and it stayed armed throughout."""
+    from sitl_mock.autopilot import PX4_MAIN_POSCTL, TEMPORARILY_REJECTED
+
+    switched: list[float] = []
+    with SitlMock(mock_config(4.0)) as mock:
+        real_switch = mock.autopilot.set_mode_px4
+
+        def refuse_hand_overs(ap: Any) -> None:  # once flying: land and hold are refused
+            ap.land = lambda: TEMPORARILY_REJECTED
+            ap.set_mode_px4 = lambda *_: TEMPORARILY_REJECTED
+
+        _at_sim_time(mock, 1.0, refuse_hand_overs)
+        bridge = _bridge(mock, tmp_path, duration_s=3.0)
+
+        def pilot() -> None:
+            # both hand-over modes refused (the bridge's own record), then 2 s of the mock's
+            # time of the level stream, then the pilot's POSCTL
+            end = time.monotonic() + 120.0
+            while len(bridge.report.handover_refusals) < 2 and time.monotonic() < end:
+                time.sleep(0.002)
+            t1 = mock.sim_time_s
+            while mock.sim_time_s < t1 + 2.0 and time.monotonic() < end:
+                time.sleep(0.002)
+            with mock.lock:
+                real_switch(1, PX4_MAIN_POSCTL, 0)
+                switched.append(mock.autopilot.t_s)
+
+        th = threading.Thread(target=pilot, daemon=True)
+        th.start()
+        with pytest.raises(TakenOver):
+            bridge.run()
+        th.join(10)
+        with mock.lock:
+            ap = mock.autopilot
+            sp, armed, disarmed_at = ap.setpoint, ap.armed, ap.armed_since_s
+    assert switched
+    assert armed and disarmed_at < switched[0] - 5.0  # armed once, never disarmed since
+    assert sp is not None and not sp.type_mask & 128  # the last one: attitude, not rates
+    assert sp.t_s >= switched[0] - 0.05  # streamed right up to the pilot's switch
+    assert bridge.report.handover_refusals, "the refusals were not reported"
+    assert any("refuses every hand-over" in r.message for r in caplog.records)
+
+
+def test_take_over_knowingly_the_first_controller_yields(tmp_path: Path) -> None:
+    """A first bridge flies a circle; a second, told ``--take-over``, attaches to the armed
+    vehicle in OFFBOARD and hovers it. The mock follows the second's setpoints, the first sees
+    that the rates followed are not its own and yields (TakenOver, nothing more sent), the
+    second completes and hands over to AUTO.LAND. Free-running: two clients answer one mock.
+    (Two controllers commanding the same rates, both hovering a still vehicle, are not told
+    apart by the rates: the first flies a circle so that its commands are its own.)"""
+    from vt_offboard.trajectory import Setpoint, circle
+
+    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
+        host, port = mock.address
+        first = Bridge(
+            FlyConfig(connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp_path / "first",
+                      duration_s=30.0),
+            build_controller(g=9.80665),
+            circle(radius_m=1.0, period_s=8.0, altitude_m=1.0),
+        )  # fmt: skip
+        outcome: list[str] = []
+
+        def run_first() -> None:
+            try:
+                first.run()
+                outcome.append(first.report.outcome)
+            except TakenOver:
+                outcome.append("taken_over")
+
+        th = threading.Thread(target=run_first, daemon=True)
+        th.start()
+        end = time.monotonic() + 60
+        while first.recorder.cycles < 800 and time.monotonic() < end:  # on the route
+            time.sleep(0.01)
+        second = Bridge(
+            FlyConfig(connect=f"udpout:{host}:{port}", arm=False, log_dir=tmp_path / "second",
+                      duration_s=3.0, take_over=True, system_id=246),
+            build_controller(g=9.80665),
+            Setpoint((0.0, 0.0, 1.0)),
+        )  # fmt: skip
+        rep = second.run()
+        th.join(30)
+        with mock.lock:
+            mode, armed = mock.autopilot.mode.name, mock.autopilot.armed
+    assert outcome == ["taken_over"]
+    assert first.report.taken_over["why"].startswith("another controller")
+    assert rep.outcome == "completed", rep.reason
+    assert mode == "AUTO.LAND" or not armed  # the second's hand-over, landing or landed
