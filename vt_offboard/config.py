@@ -16,6 +16,10 @@ go through :func:`check_value`, so a bad value is refused with the same message 
 option without its dashes, ``-`` or ``_``), at the top level or in a table named after their
 group (``[law]``, ``[flight]``, ``[limits]``, ``[link]``, ``[trajectory]``, ``[demo]``).
 
+The declaration machinery (:func:`setting`, :class:`Meta`, :class:`Setting`, the reading and
+checking of values) is :mod:`sitl_mock.declare`, shared with ``sitl-mock``'s command line (the
+mock never imports this package); its errors are re-raised here as ConfigError.
+
 This module never imports the command line (:mod:`vt_offboard.cli` imports it).
 """
 
@@ -23,16 +27,24 @@ This module never imports the command line (:mod:`vt_offboard.cli` imports it).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import math
-import types
 import typing
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar
 
+from sitl_mock import declare as _declare
+from sitl_mock.declare import (
+    Meta,  # noqa: F401 (re-exported: tests read config.Meta)
+    Setting,
+    SettingError,
+    setting,
+    settings_of,
+)
 from vt_offboard.control import (
     AxisGains,
     BarrierVTheta,
@@ -71,233 +83,38 @@ MAX_FLY_S = 86400.0
 MAX_REPLAY_RATE_HZ = 1000.0
 
 
-# -- the field metadata ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Meta:
-    """What a setting's field says about itself: help, unit (SI, or ``deg``), its long option
-    (default ``--`` + the name with ``-``), aliases, metavar, and the interval a number must lie
-    in (``low``/``high``, open or closed; numbers are finite unless ``allow_inf``)."""
-
-    help: str
-    unit: str = ""
-    option: str | None = None
-    aliases: tuple[str, ...] = ()
-    metavar: str | tuple[str, ...] | None = None
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    high_open: bool = False
-    allow_inf: bool = False
-    positional: bool = False
-
-    def interval(self) -> str:
-        lo = "−∞" if self.low is None else f"{self.low:g}"
-        hi = "∞" if self.high is None else f"{self.high:g}"
-        return f"{'(' if self.low_open or self.low is None else '['}{lo}, {hi}" + (
-            ")" if self.high_open or self.high is None else "]"
-        )
-
-
-def setting(
-    default: Any,
-    help: str,
-    unit: str = "",
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    lt: float | None = None,
-    le: float | None = None,
-    **kw: Any,
-) -> Any:
-    """A settings field: its default and :class:`Meta` (``gt``/``ge``/``lt``/``le``: bounds)."""
-    meta = Meta(
-        help=help,
-        unit=unit,
-        low=gt if gt is not None else ge,
-        high=lt if lt is not None else le,
-        low_open=gt is not None,
-        high_open=lt is not None,
-        **kw,
-    )
-    return field(default=default, metadata={"setting": meta})
-
-
-@dataclass(frozen=True)
-class Setting:
-    """One field of a settings group, resolved: its name, type, default and :class:`Meta`."""
-
-    name: str
-    kind: str  # "flag", "float", "int", "str", "choice", "floats", "words"
-    optional: bool
-    default: Any
-    meta: Meta
-    choices: tuple[str, ...] = ()
-    count: int = 0  # for "floats"
-
-    @property
-    def option(self) -> str:
-        """The long option (``--fence-xy``); the positional's name for a positional."""
-        if self.meta.positional:
-            return self.name
-        return self.meta.option or "--" + self.name.replace("_", "-")
-
-    def toml_keys(self) -> set[str]:
-        """The TOML keys that name it (``-`` and ``_`` alike)."""
-        names = {self.name, self.option.lstrip("-"), *(a.lstrip("-") for a in self.meta.aliases)}
-        return {k.replace("-", "_") for k in names}
-
-
-def _resolve(cls: type, name: str, hint: Any, f: dataclasses.Field[Any]) -> Setting:
-    meta = f.metadata["setting"]
-    optional = False
-    args = typing.get_args(hint)
-    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
-        optional = True
-        (hint,) = (a for a in args if a is not type(None))
-        args = typing.get_args(hint)
-    origin = typing.get_origin(hint)
-    if hint is bool:
-        return Setting(name, "flag", optional, f.default, meta)
-    if hint in (float, int, str):
-        return Setting(name, hint.__name__, optional, f.default, meta)
-    if origin is Literal:
-        return Setting(name, "choice", optional, f.default, meta, choices=tuple(args))
-    if origin is tuple and args and args[-1] is Ellipsis:
-        return Setting(name, "words", optional, f.default, meta)
-    if origin is tuple and all(a is float for a in args):
-        return Setting(name, "floats", optional, f.default, meta, count=len(args))
-    raise TypeError(f"{cls.__name__}.{name}: no settings kind for {hint!r}")  # a bug, not input
-
-
-_SETTINGS: dict[type, tuple[Setting, ...]] = {}
-
-
-def settings_of(cls: type) -> tuple[Setting, ...]:
-    """The settings of a group dataclass, in declaration order (resolved once per class)."""
-    if cls not in _SETTINGS:
-        hints = typing.get_type_hints(cls)
-        _SETTINGS[cls] = tuple(
-            _resolve(cls, f.name, hints[f.name], f)
-            for f in dataclasses.fields(cls)
-            if "setting" in f.metadata
-        )
-    return _SETTINGS[cls]
-
-
-# -- reading and checking values ------------------------------------------------------------------
-def _text(value: Any) -> str:
-    if isinstance(value, tuple):
-        return ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value)
-    return f"{value:g}" if isinstance(value, float) else str(value)
+# -- the declarations (sitl_mock.declare: shared with the mock's command line) -------------------
+@contextlib.contextmanager
+def _as_config_error() -> Iterator[None]:
+    """The shared machinery's SettingError as this package's ConfigError (exit 2)."""
+    try:
+        yield
+    except SettingError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def check_value(s: Setting, value: Any) -> Any:
-    """A typed value checked against its setting (choices, finiteness, interval): the one check
-    both the command line and TOML go through. Raises ConfigError naming the option."""
-    if value is None:
-        if not s.optional:
-            raise ConfigError(f"{s.option} needs a value")
-        return None
-    if s.kind == "choice" and value not in s.choices:
-        raise ConfigError(f"{s.option} must be one of {', '.join(s.choices)}, got {value!r}")
-    nums: tuple[float, ...] = ()
-    if s.kind in ("float", "int"):
-        nums = (value,)
-    elif s.kind == "floats":
-        nums = value
-    m = s.meta
-    for v in nums:
-        if m.low is not None or m.high is not None:
-            inside = (
-                (math.isfinite(v) or m.allow_inf)
-                and (m.low is None or (v > m.low if m.low_open else v >= m.low))
-                and (m.high is None or (v < m.high if m.high_open else v <= m.high))
-            )
-            if not inside:
-                unit = f" {m.unit}" if m.unit else ""
-                raise ConfigError(f"{s.option} must be in {m.interval()}{unit}, got {_text(v)}")
-        elif not (math.isfinite(v) or (m.allow_inf and not math.isnan(v))):
-            raise ConfigError(f"{s.option} must be a finite number, got {_text(v)}")
-    return value
-
-
-def _float(text: str, where: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise ConfigError(f"{where}: expected a number, got {text!r}") from None
+    """A typed value checked against its setting (:func:`sitl_mock.declare.check_value`)."""
+    with _as_config_error():
+        return _declare.check_value(s, value)
 
 
 def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
     """``"a,b,c"`` → floats, exactly ``count`` of them, all finite."""
-    try:
-        vals = tuple(float(x) for x in text.replace(" ", "").split(","))
-    except ValueError as exc:
-        raise ConfigError(
-            f"{what}: expected {count} comma-separated numbers, got {text!r}"
-        ) from exc
-    if len(vals) != count or not all(math.isfinite(v) for v in vals):
-        raise ConfigError(f"{what}: expected {count} finite comma-separated numbers, got {text!r}")
-    return vals
+    with _as_config_error():
+        return _declare.parse_floats(text, count, what)
 
 
 def from_text(s: Setting, raw: Any) -> Any:
-    """The command line's value (a string, the ``nargs`` list, or a flag's True) → its type."""
-    where = s.option
-    if s.kind == "flag":
-        return bool(raw)
-    if s.kind == "words":
-        return tuple(raw)
-    if s.kind == "float":
-        return _float(raw, where)
-    if s.kind == "int":
-        try:
-            return int(raw)
-        except ValueError:
-            raise ConfigError(f"{where}: expected a whole number, got {raw!r}") from None
-    if s.kind == "floats":
-        return parse_floats(raw, s.count, where)
-    return str(raw)
+    """The command line's value → its type (:func:`sitl_mock.declare.from_text`)."""
+    with _as_config_error():
+        return _declare.from_text(s, raw)
 
 
 def from_toml(s: Setting, value: Any, where: str) -> Any:
-    """A TOML value → its setting's type, refusing what the command line could not say:
-    flags take booleans only (``arm = "false"`` must not arm), numbers take numbers (not
-    booleans, not strings), number lists take a list or the command line's ``"a,b,c"``."""
-    if s.kind == "flag":
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} must be true or false, got {value!r}")
-        return value
-    if s.kind == "words":
-        items = [value] if isinstance(value, str) else value
-        if not (isinstance(items, list) and items and all(isinstance(v, str) for v in items)):
-            raise ConfigError(f'{where} must be a name or ["name", "FILE"], got {value!r}')
-        return tuple(items)
-    if s.kind in ("float", "int"):
-        what = "number" if s.kind == "float" else "whole number"
-        if isinstance(value, str):
-            raise ConfigError(f"{where}: expected a {what}, got the string {value!r}")
-        ok = isinstance(value, int) or (s.kind == "float" and isinstance(value, float))
-        if isinstance(value, bool) or not ok:
-            raise ConfigError(f"{where}: expected a {what}, got {value!r}")
-        return float(value) if s.kind == "float" else int(value)
-    if s.kind == "floats":
-        if isinstance(value, str):
-            return parse_floats(value, s.count, where)
-        if not isinstance(value, list):
-            like = s.meta.metavar or ",".join(["X"] * s.count)
-            raise ConfigError(
-                f"{where}: expected text like {like!r} or a list of {s.count} numbers, "
-                f"got {value!r}"
-            )
-        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-            raise ConfigError(f"{where}: expected numbers, got {value!r}")
-        if len(value) != s.count:
-            raise ConfigError(f"{where}: expected {s.count} numbers, got {len(value)}")
-        return tuple(float(v) for v in value)
-    if not isinstance(value, str):
-        raise ConfigError(f"{where}: expected text, got {value!r}")
-    return value
+    """A TOML value → its setting's type (:func:`sitl_mock.declare.from_toml`)."""
+    with _as_config_error():
+        return _declare.from_toml(s, value, where)
 
 
 # -- the setting groups ---------------------------------------------------------------------------
@@ -332,6 +149,7 @@ class LawSettings(Checked):
         None,
         "saturated PD gains on every axis (shorthand for the same --gains-xy and --gains-z)",
         metavar=_GAINS,
+        default_text="the preset's --gains-xy and --gains-z",
     )
     gains_xy: Gains | None = setting(
         None,
@@ -349,17 +167,18 @@ class LawSettings(Checked):
     vtheta: Literal["linear", "barrier"] | None = setting(
         None, "V_θ family (21): linear k·s (ε > 2) or barrier k s (ε^α − s^α)^(−1/α) (ε ≤ 2)"
     )
-    vtheta_k: float | None = setting(None, "V_θ gain k (paper: 5)", gt=0, le=1e3)
+    vtheta_k: float | None = setting(None, "V_θ gain k", gt=0, le=1e3)
     eps: float | None = setting(
         None,
-        "ε of (21): admissible set ξ < ε (linear: default ∞; barrier: default 1)",
+        "ε of (21): admissible set ξ < ε",
         gt=0,
         allow_inf=True,
+        default_text="∞ for linear, 1 for barrier",
     )
     alpha: float | None = setting(None, "barrier exponent α ≥ 1", ge=1, le=100)
-    k_theta: float | None = setting(None, "k_θ of (25) (paper: 2)", gt=0, le=1e3)
-    v_omega: float | None = setting(None, "v_ω of (31)-(32) (paper: 10)", gt=0, le=1e3)
-    k_omega: float | None = setting(None, "k_ω of (31) (paper: 2)", gt=0, le=1e3)
+    k_theta: float | None = setting(None, "k_θ of (25)", gt=0, le=1e3)
+    v_omega: float | None = setting(None, "v_ω of (31)-(32)", gt=0, le=1e3)
+    k_omega: float | None = setting(None, "k_ω of (31)", gt=0, le=1e3)
     gravity: float = setting(
         9.81,
         "g of the law: the paper's 9.81 in simulate; standard gravity 9.80665 (PX4's) in "
@@ -370,12 +189,33 @@ class LawSettings(Checked):
     )
     g_box: tuple[float, float] | None = setting(
         None,
-        "radii of the box B(g e3, r) that g(t) stays in, assumption (2) (paper: 2.5,0)",
+        "radii of the box B(g e3, r) that g(t) stays in, assumption (2)",
         "m/s²",
         metavar="R_XY,R_Z",
         ge=0,
         le=100,
     )
+
+    #: the setting → its key in a preset (:data:`~vt_offboard.control.presets.PRESETS`)
+    PRESET_KEYS: ClassVar[Mapping[str, str]] = {
+        "gains_xy": "gains_xy",
+        "gains_z": "gains_z",
+        "lyapunov": "lyapunov",
+        "vtheta": "v_theta",
+        "vtheta_k": "v_theta_k",
+        "eps": "eps",
+        "alpha": "alpha",
+        "k_theta": "k_theta",
+        "v_omega": "v_omega",
+        "k_omega": "k_omega",
+        "g_box": "g_box",
+    }
+
+    def preset_value(self, name: str) -> Any:
+        """The value the law uses for setting ``name`` when it is not given: its preset's
+        (None where the preset leaves it to the family, or the setting has no single value)."""
+        key = self.PRESET_KEYS.get(name)
+        return None if key is None else PRESETS[self.preset][key]
 
     def controller_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of :func:`build_controller` (also stored in every log's
@@ -417,8 +257,7 @@ class TrajectorySettings(Checked):
     trajectory: tuple[str, ...] | None = setting(
         None,
         f"reference ({', '.join(TRAJECTORIES)}): the paper's p_d, hover, circle, lissajous "
-        "(figure-eight) or 'waypoints FILE'; waypoints (needs --waypoints FILE); "
-        "default: the scenario's",
+        "(figure-eight) or 'waypoints FILE' (or waypoints with --waypoints FILE)",
         metavar=("NAME", "FILE"),
     )
     waypoints: str | None = setting(
@@ -428,6 +267,30 @@ class TrajectorySettings(Checked):
     radius: float = setting(1.0, "circle radius / figure-eight size", "m", gt=0, le=1000)
     period: float = setting(10.0, "circle / figure-eight period", "s", gt=0, le=3600)
     speed: float = setting(0.5, "waypoint route cruise speed", "m/s", gt=0, le=100)
+
+    #: the options each route reads; the others do not apply to it
+    USES: ClassVar[Mapping[str, frozenset[str]]] = {
+        "paper": frozenset(),
+        "hover": frozenset({"altitude"}),
+        "circle": frozenset({"altitude", "radius", "period"}),
+        "lissajous": frozenset({"altitude", "radius", "period"}),
+        "waypoints": frozenset({"waypoints", "speed"}),
+    }
+
+    def ignored(self, default: str | None = "paper") -> list[str]:
+        """The options set away from their defaults that the route does not read (``default``
+        None: no route at all), e.g. ``--altitude`` for the paper's, ``--waypoints`` without
+        ``--trajectory waypoints``: the command warns of them."""
+        name = (self.trajectory or (default,))[0] if self.trajectory or default else None
+        uses = self.USES.get(name or "", frozenset())
+        base = TrajectorySettings()
+        return [
+            s.option
+            for s in settings_of(TrajectorySettings)
+            if s.name != "trajectory"
+            and s.name not in uses
+            and getattr(self, s.name) != getattr(base, s.name)
+        ]
 
     def trajectory_kwargs(self, default: str = "paper") -> dict[str, Any]:
         """The keyword arguments of :func:`build_trajectory` (stored in the logs too); a named
@@ -582,8 +445,8 @@ class FlightSettings(Checked):
     drag_per_mass: float | None = setting(
         None,
         "linear drag per unit mass, fed forward along the reference through g(t) (deviation "
-        "from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); default: the preset's "
-        "(flight 1.0, paper 0)",
+        "from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); unless given, the law preset's "
+        "(flight 1, paper 0)",
         "1/s",
         metavar="K_D",
         ge=0,
@@ -592,7 +455,7 @@ class FlightSettings(Checked):
     disturbance_bw: float | None = setting(
         None,
         "bandwidth of the disturbance observer whose estimate enters g(t) (deviation from the "
-        "paper; 0 = off); default: the preset's (flight 4.5, paper 0)",
+        "paper; 0 = off); unless given, the law preset's (flight 4.5, paper 0)",
         "rad/s",
         metavar="RAD_S",
         ge=0,
@@ -868,6 +731,7 @@ class SimulateCommand:
     NAME: ClassVar[str] = "simulate"
     HIDDEN: ClassVar[frozenset[str]] = frozenset()
     HELP: ClassVar[Mapping[str, str]] = {}
+    DEFAULT_TEXT: ClassVar[Mapping[str, str]] = {"trajectory": "the scenario's (paper)"}
 
     run: SimulateSettings = field(default_factory=SimulateSettings)
     law: LawSettings = field(default_factory=LawSettings)
@@ -881,6 +745,7 @@ class FlyCommand:
     NAME: ClassVar[str] = "fly"
     HIDDEN: ClassVar[frozenset[str]] = frozenset()
     HELP: ClassVar[Mapping[str, str]] = {}
+    DEFAULT_TEXT: ClassVar[Mapping[str, str]] = {"trajectory": "paper"}
 
     link: LinkSettings = field(default_factory=LinkSettings)
     flight: FlightSettings = field(default_factory=FlightSettings)
@@ -918,6 +783,8 @@ class DemoCommand:
         "mock's clock, as against a real autopilot",
     }
 
+    DEFAULT_TEXT: ClassVar[Mapping[str, str]] = {"trajectory": "paper"}
+
     demo: DemoSettings = field(default_factory=DemoSettings)
     flight: FlightSettings = field(
         default_factory=lambda: FlightSettings(
@@ -941,6 +808,7 @@ class ReplayCommand:
     NAME: ClassVar[str] = "replay"
     HIDDEN: ClassVar[frozenset[str]] = frozenset()
     HELP: ClassVar[Mapping[str, str]] = {}
+    DEFAULT_TEXT: ClassVar[Mapping[str, str]] = {"trajectory": "the reference the log recorded"}
 
     replay: ReplaySettings = field(default_factory=ReplaySettings)
     law: LawSettings = field(default_factory=LawSettings)
@@ -1072,47 +940,38 @@ def command_settings(cmd_cls: type) -> dict[str, tuple[Setting, ...]]:
 
 
 # -- argparse and TOML, generated -----------------------------------------------------------------
-def _help(s: Setting, cmd_cls: type, default: Any) -> str:
-    """The option's help: its text, unit and the command's ``default``."""
-    text: str = cmd_cls.HELP.get(s.name, s.meta.help)  # type: ignore[attr-defined]
-    notes = [s.meta.unit] if s.meta.unit else []
-    if s.kind == "choice" and default is not None:
-        notes.append(f"default: {default}")
-    elif s.kind not in ("flag",) and default not in (None, ""):
-        notes.append(f"default: {_text(default)}")
-    elif s.kind == "flag" and default:
-        notes.append("default: on")
-    return text + (f" ({'; '.join(notes)})" if notes else "")
+def _shown_default(command: Any, section: str, s: Setting) -> Any:
+    """The default a command applies: the setting's, or, for a value left to the law preset
+    (None), the preset's, so that ``fly --help`` shows the ``flight`` preset's numbers."""
+    value = getattr(getattr(command, section), s.name)
+    if value is not None or not hasattr(command, "law"):
+        return value
+    if section == "law":
+        return command.law.preset_value(s.name)
+    if s.name in EXTENSIONS[command.law.preset]:
+        return EXTENSIONS[command.law.preset][s.name]
+    return None
 
 
 def add_options(ap: argparse.ArgumentParser, cmd_cls: type) -> None:
-    """The command's options, one per setting, grouped by section. Every option's value stays
-    raw text here (``default=SUPPRESS``: absent unless given) and is read and checked by
+    """The command's options, one per setting, grouped by section, with the command's help text
+    (``HELP``), the default it applies and, for a None default, what it says (``DEFAULT_TEXT``).
+    Values stay raw text (:func:`sitl_mock.declare.add_option`) and are read and checked by
     :func:`from_namespace`, so that the command line and TOML share one check."""
     groups: dict[str, Any] = {}
+    command = cmd_cls()
+    texts: Mapping[str, str] = getattr(cmd_cls, "DEFAULT_TEXT", {})
     for section, settings in command_settings(cmd_cls).items():
         title = groups_of(cmd_cls)[section].TITLE.format(  # type: ignore[attr-defined]
-            preset=getattr(cmd_cls(), section).preset if section == "law" else ""
+            preset=command.law.preset if section == "law" else ""
         )
         if title not in groups:
             groups[title] = ap.add_argument_group(title) if title else ap
-        group = groups[title]
-        defaults = getattr(cmd_cls(), section)
         for s in settings:
-            default = getattr(defaults, s.name)
-            kw: dict[str, Any] = {"help": _help(s, cmd_cls, default), "default": argparse.SUPPRESS}
-            if s.meta.positional:
-                group.add_argument(s.name, help=kw["help"])
-                continue
-            if s.kind == "flag":  # a flag the command turns on has its --no- form
-                kw["action"] = argparse.BooleanOptionalAction if default else "store_true"
-            else:
-                kw["metavar"] = s.meta.metavar or (
-                    "{" + ",".join(s.choices) + "}" if s.kind == "choice" else None
-                )
-                if s.kind == "words":
-                    kw["nargs"] = "+"
-            group.add_argument(s.option, *s.meta.aliases, dest=s.name, **kw)
+            text: str = cmd_cls.HELP.get(s.name, s.meta.help)  # type: ignore[attr-defined]
+            shown = _shown_default(command, section, s)
+            help_ = _declare.help_text(s, text, shown, texts.get(s.name))
+            _declare.add_option(groups[title], s, help_, getattr(getattr(command, section), s.name))
 
 
 def _toml_keys(cmd_cls: type) -> dict[str, dict[str, Setting]]:

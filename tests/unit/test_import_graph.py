@@ -86,7 +86,7 @@ def test_the_import_graph_finds_a_planted_cycle() -> None:
 def test_vt_offboard_has_no_import_cycle() -> None:
     graph = import_graph("vt_offboard")
     assert "vt_offboard.config" in graph["vt_offboard.cli"]  # the walk sees imports
-    assert "vt_offboard.bridge" in graph["vt_offboard.config"]  # also the ones in functions
+    assert "vt_offboard.fly_config" in graph["vt_offboard.config"]  # also the ones in functions
     assert _cycle(graph) is None, " → ".join(_cycle(graph) or [])
 
 
@@ -118,3 +118,19 @@ def test_sitl_mock_never_imports_vt_offboard() -> None:
     assert "sitl_mock.autopilot" in graph["sitl_mock.endpoint"]
     bad = sorted((m, d) for m, deps in graph.items() for d in deps if d.startswith("vt_offboard"))
     assert bad == [], bad
+
+
+def test_the_shared_declarations_are_the_standard_library_alone() -> None:
+    """``sitl_mock.declare`` serves both command lines: it imports neither package (so it can
+    leave ``sitl_mock`` for a package of its own) and only the standard library."""
+    graph = import_graph("sitl_mock")
+    assert graph["sitl_mock.declare"] == set(), graph["sitl_mock.declare"]
+    assert "sitl_mock.declare" in import_graph("vt_offboard")["vt_offboard.config"]
+    tree = ast.parse((ROOT / "sitl_mock" / "declare.py").read_text(encoding="utf-8"))
+    top = {
+        (a.name if isinstance(n, ast.Import) else n.module or "").split(".")[0]
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Import | ast.ImportFrom)
+        for a in n.names
+    }
+    assert top - {"__future__"} <= set(sys.stdlib_module_names), top
