@@ -1,285 +1,347 @@
-"""``sitl-mock``: run the mock autopilot from the command line (Ctrl-C stops it)."""
+"""``sitl-mock``: run the mock autopilot from the command line (Ctrl-C stops it).
+
+Its options are declared once, typed and bounded (:class:`MockSettings`, with the machinery of
+:mod:`sitl_mock.declare` that ``vt-offboard`` uses too): a bad value is one line naming the
+option and exit 2, before anything starts.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import logging
-import math
 import os
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any, Literal
 
+from sitl_mock import __version__
 from sitl_mock.autopilot import Flavour
+from sitl_mock.declare import (
+    Checked,
+    SettingError,
+    add_group_options,
+    group_from_sources,
+    setting,
+)
 from sitl_mock.endpoint import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleConfigError, VehicleParams
 
+#: the longest run, the latest fault times (s): far beyond any test, and no overflow later
+MAX_S = 1e7
 
-def _hostport(text: str) -> tuple[str, int]:
+
+def _hostport(text: str, option: str, low_port: int = 0) -> tuple[str, int]:
     host, _, port = text.rpartition(":")
     try:
         number = int(port)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from exc
-    if not 0 <= number <= 65535:
-        raise argparse.ArgumentTypeError(f"port {number} out of range (0..65535) in {text!r}")
+    except ValueError:
+        raise SettingError(f"{option}: expected HOST:PORT, got {text!r}") from None
+    if not low_port <= number <= 65535:
+        raise SettingError(f"{option}: port {number} out of range ({low_port}..65535) in {text!r}")
     return host or "127.0.0.1", number
 
 
-def _triple(text: str) -> tuple[float, float, float]:
-    try:
-        a, b, c = (float(x) for x in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(
-            f"expected three comma-separated numbers, got {text!r}"
-        ) from exc
-    return a, b, c
+def _output_file(path: str | None, option: str) -> None:
+    """A file the mock writes: refused now (exit 2), not when it opens it (a bind error) or at
+    exit (a traceback), when it is a directory or its directory does not exist."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise SettingError(f"{option} {path}: is a directory (give a file name)")
+    if not p.parent.is_dir():
+        raise SettingError(f"{option} {path}: no directory {p.parent}")
 
 
-def parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    ap = argparse.ArgumentParser(
-        prog="sitl-mock",
-        description="A mock PX4-like (or ArduPilot-like) autopilot: MAVLink 2 over UDP in front of "
-        "a "
-        "rigid-body quadrotor simulation. By default it behaves like PX4 SITL's onboard link: it "
-        "binds 127.0.0.1:14580 and sends to 127.0.0.1:14540, so 'udpin:0.0.0.0:14540' (pymavlink) "
-        "or 'udp://:14540' (MAVSDK) connect with no options.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+@dataclass(frozen=True)
+class MockSettings(Checked):
+    """Every option of ``sitl-mock``, declared once (:mod:`sitl_mock.declare`): the command line,
+    the ``--config`` TOML keys and ``--help`` are made from these fields."""
+
+    autopilot: Literal["px4", "ardupilot"] = setting("px4", "flavour to play")
+    bind: str = setting("127.0.0.1:14580", "local address (port 0: any)", metavar="HOST:PORT")
+    target: str = setting(
+        "127.0.0.1:14540", "where to send before anyone talks to the mock", metavar="HOST:PORT"
     )
-    ap.add_argument(
-        "--autopilot", choices=[f.value for f in Flavour], default="px4", help="flavour to play"
-    )
-    ap.add_argument(
-        "--bind", type=_hostport, default=("127.0.0.1", 14580), help="local HOST:PORT (port 0: any)"
-    )
-    ap.add_argument(
-        "--target",
-        type=_hostport,
-        default=("127.0.0.1", 14540),
-        help="HOST:PORT to send to before anyone talks to the mock",
-    )
-    ap.add_argument("--no-target", action="store_true", help="send only to peers that talk first")
-    ap.add_argument(
-        "--serial",
+    no_target: bool = setting(False, "send only to peers that talk first")
+    serial: str | None = setting(
+        None,
+        "talk MAVLink over this tty instead of UDP, through a radio paced at baud/10 bytes per "
+        "simulated second each way; 'pty': make a pty pair and print the path to connect to "
+        "(vt-offboard fly --connect PATH,BAUD)",
         metavar="PATH",
-        help="talk MAVLink over this tty instead of UDP, through a radio paced at baud/10 "
-        "bytes per simulated second each way; 'pty': make a pty pair and print the path to "
-        "connect to (vt-offboard fly --connect PATH,BAUD)",
+        default_text="UDP",
     )
-    ap.add_argument("--baud", type=int, default=57600, help="the serial link's rate (bits/s, 8N1)")
-    ap.add_argument(
-        "--radio-fifo-bytes",
-        type=int,
-        default=1024,
-        help="the radio's buffer each way: a frame that does not fit is dropped (as a SiK radio)",
+    baud: int = setting(57600, "the serial link's rate (8N1)", "bit/s", ge=300, le=4_000_000)
+    radio_fifo_bytes: int = setting(
+        1024,
+        "the radio's buffer each way: a frame that does not fit is dropped (as a SiK radio)",
+        "B",
+        ge=1,
+        le=1 << 20,
     )
-    ap.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
-    ap.add_argument(
-        "--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second"
-    )
-    ap.add_argument("--physics-hz", type=float, default=400.0, help="RK4 rate (≥ 400 Hz)")
-    ap.add_argument(
-        "--lockstep",
-        action="store_true",
-        help="once a controller streams setpoints, advance time only when it has answered the "
+    sysid: int = setting(1, "MAVLink system id", ge=1, le=255)
+    speedup: float = setting(1.0, "simulated seconds per wall-clock second", gt=0, le=1000)
+    physics_hz: float = setting(400.0, "RK4 rate (a whole number of Hz)", "Hz", ge=400, le=20000)
+    lockstep: bool = setting(
+        False,
+        "once a controller streams setpoints, advance time only when it has answered the "
         "latest ATTITUDE_QUATERNION (a SET_ATTITUDE_TARGET stamped with its time_boot_ms): "
         "results independent of machine load, as fast as both sides can go",
     )
-    ap.add_argument(
-        "--ideal",
-        action="store_true",
-        help="every realism option off (no drag, the truth reported as the estimate, a stiff "
-        "inner loop, the exact hover thrust as MPC_THR_HOVER): for checking a law's exactness",
+    lockstep_timeout_s: float = setting(
+        1.0,
+        "wall time to wait for an answer before going on (counted as a miss)",
+        "s",
+        gt=0,
+        le=3600,
     )
-    ap.add_argument(
-        "--stats-json", type=Path, help="at exit, write the clock figures (real-time factor…) here"
+    ideal: bool = setting(
+        False,
+        "every realism option off (no drag, the truth reported as the estimate, a stiff inner "
+        "loop, the exact hover thrust as MPC_THR_HOVER): for checking a law's exactness",
     )
-    ap.add_argument(
-        "--exit-with-parent",
-        action="store_true",
-        help="stop when the process that started this one is gone (as ArduPilot's SITL does): "
-        "a mock in a session of its own outlives a parent killed with SIGKILL otherwise",
+    stats_json: str | None = setting(
+        None, "at exit, write the clock figures (real-time factor…) to this file", metavar="FILE"
     )
-    ap.add_argument(
-        "--lockstep-timeout-s",
-        type=float,
-        default=1.0,
-        help="wall seconds to wait for an answer before going on (counted as a miss)",
+    exit_with_parent: bool = setting(
+        False,
+        "stop when the process that started this one is gone (as ArduPilot's SITL does): a "
+        "mock in a session of its own outlives a parent killed with SIGKILL otherwise",
     )
-    ap.add_argument("--seed", type=int, default=0, help="seed of wind gusts and sensor noise")
-    ap.add_argument(
-        "--vehicle", type=Path, help="TOML vehicle parameter file (default: PX4 SIH quadrotor)"
-    )
-    ap.add_argument("--yaw-deg", type=float, default=0.0, help="initial heading (deg, from north)")
-    ap.add_argument(
-        "--wind",
-        type=_triple,
-        default=(0.0, 0.0, 0.0),
-        metavar="N,E,D",
-        help="mean wind (m/s, NED)",
-    )
-    ap.add_argument("--gusts", type=float, default=0.0, help="gust standard deviation (m/s)")
-    ap.add_argument(
-        "--drag",
-        type=float,
-        default=None,
-        help="linear drag (N per m/s) overriding the vehicle's; wind needs drag > 0",
-    )
-    ap.add_argument(
-        "--noise", action="store_true", help="add typical estimator noise to the telemetry"
-    )
-    ap.add_argument("--latency-ms", type=float, default=0.0, help="telemetry latency (ms)")
-    ap.add_argument("--truth-log", type=Path, help="write the ground truth to this CSV (50 Hz)")
-    ap.add_argument(
-        "--duration", type=float, default=0.0, help="stop after this many wall seconds (0: never)"
-    )
-    ap.add_argument("-v", "--verbose", action="store_true", help="log every STATUSTEXT")
-    ap.add_argument(
-        "--signing-key",
-        type=Path,
+    seed: int = setting(0, "seed of wind gusts and sensor noise", ge=0, le=2**32 - 1)
+    vehicle: str | None = setting(
+        None,
+        "TOML vehicle parameter file",
         metavar="FILE",
-        help="MAVLink 2 signing key (32 raw bytes or 64 hex characters): sign like ArduPilot, "
-        "refuse unsigned, badly signed and replayed messages",
+        default_text="PX4 SIH's quadrotor; with --ideal, the ideal one",
     )
-    ap.add_argument(
-        "--battery-pct",
-        type=float,
-        default=100.0,
+    yaw_deg: float = setting(0.0, "initial heading (from north)", "deg", ge=-360, le=360)
+    wind: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0),
+        "mean wind (NED); acts through the linear drag",
+        "m/s",
+        metavar="N,E,D",
+        ge=-100,
+        le=100,
+    )
+    gusts: float = setting(0.0, "gust standard deviation", "m/s", ge=0, le=50)
+    drag: float | None = setting(
+        None,
+        "linear drag overriding the vehicle's; wind needs drag > 0",
+        "N per m/s",
+        ge=0,
+        le=100,
+        default_text="the vehicle's",
+    )
+    noise: bool = setting(False, "add typical estimator noise to the telemetry")
+    latency_ms: float = setting(0.0, "telemetry latency", "ms", ge=0, le=5000)
+    truth_log: str | None = setting(
+        None, "write the ground truth to this CSV (50 Hz)", metavar="FILE"
+    )
+    duration: float = setting(
+        0.0, "stop after this many wall seconds (0: at Ctrl-C)", "s", ge=0, le=MAX_S
+    )
+    verbose: bool = setting(False, "log every STATUSTEXT", aliases=("-v",))
+    signing_key: str | None = setting(
+        None,
+        "MAVLink 2 signing key (32 raw bytes or 64 hex characters, not all zero): sign like "
+        "ArduPilot, refuse unsigned, badly signed and replayed messages",
+        metavar="FILE",
+    )
+    battery_pct: float = setting(
+        100.0,
+        "the battery's level at boot, in SYS_STATUS and BATTERY_STATUS",
+        "percent",  # not "%": argparse formats the help
         metavar="P",
-        help="the battery's level at boot (%%, 0..100), in SYS_STATUS and BATTERY_STATUS",
+        ge=0,
+        le=100,
     )
-    ap.add_argument(
-        "--battery-drain-s",
-        type=float,
-        default=None,
+    battery_drain_s: float | None = setting(
+        None,
+        "the battery falls linearly by 100 percent over this much simulated time, to 0",
+        "s",
         metavar="S",
-        help="the battery falls linearly by 100 %% over S simulated seconds, to 0 (default: "
-        "it does not drain)",
+        gt=0,
+        le=MAX_S,
+        default_text="it does not drain",
     )
-    ap.add_argument(
-        "--ekf-fail-at",
-        type=float,
-        default=None,
-        metavar="S",
-        help="from S simulated seconds on, the estimator reports its horizontal velocity and "
+    ekf_fail_at: float | None = setting(
+        None,
+        "from this simulated time on, the estimator reports its horizontal velocity and "
         "position invalid (ESTIMATOR_STATUS / EKF_STATUS_REPORT); the position messages keep "
-        "coming, as a real EKF's do (default: never)",
+        "coming, as a real EKF's do",
+        "s",
+        metavar="S",
+        ge=0,
+        le=MAX_S,
+        default_text="never",
     )
-    ap.add_argument(
-        "--gps-fix",
-        type=int,
-        default=3,
+    gps_fix: int = setting(
+        3,
+        "the fix type GPS_RAW_INT reports (GPS_FIX_TYPE; 3: 3D); below 3 the estimator has no "
+        "horizontal position either",
         metavar="N",
-        help="the fix type GPS_RAW_INT reports (GPS_FIX_TYPE 0..8; 3: 3D); below 3 the "
-        "estimator has no horizontal position either",
+        ge=0,
+        le=8,
     )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        # the relations and the files, each refused with the option's name (exit 2)
+        _hostport(self.bind, "--bind")
+        _hostport(self.target, "--target", low_port=1)
+        if not float(self.physics_hz).is_integer():
+            raise SettingError(f"--physics-hz must be a whole number, got {self.physics_hz:g}")
+        _output_file(self.stats_json, "--stats-json")
+        _output_file(self.truth_log, "--truth-log")
+
+    def mock_config(self) -> MockConfig:
+        """The :class:`~sitl_mock.endpoint.MockConfig` of these settings (reads the vehicle and
+        key files: SettingError, VehicleConfigError or ValueError, one line each)."""
+        if self.vehicle:
+            vehicle = VehicleParams.from_file(Path(self.vehicle))
+        else:
+            vehicle = VehicleParams.ideal() if self.ideal else VehicleParams()
+        if self.drag is not None:
+            vehicle = replace(vehicle, linear_drag_n_per_m_s=self.drag)
+        make = MockConfig.ideal if self.ideal else MockConfig
+        return make(
+            flavour=Flavour(self.autopilot),
+            bind=_hostport(self.bind, "--bind"),
+            target=None if self.no_target else _hostport(self.target, "--target", 1),
+            system_id=self.sysid,
+            speedup=self.speedup,
+            physics_hz=self.physics_hz,
+            lockstep=self.lockstep,
+            lockstep_timeout_s=self.lockstep_timeout_s,
+            seed=self.seed,
+            vehicle=vehicle,
+            initial_yaw_deg=self.yaw_deg,
+            wind=WindConfig(mean_ned=self.wind, gust_std_m_s=self.gusts),
+            noise=NoiseConfig(0.002, 0.005, 0.01, 0.02) if self.noise else NoiseConfig(),
+            latency_s=self.latency_ms / 1000.0,
+            truth_log=Path(self.truth_log) if self.truth_log else None,
+            signing_key=read_signing_key(Path(self.signing_key)) if self.signing_key else None,
+            serial=self.serial,
+            baud=self.baud,
+            radio_fifo_bytes=self.radio_fifo_bytes,
+            battery_pct=self.battery_pct,
+            battery_drain_s=self.battery_drain_s,
+            ekf_fail_at_s=self.ekf_fail_at,
+            gps_fix_type=self.gps_fix,
+        )
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line: every option made from :class:`MockSettings`; ``--config`` and
+    ``--version`` are added here."""
+    ap = argparse.ArgumentParser(
+        prog="sitl-mock",
+        description="A mock PX4-like (or ArduPilot-like) autopilot: MAVLink 2 over UDP in front of "
+        "a rigid-body quadrotor simulation. By default it behaves like PX4 SITL's onboard link: "
+        "it binds 127.0.0.1:14580 and sends to 127.0.0.1:14540, so 'udpin:0.0.0.0:14540' "
+        "(pymavlink) or 'udp://:14540' (MAVSDK) connect with no options. Bad options: one line, "
+        "exit 2.",
+    )
+    add_group_options(ap, MockSettings)
+    ap.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="settings file: the long options as keys (speedup = 4, wind = [1, 0, 0]); the "
+        "command line overrides it",
+    )
+    ap.add_argument("--version", action="version", version=f"sitl-mock {__version__}")
     return ap
 
 
 def read_signing_key(path: Path) -> bytes:
-    """The 32-byte key in ``path`` (raw, or 64 hex characters); ValueError otherwise (the
-    message never shows the key)."""
-    data = path.read_bytes()
-    if len(data) == 32:
-        return data
-    text = data.strip()
+    """The 32-byte key in ``path`` (raw, or 64 hex characters, not all zero, as ``fly`` wants
+    it); SettingError (a ValueError) otherwise; the message never shows the key."""
     try:
-        key = bytes.fromhex(text.decode("ascii")) if len(text) == 64 else b""
-    except (UnicodeDecodeError, ValueError):
-        key = b""
-    if len(key) != 32:
-        raise ValueError(
-            f"--signing-key {path}: {len(data)} bytes; a MAVLink 2 signing key is 32 raw bytes "
-            "or 64 hex characters"
-        )
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SettingError(
+            f"--signing-key {path}: cannot read it ({exc.strerror or exc})"
+        ) from None
+    if len(data) == 32:
+        key = data
+    else:
+        text = data.strip()
+        try:
+            key = bytes.fromhex(text.decode("ascii")) if len(text) == 64 else b""
+        except (UnicodeDecodeError, ValueError):
+            key = b""
+        if len(key) != 32:
+            raise SettingError(
+                f"--signing-key {path}: {len(data)} bytes; a MAVLink 2 signing key is 32 raw "
+                "bytes or 64 hex characters"
+            )
+    if key == bytes(32):  # SETUP_SIGNING with it disables signing: fly refuses it too
+        raise SettingError(f"--signing-key {path}: an all-zero key (it means no signing)")
     return key
 
 
+def _read_toml(path: str) -> dict[str, Any]:
+    import tomllib  # noqa: PLC0415
+
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SettingError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SettingError(f"--config {path}: not TOML ({exc})") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``sitl-mock``."""
+    """Entry point of ``sitl-mock``: exit 2 with one line for a bad option, before anything
+    starts."""
     args = parser().parse_args(argv)
-    if not (math.isfinite(args.duration) and args.duration >= 0):
-        print(
-            f"sitl-mock: --duration must be a finite number of seconds ≥ 0 (0: until Ctrl-C), "
-            f"got {args.duration:g}",
-            file=sys.stderr,
+    try:
+        toml = _read_toml(args.config) if args.config else None
+        opts: MockSettings = group_from_sources(
+            MockSettings, vars(args), toml, args.config or "settings"
         )
+        cfg = opts.mock_config()
+    except (OSError, VehicleConfigError, ValueError) as exc:  # SettingError is a ValueError
+        print(f"sitl-mock: {exc}", file=sys.stderr)
         return 2
     logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s"
+        level=logging.INFO if opts.verbose else logging.WARNING, format="%(message)s"
     )
-    try:
-        if args.vehicle:
-            vehicle = VehicleParams.from_file(args.vehicle)
-        else:
-            vehicle = VehicleParams.ideal() if args.ideal else VehicleParams()
-        if args.drag is not None:
-            vehicle = replace(vehicle, linear_drag_n_per_m_s=args.drag)
-        make = MockConfig.ideal if args.ideal else MockConfig
-        cfg = make(
-            flavour=Flavour(args.autopilot),
-            bind=args.bind,
-            target=None if args.no_target else args.target,
-            system_id=args.sysid,
-            speedup=args.speedup,
-            physics_hz=args.physics_hz,
-            lockstep=args.lockstep,
-            lockstep_timeout_s=args.lockstep_timeout_s,
-            seed=args.seed,
-            vehicle=vehicle,
-            initial_yaw_deg=args.yaw_deg,
-            wind=WindConfig(mean_ned=args.wind, gust_std_m_s=args.gusts),
-            noise=NoiseConfig(0.002, 0.005, 0.01, 0.02) if args.noise else NoiseConfig(),
-            latency_s=args.latency_ms / 1000.0,
-            truth_log=args.truth_log,
-            signing_key=read_signing_key(args.signing_key) if args.signing_key else None,
-            serial=args.serial,
-            baud=args.baud,
-            radio_fifo_bytes=args.radio_fifo_bytes,
-            battery_pct=args.battery_pct,
-            battery_drain_s=args.battery_drain_s,
-            ekf_fail_at_s=args.ekf_fail_at,
-            gps_fix_type=args.gps_fix,
-        )
-    except OSError as exc:
-        print(f"sitl-mock: {exc}", file=sys.stderr)
-        return 2
-    except (VehicleConfigError, ValueError) as exc:
-        print(f"sitl-mock: {exc}", file=sys.stderr)
-        return 2
     try:
         mock = SitlMock(cfg)
         mock.start()
     except OSError as exc:
-        where = args.serial if args.serial else f"{args.bind[0]}:{args.bind[1]}"
+        where = opts.serial if opts.serial else opts.bind
         print(f"sitl-mock: cannot open {where}: {exc}", file=sys.stderr)
         return 1
     host, port = mock.address
     link = (
-        f"serial {host} at {port} baud (radio FIFO {args.radio_fifo_bytes} B)"
-        if args.serial
+        f"serial {host} at {port} baud (radio FIFO {opts.radio_fifo_bytes} B)"
+        if opts.serial
         else f"udp {host}:{port} -> {cfg.target}"
     )
     print(
-        f"sitl-mock ({args.autopilot}) on {link}, "
-        f"speedup {args.speedup:g}x{', lockstep' if args.lockstep else ''}; Ctrl-C stops",
+        f"sitl-mock ({opts.autopilot}) on {link}, "
+        f"speedup {opts.speedup:g}x{', lockstep' if opts.lockstep else ''}; Ctrl-C stops",
         flush=True,
     )
-    t_end = time.monotonic() + args.duration if args.duration > 0 else None
+    t_end = time.monotonic() + opts.duration if opts.duration > 0 else None
     next_report = time.monotonic() + 10.0
     parent = os.getppid()
     try:
         while t_end is None or time.monotonic() < t_end:
             time.sleep(0.2)
-            if args.exit_with_parent and os.getppid() != parent:
+            if opts.exit_with_parent and os.getppid() != parent:
                 print("sitl-mock: the parent process is gone: stopping", flush=True)
                 break
-            if args.verbose and time.monotonic() >= next_report:
+            if opts.verbose and time.monotonic() >= next_report:
                 next_report += 10.0
                 print(_clock_line(mock.stats()), flush=True)
     except KeyboardInterrupt:
@@ -293,16 +355,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         stats = endpoint.stats()
         c = endpoint.link.counters.copy()
         print(_clock_line(stats), flush=True)
-        if args.serial:
+        if opts.serial:
             print(_radio_line(stats), flush=True)
-        if args.signing_key or c["setup_signing"]:
+        if opts.signing_key or c["setup_signing"]:
             print(
                 f"sitl-mock: signing refused {c['rx_unsigned']} unsigned, "
                 f"{c['rx_bad_signature']} badly signed, {c['rx_replayed']} replayed messages",
                 flush=True,
             )
-        if args.stats_json:
-            args.stats_json.write_text(json.dumps(stats, indent=1), encoding="utf-8")
+        if opts.stats_json:
+            try:
+                Path(opts.stats_json).write_text(json.dumps(stats, indent=1), encoding="utf-8")
+            except OSError as exc:  # checked at the start; the disk can change since
+                print(f"sitl-mock: cannot write --stats-json: {exc}", file=sys.stderr)
     return 0
 
 

@@ -55,11 +55,16 @@ class Meta:
 
     def interval(self) -> str:
         """The interval as a user reads it: ``(0, 100]``, ``[1, ∞)``."""
-        lo = "−∞" if self.low is None else f"{self.low:g}"
-        hi = "∞" if self.high is None else f"{self.high:g}"
+        lo = "−∞" if self.low is None else _bound(self.low)
+        hi = "∞" if self.high is None else _bound(self.high)
         return f"{'(' if self.low_open or self.low is None else '['}{lo}, {hi}" + (
             ")" if self.high_open or self.high is None else "]"
         )
+
+
+def _bound(x: float) -> str:
+    """A bound as a user writes it: ``4294967295``, not ``4.29497e+09``."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e10 else f"{x:g}"
 
 
 def setting(
@@ -282,6 +287,8 @@ def help_text(s: Setting, text: str, default: Any, default_text: str | None = No
     """An option's help: ``text``, then its unit and the default a user would write (a None
     default: ``default_text``, else the setting's own, else nothing)."""
     notes = [s.meta.unit] if s.meta.unit else []
+    if s.meta.low is not None or s.meta.high is not None:
+        notes.append(f"in {s.meta.interval()}")  # the bounds check_value holds it to
     said = default_text or s.meta.default_text
     if s.kind == "flag":
         if default:

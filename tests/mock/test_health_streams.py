@@ -95,10 +95,10 @@ def test_ekf_failure_and_gps_fix_hand_worked() -> None:
 @pytest.mark.parametrize(
     ("argv", "why"),
     [
-        (["--battery-pct", "101"], "battery level must be in [0, 100] %, got 101.0"),
-        (["--battery-drain-s", "0"], "battery drain time must be > 0 s, got 0.0"),
-        (["--ekf-fail-at", "-1"], "EKF failure time must be ≥ 0 s, got -1.0"),
-        (["--gps-fix", "9"], "GPS fix type must be 0..8 (GPS_FIX_TYPE), got 9"),
+        (["--battery-pct", "101"], "--battery-pct must be in [0, 100] percent, got 101"),
+        (["--battery-drain-s", "0"], "--battery-drain-s must be in (0, 10000000] s, got 0"),
+        (["--ekf-fail-at", "-1"], "--ekf-fail-at must be in [0, 10000000] s, got -1"),
+        (["--gps-fix", "9"], "--gps-fix must be in [0, 8], got 9"),
     ],
 )
 def test_bad_health_options_are_one_line(

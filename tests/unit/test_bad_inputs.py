@@ -208,7 +208,7 @@ HANGS = [
         "sitl-mock-duration-minus-1",
         ["sitl_mock.cli", "--bind", "127.0.0.1:0", "--no-target", "--duration", "-1"],
         2,
-        "--duration must be a finite number of seconds ≥ 0 (0: until Ctrl-C), got -1",
+        "sitl-mock: --duration must be in [0, 10000000] s, got -1",
     ),
     (
         "sitl-mock-bind-port-99999",
