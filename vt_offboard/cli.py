@@ -39,6 +39,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from vt_offboard import __version__
 from vt_offboard.config import (
     MAX_SIMULATE_S,
     Command,
@@ -47,6 +48,7 @@ from vt_offboard.config import (
     ReplayCommand,
     ShadowCommand,
     SimulateCommand,
+    TrajectorySettings,
     add_options,
     controller_from_kwargs,
     from_namespace,
@@ -104,7 +106,16 @@ def _parser() -> argparse.ArgumentParser:
         prog="vt-offboard",
         description="Vector-thrust nonlinear position control (the paper's law) over MAVLink.",
     )
-    ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    ap.add_argument("--version", action="version", version=f"vt-offboard {__version__}")
+    talk = ap.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    talk.add_argument(
+        "-q",
+        "--quiet",
+        dest="log_quiet",
+        action="store_true",
+        help="warnings and errors only; fly, demo and shadow also without the live status line",
+    )
     sub = ap.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser(
@@ -114,6 +125,7 @@ def _parser() -> argparse.ArgumentParser:
         "run.csv (paper variables, z-up) and the paper's Fig. 2 panels as PNG.",
     )
     add_options(sim, SimulateCommand)
+    _add_talk_options(sim)
 
     fly = sub.add_parser(
         "fly",
@@ -129,15 +141,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_options(fly, FlyCommand)
     _add_config_option(fly)
+    _add_talk_options(fly, quiet=False)  # fly's -q is --quiet, a setting: the status line
 
     demo = sub.add_parser(
         "demo",
         help="start the built-in mock autopilot, fly the paper trajectory against it, plot it",
-        description="Start sitl_mock in-process (PX4 flavour by default), fly the route over real "
-        "UDP sockets exactly as 'fly' would against PX4 SITL, then plot the flight.",
+        description="Start sitl_mock in its own process (PX4 flavour by default), fly the route "
+        "over real UDP sockets exactly as 'fly' would against PX4 SITL, then plot the flight.",
     )
     add_options(demo, DemoCommand)
     _add_config_option(demo)
+    _add_talk_options(demo, quiet=False)
 
     rep = sub.add_parser(
         "replay",
@@ -146,6 +160,7 @@ def _parser() -> argparse.ArgumentParser:
         "sample and report metrics (JSON and a table), plots and an HTML report.",
     )
     add_options(rep, ReplayCommand)
+    _add_talk_options(rep)
     # --- shadow (issue 21): vt_offboard/shadow.py ---
     sh = sub.add_parser(
         "shadow",
@@ -161,11 +176,51 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_options(sh, ShadowCommand)
     _add_config_option(sh)
+    _add_talk_options(sh, quiet=False)
     # --- campaign (issue 12): its options live in vt_offboard/campaign/cli.py ---
     from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415 (a separate block)
 
     campaign_cli.add_parser(sub)
     return ap
+
+
+def _add_talk_options(ap: argparse.ArgumentParser, quiet: bool = True) -> None:
+    """``-v`` (and ``-q``, where the command has no ``--quiet`` of its own) after the command
+    too: ``vt-offboard simulate -q`` means what ``vt-offboard -q simulate`` does. SUPPRESS: the
+    top-level value stands unless given here."""
+    ap.add_argument(
+        "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="debug logging"
+    )
+    if quiet:
+        ap.add_argument(
+            "-q",
+            "--quiet",
+            dest="log_quiet",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="warnings and errors only",
+        )
+
+
+def _output_dir(path: str, option: str = "--out") -> Path:
+    """The output directory, made now: one line and exit 2 when it cannot be (a file of that
+    name, a file on its path, no permission), not ``[Errno 17]`` and exit 1 after the work."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{option} {path}: a file of that name exists; give a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{option} {path}: cannot make the directory ({exc.strerror})") from exc
+    return out
+
+
+def _warn_ignored(trajectory: TrajectorySettings, default: str | None) -> None:
+    """A trajectory option the route does not read is said, not silently dropped."""
+    name = (trajectory.trajectory or (default,))[0] if trajectory.trajectory or default else None
+    for option in trajectory.ignored(default):
+        route = f"trajectory '{name}'" if name else "the autopilot's setpoints (no --trajectory)"
+        log.warning("%s does not apply to %s: ignored", option, route)
 
 
 def _add_config_option(ap: argparse.ArgumentParser) -> None:
@@ -270,6 +325,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     tsettings = cmd.trajectory.trajectory_kwargs()
     traj = cmd.trajectory.build()
     _check_simulation(run_s.duration, ctrl, traj)
+    _warn_ignored(cmd.trajectory, run_s.scenario)
     tilt, az = (math.radians(x) for x in run_s.initial_tilt)
     n0 = (math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt))
     init = InitialState(
@@ -278,8 +334,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         n=n0,
         omega=run_s.initial_omega,
     )
-    out = Path(run_s.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_dir(run_s.out)
     t0 = time.perf_counter()
     run = simulate(
         ctrl, traj, run_s.duration, dt_s=run_s.dt, output_dt_s=run_s.output_dt, initial=init
@@ -386,6 +441,7 @@ def _run_bridge(
     tsettings = cmd.trajectory.trajectory_kwargs()
     ctrl = controller_from_kwargs(law)
     traj = cmd.trajectory.build()
+    _warn_ignored(cmd.trajectory, "paper")
     live = _start_live(cmd.live.live)
     bridge = Bridge(
         cfg, ctrl, traj, meta={"controller": law, "trajectory": tsettings}, stop=stop, live=live
@@ -590,6 +646,7 @@ def _cmd_shadow(args: argparse.Namespace, stop: StopRequest) -> int:
     law = cmd.law.controller_kwargs()
     given = cmd.trajectory.trajectory is not None
     traj = cmd.trajectory.build() if given else None
+    _warn_ignored(cmd.trajectory, None)
     meta = {"controller": law, "trajectory": cmd.trajectory.trajectory_kwargs() if given else None}
     shadow = Shadow(cmd.shadow_config(), controller_from_kwargs(law), traj, meta, stop=stop)
     try:
@@ -603,6 +660,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from vt_offboard.replay.report import run_replay  # noqa: PLC0415
 
     cmd = _settings(args, ReplayCommand)
+    _output_dir(cmd.replay.out)
+    _warn_ignored(cmd.trajectory, None)
     code = run_replay(cmd)
     if cmd.live.live is not None:  # issue 21: then the log, played to Foxglove
         from vt_offboard.viewer.live import play_file  # noqa: PLC0415
@@ -619,9 +678,15 @@ def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> 
         own = StopRequest()
         with handling_stop_signals(own):
             return main(argv, own)
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    quiet = getattr(args, "log_quiet", False) or getattr(args, "quiet", False)
+    if args.verbose and quiet:
+        ap.error("-v and -q say opposite things: give one")  # exit 2, argparse's one line
+    if args.log_quiet and args.command in ("fly", "demo", "shadow"):
+        args.quiet = True  # quiet is quiet: the status line too
     logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
+        level=logging.DEBUG if args.verbose else logging.WARNING if quiet else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
     try:
@@ -638,6 +703,7 @@ def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> 
         if args.command == "campaign":  # issue 12
             from vt_offboard.campaign import cli as campaign_cli  # noqa: PLC0415
 
+            _output_dir(args.out)
             return campaign_cli.run(args)
     except KeyboardInterrupt:  # only from code that is not ours to stop (simulate, replay)
         print("vt-offboard: interrupted", file=sys.stderr)

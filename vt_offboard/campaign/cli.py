@@ -24,25 +24,25 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "Parquet file per chunk to --out (resumable: finished chunks are kept) and "
         "report.html. Dask runs the chunks: a local cluster (one process per core) by "
         "default, or --scheduler tcp://HOST:PORT.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     ap.add_argument("spec", nargs="?", metavar="SPEC.toml", help="campaign spec (TOML)")
     ap.add_argument(
         "--preset", choices=("robustness",), help="a built-in campaign instead of SPEC.toml"
     )
     ap.add_argument("--out", required=True, help="output directory (Parquet chunks, report)")
-    ap.add_argument("--runs", type=int, default=None, help="total runs (overrides the spec)")
+    ap.add_argument("--runs", type=int, default=None, help="total runs (default: the spec's)")
     ap.add_argument(
         "--scheduler",
         default=None,
         metavar="tcp://HOST:PORT",
-        help="Dask scheduler of an existing cluster ('inline': this process, no Dask)",
+        help="Dask scheduler of an existing cluster ('inline': this process, no Dask; default: "
+        "a local cluster)",
     )
     ap.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="local cluster: worker processes (None: one per core)",
+        help="local cluster: worker processes (default: one per core)",
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ap.add_argument("--no-report", action="store_true", help="write the Parquet chunks only")
