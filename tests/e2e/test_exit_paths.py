@@ -190,7 +190,13 @@ def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
         # the flight was flown to its end and handed over as --on-exit says
         assert r.returncode == 0, out[-3000:]
         assert "flight completed" in out, out[-3000:]
-        assert mock.autopilot.mode.name == "AUTO.LAND", out[-3000:]
+    # handed over as --on-exit says: the mock's own record (its truth log's custom_mode, a row
+    # every 20 ms) goes from OFFBOARD to AUTO.LAND (PX4 main 4, sub 6), nothing between (read
+    # after the flight: fly plots after the hand-over, and the mock lands meanwhile)
+    modes = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(15,))
+    changes = [int(m) for i, m in enumerate(modes) if i == 0 or m != modes[i - 1]]
+    offboard = changes.index(6 << 16)
+    assert changes[offboard + 1] == (4 << 16) | (6 << 24), [hex(c) for c in changes]
     assert "Traceback" not in out
     # the loss is said, with the storage's reason
     assert "warning: tlog:" in out, out[-3000:]

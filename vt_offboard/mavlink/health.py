@@ -10,9 +10,9 @@ and component), it keeps the last of:
   unknown). PX4 fills them from its health report (a component is healthy when it has no error
   or warning, "enabled" when present or required but missing) and its lowest battery
   (``SYS_STATUS.hpp``); ArduPilot from its sensor checks and first battery.
-* BATTERY_STATUS: ``battery_remaining`` per battery ``id``; the lowest known one counts
-  (PX4's SYS_STATUS does the same, a safety choice). Where every BATTERY_STATUS says −1 the
-  level is SYS_STATUS's. It is never guessed from the voltage: the cell count and the curve are
+* BATTERY_STATUS: ``battery_remaining`` per battery ``id``; the lowest level any of these or
+  SYS_STATUS says counts (PX4's SYS_STATUS takes its lowest battery too, a safety choice; and
+  the two streams' reports interleave, so the lowest is also the freshest of a draining one). It is never guessed from the voltage: the cell count and the curve are
   the autopilot's parameters, and a gate on an invented number would be worse than none.
 * ESTIMATOR_STATUS (PX4, msg 230, ``flags`` = EKF2's ``solution_status_flags``) or
   EKF_STATUS_REPORT (ArduPilot, msg 193 of the ardupilotmega dialect, decoded by
@@ -229,10 +229,13 @@ class Health:
     # -- what is known -----------------------------------------------------------------------
     @property
     def battery_pct(self) -> int | None:
-        """The battery level (%): the lowest BATTERY_STATUS that knows it, else SYS_STATUS's;
-        None when nothing says."""
+        """The battery level (%): the lowest that any BATTERY_STATUS or SYS_STATUS says (both
+        are the autopilot's estimate of the same batteries, SYS_STATUS's its lowest; the lower,
+        the safer, and whichever came last is the freshest); None when nothing says."""
         known = [p for p in self.battery_pct_by_id.values() if p is not None]
-        return min(known) if known else self.sys_battery_pct
+        if self.sys_battery_pct is not None:
+            known.append(self.sys_battery_pct)
+        return min(known) if known else None
 
     def _gps_line(self) -> str:
         fix, sats = self.gps if self.gps else (0, None)
