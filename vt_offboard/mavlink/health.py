@@ -12,8 +12,9 @@ and component), it keeps the last of:
   (``SYS_STATUS.hpp``); ArduPilot from its sensor checks and first battery.
 * BATTERY_STATUS: ``battery_remaining`` per battery ``id``; the lowest level any of these or
   SYS_STATUS says counts (PX4's SYS_STATUS takes its lowest battery too, a safety choice; and
-  the two streams' reports interleave, so the lowest is also the freshest of a draining one). It is never guessed from the voltage: the cell count and the curve are
-  the autopilot's parameters, and a gate on an invented number would be worse than none.
+  the two streams' reports interleave, so the lowest is also the freshest of a draining one).
+  It is never guessed from the voltage: the cell count and the curve are the autopilot's
+  parameters, and a gate on an invented number would be worse than none.
 * ESTIMATOR_STATUS (PX4, msg 230, ``flags`` = EKF2's ``solution_status_flags``) or
   EKF_STATUS_REPORT (ArduPilot, msg 193 of the ardupilotmega dialect, decoded by
   :mod:`vt_offboard.mavlink.dialect`). Bits 1..512 mean the same in both; above they differ
