@@ -200,6 +200,7 @@ def test_ctrl_c_lands_then_exits_0(tmp_path: Path) -> None:
                 "30",
                 "--log",
                 str(tmp_path),
+                "--no-plots",  # the mode is read once fly exits: no plots meanwhile
             ]
         )
         assert rc == 0

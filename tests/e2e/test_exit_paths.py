@@ -56,6 +56,9 @@ def _fly_argv(mock: SitlMock, log_dir: Path, duration_s: float) -> list[str]:
         "--log",
         str(log_dir),
         "--lockstep",
+        # these tests read the mock's mode when fly has exited: no plots after the hand-over
+        # (seconds on a loaded machine, while the mock lands, disarms and goes to AUTO.LOITER)
+        "--no-plots",
     ]
 
 

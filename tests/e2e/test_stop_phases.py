@@ -65,7 +65,8 @@ def _fly(mock: SitlMock, log_dir: Path) -> int:
     return main(
         [
             *("fly", "--connect", f"udpout:{host}:{port}", "--arm", *clock),
-            *("--duration", "6", "--log", str(log_dir)),
+            # the mock's mode is read once fly exits: no plots meanwhile (the mock would land)
+            *("--duration", "6", "--log", str(log_dir), "--no-plots"),
         ]
     )
 

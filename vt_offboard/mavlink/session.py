@@ -367,6 +367,11 @@ class Session:
         take-over ends the wait for good). Every pass of the wait is a pass of :meth:`spin`, so
         whatever the caller streams (setpoints) keeps flowing while it waits."""
         assert self.info is not None
+        if self.lockstep:
+            # a lockstep simulator is local (nothing is lost) and what it does must depend on
+            # the messages alone: a resend on the wall clock of a busy machine would be one more
+            # command to it (a stream re-phased), so one send and the whole deadline
+            retry_s = deadline_s
         p = list(params) + [math.nan] * (7 - len(params))
         sent_at = time.monotonic()
         give_up = sent_at + deadline_s
@@ -429,6 +434,8 @@ class Session:
     def read_param(self, name: str, timeout_s: float = 0.3, tries: int = 7) -> float | None:
         """PARAM_REQUEST_READ, asked again every ``timeout_s``; None when it does not come."""
         assert self.info is not None
+        if self.lockstep:  # one request, the whole wait (see command)
+            timeout_s, tries = timeout_s * tries, 1
         self.params.pop(name, None)
         for _ in range(tries):
             self.link.send(
@@ -451,6 +458,8 @@ class Session:
         assert self.info is not None
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
         raw = encode_param(value, ptype, self.info.params_bytewise)
+        if self.lockstep:  # one request, the whole wait (see command)
+            timeout_s, tries = timeout_s * tries, 1
         self.params.pop(name, None)
         for _ in range(tries):
             self.link.send(
