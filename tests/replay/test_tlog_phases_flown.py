@@ -99,7 +99,9 @@ def test_replayed_phases_are_where_the_autopilot_had_them(
     # one tolerance is needed here); the phase is as long as the flown one (the route,
     # 2 s of transfer and 4 s of route)
     c = read_flight_log(Path(report.log_path)).columns
-    rows = c["t_s"][c["custom_mode"] == OFFBOARD]
+    # (the law's and the fallback's rows: a hand-over row, action 3, may be stamped by the clock
+    # model's extrapolation when no sample came, a fraction of a millisecond past the last one)
+    rows = c["t_s"][(c["custom_mode"] == OFFBOARD) & (c["action"] <= 1)]
     assert len(rows) > 100
     t_off, t_land = modes[i_off][0], modes[i_off + 1][0]
     assert t_off <= rows.min() and rows.max() <= t_land
