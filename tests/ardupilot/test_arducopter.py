@@ -130,7 +130,8 @@ def test_hover_is_flown_in_guided_on_our_setpoints_and_tracks_the_estimate(
     """``fly --fix-guid-options --trajectory hover --duration 10`` completes (exit 0). In
     ArduCopter's log: the flight is GUIDED then LAND, the LAND asked for by us (MAVC from 245);
     every GUIA (a SET_ATTITUDE_TARGET GUIDED took, sub-mode 6: attitude/rates + thrust) lies in
-    GUIDED, at least 90 % of the loop's setpoints over the flight arrived, none further apart
+    GUIDED, at least 90 % of the setpoints our tlog says the loop sent from arming to the LAND
+    arrived, none further apart
     than GUID_TIMEOUT (after which ArduCopter drops them), and their thrusts are ones our tlog
     says we sent. Against EKF3's estimate the route's RMS is < 20 cm and its last 5 s < 5 cm;
     the estimate is within 3 cm RMS of the truth."""
@@ -151,16 +152,25 @@ def test_hover_is_flown_in_guided_on_our_setpoints_and_tracks_the_estimate(
         f"{np.sum(in_mode != GUIDED)} of {t.size} GUIA outside GUIDED"
     )
     assert set(guia["Type"]) == {6}, f"GUIDED sub-modes {set(guia['Type'])}, not 6 (angle)"
-    flight_s = f.takeoff_s() + HOVER_S
     t_arm = armed_at(df, f)
     on = t[(t >= t_arm) & (t <= t_land)]
     gap = float(np.max(np.diff([t_arm, *on, t_land])))
     timeout = df.param("GUID_TIMEOUT", t_arm)
+    # What the loop sent over the same stretch of ArduPilot's time, from our tlog: how many of
+    # them arrived is the link's and GUIDED's doing; how many the loop sent (a rate) is the
+    # machine's (at -s 4 the loop runs at 200 Hz of wall time; CI run of stop 25 on a loaded
+    # 2-core machine: 44.6 Hz of ArduPilot's 50), which no verdict here depends on.
+    clock = ApClock(f.tlog, 1)
+    sent_ap = np.array(
+        [clock.px4_at(x.wall_s) for x in sent_by(f.tlog, OURS, ("SET_ATTITUDE_TARGET",))]
+    )
+    sent = int(np.sum((sent_ap >= t_arm) & (sent_ap <= t_land)))
     print(
         f"hover: {on.size} GUIA from arming to LAND ({on.size / (t_land - t_arm):.1f} Hz of "
-        f"ArduPilot time), largest gap {gap * 1e3:.0f} ms (GUID_TIMEOUT {timeout} s)"
+        f"ArduPilot time, {RATE_HZ:g} asked), {sent} sent meanwhile by our tlog; largest gap "
+        f"{gap * 1e3:.0f} ms (GUID_TIMEOUT {timeout} s)"
     )
-    assert on.size >= 0.9 * flight_s * RATE_HZ, f"only {on.size} setpoints reached GUIDED"
+    assert sent > 0 and on.size >= 0.9 * sent, f"only {on.size} of {sent} setpoints reached GUIDED"
     assert timeout is not None and gap < timeout, f"a {gap:.2f} s gap in GUIA"
     ours = _our_setpoint_thrusts(f)
     matched = np.array([x in ours for x in guia["Thrust"]])
