@@ -410,3 +410,72 @@ def test_tlog_position_from_the_denser_of_odometry_and_local_position(tmp_path: 
     assert same.position is not None
     np.testing.assert_allclose(same.position.cols["position_ned"][0], [5.0, 6.0, -7.0])
     np.testing.assert_allclose(same.position.cols["velocity_ned"][0], [0.0, 0.0, 0.5])
+
+
+def test_ardupilot_bin_replay_against_dfreader_read_here() -> None:
+    """The ArduPilot dataflash sample read here record by record with pymavlink's DFReader: ATT
+    (Roll, Pitch, Yaw in degrees) → the thrust axis by the textbook ZYX matrix, n = −(its third
+    column) in NED, → ENU; NKF1's PN, PE, PD → ENU (PE, PN, −PD). The replay's sample counts,
+    rate (1 / the median interval), time span and, at its 10 Hz instants, the position and the
+    thrust axis interpolated from those records, must equal what was read here."""
+    from pymavlink.DFReader import DFReader_binary
+
+    path = _shared("pymavlink__test.BIN")
+    mlog = DFReader_binary(str(path))
+    att, kf = [], []
+    while (m := mlog.recv_match(type=["ATT", "NKF1"])) is not None:
+        if m.get_type() == "ATT":
+            att.append((m.TimeUS * 1e-6, *np.radians([m.Roll, m.Pitch, m.Yaw])))
+        elif getattr(m, "C", 0) == 0:
+            kf.append((m.TimeUS * 1e-6, m.PN, m.PE, m.PD))
+    del m  # a message holds a view of DFReader's mmap: close() needs it gone
+    mlog.close()
+    A, K = np.array(att), np.array(kf)
+    phi, th, psi = A[:, 1], A[:, 2], A[:, 3]
+    z_ned = np.column_stack(
+        [
+            np.cos(psi) * np.sin(th) * np.cos(phi) + np.sin(psi) * np.sin(phi),
+            np.sin(psi) * np.sin(th) * np.cos(phi) - np.cos(psi) * np.sin(phi),
+            np.cos(th) * np.cos(phi),
+        ]
+    )
+    n_raw = np.column_stack([-z_ned[:, 1], -z_ned[:, 0], z_ned[:, 2]])
+
+    _, rep, met = analyse(path, paper_controller(), rate_hz=10.0)
+    tel = met["telemetry"]
+    assert tel["attitude"]["samples"] == len(A) and tel["position"]["samples"] == len(K)
+    assert tel["attitude"]["rate_hz"] == pytest.approx(1 / np.median(np.diff(A[:, 0])), rel=1e-9)
+    assert tel["attitude"]["max_gap_s"] == pytest.approx(np.diff(A[:, 0]).max(), rel=1e-9)
+    t = max(A[0, 0], K[0, 0]) + rep.t_s
+    # the replay's grid stops inside the shorter of the two streams
+    assert t[-1] <= min(A[-1, 0], K[-1, 0]) and t[-1] > min(A[-1, 0], K[-1, 0]) - 0.1
+    want = np.column_stack([np.interp(t, K[:, 0], K[:, k]) for k in (2, 1, 3)]) * [1, 1, -1]
+    # DFReader gives float32 fields; the interpolation of the same float32 values agrees to
+    # float64 rounding of a metres-sized figure
+    np.testing.assert_allclose(rep.position_enu, want, atol=1e-6)
+    n = np.column_stack([np.interp(t, A[:, 0], n_raw[:, i]) for i in range(3)])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    # nlerp of quaternions against a lerp of n: equal to second order in the attitude change
+    # between samples 40 ms apart (this log's attitude barely moves between them)
+    np.testing.assert_allclose(rep.n, n, atol=1e-4)
+    assert np.min(np.max(np.abs(rep.n[:, :2]), axis=0)) > 0.05  # tilted (~6°): signs seen
+
+
+def test_px4_small_ulog_replay_counts_and_span_against_pyulog() -> None:
+    """``pyulog__sample_log_small.ulg`` read here with pyulog: the replay's attitude and position
+    sample counts, rates (1 / the median interval) and largest gaps are those of
+    ``vehicle_attitude`` and ``vehicle_local_position``, and its grid spans their overlap."""
+    from pyulog import ULog
+
+    path = _shared("pyulog__sample_log_small.ulg")
+    u = ULog(str(path), ["vehicle_attitude", "vehicle_local_position"])
+    ta = u.get_dataset("vehicle_attitude").data["timestamp"] * 1e-6
+    tp = u.get_dataset("vehicle_local_position").data["timestamp"] * 1e-6
+    _, rep, met = analyse(path, paper_controller(), rate_hz=50.0)
+    tel = met["telemetry"]
+    for name, ts in (("attitude", ta), ("position", tp)):
+        assert tel[name]["samples"] == ts.size, name
+        assert tel[name]["rate_hz"] == pytest.approx(1 / np.median(np.diff(ts)), rel=1e-9), name
+        assert tel[name]["max_gap_s"] == pytest.approx(np.diff(ts).max(), rel=1e-9), name
+    span = min(ta[-1], tp[-1]) - max(ta[0], tp[0])
+    assert rep.t_s[0] == 0.0 and span - 0.02 < rep.t_s[-1] <= span
