@@ -1,4 +1,13 @@
-"""Shared test setup: Hypothesis profiles, and a working directory of its own for every test.
+"""Shared test setup: Hypothesis profiles, the workers' groups, and a working directory of its own
+for every test.
+
+Two workers (pyproject's ``-n 2 --dist loadgroup``): every test that runs a real autopilot (PX4
+SIH, ArduCopter SITL: free-running, on their own clocks) or loads every core on purpose (the
+``load`` tests' hogs) is in one group, ``realtime``, which one worker runs test after test, so
+that no hog ever runs while a real autopilot flies and no two real autopilots fly at once (their
+instance numbers and ports stay the folder's own). Everything else (lockstep flights, the mock,
+unit, property, replay) runs on the other worker meanwhile; it was made to pass with both cores
+busy (issue 24). ``-n 0`` runs the suite in one process, as before.
 
 Hypothesis (issue 23 item 6): the README's test command (and so CI) runs the ``ci`` profile, 1000
 examples a property, derandomized (the same examples on every machine and run, so a failure in
@@ -18,6 +27,16 @@ settings.register_profile("ci", _BASE, derandomize=True, max_examples=1000)
 settings.register_profile("quick", _BASE, derandomize=True, max_examples=60)
 settings.register_profile("explore", _BASE, derandomize=False, max_examples=10_000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+#: the markers of the tests that run in the one ``realtime`` group (module docstring)
+REALTIME_MARKERS = ("px4", "ardupilot", "load")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Put the real-autopilot and load tests in the ``realtime`` xdist group (module docstring)."""
+    for item in items:
+        if any(item.get_closest_marker(m) is not None for m in REALTIME_MARKERS):
+            item.add_marker(pytest.mark.xdist_group("realtime"))
 
 
 @pytest.fixture(autouse=True)
