@@ -662,7 +662,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cmd = _settings(args, ReplayCommand)
     _output_dir(cmd.replay.out)
     _warn_ignored(cmd.trajectory, None)
-    code = run_replay(cmd)
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr, flush=True)
+
+    print("\n".join(run_replay(cmd, progress)))
+    code = EXIT_OK
     if cmd.live.live is not None:  # issue 21: then the log, played to Foxglove
         from vt_offboard.viewer.live import play_file  # noqa: PLC0415
 

@@ -6,8 +6,7 @@ import base64
 import html
 import json
 import logging
-import sys
-import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +28,8 @@ log = logging.getLogger("vt_offboard.replay")
 MAX_RATE_HZ = MAX_REPLAY_RATE_HZ
 
 
-def _stage(msg: str, t0: float) -> None:
-    print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr, flush=True)
+#: what a long replay reports as it goes (a line; the command line prints it on stderr)
+Progress = Callable[[str], None]
 
 
 def analyse(
@@ -38,13 +37,13 @@ def analyse(
     ctrl: VectorThrustController | None,
     rate_hz: float = 50.0,
     trajectory: Trajectory | None = None,
-    quiet: bool = True,
+    progress: Progress | None = None,
 ) -> tuple[FlightData, Replay, dict[str, Any]]:
-    """Read, replay and measure a log (``ctrl`` None: the log's own law, else the paper's)."""
-    t0 = time.perf_counter()
+    """Read, replay and measure a log (``ctrl`` None: the log's own law, else the paper's);
+    ``progress`` hears each stage as it ends."""
     data = read_log(path)
-    if not quiet:
-        _stage(f"read {data.fmt} log {path.name}", t0)
+    if progress is not None:
+        progress(f"read {data.fmt} log {path.name}")
     if ctrl is None:
         meta = data.own.meta.get("controller") if data.own is not None else None
         ctrl = controller_from_kwargs(meta) if meta else build_controller()
@@ -52,13 +51,13 @@ def analyse(
         rep = own_replay(data, ctrl)
     else:
         rep = foreign_replay(data, ctrl, rate_hz, trajectory)
-    if not quiet:
-        _stage(f"evaluated the law at {len(rep.t_s)} samples", t0)
+    if progress is not None:
+        progress(f"evaluated the law at {len(rep.t_s)} samples")
     return data, rep, metrics(data, rep, ctrl)
 
 
-def print_table(m: dict[str, Any]) -> None:
-    """The metrics a person reads first."""
+def table_lines(m: dict[str, Any]) -> list[str]:
+    """The metrics a person reads first, as lines to print."""
     rows = [("format", m["format"]), ("samples", m["samples"]), ("reference", m["reference"])]
     if "tracking_rms_m" in m:
         r, mx = m["tracking_rms_m"], m["tracking_max_m"]
@@ -99,11 +98,10 @@ def print_table(m: dict[str, Any]) -> None:
             ("recorded − law rates RMS (rad/s)", f"roll {c['roll']:.3f}, pitch {c['pitch']:.3f}")
         )
     width = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"  {k:<{width}}  {v}")
+    lines = [f"  {k:<{width}}  {v}" for k, v in rows]
     for p in m.get("phases", []):
         r = p["rms_m"]
-        print(
+        lines.append(
             f"  phase {p['mode']:<14} {p['t0_s']:9.1f}–{p['t1_s']:9.1f} s  RMS "
             + " / ".join(f"{r[a]:.3f}" for a in "xyz")
             + " m"
@@ -111,9 +109,9 @@ def print_table(m: dict[str, Any]) -> None:
     if "shadow" in m:  # a shadow log: the law's would-be commands against the autopilot's
         from vt_offboard.replay.shadow import comparison_lines  # noqa: PLC0415
 
-        print("\n".join(comparison_lines(m["shadow"])))
-    for n in m["notes"]:
-        print(f"  note: {n}")
+        lines.extend(comparison_lines(m["shadow"]))
+    lines.extend(f"  note: {n}" for n in m["notes"])
+    return lines
 
 
 def plots(data: FlightData, rep: Replay, out: Path) -> list[Path]:
@@ -278,23 +276,23 @@ def html_report(m: dict[str, Any], images: list[Path], out: Path) -> Path:
     return path
 
 
-def run_replay(cmd: ReplayCommand) -> int:
-    """``vt-offboard replay`` from its typed settings."""
+def run_replay(cmd: ReplayCommand, progress: Progress | None = None) -> list[str]:
+    """``vt-offboard replay`` from its typed settings: metrics.json, and unless ``--no-plots``
+    the plots and report.html, in ``--out``; returns the lines for the user."""
     opts = cmd.replay
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     ctrl = cmd.law.build() if cmd.law_given() else None
     traj = cmd.trajectory.build() if cmd.trajectory.trajectory else None
-    t0 = time.perf_counter()
-    data, rep, m = analyse(Path(opts.log), ctrl, opts.rate_hz, traj, quiet=False)
+    data, rep, m = analyse(Path(opts.log), ctrl, opts.rate_hz, traj, progress)
     (out / "metrics.json").write_text(
         json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
     )
-    print(f"replay of {opts.log}:")
-    print_table(m)
+    lines = [f"replay of {opts.log}:", *table_lines(m)]
     if not opts.no_plots:
         imgs = plots(data, rep, out)
         page = html_report(m, imgs, out)
-        _stage(f"plots and report written: {page}", t0)
-    print(f"  metrics: {out / 'metrics.json'}")
-    return 0
+        if progress is not None:
+            progress(f"plots and report written: {page}")
+    lines.append(f"  metrics: {out / 'metrics.json'}")
+    return lines
