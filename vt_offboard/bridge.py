@@ -38,12 +38,11 @@ from vt_offboard.errors import (
     TakenOver,
 )
 from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
-from vt_offboard.flightlog import LogDirError
 from vt_offboard.fly_config import FlyConfig, link_plan
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.budget import POSITION_STREAMS
-from vt_offboard.mavlink.link import Link, open_transport
+from vt_offboard.mavlink.link import Link, open_flight_link
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
 from vt_offboard.pilot import Pilot
@@ -184,26 +183,16 @@ class Bridge(StreamingMixin):
 
     # -- setup ----------------------------------------------------------------------------------
     def _open_link(self) -> Link:
-        transport = open_transport(self.cfg.connect)  # ConfigError / LinkError name the link
-        tlog = None
-        try:
-            log_dir = self.recorder.log_dir()
-            if log_dir is not None:
-                tlog = log_dir / "flight.tlog"
-                self.report.tlog_path = str(tlog)
-            sec = self.cfg.security
-            return Link(
-                transport,
-                system_id=self.cfg.system_id,
-                tlog=tlog,
-                signing_key=sec.signing_key,
-                link_id=sec.link_id,
-            )
-        except BaseException as exc:
-            transport.close()
-            if isinstance(exc, OSError):  # the tlog's: the log directory's fault, not the link's
-                raise LogDirError(f"log directory {tlog and tlog.parent}: {exc}") from exc
-            raise
+        link, tlog = open_flight_link(
+            self.cfg.connect,
+            Link,
+            system_id=self.cfg.system_id,
+            security=self.cfg.security,
+            log_dir=self.recorder.log_dir,
+        )
+        if tlog is not None:
+            self.report.tlog_path = str(tlog)
+        return link
 
     def _fly(self, s: Session) -> None:
         cfg = self.cfg

@@ -9,6 +9,11 @@ class ConfigError(VtOffboardError, ValueError):
     """A gain, bound or option violates an assumption of the paper or is out of range."""
 
 
+class LogDirError(ConfigError):
+    """The log directory cannot take the flight (not creatable, not writable, too little
+    space): a configuration error (exit 2), raised before anything moves."""
+
+
 class InvalidStateError(VtOffboardError, ValueError):
     """A state or reference handed to the law is not admissible (non-finite, |n| != 1, ξ ≥ ε)."""
 

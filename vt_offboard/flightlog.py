@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vt_offboard.errors import ConfigError, UnknownLogFormat
+from vt_offboard.errors import LogDirError, UnknownLogFormat
 
 log = logging.getLogger("vt_offboard.flightlog")
 
@@ -118,11 +118,6 @@ COLUMNS: tuple[str, ...] = tuple(
         "custom_mode",
     ]
 )
-
-
-class LogDirError(ConfigError):
-    """The log directory cannot take the flight (not creatable, not writable, too little
-    space): a configuration error (exit 2), raised before anything moves."""
 
 
 @dataclass

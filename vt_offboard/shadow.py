@@ -60,9 +60,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from vt_offboard.control import VectorThrustController
 from vt_offboard.errors import ConfigError, ForcedExit, LinkTimeout, StopRequested
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw, elapsed_s
-from vt_offboard.flightlog import LogDirError, read_flight_log
+from vt_offboard.flightlog import read_flight_log
 from vt_offboard.frames import ned_to_enu_floats, paper_attitude_floats
-from vt_offboard.mavlink.link import Link, open_transport
+from vt_offboard.mavlink.link import Link, open_flight_link
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.signing import LinkSecurity
 from vt_offboard.pilot import Decision, Pilot
@@ -462,27 +462,18 @@ class Shadow:
         return self.report
 
     def _open_link(self) -> ListenOnlyLink:
-        transport = open_transport(self.cfg.connect)  # ConfigError / LinkError name the link
-        tlog = None
-        try:
-            log_dir = self.recorder.log_dir()  # claimed and checked before the link opens
-            if log_dir is not None:
-                tlog = log_dir / "flight.tlog"
-                self.report.tlog_path = str(tlog)
-            sec = self.cfg.security
-            return ListenOnlyLink(
-                transport,
-                system_id=self.cfg.system_id,
-                tlog=tlog,
-                signing_key=sec.signing_key,
-                link_id=sec.link_id,
-                tap=self.tap,
-            )
-        except BaseException as exc:
-            transport.close()
-            if isinstance(exc, OSError):
-                raise LogDirError(f"log directory {tlog and tlog.parent}: {exc}") from exc
-            raise
+        # the log directory is claimed and checked before the link (and its tlog) opens
+        link, tlog = open_flight_link(
+            self.cfg.connect,
+            ListenOnlyLink,
+            system_id=self.cfg.system_id,
+            security=self.cfg.security,
+            log_dir=self.recorder.log_dir,
+            tap=self.tap,
+        )
+        if tlog is not None:
+            self.report.tlog_path = str(tlog)
+        return link
 
     def _open_log(self) -> None:
         # opened before discovery: a run stopped at once still leaves its (empty) flight.npz

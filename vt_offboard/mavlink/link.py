@@ -25,17 +25,18 @@ import select
 import socket
 import stat
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.errors import ConfigError, LinkError
+from vt_offboard.errors import ConfigError, LinkError, LogDirError
 from vt_offboard.mavlink.codec import decode_datagram, encode
 from vt_offboard.mavlink.dialect import decode_extra
 from vt_offboard.mavlink.pacing import SendPacer
-from vt_offboard.mavlink.signing import Verifier, sign_outgoing, timestamp_now
+from vt_offboard.mavlink.signing import LinkSecurity, Verifier, sign_outgoing, timestamp_now
 from vt_offboard.mavlink.tlog import TlogWriter
 
 log = logging.getLogger("vt_offboard.link")
@@ -570,3 +571,45 @@ class Link:
         self.transport.close()
         if self._tlog is not None:
             self._tlog.close()  # kept: tlog_stats() still reads its counts
+
+
+L = TypeVar("L", bound=Link)
+
+
+def open_flight_link(
+    connection: str,
+    link_cls: type[L],
+    *,
+    system_id: int,
+    security: LinkSecurity,
+    log_dir: Callable[[], Path | None],
+    **link_kw: Any,
+) -> tuple[L, Path | None]:
+    """A flight's link (``fly``'s, ``shadow``'s): ``connection``'s transport (ConfigError /
+    LinkError name the link), then a ``link_cls`` over it signed as ``security`` says, writing
+    ``flight.tlog`` in the directory ``log_dir()`` returns (None: no tlog). ``log_dir`` is asked
+    once the transport is open and before the link (and its tlog) is, so a connection string
+    that cannot be opened claims no log directory. Returns the link and its tlog's path.
+
+    Anything that fails after the transport opened closes it; an OSError then is the tlog's,
+    the log directory's fault, not the link's: :class:`LogDirError` (exit 2)."""
+    transport = open_transport(connection)
+    tlog = None
+    try:
+        directory = log_dir()
+        if directory is not None:
+            tlog = directory / "flight.tlog"
+        link = link_cls(
+            transport,
+            system_id=system_id,
+            tlog=tlog,
+            signing_key=security.signing_key,
+            link_id=security.link_id,
+            **link_kw,
+        )
+    except BaseException as exc:
+        transport.close()
+        if isinstance(exc, OSError):
+            raise LogDirError(f"log directory {tlog and tlog.parent}: {exc}") from exc
+        raise
+    return link, tlog
