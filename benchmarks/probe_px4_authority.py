@@ -35,9 +35,11 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog  # type: ignore[import-untyped]
 
+from tests.peers.sitl import REPO
+from tests.peers.tlog import BootClock, read_tlog, sent_by
 from tests.px4.gcs import PX4_MAIN_OFFBOARD, GroundStation, px4_mode
-from tests.px4.records import Px4Clock, px4_commands, px4_timeline, read_tlog, sent_by
-from tests.px4.sitl import REPO, start_px4
+from tests.px4.records import px4_commands, px4_timeline
+from tests.px4.sitl import start_px4
 
 OURS = 245
 
@@ -238,7 +240,7 @@ def second_client(workdir: Path, instance: int) -> None:
         px4.stop()
         ulog = px4.ulogs()[0]
     fr = read_tlog(log_dir / "flight.tlog")
-    clock = Px4Clock(fr, instance + 1)
+    clock = BootClock(fr, instance + 1)
     rx = [f for f in fr if f.src_system == instance + 1]
     aq_arr = np.array([f.wall_s for f in rx])
     for lo, hi, what in (
@@ -259,7 +261,7 @@ def second_client(workdir: Path, instance: int) -> None:
         for f in sent_by(fr, OURS, ("SET_ATTITUDE_TARGET",))
     ]
     for f in at:
-        t = clock.px4_at(f.wall_s)
+        t = clock.boot_at(f.wall_s)
         if t0 - 0.5 <= t <= t1 + 0.5:
             rates = (f.msg.body_roll_rate, f.msg.body_pitch_rate, f.msg.body_yaw_rate)
             mine = any(r == rates for w, r in ours if f.wall_s - 0.05 <= w <= f.wall_s)
@@ -302,9 +304,9 @@ def kill9(workdir: Path, instance: int) -> None:
         px4.stop()
         ulog = px4.ulogs()[0]
     fr = read_tlog(log_dir / "flight.tlog")
-    clock = Px4Clock(fr, instance + 1)
+    clock = BootClock(fr, instance + 1)
     last = sent_by(fr, OURS, ("SET_ATTITUDE_TARGET",))[-1]
-    t_last = clock.px4_at(last.wall_s)
+    t_last = clock.boot_at(last.wall_s)
     print(f"our last setpoint (tlog, mapped): PX4 time {t_last:.3f} s")
     u = ULog(str(ulog), ["vehicle_status", "vehicle_command", "failsafe_flags"])
     for s in px4_timeline(u):

@@ -19,9 +19,8 @@ from __future__ import annotations
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from tests.ardupilot.flights import INSTANCE, SPEED, Flight, fly, wait_armed_guided, wait_exit
+from tests.ardupilot.flights import INSTANCE, SPEED, Flight, fly, wait_armed_guided
 from tests.ardupilot.gcs import BRAKE, LAND, GroundStation
 from tests.ardupilot.records import Dataflash, read_dataflashes
 from tests.ardupilot.sitl import start_arducopter
@@ -58,16 +57,16 @@ def pilot_brakes_mid_route(gcs: GroundStation, proc: subprocess.Popen[bytes], f:
     without a stick, and it is not a mode the bridge ever asks for by default (LAND)."""
     t_arm = wait_armed_guided(gcs, proc, 60.0 / SPEED + 30.0)
     t_act = t_arm + PILOT_AT_S
-
-    def on_route(h: Any) -> bool:
-        if proc.poll() is not None:
-            raise AssertionError(f"fly exited ({proc.returncode}) before the pilot acted")
-        return bool(h.time_boot_ms / 1000 >= t_act)
-
-    gcs.wait("the route", on_route, 2 * PILOT_AT_S / SPEED + 20.0)
+    gcs.wait_flying(
+        proc,
+        "the route",
+        lambda h: h.time_boot_ms / 1000 >= t_act,
+        2 * PILOT_AT_S / SPEED + 20.0,
+        before="the pilot acted",
+    )
     f.events["pilot"] = gcs.ap_time_s()
     f.acks["pilot"] = gcs.set_mode(BRAKE)
-    wait_exit(gcs, proc, 30.0)
+    gcs.wait_exit(proc, 30.0)
     gcs.wait_ap_s(2.0, 2.0 / SPEED + 10.0)
     f.events["gcs_land"] = gcs.ap_time_s()
     f.acks["gcs_land"] = gcs.set_mode(LAND)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -30,8 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tests.ardupilot.gcs import GUIDED, LAND, GroundStation, mode_name
-from tests.ardupilot.records import Dataflash, TlogFrame, read_tlog
+from tests.ardupilot.records import Dataflash
 from tests.ardupilot.sitl import ArduCopterSitl
+from tests.peers.tlog import TlogFrame, read_tlog
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.flightlog import read_flight_log
@@ -153,7 +153,7 @@ def fly(
         *("--log", str(log_dir)),
         *args,
     ]
-    hb0 = len(gcs.heard.heartbeats)
+    hb0 = len(gcs.heard.heartbeat_log)
     out_path = log_dir.with_name(log_dir.name + ".out")
     flight = Flight(name, args, -1, "", log_dir, gcs.ap_time_s(), math.nan, [])
     with out_path.open("wb") as out:
@@ -164,7 +164,7 @@ def fly(
                     pilot(gcs, proc, flight)
                 except AssertionError as exc:  # the flight's failure, for its test to show
                     flight.problem = str(exc)
-            wait_exit(gcs, proc, route_s / sitl.speed + 60.0)
+            gcs.wait_exit(proc, route_s / sitl.speed + 60.0)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -173,15 +173,8 @@ def fly(
     flight.output = out_path.read_text(errors="replace")
     _back_on_the_ground(sitl, gcs, flight)
     flight.t_end_s = gcs.ap_time_s()
-    flight.heartbeats = gcs.heard.heartbeats[hb0:]
+    flight.heartbeats = gcs.heard.heartbeat_log[hb0:]
     return flight
-
-
-def wait_exit(gcs: GroundStation, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
-    """Keep the ground station listening until fly exits (``timeout_s`` wall at most)."""
-    end = time.monotonic() + timeout_s
-    while proc.poll() is None and time.monotonic() < end:
-        gcs.spin(0.05)
 
 
 def _back_on_the_ground(sitl: ArduCopterSitl, gcs: GroundStation, flight: Flight) -> None:
@@ -205,14 +198,13 @@ def _back_on_the_ground(sitl: ArduCopterSitl, gcs: GroundStation, flight: Flight
 def wait_armed_guided(gcs: GroundStation, proc: subprocess.Popen[bytes], timeout_s: float) -> float:
     """Until ArduCopter's HEARTBEAT says armed in GUIDED (fly has the vehicle); ArduPilot's time
     then. AssertionError when fly exits first."""
-
-    def done(h: Any) -> bool:
-        if proc.poll() is not None:
-            raise AssertionError(f"fly exited ({proc.returncode}) before the vehicle was flying")
-        return bool(h.armed and h.custom_mode == GUIDED)
-
-    gcs.wait("armed in GUIDED", done, timeout_s)
-    return gcs.ap_time_s()
+    return gcs.wait_flying(
+        proc,
+        "armed in GUIDED",
+        lambda h: h.armed and h.custom_mode == GUIDED,
+        timeout_s,
+        before="the vehicle was flying",
+    )
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,8 @@ clock of ``time_boot_ms``):
 - ``CTUN``: ThI (the throttle in), ThO (out, after angle boost), ThH (hover throttle learnt);
 - ``PARM``: parameter values at the start of a log and on change.
 
-The tlog side (:func:`read_tlog`, the frames our link recorded) and the map from an autopilot's
-``time_boot_ms`` to the tlog's wall clock (:class:`ApClock`) are the PX4 tests' own
-(:mod:`tests.px4.records`): nothing there is PX4-specific.
+The tlog side (the frames our link recorded, and the map from ArduPilot's ``time_boot_ms`` to
+the tlog's wall clock) is every autopilot's: :mod:`tests.peers.tlog`.
 """
 
 from __future__ import annotations
@@ -28,19 +27,6 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 from pymavlink import mavutil
-
-from tests.px4.records import Px4Clock as ApClock
-from tests.px4.records import TlogFrame, read_tlog, sent_by
-
-__all__ = [
-    "ApClock",
-    "Dataflash",
-    "TlogFrame",
-    "read_dataflash",
-    "read_dataflashes",
-    "read_tlog",
-    "sent_by",
-]
 
 Array = NDArray[np.float64]
 

@@ -13,20 +13,15 @@ ArduPilot's time after boot: ~42 s of wall time at ``-s 1``, ~11 s at ``-s 4``),
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Self
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.ardupilot.gcs import GroundStation
+from tests.peers.sitl import PEERS_DIR, SitlProcess, missing_reason, spawn
 
-REPO = Path(__file__).resolve().parents[2]
-ARDUPILOT_DIR = REPO.parent / "shared" / "peers" / "ardupilot-sitl"
+ARDUPILOT_DIR = PEERS_DIR / "ardupilot-sitl"
 RUNNER = ARDUPILOT_DIR / "arducopter-sitl"
 #: what ArduCopter says when EKF3 has a position estimate (README: arming is accepted from then)
 USING_GPS = "EKF3 IMU0 is using GPS"
@@ -36,25 +31,13 @@ READY_AP_S = 60.0
 
 def ardupilot_missing_reason() -> str | None:
     """Why ArduCopter SITL cannot run here (a reason to skip), or None when it can."""
-    if not RUNNER.is_file():
-        return (
-            f"ArduCopter SITL not found at {RUNNER} "
-            "(the shared/peers/ardupilot-sitl folder is absent)"
-        )
-    if not os.access(RUNNER, os.X_OK):
-        return f"{RUNNER} is not executable"
-    return None
+    return missing_reason(RUNNER, "ArduCopter SITL")
 
 
 @dataclass
-class ArduCopterSitl:
+class ArduCopterSitl(SitlProcess):
     """A running ArduCopter SITL instance, its ground station on SERIAL1, its dataflash logs."""
 
-    instance: int
-    workdir: Path
-    speed: float
-    proc: subprocess.Popen[bytes]
-    console: Path
     gcs: GroundStation | None = field(default=None)
 
     @property
@@ -66,10 +49,6 @@ class ArduCopterSitl:
     def serial1_port(self) -> int:
         """SERIAL1's TCP port (5762+10N): the ground station's."""
         return 5762 + 10 * self.instance
-
-    def console_text(self) -> str:
-        """What ArduCopter (and the runner) printed so far."""
-        return self.console.read_text(encoding="utf-8", errors="replace")
 
     def wait_ready(self, gcs: GroundStation) -> None:
         """Until ``gcs`` hears LOCAL_POSITION_NED and "EKF3 IMU0 is using GPS" (READY_AP_S of
@@ -93,28 +72,11 @@ class ArduCopterSitl:
         if self.gcs is not None:
             self.gcs.close()
             self.gcs = None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5.0)
+        super().stop(timeout_s)
 
     def dataflash_logs(self) -> list[Path]:
         """The dataflash logs ArduCopter wrote (one per arming), oldest first."""
         return sorted((self.workdir / "logs").glob("*.BIN"), key=lambda p: int(p.stem))
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: types.TracebackType | None,
-    ) -> None:
-        self.stop()
 
 
 def start_arducopter(workdir: Path, instance: int, speed: float = 1.0) -> ArduCopterSitl:
@@ -126,14 +88,9 @@ def start_arducopter(workdir: Path, instance: int, speed: float = 1.0) -> ArduCo
         raise FileNotFoundError(reason)
     workdir.mkdir(parents=True, exist_ok=True)
     console = workdir / "console.txt"
-    with open(console, "wb") as fh:
-        proc = subprocess.Popen(
-            [str(RUNNER), "-I", str(instance), "-w", str(workdir), "-s", f"{speed:g}"],
-            stdin=subprocess.DEVNULL,
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # our Ctrl-C is not its: it is stopped by pid
-        )
+    proc = spawn(
+        [str(RUNNER), "-I", str(instance), "-w", str(workdir), "-s", f"{speed:g}"], console
+    )
     sitl = ArduCopterSitl(instance, workdir, speed, proc, console)
     try:
         sitl.gcs = GroundStation(sitl.serial1_port)

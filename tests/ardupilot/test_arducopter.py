@@ -55,8 +55,9 @@ from tests.ardupilot.flights import (
     route_figures,
 )
 from tests.ardupilot.gcs import BRAKE, GUIDED, LAND, mode_name
-from tests.ardupilot.records import ApClock, Dataflash, TlogFrame, sent_by
+from tests.ardupilot.records import Dataflash
 from tests.ardupilot.sitl import ardupilot_missing_reason
+from tests.peers.tlog import BootClock, TlogFrame, sent_by
 
 pytestmark = [
     pytest.mark.ardupilot,
@@ -160,9 +161,9 @@ def test_hover_is_flown_in_guided_on_our_setpoints_and_tracks_the_estimate(
     # them arrived is the link's and GUIDED's doing; how many the loop sent (a rate) is the
     # machine's (at -s 4 the loop runs at 200 Hz of wall time; CI run of stop 25 on a loaded
     # 2-core machine: 44.6 Hz of ArduPilot's 50), which no verdict here depends on.
-    clock = ApClock(f.tlog, 1)
+    clock = BootClock(f.tlog, 1)
     sent_ap = np.array(
-        [clock.px4_at(x.wall_s) for x in sent_by(f.tlog, OURS, ("SET_ATTITUDE_TARGET",))]
+        [clock.boot_at(x.wall_s) for x in sent_by(f.tlog, OURS, ("SET_ATTITUDE_TARGET",))]
     )
     sent = int(np.sum((sent_ap >= t_arm) & (sent_ap <= t_land)))
     print(
@@ -255,8 +256,8 @@ def test_pilot_brake_mid_route_is_left_alone(campaign: Campaign) -> None:
 
     first = _first_pilot_heartbeat(f)
     assert first is not None, "our tlog holds no HEARTBEAT in BRAKE after GUIDED"
-    clock = ApClock(f.tlog, 1)
-    period_wall_s = 1.0 / (RATE_HZ * clock.rate_at(clock.px4_at(first.wall_s)))
+    clock = BootClock(f.tlog, 1)
+    period_wall_s = 1.0 / (RATE_HZ * clock.rate_at(clock.boot_at(first.wall_s)))
     late = [
         x
         for x in sent_by(f.tlog, OURS)

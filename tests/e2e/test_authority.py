@@ -22,7 +22,8 @@ import pytest
 from sitl_mock.autopilot import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
 from sitl_mock.mock import SitlMock
 from tests.e2e.conftest import mock_config
-from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, read_frames, sent_after
+from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, sent_after
+from tests.peers.tlog import read_tlog
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import EXIT_REFUSED, EXIT_TAKEN_OVER, main
 from vt_offboard.config import build_controller
@@ -107,7 +108,7 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
     assert mode_since == pytest.approx(switched[0])  # and no mode came after it
     err = capsys.readouterr().err
     assert "taken over" in err and "Traceback" not in err
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     flying = first_heartbeat(frames, offboard_armed)
     hold = first_heartbeat(
         frames, lambda m: (m.custom_mode >> 16) & 0xFF == PX4_MAIN_AUTO, flying.wall_s
@@ -136,7 +137,7 @@ def test_a_disarm_in_flight_ends_the_run_commanding_nothing(tmp_path: Path) -> N
         with mock.lock:
             armed = mock.autopilot.armed
     assert not armed
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     flying = first_heartbeat(frames, offboard_armed)
     disarmed = first_heartbeat(frames, lambda m: not m.base_mode & 128, flying.wall_s)
     assert sent_after(frames, disarmed.wall_s + PERIOD_S, OURS) == []
@@ -182,7 +183,7 @@ def test_a_second_controller_is_noticed_and_the_bridge_yields(tmp_path: Path) ->
         time.sleep(0.5)
         assert _received_after(mock, "SET_ATTITUDE_TARGET") == n  # silent once it yielded
     assert 6.0 < flown_s < 20.0  # it flew until the intruder came, and not to the end
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     flying = first_heartbeat(frames, offboard_armed)
     # no command of any kind once the flight was on (no LAND over the other controller)
     assert sent_after(frames, flying.wall_s, ("COMMAND_LONG", "SET_MODE")) == []
@@ -204,7 +205,7 @@ def test_fly_refuses_a_vehicle_armed_in_offboard_under_another_controller(tmp_pa
         with pytest.raises(FlightRefused, match=r"another controller.*--take-over"):
             second.run()
         th.join(60)
-    frames = read_frames(tmp_path / "second" / "flight.tlog")
+    frames = read_tlog(tmp_path / "second" / "flight.tlog")
     mine = [f for f in frames if f.src_system == 246 and f.type in OURS[:1]]
     assert mine == []
     assert first.report.outcome == "completed"
@@ -253,7 +254,7 @@ def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) 
     assert calls["n"] > 720
     assert rep.outcome == "completed"
     assert refused == 0
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     sat = [f.msg for f in frames if f.src_system == 245 and f.type == "SET_ATTITUDE_TARGET"]
     values = np.array([[*m.q, m.body_roll_rate, m.body_pitch_rate, m.thrust] for m in sat])
     assert np.isfinite(values).all()
@@ -298,7 +299,7 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
     assert min(dropped) > 100  # the relay did drop, both ways
     flown = modes[modes.index("OFFBOARD") :]
     assert flown[:2] == ["OFFBOARD", "AUTO.LAND"], modes
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     t0 = first_heartbeat(frames, offboard_armed).wall_s
     # to our last setpoint: the hand-over's confirmation (what came after is the autopilot's
     # LAND, which the mode timeline above shows came straight from OFFBOARD)

@@ -14,7 +14,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.mock import SitlMock
 from tests.e2e.conftest import mock_config
-from tests.e2e.tlog_frames import OUR_SYSTEM, read_frames
+from tests.e2e.tlog_frames import OUR_SYSTEM
+from tests.peers.tlog import read_tlog
 from vt_offboard.cli import main
 from vt_offboard.config import default_log_dir
 from vt_offboard.status import Status, format_status
@@ -47,7 +48,7 @@ def test_a_dry_run_checks_everything_and_changes_nothing(
     assert not armed and mode == boot_mode and setpoints == 0
     assert "dry run: every check passed" in out
     assert "cone α⋆" in out and "fly would arm it" in out
-    frames = [f for f in read_frames(tmp_path / "flight.tlog") if f.src_system == OUR_SYSTEM]
+    frames = [f for f in read_tlog(tmp_path / "flight.tlog") if f.src_system == OUR_SYSTEM]
     kinds = {f.type for f in frames}
     assert kinds <= {"HEARTBEAT", "COMMAND_LONG", "PARAM_REQUEST_READ"}, kinds
     commands = {f.msg.command for f in frames if f.type == "COMMAND_LONG"}

@@ -25,7 +25,8 @@ import pytest
 
 from sitl_mock.mock import SitlMock
 from tests.e2e.conftest import mock_config
-from tests.e2e.tlog_frames import OUR_SYSTEM, read_frames
+from tests.e2e.tlog_frames import OUR_SYSTEM
+from tests.peers.tlog import read_tlog
 from vt_offboard.cli import EXIT_OK, main
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.stop import StopRequest
@@ -122,7 +123,7 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     assert {c for _, c in commands} == {SET_MESSAGE_INTERVAL}, commands
     assert mode == "AUTO.LOITER" and armed and still
     # our tlog's verdict (pymavlink's reader): nothing else of ours went out
-    frames = read_frames(tmp_path / "flight.tlog")
+    frames = read_tlog(tmp_path / "flight.tlog")
     ours = [f for f in frames if f.src_system == OUR_SYSTEM]
     assert {f.type for f in ours} <= ALLOWED
     assert all(f.msg.command == SET_MESSAGE_INTERVAL for f in ours if f.type == "COMMAND_LONG")

@@ -1,51 +1,27 @@
-"""A flight's ``.tlog`` read with pymavlink's own reader, independently of the bridge's code:
-which frames we sent (our system id) and which the autopilot sent, each with the wall time our
-link stamped on it. The verdicts of the authority tests come from here and from the mock."""
+"""Questions the mock flights' tests ask of a ``.tlog`` (read by :func:`tests.peers.tlog.read_tlog`,
+pymavlink's own reader, independently of the bridge's code): which frames we sent (our system
+id) and which the autopilot sent, each with the wall time our link stamped on it. The verdicts
+of the authority tests come from here and from the mock."""
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from pymavlink import mavutil
+from tests.peers.tlog import TlogFrame
 
 OUR_SYSTEM = 245  # FlyConfig.system_id's default
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One frame of a tlog: its stamp (UNIX s), its sender's system id, type and message."""
-
-    wall_s: float
-    src_system: int
-    type: str
-    msg: Any
-
-
-def read_frames(path: Path) -> list[Frame]:
-    """Every decodable frame, in file order."""
-    conn = mavutil.mavlink_connection(str(path))
-    out: list[Frame] = []
-    try:
-        while (m := conn.recv_match()) is not None:
-            if m.get_type() != "BAD_DATA":
-                out.append(Frame(float(m._timestamp), m.get_srcSystem(), m.get_type(), m))
-    finally:
-        conn.close()
-    return out
-
-
-def sent_after(frames: list[Frame], t_wall: float, kinds: tuple[str, ...]) -> list[Frame]:
+def sent_after(frames: list[TlogFrame], t_wall: float, kinds: tuple[str, ...]) -> list[TlogFrame]:
     """The frames of ``kinds`` that we sent after ``t_wall``."""
     return [
         f for f in frames if f.src_system == OUR_SYSTEM and f.type in kinds and f.wall_s > t_wall
     ]
 
 
-def first_heartbeat(frames: list[Frame], pred: Any, after_s: float = -math.inf) -> Frame:
+def first_heartbeat(frames: list[TlogFrame], pred: Any, after_s: float = -math.inf) -> TlogFrame:
     """The autopilot's first HEARTBEAT after ``after_s`` (wall) for which ``pred(msg)`` holds
     (AssertionError if none)."""
     for f in frames:
@@ -64,7 +40,7 @@ def offboard_armed(m: Any) -> bool:
     return bool(m.base_mode & 128) and (m.custom_mode >> 16) & 0xFF == 6
 
 
-def longest_gap_s(frames: list[Frame], kind: str, t0: float, t1: float) -> float:
+def longest_gap_s(frames: list[TlogFrame], kind: str, t0: float, t1: float) -> float:
     """The longest time between consecutive ``kind`` frames we sent within [t0, t1] (s, wall)."""
     t = [f.wall_s for f in frames if f.src_system == OUR_SYSTEM and f.type == kind]
     t = [x for x in t if t0 <= x <= t1]

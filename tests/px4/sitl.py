@@ -9,37 +9,24 @@ working directory (parameters, dataman, ULog) and instance number; it is stopped
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import time
-import types
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Self
 
-REPO = Path(__file__).resolve().parents[2]
-PX4_DIR = REPO.parent / "shared" / "peers" / "px4-sitl"
+from tests.peers.sitl import PEERS_DIR, SitlProcess, missing_reason, spawn
+
+PX4_DIR = PEERS_DIR / "px4-sitl"
 PX4_SIH = PX4_DIR / "px4-sih"
 
 
 def px4_missing_reason() -> str | None:
     """Why PX4 SITL cannot run here (a reason to skip), or None when it can."""
-    if not PX4_SIH.is_file():
-        return f"PX4 SITL not found at {PX4_SIH} (the shared/peers/px4-sitl folder is absent)"
-    if not os.access(PX4_SIH, os.X_OK):
-        return f"{PX4_SIH} is not executable"
-    return None
+    return missing_reason(PX4_SIH, "PX4 SITL")
 
 
 @dataclass
-class Px4Sitl:
+class Px4Sitl(SitlProcess):
     """A running PX4 SITL instance: ports, working directory, and its ULog after it stopped."""
-
-    instance: int
-    workdir: Path
-    speed: float
-    proc: subprocess.Popen[bytes]
-    console: Path
 
     @property
     def connect(self) -> str:
@@ -50,10 +37,6 @@ class Px4Sitl:
     def mavsdk_url(self) -> str:
         """The MAVSDK system address for its onboard link."""
         return f"udpin://127.0.0.1:{14540 + self.instance}"
-
-    def console_text(self) -> str:
-        """What PX4 printed so far."""
-        return self.console.read_text(encoding="utf-8", errors="replace")
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Block until PX4 prints "Ready for takeoff!" (raises RuntimeError with its console)."""
@@ -67,30 +50,9 @@ class Px4Sitl:
             time.sleep(0.2)
         raise RuntimeError(f"PX4 not ready after {timeout_s:g} s:\n{self.console_text()[-3000:]}")
 
-    def stop(self, timeout_s: float = 15.0) -> None:
-        """SIGTERM by pid, wait; SIGKILL if it does not exit in time."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5.0)
-
     def ulogs(self) -> list[Path]:
         """The ULogs PX4 wrote in its working directory, oldest first."""
         return sorted((self.workdir / "log").rglob("*.ulg"), key=lambda p: p.stat().st_mtime)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: types.TracebackType | None,
-    ) -> None:
-        self.stop()
 
 
 def realtime_prefix(nice: int) -> list[str]:
@@ -133,18 +95,8 @@ def start_px4(
         wd = workdir / f"px4-{inst}"
         wd.mkdir(parents=True, exist_ok=True)
         console = wd / "console.txt"
-        with open(console, "wb") as fh:
-            proc = subprocess.Popen(
-                [
-                    *realtime_prefix(nice),
-                    str(PX4_SIH),
-                    *("-i", str(inst), "-w", str(wd), "-s", f"{speed:g}"),
-                ],
-                stdin=subprocess.DEVNULL,
-                stdout=fh,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
+        argv = [*realtime_prefix(nice), str(PX4_SIH)]
+        proc = spawn([*argv, "-i", str(inst), "-w", str(wd), "-s", f"{speed:g}"], console)
         px4 = Px4Sitl(inst, wd, speed, proc, console)
         try:
             px4.wait_ready(ready_s)

@@ -12,7 +12,7 @@ The verdicts come from what PX4 did and said, never from our code about itself:
 - PX4's HEARTBEATs, heard by the ground station on PX4's GCS link;
 - the bytes our tlog recorded (``DIR/flight.tlog``, pymavlink's reader): what we sent, and when
   relative to PX4's HEARTBEATs there. Its clock is wall time: PX4's time is mapped onto it by
-  the ``time_boot_ms`` PX4's own messages carried (:class:`tests.px4.records.Px4Clock`), and a
+  the ``time_boot_ms`` PX4's own messages carried (:class:`tests.peers.tlog.BootClock`), and a
   wall-time span becomes PX4 time by PX4's measured speed there, so the loop-period limits are
   in PX4's time at any ``-s``.
 
@@ -29,7 +29,6 @@ import itertools
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,20 +39,16 @@ from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog  # type: ignore[import-untyped]
 
 from tests.lossy_relay import LossyRelay
+from tests.peers.tlog import BootClock, TlogFrame, autopilot_heartbeats, read_tlog, sent_by
 from tests.px4.gcs import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITER, GroundStation, px4_mode
 from tests.px4.records import (
     ARMING_ARMED,
     NAV_AUTO_LAND,
     NAV_AUTO_LOITER,
     NAV_OFFBOARD,
-    Px4Clock,
     StatusChange,
-    TlogFrame,
     px4_commands,
-    px4_heartbeats,
     px4_timeline,
-    read_tlog,
-    sent_by,
     topic,
 )
 from tests.px4.sitl import Px4Sitl, px4_missing_reason, realtime_prefix, start_px4
@@ -192,34 +187,26 @@ def _relay(px4: Px4Sitl, loss: float) -> LossyRelay:
 
 def _wait_armed_offboard(gcs: GroundStation, proc: subprocess.Popen[bytes]) -> float:
     """Until PX4's HEARTBEAT says armed in OFFBOARD (fly has taken the vehicle); PX4's time."""
-
-    def done(h: Any) -> bool:
-        if proc.poll() is not None:
-            raise AssertionError(f"fly exited ({proc.returncode}) before the vehicle was flying")
-        return bool(h.armed and h.mode[0] == PX4_MAIN_OFFBOARD)
-
-    gcs.wait("armed in OFFBOARD", done, 90.0)
-    return gcs.px4_time_s()
+    return gcs.wait_flying(
+        proc,
+        "armed in OFFBOARD",
+        lambda h: h.armed and h.mode[0] == PX4_MAIN_OFFBOARD,
+        90.0,
+        before="the vehicle was flying",
+    )
 
 
 def _until_route(gcs: GroundStation, proc: subprocess.Popen[bytes], t_arm: float) -> None:
     """Let the flight reach the route (PILOT_AT_S of PX4's time after arming); fly must still
     be flying then (its exit before the pilot acts is the flight's failure, not the test's)."""
     t_end = t_arm + PILOT_AT_S
-
-    def done(h: Any) -> bool:
-        if proc.poll() is not None:
-            raise AssertionError(f"fly exited ({proc.returncode}) before the pilot acted")
-        return bool(h.time_boot_ms / 1000 >= t_end)
-
-    gcs.wait("the route", done, 4 * PILOT_AT_S / SPEED + 10.0)
-
-
-def _wait_exit(gcs: GroundStation, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
-    """Keep the ground station talking until fly exits (``timeout_s`` wall at most)."""
-    end = time.monotonic() + timeout_s
-    while proc.poll() is None and time.monotonic() < end:
-        gcs.spin(0.05)
+    gcs.wait_flying(
+        proc,
+        "the route",
+        lambda h: h.time_boot_ms / 1000 >= t_end,
+        4 * PILOT_AT_S / SPEED + 10.0,
+        before="the pilot acted",
+    )
 
 
 def _land_and_disarm(gcs: GroundStation) -> None:
@@ -248,8 +235,8 @@ def _states_between(tl: list[StatusChange], t0: float, t1: float) -> list[Status
 def _sent_after(flight: Flight, wall_s: float, what: str) -> list[TlogFrame]:
     """What we sent (anything but our HEARTBEAT) more than one loop period (PX4 time) after
     ``wall_s``; the limit is converted to wall time by PX4's measured speed there."""
-    clock = Px4Clock(flight.tlog, flight.px4_system)
-    period_wall_s = 1.0 / (RATE_HZ * clock.rate_at(clock.px4_at(wall_s)))
+    clock = BootClock(flight.tlog, flight.px4_system)
+    period_wall_s = 1.0 / (RATE_HZ * clock.rate_at(clock.boot_at(wall_s)))
     late = [
         f
         for f in sent_by(flight.tlog, OURS)
@@ -292,7 +279,7 @@ def test_ground_station_hold_mid_route_is_left_alone(tmp_path: Path) -> None:
         t_arm = _wait_armed_offboard(gcs, proc)
         _until_route(gcs, proc, t_arm)
         watch.acks["hold"] = gcs.hold()
-        _wait_exit(gcs, proc, 30.0)
+        gcs.wait_exit(proc, 30.0)
         gcs.wait_px4_s(2.0, 10.0)  # the vehicle is the pilot's: nothing may move it meanwhile
         _land_and_disarm(gcs)
 
@@ -313,7 +300,7 @@ def test_ground_station_hold_mid_route_is_left_alone(tmp_path: Path) -> None:
     ours = [c for c in px4_commands(flight.ulog) if c.source_system == OURS and c.t_s > t_hold]
     assert not ours, f"PX4 received commands from us after the pilot's HOLD: {ours}"
     assert flight.returncode == EXIT_TAKEN_OVER, _describe(flight, t_hold)
-    beats = px4_heartbeats(flight.tlog, flight.px4_system)
+    beats = autopilot_heartbeats(flight.tlog, flight.px4_system)
     # PX4 boots in HOLD: the pilot's HOLD is the first one after we flew in OFFBOARD
     flying = next(
         f.wall_s
@@ -344,7 +331,7 @@ def test_ground_station_disarm_in_flight_is_not_undone(tmp_path: Path) -> None:
         _until_route(gcs, proc, t_arm)
         watch.acks["kill"] = gcs.kill()
         gcs.wait("disarmed", lambda h: not h.armed, 10.0)
-        _wait_exit(gcs, proc, 30.0)
+        gcs.wait_exit(proc, 30.0)
         gcs.wait_px4_s(3.0, 15.0)
 
     flight = _flight(tmp_path, pilot)
@@ -367,7 +354,7 @@ def test_ground_station_disarm_in_flight_is_not_undone(tmp_path: Path) -> None:
     ours = [c for c in px4_commands(flight.ulog) if c.source_system == OURS and c.t_s > t_kill]
     assert not ours, f"PX4 received commands from us after the kill: {ours}"
     assert flight.returncode == EXIT_TAKEN_OVER, _describe(flight, t_kill)
-    hbs = px4_heartbeats(flight.tlog, flight.px4_system)
+    hbs = autopilot_heartbeats(flight.tlog, flight.px4_system)
     was_armed = False
     first_disarmed = None
     for f in hbs:
@@ -402,7 +389,7 @@ def test_hand_over_over_a_lossy_link_leaves_no_gap(tmp_path: Path) -> None:
 
     def pilot(gcs: GroundStation, proc: subprocess.Popen[bytes], watch: Watch) -> None:
         _wait_armed_offboard(gcs, proc)
-        _wait_exit(gcs, proc, 4 * (TAKEOFF_S + DURATION_S) / SPEED + 60.0)
+        gcs.wait_exit(proc, 4 * (TAKEOFF_S + DURATION_S) / SPEED + 60.0)
         gcs.wait("disarmed after the hand-over", lambda h: not h.armed, 60.0)
 
     flight = _flight(tmp_path, pilot, relay_loss=LOSS)
@@ -435,9 +422,9 @@ def test_hand_over_over_a_lossy_link_leaves_no_gap(tmp_path: Path) -> None:
     ]
     assert ours, "no LAND (or mode command) from us just before PX4 left OFFBOARD"
     # the gap: from PX4's time to our tlog's, by PX4's stamped messages there
-    clock = Px4Clock(flight.tlog, flight.px4_system)
+    clock = BootClock(flight.tlog, flight.px4_system)
     w_in, w_out = clock.wall_at(t_in), clock.wall_at(t_out)
-    hbs = px4_heartbeats(flight.tlog, flight.px4_system)
+    hbs = autopilot_heartbeats(flight.tlog, flight.px4_system)
     first_off = next(
         (
             f
@@ -461,7 +448,7 @@ def test_hand_over_over_a_lossy_link_leaves_no_gap(tmp_path: Path) -> None:
     edges = [w_in, *inside, w_out]
     gaps = [(b - a, a) for a, b in itertools.pairwise(edges)]
     worst, at = max(gaps)
-    worst_px4_s = worst * clock.rate_at(clock.px4_at(at))
+    worst_px4_s = worst * clock.rate_at(clock.boot_at(at))
     print(
         f"{len(inside)} setpoints in OFFBOARD; longest gap {worst_px4_s * 1e3:.1f} ms of PX4 time, "
         f"{w_out - at:.3f} s before PX4 left OFFBOARD"

@@ -34,8 +34,10 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog  # type: ignore[import-untyped]
 
-from tests.px4.records import NAV_OFFBOARD, px4_commands, px4_timeline, read_tlog, sent_by
-from tests.px4.sitl import REPO, px4_missing_reason, realtime_prefix, start_px4
+from tests.peers.sitl import REPO
+from tests.peers.tlog import read_tlog, sent_by
+from tests.px4.records import NAV_OFFBOARD, px4_commands, px4_timeline
+from tests.px4.sitl import px4_missing_reason, realtime_prefix, start_px4
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import FlightConfig, FlightLaw
 from vt_offboard.flightlog import read_flight_log
