@@ -71,71 +71,26 @@ def _fly(mock: SitlMock, log_dir: Path) -> int:
     )
 
 
-#: (phase, where the request is raised, the signal)
-BEFORE_ARMING = [
-    ("discovery", (Session, "discover"), signal.SIGINT),
-    ("parameters", (Session, "read_param"), signal.SIGTERM),
-    ("position wait", (bridge_mod.Bridge, "_wait_position"), signal.SIGHUP),
-    ("pre-stream", (bridge_mod.Bridge, "_prestream"), signal.SIGINT),
+#: (phase, where the request is raised, the signal, what follows): "nothing" (the mock never
+#: armed and is in the mode it booted in), "offboard" (it is in OFFBOARD, disarmed: the mode
+#: command was already on its way), "land" (armed: the hand-over to AUTO.LAND)
+PHASES = [
+    ("discovery", (Session, "discover"), signal.SIGINT, "nothing"),
+    ("parameters", (Session, "read_param"), signal.SIGTERM, "nothing"),
+    ("position wait", (bridge_mod.Bridge, "_wait_position"), signal.SIGHUP, "nothing"),
+    ("pre-stream", (bridge_mod.Bridge, "_prestream"), signal.SIGINT, "nothing"),
+    ("mode command", (offboard, "set_offboard_mode"), signal.SIGINT, "offboard"),
+    ("arming", (offboard, "arm"), signal.SIGINT, "land"),
+    ("take-off", (bridge_mod.Bridge, "_start_flight"), signal.SIGTERM, "land"),
 ]
 
 
-@pytest.mark.parametrize(
-    ("phase", "where", "sig"), BEFORE_ARMING, ids=[p[0] for p in BEFORE_ARMING]
-)
-def test_a_stop_before_arming_commands_nothing(
+@pytest.mark.parametrize(("phase", "where", "sig", "then"), PHASES, ids=[p[0] for p in PHASES])
+def test_a_stop_at_each_phase_up_to_the_take_off(
     phase: str,
     where: tuple[Any, str],
     sig: signal.Signals,
-    tmp_path: Path,
-    monkeypatch: Any,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    _wrap(monkeypatch, *where, _raising(sig))
-    with SitlMock(mock_config(4.0)) as mock:
-        with mock.lock:
-            boot_mode = mock.autopilot.mode.name
-        rc = _fly(mock, tmp_path)
-        time.sleep(0.2)
-        with mock.lock:
-            ap = mock.autopilot
-            armed, mode = ap.armed, ap.mode.name
-            commands = mock.endpoint.received["COMMAND_LONG"]
-    out = capsys.readouterr()
-    assert rc == 0, out.err
-    assert not armed and mode == boot_mode, (phase, armed, mode)
-    assert "Traceback" not in out.err
-    assert "nothing commanded" in out.out
-    if phase == "discovery":
-        assert commands == 0  # not even a stream rate was asked for
-
-
-def test_a_stop_during_the_offboard_command_leaves_it_disarmed(
-    tmp_path: Path, monkeypatch: Any
-) -> None:
-    _wrap(monkeypatch, offboard, "set_offboard_mode", _raising(signal.SIGINT))
-    monkeypatch.setattr(bridge_mod.offboard, "set_offboard_mode", offboard.set_offboard_mode)
-    with SitlMock(mock_config(4.0)) as mock:
-        rc = _fly(mock, tmp_path)
-        time.sleep(0.2)
-        with mock.lock:
-            armed, mode = mock.autopilot.armed, mock.autopilot.mode.name
-    assert rc == 0
-    assert not armed  # the arming that would have followed was never sent
-    assert mode == "OFFBOARD"  # the command already on its way was not taken back
-
-
-ARMED = [
-    ("arming", (offboard, "arm"), signal.SIGINT),
-    ("take-off", (bridge_mod.Bridge, "_start_flight"), signal.SIGTERM),
-]
-
-
-@pytest.mark.parametrize(("phase", "where", "sig"), ARMED, ids=[p[0] for p in ARMED])
-def test_a_stop_once_armed_hands_over_to_land(
-    phase: str,
-    where: tuple[Any, str],
-    sig: signal.Signals,
+    then: str,
     tmp_path: Path,
     monkeypatch: Any,
     capsys: pytest.CaptureFixture[str],
@@ -144,16 +99,31 @@ def test_a_stop_once_armed_hands_over_to_land(
     if where[0] is offboard:
         monkeypatch.setattr(bridge_mod.offboard, where[1], getattr(offboard, where[1]))
     with SitlMock(mock_config(4.0)) as mock:
-        rc = _fly(mock, tmp_path)
         with mock.lock:
-            mode = mock.autopilot.mode.name
+            boot_mode = mock.autopilot.mode.name
+        rc = _fly(mock, tmp_path)
+        if then != "land":
+            time.sleep(0.2)
+        with mock.lock:
+            ap = mock.autopilot
+            armed, mode = ap.armed, ap.mode.name
+            commands = mock.endpoint.received["COMMAND_LONG"]
     out = capsys.readouterr()
     assert rc == 0, out.err
-    assert mode == "AUTO.LAND", phase
     assert "Traceback" not in out.err
-    rep = read_flight_log(tmp_path / "flight.npz").meta["report"]
-    assert rep["outcome"] == "interrupted"
-    assert rep["authority"] == "handed over"
+    if then == "nothing":
+        assert not armed and mode == boot_mode, (phase, armed, mode)
+        assert "nothing commanded" in out.out
+        if phase == "discovery":
+            assert commands == 0  # not even a stream rate was asked for
+    elif then == "offboard":
+        assert not armed  # the arming that would have followed was never sent
+        assert mode == "OFFBOARD"  # the command already on its way was not taken back
+    else:
+        assert mode == "AUTO.LAND", phase
+        rep = read_flight_log(tmp_path / "flight.npz").meta["report"]
+        assert rep["outcome"] == "interrupted"
+        assert rep["authority"] == "handed over"
 
 
 def _on_route_cycle(monkeypatch: Any, n: int, action: Callable[[], None]) -> None:
