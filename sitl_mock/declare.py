@@ -11,7 +11,7 @@ are read (``float``, ``int``, ``bool`` (a flag), ``str``, a ``Literal`` (choices
 It lives here, in the standard library alone, because ``sitl_mock`` never imports
 ``vt_offboard`` (the mock must not share the bridge's code) while ``vt_offboard`` may import
 ``sitl_mock`` (``demo`` starts the mock): one copy that both can use, not two that drift. It
-imports nothing of ``sitl_mock`` either (tests/unit/test_import_graph.py), so it can become a
+imports nothing of ``sitl_mock`` either (tests/unit/test_architecture.py), so it can become a
 package of its own once every environment is reinstalled (the editable installs map only the
 two packages). Errors are :class:`SettingError`; :mod:`vt_offboard.config` re-raises them as its
 ``ConfigError``.
