@@ -60,6 +60,12 @@ class Transport(Protocol):
         ...
 
 
+#: The most datagrams one receive takes off a UDP socket. A flood (a sender faster than we
+#: read) would otherwise keep one receive reading forever and starve the control cycle; what is
+#: left waits in the socket's buffer for the next receive, in order.
+MAX_DATAGRAMS_PER_RECV = 256
+
+
 class UdpIn:
     """Listen on a local port; send to whoever spoke last (pymavlink's ``udpin``) until
     :meth:`pin` fixes the peer: from then on only the pinned address is answered."""
@@ -88,9 +94,10 @@ class UdpIn:
         self.sock.sendto(data, self.peer)
 
     def recv_datagrams(self, timeout_s: float) -> list[tuple[bytes, Address]]:
-        """The datagrams that arrived within ``timeout_s``, each with its sender."""
+        """The datagrams that arrived within ``timeout_s``, each with its sender: at most
+        :data:`MAX_DATAGRAMS_PER_RECV`, the oldest first (the rest stay queued)."""
         out: list[tuple[bytes, Address]] = []
-        while True:
+        while len(out) < MAX_DATAGRAMS_PER_RECV:
             try:
                 data, addr = self.sock.recvfrom(65535)
             except BlockingIOError:
@@ -105,6 +112,7 @@ class UdpIn:
             if self.pinned is None:
                 self.peer = sender
             out.append((data, sender))
+        return out
 
     def recv(self, timeout_s: float) -> bytes:
         return b"".join(data for data, _ in self.recv_datagrams(timeout_s))

@@ -45,6 +45,12 @@ SETPOINT_MESSAGES = frozenset(
         "SET_ACTUATOR_CONTROL_TARGET",
     }
 )
+#: The most messages one pass of :meth:`Session.spin` dispatches before the pass ends (its
+#: hook, the control cycle, runs at the end of every pass). A datagram flood would otherwise
+#: keep the pass draining forever; what is left is dispatched first on the next pass, in
+#: order, so no sample is dropped and the newest attitude and position still arrive. Normal
+#: traffic is a few messages a pass: the budget is for floods only.
+MAX_PASS_MESSAGES = 512
 #: How many STATUSTEXTs a session keeps (a long flight must not grow without bound).
 MAX_TEXTS = 256
 #: A command's ACK is waited for this long before the command is sent again (s, local clock).
@@ -182,21 +188,27 @@ class Session:
                 raise StopRequested(self.stop.reason)
 
     def spin(self, timeout_s: float) -> bool:
-        """Receive for at most ``timeout_s``, dispatch, send our heartbeat; True on new attitude.
-        A stop request is looked at first (:meth:`check_stop`)."""
+        """Receive for at most ``timeout_s``, dispatch (at most :data:`MAX_PASS_MESSAGES`),
+        send our heartbeat; True on new attitude. A stop request is looked at first
+        (:meth:`check_stop`)."""
         self.check_stop()
         msgs, self._held = self._held or self.link.recv(timeout_s), []
         wall = time.monotonic()
         recv_wall = wall
         new_att = False
+        budget = MAX_PASS_MESSAGES
         while msgs:
             for i, m in enumerate(msgs):
                 new_att |= self._dispatch(m, wall)
-                if m.get_type() in _ANSWERS:
+                budget -= 1
+                if m.get_type() in _ANSWERS or budget <= 0:
                     # A reply someone waits for ends the pass: what the caller does next is then
                     # sent before we answer the samples that came after the reply, whatever the
                     # packets' grouping, so a lockstep run does the same thing on any machine.
+                    # So does a spent budget (a flood): the rest waits for the next pass.
                     self._held = msgs[i + 1 :]
+                    if budget <= 0:
+                        self.link.counters["rx_pass_budget"] += 1  # passes a flood cut short
                     msgs = []
                     break
             else:
