@@ -182,7 +182,13 @@ class HandOverMixin:
             self.report.handover_t_s = s.telem.clock.now(time.monotonic())
         preferred_land = self.report.outcome == "health"
         self._streaming = True
-        self._next_out_ap = -math.inf  # the first safe setpoint goes out on the next pass
+        if not s.lockstep:
+            # the first safe setpoint goes out on the next pass, whether a sample came or not
+            self._next_out_ap = -math.inf
+        # In lockstep the autopilot's clock stands still until we answer its next sample, and
+        # the safe setpoint answers it: a timer cycle before it would repeat the instant of the
+        # sample already answered (one more row whenever the simulator is slower than a
+        # receive wait: a flight that differed with the machine's load)
         s.interruptible = False
         # an abort or a health reason lands, whatever --on-exit says
         preferred: offboard.HandOverMode = (
