@@ -56,4 +56,33 @@ def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) ->
     return bridge, bridge.run()
 
 
-__all__ = ["SitlMock", "fly", "mock_config", "replace"]
+def fly_counting_misses(
+    mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any
+) -> tuple[Bridge, Any, int]:
+    """:func:`fly`, and the lockstep mock's misses (samples not answered within its timeout)
+    when the autopilot confirmed the hand-over: the bridge answers every sample until then;
+    after it (the logs written, the MCAP exported, which takes longer on a loaded machine) the
+    lockstep mock waits for nobody, and a miss it counts then is by design."""
+    at_hand_over: list[int] = []
+    bridge_run = Bridge.run
+
+    def run(self: Bridge) -> Any:
+        real = self._hand_over
+
+        def hand_over(s: Any) -> None:
+            real(s)
+            at_hand_over.append(mock.endpoint.counters["lockstep_misses"])
+
+        self._hand_over = hand_over  # type: ignore[method-assign]
+        return bridge_run(self)
+
+    Bridge.run = run  # type: ignore[method-assign]
+    try:
+        bridge, rep = fly(mock, tmp, traj, **kw)
+    finally:
+        Bridge.run = bridge_run  # type: ignore[method-assign]
+    assert len(at_hand_over) == 1, f"{len(at_hand_over)} hand-overs"
+    return bridge, rep, at_hand_over[0]
+
+
+__all__ = ["SitlMock", "fly", "fly_counting_misses", "mock_config", "replace"]

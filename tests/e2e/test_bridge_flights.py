@@ -11,7 +11,7 @@ import pytest
 
 from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import fly, mock_config
+from tests.e2e.conftest import fly, fly_counting_misses, mock_config
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.trajectory import WaypointRoute, circle
 
@@ -63,12 +63,12 @@ def test_px4_paper_trajectory_tracked_to_2cm(
 ) -> None:
     truth_csv = tmp_path / "truth.csv"
     with SitlMock(mock_config(speedup, lockstep=lockstep, truth_log=truth_csv)) as mock:
-        _, rep = fly(mock, tmp_path, duration_s=15.0)
+        _, rep, misses = fly_counting_misses(mock, tmp_path, duration_s=15.0)
         assert rep.outcome == "completed"
         assert rep.fallback_cycles == 0
         assert rep.rms_error_m < rms_max_m, f"RMS {rep.rms_error_m * 100:.2f} cm"
         if lockstep:
-            assert mock.endpoint.counters["lockstep_misses"] == 0
+            assert misses == 0  # every sample answered until the hand-over
             assert mock.endpoint.counters["lockstep_answers"] >= rep.cycles
         assert _route_rms(rep.log_path) == pytest.approx(rep.rms_error_m, rel=1e-6)
         _V_decreases_once_converged(rep.log_path)

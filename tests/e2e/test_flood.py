@@ -18,7 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import fly, mock_config
+from tests.e2e.conftest import fly_counting_misses, mock_config
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.mavlink.link import Link
 
@@ -46,16 +46,16 @@ def test_a_flood_of_foreign_messages_leaves_the_cycle_at_its_rate(
 
     monkeypatch.setattr(Link, "recv", flooded)
     with SitlMock(mock_config(4.0)) as mock:
-        bridge, rep = fly(mock, tmp_path, duration_s=4.0, rate_hz=RATE_HZ)
+        bridge, rep, misses = fly_counting_misses(mock, tmp_path, duration_s=4.0, rate_hz=RATE_HZ)
         flooding_at_the_end = time.monotonic() < flood["until"]
-        misses = mock.endpoint.counters["lockstep_misses"]
         answers = mock.endpoint.counters["lockstep_answers"]
     assert rep.outcome == "completed", rep.reason
     assert flooding_at_the_end, "the flight outlasted the flood: the flood starved the loop"
     assert bridge.session is not None
     assert bridge.session.link.counters["rx_pass_budget"] > 0  # the budget cut passes short
     assert flood["handed"] >= 50 * rep.cycles, (flood["handed"], rep.cycles)
-    # the mock's word: every attitude sample it sent in lockstep was answered, none timed out
+    # the mock's word: every attitude sample it sent in lockstep until the hand-over was
+    # answered, none timed out
     assert misses == 0
     assert answers >= rep.cycles
     # and the cycles, by the mock's own timestamps, came at the loop's rate on the route

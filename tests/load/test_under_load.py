@@ -19,14 +19,12 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import fly, mock_config
-from vt_offboard.bridge import Bridge
+from tests.e2e.conftest import fly_counting_misses, mock_config
 from vt_offboard.flightlog import read_flight_log
 
 pytestmark = [pytest.mark.e2e, pytest.mark.load]
@@ -53,22 +51,8 @@ def _lockstep_flight(tmp: Path) -> tuple[np.ndarray, np.ndarray, float, int, int
     log, NED, as time since the flight's start and position) up to the hand-over to land."""
     tmp.mkdir()
     truth_csv = tmp / "truth.csv"
-    misses_at_hand_over: list[int] = []
     with SitlMock(mock_config(4.0, lockstep=True, truth_log=truth_csv)) as mock:
-        real = Bridge._hand_over
-
-        def hand_over(self: Bridge, s: Any) -> None:
-            real(self, s)
-            # the bridge answers every sample until the autopilot confirms the hand-over; after
-            # it (the logs written, the MCAP exported) the lockstep mock waits for nobody
-            misses_at_hand_over.append(mock.endpoint.counters["lockstep_misses"])
-
-        Bridge._hand_over = hand_over  # type: ignore[method-assign]
-        try:
-            _, rep = fly(mock, tmp, duration_s=6.0)
-        finally:
-            Bridge._hand_over = real  # type: ignore[method-assign]
-        (misses,) = misses_at_hand_over
+        _, rep, misses = fly_counting_misses(mock, tmp, duration_s=6.0)
     assert rep.outcome == "completed", rep.reason
     log = read_flight_log(Path(rep.log_path))
     t0, t_end = log.meta["anchor"]["t0_s"], float(log.columns["t_s"][-1])
