@@ -35,12 +35,22 @@ from vt_offboard.config import build_controller
 from vt_offboard.realtime import raise_priority
 from vt_offboard.trajectory import paper_trajectory
 
-HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
+#: a hog at normal priority, whatever its parent raised itself to: one that inherited
+#: ``--realtime``'s SCHED_FIFO would be a real-time hog, not the load tests' stressor (the first
+#: busy realtime runs had such hogs, which starved the machine)
+HOG = (
+    "import os, time\n"
+    "os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))\n"
+    "os.nice(max(0, -os.nice(0)))\n"
+    "end = time.monotonic() + {s}\n"
+    "while time.monotonic() < end:\n"
+    "    pass\n"
+)
 
 
 @contextlib.contextmanager
 def hogs(on: bool, seconds: float) -> Iterator[None]:
-    """One busy process per core (for at most ``seconds``), or nothing."""
+    """One busy process per core (for at most ``seconds``) at normal priority, or nothing."""
     procs = (
         [
             subprocess.Popen([sys.executable, "-c", HOG.format(s=seconds)])
