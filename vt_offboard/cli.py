@@ -5,8 +5,9 @@ autopilot), ``demo`` (the built-in mock autopilot + ``fly`` over UDP, with plots
 ``shadow`` (the law beside an autopilot that flies itself, commanding nothing).
 
 Exit codes:
-  0  success: a flight that completed; or stopped (Ctrl-C, SIGTERM, SIGHUP): before arming with
-     nothing commanded, armed after the hand-over to the land (or hold) mode
+  0  success: a flight that completed; or handed over to land for health (the battery under
+     --land-battery-pct, the estimate invalid); or stopped (Ctrl-C, SIGTERM, SIGHUP): before
+     arming with nothing commanded, armed after the hand-over to the land (or hold) mode
   1  unexpected error
   2  bad usage or configuration (argparse's and ConfigError)
   3  the state left the admissible set during a simulation

@@ -218,6 +218,29 @@ class GroundStation:
         v = got[0].param_value
         return float(v), int(got[0].param_type), struct.pack("<f", v)
 
+    def set_param_px4(self, name: str, value: float, timeout_s: float = 5.0) -> float:
+        """PARAM_SET of a PX4 float (REAL32) parameter, resent every 0.3 s until PX4 answers
+        with its PARAM_VALUE; the value PX4 then holds. AssertionError when none comes."""
+        got: list[Any] = []
+
+        def grab(m: Any, _wall: float) -> None:
+            if m.get_type() == "PARAM_VALUE" and m.param_id == name:
+                got.append(m)
+
+        prev, self.on_message = self.on_message, grab
+        try:
+            end = time.monotonic() + timeout_s
+            while not got and time.monotonic() < end:
+                self.mav.param_set_send(
+                    self.target_system, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+                )
+                self.spin(0.3)
+        finally:
+            self.on_message = prev
+        if not got:
+            raise AssertionError(f"ground station: no PARAM_VALUE for {name} after PARAM_SET")
+        return float(got[-1].param_value)
+
     def read_param_px4(self, name: str, timeout_s: float = 5.0) -> float | int:
         """A PX4 parameter's value: PX4 packs integers bytewise into PARAM_VALUE's float."""
         value, ptype, raw = self.read_param(name, timeout_s)
