@@ -42,7 +42,7 @@ from vt_offboard.flightlog import LogDirError
 from vt_offboard.fly_config import FlyConfig, link_plan
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.mavlink import offboard
-from vt_offboard.mavlink.budget import POSITION_STREAMS
+from vt_offboard.mavlink.budget import POSITION_STREAMS, unasked_streams
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.telemetry import MSG_ATTITUDE, REDUNDANT_STREAM_HZ, Heartbeat
@@ -118,6 +118,7 @@ class Bridge(StreamingMixin):
         self.pilot: Pilot | None = None
         self._guid_options: int | None = None  # ArduPilot's, as read (or confirmed after a fix)
         self._kind = ""
+        self._unasked: set[int] = set()  # streams the plan did not ask for, asked to stop
         self._echo = SetpointEcho()
         self._hb_seen: Heartbeat | None = None  # the last HEARTBEAT the authority rules read
         self._armed_seen = False
@@ -220,11 +221,17 @@ class Bridge(StreamingMixin):
             # a lockstep simulator's link model paces in its own (simulated) time; pacing in
             # wall time as well would slow the answers it waits for
             s.link.transport.pacer = None  # type: ignore[attr-defined]
+        if self.link_plan is not None and self.link_plan.autopilot != kind:
+            # planned before the HEARTBEAT named the autopilot: its own streams now
+            self.link_plan = link_plan(cfg, kind)
+            assert self.link_plan is not None
+            self.rate_hz = self.link_plan.setpoint_rate_hz
         if self.link_plan is not None:
             log.info("link budget:\n%s", self.link_plan)
         self._refuse_if_flown_by_another(s)
         s.on_pass = self._on_pass
         self._request_streams(s)
+        self._stop_unasked_streams(s)  # what came meanwhile; the slower ones after the gates
         hover = cfg.hover_thrust
         if hover is None:
             name = "MPC_THR_HOVER" if kind == "px4" else "MOT_THST_HOVER"
@@ -240,6 +247,7 @@ class Bridge(StreamingMixin):
         self.pilot = Pilot(self.law, self.supervisor, kind)
         self._wait_position(s)
         self._wait_ready(s)
+        self._stop_unasked_streams(s)
         telem = s.telem
         if telem is None:
             raise LinkTimeout("no telemetry from the autopilot")
@@ -296,6 +304,10 @@ class Bridge(StreamingMixin):
                 for i, hz in plan.stream_rates_hz.items()
                 if i != mavlink.MAVLINK_MSG_ID_HEARTBEAT
             ]
+            # the autopilot's own defaults the bridge does not read: they count against the link
+            for i in plan.streams_off:
+                s.set_interval(i, 0.0, quiet=True)
+                self._unasked.add(i)
         for msg_id, hz in wanted:
             ok = s.set_interval(msg_id, hz)
             if not ok and plan is not None and msg_id == plan.position_msg_id:
@@ -303,6 +315,24 @@ class Bridge(StreamingMixin):
                 other = next(i for i in POSITION_STREAMS if i != msg_id)
                 log.warning("flying on %s instead", mavlink.mavlink_map[other].msgname)
                 s.set_interval(other, r)
+
+    def _stop_unasked_streams(self, s: Session) -> None:
+        """Over a planned link, ask the autopilot to stop every stream it sent that the plan did
+        not ask for (its link's defaults, seen since discovery): they would share the link with
+        the plan's, and PX4 slows every stream of a serial link alike to fit its data rate."""
+        plan = self.link_plan
+        if plan is None:
+            return
+        unasked = [i for i in unasked_streams(s.seen_msg_ids, plan) if i not in self._unasked]
+        self._unasked.update(unasked)  # each asked once: a refusal (not a stream) stays one
+        stopped = [i for i in unasked if s.set_interval(i, 0.0, quiet=True)]
+        if unasked:
+            log.info(
+                "streams the plan did not ask for: %d, %d stopped (%s)",
+                len(unasked),
+                len(stopped),
+                ", ".join(str(i) for i in stopped),
+            )
 
     def _dry_run_summary(self, s: Session, hover: float) -> None:
         """``--dry-run``: every check passed; what would be flown, for the report (the CLI

@@ -10,7 +10,13 @@ from typing import Literal
 
 from vt_offboard.errors import ConfigError
 from vt_offboard.flight import FlightConfig
-from vt_offboard.mavlink.budget import LinkPlan, capacity_bytes_s, plan_link
+from vt_offboard.mavlink.budget import (
+    LinkPlan,
+    autopilot_downlink_share,
+    capacity_bytes_s,
+    plan_link,
+    worst_case_autopilot,
+)
 from vt_offboard.mavlink.health import HealthOptions
 from vt_offboard.mavlink.link import parse_connection
 from vt_offboard.mavlink.signing import LinkSecurity
@@ -77,12 +83,23 @@ class FlyConfig:
                 raise ConfigError(f"{name} must be in (0, 3600] s, got {v}")
 
 
-def link_plan(cfg: FlyConfig) -> LinkPlan | None:
+def link_plan(cfg: FlyConfig, autopilot: str | None = None) -> LinkPlan | None:
     """The link budget for ``cfg``'s connection: None over a link of unknown (unlimited)
-    capacity, else the plan; ConfigError when the link cannot carry the law at the lowest rate
-    it is stable at (:data:`~vt_offboard.mavlink.budget.DEFAULT_MIN_RATE_HZ`)."""
+    capacity, else the plan for ``autopilot``'s streams (None: ``--autopilot``, or for
+    ``auto`` the autopilot whose streams cost more, :func:`worst_case_autopilot`);
+    ConfigError when the link cannot carry the law at the lowest rate it is stable at
+    (:data:`~vt_offboard.mavlink.budget.DEFAULT_MIN_RATE_HZ`)."""
     ep = parse_connection(cfg.connect)
     cap = capacity_bytes_s(ep.baud if ep.kind == "serial" else None, cfg.link_bytes_per_s)
     if not math.isfinite(cap):
         return None
-    return plan_link(cap, cfg.rate_hz, signed=cfg.security.signing_key is not None)
+    signed = cfg.security.signing_key is not None
+    if autopilot is None:
+        autopilot = cfg.autopilot if cfg.autopilot != "auto" else worst_case_autopilot(signed)
+    return plan_link(
+        cap,
+        cfg.rate_hz,
+        signed=signed,
+        autopilot=autopilot,
+        downlink_share=autopilot_downlink_share(autopilot),
+    )

@@ -14,9 +14,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from pymavlink.dialects.v20 import common as M  # noqa: N812 (pymavlink's usual alias)
 
+from sitl_mock.autopilot import Behaviour, Flavour
 from sitl_mock.mock import SitlMock
 from sitl_mock.process import MockProcess
+from sitl_mock.streams import EKF_STATUS_REPORT
 from tests.e2e.conftest import mock_config
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
@@ -100,3 +103,44 @@ def test_at_57600_baud_the_budget_flies_within_the_radio_rate(tmp_path: Path) ->
     # over the whole run (set-up commands included: a few hundred bytes over seconds)
     assert st["radio_up_bytes_per_s"] <= 0.6 * rate_bytes_s + fifo / sim_s
     assert st["radio_up_frames"] > 0
+
+
+def test_at_57600_baud_the_ardupilot_estimator_gate_lands(tmp_path: Path) -> None:
+    """ArduPilot over a 57600 radio: the plan, made for the costlier PX4 streams before the
+    HEARTBEAT (``--autopilot auto``), is made again for ArduPilot's and asks for its
+    EKF_STATUS_REPORT (ardupilotmega, msg 193) at no less than 1 Hz; the mock's EKF reports the
+    position invalid from 12 s of its time, and the bridge hands over to land on it.
+
+    The bound, in the mock's simulated time (lockstep): the first invalid report comes within
+    one period of the stream as planned, the gate waits 1 s from it (``estimate_loss_s``), and
+    the radio adds at most a FIFO's worth of queue (1024 B at 5760 B/s, 0.18 s) and the loop
+    pass."""
+    fail_s = 12.0
+    cfg = replace(
+        mock_config(4.0, Flavour.ARDUPILOT, ekf_fail_at_s=fail_s), serial="pty", baud=57600
+    )
+    with SitlMock(cfg) as mock:
+        path, baud = mock.address
+        bridge = Bridge(
+            FlyConfig(
+                connect=f"{path},{baud}",
+                arm=True,
+                log_dir=tmp_path,
+                duration_s=30.0,
+                lockstep=True,
+                fix_guid_options=True,
+            ),
+            build_controller(g=9.80665),
+            Setpoint(),
+        )
+        rep = bridge.run()
+        mode = mock.autopilot.mode.behaviour
+    plan = bridge.link_plan
+    assert plan is not None and plan.autopilot == "ardupilot"
+    ekf_hz = plan.stream_rates_hz[EKF_STATUS_REPORT]
+    assert ekf_hz >= 1.0
+    assert M.MAVLINK_MSG_ID_ESTIMATOR_STATUS not in plan.stream_rates_hz
+    assert rep.outcome == "health", rep.reason
+    assert rep.reason.endswith("invalid for 1.0 s (EKF_STATUS_REPORT)"), rep.reason
+    assert mode is Behaviour.LAND
+    assert fail_s + 1.0 <= rep.handover_t_s <= fail_s + 1.0 / ekf_hz + 1.0 + 0.18 + 0.05

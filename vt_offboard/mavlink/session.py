@@ -169,6 +169,9 @@ class Session:
         #: the autopilot's last ATTITUDE_TARGET: (wall s, type_mask, body rates FRD, thrust)
         self.attitude_target: tuple[float, int, tuple[float, float, float], float] | None = None
         self.landed_state = 0
+        #: the message ids our autopilot has sent (the link budget stops the streams it did
+        #: not plan: :func:`~vt_offboard.mavlink.budget.unasked_streams`)
+        self.seen_msg_ids: set[int] = set()
         self._last_hb_sent = -math.inf
 
     # -- the loop -------------------------------------------------------------------------------
@@ -248,6 +251,7 @@ class Session:
             self.landed_state = m.landed_state
         new_att = self.telem.update(m, wall) is not None
         if mine:
+            self.seen_msg_ids.add(m.get_msgId())
             # in the autopilot's time, as every other rule of the flight (a lockstep or sped-up
             # simulator's estimate-loss time is its own, not the wall clock's)
             self.health.update(m, self.telem.clock.now(wall))
@@ -415,9 +419,9 @@ class Session:
                 return texts[-1] if texts else ""
             self.spin(0.01)
 
-    def set_interval(self, msg_id: int, rate_hz: float) -> bool:
+    def set_interval(self, msg_id: int, rate_hz: float, quiet: bool = False) -> bool:
         """SET_MESSAGE_INTERVAL (``rate_hz`` ≤ 0: stop the stream, interval −1); False (and a
-        log line) when the autopilot refuses it."""
+        log line, at debug level when ``quiet``) when the autopilot refuses it."""
         interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0
         try:
             self.command(
@@ -427,7 +431,7 @@ class Session:
                 deadline_s=1.5,
             )
         except (CommandRejected, LinkTimeout) as exc:
-            log.warning("stream rate not set: %s", exc)
+            (log.debug if quiet else log.warning)("stream rate not set: %s", exc)
             return False
         return True
 
