@@ -77,6 +77,25 @@ class Px4Sitl:
                 self.proc.kill()
                 self.proc.wait(5.0)
 
+    def command(self, module: str, *args: str, timeout_s: float = 15.0) -> str:
+        """Run a PX4 shell command on this running instance (``px4-<module> --instance N
+        args``, the client beside the px4 binary that runs); its output. RuntimeError with it
+        when the command fails."""
+        exe = Path(os.readlink(f"/proc/{self.proc.pid}/exe"))  # nice execs: the pid is px4's
+        client = exe.parent / f"px4-{module}"
+        r = subprocess.run(
+            [str(client), "--instance", str(self.instance), *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            check=False,
+            cwd=self.workdir,
+        )
+        out = r.stdout + r.stderr
+        if r.returncode != 0:
+            raise RuntimeError(f"px4-{module} {' '.join(args)} failed ({r.returncode}): {out}")
+        return out
+
     def ulogs(self) -> list[Path]:
         """The ULogs PX4 wrote in its working directory, oldest first."""
         return sorted((self.workdir / "log").rglob("*.ulg"), key=lambda p: p.stat().st_mtime)
