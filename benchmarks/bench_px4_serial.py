@@ -111,13 +111,18 @@ def fly_serial(workdir: Path, baud: int, extra: tuple[str, ...] = ()) -> dict[st
     return row
 
 
+def _transit(way: dict[str, Any]) -> str:
+    t = way.get("transit_after_20s_ms", {})
+    return f"{t.get('p50', np.nan):.0f}, {t.get('p99', np.nan):.0f}"
+
+
 def _print(rows: list[dict[str, Any]]) -> None:
     print(
         "| baud | run | outcome | RMS vs estimate | vs truth | max tilt | planned Hz | loop Hz |"
         " PX4's rate setpoints (ULog, ≤ 50 Hz logged) | fallbacks | radio down B/s, frames"
-        " dropped | up B/s, dropped |"
+        " dropped | up B/s, dropped | transit down / up p50, p99 in flight |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for i, r in enumerate(rows):
         rep, rad = r.get("report", {}), r.get("radio", {})
         dn, up = rad.get("down", {}), rad.get("up", {})
@@ -127,7 +132,8 @@ def _print(rows: list[dict[str, Any]]) -> None:
             f" | {r.get('planned_hz', np.nan):g} | {rep.get('output_rate_hz', np.nan):.1f}"
             f" | {r.get('px4_setpoint_hz', np.nan):.1f} | {rep.get('fallback_cycles', '?')}"
             f" | {dn.get('bytes_per_s', np.nan):.0f}, {dn.get('frames_dropped', '?')}"
-            f" | {up.get('bytes_per_s', np.nan):.0f}, {up.get('frames_dropped', '?')} |"
+            f" | {up.get('bytes_per_s', np.nan):.0f}, {up.get('frames_dropped', '?')}"
+            f" | {_transit(dn)} / {_transit(up)} ms |"
         )
     for r in rows:
         if r["outcome"] != "completed":

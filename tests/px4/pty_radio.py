@@ -65,7 +65,9 @@ class Direction:
 
     def __init__(self, src: int, dst: int, bytes_per_s: float, fifo_bytes: int) -> None:
         self.src, self.dst = src, dst
-        self.radio: Radio[None] = Radio(bytes_per_s, fifo_bytes)
+        self.radio: Radio[float] = Radio(bytes_per_s, fifo_bytes)  # item: when it came in
+        #: (when each frame left, how long it took from arriving to leaving whole), s
+        self.transit: list[tuple[float, float]] = []
         self._inbuf = bytearray()
         self._outbuf = bytearray()  # left the radio, not yet taken by the pty
 
@@ -77,11 +79,14 @@ class Direction:
         except OSError:  # EIO: nobody holds the other end open (yet)
             return
         self._inbuf += data
+        now = time.monotonic()
         for f in frames(self._inbuf):
-            self.radio.offer(f, None)
+            self.radio.offer(f, now)
 
     def advance(self, dt_s: float) -> None:
-        out, _ = self.radio.advance(dt_s)
+        out, done = self.radio.advance(dt_s)
+        now = time.monotonic()
+        self.transit.extend((now, now - t_in) for t_in in done)
         self._outbuf += out
         if self._outbuf:
             try:
@@ -104,7 +109,24 @@ class Direction:
             "seconds": st.sim_s,
             "bytes_per_s": st.bytes_per_s,
             "max_fifo_bytes": st.max_fifo_bytes,
+            # from a frame's last byte in to its last byte out: the line's time and the queue
+            "transit_ms": _percentiles([d for _, d in self.transit]),
+            # the same after the first 20 s (PX4's defaults and the set-up's commands are over)
+            "transit_after_20s_ms": _percentiles(
+                [d for t, d in self.transit if self.transit and t - self.transit[0][0] > 20.0]
+            ),
         }
+
+
+def _percentiles(xs: list[float]) -> dict[str, float]:
+    if not xs:
+        return {}
+    q = sorted(xs)
+
+    def at(p: float) -> float:
+        return round(1e3 * q[min(len(q) - 1, int(p * len(q)))], 2)
+
+    return {"p50": at(0.5), "p90": at(0.9), "p99": at(0.99), "max": round(1e3 * q[-1], 2)}
 
 
 def _pty() -> tuple[int, int, str]:
