@@ -144,3 +144,40 @@ def test_at_57600_baud_the_ardupilot_estimator_gate_lands(tmp_path: Path) -> Non
     assert rep.reason.endswith("invalid for 1.0 s (EKF_STATUS_REPORT)"), rep.reason
     assert mode is Behaviour.LAND
     assert fail_s + 1.0 <= rep.handover_t_s <= fail_s + 1.0 / ekf_hz + 1.0 + 0.18 + 0.05
+
+
+def test_at_57600_baud_px4_streams_within_its_data_rate_and_its_defaults_are_stopped(
+    tmp_path: Path,
+) -> None:
+    """PX4 over a 57600 radio: the downlink is planned within PX4's serial data rate (half the
+    line), and the streams the mock sends unasked as PX4 does (GLOBAL_POSITION_INT 30 Hz,
+    SYSTEM_TIME, HOME_POSITION: not read by the bridge) are stopped, as the mock's own stream
+    table says after the flight (an interval of -1 leaves no period)."""
+    cfg = replace(mock_config(4.0), serial="pty", baud=57600)
+    with SitlMock(cfg) as mock:
+        path, baud = mock.address
+        streams = mock.endpoint.streams
+        unasked = (
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME,
+            M.MAVLINK_MSG_ID_HOME_POSITION,
+        )
+        assert all(streams.period[i] is not None for i in unasked)  # streamed unasked
+        bridge = Bridge(
+            FlyConfig(
+                connect=f"{path},{baud}", arm=True, log_dir=tmp_path, duration_s=3.0, lockstep=True
+            ),
+            build_controller(g=9.80665),
+            Setpoint(),
+        )
+        rep = bridge.run()
+        stopped = {i: streams.period[i] for i in unasked}
+        sample_period = streams.period[M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION]
+        grid = streams.grid
+    assert rep.outcome == "completed", rep.reason
+    plan = bridge.link_plan
+    assert plan is not None and plan.autopilot == "px4" and plan.downlink_share == 0.5
+    assert plan.downlink_bytes_s <= 0.5 * 5760
+    assert bridge.rate_hz == plan.setpoint_rate_hz == 26.0
+    assert stopped == dict.fromkeys(unasked)
+    assert sample_period == grid.ticks_of(1.0 / 26.0)
