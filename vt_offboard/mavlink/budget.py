@@ -64,12 +64,13 @@ DEFAULT_MIN_RATE_HZ = RATE_FLOOR_HZ
 #: reported ``--latency-ms`` late, at three setpoint rates (``python
 #: benchmarks/bench_delay_margin.py --latencies-ms 0,50,60,70,80,90,100``):
 #:
-#:     rate     tracks up to   aborts from   + half a period (the sample-and-hold)
-#:     100 Hz   80 ms (8.8 cm)  90 ms         85 ms
-#:      50 Hz   70 ms (7.4 cm)  80 ms (37 cm) 80 ms
-#:      25 Hz   60 ms (5.9 cm)  70 ms         80 ms
+#:     rate     tracks up to    fails from                  tracked + half a period
+#:     100 Hz   80 ms (8.8 cm)  90 ms (aborts: tilt cone)   85 ms
+#:      50 Hz   70 ms (7.4 cm)  80 ms (37 cm), 90 aborts    80 ms
+#:      25 Hz   60 ms (5.9 cm)  70 ms (aborts: tilt cone)   80 ms
 #:
-#: latency + half a period is the same 80-85 ms at every rate: the margin, 80 ms taken.
+#: (0 ms: 1.3, 1.7, 2.5 cm.) Latency + half a period (the setpoint's sample-and-hold) is the
+#: same 80-85 ms at every rate: the margin, 80 ms taken.
 DELAY_MARGIN_S = 0.080
 #: What the autopilot's rate loop takes beyond the mock's: PX4 v1.16 SIH's body rate follows a
 #: command ~90 ms later, the mock's ~70 ms (README, "Flying PX4 SITL"). ArduPilot's is not
