@@ -39,7 +39,7 @@ from sitl_mock.endpoint import MockConfig
 from sitl_mock.estimator import EstimatorConfig
 from sitl_mock.mock import SitlMock
 from vt_offboard.bridge import Bridge
-from vt_offboard.config import FlightSettings, FlyCommand, LinkSettings
+from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 from vt_offboard.flightlog import read_flight_log
 
 DURATION_S = 27.0  # the route's clock starts slow (the ramp): 25 s of it is reached in 27
@@ -61,9 +61,11 @@ class Result:
         return self.outcome == "completed" and self.rms_truth_m < TRACKS_M
 
 
-def fly_once(rate_hz: float, latency_ms: float, tmp: Path) -> Result:
+def fly_once(
+    rate_hz: float, latency_ms: float, tmp: Path, law: LawSettings | None = None
+) -> Result:
     """One lockstep flight of the paper route at ``rate_hz`` with ``latency_ms`` of telemetry
-    latency; its truth RMS over the window."""
+    latency (``law``: the flight preset unless given); its truth RMS over the window."""
     truth_csv = tmp / "truth.csv"
     cfg = MockConfig(
         bind=("127.0.0.1", 0),
@@ -77,6 +79,7 @@ def fly_once(rate_hz: float, latency_ms: float, tmp: Path) -> Result:
     with SitlMock(cfg) as mock:
         host, port = mock.address
         cmd = FlyCommand(
+            law=law or LawSettings(preset="flight", gravity=9.80665),
             link=LinkSettings(connect=f"udpout:{host}:{port}"),
             flight=FlightSettings(
                 arm=True,
@@ -114,14 +117,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rates", default="100,50,25")
     ap.add_argument("--latencies-ms", default="0,50,60,70,80,90,100")
+    ap.add_argument("--gains-xy", help="k_p,k_v,σ_p,σ_v over the flight preset's (2,2.5,1,1)")
+    ap.add_argument("--gains-z", help="k_p,k_v,σ_p,σ_v over the flight preset's (2,2.5,0.5,0.5)")
     args = ap.parse_args()
+
+    def gains(text: str | None) -> tuple[float, float, float, float] | None:
+        if text is None:
+            return None
+        k_p, k_v, s_p, s_v = (float(x) for x in text.split(","))
+        return (k_p, k_v, s_p, s_v)
+
+    law = LawSettings(
+        preset="flight", gravity=9.80665, gains_xy=gains(args.gains_xy), gains_z=gains(args.gains_z)
+    )
     rates = [float(x) for x in args.rates.split(",")]
     lats = [float(x) for x in args.latencies_ms.split(",")]
     results: list[Result] = []
     for r in rates:
         for lat in lats:
             with tempfile.TemporaryDirectory() as tmp:
-                res = fly_once(r, lat, Path(tmp))
+                res = fly_once(r, lat, Path(tmp), law)
             results.append(res)
             print(
                 f"{r:g} Hz, {lat:g} ms: {res.outcome}, RMS {res.rms_truth_m * 100:.1f} cm, "
