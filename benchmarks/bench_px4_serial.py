@@ -85,8 +85,8 @@ def fly_serial(workdir: Path, baud: int, extra: tuple[str, ...] = ()) -> dict[st
     row["outcome"] = rep.get("outcome", "?")
     row["reason"] = rep.get("reason", (workdir / "fly.err").read_text(errors="replace")[-400:])
     row["report"] = rep
-    err = (workdir / "fly.err").read_text(errors="replace")
-    planned = re.search(r"SET_ATTITUDE_TARGET (\d+(?:\.\d+)?) Hz", err)
+    err_text = (workdir / "fly.err").read_text(errors="replace")
+    planned = re.search(r"SET_ATTITUDE_TARGET (\d+(?:\.\d+)?) Hz", err_text)
     row["planned_hz"] = float(planned.group(1)) if planned else float("nan")
     if not logs or not data.get("anchor"):
         return row
