@@ -256,3 +256,24 @@ class GroundStation(Generic[H]):
         if not got:
             raise AssertionError(f"ground station: PARAM_VALUE {name} not received")
         return got[0]
+
+    def param_set(self, name: str, value: float, param_type: int, timeout_s: float = 5.0) -> Any:
+        """PARAM_SET (resent every 0.3 s) until the autopilot answers with the PARAM_VALUE of
+        ``name``: that message (what it now holds). AssertionError when none comes."""
+        got: list[Any] = []
+
+        def grab(m: Any, _wall: float) -> None:
+            if m.get_type() == "PARAM_VALUE" and m.param_id == name:
+                got.append(m)
+
+        prev, self.on_message = self.on_message, grab
+        try:
+            end = time.monotonic() + timeout_s
+            while not got and time.monotonic() < end:
+                self.mav.param_set_send(self.target_system, 1, name.encode(), value, param_type)
+                self.spin(0.3)
+        finally:
+            self.on_message = prev
+        if not got:
+            raise AssertionError(f"ground station: no PARAM_VALUE for {name} after PARAM_SET")
+        return got[-1]

@@ -102,6 +102,11 @@ class GroundStation(gcs.GroundStation[Heard]):
         v = m.param_value
         return float(v), int(m.param_type), struct.pack("<f", v)
 
+    def set_param_px4(self, name: str, value: float, timeout_s: float = 5.0) -> float:
+        """PARAM_SET of a PX4 float (REAL32) parameter; the value PX4 then holds."""
+        m = self.param_set(name, value, mavlink.MAV_PARAM_TYPE_REAL32, timeout_s)
+        return float(m.param_value)
+
     def read_param_px4(self, name: str, timeout_s: float = 5.0) -> float | int:
         """A PX4 parameter's value: PX4 packs integers bytewise into PARAM_VALUE's float."""
         value, ptype, raw = self.read_param(name, timeout_s)

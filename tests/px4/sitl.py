@@ -9,6 +9,7 @@ working directory (parameters, dataman, ULog) and instance number; it is stopped
 from __future__ import annotations
 
 import os
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,25 @@ class Px4Sitl(SitlProcess):
                 raise RuntimeError(f"PX4 exited with {self.proc.returncode}:\n{text[-3000:]}")
             time.sleep(0.2)
         raise RuntimeError(f"PX4 not ready after {timeout_s:g} s:\n{self.console_text()[-3000:]}")
+
+    def command(self, module: str, *args: str, timeout_s: float = 15.0) -> str:
+        """Run a PX4 shell command on this running instance (``px4-<module> --instance N
+        args``, the client beside the px4 binary that runs); its output. RuntimeError with it
+        when the command fails."""
+        exe = Path(os.readlink(f"/proc/{self.proc.pid}/exe"))  # nice execs: the pid is px4's
+        client = exe.parent / f"px4-{module}"
+        r = subprocess.run(
+            [str(client), "--instance", str(self.instance), *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            check=False,
+            cwd=self.workdir,
+        )
+        out = r.stdout + r.stderr
+        if r.returncode != 0:
+            raise RuntimeError(f"px4-{module} {' '.join(args)} failed ({r.returncode}): {out}")
+        return out
 
     def ulogs(self) -> list[Path]:
         """The ULogs PX4 wrote in its working directory, oldest first."""
