@@ -59,6 +59,8 @@ class MockProcess:
         self.address: tuple[str, int] = ("", 0)
         self.output = ""
         self.stats: dict[str, float] = {}
+        #: whether :meth:`stop` had to SIGKILL it
+        self.killed = False
         self._dir = tempfile.TemporaryDirectory(prefix="sitl-mock-")
         self._stats_path = Path(self._dir.name) / "stats.json"
 
@@ -107,8 +109,10 @@ class MockProcess:
         self.stop()
         raise RuntimeError(f"sitl-mock did not start: {self.output.strip() or 'no output'}")
 
-    def stop(self, timeout_s: float = 10.0) -> None:
-        """SIGINT, wait, collect its output and clock figures; SIGKILL if it hangs."""
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """SIGINT, wait, collect its output and clock figures; SIGKILL if it hangs (then it
+        wrote no figures: ``stats`` stays empty and ``killed`` is set). 30 s: on a machine
+        loaded many times over its cores the exit (its figures, the truth log) took over 10."""
         proc = self.proc
         if proc is None:
             return
@@ -117,6 +121,7 @@ class MockProcess:
         try:
             out, _ = proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
+            self.killed = True
             proc.kill()
             out, _ = proc.communicate(timeout=5.0)
         self.output += out or ""

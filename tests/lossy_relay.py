@@ -7,7 +7,10 @@ autopilot sends to, e.g. PX4's 14540+N, so that the autopilot's datagrams reach 
 not it has heard from us yet). Each datagram is dropped with probability ``loss_up`` (client →
 autopilot) or ``loss_down`` (autopilot → client), decided by one :class:`random.Random` per
 direction seeded from ``seed``; the rest are relayed at once, unchanged and in order. Nothing
-is parsed: a datagram is whatever the sender put in it.
+is parsed: a datagram is whatever the sender put in it. Optionally (``clock``) the relay notes,
+for every datagram up, the time ``clock()`` gives as it arrives (before its fate is drawn) and the
+message id of its first MAVLink 2 frame (``up_log``): a test can then say how long the client
+was silent in the autopilot's own time (a simulator's clock), not the wall clock's.
 
 Usable by mock tests as well as PX4 tests (no PX4, no ``vt_offboard`` import). Runs on its own
 thread (:meth:`LossyRelay.start`) or as ``python -m tests.lossy_relay``. Counts everything.
@@ -22,6 +25,7 @@ import socket
 import sys
 import threading
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Self
 
@@ -51,6 +55,7 @@ class LossyRelay:
         listen: Address = ("127.0.0.1", 0),
         autopilot_side: Address = ("127.0.0.1", 0),
         client: Address | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         for name, p in (("loss_up", loss_up), ("loss_down", loss_down)):
             if not 0.0 <= p <= 1.0:
@@ -64,6 +69,10 @@ class LossyRelay:
         self.client = client
         self._client_fixed = client is not None
         self.counts = RelayCounts()
+        self._clock = clock
+        #: (``clock()`` at arrival, message id of the first MAVLink 2 frame or -1), every
+        #: datagram up, dropped or not; empty without a ``clock``
+        self.up_log: list[tuple[float, int]] = []
         self._a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -99,6 +108,8 @@ class LossyRelay:
                 if not self._client_fixed:
                     self.client = src  # answer whoever spoke last (as a udpin endpoint does)
                 self.counts.up_seen += 1
+                if self._clock is not None:
+                    self.up_log.append((self._clock(), _msg_id(data)))
                 if self._rng_up.random() < self.loss_up:
                     self.counts.up_dropped += 1
                 else:
@@ -140,6 +151,13 @@ class LossyRelay:
         tb: types.TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _msg_id(datagram: bytes) -> int:
+    """The message id of a datagram's first frame if it is MAVLink 2 (STX 0xFD), else -1."""
+    if len(datagram) >= 10 and datagram[0] == 0xFD:
+        return datagram[7] | datagram[8] << 8 | datagram[9] << 16
+    return -1
 
 
 def _address(text: str) -> Address:

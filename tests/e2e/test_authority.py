@@ -36,6 +36,7 @@ PX4_HOLD_MODE = (PX4_MAIN_AUTO << 16) | (PX4_SUB_LOITER << 24)
 OURS = ("SET_ATTITUDE_TARGET", "COMMAND_LONG", "SET_MODE", "PARAM_SET")
 #: one loop period at the default 100 Hz, the slack for a setpoint already on its way (s)
 PERIOD_S = 0.01
+SET_ATTITUDE_TARGET = 82  # its MAVLink message id
 
 
 def _at_sim_time(mock: SitlMock, t_after_arm_s: float, action: Any) -> threading.Thread:
@@ -265,28 +266,32 @@ def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) 
 def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path: Path) -> None:
     """The paper route through a seeded relay that drops 35 % of the datagrams each way (a
     radio at the edge of its range): the flight reaches its end and hands over to AUTO.LAND;
-    between the first HEARTBEAT of the flight and the hand-over's confirmation the longest gap
-    between our setpoints (the tlog, as sent) is at most 3 loop periods; the mock's offboard-loss
-    failsafe never acts (its mode goes OFFBOARD → AUTO.LAND and nothing else). Free-running at
-    1x: a lost sample cannot stall a lockstep clock here."""
-    from tests.e2e.tlog_frames import longest_gap_s
+    from the mock's entry into OFFBOARD to its AUTO.LAND the longest gap between our setpoints
+    (every one we sent, as the relay saw them arrive, dropped or not) is at most 3 loop periods
+    of the mock's simulated time; the mock's offboard-loss failsafe never acts (its mode goes
+    OFFBOARD → AUTO.LAND and nothing else). Free-running at 1x: a lost sample cannot stall a
+    lockstep clock here. The simulated clock, not the wall's: on a machine loaded many times over
+    its cores a gap the whole process spends descheduled is a gap in the simulation too (the
+    mock's clock slows, it never jumps), while one in which the mock runs and we do not is the
+    vehicle's (CI of issue 24: 74 ms of wall time at a load average of 13)."""
     from tests.lossy_relay import LossyRelay
 
-    modes: list[str] = []
+    modes: list[tuple[float, str]] = []  # (the mock's simulated s, its mode) at each change
     with SitlMock(mock_config(1.0, lockstep=False)) as mock:
         stop = threading.Event()
 
         def watch() -> None:  # the mock's own mode timeline
             while not stop.is_set():
                 with mock.lock:
-                    m = mock.autopilot.mode.name
-                if not modes or modes[-1] != m:
-                    modes.append(m)
+                    m, t = mock.autopilot.mode.name, mock.sim_time_s
+                if not modes or modes[-1][1] != m:
+                    modes.append((t, m))
                 time.sleep(0.002)
 
         th = threading.Thread(target=watch, daemon=True)
         th.start()
-        with LossyRelay(mock.address, 0.35, 0.35, seed=35).start() as relay:
+        relay = LossyRelay(mock.address, 0.35, 0.35, seed=35, clock=lambda: mock.sim_time_s)
+        with relay.start():
             host, port = relay.client_side
             cfg = FlyConfig(
                 connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp_path, duration_s=12.0
@@ -297,14 +302,14 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
         th.join(5)
     assert rep.outcome == "completed", rep.reason
     assert min(dropped) > 100  # the relay did drop, both ways
-    flown = modes[modes.index("OFFBOARD") :]
-    assert flown[:2] == ["OFFBOARD", "AUTO.LAND"], modes
-    frames = read_tlog(tmp_path / "flight.tlog")
-    t0 = first_heartbeat(frames, offboard_armed).wall_s
-    # to our last setpoint: the hand-over's confirmation (what came after is the autopilot's
-    # LAND, which the mode timeline above shows came straight from OFFBOARD)
-    last = max(f.wall_s for f in sent_after(frames, t0, ("SET_ATTITUDE_TARGET",)))
-    assert longest_gap_s(frames, "SET_ATTITUDE_TARGET", t0, last) <= 3 * PERIOD_S
+    names = [m for _, m in modes]
+    k = names.index("OFFBOARD")
+    assert names[k : k + 2] == ["OFFBOARD", "AUTO.LAND"], modes
+    t0, t1 = modes[k][0], modes[k + 1][0]
+    sent = [t for t, msg_id in relay.up_log if msg_id == SET_ATTITUDE_TARGET and t0 <= t <= t1]
+    assert len(sent) > 0.9 * (t1 - t0) / PERIOD_S, f"{len(sent)} setpoints in {t1 - t0:.1f} s"
+    gaps = np.diff([t0, *sent, t1])
+    assert gaps.max() <= 3 * PERIOD_S, f"a {gaps.max() * 1e3:.0f} ms silence (simulated time)"
 
 
 def test_when_every_hand_over_is_refused_the_level_setpoint_streams_until_the_pilot_acts(

@@ -93,6 +93,7 @@ def test_at_57600_baud_the_budget_flies_within_the_radio_rate(tmp_path: Path) ->
     assert plan.uplink_bytes_s <= 0.6 * rate_bytes_s
     assert plan.downlink_bytes_s <= 0.6 * rate_bytes_s
     st = mock.stats
+    assert st, f"the mock wrote no figures at exit (killed: {mock.killed}): {mock.output[-500:]}"
     rx = bridge.report.link_counters["rx_bytes"]
     sim_s = st["sim_s"]
     assert sim_s > 5.0

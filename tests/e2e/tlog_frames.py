@@ -5,7 +5,6 @@ of the authority tests come from here and from the mock."""
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any
 
@@ -38,11 +37,3 @@ def first_heartbeat(frames: list[TlogFrame], pred: Any, after_s: float = -math.i
 def offboard_armed(m: Any) -> bool:
     """A PX4 HEARTBEAT in OFFBOARD (main mode 6), armed."""
     return bool(m.base_mode & 128) and (m.custom_mode >> 16) & 0xFF == 6
-
-
-def longest_gap_s(frames: list[TlogFrame], kind: str, t0: float, t1: float) -> float:
-    """The longest time between consecutive ``kind`` frames we sent within [t0, t1] (s, wall)."""
-    t = [f.wall_s for f in frames if f.src_system == OUR_SYSTEM and f.type == kind]
-    t = [x for x in t if t0 <= x <= t1]
-    edges = [t0, *t, t1]
-    return max(b - a for a, b in itertools.pairwise(edges))
