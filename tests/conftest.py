@@ -18,6 +18,7 @@ prints the example and its ``@reproduce_failure`` blob.
 """
 
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -32,10 +33,20 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 REALTIME_MARKERS = ("px4", "ardupilot", "load")
 
 
+#: the folders whose tests fly real autopilots, marked or not
+REALTIME_FOLDERS = ("px4", "ardupilot")
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Put the real-autopilot and load tests in the ``realtime`` xdist group (module docstring)."""
+    """Put the real-autopilot and load tests in the ``realtime`` xdist group (module docstring):
+    by marker, and by folder (a PX4 test that forgot its marker flew beside the PX4 flights on
+    the other worker once, and a route there lost its estimate)."""
+    here = Path(__file__).parent
     for item in items:
-        if any(item.get_closest_marker(m) is not None for m in REALTIME_MARKERS):
+        folder = Path(item.path).relative_to(here).parts[0] if here in item.path.parents else ""
+        if folder in REALTIME_FOLDERS or any(
+            item.get_closest_marker(m) is not None for m in REALTIME_MARKERS
+        ):
             item.add_marker(pytest.mark.xdist_group("realtime"))
 
 

@@ -59,6 +59,8 @@ from tests.px4.sitl import px4_missing_reason, start_px4
 from vt_offboard.cli import main
 from vt_offboard.flightlog import read_flight_log
 
+pytestmark = pytest.mark.px4
+
 Command = tuple[float, tuple[float, float, float]]  # (thrust 0..1, FRD body rates rad/s)
 
 #: Manoeuvre windows, seconds since arming: (start, end) of each phase.
