@@ -61,4 +61,35 @@ def jit_inline(fn: F) -> F:
     return compiled
 
 
-__all__ = ["ENABLED", "jit", "jit_inline"]
+def jitable(fn: F) -> F:
+    """``fn`` itself, a plain-Python helper of a kernel, also callable from compiled code
+    (numba's ``register_jitable``, inlined there) when :data:`ENABLED`.
+
+    Unlike :func:`jit` it stays a plain function when called from Python: no dispatcher, so
+    it costs what Python costs and takes floats or numpy arrays alike. The law's one formula
+    per term is written this way (:mod:`vt_offboard.control.law_core`).
+    """
+    if _NUMBA is None:
+        return fn
+    from numba.extending import register_jitable  # noqa: PLC0415 (numba is loaded)
+
+    registered: F = register_jitable(inline="always", error_model="numpy")(fn)
+    return registered
+
+
+def jitable_as(fn: F, compiled: Callable[..., Any]) -> F:
+    """``fn`` itself, whose compiled callers run ``compiled`` instead (the same arguments;
+    numba's ``overload``, inlined), when :data:`ENABLED`: for a helper whose Python form must
+    tell a float from an array, which compiled code (floats only) need not."""
+    if _NUMBA is None:
+        return fn
+    from numba.extending import overload  # noqa: PLC0415 (numba is loaded)
+
+    def typer(*_types: Any) -> Callable[..., Any]:  # numba passes the argument types
+        return compiled
+
+    overload(fn, inline="always", strict=False)(typer)
+    return fn
+
+
+__all__ = ["ENABLED", "jit", "jit_inline", "jitable", "jitable_as"]

@@ -72,9 +72,23 @@ class BarrierVTheta:
             raise ConfigError(f"barrier exponent α must be ≥ 1 (21), got {self.alpha!r}")
 
     def eval(self, s: Scalar) -> tuple[Scalar, Scalar, Scalar]:
-        """``(V_θ, V_θ', V_θ'')`` at ``s ∈ [0, ε)``."""
-        a, ea = self.alpha, self.eps**self.alpha
-        sa1 = s ** (a - 1.0) if a != 1.0 else 1.0 + 0.0 * s
-        D = ea - s * sa1
-        Dm = D ** (-1.0 / a)
-        return self.k * s * Dm, self.k * ea * Dm / D, self.k * ea * (1.0 + a) * sa1 * Dm / (D * D)
+        """``(V_θ, V_θ', V_θ'')`` at ``s ∈ [0, ε)`` (:func:`barrier_terms`)."""
+        return barrier_terms(s, self.k, self.eps, self.alpha)
+
+
+def barrier_terms(s: Scalar, k: float, eps: float, alpha: float) -> tuple[Scalar, Scalar, Scalar]:
+    """``(V_θ, V_θ', V_θ'')`` of the barrier ``k s (ε^α − s^α)^(−1/α)`` (21) at ``s ∈ [0, ε)``.
+
+    With ``D = ε^α − s^α``: ``V_θ' = k ε^α D^(−1/α − 1)`` and
+    ``V_θ'' = k ε^α (1 + α) s^(α−1) D^(−1/α − 2)``. The one formula of the barrier: plain
+    Python on a float or an (N,) array, and inlined into the compiled kernel
+    (:mod:`vt_offboard.control.kernel_scalar`).
+    """
+    if alpha == 1.0:  # D = ε − s: one division, no powers
+        Dm = 1.0 / (eps - s)
+        return k * s * Dm, k * eps * Dm * Dm, k * eps * 2.0 * Dm * Dm * Dm
+    ea = eps**alpha
+    sa1 = s ** (alpha - 1.0)
+    D = ea - s * sa1
+    Dm = D ** (-1.0 / alpha)
+    return k * s * Dm, k * ea * Dm / D, k * ea * (1.0 + alpha) * sa1 * Dm / (D * D)

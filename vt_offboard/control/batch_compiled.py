@@ -4,8 +4,10 @@
 With numba installed (the extra ``fast``; :mod:`vt_offboard._jit`), :func:`law_rows` runs
 :func:`~vt_offboard.control.kernel_scalar.law_scalar` row by row in compiled code, with the
 input checks of the numpy path (finite, ``|‖n‖ − 1| ≤ UNIT_TOL``, ``g ≠ 0``) on the same row.
-Without numba (or with ``VT_PURE=1``) ``evaluate_batch`` keeps its numpy path, which this
-module's results match to rounding (``tests/numerics/test_batch_compiled.py``).
+Without numba (or with ``VT_PURE=1``) ``evaluate_batch`` keeps its numpy path, which runs the
+same plain function on (N,) arrays; both paths are checked against the single-state
+``evaluate`` and an independent reference (``tests/numerics/test_law.py``, its
+``batch_path`` fixture).
 
 Frame and units as the law's: the paper's z-up frame, SI; inputs are (N, 3) arrays.
 """

@@ -222,8 +222,8 @@ class SaturatedPD:
 
     def axes(self, p: Vec, v: Vec) -> tuple[tuple[Scalar, ...], ...]:
         """The jet per axis, untransposed: for x, y, z the tuple ``(u, V, ∂V/∂p, ∂V/∂v, u_p,
-        u_v, u_pp, u_vv, gv_p, gv_v)`` of :func:`_axis_A`. The controller's kernel reads these
-        directly (the same numbers as :meth:`jet`, without building its ten 3-vectors)."""
+        u_v, u_pp, u_vv, gv_p, gv_v)`` of :func:`axis_jet` (the same numbers as :meth:`jet`,
+        without building its ten 3-vectors)."""
         try:
             axis, cxy, cz = self._cache["plan"]
         except KeyError:
@@ -238,56 +238,58 @@ class SaturatedPD:
             b_xy, b_z = self.betas
             xy, z = self.xy, self.z
             plan = (
-                _axis_A if self.lyapunov == "A" else _axis_B,
-                (xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy),
-                (z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z),
+                axis_jet,
+                (xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy, self.lyapunov == "B"),
+                (z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z, self.lyapunov == "B"),
             )
             self._cache["plan"] = plan
         return plan
 
 
-def _axis_A(
-    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float
+def axis_jet(
+    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float, version_b: bool
 ) -> tuple[Scalar, ...]:
-    """One axis of version A: ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv, gv_p, gv_v)``.
+    """One axis of the saturated PD and its Lyapunov function, version A (8)–(12) or B
+    (equations.md, "The double-integrator law"): ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv,
+    gv_p, gv_v)``, the fields of :class:`SeparableJet` for this axis.
 
-    ``h1 = k_p σ(p)``, ``h2 = k_v σ(v)``, ``H1 = ∫₀^p h1``, ``β = 1/(2 k_p)`` (equations.md).
+    Version A: ``h1 = k_p σ(p)``, ``h2 = k_v σ(v)``, ``H1 = ∫₀^p h1``, ``β = 1/(2 k_p)``;
+    version B: ``V = H1 + β σ(p) σ(v) + v²/2``. The one formula of the saturated PD: plain
+    Python on floats or (N,) arrays (``p``, ``v``), and inlined into the compiled kernel
+    (:mod:`vt_offboard.control.kernel_scalar`).
     """
+    # one division per variable: 1/r and 1/r² = (1/r)² stand in for the divisions by r, q
+    # and q r (divisions are the slow part); ** 0.5 serves floats and arrays
     qp = sp * sp + p * p
     rp = qp**0.5
+    irp = 1.0 / rp
+    iqp = irp * irp
     qv = sv * sv + v * v
     rv = qv**0.5
-    h1 = kp * sp * p / rp
-    h1d = kp * sp * sp * sp / (qp * rp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
-    h1dd = -3.0 * p * h1d / qp  # k_p σ''(p)
-    h2 = kv * sv * v / rv
-    h2d = kv * sv * sv * sv / (qv * rv)
-    h2dd = -3.0 * v * h2d / qv
-    H1 = kp * sp * (rp - sp)
-    kv2 = kv * kv
-    c = 1.0 + beta * kv2
-    V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv2 * v * v - h2 * h2)
-    Vp = c * h1 + beta * h1d * h2
-    Vv = beta * h1 * h2d + v + beta * (kv2 * v - h2 * h2d)
-    gv_p = beta * h1d * h2d
-    gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
-    return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
-
-
-def _axis_B(
-    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float
-) -> tuple[Scalar, ...]:
-    """One axis of version B, ``V = H1 + β σ(p) σ(v) + v²/2``: same tuple as :func:`_axis_A`."""
-    qp = sp * sp + p * p
-    rp = qp**0.5
-    qv = sv * sv + v * v
-    rv = qv**0.5
-    s_p = sp * p / rp
-    s_pd = sp * sp * sp / (qp * rp)
-    s_pdd = -3.0 * p * s_pd / qp
-    s_v = sv * v / rv
-    s_vd = sv * sv * sv / (qv * rv)
-    s_vdd = -3.0 * v * s_vd / qv
+    irv = 1.0 / rv
+    iqv = irv * irv
+    if not version_b:
+        h1 = kp * sp * p * irp
+        h1d = kp * sp * sp * sp * (iqp * irp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
+        h1dd = -3.0 * p * h1d * iqp  # k_p σ''(p)
+        h2 = kv * sv * v * irv
+        h2d = kv * sv * sv * sv * (iqv * irv)
+        h2dd = -3.0 * v * h2d * iqv
+        H1 = kp * sp * (rp - sp)
+        kv2 = kv * kv
+        c = 1.0 + beta * kv2
+        V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv2 * v * v - h2 * h2)
+        Vp = c * h1 + beta * h1d * h2
+        Vv = beta * h1 * h2d + v + beta * (kv2 * v - h2 * h2d)
+        gv_p = beta * h1d * h2d
+        gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
+        return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
+    s_p = sp * p * irp  # σ(p; σ_p)
+    s_pd = sp * sp * sp * (iqp * irp)
+    s_pdd = -3.0 * p * s_pd * iqp
+    s_v = sv * v * irv
+    s_vd = sv * sv * sv * (iqv * irv)
+    s_vdd = -3.0 * v * s_vd * iqv
     H1 = kp * sp * (rp - sp)
     V = H1 + beta * s_p * s_v + 0.5 * v * v
     Vp = kp * s_p + beta * s_pd * s_v

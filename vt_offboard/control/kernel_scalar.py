@@ -1,366 +1,40 @@
-"""The law (13)–(32) at one state, on plain floats: the kernel of the compiled paths.
+"""The law (13)–(32) at one state, compiled: the kernel of the compiled paths.
 
-Frame: the paper's z-up inertial frame; units as :mod:`vt_offboard.control.vector_thrust`
-(``p`` m, ``v`` m/s, ``ω`` rad/s, ``g``/``T`` m/s², ``ġ`` m/s³, ``g̈`` m/s⁴, ``τ`` rad/s²).
+The arithmetic is :mod:`vt_offboard.control.law_core`'s (written once, plain Python): this
+module only compiles it. :func:`law_scalar` is
+:func:`vt_offboard.control.law_core.law_scalar` through :func:`vt_offboard._jit.jit_inline`
+(numba when it imports and ``VT_PURE`` is not 1, else the plain function; ``.py_func`` is
+the plain one), and its callees, the one formula of each term
+(:func:`~vt_offboard.control.double_integrator.axis_jet` (8)–(12),
+:func:`~vt_offboard.control.barrier.barrier_terms` (21), :func:`~vt_offboard.control.law_core.
+v_theta`, :func:`~vt_offboard.control.law_core.outside` (22)), are registered to be inlined
+into compiled code. Called from a compiled caller (a compiled ``evaluate_batch`` is a loop
+over it, :mod:`vt_offboard.control.batch_compiled`; the campaign's closed loop,
+:mod:`vt_offboard.campaign.loop`) it is inlined too.
 
-:func:`law_scalar` is :meth:`VectorThrustController._kernel
-<vt_offboard.control.vector_thrust.VectorThrustController.evaluate>` for the laws the
-campaigns vary — the saturated PD of [14] with Lyapunov version A or B (gains per axis
-group), ``V_θ`` linear or barrier (21) with its ``ε`` and ``α``, and ``k_θ``, ``v_ω``,
-``k_ω`` — written as straight-line float arithmetic in numba's subset, term by term in the
-same order, so it gives the same numbers to rounding. It is plain Python: called as it is,
-or compiled by :func:`vt_offboard._jit.jit` inside a compiled caller (the campaign's closed
-loop; a compiled ``evaluate_batch`` is a loop over it). The law's settings come in as one
-:class:`LawParams` (from :func:`law_params`), the state and the reference as 21 floats, and
-the result is a :class:`ScalarLawOutput` of named floats.
-
-No input check (the public paths validate): ``n`` must be unit and the inputs finite. Outside
-the admissible set (``ξ ≥ ε`` (22), or ``‖g + u‖ = 0`` giving a NaN ``ξ``) every output is
-NaN and ``valid`` is False, as a masked row of ``evaluate_batch``.
+Importing this module imports numba when it is installed: the bridge's law, which runs the
+same plain function in CPython, does not import it.
 """
 
 from __future__ import annotations
 
-import math
-from typing import Any, NamedTuple
-
-from vt_offboard._jit import jit_inline
-from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta
-from vt_offboard.control.double_integrator import SaturatedPD
-from vt_offboard.errors import ConfigError
+from vt_offboard._jit import jit_inline, jitable, jitable_as
+from vt_offboard.control import law_core
+from vt_offboard.control.barrier import barrier_terms
+from vt_offboard.control.double_integrator import axis_jet
+from vt_offboard.control.law_core import LawParams, ScalarLawOutput, law_params, v_theta
 
 
-class LawParams(NamedTuple):
-    """The law's settings as floats and flags (:func:`law_params` builds it).
-
-    Saturated PD per axis group ``xy`` and ``z``: ``k_p`` (1/s²), ``k_v`` (1/s), ``σ_p`` (m),
-    ``σ_v`` (m/s) and the Lyapunov ``β`` of the version in use (``lyapunov_b``: version B,
-    else A). ``V_θ`` (21): ``barrier`` (else linear ``k s``), gain ``vt_k``, ``eps`` (``inf``
-    for the linear one unless set), exponent ``alpha``. Then ``k_θ``, ``v_ω``, ``k_ω`` of
-    (25), (31), (32).
-    """
-
-    kp_xy: float
-    kv_xy: float
-    sp_xy: float
-    sv_xy: float
-    beta_xy: float
-    kp_z: float
-    kv_z: float
-    sp_z: float
-    sv_z: float
-    beta_z: float
-    lyapunov_b: bool
-    barrier: bool
-    vt_k: float
-    eps: float
-    alpha: float
-    k_theta: float
-    v_omega: float
-    k_omega: float
+def _outside_compiled(xi: float, eps: float) -> bool:
+    """:func:`~vt_offboard.control.law_core.outside` in compiled code (floats only)."""
+    return not xi < eps
 
 
-class ScalarLawOutput(NamedTuple):
-    """The law at one state, the fields of :class:`~vt_offboard.control.vector_thrust.LawOutput`
-    as named floats (``_x``/``_y``/``_z``: the components of a vector), plus ``valid``.
-
-    ``thrust`` ``T^cl`` (19) m/s²; ``omega_cl`` ``ω^cl`` (25); ``tau`` ``τ^cl`` (31); ``V``, ``W``
-    (23), (24), (32); ``xi`` ``ξ`` (22); ``n_cl`` (14); ``n_star`` (15); ``omega_star`` (18);
-    ``omega_n_cl`` (17); ``e_omega`` (28); ``tau_omega_cl`` (30).
-    """
-
-    thrust: float
-    omega_cl_x: float
-    omega_cl_y: float
-    omega_cl_z: float
-    tau_x: float
-    tau_y: float
-    tau_z: float
-    V: float
-    W: float
-    xi: float
-    n_cl_x: float
-    n_cl_y: float
-    n_cl_z: float
-    n_star_x: float
-    n_star_y: float
-    n_star_z: float
-    omega_star_x: float
-    omega_star_y: float
-    omega_star_z: float
-    omega_n_cl_x: float
-    omega_n_cl_y: float
-    omega_n_cl_z: float
-    e_omega_x: float
-    e_omega_y: float
-    e_omega_z: float
-    tau_omega_cl_x: float
-    tau_omega_cl_y: float
-    tau_omega_cl_z: float
-    valid: bool
-
-
-def law_params(controller: Any) -> LawParams:
-    """The :class:`LawParams` of a :class:`~vt_offboard.control.vector_thrust.
-    VectorThrustController`; :class:`ConfigError` for a law the kernel does not cover (another
-    double-integrator law or ``V_θ`` family: use ``evaluate``/``evaluate_batch``)."""
-    law, vt = controller.law, controller.v_theta
-    if type(law) is not SaturatedPD:
-        raise ConfigError(f"the scalar kernel covers the saturated PD only, not {type(law)}")
-    if type(vt) is BarrierVTheta:
-        barrier, alpha = True, float(vt.alpha)
-    elif type(vt) is LinearVTheta:
-        barrier, alpha = False, 1.0
-    else:
-        raise ConfigError(f"the scalar kernel covers linear and barrier V_θ, not {type(vt)}")
-    b_xy, b_z = law.betas
-    xy, z = law.xy, law.z
-    return LawParams(
-        float(xy.k_p),
-        float(xy.k_v),
-        float(xy.sigma_p),
-        float(xy.sigma_v),
-        float(b_xy),
-        float(z.k_p),
-        float(z.k_v),
-        float(z.sigma_p),
-        float(z.sigma_v),
-        float(b_z),
-        law.lyapunov == "B",
-        barrier,
-        float(vt.k),
-        float(vt.eps),
-        alpha,
-        float(controller.k_theta),
-        float(controller.v_omega),
-        float(controller.k_omega),
-    )
-
-
-@jit_inline
-def axis_jet(
-    p: float, v: float, kp: float, kv: float, sp: float, sv: float, beta: float, version_b: bool
-) -> tuple[float, float, float, float, float, float, float, float, float, float]:
-    """One axis of the saturated PD and its Lyapunov function, version A (8)–(12) or B
-    (equations.md, "The double-integrator law"): ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv,
-    gv_p, gv_v)`` as :func:`vt_offboard.control.double_integrator._axis_A`/``_axis_B``."""
-    # one division per variable: 1/r and 1/r² = (1/r)² stand in for the divisions by r, q
-    # and q r of _axis_A/_axis_B (the same numbers to a few ulp; divisions are the slow part)
-    qp = sp * sp + p * p
-    rp = math.sqrt(qp)
-    irp = 1.0 / rp
-    iqp = irp * irp
-    qv = sv * sv + v * v
-    rv = math.sqrt(qv)
-    irv = 1.0 / rv
-    iqv = irv * irv
-    if not version_b:
-        h1 = kp * sp * p * irp
-        h1d = kp * sp * sp * sp * (iqp * irp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
-        h1dd = -3.0 * p * h1d * iqp  # k_p σ''(p)
-        h2 = kv * sv * v * irv
-        h2d = kv * sv * sv * sv * (iqv * irv)
-        h2dd = -3.0 * v * h2d * iqv
-        H1 = kp * sp * (rp - sp)
-        kv2 = kv * kv
-        c = 1.0 + beta * kv2
-        V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv2 * v * v - h2 * h2)
-        Vp = c * h1 + beta * h1d * h2
-        Vv = beta * h1 * h2d + v + beta * (kv2 * v - h2 * h2d)
-        gv_p = beta * h1d * h2d
-        gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
-        return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
-    s_p = sp * p * irp  # σ(p; σ_p)
-    s_pd = sp * sp * sp * (iqp * irp)
-    s_pdd = -3.0 * p * s_pd * iqp
-    s_v = sv * v * irv
-    s_vd = sv * sv * sv * (iqv * irv)
-    s_vdd = -3.0 * v * s_vd * iqv
-    H1 = kp * sp * (rp - sp)
-    V = H1 + beta * s_p * s_v + 0.5 * v * v
-    Vp = kp * s_p + beta * s_pd * s_v
-    Vv = beta * s_p * s_vd + v
-    gv_p = beta * s_pd * s_vd
-    gv_v = beta * s_p * s_vdd + 1.0
-    return (
-        -kp * s_p - kv * s_v,
-        V,
-        Vp,
-        Vv,
-        -kp * s_pd,
-        -kv * s_vd,
-        -kp * s_pdd,
-        -kv * s_vdd,
-        gv_p,
-        gv_v,
-    )
-
-
-@jit_inline
-def v_theta(s: float, lp: LawParams) -> tuple[float, float, float]:
-    """``(V_θ(s), V_θ'(s), V_θ''(s))`` of (21) for ``s = ξ ∈ [0, ε)``: linear ``k s`` or the
-    barrier ``k s (ε^α − s^α)^(−1/α)`` (:mod:`vt_offboard.control.barrier`)."""
-    k = lp.vt_k
-    if not lp.barrier:
-        return k * s, k, 0.0
-    a = lp.alpha
-    if a == 1.0:  # D = ε − s: one division, no powers
-        ea = lp.eps
-        Dm = 1.0 / (ea - s)
-        return k * s * Dm, k * ea * Dm * Dm, k * ea * 2.0 * Dm * Dm * Dm
-    ea = lp.eps**a
-    sa1 = s ** (a - 1.0)
-    D = ea - s * sa1
-    Dm = D ** (-1.0 / a)
-    return k * s * Dm, k * ea * Dm / D, k * ea * (1.0 + a) * sa1 * Dm / (D * D)
-
-
-_NAN = math.nan
-
-
-@jit_inline
-def law_scalar(
-    p0: float,
-    p1: float,
-    p2: float,
-    v0: float,
-    v1: float,
-    v2: float,
-    n0: float,
-    n1: float,
-    n2: float,
-    w0: float,
-    w1: float,
-    w2: float,
-    g0: float,
-    g1: float,
-    g2: float,
-    gd0: float,
-    gd1: float,
-    gd2: float,
-    gdd0: float,
-    gdd1: float,
-    gdd2: float,
-    lp: LawParams,
-) -> ScalarLawOutput:
-    """The law (13)–(32) at the state ``(p, v, n, ω)`` and reference ``(g, ġ, g̈)`` (z-up, SI).
-
-    ``T^cl = nᵀ(g + u)`` (19), ``ω^cl`` (25), ``τ^cl`` (31) and the rest of
-    :class:`ScalarLawOutput`; ``τ_ω_cl`` (30) is the exact derivative of ``ω^cl`` along system
-    (1) with ``T = T^cl`` and the actual ``ω``. NaN and ``valid = False`` when ``ξ ≥ ε`` (22).
-    """
-    # the double-integrator law per axis (8)–(12): diagonal Jacobians
-    u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0 = axis_jet(
-        p0, v0, lp.kp_xy, lp.kv_xy, lp.sp_xy, lp.sv_xy, lp.beta_xy, lp.lyapunov_b
-    )
-    u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1 = axis_jet(
-        p1, v1, lp.kp_xy, lp.kv_xy, lp.sp_xy, lp.sv_xy, lp.beta_xy, lp.lyapunov_b
-    )
-    u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2 = axis_jet(
-        p2, v2, lp.kp_z, lp.kv_z, lp.sp_z, lp.sv_z, lp.beta_z, lp.lyapunov_b
-    )
-    V_di = V_0 + V_1 + V_2
-    k_theta, k_omega, v_omega = lp.k_theta, lp.k_omega, lp.v_omega
-    A0, A1, A2 = g0 + u0, g1 + u1, g2 + u2  # (13) Tcl = g + u
-    N = math.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
-    iN = 1.0 / N
-    c0, c1, c2 = iN * A0, iN * A1, iN * A2  # (14) n_cl
-    xi = 1.0 - (n0 * c0 + n1 * c1 + n2 * c2)  # (22)
-    if not xi < lp.eps:  # outside the admissible set (also a NaN ξ from ‖g + u‖ = 0)
-        return ScalarLawOutput(
-            _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN,
-            _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN,
-            _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, False,
-        )  # fmt: skip
-    T = n0 * A0 + n1 * A1 + n2 * A2  # (19)
-    a0, a1, a2 = T * n0 - g0, T * n1 - g1, T * n2 - g2  # v̇ = T^cl n − g along (1)
-    D0 = gd0 + (up0 * v0 + uv0 * a0)  # d/dt Tcl = ġ + J_p u v + J_v u v̇
-    D1 = gd1 + (up1 * v1 + uv1 * a1)
-    D2 = gd2 + (up2 * v2 + uv2 * a2)
-    o0 = iN * (c1 * D2 - c2 * D1)  # (17) ω_n_cl = S(n_cl) Ṫcl / ‖Tcl‖
-    o1 = iN * (c2 * D0 - c0 * D2)
-    o2 = iN * (c0 * D1 - c1 * D0)
-    Vth, Vth1, Vth2 = v_theta(xi, lp)
-    iV1 = 1.0 / Vth1
-    k = N * iV1
-    s0, s1, s2 = n1 * q2 - n2 * q1, n2 * q0 - n0 * q2, n0 * q1 - n1 * q0  # S(n) ∂V_di/∂v
-    x0, x1, x2 = c1 * n2 - c2 * n1, c2 * n0 - c0 * n2, c0 * n1 - c1 * n0  # S(n_cl) n
-    W0 = o0 - k_theta * x0 - k * s0  # (25)
-    W1 = o1 - k_theta * x1 - k * s1
-    W2 = o2 - k_theta * x2 - k * s2
-
-    # (30): d/dt ω^cl along ṗ = v, v̇ = a, ṅ = S(ω) n with the actual ω
-    m0, m1, m2 = w1 * n2 - w2 * n1, w2 * n0 - w0 * n2, w0 * n1 - w1 * n0  # ṅ
-    Td = (m0 * A0 + m1 * A1 + m2 * A2) + (n0 * D0 + n1 * D1 + n2 * D2)
-    b0, b1, b2 = Td * n0 + T * m0 - gd0, Td * n1 + T * m1 - gd1, Td * n2 + T * m2 - gd2
-    # d²/dt² Tcl = g̈ + J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)]
-    E0 = gdd0 + ((up0 * a0 + uv0 * b0) + (upp0 * v0 * v0 + uvv0 * a0 * a0))
-    E1 = gdd1 + ((up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1))
-    E2 = gdd2 + ((up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2))
-    Nd = c0 * D0 + c1 * D1 + c2 * D2  # d/dt ‖Tcl‖
-    cd0, cd1, cd2 = iN * (D0 - Nd * c0), iN * (D1 - Nd * c1), iN * (D2 - Nd * c2)  # ṅ_cl
-    od0 = iN * ((cd1 * D2 - cd2 * D1) + (c1 * E2 - c2 * E1) - Nd * o0)
-    od1 = iN * ((cd2 * D0 - cd0 * D2) + (c2 * E0 - c0 * E2) - Nd * o1)
-    od2 = iN * ((cd0 * D1 - cd1 * D0) + (c0 * E1 - c1 * E0) - Nd * o2)
-    xid = -(m0 * c0 + m1 * c1 + m2 * c2) - (n0 * cd0 + n1 * cd1 + n2 * cd2)
-    kd = (Nd - k * Vth2 * xid) * iV1
-    r0, r1, r2 = gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2  # d/dt ∂V/∂v
-    sd0 = (m1 * q2 - m2 * q1) + (n1 * r2 - n2 * r1)
-    sd1 = (m2 * q0 - m0 * q2) + (n2 * r0 - n0 * r2)
-    sd2 = (m0 * q1 - m1 * q0) + (n0 * r1 - n1 * r0)
-    xd0 = (cd1 * n2 - cd2 * n1) + (c1 * m2 - c2 * m1)
-    xd1 = (cd2 * n0 - cd0 * n2) + (c2 * m0 - c0 * m2)
-    xd2 = (cd0 * n1 - cd1 * n0) + (c0 * m1 - c1 * m0)
-    t0 = od0 - k_theta * xd0 - (kd * s0 + k * sd0)  # (30)
-    t1 = od1 - k_theta * xd1 - (kd * s1 + k * sd1)
-    t2 = od2 - k_theta * xd2 - (kd * s2 + k * sd2)
-
-    d0, d1, d2 = w0 - W0, w1 - W1, w2 - W2
-    e0, e1, e2 = n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0  # (28)
-    nt = n0 * t0 + n1 * t1 + n2 * t2
-    nW = n0 * W0 + n1 * W1 + n2 * W2
-    z = Vth1 / v_omega
-    # (31); S(n) n_cl = −S(n_cl) n
-    tau0 = (t0 - nt * n0) + nW * (n1 * W2 - n2 * W1) + k_omega * (n1 * e2 - n2 * e1) - z * x0
-    tau1 = (t1 - nt * n1) + nW * (n2 * W0 - n0 * W2) + k_omega * (n2 * e0 - n0 * e2) - z * x1
-    tau2 = (t2 - nt * n2) + nW * (n0 * W1 - n1 * W0) + k_omega * (n0 * e1 - n1 * e0) - z * x2
-    ee = e0 * e0 + e1 * e1 + e2 * e2
-    V = V_di + Vth + 0.5 * v_omega * ee  # (23), (32)
-    W_di = -(gp0 * v0 + gp1 * v1 + gp2 * v2) - (q0 * u0 + q1 * u1 + q2 * u2)  # (12)
-    W = W_di + k_theta * Vth1 * (x0 * x0 + x1 * x1 + x2 * x2) + k_omega * v_omega * ee  # (24), (32)
-    ig = 1.0 / math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-    ns0, ns1, ns2 = ig * g0, ig * g1, ig * g2  # (15)
-    return ScalarLawOutput(
-        T,
-        W0,
-        W1,
-        W2,
-        tau0,
-        tau1,
-        tau2,
-        V,
-        W,
-        xi,
-        c0,
-        c1,
-        c2,
-        ns0,
-        ns1,
-        ns2,
-        ig * (ns1 * gd2 - ns2 * gd1),  # (18)
-        ig * (ns2 * gd0 - ns0 * gd2),
-        ig * (ns0 * gd1 - ns1 * gd0),
-        o0,
-        o1,
-        o2,
-        e0,
-        e1,
-        e2,
-        t0,
-        t1,
-        t2,
-        True,
-    )
-
+jitable(axis_jet)
+jitable(barrier_terms)
+jitable(v_theta)
+jitable_as(law_core.outside, _outside_compiled)
+#: The law at one state, compiled (the plain function as ``.py_func``).
+law_scalar = jit_inline(law_core.law_scalar)
 
 __all__ = ["LawParams", "ScalarLawOutput", "axis_jet", "law_params", "law_scalar", "v_theta"]

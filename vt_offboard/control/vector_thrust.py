@@ -22,8 +22,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
-from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD, SeparableJet
+from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
 from vt_offboard.control.geometry import Scalar, Vec
+from vt_offboard.control.law_core import LawParams, law_params, law_scalar
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -146,6 +147,8 @@ class VectorThrustController:
     k_omega: float = 2.0
     g: float = G_STANDARD
     g_box: tuple[float, float] = (2.5, 0.0)
+    #: The law's settings for the scalar kernel, built once (None: a law it does not cover).
+    _lp: LawParams | None = field(init=False, default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("k_theta", "v_omega", "k_omega", "g"):
@@ -165,6 +168,11 @@ class VectorThrustController:
                 f"assumption (9) needs u∞_z < g − r_z so that thrust never vanishes: "
                 f"u∞_z = {u_z:.6g} ≥ g − r_z = {self.g - r_z:.6g}; lower the z gains or r_z"
             )
+        try:
+            lp: LawParams | None = law_params(self)
+        except ConfigError:
+            lp = None  # another law or V_θ: the general path
+        object.__setattr__(self, "_lp", lp)
 
     @property
     def alpha_star(self) -> float:
@@ -177,36 +185,66 @@ class VectorThrustController:
 
     # ------------------------------------------------------------------------------------------
     def _kernel(self, x: LawInput) -> LawOutput:
-        """The whole law, straight-line on components (floats: one state; (N,) arrays: N).
+        """The whole law on components (floats: one state; (N,) arrays: N states).
 
-        No check here: the public paths validate first. One code for both, written with
-        ``+ − × / **`` only, so the single and the vectorised evaluation give the same numbers.
+        No check here: the public paths validate first. For the laws the scalar kernel covers
+        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_scalar`, the one
+        source of the law's arithmetic (also what the compiled paths run); any other law goes
+        through :meth:`_kernel_general`. A single state outside the admissible set (the
+        kernel's NaN) is evaluated by :meth:`_kernel_general` too, for its ``ξ`` (22), which the
+        callers name in their error.
+        """
+        lp = self._lp
+        if lp is None:
+            return self._kernel_general(x)
+        (p0, p1, p2), (v0, v1, v2), (n0, n1, n2), (w0, w1, w2), (g0, g1, g2), gd, gdd = x
+        # LawOutput's fields in order, vectors flat: T^cl, ω^cl (W), τ^cl (t), V, W, ξ, n_cl
+        # (c), n⋆ (s), ω⋆ (o), ω_n_cl (m), e_ω (e), τ_ω_cl (d)
+        (
+            T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
+            m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
+        ) = law_scalar(
+            p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
+            gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
+        )  # fmt: skip
+        if not valid:
+            return self._kernel_general(x)
+        return _new_output(  # LawOutput(...) without its Python-level __new__
+            (
+                T,
+                (W0, W1, W2),
+                (t0, t1, t2),
+                V,
+                W,
+                xi,
+                (c0, c1, c2),
+                (s0, s1, s2),
+                (o0, o1, o2),
+                (m0, m1, m2),
+                (e0, e1, e2),
+                (d0, d1, d2),
+            )
+        )
+
+    def _kernel_general(self, x: LawInput) -> LawOutput:
+        """The law for any :class:`DoubleIntegratorLaw` and any :class:`VTheta`, through their
+        objects: the jet's directional derivatives (full Jacobians for a law that couples
+        the axes, as ``tests/numerics/test_plugin_law.py``'s) and ``V_θ.eval``.
+
+        Why a second form of (13)–(32): compiled code cannot call an arbitrary Python law,
+        and the straight-line kernel has the saturated PD's diagonal Jacobians written in.
+        It is used only for a law or ``V_θ`` the kernel does not cover (and for the ``ξ`` of
+        a state outside the admissible set); it is checked against the independent
+        reference of ``tests/numerics/reference_law.py`` and numerical derivatives, not
+        against the kernel. Components are floats or (N,) arrays.
         """
         p, v, n, w, g, gd, gdd = x
         k_theta, k_omega, v_omega = self.k_theta, self.k_omega, self.v_omega
-        law = self.law
-        if type(law) is SaturatedPD:  # the jet per axis, read as it comes (no 3-vectors built)
-            (
-                (u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0),
-                (u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1),
-                (u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2),
-            ) = law.axes(p, v)
-            V_di = V_0 + V_1 + V_2
-            sep = True
-        else:
-            jet = law.jet(p, v)
-            u0, u1, u2 = jet.u
-            q0, q1, q2 = jet.grad_v
-            gp0, gp1, gp2 = jet.grad_p
-            V_di = jet.V
-            sep = type(jet) is SeparableJet  # diagonal Jacobians: the derivatives inline
-            if sep:
-                up0, up1, up2 = jet.u_p  # type: ignore[attr-defined]
-                uv0, uv1, uv2 = jet.u_v  # type: ignore[attr-defined]
-                upp0, upp1, upp2 = jet.u_pp  # type: ignore[attr-defined]
-                uvv0, uvv1, uvv2 = jet.u_vv  # type: ignore[attr-defined]
-                gvp0, gvp1, gvp2 = jet.gv_p  # type: ignore[attr-defined]
-                gvv0, gvv1, gvv2 = jet.gv_v  # type: ignore[attr-defined]
+        jet = self.law.jet(p, v)
+        u0, u1, u2 = jet.u
+        q0, q1, q2 = jet.grad_v
+        gp0, gp1, gp2 = jet.grad_p
+        V_di = jet.V
         n0, n1, n2 = n
         w0, w1, w2 = w
         g0, g1, g2 = g
@@ -217,13 +255,8 @@ class VectorThrustController:
         T = n0 * A0 + n1 * A1 + n2 * A2  # (19)
         a0, a1, a2 = T * n0 - g0, T * n1 - g1, T * n2 - g2  # v̇ = T^cl n − g along (1)
         v0, v1, v2 = v
-        if sep:
-            D0 = gd[0] + (up0 * v0 + uv0 * a0)  # d/dt Tcl = ġ + J_p u v + J_v u v̇
-            D1 = gd[1] + (up1 * v1 + uv1 * a1)
-            D2 = gd[2] + (up2 * v2 + uv2 * a2)
-        else:
-            du = jet.du(v, (a0, a1, a2))
-            D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]
+        du = jet.du(v, (a0, a1, a2))  # d/dt Tcl = ġ + J_p u v + J_v u v̇
+        D0, D1, D2 = gd[0] + du[0], gd[1] + du[1], gd[2] + du[2]
         o0 = iN * (c1 * D2 - c2 * D1)  # (17) ω_n_cl = S(n_cl) Ṫcl / ‖Tcl‖
         o1 = iN * (c2 * D0 - c0 * D2)
         o2 = iN * (c0 * D1 - c1 * D0)
@@ -240,14 +273,9 @@ class VectorThrustController:
         m0, m1, m2 = w1 * n2 - w2 * n1, w2 * n0 - w0 * n2, w0 * n1 - w1 * n0  # ṅ
         Td = (m0 * A0 + m1 * A1 + m2 * A2) + (n0 * D0 + n1 * D1 + n2 * D2)
         b0, b1, b2 = Td * n0 + T * m0 - gd[0], Td * n1 + T * m1 - gd[1], Td * n2 + T * m2 - gd[2]
-        if sep:  # d²/dt² Tcl = g̈ + J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)]
-            E0 = gdd[0] + ((up0 * a0 + uv0 * b0) + (upp0 * v0 * v0 + uvv0 * a0 * a0))
-            E1 = gdd[1] + ((up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1))
-            E2 = gdd[2] + ((up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2))
-        else:
-            h = jet.du((a0, a1, a2), (b0, b1, b2))
-            f = jet.d2u(v, (a0, a1, a2))
-            E0, E1, E2 = gdd[0] + (h[0] + f[0]), gdd[1] + (h[1] + f[1]), gdd[2] + (h[2] + f[2])
+        h = jet.du((a0, a1, a2), (b0, b1, b2))  # d²/dt² Tcl = g̈ + J u (v̇, v̈) + D²u[…]
+        f = jet.d2u(v, (a0, a1, a2))
+        E0, E1, E2 = gdd[0] + (h[0] + f[0]), gdd[1] + (h[1] + f[1]), gdd[2] + (h[2] + f[2])
         Nd = c0 * D0 + c1 * D1 + c2 * D2  # d/dt ‖Tcl‖
         cd0, cd1, cd2 = iN * (D0 - Nd * c0), iN * (D1 - Nd * c1), iN * (D2 - Nd * c2)  # ṅ_cl
         od0 = iN * ((cd1 * D2 - cd2 * D1) + (c1 * E2 - c2 * E1) - Nd * o0)
@@ -255,10 +283,7 @@ class VectorThrustController:
         od2 = iN * ((cd0 * D1 - cd1 * D0) + (c0 * E1 - c1 * E0) - Nd * o2)
         xid = -(m0 * c0 + m1 * c1 + m2 * c2) - (n0 * cd0 + n1 * cd1 + n2 * cd2)
         kd = (Nd - k * Vth2 * xid) / Vth1
-        if sep:  # d/dt ∂V_di/∂v
-            r0, r1, r2 = (gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2)
-        else:
-            r0, r1, r2 = jet.dgrad_v(v, (a0, a1, a2))
+        r0, r1, r2 = jet.dgrad_v(v, (a0, a1, a2))  # d/dt ∂V_di/∂v
         sd0 = (m1 * q2 - m2 * q1) + (n1 * r2 - n2 * r1)
         sd1 = (m2 * q0 - m0 * q2) + (n2 * r0 - n0 * r2)
         sd2 = (m0 * q1 - m1 * q0) + (n0 * r1 - n1 * r0)
@@ -448,12 +473,10 @@ class VectorThrustController:
             return None
         from vt_offboard._jit import ENABLED  # noqa: PLC0415 (numba loads on first use)
 
-        if not ENABLED or type(self.law) is not SaturatedPD:
-            return None
-        if type(self.v_theta) not in (LinearVTheta, BarrierVTheta):
+        lp = self._lp
+        if not ENABLED or lp is None:
             return None
         from vt_offboard.control import batch_compiled as bc  # noqa: PLC0415
-        from vt_offboard.control.kernel_scalar import law_params  # noqa: PLC0415
 
         O = np.empty((_OUT_ROWS, count))
         status = np.empty(count, dtype=np.int8)
@@ -461,7 +484,7 @@ class VectorThrustController:
         # broadcast, is copied), so it is compiled once, not once per kind of input
         c = [np.require(x, dtype=np.float64, requirements=["C", "W"]) for x in cols]
         cp, cv, cn, cw, cg, cgd, cgdd = c
-        bc.law_rows(cp, cv, cn, cw, cg, cgd, cgdd, law_params(self), UNIT_TOL, O, status)
+        bc.law_rows(cp, cv, cn, cw, cg, cgd, cgdd, lp, UNIT_TOL, O, status)
         ok = status == bc.ROW_OK
         if invalid == "raise" and not ok.all():
             i = int(np.flatnonzero(~ok)[0])
