@@ -21,12 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vt_offboard import model
 from vt_offboard.control.geometry import Vec
 from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
 from vt_offboard.errors import ConfigError
 from vt_offboard.trajectory import Trajectory, gravity
 
 Array = NDArray[np.float64]
+#: ``ṗ_d`` as :func:`vt_offboard.model.rhs` reads it: the state is already the tracking error.
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,33 +129,18 @@ def simulate(
     # and the references' g; the admissible set (ξ < ε) is still checked at every stage
     law = controller.evaluate_unchecked
 
-    def rhs(s: list[float], i: int) -> list[float]:
-        p, v, n, w = (
-            (s[0], s[1], s[2]),
-            (s[3], s[4], s[5]),
-            (s[6], s[7], s[8]),
-            (s[9], s[10], s[11]),
-        )
-        k = 1.0 / math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-        nu: Vec = (n[0] * k, n[1] * k, n[2] * k)
+    def rhs(s: list[float], i: int) -> tuple[float, ...]:
+        k = 1.0 / math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8])
+        nu: Vec = (s[6] * k, s[7] * k, s[8] * k)
         g = G[i]
-        r = law(LawInput(p, v, nu, w, g, Gd[i], Gdd[i]))
-        T, tau = r.thrust, r.tau
-        dtau = tau[0] * nu[0] + tau[1] * nu[1] + tau[2] * nu[2]
-        return [
-            v[0],
-            v[1],
-            v[2],
-            T * nu[0] - g[0],  # v̇ = T n − g   (1)
-            T * nu[1] - g[1],
-            T * nu[2] - g[2],
-            w[1] * n[2] - w[2] * n[1],  # ṅ = S(ω) n   (1)
-            w[2] * n[0] - w[0] * n[2],
-            w[0] * n[1] - w[1] * n[0],
-            tau[0] - dtau * nu[0],  # ω̇ = Π(n) τ   (1)
-            tau[1] - dtau * nu[1],
-            tau[2] - dtau * nu[2],
-        ]
+        r = law(
+            LawInput(
+                (s[0], s[1], s[2]), (s[3], s[4], s[5]), nu, (s[9], s[10], s[11]), g, Gd[i], Gdd[i]
+            )
+        )
+        tau = r.tau
+        # system (1) with T = T^cl (19), τ = τ^cl (31): the closed loop's one right-hand side
+        return model.rhs(s, (r.thrust, tau[0], tau[1], tau[2]), g, _ZERO3, None, (), model.NOMINAL)  # type: ignore[no-any-return]
 
     rows_x = [x]
     h = dt_s

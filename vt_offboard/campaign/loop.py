@@ -1,10 +1,11 @@
 """The compiled closed loop: :func:`vt_offboard.campaign.sim.simulate_batch` one run at a time.
 
 The same model, integrator and stop rules as the numpy path of :mod:`vt_offboard.campaign.sim`
-(its module docstring is the specification), written once as plain Python over floats in
+(its module docstring is the specification), written as plain Python over floats in
 numba's subset and compiled by :func:`vt_offboard._jit.jit`: system (1) in the tracking error
 ``x = (p, v, n, ω)`` (z-up, SI) with ``T = T^cl`` (19), ``τ = τ^cl`` (31) or the rate loop on
-``ω^cl`` (25) from :func:`vt_offboard.control.kernel_scalar.law_scalar`, the vehicle options,
+``ω^cl`` (25) from :func:`vt_offboard.control.kernel_scalar.law_scalar`, the vehicle options
+(both the right-hand side :func:`vt_offboard.model.rhs`, the one every closed loop uses),
 fixed-step RK4, and each run's stop on convergence, divergence, leaving the admissible set
 ``ξ < ε`` (22) or settling. Runs are independent, so each is flown to its end on its own: no
 masks, no compaction, the law once per stage of one run.
@@ -28,13 +29,24 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from vt_offboard._jit import jit, jit_inline
+from vt_offboard import model
+from vt_offboard._jit import jit, jit_inline, jitable_as
 from vt_offboard.control.kernel_scalar import LawParams, law_scalar
+from vt_offboard.model import (
+    P_COLS,
+    P_DRAG,
+    P_GUST_STD,
+    P_INV_INERTIA,
+    P_INV_LAG,
+    P_INV_MASS,
+    P_KQ,
+    P_MAX_RATE,
+    P_NOISE,
+    P_TMAX,
+    P_WIND,
+    VehicleFlags,
+)
 
-#: Columns of the per-run parameter matrix ``P`` (N, P_COLS).
-P_INV_MASS, P_TMAX, P_KQ, P_DRAG, P_WIND = 0, 1, 2, 3, 4  # wind: 4..6
-P_GUST_STD, P_INV_LAG, P_MAX_RATE, P_INV_INERTIA, P_NOISE = 7, 8, 9, 10, 11  # noise: 11..14
-P_COLS = 15
 #: Columns of the float outcome matrix (N, O_COLS).
 O_T_END, O_T_NEAR, O_MIN_NZ, O_MAX_WW, O_V0, O_MAX_T, O_MAX_XI, O_X = 0, 1, 2, 3, 4, 5, 6, 7
 O_COLS = 19  # the final state in 7..18
@@ -69,24 +81,6 @@ class LoopSettings(NamedTuple):
     settle_p2: float
     settle_xi: float
     eps: float
-
-
-class VehicleFlags(NamedTuple):
-    """Which vehicle options are on for the batch (as ``sim._Vehicle``'s flags)."""
-
-    thrust_on: bool
-    limited: bool
-    drag_on: bool
-    wind_on: bool
-    gust_on: bool
-    rate_mode: bool
-    rate_limited: bool
-    inertia_on: bool
-    noisy: bool
-    noise_p: bool
-    noise_v: bool
-    noise_n: bool
-    noise_w: bool
 
 
 @jit_inline
@@ -174,57 +168,26 @@ def _law(x: State, g: Vec3, gd: Vec3, gdd: Vec3, lp: LawParams) -> LawCmd:
     )  # fmt: skip
 
 
-@jit
-def _rhs(x: State, c: LawCmd, g: Vec3, vref: Vec3, gust: Vec3, pr: Any, vf: VehicleFlags) -> State:
-    """``ẋ`` of the vehicle model at ``x`` for the law's commands ``c`` (:func:`_law`),
-    reference ``g`` and ``ṗ_d`` and the gust (``sim._Vehicle.rhs``, one run)."""
-    T = c[0]
-    n0, n1, n2 = x[6], x[7], x[8]
-    inv = 1.0 / math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-    nu0, nu1, nu2 = n0 * inv, n1 * inv, n2 * inv
-    if vf.thrust_on:
-        if vf.limited:
-            tmax = pr[P_TMAX]
-            u = T / tmax
-            if u < 0.0:  # np.clip: a NaN stays NaN
-                u = 0.0
-            elif u > 1.0:
-                u = 1.0
-            kq = pr[P_KQ]
-            T = tmax * ((1.0 - kq) * u + kq * u * u)
-        T = T * pr[P_INV_MASS]
-    a0 = T * nu0 - g[0]  # v̇ = T n − g   (1)
-    a1 = T * nu1 - g[1]
-    a2 = T * nu2 - g[2]
-    if vf.drag_on:
-        va0, va1, va2 = x[3] + vref[0], x[4] + vref[1], x[5] + vref[2]
-        if vf.wind_on:
-            va0, va1, va2 = va0 - pr[P_WIND], va1 - pr[P_WIND + 1], va2 - pr[P_WIND + 2]
-            if vf.gust_on:
-                va0, va1, va2 = va0 - gust[0], va1 - gust[1], va2 - gust[2]
-        dc = pr[P_DRAG]
-        a0, a1, a2 = a0 - dc * va0, a1 - dc * va1, a2 - dc * va2
-    w0, w1, w2 = x[9], x[10], x[11]
-    if vf.rate_mode:
-        sp0, sp1, sp2 = c[4], c[5], c[6]
-        if vf.rate_limited:
-            mag = math.sqrt(sp0 * sp0 + sp1 * sp1 + sp2 * sp2)
-            f = pr[P_MAX_RATE] / (mag if mag > 1e-300 else 1e-300)
-            f = min(f, 1.0)  # f > 0 or NaN only where the law is NaN: the run stops
-            sp0, sp1, sp2 = sp0 * f, sp1 * f, sp2 * f
-        il = pr[P_INV_LAG]
-        b0, b1, b2 = (sp0 - w0) * il, (sp1 - w1) * il, (sp2 - w2) * il
-    elif vf.inertia_on:
-        ii = pr[P_INV_INERTIA]
-        b0, b1, b2 = c[1] * ii, c[2] * ii, c[3] * ii
-    else:
-        b0, b1, b2 = c[1], c[2], c[3]
-    da = b0 * nu0 + b1 * nu1 + b2 * nu2
-    return (
-        x[3], x[4], x[5], a0, a1, a2,
-        w1 * n2 - w2 * n1, w2 * n0 - w0 * n2, w0 * n1 - w1 * n0,  # ṅ = S(ω) n   (1)
-        b0 - da * nu0, b1 - da * nu1, b2 - da * nu2,  # ω̇ = Π(n) τ   (1)
-    )  # fmt: skip
+def _clip01_compiled(u: float) -> float:
+    """:func:`vt_offboard.model.clip01` in compiled code (``np.clip``: a NaN stays NaN)."""
+    if u < 0.0:
+        return 0.0
+    if u > 1.0:
+        return 1.0
+    return u
+
+
+def _rate_factor_compiled(max_rate: float, mag: float) -> float:
+    """:func:`vt_offboard.model.rate_factor` in compiled code (a NaN stays NaN: the run
+    stops, the law being NaN)."""
+    f = max_rate / (mag if mag > 1e-300 else 1e-300)
+    return min(f, 1.0)
+
+
+jitable_as(model.clip01, _clip01_compiled)
+jitable_as(model.rate_factor, _rate_factor_compiled)
+#: ``ẋ`` of the vehicle model, one run (:func:`vt_offboard.model.rhs`, compiled).
+_rhs = jit(model.rhs)
 
 
 @jit
@@ -711,4 +674,21 @@ def _estimate(x: State, e: State, pr: Any, vf: VehicleFlags) -> State:
     return _normalise((p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2))
 
 
-__all__ = ["LoopSettings", "VehicleFlags", "fly_runs", "ndtri", "normal_at"]
+__all__ = [
+    "P_COLS",
+    "P_DRAG",
+    "P_GUST_STD",
+    "P_INV_INERTIA",
+    "P_INV_LAG",
+    "P_INV_MASS",
+    "P_KQ",
+    "P_MAX_RATE",
+    "P_NOISE",
+    "P_TMAX",
+    "P_WIND",
+    "LoopSettings",
+    "VehicleFlags",
+    "fly_runs",
+    "ndtri",
+    "normal_at",
+]

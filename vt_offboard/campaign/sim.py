@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtri
 
-from vt_offboard import _jit
+from vt_offboard import _jit, model
 from vt_offboard.campaign import loop
 from vt_offboard.control.kernel_scalar import LawParams, law_params
 from vt_offboard.control.vector_thrust import VectorThrustController
@@ -306,6 +306,10 @@ def _normalise(x: Array) -> None:
     w -= (n[0] * w[0] + n[1] * w[1] + n[2] * w[2]) * n
 
 
+#: ``ṗ_d`` without a trajectory (the error is the state itself).
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
 class _Vehicle:
     """The vehicle model's right-hand side for one batch (which options are on is fixed)."""
 
@@ -355,6 +359,18 @@ class _Vehicle:
         self.noise = {k: p[k] for k in NOISE_KEYS}
         self.noise_on = [bool((self.noise[k] != 0).any()) for k in NOISE_KEYS]
         self.noisy = any(self.noise_on)
+        self.flags = model.VehicleFlags(
+            self.thrust_on,
+            self.limited,
+            self.drag_on,
+            self.wind_on,
+            self.gust_on,
+            self.rate_mode,
+            self.rate_limited,
+            self.inertia_on,
+            self.noisy,
+            *self.noise_on,
+        )
         self.par = par
         self.seed = runs.seed
         self._gust_memo: dict[float, tuple[Array, Array]] = {}
@@ -372,40 +388,29 @@ class _Vehicle:
         vref: Array | None,
         t_s: float,
     ) -> Array:
-        """``ẋ`` (12, M) for commands ``T^cl`` (M,), ``τ^cl``/``ω^cl`` (3, M) at reference ``g``."""
-        n, w = s[6:9], s[9:12]
-        nu = n * (1.0 / np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]))
+        """``ẋ`` (12, M) for commands ``T^cl`` (M,), ``τ^cl``/``ω^cl`` (3, M) at reference ``g``:
+        :func:`vt_offboard.model.rhs` on the runs' rows (the per-run loop's own)."""
+        pr: list[Any] = [None] * model.P_COLS  # the P_ columns of the options that are on
         if self.thrust_on:
+            pr[model.P_INV_MASS] = par["inv_mass"]
             if self.limited:
-                tmax = par["tmax"]
-                u = np.clip(T / tmax, 0.0, 1.0)
-                kq = par["kq"]
-                T = tmax * ((1.0 - kq) * u + kq * u * u)
-            T = T * par["inv_mass"]
-        d = np.empty_like(s)
-        d[0:3] = s[3:6]
-        d[3:6] = T * nu - g  # v̇ = T n − g   (1)
+                pr[model.P_TMAX], pr[model.P_KQ] = par["tmax"], par["kq"]
+        gust: Any = None
         if self.drag_on:
-            va = s[3:6] if vref is None else s[3:6] + vref
+            pr[model.P_DRAG] = par["drag"]
             if self.wind_on:
-                va = va - par["wind"]
+                wind = par["wind"]
+                pr[model.P_WIND], pr[model.P_WIND + 1], pr[model.P_WIND + 2] = wind
                 if self.gust_on:
-                    va = va - self._gust(t_s, par)
-            d[3:6] -= par["drag"] * va
-        d[6] = w[1] * n[2] - w[2] * n[1]  # ṅ = S(ω) n   (1)
-        d[7] = w[2] * n[0] - w[0] * n[2]
-        d[8] = w[0] * n[1] - w[1] * n[0]
+                    gust = self._gust(t_s, par)
         if self.rate_mode:
-            sp = omega_cl
+            pr[model.P_INV_LAG] = par["inv_lag"]
             if self.rate_limited:
-                mag = np.sqrt(sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2])
-                sp = sp * np.minimum(1.0, par["max_rate"] / np.maximum(mag, 1e-300))
-            a = (sp - w) * par["inv_lag"]
-        else:
-            a = tau * par["inv_inertia"] if self.inertia_on else tau
-        da = a[0] * nu[0] + a[1] * nu[1] + a[2] * nu[2]
-        d[9:12] = a - da * nu  # ω̇ = Π(n) τ   (1)
-        return d
+                pr[model.P_MAX_RATE] = par["max_rate"]
+        elif self.inertia_on:
+            pr[model.P_INV_INERTIA] = par["inv_inertia"]
+        c = (T, tau[0], tau[1], tau[2], omega_cl[0], omega_cl[1], omega_cl[2])
+        return np.array(model.rhs(s, c, g, _ZERO3 if vref is None else vref, gust, pr, self.flags))
 
     def _gust(self, t_s: float, par: dict[str, Array]) -> Array:
         """The gust at ``t_s`` for the runs of ``par``, memoised: RK4 asks twice at the
@@ -593,18 +598,7 @@ def _simulate_compiled(
         gust_rows = np.ascontiguousarray(sines.transpose(3, 0, 1, 2))  # (N, 4, 3, K)
     else:
         gust_rows = np.zeros((1, 4, 3, GUST_SINES))
-    vf = loop.VehicleFlags(
-        veh.thrust_on,
-        veh.limited,
-        veh.drag_on,
-        veh.wind_on,
-        veh.gust_on,
-        veh.rate_mode,
-        veh.rate_limited,
-        veh.inertia_on,
-        veh.noisy,
-        *veh.noise_on,
-    )
+    vf = veh.flags
     settle_k = round(s.settle_window_s / h) if (s.settle_window_s and s.stop) else 0
     eps = float(controller.v_theta.eps)
     ls = loop.LoopSettings(
