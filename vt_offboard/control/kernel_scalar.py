@@ -7,7 +7,8 @@ module only compiles it. :func:`law_scalar` is
 the plain one), and its callees, the one formula of each term
 (:func:`~vt_offboard.control.double_integrator.axis_jet` (8)–(12),
 :func:`~vt_offboard.control.barrier.barrier_terms` (21), :func:`~vt_offboard.control.law_core.
-v_theta`, :func:`~vt_offboard.control.law_core.outside` (22)), are registered to be inlined
+v_theta`, :func:`~vt_offboard.control.law_core.outside` (22), and the body
+:func:`~vt_offboard.control.law_core.law_terms`), are registered to be inlined
 into compiled code. Called from a compiled caller (a compiled ``evaluate_batch`` is a loop
 over it, :mod:`vt_offboard.control.batch_compiled`; the campaign's closed loop,
 :mod:`vt_offboard.campaign.loop`) it is inlined too.
@@ -33,6 +34,7 @@ def _outside_compiled(xi: float, eps: float) -> bool:
 jitable(axis_jet)
 jitable(barrier_terms)
 jitable(v_theta)
+jitable(law_core.law_terms)
 jitable_as(law_core.outside, _outside_compiled)
 #: The law at one state, compiled (the plain function as ``.py_func``).
 law_scalar = jit_inline(law_core.law_scalar)

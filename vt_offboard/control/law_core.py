@@ -163,7 +163,7 @@ def outside(xi: Scalar, eps: float) -> bool:
 _NAN = math.nan
 
 
-def law_scalar(
+def law_terms(
     p0: Scalar,
     p1: Scalar,
     p2: Scalar,
@@ -186,32 +186,31 @@ def law_scalar(
     gdd1: Scalar,
     gdd2: Scalar,
     lp: LawParams,
-) -> ScalarLawOutput:
-    """The law (13)–(32) at the state ``(p, v, n, ω)`` and reference ``(g, ġ, g̈)`` (z-up, SI).
+) -> tuple[Any, ...]:
+    """The law (13)–(32) at the state ``(p, v, n, ω)`` and reference ``(g, ġ, g̈)`` (z-up, SI),
+    as the plain tuple of :class:`ScalarLawOutput`'s fields (:func:`law_scalar` names them;
+    the controller's single-state path reads the tuple as it comes).
 
     ``T^cl = nᵀ(g + u)`` (19), ``ω^cl`` (25), ``τ^cl`` (31) and the rest of
     :class:`ScalarLawOutput`; ``τ_ω_cl`` (30) is the exact derivative of ``ω^cl`` along system
     (1) with ``T = T^cl`` and the actual ``ω``. NaN and ``valid = False`` when ``ξ ≥ ε`` (22).
     """
     # the double-integrator law per axis (8)–(12): diagonal Jacobians
-    u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0 = axis_jet(
-        p0, v0, lp.kp_xy, lp.kv_xy, lp.sp_xy, lp.sv_xy, lp.beta_xy, lp.lyapunov_b
-    )
-    u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1 = axis_jet(
-        p1, v1, lp.kp_xy, lp.kv_xy, lp.sp_xy, lp.sv_xy, lp.beta_xy, lp.lyapunov_b
-    )
+    # the settings unpacked once (one unpack, not an attribute lookup per use)
+    kp, kv, sp, sv, b, kpz, kvz, spz, svz, bz, ver_b, _, _, eps, _, k_theta, v_omega, k_omega = lp
+    u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0 = axis_jet(p0, v0, kp, kv, sp, sv, b, ver_b)
+    u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1 = axis_jet(p1, v1, kp, kv, sp, sv, b, ver_b)
     u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2 = axis_jet(
-        p2, v2, lp.kp_z, lp.kv_z, lp.sp_z, lp.sv_z, lp.beta_z, lp.lyapunov_b
+        p2, v2, kpz, kvz, spz, svz, bz, ver_b
     )
     V_di = V_0 + V_1 + V_2
-    k_theta, k_omega, v_omega = lp.k_theta, lp.k_omega, lp.v_omega
     A0, A1, A2 = g0 + u0, g1 + u1, g2 + u2  # (13) Tcl = g + u
     N = (A0 * A0 + A1 * A1 + A2 * A2) ** 0.5  # ** 0.5: floats and arrays
     iN = 1.0 / N
     c0, c1, c2 = iN * A0, iN * A1, iN * A2  # (14) n_cl
     xi = 1.0 - (n0 * c0 + n1 * c1 + n2 * c2)  # (22)
-    if outside(xi, lp.eps):  # outside the admissible set (also a NaN ξ from ‖g + u‖ = 0)
-        return ScalarLawOutput(
+    if outside(xi, eps):  # outside the admissible set (also a NaN ξ from ‖g + u‖ = 0)
+        return (
             _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN,
             _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN,
             _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, False,
@@ -274,7 +273,7 @@ def law_scalar(
     W = W_di + k_theta * Vth1 * (x0 * x0 + x1 * x1 + x2 * x2) + k_omega * v_omega * ee  # (24), (32)
     ig = 1.0 / (g0 * g0 + g1 * g1 + g2 * g2) ** 0.5
     ns0, ns1, ns2 = ig * g0, ig * g1, ig * g2  # (15)
-    return ScalarLawOutput(
+    return (
         T,
         W0,
         W1,
@@ -307,4 +306,65 @@ def law_scalar(
     )
 
 
-__all__ = ["LawParams", "ScalarLawOutput", "law_params", "law_scalar", "outside", "v_theta"]
+def law_scalar(
+    p0: Scalar,
+    p1: Scalar,
+    p2: Scalar,
+    v0: Scalar,
+    v1: Scalar,
+    v2: Scalar,
+    n0: Scalar,
+    n1: Scalar,
+    n2: Scalar,
+    w0: Scalar,
+    w1: Scalar,
+    w2: Scalar,
+    g0: Scalar,
+    g1: Scalar,
+    g2: Scalar,
+    gd0: Scalar,
+    gd1: Scalar,
+    gd2: Scalar,
+    gdd0: Scalar,
+    gdd1: Scalar,
+    gdd2: Scalar,
+    lp: LawParams,
+) -> ScalarLawOutput:
+    """:func:`law_terms` as a :class:`ScalarLawOutput` (its fields named)."""
+    return ScalarLawOutput(
+        *law_terms(
+            p0,
+            p1,
+            p2,
+            v0,
+            v1,
+            v2,
+            n0,
+            n1,
+            n2,
+            w0,
+            w1,
+            w2,
+            g0,
+            g1,
+            g2,
+            gd0,
+            gd1,
+            gd2,
+            gdd0,
+            gdd1,
+            gdd2,
+            lp,
+        )
+    )
+
+
+__all__ = [
+    "LawParams",
+    "ScalarLawOutput",
+    "law_params",
+    "law_scalar",
+    "law_terms",
+    "outside",
+    "v_theta",
+]

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, VTheta
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
 from vt_offboard.control.geometry import Scalar, Vec
-from vt_offboard.control.law_core import LawParams, law_params, law_scalar
+from vt_offboard.control.law_core import LawParams, law_params, law_terms
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Standard gravity (m/s²), the paper's ``g``.
@@ -188,7 +188,7 @@ class VectorThrustController:
         """The whole law on components (floats: one state; (N,) arrays: N states).
 
         No check here: the public paths validate first. For the laws the scalar kernel covers
-        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_scalar`, the one
+        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms`, the one
         source of the law's arithmetic (also what the compiled paths run); any other law goes
         through :meth:`_kernel_general`. A single state outside the admissible set (the
         kernel's NaN) is evaluated by :meth:`_kernel_general` too, for its ``ξ`` (22), which the
@@ -203,7 +203,7 @@ class VectorThrustController:
         (
             T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
             m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
-        ) = law_scalar(
+        ) = law_terms(
             p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
             gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
         )  # fmt: skip
