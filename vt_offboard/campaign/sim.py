@@ -2,7 +2,9 @@
 
 Frame: the paper's z-up inertial frame, SI. The integrated state of each run is the tracking
 error ``x = (p, v, n, ω)`` of :mod:`vt_offboard.simulate` (``p = p_Q − p_d``, ``v = v_Q − ṗ_d``).
-Two implementations of the one model below, chosen by :func:`simulate_batch`:
+Two implementations of the one model below (its right-hand side is
+:func:`vt_offboard.model.rhs` in both, the law :mod:`vt_offboard.control.law_core`'s),
+chosen by :func:`simulate_batch`:
 
 - **compiled** (:mod:`vt_offboard.campaign.loop`, when numba is installed and ``VT_PURE`` is
   not 1): the runs one by one in plain-Python floats compiled by numba, the law through the
