@@ -1,7 +1,9 @@
-"""The scalar law kernel (``control/kernel_scalar.py``) against the law's own scalar path
-``VectorThrustController.evaluate`` (an independent implementation on 3-tuples through the
-``DoubleIntegratorLaw`` and ``VTheta`` objects), over random states including near-singular
-tilts, every law setting the campaigns vary, and its compiled form against the plain one."""
+"""The scalar law kernel (``control/kernel_scalar.py``, the law's one source for the laws it
+covers: ``evaluate`` runs the same ``law_core.law_terms``) against the controller's general
+form ``VectorThrustController._kernel_general`` (a second, independent writing of (13)–(32)
+through the ``DoubleIntegratorLaw`` and ``VTheta`` objects: their jets, Jacobians and
+``V_θ.eval``), over random states including near-singular tilts, every law setting the
+campaigns vary, and its compiled form against the plain one."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from vt_offboard.control.barrier import BarrierVTheta
 from vt_offboard.control.double_integrator import AxisGains, SaturatedPD
 from vt_offboard.control.kernel_scalar import ScalarLawOutput, law_params, law_scalar
 from vt_offboard.control.presets import PRESETS
-from vt_offboard.control.vector_thrust import VectorThrustController
+from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
 from vt_offboard.errors import ConfigError, InvalidStateError
 
 #: Settings the campaigns vary: presets, Lyapunov versions, gains, V_θ families, ε and α.
@@ -107,7 +109,7 @@ def _agree(kernel: ScalarLawOutput, ref: object, tol: float) -> None:
 
 
 @pytest.mark.parametrize("law", sorted(LAWS))
-def test_kernel_equals_evaluate_over_random_and_near_singular_states(law: str) -> None:
+def test_kernel_equals_the_general_form_over_random_and_near_singular_states(law: str) -> None:
     ctrl = _controller(law)
     lp = law_params(ctrl)
     rng = np.random.default_rng(sum(map(ord, law)))
@@ -121,13 +123,14 @@ def test_kernel_equals_evaluate_over_random_and_near_singular_states(law: str) -
                 continue  # the start itself outside a barrier's set: drawn again next time
             singular += 1
         try:
-            ref = ctrl.evaluate(*x)
+            ctrl.evaluate(*x)  # its input checks: outside the admissible set it raises
         except InvalidStateError:
             got = law_scalar(*(float(c) for a in x for c in a), lp)
             assert not got.valid and math.isnan(got.thrust) and math.isnan(got.tau_x)
             continue
         got = law_scalar(*(float(c) for a in x for c in a), lp)
         assert got.valid
+        ref = ctrl._kernel_general(LawInput(*(tuple(float(c) for c in a) for a in x)))
         _agree(got, ref, 1e-12)
         checked += 1
     assert checked >= 150 and singular >= 50  # a small ε leaves many random tilts outside
