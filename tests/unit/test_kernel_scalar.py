@@ -166,6 +166,17 @@ def test_outside_the_barrier_is_invalid_not_an_error() -> None:
     assert all(math.isnan(v) for v in r[:-1])
 
 
+def test_exactly_no_thrust_direction_is_the_clear_error() -> None:
+    """g = −u(p, v) by hand (the saturated PD's own u at that state): ‖g + u‖ = 0, n_cl is
+    undefined (13); evaluate names it (an InvalidStateError), never a ZeroDivisionError."""
+    ctrl = build_controller()
+    p, v = (0.3, -0.2, 0.1), (0.1, 0.2, -0.1)
+    u = ctrl.law.jet(np.array(p), np.array(v)).u
+    g = tuple(-float(c) for c in u)
+    with pytest.raises(InvalidStateError, match="g \\+ u"):
+        ctrl.evaluate(p, v, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, (0.0,) * 3, (0.0,) * 3)
+
+
 def test_hover_at_rest_by_hand() -> None:
     """At the origin, level, at rest: T^cl = g (19), no torque, V = 0 (hand-worked)."""
     ctrl = _controller("flight")

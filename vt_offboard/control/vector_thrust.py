@@ -200,13 +200,19 @@ class VectorThrustController:
         (p0, p1, p2), (v0, v1, v2), (n0, n1, n2), (w0, w1, w2), (g0, g1, g2), gd, gdd = x
         # LawOutput's fields in order, vectors flat: T^cl, ω^cl (W), τ^cl (t), V, W, ξ, n_cl
         # (c), n⋆ (s), ω⋆ (o), ω_n_cl (m), e_ω (e), τ_ω_cl (d)
-        (
-            T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
-            m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
-        ) = law_terms(
-            p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
-            gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
-        )  # fmt: skip
+        try:
+            (
+                T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
+                m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
+            ) = law_terms(
+                p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
+                gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
+            )  # fmt: skip
+        except ZeroDivisionError:
+            # exactly on the boundary, where the kernel divides by zero: ‖g + u‖ = 0 (no thrust
+            # direction) or ξ = ε; named for the caller
+            self._boundary_error(x)
+            raise
         if not valid:
             return self._kernel_general(x)
         return _new_output(  # LawOutput(...) without its Python-level __new__
@@ -225,6 +231,14 @@ class VectorThrustController:
                 (d0, d1, d2),
             )
         )
+
+    def _boundary_error(self, x: LawInput) -> None:
+        """Raise the :class:`InvalidStateError` for a state exactly on the admissible set's
+        boundary: ``‖g + u‖ = 0`` (2), else ``ξ = ε`` (22)."""
+        p, v, _, _, g, _, _ = x
+        u = self.law.jet(p, v).u
+        N = math.hypot(g[0] + u[0], g[1] + u[1], g[2] + u[2])
+        self._check_result(self.v_theta.eps, N > 0.0)
 
     def _kernel_general(self, x: LawInput) -> LawOutput:
         """The law for any :class:`DoubleIntegratorLaw` and any :class:`VTheta`, through their
