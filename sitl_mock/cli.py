@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 from sitl_mock import __version__
 from sitl_mock.autopilot import Flavour
+from sitl_mock.config import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.declare import (
     Checked,
     SettingError,
@@ -27,7 +28,6 @@ from sitl_mock.declare import (
     group_from_sources,
     setting,
 )
-from sitl_mock.endpoint import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleConfigError, VehicleParams
 
@@ -202,7 +202,7 @@ class MockSettings(Checked):
         _output_file(self.truth_log, "--truth-log")
 
     def mock_config(self) -> MockConfig:
-        """The :class:`~sitl_mock.endpoint.MockConfig` of these settings (reads the vehicle and
+        """The :class:`~sitl_mock.config.MockConfig` of these settings (reads the vehicle and
         key files: SettingError, VehicleConfigError or ValueError, one line each)."""
         if self.vehicle:
             vehicle = VehicleParams.from_file(Path(self.vehicle))

@@ -4,52 +4,51 @@ commands, the environment and the clock together. Runs in its own thread.
 Time: simulated, fixed-step physics (:mod:`sitl_mock.clock`); ``speedup`` N runs N× faster than
 real time, and every timestamp (``time_boot_ms``, ``time_usec``, SYSTEM_TIME) is simulated time so
 a client that keys its loop to telemetry stays in step. The jobs live in their modules:
-:mod:`sitl_mock.link` (socket, codec, peers, counters), :mod:`sitl_mock.streams` (the stream
-table and one encoder per message), :mod:`sitl_mock.commands` (COMMAND_LONG, SET_MODE, PARAM_*),
-:mod:`sitl_mock.environment` (wind, telemetry noise), :mod:`sitl_mock.clock` (the step grid, the
-pacing, the lockstep state). This module keeps the configuration, the loop and lockstep's
+:mod:`sitl_mock.config` (what the mock is told, checked), :mod:`sitl_mock.link` (socket, codec,
+peers, counters), :mod:`sitl_mock.streams` (the stream table and one encoder per message),
+:mod:`sitl_mock.handlers` (what each received message does), :mod:`sitl_mock.commands`
+(COMMAND_LONG, SET_MODE, PARAM_*: pure), :mod:`sitl_mock.reported` (latency and estimator: what
+the telemetry reports), :mod:`sitl_mock.environment` (wind, telemetry noise),
+:mod:`sitl_mock.truth_log` (the ground truth as CSV), :mod:`sitl_mock.clock` (the step grid, the
+pacing, the lockstep state). This module keeps the loop, what is sent each step and lockstep's
 sequencing.
 """
 
 from __future__ import annotations
 
 import collections
-import csv
 import logging
 import math
 import threading
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
-from pymavlink.dialects.v20 import common as mavlink
-
-from sitl_mock import commands
 from sitl_mock.autopilot import Autopilot, Behaviour, Flavour
 from sitl_mock.clock import ClockStats, LockstepState, StepGrid, Take
+from sitl_mock.config import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.dynamics import BodyState
-from sitl_mock.environment import Environment, NoiseConfig, WindConfig
-from sitl_mock.estimator import Estimator, EstimatorConfig
+from sitl_mock.environment import Environment
+from sitl_mock.handlers import MessageHandlers
 from sitl_mock.link import Link, SerialLink
-from sitl_mock.radio import DEFAULT_FIFO_BYTES
-from sitl_mock.rate_loop import RateGains
+from sitl_mock.reported import ReportedState
 from sitl_mock.streams import (
     DEFAULT_RATES_HZ,
     HEARTBEAT,
     SAMPLE,
     Frame,
-    HealthFaults,
     Packed,
     StreamTable,
     Telemetry,
     default_rates_hz,
 )
-from sitl_mock.vehicle import VehicleParams
+from sitl_mock.truth_log import TRUTH_COLUMNS, TRUTH_RATE_HZ, TruthLog
 from sitl_mock.warm import warm_up
 
+#: ``MockConfig``, ``NoiseConfig``, ``WindConfig`` re-exported: their home is
+#: :mod:`sitl_mock.config`; older code imports them from here
 __all__ = [
     "DEFAULT_RATES_HZ",
+    "TRUTH_COLUMNS",
     "ClockStats",
     "MockConfig",
     "MockEndpoint",
@@ -59,145 +58,17 @@ __all__ = [
 
 log = logging.getLogger("sitl_mock")
 
-#: The truth log's columns (NED/FRD, SI), one row every 50 Hz of simulated time.
-TRUTH_COLUMNS = (
-    "t_s",
-    "x_ned",
-    "y_ned",
-    "z_ned",
-    "vx_ned",
-    "vy_ned",
-    "vz_ned",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "p_frd",
-    "q_frd",
-    "r_frd",
-    "armed",
-    "custom_mode",
-    "on_ground",
-)
 
-
-@dataclass(frozen=True, slots=True)
-class MockConfig:
-    """Everything the mock can be told. Defaults: PX4 SITL's network and PX4's SIH quadrotor."""
-
-    flavour: Flavour = Flavour.PX4
-    bind: tuple[str, int] = ("127.0.0.1", 14580)
-    #: Where telemetry goes before anyone talks to us (PX4 SITL: 127.0.0.1:14540); None: nowhere.
-    target: tuple[str, int] | None = ("127.0.0.1", 14540)
-    system_id: int = 1
-    component_id: int = 1
-    speedup: float = 1.0
-    physics_hz: float = 400.0
-    seed: int = 0
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    initial_yaw_deg: float = 0.0
-    #: The local position frame's origin is not the take-off point on a real autopilot (PX4 SITL
-    #: reports z between −0.1 and −0.7 m on the ground): this offset is added to what is reported.
-    local_origin_offset_ned: tuple[float, float, float] = (0.0, 0.0, -0.3)
-    wind: WindConfig = field(default_factory=WindConfig)
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
-    #: Telemetry latency (s): what is reported is the state this long ago. 0 by default: PX4
-    #: SIH's attitude as stamped (time_boot_ms) lags its ground truth by < 10 ms (measured, the
-    #: fidelity flight of tests/px4); its command path adds none measurable either.
-    latency_s: float = 0.0
-    #: The reported state is an estimate (:mod:`sitl_mock.estimator`); ``EstimatorConfig.off()``
-    #: reports the truth.
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    #: The inner loop's gains (None: PX4 v1.16's defaults; ``RateGains.ideal(vehicle)``: stiff).
-    rate_gains: RateGains | None = None
-    #: Report the true hover thrust as MPC_THR_HOVER (PX4 reports its default 0.5).
-    hover_param_exact: bool = False
-    truth_log: Path | None = None
-    stream_rates_hz: dict[int, float] = field(default_factory=dict)
-    #: Lockstep: once a controller streams SET_ATTITUDE_TARGET, simulated time advances only when
-    #: it has answered the latest ATTITUDE_QUATERNION (a setpoint stamped with the sample's
-    #: ``time_boot_ms``), or after ``lockstep_timeout_s`` of wall time (counted as a miss).
-    lockstep: bool = False
-    lockstep_timeout_s: float = 1.0
-    #: Free-running: how far (wall seconds) the mock may fall behind its schedule and catch up;
-    #: beyond that its clock slows down (the real-time factor drops) instead of skipping ahead.
-    max_catch_up_s: float = 0.005
-    #: MAVLink 2 signing key (32 bytes; None: no signing), as ArduPilot signs (sitl_mock.link)
-    signing_key: bytes | None = field(default=None, repr=False)
-    #: Talk over this tty instead of UDP ("pty": make a pty pair and offer its slave), through
-    #: a radio paced at ``baud / 10`` bytes per simulated second with a FIFO of
-    #: ``radio_fifo_bytes`` each way (:class:`sitl_mock.link.SerialLink`); None: UDP.
-    serial: str | None = None
-    baud: int = 57600
-    radio_fifo_bytes: int = DEFAULT_FIFO_BYTES
-    #: The health the streams report (:class:`sitl_mock.streams.HealthFaults`): the battery's
-    #: start level (%) and the simulated seconds it takes to fall by 100 % (None: never); the
-    #: simulated second from which the estimator reports its position invalid (None: never);
-    #: GPS_RAW_INT's fix type (GPS_FIX_TYPE; 3: 3D).
-    battery_pct: float = 100.0
-    battery_drain_s: float | None = None
-    ekf_fail_at_s: float | None = None
-    gps_fix_type: int = 3
-
-    @property
-    def health(self) -> HealthFaults:
-        """The health options as the streams take them."""
-        return HealthFaults(
-            self.battery_pct, self.battery_drain_s, self.ekf_fail_at_s, self.gps_fix_type
-        )
-
-    @classmethod
-    def ideal(cls, **overrides: Any) -> MockConfig:
-        """Every realism option off: the ideal vehicle (:meth:`VehicleParams.ideal`: no drag, no
-        damping), the truth reported (no estimator errors, no latency), the stiff unfiltered inner
-        loop of :meth:`RateGains.ideal` and the true hover thrust as MPC_THR_HOVER. For tests that
-        check the law's exactness over UDP; ``overrides`` are fields on top."""
-        vehicle = overrides.get("vehicle") or VehicleParams.ideal()
-        base: dict[str, Any] = {
-            "vehicle": vehicle,
-            "latency_s": 0.0,
-            "estimator": EstimatorConfig.off(),
-            "rate_gains": RateGains.ideal(vehicle),
-            "hover_param_exact": True,
-        }
-        return cls(**{**base, **overrides})
-
-    def __post_init__(self) -> None:
-        if not (self.speedup > 0 and math.isfinite(self.speedup)):
-            raise ValueError(f"speedup must be > 0, got {self.speedup}")
-        if not (self.physics_hz >= 400 and float(self.physics_hz).is_integer()):
-            raise ValueError(f"physics rate must be a whole number ≥ 400 Hz, got {self.physics_hz}")
-        if not (self.lockstep_timeout_s > 0 and math.isfinite(self.lockstep_timeout_s)):
-            raise ValueError(f"lockstep timeout must be > 0 s, got {self.lockstep_timeout_s}")
-        if not (0 <= self.max_catch_up_s <= 1.0):
-            raise ValueError(f"max catch-up must be in [0, 1] s, got {self.max_catch_up_s}")
-        if self.latency_s < 0:
-            raise ValueError("latency must be ≥ 0 s")
-        if self.baud <= 0 or self.radio_fifo_bytes < 1:
-            raise ValueError(
-                f"baud must be > 0 and the radio FIFO ≥ 1 byte, got {self.baud} and "
-                f"{self.radio_fifo_bytes}"
-            )
-        self.health  # noqa: B018 (checks the health options: one ValueError line)
-        if self.wind.windy and self.vehicle.linear_drag_n_per_m_s <= 0:
-            raise ValueError(
-                "wind acts through linear drag: give the vehicle linear_drag_n_per_m_s > 0"
-            )
-
-
-class MockEndpoint:
+class MockEndpoint(MessageHandlers):
     """The loop around one :class:`Autopilot`: steps the physics, serves the link between
     steps, sends the streams, answers commands. Runs in its own thread."""
-
-    #: The estimator model behind :meth:`_observed` (made on first use).
-    _estimator: Estimator | None = None
-    #: simulated time at which the estimator's error processes start (lockstep: the engagement)
-    _estimator_origin_s: float = 0.0
 
     def __init__(self, config: MockConfig) -> None:
         warm_up()  # the compiled kernels ready before anything is served (sitl_mock.warm)
         self.cfg = config
         self.env = Environment(config.wind, config.noise, config.seed)
+        #: what the telemetry reports: latency, estimator (sitl_mock.reported)
+        self.reported = ReportedState(config)
         self.ap = self._new_autopilot()
         setup_signing = config.flavour is Flavour.ARDUPILOT  # PX4 v1.16 has none
         self.link: Link
@@ -241,26 +112,16 @@ class MockEndpoint:
         self.telemetry = Telemetry(config.local_origin_offset_ned, self.counters, config.health)
         self.clock = ClockStats(speedup=config.speedup)
         #: the truth log's rows: every ``_truth_every`` steps (50 Hz), in phase with lockstep
-        self._truth_every = max(1, self._hz // 50)
+        self._truth_every = max(1, self._hz // TRUTH_RATE_HZ)
         self._truth_phase = 0
         self._ls = LockstepState()
-        self._history: collections.deque[tuple[float, BodyState]] = collections.deque()
         self._rebooting_until: float | None = None
-        self._truth_fh: TextIO | None = None
-        self._truth_csv: Any = None
+        self._truth_log: TruthLog | None = None
         self._statustext_budget: dict[str, float] = {}
         self.wall_start = 0.0
         self._mute_until = -math.inf
         self._mute_all = False
-        self._handlers = {
-            "COMMAND_LONG": self._on_command_long,
-            "SET_ATTITUDE_TARGET": self._on_set_attitude_target,
-            "SET_MODE": self._on_set_mode,
-            "TIMESYNC": self._on_timesync,
-            "PARAM_REQUEST_LIST": self._on_param_request_list,
-            "PARAM_REQUEST_READ": self._on_param_request_read,
-            "PARAM_SET": self._on_param_set,
-        }
+        self._handlers = self._message_handlers()
 
     @property
     def sock(self) -> Any:
@@ -294,9 +155,7 @@ class MockEndpoint:
     def start(self) -> None:
         """Start the simulation thread."""
         if self.cfg.truth_log:
-            self._truth_fh = open(self.cfg.truth_log, "w", newline="", encoding="utf-8")  # noqa: SIM115
-            self._truth_csv = csv.writer(self._truth_fh)
-            self._truth_csv.writerow(TRUTH_COLUMNS)
+            self._truth_log = TruthLog(self.cfg.truth_log)
         self._thread = threading.Thread(target=self._run, name="sitl_mock", daemon=True)
         self._thread.start()
 
@@ -306,8 +165,8 @@ class MockEndpoint:
         if self._thread:
             self._thread.join(timeout=5.0)
         self.link.close()
-        if self._truth_fh:
-            self._truth_fh.close()
+        if self._truth_log is not None:
+            self._truth_log.close()
 
     def _new_autopilot(self) -> Autopilot:
         return Autopilot(
@@ -321,10 +180,8 @@ class MockEndpoint:
 
     def _control_estimate(self, truth: BodyState) -> BodyState:
         """The estimate the autopilot's own loops fly on (now: no telemetry latency), the same
-        estimator model as :meth:`_observed`."""
-        if self._estimator is None:
-            self._estimator = Estimator(self.cfg.estimator, self.cfg.seed)
-        return self._estimator.estimate(self.ap.t_s - self._estimator_origin_s, truth)
+        estimator model as the telemetry's (:class:`ReportedState`)."""
+        return self.reported.control_estimate(self.ap.t_s, truth)
 
     # -- the loop -------------------------------------------------------------------------------
     def _run(self) -> None:
@@ -413,7 +270,7 @@ class MockEndpoint:
         t0 = self.grid.tick_of_ms(sample_ms)
         self.streams.rephase(t0, self._ticks)
         self.env.restart()
-        self._estimator, self._estimator_origin_s = None, t0 / self._hz
+        self.reported.restart(t0 / self._hz)
         self._truth_phase = t0 % self._truth_every
 
     def _step(self, dt: float) -> None:
@@ -427,18 +284,13 @@ class MockEndpoint:
             self._ticks = 0
             self._rebooting_until = None
             self.streams.reset()
-            self._history.clear()
+            self.reported.reset()
             self._ls = LockstepState()
-            self._estimator, self._estimator_origin_s = None, 0.0
         calm = self.env.calm
         ap.step(dt, calm if calm is not None else self.env.wind(dt))
         ap.t_s = self._ticks / self._hz  # exact, not a running sum of dt
-        latency = self._latency_s
-        if latency > 0:  # the delayed truth :meth:`_observed` reports
-            history = self._history
-            history.append((ap.t_s, ap.state))
-            while history and history[0][0] < ap.t_s - latency - 0.05:
-                history.popleft()
+        if self._latency_s > 0:  # the delayed truth the telemetry reports
+            self.reported.record(ap.t_s, ap.state)
         if ap.mode_changed:
             ap.mode_changed = False
             self._send_packed(self.telemetry.heartbeat(ap))
@@ -450,22 +302,10 @@ class MockEndpoint:
         if self._radio_tick is not None:
             self._radio_tick(dt)
         if (
-            self._truth_csv is not None
+            self._truth_log is not None
             and (self._ticks - self._truth_phase) % self._truth_every == 0
         ):
-            s = ap.state
-            self._truth_csv.writerow(
-                [
-                    f"{ap.t_s:.4f}",
-                    *s.position_ned,
-                    *s.velocity_ned,
-                    *s.q_wxyz,
-                    *s.rates_frd,
-                    int(ap.armed),
-                    ap.mode.custom_mode,
-                    int(s.on_ground),
-                ]
-            )
+            self._truth_log.write(ap)
 
     @property
     def t_ms(self) -> int:
@@ -484,28 +324,9 @@ class MockEndpoint:
         self.link.send_payload(*packed)
 
     def _estimated(self) -> BodyState:
-        """The estimator's report now, without the extra noise: truth delayed by the latency,
-        through the estimator model (:mod:`sitl_mock.estimator`, deterministic in the seed and
-        the simulated time)."""
+        """The estimator's report now, without the extra noise (:meth:`ReportedState.estimated`)."""
         ap = self.ap
-        s = ap.state
-        if self.cfg.latency_s > 0 and self._history:
-            t_want = ap.t_s - self.cfg.latency_s
-            for t, st in self._history:
-                if t >= t_want:
-                    s = st
-                    break
-        if self.cfg.estimator.enabled:
-            if self._estimator is None:
-                self._estimator = Estimator(self.cfg.estimator, self.cfg.seed)
-            s = self._estimator.estimate(ap.t_s - self._estimator_origin_s, s)
-        return s
-
-    def _observed(self) -> BodyState:
-        """What the estimator reports: :meth:`_estimated` plus the optional extra white noise of
-        ``MockConfig.noise`` (drawn afresh for every message)."""
-        s = self._estimated()
-        return self.env.add_noise(s) if self.env.noisy else s
+        return self.reported.estimated(ap.t_s, ap.state)
 
     def _streams(self) -> None:
         """Emit what is due this step. The attitude quaternion goes last: it is the sample a
@@ -583,63 +404,6 @@ class MockEndpoint:
             if msgs:
                 link.note_peer(addr)
 
-    def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
-        return commands.for_us(
-            self.cfg.system_id, self.cfg.component_id, target_system, target_component
-        )
-
-    def _handle(self, msg: Any) -> None:
-        if self._rebooting_until is not None:
-            return
-        handler = self._handlers.get(msg.get_type())
-        if handler is not None:
-            handler(msg)
-
-    def _on_command_long(self, msg: Any) -> None:
-        if self._for_us(msg.target_system, msg.target_component):
-            self._command(msg)
-
-    def _on_set_attitude_target(self, msg: Any) -> None:
-        if not self._for_us(msg.target_system, msg.target_component):
-            return
-        if self.cfg.lockstep and not self._lockstep_takes(int(msg.time_boot_ms)):
-            return
-        why = self.ap.attitude_target(
-            msg.type_mask,
-            tuple(msg.q),
-            (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
-            msg.thrust,
-        )
-        if why:
-            self.counters["setpoints_rejected"] += 1
-            self._say_limited("sp", f"Setpoint rejected: {why}")
-
-    def _on_set_mode(self, msg: Any) -> None:
-        if self._for_us(msg.target_system):
-            self.ap.set_mode_raw(msg.custom_mode)
-
-    def _on_timesync(self, msg: Any) -> None:
-        if msg.tc1 == 0:
-            self._send(self._tx.timesync_encode(int(self.ap.t_s * 1e9), msg.ts1))
-
-    def _on_param_request_list(self, msg: Any) -> None:
-        if self._for_us(msg.target_system):
-            self._param_reply(commands.param_request_list(self.ap))
-
-    def _on_param_request_read(self, msg: Any) -> None:
-        if self._for_us(msg.target_system):
-            self._param_reply(commands.param_request_read(self.ap, msg))
-
-    def _on_param_set(self, msg: Any) -> None:
-        if self._for_us(msg.target_system):
-            self._param_reply(commands.param_set(self.ap, msg))
-
-    def _param_reply(self, reply: commands.ParamReply) -> None:
-        if reply.complaint:
-            self._say_limited("param", reply.complaint)
-        for idx in reply.indices:
-            self._send(commands.param_value(self._tx, self.ap, idx))
-
     def _lockstep_takes(self, stamp_ms: int) -> bool:
         """Lockstep: whether a setpoint stamped ``stamp_ms`` is applied
         (:meth:`LockstepState.take`); the first answer to a recent sample engages."""
@@ -670,38 +434,3 @@ class MockEndpoint:
             "turnaround_p50_ms": ls.turnaround_percentile_ms(0.5),
             "turnaround_p99_ms": ls.turnaround_percentile_ms(0.99),
         }
-
-    def _say_limited(self, key: str, text: str) -> None:
-        """A STATUSTEXT at most once a second per kind, so a flood of bad input cannot flood us."""
-        now = self.ap.t_s
-        if now >= self._statustext_budget.get(key, -1.0):
-            self._statustext_budget[key] = now + 1.0
-            self.ap.say(mavlink.MAV_SEVERITY_WARNING, text)
-
-    def _ack(self, command: int, result: int, msg: Any) -> None:
-        while self.ap.outbox:  # the reason first, as PX4's commander logs before it acks
-            sev, text = self.ap.outbox.pop(0)
-            self._send(self._tx.statustext_encode(sev, text.encode()))
-        self._send(
-            self._tx.command_ack_encode(
-                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-            )
-        )
-
-    def _command(self, msg: Any) -> None:
-        reply = commands.command_long(self.ap, msg, self.streams.period.keys())
-        result = reply.result
-        if reply.interval is not None:
-            result = self._set_interval(*reply.interval)
-        self._ack(msg.command, result, msg)
-        if reply.emit is not None:
-            self._emit(reply.emit)
-        if reply.reboot:
-            self.ap.say(mavlink.MAV_SEVERITY_INFO, "Rebooting")
-            self._rebooting_until = self.ap.t_s + 1.0
-
-    def _set_interval(self, msg_id_f: float, interval_us: float) -> int:
-        result, complaint = self.streams.set_interval(msg_id_f, interval_us, self._ticks)
-        if complaint:
-            self._say_limited("interval", complaint)
-        return result

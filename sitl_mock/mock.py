@@ -12,8 +12,9 @@ import types
 from typing import Self
 
 from sitl_mock.autopilot import Autopilot
+from sitl_mock.config import MockConfig
 from sitl_mock.dynamics import BodyState
-from sitl_mock.endpoint import MockConfig, MockEndpoint
+from sitl_mock.endpoint import MockEndpoint
 
 
 class SitlMock:
