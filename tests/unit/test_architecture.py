@@ -257,7 +257,8 @@ PLANTED: dict[str, tuple[str, str]] = {
 def test_the_source_keeps_the_rule(rule: str) -> None:
     tree = walk("vt_offboard")
     assert "vt_offboard.config" in tree["vt_offboard.cli"].modules  # the walk sees imports
-    assert "vt_offboard.fly_config" in tree["vt_offboard.config"].modules  # also in functions
+    # also in functions
+    assert "vt_offboard.fly_config" in tree["vt_offboard.settings.commands"].modules
     assert RULES[rule](tree) == [], rule
 
 
@@ -335,6 +336,6 @@ def test_the_shared_declarations_are_the_standard_library_alone() -> None:
     leave ``sitl_mock`` for a package of its own) and only the standard library."""
     tree = walk("sitl_mock")
     assert tree["sitl_mock.declare"].modules == set(), tree["sitl_mock.declare"].modules
-    assert "sitl_mock.declare" in import_graph("vt_offboard")["vt_offboard.config"]
+    assert "sitl_mock.declare" in import_graph("vt_offboard")["vt_offboard.settings.base"]
     ext = tree["sitl_mock.declare"].external
     assert ext - {"__future__"} <= set(sys.stdlib_module_names), ext
