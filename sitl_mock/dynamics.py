@@ -36,6 +36,21 @@ ROTORS: tuple[tuple[float, float, float], ...] = (
 )
 
 
+#: The flat state's layout, where each part starts (the kernels' buffer, :class:`Quadrotor`):
+#: position NED (m), velocity NED (m/s), the attitude quaternion (w, x, y, z), body rates FRD
+#: (rad/s), the rotors' states ``u`` (0..1); RK4 integrates these :data:`N_STATE` numbers. The
+#: buffers then hold the specific force FRD (m/s²) the step leaves. Module constants: numba
+#: compiles them in as literals.
+POS = 0
+VEL = 3
+QUAT = 6
+RATES = 10
+ROTOR_STATE = 13
+N_STATE = 17
+ACCEL = 17
+N_BUFFER = 20
+
+
 class BodyState(NamedTuple):
     """A snapshot of the ground truth, NED/FRD, SI (immutable; a named tuple, which CPython
     builds several times faster than a frozen dataclass, and two are made every physics step)."""
@@ -89,11 +104,13 @@ class Quadrotor:
 
     def __init__(self, params: VehicleParams, yaw_rad: float = 0.0) -> None:
         self.params = params
-        # Layout of the flat state: p(0:3) v(3:6) q(6:10) Ω(10:13) s(13:17).
-        # Layout of the kernel's buffers: the state as above, then the specific force (17:20).
-        q0 = q_from_euler(0.0, 0.0, yaw_rad)
-        self._x: Any = buffer((0.0,) * 6 + q0 + (0.0,) * 7 + (0.0, 0.0, -GRAVITY))
-        self._xn: Any = buffer([0.0] * 20)
+        # the flat state and the kernel's output (POS … ACCEL above): at rest, level at yaw_rad,
+        # the accelerometer reading −g (FRD)
+        x0 = [0.0] * N_BUFFER
+        x0[QUAT : QUAT + 4] = q_from_euler(0.0, 0.0, yaw_rad)
+        x0[ACCEL + 2] = -GRAVITY
+        self._x: Any = buffer(x0)
+        self._xn: Any = buffer([0.0] * N_BUFFER)
         self.on_ground = True
         lx, ly = params.pitch_arm_m, params.roll_arm_m
         #: (x, y, yaw sign) of each rotor, flat (the kernel's argument)
@@ -133,16 +150,17 @@ class Quadrotor:
         self._snapshot = None
         n = math.sqrt(sum(c * c for c in q_wxyz))
         x = self._x
-        x[0], x[1], x[2] = (float(c) for c in position_ned)
-        x[3], x[4], x[5] = 0.0, 0.0, 0.0
-        x[6], x[7], x[8], x[9] = (c / n for c in q_wxyz)
-        x[10], x[11], x[12] = 0.0, 0.0, 0.0
+        x[POS], x[POS + 1], x[POS + 2] = (float(c) for c in position_ned)
+        x[VEL], x[VEL + 1], x[VEL + 2] = 0.0, 0.0, 0.0
+        x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3] = (c / n for c in q_wxyz)
+        x[RATES], x[RATES + 1], x[RATES + 2] = 0.0, 0.0, 0.0
         self.on_ground = position_ned[2] >= 0.0
 
     def set_rates(self, rates_frd: tuple[float, float, float]) -> None:
         """Set the body rates directly (tests: torque-free spin)."""
         self._snapshot = None
-        self._x[10], self._x[11], self._x[12] = (float(c) for c in rates_frd)
+        x = self._x
+        x[RATES], x[RATES + 1], x[RATES + 2] = (float(c) for c in rates_frd)
 
     # -- dynamics -------------------------------------------------------------------------------
     def step(
@@ -235,12 +253,12 @@ def _snapshot_k(x: Any) -> tuple[Vec3, Vec3, Quat, Vec3, Quat, Vec3]:
     """The flat state buffer (see :class:`Quadrotor`) as the BodyState's tuples: position,
     velocity, attitude, rates, rotors, specific force (one call, not twenty Python indexings)."""
     return (
-        (x[0], x[1], x[2]),
-        (x[3], x[4], x[5]),
-        (x[6], x[7], x[8], x[9]),
-        (x[10], x[11], x[12]),
-        (x[13], x[14], x[15], x[16]),
-        (x[17], x[18], x[19]),
+        (x[POS], x[POS + 1], x[POS + 2]),
+        (x[VEL], x[VEL + 1], x[VEL + 2]),
+        (x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3]),
+        (x[RATES], x[RATES + 1], x[RATES + 2]),
+        (x[ROTOR_STATE], x[ROTOR_STATE + 1], x[ROTOR_STATE + 2], x[ROTOR_STATE + 3]),
+        (x[ACCEL], x[ACCEL + 1], x[ACCEL + 2]),
     )
 
 
@@ -266,14 +284,14 @@ def rk4_step(
     was_on_ground: bool,
     out: Any,
 ) -> bool:
-    """One classical RK4 step of the flat state ``x[0:17]`` = p(0:3) v(3:6) q(6:10) Ω(10:13)
-    s(13:17) under the motor commands ``u`` (clipped to [0, 1], NaN/inf: 0) and the wind ``w``
-    (NED), then the quaternion
-    re-normalised, the rotor states clipped to [0, 1] and the ground contact (at or below z = 0
-    moving down: on the ground, level, still; landed before and after: no sliding or turning).
-    Writes the new state to ``out[0:17]`` and the specific force (FRD) to ``out[17:20]``;
-    returns whether the vehicle is on the ground. ``x``, ``out``: :func:`sitl_mock._jit.buffer`
-    vectors of 20; ``consts``, ``rotors``: see :func:`derivative`."""
+    """One classical RK4 step of the flat state (:data:`POS` … :data:`N_STATE`: p, v, q, Ω, the
+    rotors' states) under the motor commands ``u`` (clipped to [0, 1], NaN/inf: 0) and the wind
+    ``w`` (NED), then the quaternion re-normalised, the rotor states clipped to [0, 1] and the
+    ground contact (at or below z = 0 moving down: on the ground, level, still; landed before
+    and after: no sliding or turning).
+    Writes the new state and the specific force (FRD, at :data:`ACCEL`) to ``out``; returns
+    whether the vehicle is on the ground. ``x``, ``out``: :func:`sitl_mock._jit.buffer` vectors
+    of :data:`N_BUFFER`; ``consts``, ``rotors``: see :func:`derivative`."""
     f = derivative
     u = (
         _clip01_k(u0) if math.isfinite(u0) else 0.0,
@@ -283,9 +301,13 @@ def rk4_step(
     )
     wd = (w0, w1, w2)
     h2 = 0.5 * dt_s
-    x0, x1, x3, x4, x5, x6, x7 = x[0], x[1], x[3], x[4], x[5], x[6], x[7]
-    x8, x9, x10, x11, x12, x13, x14 = x[8], x[9], x[10], x[11], x[12], x[13], x[14]
-    x15, x16 = x[15], x[16]
+    # the state's components, numbered as the derivative's (x2, z, does not enter it)
+    x0, x1 = x[POS], x[POS + 1]
+    x3, x4, x5 = x[VEL], x[VEL + 1], x[VEL + 2]
+    x6, x7, x8, x9 = x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3]
+    x10, x11, x12 = x[RATES], x[RATES + 1], x[RATES + 2]
+    x13, x14 = x[ROTOR_STATE], x[ROTOR_STATE + 1]
+    x15, x16 = x[ROTOR_STATE + 2], x[ROTOR_STATE + 3]
     c = (
         consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
         consts[7], consts[8], consts[9], consts[10],
@@ -315,13 +337,13 @@ def rk4_step(
         x16 + dt_s * a16, u, wd, c, r,
     )  # fmt: skip
     h6 = dt_s / 6.0
-    for i in range(17):
+    for i in range(N_STATE):  # the derivative's tuple is in the state's order
         out[i] = x[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
-    n2, n3, n4, n5 = out[2], out[3], out[4], out[5]
-    n6, n7, n8, n9 = out[6], out[7], out[8], out[9]
+    n2, n3, n4, n5 = out[POS + 2], out[VEL], out[VEL + 1], out[VEL + 2]
+    n6, n7, n8, n9 = out[QUAT], out[QUAT + 1], out[QUAT + 2], out[QUAT + 3]
     qn = math.sqrt(n6**2 + n7**2 + n8**2 + n9**2)
     n6, n7, n8, n9 = n6 / qn, n7 / qn, n8 / qn, n9 / qn
-    for i in range(13, 17):
+    for i in range(ROTOR_STATE, ROTOR_STATE + 4):
         out[i] = _clip01_k(out[i])
     # Specific force in body FRD (what an accelerometer reads): thrust + drag, no gravity.
     an = (n3 - x3) / dt_s
@@ -331,25 +353,25 @@ def rk4_step(
     if on_ground:  # at or below z = 0 moving down: sit on the ground, level, still
         yaw = _euler_k((n6, n7, n8, n9))[2]
         n6, n7, n8, n9 = _q_from_euler_k(0.0, 0.0, yaw)
-        for i in range(2, 6):
-            out[i] = 0.0
-        out[10], out[11], out[12] = 0.0, 0.0, 0.0
+        out[POS + 2] = 0.0
+        out[VEL], out[VEL + 1], out[VEL + 2] = 0.0, 0.0, 0.0
+        out[RATES], out[RATES + 1], out[RATES + 2] = 0.0, 0.0, 0.0
         if was_on_ground:  # static friction: a landed vehicle neither slides nor turns
-            out[0], out[1] = x0, x1
+            out[POS], out[POS + 1] = x0, x1
             n6, n7, n8, n9 = x6, x7, x8, x9
         an, ae, ad = 0.0, 0.0, -GRAVITY
-    out[6], out[7], out[8], out[9] = n6, n7, n8, n9
+    out[QUAT], out[QUAT + 1], out[QUAT + 2], out[QUAT + 3] = n6, n7, n8, n9
     w, qx, qy, qz = n6, n7, n8, n9
     # Rᵀ (an, ae, ad) with R = rotation_ned_frd(q), column by column
-    out[17] = (
+    out[ACCEL] = (
         (1 - 2 * (qy * qy + qz * qz)) * an + (2 * (qx * qy + w * qz)) * ae
         + (2 * (qx * qz - w * qy)) * ad
     )  # fmt: skip
-    out[18] = (
+    out[ACCEL + 1] = (
         (2 * (qx * qy - w * qz)) * an + (1 - 2 * (qx * qx + qz * qz)) * ae
         + (2 * (qy * qz + w * qx)) * ad
     )  # fmt: skip
-    out[19] = (
+    out[ACCEL + 2] = (
         (2 * (qx * qz + w * qy)) * an + (2 * (qy * qz - w * qx)) * ae
         + (1 - 2 * (qx * qx + qy * qy)) * ad
     )  # fmt: skip

@@ -39,6 +39,25 @@ _TABLE = 8191  # seeded normals for the white noise
 #: ``BodyState(*fields)`` without the named tuple's Python-level ``__new__`` (the same object)
 _new_state = tuple.__new__
 
+# Where each part starts (module constants: numba compiles them in as literals). The slow
+# processes' sample (:meth:`Estimator._slow_sample`):
+SLOW_POS = 0  # the position walk (NED, m)
+SLOW_VEL = 3  # the velocity walk (NED, m/s)
+SLOW_YAW = 6  # the heading walk (rad)
+SLOW_TILT = 7  # the tilt walk about north and east (rad)
+N_SLOW = 9
+# The kernels' buffer (:meth:`Estimator._sync`):
+B_SLOW_NOW = 0  # the slow sample at GPS tick k
+B_SLOW_NEXT = B_SLOW_NOW + N_SLOW  # the slow sample at tick k + 1
+B_FIX_FILTERED = 18  # the smoothed fix noise at tick k (NED, m)
+B_FIX_TARGET = 21  # fix k's noise (NED, m)
+B_GPS_PERIOD = 24  # s
+B_FIX_SMOOTHING = 25  # s
+B_TILT0 = 26  # the start-up tilt error about north and east (rad)
+B_RATES_NOISE = 28  # the gyro's white noise (rad/s)
+B_ACCEL_NOISE = 29  # the accelerometer's white noise (m/s²)
+N_B = 30
+
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig:
@@ -152,10 +171,8 @@ class Estimator:
         self._slow_now = self._slow_sample()
         self._slow_next = self._slow_advance()
         self._last_t = 0.0
-        # the kernels' view of the above: slow now (0:9), slow next (9:18), the smoothed fix
-        # noise (18:21) and fix k's noise (21:24), then the constants: the GPS period (24), the
-        # smoothing time (25), the start-up tilt (26, 27), the rate and accel noise (28, 29)
-        self._buf = buffer([0.0] * 30)
+        # the kernels' view of the above (B_* at the top of the module)
+        self._buf = buffer([0.0] * N_B)
         self._sync()
 
     def _slow_sample(self) -> tuple[float, ...]:
@@ -180,13 +197,15 @@ class Estimator:
     def _sync(self) -> None:
         """Copy the slow processes and the fix noise into the kernels' buffer."""
         b, c = self._buf, self.cfg
-        values = (
-            *self._slow_now, *self._slow_next, *self._fix_filtered, *self._fix_target,
-            self._dt, c.fix_smoothing_s, *self._tilt0,
-            c.rates_noise_rad_s, c.accel_noise_m_s2,
-        )  # fmt: skip
-        for i, v in enumerate(values):
-            b[i] = v
+        b[B_SLOW_NOW : B_SLOW_NOW + N_SLOW] = self._slow_now
+        b[B_SLOW_NEXT : B_SLOW_NEXT + N_SLOW] = self._slow_next
+        b[B_FIX_FILTERED : B_FIX_FILTERED + 3] = self._fix_filtered
+        b[B_FIX_TARGET : B_FIX_TARGET + 3] = self._fix_target
+        b[B_GPS_PERIOD] = self._dt
+        b[B_FIX_SMOOTHING] = c.fix_smoothing_s
+        b[B_TILT0], b[B_TILT0 + 1] = self._tilt0
+        b[B_RATES_NOISE] = c.rates_noise_rad_s
+        b[B_ACCEL_NOISE] = c.accel_noise_m_s2
 
     def _advance_to(self, t_s: float) -> None:
         k_now = int(t_s / self._dt)
@@ -258,25 +277,33 @@ def errors_kernel(t_s: float, k: float, b: Any) -> tuple[float, ...]:
     the slow processes interpolated between ticks k and k + 1, the fix noise smoothed in since
     tick k. Returns the position error (NED m), the velocity error (NED m/s) and the attitude
     error (a rotation vector in NED, rad: tilt about north and east, heading), flat."""
-    dt = b[24]
+    dt = b[B_GPS_PERIOD]
     frac = t_s / dt - k
+    o, n = B_SLOW_NOW, B_SLOW_NEXT  # the slow sample at ticks k and k + 1, interpolated
     s = (
-        b[0] + frac * (b[9] - b[0]), b[1] + frac * (b[10] - b[1]), b[2] + frac * (b[11] - b[2]),
-        b[3] + frac * (b[12] - b[3]), b[4] + frac * (b[13] - b[4]), b[5] + frac * (b[14] - b[5]),
-        b[6] + frac * (b[15] - b[6]), b[7] + frac * (b[16] - b[7]), b[8] + frac * (b[17] - b[8]),
-    )  # fmt: skip
-    a = 1.0 - math.exp(-(t_s - k * dt) / b[25])
-    f0, f1, f2, w0, w1, w2 = b[18], b[19], b[20], b[21], b[22], b[23]
+        b[o] + frac * (b[n] - b[o]),
+        b[o + 1] + frac * (b[n + 1] - b[o + 1]),
+        b[o + 2] + frac * (b[n + 2] - b[o + 2]),
+        b[o + 3] + frac * (b[n + 3] - b[o + 3]),
+        b[o + 4] + frac * (b[n + 4] - b[o + 4]),
+        b[o + 5] + frac * (b[n + 5] - b[o + 5]),
+        b[o + 6] + frac * (b[n + 6] - b[o + 6]),
+        b[o + 7] + frac * (b[n + 7] - b[o + 7]),
+        b[o + 8] + frac * (b[n + 8] - b[o + 8]),
+    )
+    a = 1.0 - math.exp(-(t_s - k * dt) / b[B_FIX_SMOOTHING])
+    f0, f1, f2 = b[B_FIX_FILTERED], b[B_FIX_FILTERED + 1], b[B_FIX_FILTERED + 2]
+    w0, w1, w2 = b[B_FIX_TARGET], b[B_FIX_TARGET + 1], b[B_FIX_TARGET + 2]
     return (
-        s[0] + f0 + a * (w0 - f0),
-        s[1] + f1 + a * (w1 - f1),
-        s[2] + f2 + a * (w2 - f2),
-        s[3],
-        s[4],
-        s[5],
-        b[26] + s[7],
-        b[27] + s[8],
-        s[6],
+        s[SLOW_POS] + f0 + a * (w0 - f0),
+        s[SLOW_POS + 1] + f1 + a * (w1 - f1),
+        s[SLOW_POS + 2] + f2 + a * (w2 - f2),
+        s[SLOW_VEL],
+        s[SLOW_VEL + 1],
+        s[SLOW_VEL + 2],
+        b[B_TILT0] + s[SLOW_TILT],
+        b[B_TILT0 + 1] + s[SLOW_TILT + 1],
+        s[SLOW_YAW],
     )
 
 
@@ -318,7 +345,7 @@ def estimate_kernel(
     y = ew * qy - ex * qz + ey * qw + ez * qx
     z = ew * qz + ex * qy - ey * qx + ez * qw
     n = math.sqrt(w * w + x * x + y * y + z * z)
-    sr, sa = b[28], b[29]
+    sr, sa = b[B_RATES_NOISE], b[B_ACCEL_NOISE]
     i = white
     return (
         (p0 + dp0, p1 + dp1, p2 + dp2),

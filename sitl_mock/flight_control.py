@@ -18,6 +18,18 @@ from sitl_mock.vehicle import GRAVITY
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
+# The gains buffer of :func:`position_step`, where each part starts (module constants: numba
+# compiles them in as literals); three per part where per axis (NED):
+G_KP_POS = 0  # position P (1/s)
+G_KP_VEL = 3  # velocity P (1/s)
+G_KI_VEL = 6  # velocity I (1/s²)
+G_MAX_VEL_XY = 9  # the speed limits (m/s): horizontal, up, down
+G_MAX_VEL_UP = 10
+G_MAX_VEL_DOWN = 11
+G_MAX_TILT = 12  # the tilt limit (rad)
+G_HOVER_THRUST = 13  # the hover thrust (normalised)
+N_G = 14
+
 
 def q_mul(a: Quat, b: Quat) -> Quat:
     """Hamilton product ``a ⊗ b`` of ``q_wxyz`` quaternions."""
@@ -126,35 +138,34 @@ def position_step(
     """One step of the position/velocity cascade (NED): position P → velocity PI → specific
     force (always up, tilt-limited) → attitude with the heading ``yaw_sp`` and the collective
     projected on the current body z, normalised by the hover thrust. A NaN setpoint axis (or no
-    position setpoint, ``has_pos`` false) is velocity-only. ``g``: position P (0:3), velocity P
-    (3:6), velocity I (6:9), the speed limits (9: horizontal, 10: up, 11: down), the tilt limit
-    (12, rad), the hover thrust (13); ``integ``: the velocity integrators, updated in the air.
+    position setpoint, ``has_pos`` false) is velocity-only. ``g``: the gains and limits (``G_*``
+    above); ``integ``: the velocity integrators (NED), updated in the air.
     Returns ``q_sp`` (w, x, y, z) and the thrust."""
     vel_sp0, vel_sp1, vel_sp2 = ff0, ff1, ff2
     if has_pos:
         if not math.isnan(sp0):  # NaN: that axis is velocity-only
-            vel_sp0 += g[0] * (sp0 - p0)
+            vel_sp0 += g[G_KP_POS] * (sp0 - p0)
         if not math.isnan(sp1):
-            vel_sp1 += g[1] * (sp1 - p1)
+            vel_sp1 += g[G_KP_POS + 1] * (sp1 - p1)
         if not math.isnan(sp2):
-            vel_sp2 += g[2] * (sp2 - p2)
+            vel_sp2 += g[G_KP_POS + 2] * (sp2 - p2)
     vxy = math.hypot(vel_sp0, vel_sp1)
-    max_xy = g[9]
+    max_xy = g[G_MAX_VEL_XY]
     if vxy > max_xy:
         vel_sp0 *= max_xy / vxy
         vel_sp1 *= max_xy / vxy
-    vel_sp2 = _pmax(-g[10], _pmin(g[11], vel_sp2))
+    vel_sp2 = _pmax(-g[G_MAX_VEL_UP], _pmin(g[G_MAX_VEL_DOWN], vel_sp2))
     e0, e1, e2 = vel_sp0 - v0, vel_sp1 - v1, vel_sp2 - v2
     if not on_ground:
-        integ[0] = _pmax(-3.0, _pmin(3.0, integ[0] + g[6] * e0 * dt_s))
-        integ[1] = _pmax(-3.0, _pmin(3.0, integ[1] + g[7] * e1 * dt_s))
-        integ[2] = _pmax(-3.0, _pmin(3.0, integ[2] + g[8] * e2 * dt_s))
-    acc0 = g[3] * e0 + integ[0]
-    acc1 = g[4] * e1 + integ[1]
-    acc2 = g[5] * e2 + integ[2]
+        integ[0] = _pmax(-3.0, _pmin(3.0, integ[0] + g[G_KI_VEL] * e0 * dt_s))
+        integ[1] = _pmax(-3.0, _pmin(3.0, integ[1] + g[G_KI_VEL + 1] * e1 * dt_s))
+        integ[2] = _pmax(-3.0, _pmin(3.0, integ[2] + g[G_KI_VEL + 2] * e2 * dt_s))
+    acc0 = g[G_KP_VEL] * e0 + integ[0]
+    acc1 = g[G_KP_VEL + 1] * e1 + integ[1]
+    acc2 = g[G_KP_VEL + 2] * e2 + integ[2]
     # specific force wanted in NED: a − g e3, thrust along −body z
     fz = _pmin(acc2 - GRAVITY, -0.2 * GRAVITY)  # always push up
-    fxy_max = abs(fz) * math.tan(g[12])
+    fxy_max = abs(fz) * math.tan(g[G_MAX_TILT])
     fxy = math.hypot(acc0, acc1)
     fx, fy = acc0, acc1
     if fxy > fxy_max:
@@ -168,7 +179,8 @@ def position_step(
     proj = -(
         fx * (2 * (x * z + w * y)) + fy * (2 * (y * z - w * x)) + fz * (1 - 2 * (x * x + y * y))
     )
-    return q_sp[0], q_sp[1], q_sp[2], q_sp[3], _pmax(0.0, _pmin(1.0, proj / GRAVITY * g[13]))
+    thrust = _pmax(0.0, _pmin(1.0, proj / GRAVITY * g[G_HOVER_THRUST]))
+    return q_sp[0], q_sp[1], q_sp[2], q_sp[3], thrust
 
 
 @dataclass

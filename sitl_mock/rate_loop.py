@@ -42,6 +42,32 @@ MIX_YAW = (1.0, 1.0, -1.0, -1.0)
 _MIX_THRUST_Z = (-1.0, -1.0, -1.0, -1.0)  # PX4 mixes thrust along body z (negative up)
 _I_FACTOR_RATE = math.radians(400.0)
 
+# The buffers of :func:`rate_step`, where each part starts (module constants: numba compiles
+# them in as literals). The state ``st``, per axis (roll, pitch, yaw) where three:
+ST_RATE = 0  # the low-passed gyro (rad/s)
+ST_GYRO_PREV = 3  # the previous gyro sample (rad/s), for the D term's derivative
+ST_DRATE = 6  # the low-passed angular acceleration (rad/s²)
+ST_INTEGRAL = 9  # the integrators (normalised torque)
+ST_UNALLOCATED = 12  # the torque the allocator could not give (its saturation)
+ST_YAW_TORQUE = 15  # the low-passed yaw torque (MC_YAW_TQ_CUTOFF)
+ST_UNSTARTED = 16  # 1 while the filters have had no sample yet
+N_ST = 17
+# the gains ``g`` (per axis where three; PX4's MC_*RATE_K, _P, _I, _D, _FF, _INT_LIM):
+G_K = 0
+G_P = 3
+G_I = 6
+G_D = 9
+G_FF = 12
+G_I_LIMIT = 15
+G_ALPHA_GYRO = 18  # the filter coefficients (per step: 1 − exp(−2π f dt))
+G_ALPHA_DRATE = 19
+G_ALPHA_YAW_TORQUE = 20
+G_RATE_LIMIT = 21  # the rate setpoint's limit (rad/s)
+# what it writes to ``out``: the motor commands (4), then the torque setpoint (3)
+OUT_MOTORS = 0
+OUT_TORQUE = 4
+N_OUT = 7
+
 
 @dataclass(frozen=True, slots=True)
 class RateGains:
@@ -230,58 +256,58 @@ def rate_step(
     out: Any,
 ) -> tuple[float, float, float, float]:
     """One step of PX4's rate PID and the allocator (the module docstring) on the state buffer
-    ``st``: filtered rates (0:3), the previous gyro sample (3:6), the filtered angular
-    acceleration (6:9), the integrators (9:12), the unallocated torque (12:15), the filtered yaw
-    torque (15), 1 while the filters have no sample yet (16). ``g``: K (0:3), P (3:6), I (6:9),
-    D (9:12), FF (12:15), the integrator limits (15:18), the gyro, d-gyro and yaw-torque filter
-    coefficients (18, 19, 20) and the rate limit (21). Returns the motor commands; writes them
-    (0:4) and the torque setpoint (4:7) to ``out``."""
-    lim = g[21]
+    ``st`` (``ST_*`` above: the filtered rates, the previous gyro sample, the filtered angular
+    acceleration, the integrators, the unallocated torque, the filtered yaw torque, whether the
+    filters have started) with the gains ``g`` (``G_*``). Returns the motor commands; writes
+    them and the torque setpoint to ``out`` (``OUT_*``)."""
+    lim = g[G_RATE_LIMIT]
     sp = (_clip_sym(sp0, lim), _clip_sym(sp1, lim), _clip_sym(sp2, lim))
     w = (w0, w1, w2)
-    if st[16] != 0.0:  # the filters start at this sample
-        st[0], st[1], st[2] = w0, w1, w2
-        st[3], st[4], st[5] = w0, w1, w2
-        st[16] = 0.0
-    a_g, a_d, a_y = g[18], g[19], g[20]
+    if st[ST_UNSTARTED] != 0.0:  # the filters start at this sample
+        st[ST_RATE], st[ST_RATE + 1], st[ST_RATE + 2] = w0, w1, w2
+        st[ST_GYRO_PREV], st[ST_GYRO_PREV + 1], st[ST_GYRO_PREV + 2] = w0, w1, w2
+        st[ST_UNSTARTED] = 0.0
+    a_g, a_d, a_y = g[G_ALPHA_GYRO], g[G_ALPHA_DRATE], g[G_ALPHA_YAW_TORQUE]
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
     for i in range(3):
         wi = w[i]
-        rf = st[i] + a_g * (wi - st[i])
-        st[i] = rf
-        af = st[6 + i] + a_d * ((wi - st[3 + i]) / dt_s - st[6 + i])
-        st[6 + i] = af
+        rf = st[ST_RATE + i] + a_g * (wi - st[ST_RATE + i])
+        st[ST_RATE + i] = rf
+        af = st[ST_DRATE + i] + a_d * ((wi - st[ST_GYRO_PREV + i]) / dt_s - st[ST_DRATE + i])
+        st[ST_DRATE + i] = af
         e = sp[i] - rf
-        gk = g[i]
+        gk = g[G_K + i]
         # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
-        torque = gk * g[3 + i] * e + st[9 + i] - gk * g[9 + i] * af + g[12 + i] * sp[i]
+        torque = (
+            gk * g[G_P + i] * e + st[ST_INTEGRAL + i] - gk * g[G_D + i] * af + g[G_FF + i] * sp[i]
+        )
         if integrate:
             ei = e
-            unalloc = st[12 + i]
+            unalloc = st[ST_UNALLOCATED + i]
             if unalloc > 1e-7:  # saturated positive: no further positive
                 ei = 0.0 if ei > 0.0 else ei  # min(ei, 0)
             elif unalloc < -1e-7:
                 ei = 0.0 if ei < 0.0 else ei  # max(ei, 0)
             f = 1.0 - (ei / _I_FACTOR_RATE) ** 2
             i_factor = f if f > 0.0 else 0.0  # max(0, f)
-            integ = st[9 + i] + i_factor * gk * g[6 + i] * ei * dt_s
-            st[9 + i] = _clip_sym(integ, g[15 + i])
+            integ = st[ST_INTEGRAL + i] + i_factor * gk * g[G_I + i] * ei * dt_s
+            st[ST_INTEGRAL + i] = _clip_sym(integ, g[G_I_LIMIT + i])
         if i == 0:
             t0 = torque
         elif i == 1:
             t1 = torque
         else:
             t2 = torque
-    st[3], st[4], st[5] = w0, w1, w2
+    st[ST_GYRO_PREV], st[ST_GYRO_PREV + 1], st[ST_GYRO_PREV + 2] = w0, w1, w2
     # MC_YAW_TQ_CUTOFF: the yaw torque is low-passed after the PID (rotor inertia noise)
-    yaw_f = st[15] + a_y * (t2 - st[15])
-    st[15] = yaw_f
+    yaw_f = st[ST_YAW_TORQUE] + a_y * (t2 - st[ST_YAW_TORQUE])
+    st[ST_YAW_TORQUE] = yaw_f
     m0, m1, m2, m3, ur, up, uy = allocate_kernel(thrust_norm, t0, t1, yaw_f)
-    st[12], st[13], st[14] = ur, up, uy
-    out[0], out[1], out[2], out[3] = m0, m1, m2, m3
-    out[4], out[5], out[6] = t0, t1, yaw_f
+    st[ST_UNALLOCATED], st[ST_UNALLOCATED + 1], st[ST_UNALLOCATED + 2] = ur, up, uy
+    out[OUT_MOTORS], out[OUT_MOTORS + 1], out[OUT_MOTORS + 2], out[OUT_MOTORS + 3] = m0, m1, m2, m3
+    out[OUT_TORQUE], out[OUT_TORQUE + 1], out[OUT_TORQUE + 2] = t0, t1, yaw_f
     return m0, m1, m2, m3
 
 
@@ -301,22 +327,22 @@ class RateController:
     _out: Any = field(init=False)
 
     def __post_init__(self) -> None:
-        self._st = buffer([0.0] * 17)
-        self._out = buffer([0.0] * 7)
+        self._st = buffer([0.0] * N_ST)
+        self._out = buffer([0.0] * N_OUT)
         self.reset()
 
     @property
     def torque_sp(self) -> Vec3:
         """The last torque setpoint (normalised), for logs and tests."""
         o = self._out
-        return (float(o[4]), float(o[5]), float(o[6]))
+        return (float(o[OUT_TORQUE]), float(o[OUT_TORQUE + 1]), float(o[OUT_TORQUE + 2]))
 
     def reset(self) -> None:
         """Clear the integrators and filters (PX4 resets the integrators while landed)."""
         st = self._st
-        for i in range(16):
+        for i in range(N_ST):
             st[i] = 0.0
-        st[16] = 1.0
+        st[ST_UNSTARTED] = 1.0
 
     @staticmethod
     def _alpha(cutoff_hz: float, dt_s: float) -> float:

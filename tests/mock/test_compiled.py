@@ -61,7 +61,8 @@ def test_rk4_step_compiled_equals_python() -> None:
         if k % 17 == 0:
             u[1] = math.nan  # a non-finite motor command is 0
         ground = k % 2 == 0
-        out_c, out_p = _jit.buffer([0.0] * 20), _jit.buffer([0.0] * 20)
+        n = dynamics.N_BUFFER
+        out_c, out_p = _jit.buffer([0.0] * n), _jit.buffer([0.0] * n)
         xb = _jit.buffer(x)
         args = (*u, quad._consts, quad._rotors, 0.0025, ground)
         g_c = dynamics.rk4_step(xb, *args, out_c)
@@ -77,13 +78,13 @@ def test_rate_step_and_allocator_compiled_equal_python() -> None:
     py_alloc = _jit.python_of(rate_loop.allocate_kernel)
     rc = rate_loop.RateController(VehicleParams())
     rc.update(0.0025, (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))  # builds the gain buffer
-    st_c, st_p = _jit.buffer([0.0] * 17), _jit.buffer([0.0] * 17)
-    st_c[16] = st_p[16] = 1.0
+    st_c, st_p = _jit.buffer([0.0] * rate_loop.N_ST), _jit.buffer([0.0] * rate_loop.N_ST)
+    st_c[rate_loop.ST_UNSTARTED] = st_p[rate_loop.ST_UNSTARTED] = 1.0
     for k in range(2000):
         sp = [rng.uniform(-5, 5) for _ in range(3)]
         w = [rng.uniform(-4, 4) for _ in range(3)]
         th = rng.uniform(-0.1, 1.1)
-        out_c, out_p = _jit.buffer([0.0] * 7), _jit.buffer([0.0] * 7)
+        out_c, out_p = _jit.buffer([0.0] * rate_loop.N_OUT), _jit.buffer([0.0] * rate_loop.N_OUT)
         m_c = rate_loop.rate_step(0.0025, *sp, th, *w, k % 5 != 0, st_c, rc._g, out_c)
         m_p = py_rate(0.0025, *sp, th, *w, k % 5 != 0, st_p, rc._g, out_p)
         _close(m_c, m_p)

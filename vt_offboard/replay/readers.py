@@ -112,6 +112,24 @@ def read_log(path: Path) -> FlightData:
     return data
 
 
+# The rows read from a tlog or a dataflash log, one layout per message kind: the autopilot time
+# (s) first, then the message's fields in the order they are read; the slices name the columns of
+# the (n, width) array the rows become.
+_T = 0
+# ATTITUDE_QUATERNION: q (w, x, y, z), the body rates (FRD, rad/s)
+_ATT_Q, _ATT_RATES, _ATT_WIDTH = slice(1, 5), slice(5, 8), 8
+# ATTITUDE: roll, pitch, yaw (rad), the body rates; dataflash ATT: the angles alone
+_EULER, _EULER_RATES, _EULER_WIDTH, _DF_ATT_WIDTH = slice(1, 4), slice(4, 7), 7, 4
+# LOCAL_POSITION_NED, POSITION_TARGET_LOCAL_NED, dataflash XKF1/NKF1: position, velocity (NED)
+_POS, _VEL, _POS_WIDTH = slice(1, 4), slice(4, 7), 7
+# ODOMETRY: _POS and _VEL, then q (w, x, y, z) and 1 where the velocity is in the body frame
+_ODO_Q, _ODO_BODY, _ODO_WIDTH = slice(7, 11), 11, 12
+# (SET_)ATTITUDE_TARGET: the body-rate command (FRD, rad/s), the thrust
+_CMD_RATES, _CMD_THRUST, _CMD_WIDTH = slice(1, 4), 4, 5
+# dataflash RATE: the body rates, then the rates the autopilot asked for (FRD, rad/s)
+_DF_RATES, _DF_RATES_WANTED, _DF_RATE_WIDTH = slice(1, 4), slice(4, 7), 7
+
+
 def _arr(rows: list[list[float]], k: int) -> Array:
     return np.array(rows, dtype=float).reshape(-1, k)
 
@@ -198,7 +216,7 @@ def read_tlog(path: Path) -> FlightData:
     clock = AutopilotClock()
     stamp_fields: dict[type, tuple[str, float, float] | None] = {}
     # rows whose time is known only once the whole file is read: (row, stamp id or -1, index,
-    # wall time); row[0] is set then
+    # wall time); row[_T] is set then
     pending: list[tuple[list[float], int, int, float]] = []
     mode_events: list[tuple[int, float, str]] = []  # (index, wall time, mode) of each HEARTBEAT
     target: int | None = None
@@ -260,37 +278,37 @@ def read_tlog(path: Path) -> FlightData:
         index,
         wall_s,
     ) in pending:  # a row without its own stamp is placed like a HEARTBEAT
-        row[0] = clock.time_of(sid) if sid >= 0 else clock.place(index, wall_s)
+        row[_T] = clock.time_of(sid) if sid >= 0 else clock.place(index, wall_s)
     att, eul, pos, odo, sp, cmd = (
-        [r for r in rows if math.isfinite(r[0])] for rows in (att, eul, pos, odo, sp, cmd)
+        [r for r in rows if math.isfinite(r[_T])] for rows in (att, eul, pos, odo, sp, cmd)
     )
     if att:
-        a = _arr(att, 8)
-        d.attitude = Topic(a[:, 0], {"q_wxyz": a[:, 1:5]})
-        d.rates = Topic(a[:, 0], {"rates_frd": a[:, 5:8]})
+        a = _arr(att, _ATT_WIDTH)
+        d.attitude = Topic(a[:, _T], {"q_wxyz": a[:, _ATT_Q]})
+        d.rates = Topic(a[:, _T], {"rates_frd": a[:, _ATT_RATES]})
     elif eul:
-        e = _arr(eul, 7)
-        q = np.array([q_wxyz_from_euler_ned(*row) for row in e[:, 1:4]])
-        d.attitude = Topic(e[:, 0], {"q_wxyz": q})
+        e = _arr(eul, _EULER_WIDTH)
+        q = np.array([q_wxyz_from_euler_ned(*row) for row in e[:, _EULER]])
+        d.attitude = Topic(e[:, _T], {"q_wxyz": q})
         d.notes.append("attitude from ATTITUDE (Euler angles): no ATTITUDE_QUATERNION in the log")
     if eul and d.rates is None:
-        e = _arr(eul, 7)
-        d.rates = Topic(e[:, 0], {"rates_frd": e[:, 4:7]})
+        e = _arr(eul, _EULER_WIDTH)
+        d.rates = Topic(e[:, _T], {"rates_frd": e[:, _EULER_RATES]})
     if len(odo) > len(pos):
-        d.position = _odometry_topic(_arr(odo, 12))
+        d.position = _odometry_topic(_arr(odo, _ODO_WIDTH))
         d.notes.append(
             "position from ODOMETRY: denser than LOCAL_POSITION_NED "
             f"({len(odo)} against {len(pos)} samples)"
         )
     elif pos:
-        p = _arr(pos, 7)
-        d.position = Topic(p[:, 0], {"position_ned": p[:, 1:4], "velocity_ned": p[:, 4:7]})
+        p = _arr(pos, _POS_WIDTH)
+        d.position = Topic(p[:, _T], {"position_ned": p[:, _POS], "velocity_ned": p[:, _VEL]})
     if sp:
-        s = _arr(sp, 7)
-        d.setpoint = Topic(s[:, 0], {"position_ned": s[:, 1:4]})
+        s = _arr(sp, _POS_WIDTH)
+        d.setpoint = Topic(s[:, _T], {"position_ned": s[:, _POS]})
     if cmd:
-        c = _arr(cmd, 5)
-        d.command = Topic(c[:, 0], {"rates_frd": c[:, 1:4], "thrust": c[:, 4]})
+        c = _arr(cmd, _CMD_WIDTH)
+        d.command = Topic(c[:, _T], {"rates_frd": c[:, _CMD_RATES], "thrust": c[:, _CMD_THRUST]})
     for index, wall_s, name in mode_events:
         t_s = clock.place(index, wall_s)
         if math.isfinite(t_s) and (not d.modes or d.modes[-1][1] != name):
@@ -311,15 +329,15 @@ def _odometry_topic(rows: Array) -> Topic:
     The tlog's position is the denser of ODOMETRY and LOCAL_POSITION_NED: the bridge slows
     LOCAL_POSITION_NED once ODOMETRY flows (it flies on ODOMETRY then); a log with both at
     the same rate keeps LOCAL_POSITION_NED, as it was read before ODOMETRY was."""
-    norm = np.linalg.norm(rows[:, 7:11], axis=1)
-    body = rows[:, 11] > 0.5
+    norm = np.linalg.norm(rows[:, _ODO_Q], axis=1)
+    body = rows[:, _ODO_BODY] > 0.5
     rows = rows[~body | (np.abs(norm - 1.0) < 1e-2)]  # a body velocity needs a unit quaternion
-    body, norm = rows[:, 11] > 0.5, np.linalg.norm(rows[:, 7:11], axis=1)
-    vel = rows[:, 4:7].copy()
+    body, norm = rows[:, _ODO_BODY] > 0.5, np.linalg.norm(rows[:, _ODO_Q], axis=1)
+    vel = rows[:, _VEL].copy()
     if body.any():
-        q = rows[body, 7:11] / norm[body, None]
+        q = rows[body, _ODO_Q] / norm[body, None]
         vel[body] = np.einsum("nij,nj->ni", rotation_ned_frd(q), vel[body])
-    return Topic(rows[:, 0], {"position_ned": rows[:, 1:4], "velocity_ned": vel})
+    return Topic(rows[:, _T], {"position_ned": rows[:, _POS], "velocity_ned": vel})
 
 
 # -- PX4 ULog ------------------------------------------------------------------------------
@@ -521,19 +539,20 @@ def _read_bin_file(path: Path, d: FlightData, reader: Any) -> FlightData:
     if path.stat().st_size % 4096 == 0 and not d.notes:
         d.notes.append("the file ends on a block boundary: it may be truncated")
     if att:
-        a = _arr(att, 4)
+        a = _arr(att, _DF_ATT_WIDTH)
         d.attitude = Topic(
-            a[:, 0], {"q_wxyz": np.array([q_wxyz_from_euler_ned(*r) for r in a[:, 1:4]])}
+            a[:, _T], {"q_wxyz": np.array([q_wxyz_from_euler_ned(*r) for r in a[:, _EULER]])}
         )
     if rate:
-        r = _arr(rate, 7)
-        d.rates = Topic(r[:, 0], {"rates_frd": r[:, 1:4]})
-        d.command = Topic(r[:, 0], {"rates_frd": r[:, 4:7], "thrust": np.full(len(r), np.nan)})
+        r = _arr(rate, _DF_RATE_WIDTH)
+        d.rates = Topic(r[:, _T], {"rates_frd": r[:, _DF_RATES]})
+        wanted = r[:, _DF_RATES_WANTED]
+        d.command = Topic(r[:, _T], {"rates_frd": wanted, "thrust": np.full(len(r), np.nan)})
     else:
         d.notes.append("no RATE messages: body rates unknown")
     if kf:
-        k = _arr(kf, 7)
-        d.position = Topic(k[:, 0], {"position_ned": k[:, 1:4], "velocity_ned": k[:, 4:7]})
+        k = _arr(kf, _POS_WIDTH)
+        d.position = Topic(k[:, _T], {"position_ned": k[:, _POS], "velocity_ned": k[:, _VEL]})
     d.modes = modes
     return d
 
