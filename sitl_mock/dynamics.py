@@ -49,6 +49,14 @@ ROTOR_STATE = 13
 N_STATE = 17
 ACCEL = 17
 N_BUFFER = 20
+# each component's place, for the kernels (one index per read, no addition: on the pure path an
+# addition costs as much as the read)
+PX, PY, PZ = POS, POS + 1, POS + 2
+VX, VY, VZ = VEL, VEL + 1, VEL + 2
+QW, QX, QY, QZ = QUAT, QUAT + 1, QUAT + 2, QUAT + 3
+RATE_P, RATE_Q, RATE_R = RATES, RATES + 1, RATES + 2
+U0, U1, U2, U3 = ROTOR_STATE, ROTOR_STATE + 1, ROTOR_STATE + 2, ROTOR_STATE + 3
+AX, AY, AZ = ACCEL, ACCEL + 1, ACCEL + 2
 
 
 class BodyState(NamedTuple):
@@ -108,7 +116,7 @@ class Quadrotor:
         # the accelerometer reading −g (FRD)
         x0 = [0.0] * N_BUFFER
         x0[QUAT : QUAT + 4] = q_from_euler(0.0, 0.0, yaw_rad)
-        x0[ACCEL + 2] = -GRAVITY
+        x0[AZ] = -GRAVITY
         self._x: Any = buffer(x0)
         self._xn: Any = buffer([0.0] * N_BUFFER)
         self.on_ground = True
@@ -150,17 +158,17 @@ class Quadrotor:
         self._snapshot = None
         n = math.sqrt(sum(c * c for c in q_wxyz))
         x = self._x
-        x[POS], x[POS + 1], x[POS + 2] = (float(c) for c in position_ned)
-        x[VEL], x[VEL + 1], x[VEL + 2] = 0.0, 0.0, 0.0
-        x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3] = (c / n for c in q_wxyz)
-        x[RATES], x[RATES + 1], x[RATES + 2] = 0.0, 0.0, 0.0
+        x[PX], x[PY], x[PZ] = (float(c) for c in position_ned)
+        x[VX], x[VY], x[VZ] = 0.0, 0.0, 0.0
+        x[QW], x[QX], x[QY], x[QZ] = (c / n for c in q_wxyz)
+        x[RATE_P], x[RATE_Q], x[RATE_R] = 0.0, 0.0, 0.0
         self.on_ground = position_ned[2] >= 0.0
 
     def set_rates(self, rates_frd: tuple[float, float, float]) -> None:
         """Set the body rates directly (tests: torque-free spin)."""
         self._snapshot = None
         x = self._x
-        x[RATES], x[RATES + 1], x[RATES + 2] = (float(c) for c in rates_frd)
+        x[RATE_P], x[RATE_Q], x[RATE_R] = (float(c) for c in rates_frd)
 
     # -- dynamics -------------------------------------------------------------------------------
     def step(
@@ -253,12 +261,12 @@ def _snapshot_k(x: Any) -> tuple[Vec3, Vec3, Quat, Vec3, Quat, Vec3]:
     """The flat state buffer (see :class:`Quadrotor`) as the BodyState's tuples: position,
     velocity, attitude, rates, rotors, specific force (one call, not twenty Python indexings)."""
     return (
-        (x[POS], x[POS + 1], x[POS + 2]),
-        (x[VEL], x[VEL + 1], x[VEL + 2]),
-        (x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3]),
-        (x[RATES], x[RATES + 1], x[RATES + 2]),
-        (x[ROTOR_STATE], x[ROTOR_STATE + 1], x[ROTOR_STATE + 2], x[ROTOR_STATE + 3]),
-        (x[ACCEL], x[ACCEL + 1], x[ACCEL + 2]),
+        (x[PX], x[PY], x[PZ]),
+        (x[VX], x[VY], x[VZ]),
+        (x[QW], x[QX], x[QY], x[QZ]),
+        (x[RATE_P], x[RATE_Q], x[RATE_R]),
+        (x[U0], x[U1], x[U2], x[U3]),
+        (x[AX], x[AY], x[AZ]),
     )
 
 
@@ -302,12 +310,12 @@ def rk4_step(
     wd = (w0, w1, w2)
     h2 = 0.5 * dt_s
     # the state's components, numbered as the derivative's (x2, z, does not enter it)
-    x0, x1 = x[POS], x[POS + 1]
-    x3, x4, x5 = x[VEL], x[VEL + 1], x[VEL + 2]
-    x6, x7, x8, x9 = x[QUAT], x[QUAT + 1], x[QUAT + 2], x[QUAT + 3]
-    x10, x11, x12 = x[RATES], x[RATES + 1], x[RATES + 2]
-    x13, x14 = x[ROTOR_STATE], x[ROTOR_STATE + 1]
-    x15, x16 = x[ROTOR_STATE + 2], x[ROTOR_STATE + 3]
+    x0, x1 = x[PX], x[PY]
+    x3, x4, x5 = x[VX], x[VY], x[VZ]
+    x6, x7, x8, x9 = x[QW], x[QX], x[QY], x[QZ]
+    x10, x11, x12 = x[RATE_P], x[RATE_Q], x[RATE_R]
+    x13, x14 = x[U0], x[U1]
+    x15, x16 = x[U2], x[U3]
     c = (
         consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
         consts[7], consts[8], consts[9], consts[10],
@@ -339,8 +347,8 @@ def rk4_step(
     h6 = dt_s / 6.0
     for i in range(N_STATE):  # the derivative's tuple is in the state's order
         out[i] = x[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
-    n2, n3, n4, n5 = out[POS + 2], out[VEL], out[VEL + 1], out[VEL + 2]
-    n6, n7, n8, n9 = out[QUAT], out[QUAT + 1], out[QUAT + 2], out[QUAT + 3]
+    n2, n3, n4, n5 = out[PZ], out[VX], out[VY], out[VZ]
+    n6, n7, n8, n9 = out[QW], out[QX], out[QY], out[QZ]
     qn = math.sqrt(n6**2 + n7**2 + n8**2 + n9**2)
     n6, n7, n8, n9 = n6 / qn, n7 / qn, n8 / qn, n9 / qn
     for i in range(ROTOR_STATE, ROTOR_STATE + 4):
@@ -353,25 +361,25 @@ def rk4_step(
     if on_ground:  # at or below z = 0 moving down: sit on the ground, level, still
         yaw = _euler_k((n6, n7, n8, n9))[2]
         n6, n7, n8, n9 = _q_from_euler_k(0.0, 0.0, yaw)
-        out[POS + 2] = 0.0
-        out[VEL], out[VEL + 1], out[VEL + 2] = 0.0, 0.0, 0.0
-        out[RATES], out[RATES + 1], out[RATES + 2] = 0.0, 0.0, 0.0
+        out[PZ] = 0.0
+        out[VX], out[VY], out[VZ] = 0.0, 0.0, 0.0
+        out[RATE_P], out[RATE_Q], out[RATE_R] = 0.0, 0.0, 0.0
         if was_on_ground:  # static friction: a landed vehicle neither slides nor turns
-            out[POS], out[POS + 1] = x0, x1
+            out[PX], out[PY] = x0, x1
             n6, n7, n8, n9 = x6, x7, x8, x9
         an, ae, ad = 0.0, 0.0, -GRAVITY
-    out[QUAT], out[QUAT + 1], out[QUAT + 2], out[QUAT + 3] = n6, n7, n8, n9
+    out[QW], out[QX], out[QY], out[QZ] = n6, n7, n8, n9
     w, qx, qy, qz = n6, n7, n8, n9
     # Rᵀ (an, ae, ad) with R = rotation_ned_frd(q), column by column
-    out[ACCEL] = (
+    out[AX] = (
         (1 - 2 * (qy * qy + qz * qz)) * an + (2 * (qx * qy + w * qz)) * ae
         + (2 * (qx * qz - w * qy)) * ad
     )  # fmt: skip
-    out[ACCEL + 1] = (
+    out[AY] = (
         (2 * (qx * qy - w * qz)) * an + (1 - 2 * (qx * qx + qz * qz)) * ae
         + (2 * (qy * qz + w * qx)) * ad
     )  # fmt: skip
-    out[ACCEL + 2] = (
+    out[AZ] = (
         (2 * (qx * qz + w * qy)) * an + (2 * (qy * qz - w * qx)) * ae
         + (1 - 2 * (qx * qx + qy * qy)) * ad
     )  # fmt: skip

@@ -279,31 +279,28 @@ def errors_kernel(t_s: float, k: float, b: Any) -> tuple[float, ...]:
     error (a rotation vector in NED, rad: tilt about north and east, heading), flat."""
     dt = b[B_GPS_PERIOD]
     frac = t_s / dt - k
-    o, n = B_SLOW_NOW, B_SLOW_NEXT  # the slow sample at ticks k and k + 1, interpolated
-    s = (
-        b[o] + frac * (b[n] - b[o]),
-        b[o + 1] + frac * (b[n + 1] - b[o + 1]),
-        b[o + 2] + frac * (b[n + 2] - b[o + 2]),
-        b[o + 3] + frac * (b[n + 3] - b[o + 3]),
-        b[o + 4] + frac * (b[n + 4] - b[o + 4]),
-        b[o + 5] + frac * (b[n + 5] - b[o + 5]),
-        b[o + 6] + frac * (b[n + 6] - b[o + 6]),
-        b[o + 7] + frac * (b[n + 7] - b[o + 7]),
-        b[o + 8] + frac * (b[n + 8] - b[o + 8]),
-    )
+    # the slow sample at ticks k and k + 1, interpolated; unpacked in its order (SLOW_POS,
+    # SLOW_VEL, SLOW_YAW, SLOW_TILT) from slices: no index arithmetic on the pure path
+    n0, n1, n2, n3, n4, n5, n6, n7, n8 = b[B_SLOW_NOW : B_SLOW_NOW + N_SLOW]
+    x0, x1, x2, x3, x4, x5, x6, x7, x8 = b[B_SLOW_NEXT : B_SLOW_NEXT + N_SLOW]
+    pos0, pos1, pos2 = n0 + frac * (x0 - n0), n1 + frac * (x1 - n1), n2 + frac * (x2 - n2)
+    vel0, vel1, vel2 = n3 + frac * (x3 - n3), n4 + frac * (x4 - n4), n5 + frac * (x5 - n5)
+    yaw = n6 + frac * (x6 - n6)
+    tilt0, tilt1 = n7 + frac * (x7 - n7), n8 + frac * (x8 - n8)
     a = 1.0 - math.exp(-(t_s - k * dt) / b[B_FIX_SMOOTHING])
-    f0, f1, f2 = b[B_FIX_FILTERED], b[B_FIX_FILTERED + 1], b[B_FIX_FILTERED + 2]
-    w0, w1, w2 = b[B_FIX_TARGET], b[B_FIX_TARGET + 1], b[B_FIX_TARGET + 2]
+    f0, f1, f2 = b[B_FIX_FILTERED : B_FIX_FILTERED + 3]
+    w0, w1, w2 = b[B_FIX_TARGET : B_FIX_TARGET + 3]
+    start0, start1 = b[B_TILT0 : B_TILT0 + 2]
     return (
-        s[SLOW_POS] + f0 + a * (w0 - f0),
-        s[SLOW_POS + 1] + f1 + a * (w1 - f1),
-        s[SLOW_POS + 2] + f2 + a * (w2 - f2),
-        s[SLOW_VEL],
-        s[SLOW_VEL + 1],
-        s[SLOW_VEL + 2],
-        b[B_TILT0] + s[SLOW_TILT],
-        b[B_TILT0 + 1] + s[SLOW_TILT + 1],
-        s[SLOW_YAW],
+        pos0 + f0 + a * (w0 - f0),
+        pos1 + f1 + a * (w1 - f1),
+        pos2 + f2 + a * (w2 - f2),
+        vel0,
+        vel1,
+        vel2,
+        start0 + tilt0,
+        start1 + tilt1,
+        yaw,
     )
 
 

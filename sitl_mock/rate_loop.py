@@ -273,16 +273,15 @@ def rate_step(
     t2 = 0.0
     for i in range(3):
         wi = w[i]
-        rf = st[ST_RATE + i] + a_g * (wi - st[ST_RATE + i])
-        st[ST_RATE + i] = rf
-        af = st[ST_DRATE + i] + a_d * ((wi - st[ST_GYRO_PREV + i]) / dt_s - st[ST_DRATE + i])
-        st[ST_DRATE + i] = af
+        j_rate, j_drate, j_int = ST_RATE + i, ST_DRATE + i, ST_INTEGRAL + i
+        rf = st[j_rate] + a_g * (wi - st[j_rate])
+        st[j_rate] = rf
+        af = st[j_drate] + a_d * ((wi - st[ST_GYRO_PREV + i]) / dt_s - st[j_drate])
+        st[j_drate] = af
         e = sp[i] - rf
         gk = g[G_K + i]
         # PX4's gains are K·P, K·I, K·D; the integral state already carries K·I
-        torque = (
-            gk * g[G_P + i] * e + st[ST_INTEGRAL + i] - gk * g[G_D + i] * af + g[G_FF + i] * sp[i]
-        )
+        torque = gk * g[G_P + i] * e + st[j_int] - gk * g[G_D + i] * af + g[G_FF + i] * sp[i]
         if integrate:
             ei = e
             unalloc = st[ST_UNALLOCATED + i]
@@ -292,8 +291,8 @@ def rate_step(
                 ei = 0.0 if ei < 0.0 else ei  # max(ei, 0)
             f = 1.0 - (ei / _I_FACTOR_RATE) ** 2
             i_factor = f if f > 0.0 else 0.0  # max(0, f)
-            integ = st[ST_INTEGRAL + i] + i_factor * gk * g[G_I + i] * ei * dt_s
-            st[ST_INTEGRAL + i] = _clip_sym(integ, g[G_I_LIMIT + i])
+            integ = st[j_int] + i_factor * gk * g[G_I + i] * ei * dt_s
+            st[j_int] = _clip_sym(integ, g[G_I_LIMIT + i])
         if i == 0:
             t0 = torque
         elif i == 1:
