@@ -617,5 +617,6 @@ class Bridge(StreamingMixin):
             r.flight_time_s = float(self._t_fly_end - self._t_fly0)
         if self.law is not None:
             r.hover_thrust = self.law.hover
+            r.drag_per_mass = self.law.drag_per_mass
         r.authority = self.control.value
         self.recorder.finish(r, s.link.tlog_stats() if s is not None else {})

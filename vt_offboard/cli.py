@@ -410,7 +410,7 @@ def _print_report(rep: Any) -> None:
         print(
             f"  tracking error RMS on the route {rep.rms_error_m * 100:.2f} cm "
             f"(last 5 s: {rep.rms_error_last_5s_m * 100:.2f} cm), "
-            f"hover thrust {rep.hover_thrust:.4f}"
+            f"hover thrust {rep.hover_thrust:.4f}, drag {rep.drag_per_mass:.3f}/s"
         )
     else:
         print(
@@ -579,8 +579,10 @@ def _cmd_demo(args: argparse.Namespace, stop: StopRequest) -> int:
     if flight.autopilot == "ardupilot":
         flight = dataclasses.replace(flight, fix_guid_options=True)
     if mock_s.mock_vehicle == "ideal" and flight.drag_per_mass is None:
-        # the demo knows its vehicle: the ideal one has no drag
-        flight = dataclasses.replace(flight, drag_per_mass=0.0)
+        # the demo knows its vehicle: the ideal one has no drag (nor anything to estimate)
+        flight = dataclasses.replace(
+            flight, drag_per_mass=0.0, drag_max=0.0 if flight.drag_max is None else flight.drag_max
+        )
     cmd = dataclasses.replace(cmd, flight=flight)
     _apply_realtime(flight.realtime)  # before the mock starts: its process inherits the priority
     mock_args = [

@@ -452,6 +452,16 @@ class FlightSettings(Checked):
         ge=0,
         le=100,
     )
+    drag_max: float | None = setting(
+        None,
+        "estimate the drag per unit mass in flight, from the IMU across the thrust axis, within "
+        "[0, K_MAX], starting from --drag-per-mass (deviation from the paper; 0 = off: the drag "
+        "is --drag-per-mass, fixed); unless given, the law preset's (flight 2, paper 0)",
+        "1/s",
+        metavar="K_MAX",
+        ge=0,
+        le=100,
+    )
     disturbance_bw: float | None = setting(
         None,
         "bandwidth of the disturbance observer whose estimate enters g(t) (deviation from the "
@@ -575,6 +585,7 @@ class FlightSettings(Checked):
             drag_per_mass=ext["drag_per_mass"]
             if self.drag_per_mass is None
             else self.drag_per_mass,
+            drag_max=ext["drag_max"] if self.drag_max is None else self.drag_max,
             disturbance_bw=(
                 ext["disturbance_bw"] if self.disturbance_bw is None else self.disturbance_bw
             ),

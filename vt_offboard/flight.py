@@ -20,6 +20,16 @@ drag feed-forward along the reference (its derivatives from the reference's jerk
 ``ŵ`` is :class:`DisturbanceObserver`'s estimate, whose ``ŵ̇`` and ``ŵ̈`` come from its filter
 state, so ``g, ġ, g̈`` are exact derivatives of one signal and (19)–(31) hold as written for the
 estimated system. With ``drag_per_mass = 0`` and the observer off, ``g, ġ, g̈`` are the paper's.
+
+The drag need not be known (``drag_max > 0``): :class:`DragEstimator` identifies ``k_d`` in
+flight from the IMU across the thrust axis (where the thrust drops out), within
+``[0, drag_max]``, and ``g`` carries ``k̂_d ṗ_d`` with the estimate's own rate,
+
+    ġ ∋ k̂_d p̈_d + k̂̇_d ṗ_d,   g̈ ∋ k̂_d p_d⁽³⁾ + 2 k̂̇_d p̈_d + k̂̈_d ṗ_d
+
+(``k̂̇_d, k̂̈_d`` from the estimator's smoothing stages: exact, as ŵ's). The observer's and the
+hover-thrust filter's drag is then ``k̂_d`` too. With ``drag_max = 0`` the law is the one above,
+to the bit.
 """
 
 from __future__ import annotations
@@ -36,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from vt_offboard.control import LawOutput, VectorThrustController
 from vt_offboard.errors import ConfigError
 from vt_offboard.frames import (
+    Rows3,
     Vec3,
     body_rates_command_frd_floats,
     floats3,
@@ -77,9 +88,12 @@ class FlightConfig:
     first point, then a gentle start along it).
 
     Flight extensions (deviation from the paper, module docstring): ``drag_per_mass`` (1/s) is
-    the linear drag per unit mass fed forward along the reference; ``disturbance_bw`` (rad/s,
-    0 = off) the bandwidth of :class:`DisturbanceObserver`, ``disturbance_tau_s`` its smoothing
-    stages and ``disturbance_max`` (xy, z; m/s²) the bound of its estimate.
+    the linear drag per unit mass fed forward along the reference; with ``drag_max`` > 0 (1/s)
+    it is only where :class:`DragEstimator` starts, and the drag is estimated in flight within
+    ``[0, drag_max]`` (``drag_tau_s`` its smoothing stages, ``drag_drift_per_s`` how fast it may
+    drift, per √s); ``disturbance_bw`` (rad/s, 0 = off) the bandwidth of
+    :class:`DisturbanceObserver`, ``disturbance_tau_s`` its smoothing stages and
+    ``disturbance_max`` (xy, z; m/s²) the bound of its estimate.
     """
 
     hover_thrust: float = 0.5
@@ -97,6 +111,9 @@ class FlightConfig:
     takeoff_s: float = 5.0
     ramp_s: float = 4.0
     drag_per_mass: float = 0.0
+    drag_max: float = 0.0
+    drag_tau_s: float = 0.3
+    drag_drift_per_s: float = 0.01
     disturbance_bw: float = 0.0
     disturbance_tau_s: float = 0.2
     disturbance_max: tuple[float, float] = (3.0, 3.0)
@@ -135,6 +152,17 @@ class FlightConfig:
             )
         if not (math.isfinite(self.drag_per_mass) and self.drag_per_mass >= 0):
             raise ConfigError(f"drag per unit mass must be ≥ 0 (1/s), got {self.drag_per_mass}")
+        if not (math.isfinite(self.drag_max) and self.drag_max >= 0):
+            raise ConfigError(f"the drag estimate's bound must be ≥ 0 (1/s), got {self.drag_max}")
+        if self.drag_max > 0 and self.drag_per_mass > self.drag_max:
+            raise ConfigError(
+                f"the drag estimate starts at the drag per unit mass ({self.drag_per_mass:g}/s), "
+                f"which must lie within its bound [0, {self.drag_max:g}]/s"
+            )
+        if not (self.drag_tau_s >= 0.05 and self.drag_drift_per_s > 0):
+            raise ConfigError(
+                "the drag estimate's smoothing must be ≥ 0.05 s and its drift > 0 (1/s per √s)"
+            )
         if not (math.isfinite(self.disturbance_bw) and self.disturbance_bw >= 0):
             raise ConfigError(f"disturbance bandwidth must be ≥ 0 rad/s, got {self.disturbance_bw}")
         if not (self.disturbance_tau_s > 0 and min(self.disturbance_max) >= 0):
@@ -154,6 +182,7 @@ class Cycle(NamedTuple):
     """One evaluation: the law's inputs and outputs (paper frame) and the command (MAVLink).
 
     ``t_traj_s`` is the route's clock: negative during the transfer, 0 where the route begins.
+    ``k_d`` is the drag per unit mass in ``g`` (1/s: the setting, or its estimate).
     Vectors are float 3-tuples (``np.asarray`` where an array is wanted).
     """
 
@@ -173,6 +202,7 @@ class Cycle(NamedTuple):
     yaw_rate_up: float
     hover_thrust: float
     w_hat: Vec3
+    k_d: float
 
 
 _new_cycle = functools.partial(tuple.__new__, Cycle)
@@ -384,6 +414,114 @@ class DisturbanceObserver:
         return np.array(w), np.array(wd), np.array(wdd)
 
 
+class DragEstimator:
+    """The linear drag per unit mass ``k_d`` from the IMU, across the thrust axis.
+
+    The accelerometer reads the specific force: the thrust, along the body z axis, plus the
+    aerodynamic forces. Across the thrust axis (body x and y, FLU) the thrust drops out, and the
+    model ``v̇_Q = T n − g e3 − k_d v_Q + w`` leaves
+
+        f_xy = −k_d v_xy + c_xy        (body axes; v_xy = (Rᵀ v_Q)_xy)
+
+    linear in ``θ = (k_d, c_x, c_y)``: neither the thrust model (the hover thrust) nor the
+    vehicle's acceleration enters, only the IMU, the attitude and the velocity. ``c`` takes what
+    is constant in the body frame (an accelerometer's bias, a steady wind ``k_d v_wind`` while
+    the heading is held) so that it is not read as drag. A Kalman filter on ``θ`` (a random walk,
+    ``drift_per_s`` per √s for ``k_d``), two scalar updates per IMU sample with a 5σ gate as
+    :class:`HoverThrustKF`'s, and the projection ``k_d ∈ [0, k_max]``. A hover (``v ≈ 0``) tells
+    nothing of ``k_d``: the estimate then holds, and its variance grows back towards the
+    prior's, never past it.
+
+    The law needs ``k̂_d`` and its first two derivatives (``g(t)`` carries ``k̂_d ṗ_d``): the
+    filter's estimate goes through three first-order stages of ``τ``,
+    ``ṡ1 = (k_KF − s1)/τ``, ``ṡ2 = (s1 − s2)/τ``, ``ṡ3 = (s2 − s3)/τ``, and
+
+        k̂_d = s3,   k̂̇_d = (s2 − s3)/τ,   k̂̈_d = (s1 − 2 s2 + s3)/τ²
+
+    exactly, along the stages' flow: ``s1`` is continuous, so ``k̂_d`` is C² with
+    ``|k̂̇_d| ≤ k_max/τ``, and it stays in ``[0, k_max]`` (convex combinations of values there).
+    Deviation from the paper: its ``g(t)`` is known; here part of it is estimated.
+    """
+
+    def __init__(
+        self,
+        k0: float,
+        k_max: float,
+        tau_s: float,
+        drift_per_s: float,
+        noise_m_s2: float,
+    ) -> None:
+        self.k_max = k_max
+        self.tau = tau_s
+        # θ = (k_d, c_x, c_y) and its covariance; the prior: k_d ~ k0 ± k_max/2, c ~ 0 ± 0.5 m/s²
+        self.theta = [min(max(k0, 0.0), k_max), 0.0, 0.0]
+        self.p_k_max = (0.5 * k_max) ** 2
+        self.P = [[self.p_k_max, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.25]]
+        self.q = (drift_per_s**2, _BIAS_DRIFT_M_S2**2, _BIAS_DRIFT_M_S2**2)  # per second
+        self.R = noise_m_s2**2
+        self.rejected = 0
+        self._s = (self.theta[0],) * 3  # s1, s2, s3
+
+    @property
+    def k_filter(self) -> float:
+        """The filter's ``k_d`` (1/s), before the smoothing stages."""
+        return self.theta[0]
+
+    def update(self, dt: float, f_xy: tuple[float, float], v_xy: tuple[float, float]) -> None:
+        """Predict over ``dt`` s and take one IMU sample: the specific force across the thrust
+        axis ``f_xy`` (m/s², body x and y, FLU) at the velocity ``v_xy`` (m/s, the same axes)."""
+        P = self.P
+        for i in range(3):
+            P[i][i] += self.q[i] * dt
+        if P[0][0] > self.p_k_max:  # never less certain than the prior (D P D: still a covariance)
+            r = math.sqrt(self.p_k_max / P[0][0])
+            P[0][0] = self.p_k_max
+            P[0][1] *= r
+            P[0][2] *= r
+            P[1][0], P[2][0] = P[0][1], P[0][2]
+        self._measure(-v_xy[0], 1, f_xy[0])
+        self._measure(-v_xy[1], 2, f_xy[1])
+        th = self.theta
+        th[0] = min(max(th[0], 0.0), self.k_max)  # the projection onto [0, k_max]
+
+    def _measure(self, h0: float, j: int, y: float) -> None:
+        """One scalar measurement ``y = h0 k_d + c_j`` (``H = (h0, e_j)``)."""
+        P, th = self.P, self.theta
+        ph = [h0 * P[i][0] + P[i][j] for i in range(3)]  # P Hᵀ
+        S = h0 * ph[0] + ph[j] + self.R
+        innov = y - (h0 * th[0] + th[j])
+        if innov * innov > 25.0 * S:  # a 5σ outlier (a bump, a gust): not the drag
+            self.rejected += 1
+            return
+        for i in range(3):
+            th[i] += ph[i] / S * innov
+            for m in range(3):
+                P[i][m] -= ph[i] * ph[m] / S
+
+    def advance(self, dt: float) -> None:
+        """Move the smoothing stages on by ``dt`` s towards the filter's estimate (Euler
+        sub-steps of ≤ 10 ms, as :class:`DisturbanceObserver`'s)."""
+        if dt <= 0:
+            return
+        steps = max(1, math.ceil(dt / 0.01 - 1e-6))
+        a = dt / steps / self.tau
+        k = self.theta[0]
+        s1, s2, s3 = self._s
+        for _ in range(steps):
+            s1, s2, s3 = s1 + a * (k - s1), s2 + a * (s1 - s2), s3 + a * (s2 - s3)
+        self._s = (s1, s2, s3)
+
+    def value(self) -> tuple[float, float, float]:
+        """``(k̂_d, k̂̇_d, k̂̈_d)`` (1/s, 1/s², 1/s³)."""
+        s1, s2, s3 = self._s
+        tau = self.tau
+        return s3, (s2 - s3) / tau, (s1 - 2.0 * s2 + s3) / (tau * tau)
+
+
+#: how fast an accelerometer's bias (or a steady wind's push) may drift (m/s² per √s)
+_BIAS_DRIFT_M_S2 = 0.01
+
+
 class HoverThrustKF:
     """The thrust model from the IMU: a scalar Kalman filter on ``f = θ u``.
 
@@ -443,6 +581,17 @@ class FlightLaw:
                 config.drag_per_mass,
             )
             if config.disturbance_bw > 0
+            else None
+        )
+        self._drag = (
+            DragEstimator(
+                config.drag_per_mass,
+                config.drag_max,
+                config.drag_tau_s,
+                config.drag_drift_per_s,
+                config.imu_noise_m_s2,
+            )
+            if config.drag_max > 0
             else None
         )
         self._last_imu: Vec3 | None = None
@@ -544,11 +693,15 @@ class FlightLaw:
         dt_raw = 0.0 if d < 0.0 else d
         dt = 0.05 if dt_raw > 0.05 else dt_raw
         self._t_prev = t_s
-        kd = cfg.drag_per_mass
+        drag = self._drag
+        kd = cfg.drag_per_mass if drag is None else drag.value()[0]
         dob = self._dob
         vd = dob.v_floats if dob is not None and dob.started else vel
-        drag_along_n = kd * (vd[0] * n[0] + vd[1] * n[1] + vd[2] * n[2])
-        self._update_hover(dt, n, accel_frd if airborne else None, drag_along_n)
+        self._update_models(dt, n, R, vd, accel_frd if airborne else None, kd)
+        kd_dot = kd_ddot = 0.0
+        if drag is not None:
+            drag.advance(dt)
+            kd, kd_dot, kd_ddot = drag.value()
         # Section V: g = g e3 + p̈_d, ġ = p_d⁽³⁾, g̈ = p_d⁽⁴⁾; deviation from the paper: plus the
         # drag feed-forward k_d ṗ_d and minus the disturbance estimate ŵ (module docstring)
         g: Vec3 = (r_a[0] + 0.0, r_a[1] + 0.0, r_a[2] + g0)
@@ -557,8 +710,22 @@ class FlightLaw:
             g = (g[0] + kd * r_v[0], g[1] + kd * r_v[1], g[2] + kd * r_v[2])
             g_dot = (g_dot[0] + kd * r_a[0], g_dot[1] + kd * r_a[1], g_dot[2] + kd * r_a[2])
             g_ddot = (g_ddot[0] + kd * r_j[0], g_ddot[1] + kd * r_j[1], g_ddot[2] + kd * r_j[2])
+        if kd_dot != 0.0 or kd_ddot != 0.0:
+            # the estimate's own rate (DragEstimator): d/dt (k̂ ṗ_d) = k̂ p̈_d + k̂̇ ṗ_d, and
+            # d²/dt² = k̂ p_d⁽³⁾ + 2 k̂̇ p̈_d + k̂̈ ṗ_d (Leibniz)
+            g_dot = (
+                g_dot[0] + kd_dot * r_v[0],
+                g_dot[1] + kd_dot * r_v[1],
+                g_dot[2] + kd_dot * r_v[2],
+            )
+            g_ddot = (
+                g_ddot[0] + 2.0 * kd_dot * r_a[0] + kd_ddot * r_v[0],
+                g_ddot[1] + 2.0 * kd_dot * r_a[1] + kd_ddot * r_v[1],
+                g_ddot[2] + 2.0 * kd_dot * r_a[2] + kd_ddot * r_v[2],
+            )
         w_hat: Vec3 = (0.0, 0.0, 0.0)
         if dob is not None:
+            dob.kd = kd  # the observer's model has the drag the law has
             if airborne:
                 # the thrust made: the command as the motors lag it, through the thrust model
                 f = self._thrust_lag / self._k
@@ -617,6 +784,7 @@ class FlightLaw:
                 yaw_rate,
                 self._k * g0,
                 w_hat,
+                kd,
             )
         )
 
@@ -652,24 +820,33 @@ class FlightLaw:
         """The hover thrust in use (normalised, at the law's ``g``)."""
         return self._k * self.ctrl.g
 
-    def _update_hover(
-        self, dt: float, n: Vec3, accel_frd: ArrayLike | None, drag_along_n: float = 0.0
+    def _update_models(
+        self,
+        dt: float,
+        n: Vec3,
+        R: Rows3,
+        v: Vec3,
+        accel_frd: ArrayLike | None,
+        kd: float,
     ) -> None:
-        """Thrust-model estimate from the IMU (:class:`HoverThrustKF`), on new samples only.
+        """The vehicle's models from the IMU, on new samples only: the thrust model
+        (:class:`HoverThrustKF`) and the drag (:class:`DragEstimator`, when on).
 
         ``f`` is the specific force along the thrust axis the IMU measures; estimating
         ``k = thrust_norm / f`` (not ``h = k g``) keeps the estimate unbiased when the law's ``g``
         differs from the local gravity. The accelerometer feels the drag too: along the thrust
-        axis ``f = T − k_d vᵀn``, so ``drag_along_n = k_d vᵀn`` (m/s²) is added back (in PX4 SIH
-        a fit of its own log gives ``f ≈ 20.07 u − 0.96 vᵀn``: without it the estimate reads
-        ~1.5 % high on the paper's route).
+        axis ``f = T − k_d vᵀn``, so ``k_d vᵀn`` (m/s²) is added back (in PX4 SIH a fit of its own
+        log gives ``f ≈ 20.07 u − 0.96 vᵀn``: without it the estimate reads ~1.5 % high on the
+        paper's route). Across the axis the IMU reads the drag alone: ``R`` (the attitude,
+        ENU ← FLU, as rows) brings the velocity ``v`` (m/s, ENU) into the body axes there.
         """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
         a = dt / 0.05
         lag = self._thrust_lag
         self._thrust_lag = lag + (a if a < 1.0 else 1.0) * (self._last_thrust - lag)
         self._dt_since_imu += dt
-        if accel_frd is None or dt <= 0 or not self.cfg.estimate_hover:
+        drag = self._drag
+        if accel_frd is None or dt <= 0 or not (self.cfg.estimate_hover or drag is not None):
             return
         imu = floats3(accel_frd)
         if imu == self._last_imu:
@@ -677,13 +854,25 @@ class FlightLaw:
         dt_imu = min(self._dt_since_imu, 0.1)
         self._last_imu = imu
         self._dt_since_imu = 0.0
-        f = -imu[2] + drag_along_n  # thrust per unit mass along the axis, m/s²
+        f = -imu[2] + kd * (v[0] * n[0] + v[1] * n[1] + v[2] * n[2])  # thrust per unit mass
         if f < 0.5 * self.ctrl.g or n[2] < _COS_35 or self._thrust_lag < 0.05:
             return  # on the ground, in free fall or steeply tilted: no information
+        if drag is not None:
+            # body FLU: x = FRD x, y = −FRD y; v_body = Rᵀ v
+            v_fwd = R[0][0] * v[0] + R[1][0] * v[1] + R[2][0] * v[2]
+            v_left = R[0][1] * v[0] + R[1][1] * v[1] + R[2][1] * v[2]
+            drag.update(dt_imu, (imu[0], -imu[1]), (v_fwd, v_left))
+        if not self.cfg.estimate_hover:
+            return
         self._kf.update(dt_imu, self._thrust_lag, f)
         g0 = self.ctrl.g
         lo, hi = self.cfg.hover_bounds[0] / g0, self.cfg.hover_bounds[1] / g0
         self._k = min(max(1.0 / self._kf.theta, lo), hi)
+
+    @property
+    def drag_per_mass(self) -> float:
+        """The drag per unit mass in use (1/s): the setting, or its estimate in flight."""
+        return self.cfg.drag_per_mass if self._drag is None else self._drag.value()[0]
 
 
 _COS_35 = math.cos(math.radians(35))

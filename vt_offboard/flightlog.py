@@ -45,6 +45,7 @@ Columns (SI; ``*_ned``/``*_frd`` in MAVLink's frames, the rest in the paper's z-
 ``thrust_norm``     thrust sent (0..1); ``rate_cmd_x/y/z`` body rates sent (FRD, rad/s)
 ``yaw_rate_up``     the yaw law's rate about the thrust axis (rad/s, CCW from above)
 ``hover_thrust``    hover-thrust estimate in use (0..1)
+``k_d``             drag per unit mass in ``g`` (1/s): the setting, or its in-flight estimate
 ``action``          0 fly (law), 1 fallback (level, hover thrust), 2 land commanded, 3 hand-over
                     (level, hover thrust, until the autopilot confirms the mode handed to)
 ``armed``, ``custom_mode``  from the last HEARTBEAT
@@ -92,7 +93,7 @@ FLUSH_S = 1.0
 POLL_S = 0.1
 #: bytes of disk a cycle may take: the chunk row and its export (uncompressed, the worst case)
 #: plus the .tlog's share (0.7-1.2 kB per cycle measured at 100 Hz: every message in and out)
-BYTES_PER_CYCLE = 2 * 8 * 63 + 1500
+BYTES_PER_CYCLE = 2 * 8 * 64 + 1500
 #: room kept free on top of the estimate (metadata, plots, the file system's own needs)
 SPARE_BYTES = 16 << 20
 
@@ -113,6 +114,7 @@ COLUMNS: tuple[str, ...] = tuple(
         *_vec("rate_cmd"),
         "yaw_rate_up",
         "hover_thrust",
+        "k_d",
         "action",
         "armed",
         "custom_mode",

@@ -10,11 +10,12 @@ own assumptions:
 - inside the geofence box around the start (ENU, ``fence_xy_m``, ``fence_down_m``,
   ``fence_up_m``);
 - ``g(t) = g e3 + p̈_d + k_d ṗ_d`` (the paper's g of Section V plus the drag feed-forward of the
-  flight extensions) within assumption (2)'s box horizontally (``|g_x|, |g_y| ≤ r_xy``, the
-  law's declared ``g_box``), and vertically within what assumption (9) leaves
-  (``|g_z − g| < g − u∞_z``: thrust never has to vanish). Past the declared ``r_z`` the law still
-  works but Proposition 2's cone is wider: the check reports the cone for the route's actual
-  box.
+  flight extensions; when the drag is estimated in flight, for every ``k_d`` in the estimate's
+  bounds ``[0, drag_max]``: the worst is at one end) within assumption (2)'s box horizontally
+  (``|g_x|, |g_y| ≤ r_xy``, the law's declared ``g_box``), and vertically within what
+  assumption (9) leaves (``|g_z − g| < g − u∞_z``: thrust never has to vanish). Past the
+  declared ``r_z`` the law still works but Proposition 2's cone is wider: the check reports the
+  cone for the route's actual box.
 
 Pure: a function of the law, the anchor and the limits; the bridge calls it before arming and
 refuses with the reason (exit 2).
@@ -75,18 +76,23 @@ def check_route(
         raise RouteRejected(f"route of {takeoff + duration_s:g} s is too long to check")
     ctrl = law.ctrl
     g0 = ctrl.g
-    kd = law.cfg.drag_per_mass
+    cfg = law.cfg
+    # the drags the law may feed forward: the setting, or the ends of its estimate's bounds
+    kds = (0.0, cfg.drag_max) if cfg.drag_max > 0 else (cfg.drag_per_mass,)
     start = np.asarray(start_enu, dtype=float)
     rel = np.empty((n, 3))
-    g_ff = np.empty((n, 3))
+    acc = np.empty((n, 3))
+    vel = np.empty((n, 3))
     t_rel = np.arange(n) / rate_hz
     for i, t in enumerate(t_rel):
         ref = law.reference(a.t0_s + t)
         rel[i] = ref.position - start
-        g_ff[i] = ref.acceleration + kd * ref.velocity
-    g_ff[:, 2] += g0
-    if not (np.all(np.isfinite(rel)) and np.all(np.isfinite(g_ff))):
-        bad = float(t_rel[~np.all(np.isfinite(rel) & np.isfinite(g_ff), axis=1)][0]) - takeoff
+        acc[i] = ref.acceleration
+        vel[i] = ref.velocity
+    # |g − g e3| = |p̈_d + k_d ṗ_d| per axis, at the worst k_d
+    need = np.max([np.abs(acc + kd * vel) for kd in kds], axis=0)
+    if not (np.all(np.isfinite(rel)) and np.all(np.isfinite(need))):
+        bad = float(t_rel[~np.all(np.isfinite(rel) & np.isfinite(need), axis=1)][0]) - takeoff
         raise RouteRejected(f"the route is not finite at t = {bad:.2f} s")
     on_route = t_rel >= takeoff - 1e-9
     lim = limits
@@ -112,10 +118,10 @@ def check_route(
             f"against ±{lim.fence_xy_m:g} m and {lim.fence_up_m:g} m up"
         )
     r_xy_decl, r_z_decl = ctrl.g_box
-    r_xy = float(np.abs(g_ff[:, :2]).max())
-    r_z = float(np.abs(g_ff[:, 2] - g0).max())
+    r_xy = float(need[:, :2].max())
+    r_z = float(need[:, 2].max())
     if r_xy > r_xy_decl + 1e-9:
-        i = int(np.argmax(np.abs(g_ff[:, :2]).max(axis=1)))
+        i = int(np.argmax(need[:, :2].max(axis=1)))
         raise RouteRejected(
             f"the route needs {r_xy:.2f} m/s² of horizontal acceleration (at t = "
             f"{t_rel[i] - takeoff:.2f} s), beyond the law's bound r_xy = {r_xy_decl:g} m/s² on "
@@ -124,7 +130,7 @@ def check_route(
     u_z = ctrl.law.u_inf[1]
     z_max = _Z_MARGIN * (g0 - u_z)
     if r_z > z_max:
-        i = int(np.argmax(np.abs(g_ff[:, 2] - g0)))
+        i = int(np.argmax(need[:, 2]))
         raise RouteRejected(
             f"the route needs {r_z:.2f} m/s² of vertical acceleration (at t = "
             f"{t_rel[i] - takeoff:.2f} s): assumption (9) allows {z_max:.2f} m/s²"

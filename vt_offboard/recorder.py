@@ -68,6 +68,8 @@ class FlightReport:
     rms_error_m: float = math.nan
     rms_error_last_5s_m: float = math.nan
     hover_thrust: float = math.nan
+    #: the drag per unit mass in use at the end (1/s): the setting, or its in-flight estimate
+    drag_per_mass: float = math.nan
     log_path: str = ""
     tlog_path: str = ""
     #: ``flight.mcap`` (Foxglove) beside the log; "" when not written (no log, no foxglove-sdk)
@@ -238,7 +240,7 @@ class FlightRecorder:
             extend(cyc.position_enu)
             row.append(cyc.thrust_norm)
             extend(cyc.rates_frd)
-            extend((cyc.yaw_rate_up, cyc.hover_thrust))
+            extend((cyc.yaw_rate_up, cyc.hover_thrust, cyc.k_d))
         else:
             extend(_NO_LAW)
         extend(

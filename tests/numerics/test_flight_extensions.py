@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 from vt_offboard.control import paper_controller
-from vt_offboard.flight import DisturbanceObserver, FlightConfig, FlightLaw, HoverThrustKF
+from vt_offboard.flight import (
+    DisturbanceObserver,
+    DragEstimator,
+    FlightConfig,
+    FlightLaw,
+    HoverThrustKF,
+)
 from vt_offboard.frames import enu_to_ned
 from vt_offboard.trajectory import lissajous, paper_trajectory
 
@@ -67,16 +73,23 @@ def test_drag_feed_forward_adds_k_d_times_the_reference_and_its_derivatives() ->
     )
 
 
-def _run(law: FlightLaw, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _run(
+    law: FlightLaw, t: np.ndarray, imu_drag: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fly a synthetic vehicle 0.3 m off the reference with a slowly varying push, through the
-    law's own step (the observer integrates along); return g, ġ, g̈ at every step."""
+    law's own step (the observer integrates along); return g, ġ, g̈ at every step. With
+    ``imu_drag``, an IMU at 50 Hz reads the vehicle's drag across its (level) thrust axis:
+    ``f_frd = (−k v_n, −k v_e, −g)`` (the drag estimator learns along)."""
     G, GD, GDD = [], [], []
-    for ti in t:
+    imu = None
+    for i, ti in enumerate(t):
         ref = law.reference(float(ti))
         off = np.array([0.3 * math.sin(0.7 * ti), 0.2, -0.1 * math.cos(1.3 * ti)])
         pos = enu_to_ned(ref.position + off)
         vel = enu_to_ned(ref.velocity)
-        cyc = law.step(float(ti), pos, vel, Q_LEVEL, np.zeros(3), None, True)
+        if imu_drag is not None and i % 10 == 0:  # level: FRD axes are NED's
+            imu = np.array([-imu_drag * vel[0], -imu_drag * vel[1], -9.81])
+        cyc = law.step(float(ti), pos, vel, Q_LEVEL, np.zeros(3), imu, True)
         G.append(cyc.g)
         GD.append(cyc.g_dot)
         GDD.append(cyc.g_ddot)
@@ -89,21 +102,28 @@ def _run(law: FlightLaw, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
         {"drag_per_mass": 1.0},
         {"drag_per_mass": 1.0, "disturbance_bw": 1.5},
         {"disturbance_bw": 3.0, "disturbance_tau_s": 0.1},
+        {"drag_per_mass": 1.0, "drag_max": 2.0},
+        {"drag_per_mass": 1.0, "drag_max": 2.0, "disturbance_bw": 1.5},
     ],
-    ids=["drag", "drag+observer", "fast-observer"],
+    ids=["drag", "drag+observer", "fast-observer", "drag-estimate", "drag-estimate+observer"],
 )
 def test_g_dot_and_g_ddot_are_the_derivatives_of_g_along_a_flight(
     settings: dict[str, float],
 ) -> None:
     """Central differences of the law's own ``g`` and ``ġ`` along a run (2 ms steps, through the
     transfer, the ramp and the route) against its ``ġ`` and ``g̈``. (The joins are C⁴: the 5th
-    derivative jumps there, so a short transfer would show the differences' own O(h) error.)"""
+    derivative jumps there, so a short transfer would show the differences' own O(h) error.)
+    With the drag estimated, the vehicle's drag is 0.3 /s, not the 1 /s it starts from: ``g``
+    carries ``k̂_d ṗ_d`` while k̂_d moves, and its rate terms ``k̂̇_d ṗ_d`` and
+    ``2 k̂̇_d p̈_d + k̂̈_d ṗ_d`` in ġ and g̈; the differences are taken away from the IMU's
+    samples (every 20 ms), where k̂_d⁽³⁾, and so g⁽³⁾, jumps (g is C², as the paper needs)."""
     cfg = FlightConfig(frame="local", takeoff_s=4.0, ramp_s=3.0, estimate_hover=False, **settings)  # type: ignore[arg-type]
     law = FlightLaw(paper_controller(), lissajous((2.0, 1.0), 10.0), cfg)
     law.start(0.0, np.zeros(3), Q_LEVEL)
     h = 2e-3
     t = np.arange(0.0, 12.0, h)
-    G, GD, GDD = _run(law, t)
+    estimating = settings.get("drag_max", 0.0) > 0
+    G, GD, GDD = _run(law, t, imu_drag=0.3 if estimating else None)
     sl = slice(1, -1)
     dG = (G[2:] - G[:-2]) / (2 * h)
     dGD = (GD[2:] - GD[:-2]) / (2 * h)
@@ -111,8 +131,14 @@ def test_g_dot_and_g_ddot_are_the_derivatives_of_g_along_a_flight(
     scale_dd = np.abs(GDD).max()
     assert scale_d > 0.5
     assert scale_dd > 0.5  # the run exercises both
-    np.testing.assert_allclose(dG, GD[sl], atol=2e-3 * scale_d)
-    np.testing.assert_allclose(dGD, GDD[sl], atol=2e-3 * scale_dd)
+    keep = np.ones(t.size - 2, dtype=bool)
+    if estimating:
+        # the IMU sample at step 10 j enters at that step: the differences centred on 10 j ± 1
+        # straddle it
+        keep = np.abs(((np.arange(1, t.size - 1) + 5) % 10) - 5) > 1
+        assert law.drag_per_mass == pytest.approx(0.3, abs=0.05)  # it did learn the drag
+    np.testing.assert_allclose(dG[keep], GD[sl][keep], atol=2e-3 * scale_d)
+    np.testing.assert_allclose(dGD[keep], GDD[sl][keep], atol=2e-3 * scale_dd)
     if settings.get("disturbance_bw"):
         # the observer did estimate something (the synthetic vehicle is pushed off the model)
         ref = law.reference(float(t[-1]))
@@ -183,3 +209,132 @@ def test_hover_kf_ignores_an_outlier() -> None:
     kf.update(0.02, 0.49, 40.0)
     assert kf.rejected == 1
     assert kf.hover == before
+
+
+# -- the drag estimate (DragEstimator; FlightConfig.drag_max > 0) ---------------------------------
+
+
+def _drag_samples(
+    est: DragEstimator,
+    k_true: float,
+    bias: tuple[float, float],
+    seconds: float,
+    noise: float = 1.0,
+    seed: int = 2,
+    hover_s: float = 5.0,
+) -> None:
+    """IMU samples at 50 Hz across the thrust axis of a vehicle that hovers ``hover_s`` (as in
+    fly's transfer to the route's start) then flies an ellipse (1.2 × 0.6 m/s, 0.8 rad/s, in
+    body axes) for ``seconds``: ``f = −k v + c + noise`` (``noise`` m/s² per sample; the
+    filter's R is 1)."""
+    rng = np.random.default_rng(seed)
+    h = 0.02
+    for _ in range(int(hover_s / h)):
+        f0 = (bias[0] + noise * rng.standard_normal(), bias[1] + noise * rng.standard_normal())
+        est.update(h, f0, (0.0, 0.0))
+        est.advance(h)
+    for k in range(int(seconds / h)):
+        t = k * h
+        v = (1.2 * math.sin(0.8 * t), 0.6 * math.cos(0.8 * t))
+        f = (
+            -k_true * v[0] + bias[0] + noise * rng.standard_normal(),
+            -k_true * v[1] + bias[1] + noise * rng.standard_normal(),
+        )
+        est.update(h, f, v)
+        est.advance(h)
+
+
+def test_drag_estimate_converges_to_the_vehicles_drag_despite_a_bias() -> None:
+    """From the preset's k_d = 1 (PX4 SIH's) to a vehicle's 0.3 /s with an accelerometer bias of
+    (0.2, −0.1) m/s²: within 0.04 /s after 30 s of simulated flight, the bias within 0.05 m/s²,
+    the smoothed k̂_d within 0.02 of the filter's; nothing gated. (With the filter's drift of
+    0.01 /s per √s it remembers ~sqrt(R / (q · 50 Hz · v²)) ≈ 25 s of samples: its σ is
+    ~0.04 · noise, 0.012 /s here with an IMU of 0.3 m/s²; 0.04 is 3σ.)"""
+    est = DragEstimator(1.0, 2.0, 0.3, 0.01, 1.0)
+    _drag_samples(est, 0.3, (0.2, -0.1), 30.0, noise=0.3)
+    assert est.k_filter == pytest.approx(0.3, abs=0.04)
+    np.testing.assert_allclose(est.theta[1:], [0.2, -0.1], atol=0.05)
+    assert est.value()[0] == pytest.approx(est.k_filter, abs=0.02)
+    assert est.rejected == 0
+
+
+def test_drag_estimate_converges_within_seconds_of_moving() -> None:
+    """The route's first seconds decide its error: after the transfer's hover (where the bias is
+    learnt: motion alone cannot tell it from drag at first), 3 s of motion bring the smoothed
+    k̂_d from 1.0 to within 0.05 of 0.1 (ArduCopter SITL's quadratic drag is ~0.07 /s on the
+    paper's route), with an IMU of 0.3 m/s² (the simulators' are quieter than the filter's
+    1 m/s²): the filter's σ after 150 samples of ~0.9 m/s is ~0.3/√135 ≈ 0.03, and the three
+    0.3 s stages have closed all but a few % of the gap by then."""
+    est = DragEstimator(1.0, 2.0, 0.3, 0.01, 1.0)
+    _drag_samples(est, 0.1, (0.0, 0.0), 3.0, noise=0.3)
+    assert est.value()[0] == pytest.approx(0.1, abs=0.05)
+
+
+@pytest.mark.parametrize(("k_true", "bound"), [(-0.8, 0.0), (5.0, 2.0)])
+def test_drag_estimate_is_projected_onto_its_bounds(k_true: float, bound: float) -> None:
+    """A push along the velocity (negative drag) or a drag beyond ``k_max``: the filter's value
+    and the smoothed one never leave the bounds, at any step, and end at the bound (within the
+    one sample's move off it that the noise gives after each projection: ~σ/√n)."""
+    est = DragEstimator(1.0, 2.0, 0.3, 0.01, 1.0)
+    rng = np.random.default_rng(3)
+    for k in range(1500):
+        t = 0.02 * k
+        v = (1.2 * math.sin(0.8 * t), 0.6 * math.cos(0.8 * t))
+        f = (-k_true * v[0] + rng.standard_normal(), -k_true * v[1] + rng.standard_normal())
+        est.update(0.02, f, v)
+        est.advance(0.02)
+        assert 0.0 <= est.k_filter <= 2.0
+        assert 0.0 <= est.value()[0] <= 2.0
+    assert est.k_filter == pytest.approx(bound, abs=0.02)
+    assert est.value()[0] == pytest.approx(bound, abs=0.02)
+
+
+def test_drag_estimate_holds_in_a_hover() -> None:
+    """Learnt on the move, then 200 s of hover (v = 0: nothing to learn of k_d): the estimate
+    stays (within 0.02 /s) and its variance grows back no further than the prior's."""
+    est = DragEstimator(1.0, 2.0, 0.3, 0.01, 1.0)
+    _drag_samples(est, 0.4, (0.0, 0.0), 20.0)
+    learnt = est.k_filter
+    rng = np.random.default_rng(4)
+    for _ in range(10_000):
+        est.update(0.02, (rng.standard_normal(), rng.standard_normal()), (0.0, 0.0))
+        est.advance(0.02)
+    assert est.k_filter == pytest.approx(learnt, abs=0.02)
+    assert est.P[0][0] <= (0.5 * 2.0) ** 2 + 1e-12
+    assert est.P[0][0] > 0.01**2 * 100  # it did grow: the drift allowed over 200 s
+
+
+def test_drag_estimate_derivatives_are_those_of_its_value() -> None:
+    """k̂̇_d and k̂̈_d against central differences of k̂_d and k̂̇_d over ±5 steps of 1 ms, while
+    the filter moves (from 1.0 towards 0.2), at every step whose difference does not straddle
+    an IMU sample: there the filter's value steps, so k̂_d⁽³⁾ jumps (k̂_d is C², and C^∞
+    between samples), and a difference across the jump errs by O(h Δk⁽³⁾), not the law. From
+    0.2 s on: the first samples move the filter by ~0.15 each, where k̂_d⁽³⁾ ≈ 40 /s⁴ makes the
+    Euler stages' own O(h k̂_d⁽³⁾/2) ≈ 0.02 show."""
+    est = DragEstimator(1.0, 2.0, 0.15, 0.01, 1.0)
+    rng = np.random.default_rng(5)
+    h, n = 1e-3, 4000
+    K, KD, KDD = [], [], []
+    for k in range(n):
+        t = k * h
+        if k % 20 == 0:  # a 50 Hz IMU; the smoothing stages move at every step
+            v = (1.2 * math.sin(0.8 * t + 1.0), 0.6 * math.cos(0.8 * t))
+            f = (-0.2 * v[0] + 0.3 * rng.standard_normal(), -0.2 * v[1])
+            est.update(20 * h, f, v)
+        est.advance(h)
+        kv, kdv, kddv = est.value()
+        K.append(kv)
+        KD.append(kdv)
+        KDD.append(kddv)
+    K_, KD_, KDD_ = np.array(K), np.array(KD), np.array(KDD)
+    assert np.abs(KD_).max() > 0.1  # the estimate did move
+    m = 5
+    dK = (K_[2 * m :] - K_[: -2 * m]) / (2 * m * h)
+    dKD = (KD_[2 * m :] - KD_[: -2 * m]) / (2 * m * h)
+    centre = np.arange(m, n - m)
+    # ≥ m steps from a sample (every 20th), after the first 0.2 s
+    smooth = (np.abs(((centre + 10) % 20) - 10) > m) & (centre >= 200)
+    assert smooth.sum() > n / 3
+    # (the observer's own test's tolerances: Euler stages of 1 ms against a central difference)
+    np.testing.assert_allclose(dK[smooth], KD_[m:-m][smooth], atol=5e-3 * np.abs(KD_).max())
+    np.testing.assert_allclose(dKD[smooth], KDD_[m:-m][smooth], atol=5e-3 * np.abs(KDD_).max())

@@ -137,7 +137,7 @@ def test_every_column_of_a_row_is_its_named_source(tmp_path: Path) -> None:
     want: dict[str, float] = {
         "t_s": 0.5, "t_traj_s": 0.25, "wall_s": 100.75, "latency_s": 0.25,
         "T": o.thrust, "V": o.V, "W": o.W, "xi": o.xi, "thrust_norm": c.thrust_norm,
-        "yaw_rate_up": c.yaw_rate_up, "hover_thrust": c.hover_thrust,
+        "yaw_rate_up": c.yaw_rate_up, "hover_thrust": c.hover_thrust, "k_d": c.k_d,
         "action": 0.0, "armed": 1.0, "custom_mode": 393216.0,
     }  # fmt: skip
     for names, vals in (

@@ -59,11 +59,13 @@ FLIGHT: dict[str, Any] = {
 PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
 
 #: The flight extensions each preset switches on (:class:`vt_offboard.flight.FlightConfig`):
-#: the drag feed-forward ``k_d`` (1/s; PX4 SIH's SIH_KDV / SIH_MASS) and the disturbance
-#: observer's bandwidth (rad/s). With the paper's, ``g(t) = g e3 + p̈_d`` exactly.
+#: the drag feed-forward ``k_d`` (1/s; PX4 SIH's SIH_KDV / SIH_MASS), the bound of its
+#: in-flight estimate (1/s; 0: ``k_d`` fixed; otherwise ``k_d`` is where the estimate starts)
+#: and the disturbance observer's bandwidth (rad/s). With the paper's, ``g(t) = g e3 + p̈_d``
+#: exactly.
 EXTENSIONS: dict[str, dict[str, float]] = {
-    "paper": {"drag_per_mass": 0.0, "disturbance_bw": 0.0},
-    "flight": {"drag_per_mass": 1.0, "disturbance_bw": 4.5},
+    "paper": {"drag_per_mass": 0.0, "drag_max": 0.0, "disturbance_bw": 0.0},
+    "flight": {"drag_per_mass": 1.0, "drag_max": 0.0, "disturbance_bw": 4.5},
 }
 
 __all__ = ["EXTENSIONS", "FLIGHT", "PAPER", "PRESETS"]

@@ -158,6 +158,11 @@ def flown_reference(
         + (f", drag feed-forward k_d = {kd:g}/s" if kd > 0 else "")
         + ")"
     )
+    if cfg.drag_max > 0:
+        source += (
+            f"; the drag was estimated in flight (within [0, {cfg.drag_max:g}]/s, the log's k_d "
+            "column): g has its starting value"
+        )
     if cfg.disturbance_bw > 0:
         source += (
             "; the disturbance observer was on in flight: its ŵ is not rebuilt (g excludes it) "

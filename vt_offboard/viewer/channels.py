@@ -131,6 +131,7 @@ JSON_TOPICS: tuple[JsonTopic, ...] = (
             Field("rate_cmd_frd_rad_s", _v("rate_cmd")),
             Field("yaw_rate_up_rad_s", ("yaw_rate_up",)),
             Field("hover_thrust", ("hover_thrust",)),
+            Field("k_d_per_s", ("k_d",)),
         ),
     ),
     JsonTopic(
