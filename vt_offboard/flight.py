@@ -91,7 +91,8 @@ class FlightConfig:
     the linear drag per unit mass fed forward along the reference; with ``drag_max`` > 0 (1/s)
     it is only where :class:`DragEstimator` starts, and the drag is estimated in flight within
     ``[0, drag_max]`` (``drag_tau_s`` its smoothing stages, ``drag_drift_per_s`` how fast it may
-    drift, per √s); ``disturbance_bw`` (rad/s, 0 = off) the bandwidth of
+    drift, per √s, ``drag_min_speed_m_s`` the horizontal speed of the reference from which it
+    learns); ``disturbance_bw`` (rad/s, 0 = off) the bandwidth of
     :class:`DisturbanceObserver`, ``disturbance_tau_s`` its smoothing stages and
     ``disturbance_max`` (xy, z; m/s²) the bound of its estimate.
     """
@@ -114,6 +115,7 @@ class FlightConfig:
     drag_max: float = 0.0
     drag_tau_s: float = 0.3
     drag_drift_per_s: float = 0.01
+    drag_min_speed_m_s: float = 0.3
     disturbance_bw: float = 0.0
     disturbance_tau_s: float = 0.2
     disturbance_max: tuple[float, float] = (3.0, 3.0)
@@ -159,9 +161,12 @@ class FlightConfig:
                 f"the drag estimate starts at the drag per unit mass ({self.drag_per_mass:g}/s), "
                 f"which must lie within its bound [0, {self.drag_max:g}]/s"
             )
-        if not (self.drag_tau_s >= 0.05 and self.drag_drift_per_s > 0):
+        if not (
+            self.drag_tau_s >= 0.05 and self.drag_drift_per_s > 0 and self.drag_min_speed_m_s >= 0
+        ):
             raise ConfigError(
-                "the drag estimate's smoothing must be ≥ 0.05 s and its drift > 0 (1/s per √s)"
+                "the drag estimate's smoothing must be ≥ 0.05 s, its drift > 0 (1/s per √s) and "
+                "its least speed ≥ 0 m/s"
             )
         if not (math.isfinite(self.disturbance_bw) and self.disturbance_bw >= 0):
             raise ConfigError(f"disturbance bandwidth must be ≥ 0 rad/s, got {self.disturbance_bw}")
@@ -438,8 +443,9 @@ class DragEstimator:
 
         k̂_d = s3,   k̂̇_d = (s2 − s3)/τ,   k̂̈_d = (s1 − 2 s2 + s3)/τ²
 
-    exactly, along the stages' flow: ``s1`` is continuous, so ``k̂_d`` is C² with
-    ``|k̂̇_d| ≤ k_max/τ``, and it stays in ``[0, k_max]`` (convex combinations of values there).
+    exactly, along the stages' flow: ``s1`` is continuous, so ``k̂_d`` is C², it stays in
+    ``[0, k_max]`` (convex combinations of values there), and ``|k̂̇_d| ≤ k_max/τ``,
+    ``|k̂̈_d| ≤ 2 k_max/τ²``.
     Deviation from the paper: its ``g(t)`` is known; here part of it is estimated.
     """
 
@@ -467,9 +473,19 @@ class DragEstimator:
         """The filter's ``k_d`` (1/s), before the smoothing stages."""
         return self.theta[0]
 
-    def update(self, dt: float, f_xy: tuple[float, float], v_xy: tuple[float, float]) -> None:
+    def update(
+        self,
+        dt: float,
+        f_xy: tuple[float, float],
+        v_xy: tuple[float, float],
+        moving: bool = True,
+    ) -> None:
         """Predict over ``dt`` s and take one IMU sample: the specific force across the thrust
-        axis ``f_xy`` (m/s², body x and y, FLU) at the velocity ``v_xy`` (m/s, the same axes)."""
+        axis ``f_xy`` (m/s², body x and y, FLU) at the velocity ``v_xy`` (m/s, the same axes).
+        ``moving`` False (the reference is about still): the sample speaks of ``c`` alone, as
+        ``f = c`` (what little drag there is, ``k_d v``, is taken as noise). A slow vehicle's
+        velocity is mostly the estimate's own error (EKF2 in SIH: 0.1–0.3 m/s), which would pull
+        a regression on it towards 0 (measured in hovers: 1.0 read 0.8, 0.46 read 0.3)."""
         P = self.P
         for i in range(3):
             P[i][i] += self.q[i] * dt
@@ -479,8 +495,8 @@ class DragEstimator:
             P[0][1] *= r
             P[0][2] *= r
             P[1][0], P[2][0] = P[0][1], P[0][2]
-        self._measure(-v_xy[0], 1, f_xy[0])
-        self._measure(-v_xy[1], 2, f_xy[1])
+        self._measure(-v_xy[0] if moving else 0.0, 1, f_xy[0])
+        self._measure(-v_xy[1] if moving else 0.0, 2, f_xy[1])
         th = self.theta
         th[0] = min(max(th[0], 0.0), self.k_max)  # the projection onto [0, k_max]
 
@@ -490,7 +506,7 @@ class DragEstimator:
         ph = [h0 * P[i][0] + P[i][j] for i in range(3)]  # P Hᵀ
         S = h0 * ph[0] + ph[j] + self.R
         innov = y - (h0 * th[0] + th[j])
-        if innov * innov > 25.0 * S:  # a 5σ outlier (a bump, a gust): not the drag
+        if not innov * innov <= 25.0 * S:  # a 5σ outlier (a bump, a gust) or NaN: not the drag
             self.rejected += 1
             return
         for i in range(3):
@@ -603,6 +619,7 @@ class FlightLaw:
         self._last_thrust = config.hover_thrust
         self._start = StartSegment(trajectory, config.takeoff_s, config.ramp_s)
         self._yaw_follow = config.yaw == "follow"
+        self._drag_min_speed2 = config.drag_min_speed_m_s**2
 
     @property
     def anchor(self) -> Anchor | None:
@@ -697,7 +714,7 @@ class FlightLaw:
         kd = cfg.drag_per_mass if drag is None else drag.value()[0]
         dob = self._dob
         vd = dob.v_floats if dob is not None and dob.started else vel
-        self._update_models(dt, n, R, vd, accel_frd if airborne else None, kd)
+        self._update_models(dt, n, R, vd, r_v, accel_frd if airborne else None, kd)
         kd_dot = kd_ddot = 0.0
         if drag is not None:
             drag.advance(dt)
@@ -826,6 +843,7 @@ class FlightLaw:
         n: Vec3,
         R: Rows3,
         v: Vec3,
+        v_ref: Vec3,
         accel_frd: ArrayLike | None,
         kd: float,
     ) -> None:
@@ -838,7 +856,8 @@ class FlightLaw:
         axis ``f = T − k_d vᵀn``, so ``k_d vᵀn`` (m/s²) is added back (in PX4 SIH a fit of its own
         log gives ``f ≈ 20.07 u − 0.96 vᵀn``: without it the estimate reads ~1.5 % high on the
         paper's route). Across the axis the IMU reads the drag alone: ``R`` (the attitude,
-        ENU ← FLU, as rows) brings the velocity ``v`` (m/s, ENU) into the body axes there.
+        ENU ← FLU, as rows) brings the velocity ``v`` (m/s, ENU) into the body axes there; the
+        drag is learnt while the reference ``v_ref`` moves at ``drag_min_speed`` or faster.
         """
         # the motors lag the command: compare the IMU with the command low-passed by ~50 ms
         a = dt / 0.05
@@ -861,7 +880,8 @@ class FlightLaw:
             # body FLU: x = FRD x, y = −FRD y; v_body = Rᵀ v
             v_fwd = R[0][0] * v[0] + R[1][0] * v[1] + R[2][0] * v[2]
             v_left = R[0][1] * v[0] + R[1][1] * v[1] + R[2][1] * v[2]
-            drag.update(dt_imu, (imu[0], -imu[1]), (v_fwd, v_left))
+            moving = v_ref[0] * v_ref[0] + v_ref[1] * v_ref[1] >= self._drag_min_speed2
+            drag.update(dt_imu, (imu[0], -imu[1]), (v_fwd, v_left), moving)
         if not self.cfg.estimate_hover:
             return
         self._kf.update(dt_imu, self._thrust_lag, f)

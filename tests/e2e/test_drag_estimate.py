@@ -20,10 +20,13 @@ import pytest
 
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleParams
-from tests.e2e.conftest import fly, mock_config
-from vt_offboard.control.presets import EXTENSIONS
+from tests.e2e.conftest import mock_config
+from vt_offboard.bridge import Bridge, FlyConfig
+from vt_offboard.config import build_controller
+from vt_offboard.control.presets import EXTENSIONS, FLIGHT
 from vt_offboard.flight import FlightConfig
 from vt_offboard.flightlog import read_flight_log
+from vt_offboard.trajectory import paper_trajectory
 
 pytestmark = pytest.mark.e2e
 
@@ -31,17 +34,26 @@ KD_TRUE = 0.3  # 1/s: 0.3 N per m/s on 1 kg
 PRESET = EXTENSIONS["flight"]
 
 
-def _fly(tmp: Path, drag_max: float) -> tuple[float, float, np.ndarray]:
-    """The paper's route for 20 s: RMS on its last 10 s (m), the drag in use at the end (1/s),
-    and the logged k_d column over the route."""
+def _fly(tmp: Path, drag_per_mass: float, drag_max: float) -> tuple[float, float, np.ndarray]:
+    """The paper's route for 20 s with the preset's observer: RMS on its last 10 s (m), the
+    drag in use at the end (1/s), and the logged k_d column over the route."""
     vehicle = replace(VehicleParams(), linear_drag_n_per_m_s=KD_TRUE)
     flight = FlightConfig(
-        drag_per_mass=PRESET["drag_per_mass"],
-        disturbance_bw=PRESET["disturbance_bw"],
-        drag_max=drag_max,
+        drag_per_mass=drag_per_mass, drag_max=drag_max, disturbance_bw=PRESET["disturbance_bw"]
     )
     with SitlMock(mock_config(4.0, ideal=False, vehicle=vehicle)) as mock:
-        _, rep = fly(mock, tmp, flight=flight, duration_s=20.0)
+        host, port = mock.address
+        cfg = FlyConfig(
+            connect=f"udpout:{host}:{port}",
+            arm=True,
+            log_dir=tmp,
+            duration_s=20.0,
+            flight=flight,
+            lockstep=True,
+        )
+        # the flight preset's gains (the e2e helper's are the paper's, for the ideal mock)
+        ctrl = build_controller(g=9.80665, **{**FLIGHT, "g_box": tuple(FLIGHT["g_box"])})
+        rep = Bridge(cfg, ctrl, paper_trajectory()).run()
         assert rep.outcome == "completed", rep.reason
         assert rep.fallback_cycles == 0
         assert mock.endpoint.counters["lockstep_misses"] == 0
@@ -49,21 +61,24 @@ def _fly(tmp: Path, drag_max: float) -> tuple[float, float, np.ndarray]:
     t, p = log.columns["t_traj_s"], log.vec("p")
     late = (t >= 10.0) & np.isfinite(p[:, 0])
     rms = float(np.sqrt(np.mean(np.sum(p[late] ** 2, axis=1))))
-    return rms, rep.drag_per_mass, log.columns["k_d"][t >= 0]
+    k_d = log.columns["k_d"]
+    return rms, rep.drag_per_mass, k_d[(t >= 0) & np.isfinite(k_d)]  # (NaN: no law that cycle)
 
 
 def test_the_estimated_drag_tracks_a_vehicle_the_preset_does_not_know(tmp_path: Path) -> None:
-    """Fixed at the preset's 1 /s against estimated within [0, 2]: the estimate ends within
-    0.1 /s of the vehicle's 0.3 (the mock's estimator errors bias a regression on its
-    velocity), never leaves its bounds, and the route's error is at most half the fixed drag's
-    (the measured figures are printed)."""
-    fixed_rms, fixed_kd, fixed_col = _fly(tmp_path / "fixed", 0.0)
-    est_rms, est_kd, est_col = _fly(tmp_path / "estimated", 2.0)
+    """Fixed at PX4 SIH's 1 /s (the preset's until the estimate) against the preset's estimate:
+    the estimate ends within 0.1 /s of the vehicle's 0.3 (the mock's estimator errors bias a
+    regression on its velocity a little), never leaves its bounds, and the route's error is at
+    most half the fixed drag's (the measured figures are printed)."""
+    fixed_rms, fixed_kd, fixed_col = _fly(tmp_path / "fixed", 1.0, 0.0)
+    est_rms, est_kd, est_col = _fly(
+        tmp_path / "estimated", PRESET["drag_per_mass"], PRESET["drag_max"]
+    )
     print(
         f"paper route, last 10 s: drag fixed at 1 /s {fixed_rms * 100:.1f} cm; estimated "
         f"{est_rms * 100:.1f} cm (k_d {est_kd:.3f} /s; the vehicle's {KD_TRUE})"
     )
     assert fixed_kd == 1.0 and np.all(fixed_col == 1.0)  # off: the setting, untouched
     assert est_kd == pytest.approx(KD_TRUE, abs=0.1)
-    assert np.all((est_col >= 0.0) & (est_col <= 2.0))
+    assert np.all((est_col >= 0.0) & (est_col <= PRESET["drag_max"]))
     assert est_rms <= 0.5 * fixed_rms

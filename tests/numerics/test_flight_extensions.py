@@ -8,11 +8,13 @@ feed-forward along the reference and the disturbance observer's estimate.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from vt_offboard.control import paper_controller
+from vt_offboard.errors import ConfigError
 from vt_offboard.flight import (
     DisturbanceObserver,
     DragEstimator,
@@ -304,6 +306,21 @@ def test_drag_estimate_holds_in_a_hover() -> None:
     assert est.P[0][0] > 0.01**2 * 100  # it did grow: the drift allowed over 200 s
 
 
+def test_drag_estimate_learns_only_the_bias_while_the_reference_is_still() -> None:
+    """``moving`` False: velocity errors of 0.2 m/s (EKF2's in SIH, a hover's whole motion)
+    with the IMU reading only a bias leave k_d where it was (they would pull a regression on
+    them towards 0) while the bias is learnt."""
+    est = DragEstimator(1.0, 2.0, 0.3, 0.01, 1.0)
+    rng = np.random.default_rng(6)
+    for _ in range(3000):
+        v = (0.2 * rng.standard_normal(), 0.2 * rng.standard_normal())
+        f = (0.1 + 0.3 * rng.standard_normal(), -0.2 + 0.3 * rng.standard_normal())
+        est.update(0.02, f, v, moving=False)
+        est.advance(0.02)
+    assert est.k_filter == 1.0  # no correlation was ever introduced: not one bit moved
+    np.testing.assert_allclose(est.theta[1:], [0.1, -0.2], atol=0.03)
+
+
 def test_drag_estimate_derivatives_are_those_of_its_value() -> None:
     """k̂̇_d and k̂̈_d against central differences of k̂_d and k̂̇_d over ±5 steps of 1 ms, while
     the filter moves (from 1.0 towards 0.2), at every step whose difference does not straddle
@@ -338,3 +355,37 @@ def test_drag_estimate_derivatives_are_those_of_its_value() -> None:
     # (the observer's own test's tolerances: Euler stages of 1 ms against a central difference)
     np.testing.assert_allclose(dK[smooth], KD_[m:-m][smooth], atol=5e-3 * np.abs(KD_).max())
     np.testing.assert_allclose(dKD[smooth], KDD_[m:-m][smooth], atol=5e-3 * np.abs(KDD_).max())
+
+
+@pytest.mark.parametrize(
+    ("settings", "match"),
+    [
+        ({"drag_per_mass": 1.0, "drag_max": 0.5}, "within its bound"),
+        ({"drag_max": math.nan}, "bound must be ≥ 0"),
+        ({"drag_max": -1.0}, "bound must be ≥ 0"),
+        ({"drag_max": 2.0, "drag_tau_s": 0.01}, "smoothing must be ≥ 0.05 s"),
+        ({"drag_max": 2.0, "drag_drift_per_s": 0.0}, "drift > 0"),
+    ],
+)
+def test_the_drag_estimates_settings_are_checked(settings: dict[str, float], match: str) -> None:
+    """A start outside the bounds, a non-finite or negative bound, stages too fast for the
+    10 ms Euler steps to stay convex, no drift: refused when the configuration is made."""
+    with pytest.raises(ConfigError, match=match):
+        FlightConfig(**settings)  # type: ignore[arg-type]
+
+
+def test_with_the_estimate_off_the_drag_is_the_setting_at_every_step() -> None:
+    """``drag_max = 0``: an IMU reading a drag of 0.3 /s changes nothing: ``k_d`` is the
+    setting's 1.0 in every cycle, and ``g`` the one of the fixed feed-forward, to the bit."""
+    cfg = FlightConfig(frame="local", takeoff_s=4.0, ramp_s=3.0, estimate_hover=False)
+    fixed = replace(cfg, drag_per_mass=1.0)
+    law_a = FlightLaw(paper_controller(), lissajous((2.0, 1.0), 10.0), fixed)
+    law_b = FlightLaw(paper_controller(), lissajous((2.0, 1.0), 10.0), fixed)
+    for law in (law_a, law_b):
+        law.start(0.0, np.zeros(3), Q_LEVEL)
+    t = np.arange(0.0, 9.0, 0.01)
+    Ga = _run(law_a, t, imu_drag=0.3)
+    Gb = _run(law_b, t)
+    for a, b in zip(Ga, Gb, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert law_a.drag_per_mass == 1.0

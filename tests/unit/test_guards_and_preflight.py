@@ -108,6 +108,33 @@ def test_the_paper_route_passes_and_the_summary_matches_a_hand_check() -> None:
     assert r.r_xy_needed == pytest.approx(r_xy, rel=0.02)
 
 
+def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_bounds() -> None:
+    """``drag_max`` = 2: the estimate may feed forward any ``k_d`` in [0, 2], so the box the route
+    needs is the larger of ``|p̈|`` and ``|p̈ + 2 ṗ|`` per axis (independently, by finite
+    differences of the route); with ``drag_max`` = 4 the paper's route needs more than the
+    flight preset's ``r_xy`` = 4 m/s² and is refused before anything moves."""
+    law = FlightLaw(
+        _flight_controller(),
+        paper_trajectory(),
+        FlightConfig(drag_per_mass=1.0, drag_max=2.0),
+    )
+    law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    t = np.arange(r.samples) / 100.0
+    pos = np.array([law.reference(x).position for x in t])
+    vel = np.gradient(pos, t, axis=0)
+    acc = np.gradient(vel, t, axis=0)
+    need = np.maximum(np.abs(acc), np.abs(acc + 2.0 * vel))[2:-2]
+    assert r.r_xy_needed == pytest.approx(need[:, :2].max(), rel=0.02)
+    assert r.r_xy_needed > 1.5 * np.abs(acc + 1.0 * vel)[2:-2, :2].max()  # not the prior's
+    wide = FlightLaw(
+        _flight_controller(), paper_trajectory(), FlightConfig(drag_per_mass=1.0, drag_max=4.0)
+    )
+    wide.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(RouteRejected, match="horizontal acceleration"):
+        check_route(wide, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+
+
 def test_a_hover_below_the_start_is_refused() -> None:
     with pytest.raises(RouteRejected, match="below the start"):
         check_route(

@@ -37,7 +37,7 @@ def test_fly_and_demo_default_to_the_flight_preset_with_its_extensions(command: 
     assert math.degrees(ctrl.alpha_star) == pytest.approx(65.2, abs=0.05)
     if command == "fly":
         fc = _fly_config(_parser().parse_args([command])).flight
-        assert (fc.drag_per_mass, fc.disturbance_bw) == (1.0, 4.5)
+        assert (fc.drag_per_mass, fc.drag_max, fc.disturbance_bw) == (1.0, 2.0, 4.5)
 
 
 def test_fly_with_the_paper_preset_is_the_paper_law_without_extensions() -> None:
@@ -45,7 +45,7 @@ def test_fly_with_the_paper_preset_is_the_paper_law_without_extensions() -> None
     s = _law_settings(args)
     assert build_controller(**{**s, "g_box": tuple(s["g_box"])}) == paper_controller()
     fc = _fly_config(args).flight
-    assert (fc.drag_per_mass, fc.disturbance_bw) == (0.0, 0.0)
+    assert (fc.drag_per_mass, fc.drag_max, fc.disturbance_bw) == (0.0, 0.0, 0.0)
 
 
 def test_an_option_overrides_one_value_of_the_preset() -> None:

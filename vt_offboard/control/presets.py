@@ -19,7 +19,11 @@ rate, EKF2's estimate, linear drag 1 /s):
   ``k_v = 2.5``, 0.5 m and 0.5 m/s (``u∞_z = 2.25 m/s²``).
 - ``g_box = (4, 2)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
   :mod:`vt_offboard.flight`) stays within 4 m/s² horizontally and 2 m/s² vertically for routes
-  up to ~2 m/s with drag 1 /s. Assumption (9): ``u∞_z = 2.25 < g − r_z = 7.81``.
+  up to ~2 m/s with any drag the estimate may take, ``k_d ∈ [0, 2]`` /s (the pre-flight check
+  takes the worst end: the benchmarks' routes need 3.6 m/s² at most).
+- The drag is estimated in flight (``drag_max = 2``), from ``k_d = 1`` /s (PX4 SIH's
+  ``SIH_KDV / SIH_MASS``, the middle of the bounds): one preset for vehicles whose drag differs
+  (ArduCopter SITL's quadrotor: 0.29 /s; SIH made 30 % heavier with ``SIH_KDV`` 0.6: 0.46 /s). Assumption (9): ``u∞_z = 2.25 < g − r_z = 7.81``.
   Proposition 2's cone (g = 9.80665): ``α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²)) = 65.2°``
   (the worst case of g in that box with u at its bound; the flights tilt far less).
 """
@@ -65,7 +69,7 @@ PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
 #: exactly.
 EXTENSIONS: dict[str, dict[str, float]] = {
     "paper": {"drag_per_mass": 0.0, "drag_max": 0.0, "disturbance_bw": 0.0},
-    "flight": {"drag_per_mass": 1.0, "drag_max": 0.0, "disturbance_bw": 4.5},
+    "flight": {"drag_per_mass": 1.0, "drag_max": 2.0, "disturbance_bw": 4.5},
 }
 
 __all__ = ["EXTENSIONS", "FLIGHT", "PAPER", "PRESETS"]
