@@ -20,12 +20,13 @@ rate, EKF2's estimate, linear drag 1 /s):
 - ``g_box = (4, 2)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
   :mod:`vt_offboard.flight`) stays within 4 m/s² horizontally and 2 m/s² vertically for routes
   up to ~2 m/s with any drag the estimate may take, ``k_d ∈ [0, 2]`` /s (the pre-flight check
-  takes the worst end: the benchmarks' routes need 3.6 m/s² at most).
+  takes the worst end: the benchmarks' routes need 3.6 m/s² at most). Assumption (9):
+  ``u∞_z = 2.25 < g − r_z = 7.81``. Proposition 2's cone (g = 9.80665):
+  ``α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²)) = 65.2°`` (the worst case of g in that box with u at
+  its bound; the flights tilt far less).
 - The drag is estimated in flight (``drag_max = 2``), from ``k_d = 1`` /s (PX4 SIH's
   ``SIH_KDV / SIH_MASS``, the middle of the bounds): one preset for vehicles whose drag differs
-  (ArduCopter SITL's quadrotor: 0.29 /s; SIH made 30 % heavier with ``SIH_KDV`` 0.6: 0.46 /s). Assumption (9): ``u∞_z = 2.25 < g − r_z = 7.81``.
-  Proposition 2's cone (g = 9.80665): ``α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²)) = 65.2°``
-  (the worst case of g in that box with u at its bound; the flights tilt far less).
+  (ArduCopter SITL's quadrotor: 0.29 /s; SIH made 30 % heavier with ``SIH_KDV`` 0.6: 0.46 /s).
 """
 
 from __future__ import annotations
