@@ -446,7 +446,7 @@ class FlightSettings(Checked):
         None,
         "linear drag per unit mass, fed forward along the reference through g(t) (deviation "
         "from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); with --drag-max, where its "
-        "in-flight estimate starts; unless given, the law preset's (flight 1, paper 0)",
+        "in-flight estimate starts; unless given, the law preset's (flight 0.5, paper 0)",
         "1/s",
         metavar="K_D",
         ge=0,

@@ -92,7 +92,7 @@ def test_the_help_shows_the_defaults_that_apply(
     assert "paper:" not in fly
     assert "default: paper" in _line(fly, "--trajectory NAME [FILE ...]")
     assert "scenario" not in _line(fly, "--trajectory NAME [FILE ...]")
-    assert "default: 1" in _line(fly, "--drag-per-mass K_D")
+    assert "default: 0.5" in _line(fly, "--drag-per-mass K_D")
     assert "default: 2" in _line(fly, "--drag-max K_MAX")
     sim = _help(vt_cli.main, ["simulate"], capsys)
     assert "default: 5" in _line(sim, "--vtheta-k VTHETA_K")  # the paper preset's

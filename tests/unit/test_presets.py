@@ -37,7 +37,7 @@ def test_fly_and_demo_default_to_the_flight_preset_with_its_extensions(command: 
     assert math.degrees(ctrl.alpha_star) == pytest.approx(65.2, abs=0.05)
     if command == "fly":
         fc = _fly_config(_parser().parse_args([command])).flight
-        assert (fc.drag_per_mass, fc.drag_max, fc.disturbance_bw) == (1.0, 2.0, 4.5)
+        assert (fc.drag_per_mass, fc.drag_max, fc.disturbance_bw) == (0.5, 2.0, 4.5)
 
 
 def test_fly_with_the_paper_preset_is_the_paper_law_without_extensions() -> None:

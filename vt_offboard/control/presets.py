@@ -24,9 +24,13 @@ rate, EKF2's estimate, linear drag 1 /s):
   ``u∞_z = 2.25 < g − r_z = 7.81``. Proposition 2's cone (g = 9.80665):
   ``α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²)) = 65.2°`` (the worst case of g in that box with u at
   its bound; the flights tilt far less).
-- The drag is estimated in flight (``drag_max = 2``), from ``k_d = 1`` /s (PX4 SIH's
-  ``SIH_KDV / SIH_MASS``, the middle of the bounds): one preset for vehicles whose drag differs
-  (ArduCopter SITL's quadrotor: 0.29 /s; SIH made 30 % heavier with ``SIH_KDV`` 0.6: 0.46 /s).
+- The drag is estimated in flight (``drag_max = 2``), from ``k_d = 0.5`` /s, a multirotor's
+  usual rotor drag: one preset for vehicles whose drag differs (PX4 SIH's ``SIH_KDV /
+  SIH_MASS`` = 1 /s; ArduCopter SITL's quadrotor 0.29 /s; SIH made 30 % heavier with
+  ``SIH_KDV`` 0.6: 0.46 /s). The start matters until the route moves (the estimate learns from
+  0.3 m/s of the reference on): in ArduCopter's take-off, which its 2.5 s of arming delay and
+  spool-up make a jump, 1 /s cost 3–5 cm more RMS on the paper route than 0.5 /s; on PX4 SIH
+  the two starts flew alike.
 """
 
 from __future__ import annotations
@@ -70,7 +74,7 @@ PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
 #: exactly.
 EXTENSIONS: dict[str, dict[str, float]] = {
     "paper": {"drag_per_mass": 0.0, "drag_max": 0.0, "disturbance_bw": 0.0},
-    "flight": {"drag_per_mass": 1.0, "drag_max": 2.0, "disturbance_bw": 4.5},
+    "flight": {"drag_per_mass": 0.5, "drag_max": 2.0, "disturbance_bw": 4.5},
 }
 
 __all__ = ["EXTENSIONS", "FLIGHT", "PAPER", "PRESETS"]
