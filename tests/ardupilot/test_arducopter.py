@@ -32,7 +32,9 @@ at ``-s 4``):
 - estimate vs truth: ≤ 2.7 cm in a hover (RMS 1.5 cm), ≤ 4.9 cm on the paper's route (RMS 2.1
   cm). Guards: RMS < 3 cm in the hover. With it, the truth's RMS against the reference is within
   3 cm of the estimate's (Minkowski), i.e. the vehicle itself flew where the estimate says;
-- the paper's route: ~32-35 cm today against the estimate; guard 60 cm, the figure printed.
+- the paper's route: 5.8 cm (5.2–7.0, 7 runs) against the estimate and 8.0 cm against the truth
+  with the drag estimated in flight (it was 30–33 cm with PX4 SIH's drag written in); guard 15 cm,
+  ~2x the worst run, the figure printed.
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ pytestmark = [
 
 #: guards (module docstring)
 HOVER_ROUTE_M, HOVER_LAST_5S_M, HOVER_EST_VS_TRUTH_M = 0.20, 0.05, 0.03
-PAPER_M = 0.60
+PAPER_M = 0.15
 HOVER_THRUST_REL = 0.05
 MAV_CMD_DO_SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
 
@@ -191,7 +193,7 @@ def test_hover_is_flown_in_guided_on_our_setpoints_and_tracks_the_estimate(
 def test_paper_route_completes_and_its_rms_is_reported(campaign: Campaign) -> None:
     """``fly --trajectory paper --duration 20`` completes (exit 0; GUIDED then our LAND in
     ArduCopter's log); the route's RMS against EKF3's estimate and against the truth are printed
-    and each is < 60 cm (today's: ~32-35 cm against the estimate)."""
+    and each is < 15 cm (5.8 cm against the estimate in the runs measured)."""
     f, df = campaign.flight("paper"), _df(campaign)
     _completed(f)
     modes = df.modes(f.t_start_s, f.t_end_s)
