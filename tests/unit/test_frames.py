@@ -10,8 +10,13 @@ import pytest
 from vt_offboard.frames import (
     body_rates_command_frd,
     enu_to_ned,
+    floats3,
+    flu_to_frd,
+    frd_to_flu,
     ned_to_enu,
     paper_attitude,
+    paper_attitude_batch,
+    paper_attitude_floats,
     paper_state_floats,
     q_wxyz_from_euler_ned,
     rotation_enu_flu,
@@ -334,3 +339,47 @@ def test_hand_worked_rotation_every_component(case: str) -> None:
     np.testing.assert_allclose(R_b[0], c["R_enu_flu"], atol=atol)
     cmd_b = body_rates_command_frd_batch(R_b, np.array([c["omega_cmd"]], float))
     np.testing.assert_allclose(cmd_b[0], [c["cmd_frd"][0], c["cmd_frd"][1], 0.0], atol=atol)
+
+
+# -- issue 23 item 6: what mutation testing showed untested ---------------------------------------
+def test_body_vectors_frd_to_flu_one_and_many_by_hand() -> None:
+    """B = diag(1, −1, −1): forward stays, right becomes left, down becomes up; B is its own
+    inverse; rows of an (N, 3) array map the same way."""
+    np.testing.assert_array_equal(frd_to_flu([1.0, 2.0, 3.0]), [1.0, -2.0, -3.0])
+    np.testing.assert_array_equal(flu_to_frd([1.0, -2.0, -3.0]), [1.0, 2.0, 3.0])
+    many = frd_to_flu(np.array([[1.0, 2.0, 3.0], [-4.0, 5.0, -6.0]]))
+    np.testing.assert_array_equal(many, [[1.0, -2.0, -3.0], [-4.0, -5.0, 6.0]])
+
+
+def test_heading_of_many_quaternions_is_an_array_and_of_one_a_float() -> None:
+    qs = np.array([q_wxyz_from_euler_ned(0.0, 0.0, y) for y in (0.0, 0.5, -2.0)])
+    yaw = yaw_ned_from_q(qs)
+    assert isinstance(yaw, np.ndarray)
+    np.testing.assert_allclose(yaw, [0.0, 0.5, -2.0], atol=1e-12)
+    one = yaw_ned_from_q(qs[1])
+    assert type(one) is float and one == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize(
+    "v",
+    [(1, 2.0, 3.0), (1.0, 2, 3.0), (1.0, 2.0, 3), np.array([1, 2, 3]), np.float32([1, 2, 3])],
+)
+def test_floats3_makes_three_python_floats_of_anything(v: object) -> None:
+    out = floats3(v)
+    assert out == (1.0, 2.0, 3.0) and all(type(c) is float for c in out)
+
+
+def test_an_integer_quaternion_tuple_is_read_as_floats() -> None:
+    """(1, 0, 0, 0) as ints is the identity: n = e3, heading north (ENU yaw π/2)."""
+    n, omega, _, _, yaw = paper_attitude_floats((1, 0, 0, 0), (0.0, 0.0, 0.0))
+    assert n == (0.0, 0.0, 1.0) and omega == (0.0, 0.0, 0.0)
+    assert yaw == pytest.approx(math.pi / 2)
+
+
+def test_the_batch_attitude_normalises_its_quaternions() -> None:
+    """2 × (a 20° roll quaternion) is the same attitude: n = (sin 20°, 0, cos 20°) ENU."""
+    q = 2.0 * q_wxyz_from_euler_ned(A, 0.0, 0.0)
+    n, omega, R = paper_attitude_batch(q[None, :], np.zeros((1, 3)))
+    np.testing.assert_allclose(n[0], [math.sin(A), 0.0, math.cos(A)], atol=1e-12)
+    np.testing.assert_allclose(R[0] @ R[0].T, np.eye(3), atol=1e-12)  # a rotation
+    np.testing.assert_allclose(omega, 0.0, atol=1e-15)

@@ -8,6 +8,7 @@ r (2π/P)²; the paper's route sits 1 m above its start; a route given in NED (z
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from vt_offboard.errors import ConfigError
 from vt_offboard.flight import FlightConfig, FlightLaw
 from vt_offboard.preflight import RouteRejected, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
-from vt_offboard.trajectory import Setpoint, WaypointRoute, circle, paper_trajectory
+from vt_offboard.trajectory import Reference, Setpoint, WaypointRoute, circle, paper_trajectory
 
 G = 9.80665
 
@@ -154,3 +155,135 @@ def test_a_route_beyond_the_geofence_is_refused() -> None:
             100.0,
             SafetyLimits(fence_xy_m=15.0),
         )
+
+
+# -- issue 23 item 6: the edges mutation testing showed untested ---------------------------------
+class _BlowsUp:
+    """Holds 1 m up, then from route time 2 s on its acceleration is NaN (a broken route)."""
+
+    def sample_floats(self, t_s: float) -> Any:
+        z = (0.0, 0.0, 0.0)
+        acc = (math.nan, 0.0, 0.0) if t_s >= 2.0 else z
+        return ((0.0, 0.0, 1.0), z, acc, z, z)
+
+    def sample(self, t_s: float) -> Reference:
+        return Reference(*(np.array(x) for x in self.sample_floats(float(t_s))))
+
+
+@pytest.mark.parametrize(
+    ("duration_s", "rate_hz"),
+    [(0.0, 100.0), (-1.0, 100.0), (math.inf, 100.0), (math.nan, 100.0), (10.0, 0.0), (10.0, -1.0)],
+)
+def test_a_route_duration_or_rate_that_is_not_positive_and_finite_is_refused(
+    duration_s: float, rate_hz: float
+) -> None:
+    with pytest.raises(RouteRejected, match="route duration must be finite and > 0 s"):
+        check_route(
+            _anchored(paper_trajectory()), (0.0, 0.0, 0.0), duration_s, rate_hz, SafetyLimits()
+        )
+
+
+def test_half_a_second_at_half_a_hertz_is_a_route() -> None:
+    """(5 s transfer + 0.5 s) × 0.5 Hz: ⌈2.75⌉ + 1 = 4 samples."""
+    r = check_route(_anchored(Setpoint((0.0, 0.0, 1.0))), (0.0, 0.0, 0.0), 0.5, 0.5, SafetyLimits())
+    assert r.samples == 4
+
+
+def test_a_route_flown_from_a_start_50_m_up_is_measured_from_the_start() -> None:
+    """The vehicle 50 m up its NED frame: the route's extents are relative to it."""
+    law = FlightLaw(_flight_controller(), paper_trajectory(), FlightConfig(drag_per_mass=1.0))
+    law.start(0.0, np.array([0.0, 0.0, -50.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    r = check_route(law, (0.0, 0.0, 50.0), 20.0, 100.0, SafetyLimits())
+    assert r.min_height_m == pytest.approx(0.0, abs=1e-9)
+    assert r.max_height_m == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_route_that_is_not_finite_is_refused_with_the_time() -> None:
+    """Broken from its own time 2 s: the start segment's ramp runs it on σ(t), σ(4 s) =
+    4 s × ∫₀¹ smoothstep = 2 s, so the route clock reads 4.00 s when it breaks."""
+    with pytest.raises(RouteRejected, match=r"^the route is not finite at t = 4\.00 s$"):
+        check_route(_anchored(_BlowsUp()), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+
+
+def test_half_a_metre_below_the_start_is_below_the_start() -> None:
+    with pytest.raises(RouteRejected, match=r"0\.50 m below the start"):
+        check_route(
+            _anchored(Setpoint((0.0, 0.0, -0.5))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
+        )
+
+
+@pytest.mark.parametrize("height_m", [0.3, 0.301])
+def test_a_route_on_the_ground_margin_passes_whatever_the_transfer_did(height_m: float) -> None:
+    """Exactly at the 0.3 m margin is not below it; and the transfer's samples (below the
+    margin until its very end: 0.304 m × 0.301 / 0.31 at 4 s) are not held to it."""
+    r = check_route(
+        _anchored(Setpoint((0.0, 0.0, height_m))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
+    )
+    assert r.min_height_m == pytest.approx(0.0, abs=1e-9)  # the transfer starts at the start
+
+
+def test_the_geofence_edges_are_inside_and_height_is_not_horizontal() -> None:
+    """15 m east with a 15 m fence, 10 m up with a 10 m ceiling: on the fence, inside; 12 m up
+    under a 15 m ceiling is not 12 m horizontally (the 10 m fence is horizontal only)."""
+
+    def slow(sp: tuple[float, float, float]) -> FlightLaw:  # a 30 s transfer: a gentle one
+        law = FlightLaw(_flight_controller(), Setpoint(sp), FlightConfig(takeoff_s=30.0))
+        law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+        return law
+
+    lim = SafetyLimits(fence_xy_m=15.0, fence_up_m=10.0)
+    for sp in ((15.0, 0.0, 1.0), (0.0, -15.0, 1.0), (0.0, 0.0, 10.0)):
+        r = check_route(slow(sp), (0.0, 0.0, 0.0), 10.0, 100.0, lim)
+        assert max(r.max_horizontal_m, r.max_height_m) == pytest.approx(max(map(abs, sp)))
+    lim = SafetyLimits(fence_xy_m=10.0, fence_up_m=15.0)
+    r = check_route(slow((0.0, 0.0, 12.0)), (0.0, 0.0, 0.0), 10.0, 100.0, lim)
+    assert r.max_horizontal_m == pytest.approx(0.0, abs=1e-12)
+
+
+def test_leaving_the_geofence_names_where_and_when() -> None:
+    """A hold 16 m ahead of a vehicle facing north (the route's x is the start heading: north,
+    ENU y): |y| first reaches 16 m where the transfer ends (route time 0)."""
+    with pytest.raises(RouteRejected, match=r"at t = 0\.00 s: \+0\.0, \+16\.0, \+1\.0 m"):
+        check_route(
+            _anchored(Setpoint((16.0, 0.0, 1.0))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
+        )
+
+
+def _climb(speed_m_s: float):  # type: ignore[no-untyped-def]
+    """A climb from 1 m to 6 m at ``speed_m_s``, with drag 1 /s (so g_z needs k_d ż too)."""
+    return _anchored(WaypointRoute([[0, 0, 1.0], [0, 0, 6.0]], speed_m_s=speed_m_s), drag=1.0)
+
+
+def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> None:
+    """r_z = max |z̈ + k_d ż| by finite differences of the route itself; past the declared
+    r_z = 2 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
+    a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5, r_xy = 4)."""
+    law = _climb(1.0)
+    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    t = np.arange(r.samples) / 100.0
+    z = np.array([law.reference(x).position[2] for x in t])
+    vz = np.gradient(z, t)
+    az = np.gradient(vz, t)
+    assert r.r_z_needed == pytest.approx(np.abs(az + vz)[2:-2].max(), rel=0.02)
+    assert r.r_z_needed > 2.0  # beyond the declared box: the cone is the route's
+    a = G - r.r_z_needed - 2.25
+    b = 4.0 + 4.5
+    assert r.alpha_star_deg == pytest.approx(math.degrees(math.acos(a / math.hypot(a, b, b))))
+
+
+def test_the_paper_route_keeps_the_flight_presets_cone() -> None:
+    """Inside the declared box the cone is the preset's: α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²))
+    = 65.2° (vt_offboard/control/presets.py, worked by hand)."""
+    r = check_route(
+        _anchored(paper_trajectory(), drag=1.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
+    )
+    assert r.alpha_star_deg == pytest.approx(65.2, abs=0.05)
+
+
+def test_a_climb_beyond_assumption_9_is_refused() -> None:
+    """Assumption (9) with the 0.9 margin: |g_z − g| ≤ 0.9 (g − u∞_z) = 0.9 (9.80665 − 2.25)
+    = 6.80 m/s²; a 1.7 m/s climb with drag needs 8.0 (a 1.5 m/s one 6.6: it passes)."""
+    with pytest.raises(RouteRejected, match=r"vertical acceleration .* allows 6\.80 m/s²"):
+        check_route(_climb(1.7), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    r = check_route(_climb(1.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    assert 6.0 < r.r_z_needed < 6.8

@@ -20,7 +20,7 @@ from vt_offboard.config import build_controller
 from vt_offboard.errors import InvalidStateError
 from vt_offboard.flight import FlightConfig, FlightLaw
 from vt_offboard.mavlink.telemetry import Estimate
-from vt_offboard.pilot import TYPE_MASK_ATTITUDE, TYPE_MASK_RATES, Pilot
+from vt_offboard.pilot import TYPE_MASK_ATTITUDE, TYPE_MASK_RATES, AttitudeTarget, Pilot
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Setpoint
 
@@ -159,3 +159,147 @@ def test_unknown_landed_state_with_an_armed_vehicle_is_airborne() -> None:
     cmd = p.prestream(e, unknown, armed=True)
     assert cmd.type_mask == TYPE_MASK_ATTITUDE and cmd.thrust_norm == HOVER
     assert p.prestream(e, unknown, armed=False).thrust_norm == 0.0  # disarmed: idle
+
+
+# -- issue 23 item 6: what mutation testing showed no test looked at -----------------------------
+START_NED = (0.0, 0.0, -50.0)  # a start 50 m up the autopilot's NED frame (a hill, a roof)
+T_ROUTE = 5.0  # FlightConfig.takeoff_s: the transfer is over, the reference is 1 m above start
+
+
+def _pilot_at(start_ned: tuple[float, float, float], limits: SafetyLimits | None = None) -> Pilot:
+    """:func:`_pilot` anchored (law and fence) at ``start_ned`` instead of the origin."""
+    law = FlightLaw(
+        build_controller(g=G),
+        Setpoint((0.0, 0.0, 1.0)),
+        FlightConfig(hover_thrust=HOVER, estimate_hover=False),
+    )
+    law.start(0.0, np.array(start_ned), np.array([1.0, 0.0, 0.0, 0.0]))
+    sup = Supervisor(limits or SafetyLimits())
+    sup.arm_fence(np.array(start_ned))
+    return Pilot(law, sup)
+
+
+def _up(pilot: Pilot, height_m: float, t: float, landed: int, vd: float = 0.0) -> Any:
+    """One cycle at ``height_m`` above :data:`START_NED` (NED down velocity ``vd``)."""
+    e = _est(t, (0.0, 0.0, START_NED[2] - height_m))
+    e.velocity_ned = (0.0, 0.0, vd)
+    return pilot.decide(e, t, landed)
+
+
+def test_level_and_idle_commands_are_exactly_the_safe_ones() -> None:
+    """Level at heading ψ: q = (cos ψ/2, 0, 0, sin ψ/2), zero rates; idle: the identity
+    attitude, zero rates and zero thrust in the rates mask (the rates are flown)."""
+    psi = math.radians(60.0)
+    lvl = AttitudeTarget.level(psi, 0.4)
+    assert lvl.type_mask == TYPE_MASK_ATTITUDE and lvl.thrust_norm == 0.4
+    assert lvl.q_wxyz == pytest.approx((math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)))
+    assert lvl.rates_frd == (0.0, 0.0, 0.0)
+    idle = AttitudeTarget.idle()
+    assert idle == (TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+
+
+def test_heights_are_measured_from_a_start_that_is_not_at_the_origin() -> None:
+    """Started 50 m up: airborne at 1 m above the start, then on the ground 0.05 m above it
+    while the route is 1 m up: ground contact (the heights are relative to the start)."""
+    p = _pilot_at(START_NED)
+    assert _up(p, 1.0, T_ROUTE, IN_AIR).action is Action.FLY
+    d = _up(p, 0.05, T_ROUTE + 0.1, ON_GROUND)
+    assert d.action is Action.LAND
+    assert d.reason == "ground contact at +0.05 m while the route is 1.00 m up"
+
+
+def test_a_descent_into_the_ground_above_a_high_start_lands() -> None:
+    """0.2 m above the start, sinking at 1 m/s (NED vd = +1): descending into the ground."""
+    p = _pilot_at(START_NED)
+    assert _up(p, 1.0, T_ROUTE, IN_AIR).action is Action.FLY
+    d = _up(p, 0.2, T_ROUTE + 0.1, IN_AIR, vd=1.0)
+    assert d.action is Action.LAND and "descending into the ground at 1.00 m/s" in d.reason
+
+
+def test_a_vehicle_that_never_lifts_off_lands_3_s_after_the_route_rose() -> None:
+    """On the ground at the start while the transfer lifts the reference: the no-lift-off guard
+    lands it once the route has been above 2 × margin (0.6 m) for more than 3 s."""
+    p = _pilot_at(START_NED)
+    actions = []
+    for k in range(int(12.0 / 0.25)):
+        d = _up(p, 0.0, 0.25 * k, ON_GROUND)
+        actions.append(d.action)
+        if d.action is Action.LAND:
+            assert "no lift-off" in d.reason
+            break
+    assert actions[-1] is Action.LAND
+    assert all(a is Action.FLY for a in actions[:-1])
+
+
+@pytest.mark.parametrize("age_s", [0.125, -0.125])
+def test_the_position_is_brought_to_the_cycles_time_by_its_velocity(age_s: float) -> None:
+    """A position sample 0.125 s old, moving at (1, 2, −0.5) m/s NED, is where it is now:
+    p + 0.125 v (worked by hand below, ENU); a sample stamped after the cycle is not moved."""
+    e = _est(10.0, (0.5, 0.25, -1.0), t_pos=10.0 - age_s)
+    e.velocity_ned = (1.0, 2.0, -0.5)
+    d = _pilot().decide(e, 10.0, IN_AIR)
+    assert d.cycle is not None
+    want_enu = (0.5, 0.625, 1.0625) if age_s > 0 else (0.25, 0.5, 1.0)
+    assert d.cycle.position_enu == pytest.approx(want_enu, abs=1e-12)
+
+
+def test_the_law_gets_the_accelerometer_only_while_fresh_and_knows_when_airborne(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What the pilot hands the law (its hover-thrust filter and the observer use both): the
+    IMU sample when younger than 0.2 s, else None; airborne when the autopilot says in the air
+    or the vehicle is more than 0.3 m above the start."""
+    p = _pilot()
+    seen: list[tuple[Any, Any]] = []
+    step = p.law.step
+
+    def spy(*a: Any, **k: Any) -> Any:
+        seen.append((a[5], a[6]))
+        return step(*a, **k)
+
+    monkeypatch.setattr(p.law, "step", spy)
+    accel = (0.0, 0.0, -9.5)
+
+    def one(now: float, t_imu: float, landed: int, height: float = 0.0) -> tuple[Any, Any]:
+        e = _est(now, (0.0, 0.0, -height))
+        e.t_imu_s, e.accel_frd = t_imu, accel
+        p.decide(e, now, landed)
+        imu, airborne = seen[-1]
+        assert isinstance(airborne, bool | np.bool_)  # a flag, never None
+        return imu, bool(airborne)
+
+    assert one(10.0, 9.875, IN_AIR) == (accel, True)  # 0.125 s old: fresh
+    assert one(0.2, 0.0, IN_AIR)[0] is None  # exactly 0.2 s old: not fresh
+    assert one(10.0, -math.inf, IN_AIR)[0] is None  # none yet
+    assert one(10.0, 9.875, ON_GROUND, 0.0)[1] is False
+    assert one(10.0, 9.875, ON_GROUND, 0.5)[1] is True  # 0.5 m up: airborne whatever it says
+    assert one(10.0, 9.875, ON_GROUND, 0.3)[1] is False  # exactly 0.3 m: not above it
+
+
+def test_a_non_finite_setpoint_falls_back_and_counts_toward_fallback_s(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A law that returns NaN thrust (no exception) never reaches the wire: a level hover
+    command, the reason, and a land once the fallback has lasted ``fallback_s``."""
+    p = _pilot(SafetyLimits(fallback_s=0.5))
+    step = p.law.step
+    monkeypatch.setattr(p.law, "step", lambda *a, **k: step(*a, **k)._replace(thrust_norm=math.nan))
+    d0 = p.decide(_est(0.0), 0.0, IN_AIR)
+    assert d0.action is Action.FALLBACK
+    assert d0.reason.startswith("law refused the state: non-finite setpoint (rates ")
+    assert d0.command is not None and d0.command.type_mask == TYPE_MASK_ATTITUDE
+    assert d0.command.thrust_norm == HOVER
+    d1 = p.decide(_est(0.5), 0.5, IN_AIR)
+    assert d1.action is Action.LAND and d1.reason.endswith("for 0.50 s")
+
+
+def test_a_fallback_holds_level_at_the_current_heading_and_never_sends_nan() -> None:
+    """Stale position, facing east (ψ = 90°): level at ψ with the hover thrust; with a NaN
+    attitude the level command would be NaN, so there is none (the bridge sends nothing)."""
+    psi = math.radians(90.0)
+    q = (math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2))
+    d = _pilot().decide(_est(1.0, t_pos=0.0, q=q), 1.0, IN_AIR)
+    assert d.action is Action.FALLBACK and d.command is not None
+    assert d.command.q_wxyz == pytest.approx(q) and d.command.thrust_norm == HOVER
+    d = _pilot().decide(_est(1.0, t_pos=0.0, q=(math.nan, 0.0, 0.0, 0.0)), 1.0, IN_AIR)
+    assert d.action is Action.FALLBACK and d.command is None
