@@ -76,5 +76,9 @@ class BarrierVTheta:
         a, ea = self.alpha, self.eps**self.alpha
         sa1 = s ** (a - 1.0) if a != 1.0 else 1.0 + 0.0 * s
         D = ea - s * sa1
+        if type(D) is float and D == 0.0:
+            # s = ε exactly: V_θ → ∞ there (21), so ξ = ε is outside (22) like ξ > ε, and the
+            # caller's check says so; a float's 0.0 ** (−1/α) would raise ZeroDivisionError
+            return math.inf, math.inf, math.inf
         Dm = D ** (-1.0 / a)
         return self.k * s * Dm, self.k * ea * Dm / D, self.k * ea * (1.0 + a) * sa1 * Dm / (D * D)
