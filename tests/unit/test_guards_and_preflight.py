@@ -287,3 +287,42 @@ def test_a_climb_beyond_assumption_9_is_refused() -> None:
         check_route(_climb(1.7), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     r = check_route(_climb(1.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     assert 6.0 < r.r_z_needed < 6.8
+
+
+def test_an_unanchored_law_is_a_programming_error() -> None:
+    law = FlightLaw(_flight_controller(), paper_trajectory(), FlightConfig())
+    with pytest.raises(RuntimeError, match=r"needs an anchored law \(FlightLaw\.start\)"):
+        check_route(law, (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+
+
+def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
+    """1 m, down to 0.1 m, back to 1 m: the lowest point (0.10 m) is the one named."""
+    route = WaypointRoute([[0, 0, 1.0], [0, 0, 0.1], [0, 0, 1.0]], speed_m_s=0.3)
+    with pytest.raises(RouteRejected, match=r"the route is 0\.10 m above the start at t = "):
+        check_route(_anchored(route), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+
+
+def test_a_circle_needing_between_4_and_5_m_s2_is_refused() -> None:
+    """r (2π/P)² = 1 × (2π/2.96)² = 4.5 m/s² > r_xy = 4 (the bound, not a metre more)."""
+    with pytest.raises(RouteRejected, match=r"needs 4\.[0-9]{2} m/s² of horizontal"):
+        check_route(
+            _anchored(circle(radius_m=1.0, period_s=2.96)),
+            (0.0, 0.0, 0.0),
+            20.0,
+            100.0,
+            SafetyLimits(),
+        )
+
+
+def test_the_vertical_refusal_names_when_the_need_peaks() -> None:
+    """The time in the message is where |z̈ + k_d ż| peaks, by finite differences."""
+    law = _climb(1.7)
+    with pytest.raises(RouteRejected, match="vertical acceleration") as err:
+        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    t = np.arange(2501) / 100.0
+    z = np.array([law.reference(x).position[2] for x in t])
+    vz = np.gradient(z, t)
+    need = np.abs(np.gradient(vz, t) + vz)
+    t_peak = t[2:-2][np.argmax(need[2:-2])] - 5.0  # route clock: after the 5 s transfer
+    said = float(str(err.value).split("(at t = ")[1].split(" s)")[0])
+    assert said == pytest.approx(t_peak, abs=0.03)

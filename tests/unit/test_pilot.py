@@ -274,6 +274,9 @@ def test_the_law_gets_the_accelerometer_only_while_fresh_and_knows_when_airborne
     assert one(10.0, 9.875, ON_GROUND, 0.0)[1] is False
     assert one(10.0, 9.875, ON_GROUND, 0.5)[1] is True  # 0.5 m up: airborne whatever it says
     assert one(10.0, 9.875, ON_GROUND, 0.3)[1] is False  # exactly 0.3 m: not above it
+    p.supervisor.start_enu = None  # no fence armed: heights are from the NED origin
+    assert one(10.0, 9.875, ON_GROUND, 0.5)[1] is True
+    assert one(10.0, 9.875, ON_GROUND, 0.25)[1] is False
 
 
 def test_a_non_finite_setpoint_falls_back_and_counts_toward_fallback_s(
