@@ -208,13 +208,13 @@ class VectorThrustController:
                 p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
                 gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
             )  # fmt: skip
+            if not valid:
+                return self._kernel_general(x)
         except ZeroDivisionError:
-            # exactly on the boundary, where the kernel divides by zero: ‖g + u‖ = 0 (no thrust
-            # direction) or ξ = ε; named for the caller
+            # exactly on the boundary, where the law divides by zero: ‖g + u‖ = 0 (no thrust
+            # direction) or ξ = ε (V_θ's barrier); named for the caller
             self._boundary_error(x)
             raise
-        if not valid:
-            return self._kernel_general(x)
         return _new_output(  # LawOutput(...) without its Python-level __new__
             (
                 T,
