@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,11 +73,14 @@ class Dataflash:
                 out.append((float(t), int(n)))
         return out
 
-    def modes_at(self, t_s: Array) -> Array:
+    def modes_at(self, t_s: Array, same_tick: Literal["after", "before"] = "after") -> Array:
         """The mode in force at each of ``t_s`` (the last MODE message at or before it; -1
-        before the first)."""
+        before the first). In SITL every record of one scheduler tick carries that tick's time,
+        so a record stamped exactly at a mode change may have come before it in the tick:
+        ``same_tick="before"`` gives such a record the mode before the change."""
         m = self.columns["MODE"]
-        i = np.searchsorted(m["t_s"], t_s, side="right") - 1
+        side: Literal["left", "right"] = "left" if same_tick == "before" else "right"
+        i = np.searchsorted(m["t_s"], t_s, side=side) - 1
         out: Array = np.where(i >= 0, m["ModeNum"][np.maximum(i, 0)], -1.0)
         return out
 

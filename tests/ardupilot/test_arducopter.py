@@ -150,10 +150,12 @@ def test_hover_is_flown_in_guided_on_our_setpoints_and_tracks_the_estimate(
 
     guia = df.msg("GUIA", f.t_start_s, f.t_end_s)
     t = guia["t_s"]
-    in_mode = df.modes_at(t)
-    assert t.size and np.all(in_mode == GUIDED), (
-        f"{np.sum(in_mode != GUIDED)} of {t.size} GUIA outside GUIDED"
-    )
+    # In SITL every record of a scheduler tick has the tick's time, so a GUIA stamped at the
+    # very tick a mode changed (CI: GUIA, our MAVC and the MODE to LAND all at 81.822258 s) may
+    # have come before or after the change in that tick: there both modes are in force. A GUIA
+    # at any other time must lie in GUIDED.
+    in_guided = (df.modes_at(t, same_tick="before") == GUIDED) | (df.modes_at(t) == GUIDED)
+    assert t.size and np.all(in_guided), f"{np.sum(~in_guided)} of {t.size} GUIA outside GUIDED"
     assert set(guia["Type"]) == {6}, f"GUIDED sub-modes {set(guia['Type'])}, not 6 (angle)"
     t_arm = armed_at(df, f)
     on = t[(t >= t_arm) & (t <= t_land)]
