@@ -301,6 +301,10 @@ def _read_toml(path: str) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sitl-mock``: exit 2 with one line for a bad option, before anything
     starts."""
+    # the parent --exit-with-parent watches, read first: read after the start-up line, it was
+    # already init when the parent was killed as soon as it had read that line (CI: the mock
+    # outlived a parent killed at once, under load)
+    parent = os.getppid()
     args = parser().parse_args(argv)
     try:
         toml = _read_toml(args.config) if args.config else None
@@ -334,7 +338,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     t_end = time.monotonic() + opts.duration if opts.duration > 0 else None
     next_report = time.monotonic() + 10.0
-    parent = os.getppid()
     try:
         while t_end is None or time.monotonic() < t_end:
             time.sleep(0.2)
