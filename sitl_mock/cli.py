@@ -8,12 +8,15 @@ option and exit 2, before anything starts.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -298,13 +301,42 @@ def _read_toml(path: str) -> dict[str, Any]:
         raise SettingError(f"--config {path}: not TOML ({exc})") from None
 
 
+#: the signals that stop the mock: a terminal's Ctrl-C, a supervisor's SIGTERM, a closed terminal
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[threading.Event]:
+    """An event set by any of :data:`STOP_SIGNALS`, installed explicitly (the old handlers
+    restored at the end). Why explicitly: a process started with SIGINT ignored (a background
+    job of a non-interactive shell, and every process it starts) keeps it ignored, Python then
+    raises no KeyboardInterrupt, and the mock did not stop on its parent's SIGINT (killed after
+    30 s, no figures written). Outside the main thread (an embedding) nothing is installed."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    old = {sig: signal.signal(sig, lambda _sig, _frame: stop.set()) for sig in STOP_SIGNALS}
+    try:
+        yield stop
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sitl-mock``: exit 2 with one line for a bad option, before anything
-    starts."""
+    starts; SIGINT, SIGTERM or SIGHUP at any moment stops it, its figures written."""
     # the parent --exit-with-parent watches, read first: read after the start-up line, it was
     # already init when the parent was killed as soon as it had read that line (CI: the mock
     # outlived a parent killed at once, under load)
     parent = os.getppid()
+    with _stop_on_signals() as stop:  # before anything else
+        return _run(argv, parent, stop)
+
+
+def _run(argv: Sequence[str] | None, parent: int, stop: threading.Event) -> int:
+    """``sitl-mock`` from its options to its exit code; ``stop`` set: stop."""
     args = parser().parse_args(argv)
     try:
         toml = _read_toml(args.config) if args.config else None
@@ -339,16 +371,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     t_end = time.monotonic() + opts.duration if opts.duration > 0 else None
     next_report = time.monotonic() + 10.0
     try:
-        while t_end is None or time.monotonic() < t_end:
-            time.sleep(0.2)
+        while (t_end is None or time.monotonic() < t_end) and not stop.wait(0.2):
             if opts.exit_with_parent and os.getppid() != parent:
                 print("sitl-mock: the parent process is gone: stopping", flush=True)
                 break
             if opts.verbose and time.monotonic() >= next_report:
                 next_report += 10.0
                 print(_clock_line(mock.stats()), flush=True)
-    except KeyboardInterrupt:
-        pass
     finally:
         # stopped first, then read: the simulation thread holds the lock nearly all the time
         # when it runs behind (a busy machine, free-running), and a reader waiting on it could
