@@ -51,8 +51,8 @@ def gps(fix: int, sats: int) -> Any:
     return _wire(_TX.gps_raw_int_encode(0, fix, 0, 0, 0, 100, 100, 0, 0, sats))
 
 
-def estimator_status(flags: int) -> Any:
-    return _wire(_TX.estimator_status_encode(0, flags, 0, 0, 0, 0, 0, 0, 0, 0))
+def estimator_status(flags: int, time_usec: int = 0) -> Any:
+    return _wire(_TX.estimator_status_encode(time_usec, flags, 0, 0, 0, 0, 0, 0, 0, 0))
 
 
 def ekf_status_report(flags: int) -> Any:
@@ -200,6 +200,22 @@ def test_in_flight_estimate_lost_for_the_stated_time() -> None:
     h.update(estimator_status(PX4_GOOD), 11.5)  # back: the clock starts again
     assert h.in_flight(20.0, OPTS) is None
     assert h.in_flight(20.0, HealthOptions(estimate_loss_s=0.5)) is None
+
+
+def test_the_loss_counts_from_the_status_own_time_not_the_sample_before_it() -> None:
+    """The status says lost at 20.000 s of the autopilot's clock but arrives stamped with the
+    sample before it (19.995 s): 1.0 s of loss is reached at 21.000, not at 20.995 (CI handed
+    over at 20.995). An own time far from the arrival (another clock) is not believed."""
+    lost = PX4_GOOD & ~(0x2 | 0x8 | 0x10)
+    h = Health()
+    h.update(estimator_status(PX4_GOOD, 19_990_000), 19.990)
+    h.update(estimator_status(lost, 20_000_000), 19.995)
+    assert h.in_flight(20.995, OPTS) is None
+    assert h.in_flight(21.0, OPTS) is not None
+    far = Health()
+    far.update(estimator_status(lost, 5_000_000), 19.995)  # 15 s away: not this clock
+    assert far.in_flight(20.995, OPTS) is not None  # counted from the arrival, 19.995
+    assert far.in_flight(20.990, OPTS) is None
 
 
 def test_in_flight_without_estimator_status_watches_the_positions() -> None:

@@ -179,6 +179,25 @@ def _expected_estimator(kind: str) -> str:
     return "EKF_STATUS_REPORT" if kind == "ardupilot" else "ESTIMATOR_STATUS"
 
 
+#: how far (s) a status's own time may lie from its arrival's and still be taken as the time
+#: the autopilot judged: a link's latency and a sample period apart, not another clock
+OWN_TIME_WINDOW_S = 1.0
+
+
+def _own_time_s(msg: Any, arrived_t_s: float) -> float:
+    """When the autopilot judged what ``msg`` says (s since its boot): ESTIMATOR_STATUS's own
+    ``time_usec`` where it has one on the same clock, else its arrival's time. Why: the arrival
+    is stamped with the latest attitude sample's time, up to a sample period before the status
+    was sent (lockstep: 5 ms early, so a loss 0.995 s long was reported as 1.0 s and handed
+    over early; CI, the PX4 flavour). EKF_STATUS_REPORT carries no time: its arrival's."""
+    own_us = getattr(msg, "time_usec", 0)
+    if own_us > 0:
+        own_s = own_us / 1e6
+        if abs(own_s - arrived_t_s) <= OWN_TIME_WINDOW_S:
+            return own_s
+    return arrived_t_s
+
+
 class Health:
     """The last health messages of one autopilot and the gates on them (module docstring)."""
 
@@ -191,13 +210,16 @@ class Health:
         self.gps: tuple[int, int | None] | None = None  # fix type, satellites (None unknown)
         self.position_seen = False
         self.odometry_failed = False
-        self.last_position_wall_s: float | None = None
-        #: since when the estimate the law flies on is invalid (None: valid, or not known)
-        self.invalid_since_wall_s: float | None = None
+        #: the autopilot's time (s since its boot) of the last position message
+        self.last_position_t_s: float | None = None
+        #: since when (the autopilot's time, s) the estimate the law flies on is invalid (None:
+        #: valid, or not known)
+        self.invalid_since_t_s: float | None = None
 
     # -- input -----------------------------------------------------------------------------
-    def update(self, msg: Any, wall_s: float) -> None:
-        """Take one message of our autopilot that arrived at ``wall_s`` (others are ignored)."""
+    def update(self, msg: Any, t_s: float) -> None:
+        """Take one message of our autopilot that arrived at ``t_s`` of the autopilot's clock
+        as the bridge knows it (the latest sample's time; others are ignored)."""
         kind = msg.get_type()
         if kind == "SYS_STATUS":
             self.sensors = (
@@ -214,10 +236,10 @@ class Health:
         elif kind in ("ESTIMATOR_STATUS", "EKF_STATUS_REPORT"):
             self.estimate = Estimate.of(kind, int(msg.flags))
             if self.estimate.lost():
-                if self.invalid_since_wall_s is None:
-                    self.invalid_since_wall_s = wall_s
+                if self.invalid_since_t_s is None:
+                    self.invalid_since_t_s = _own_time_s(msg, t_s)
             else:
-                self.invalid_since_wall_s = None
+                self.invalid_since_t_s = None
         elif kind == "GPS_RAW_INT":
             sats = msg.satellites_visible
             self.gps = (msg.fix_type, sats if sats != 255 else None)
@@ -225,7 +247,7 @@ class Health:
             if kind == "ODOMETRY":
                 self.odometry_failed = msg.quality == -1
             self.position_seen = True
-            self.last_position_wall_s = wall_s
+            self.last_position_t_s = t_s
 
     # -- what is known -----------------------------------------------------------------------
     @property
@@ -294,23 +316,24 @@ class Health:
             )
         return out
 
-    def in_flight(self, now_wall_s: float, opts: HealthOptions) -> str | None:
-        """A reason to hand the vehicle over now, or None: the battery below
-        ``land_battery_pct``, or the estimate invalid for ``estimate_loss_s`` or longer."""
+    def in_flight(self, now_s: float, opts: HealthOptions) -> str | None:
+        """A reason to hand the vehicle over at ``now_s`` (the autopilot's time), or None: the
+        battery below ``land_battery_pct``, or the estimate invalid for ``estimate_loss_s`` or
+        longer."""
         pct = self.battery_pct
         if "battery" not in opts.skip and pct is not None and pct < opts.land_battery_pct:
             return f"battery {pct} % < --land-battery-pct {opts.land_battery_pct:g}"
         if "estimator" in opts.skip:
             return None
-        est, since = self.estimate, self.invalid_since_wall_s
-        if est is not None and since is not None and now_wall_s - since >= opts.estimate_loss_s:
+        est, since = self.estimate, self.invalid_since_t_s
+        if est is not None and since is not None and now_s - since >= opts.estimate_loss_s:
             return (
-                f"estimator: {', '.join(est.lost())} invalid for {now_wall_s - since:.1f} s "
+                f"estimator: {', '.join(est.lost())} invalid for {now_s - since:.1f} s "
                 f"({est.source})"
             )
-        last = self.last_position_wall_s
-        if est is None and last is not None and now_wall_s - last >= opts.estimate_loss_s:
-            return f"estimator: no position message for {now_wall_s - last:.1f} s"
+        last = self.last_position_t_s
+        if est is None and last is not None and now_s - last >= opts.estimate_loss_s:
+            return f"estimator: no position message for {now_s - last:.1f} s"
         return None
 
     def snapshot(self) -> dict[str, Any]:
