@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -12,6 +15,7 @@ from sitl_mock.mock import SitlMock
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.config import build_controller
 from vt_offboard.flight import FlightConfig
+from vt_offboard.realtime import raise_priority
 from vt_offboard.trajectory import Trajectory, paper_trajectory
 
 
@@ -86,3 +90,25 @@ def fly_counting_misses(
 
 
 __all__ = ["SitlMock", "fly", "fly_counting_misses", "mock_config", "replace"]
+
+
+@contextlib.contextmanager
+def realtime_priority() -> Iterator[str]:
+    """This thread (and the threads it starts meanwhile: they inherit it) at the priority a
+    busy companion computer's bridge is told to run at (``--realtime``:
+    :func:`vt_offboard.realtime.raise_priority`), restored after; yields what was granted.
+
+    For the few tests that must run free against the wall clock (a silence on the vehicle's
+    clock is only measurable so): at normal priority their outcome depends on what else the
+    machine runs (a 42 ms gap at a load average of 14 on 2 cores), which a test's must not.
+    Where not permitted the test runs at normal priority and says so in its log."""
+    policy, nice = os.sched_getscheduler(0), os.nice(0)
+    param = os.sched_getparam(0)
+    raised, what = raise_priority()
+    try:
+        yield what if raised else f"normal priority ({what})"
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, policy, param)
+        with contextlib.suppress(OSError):
+            os.nice(nice - os.nice(0))  # back up is always permitted

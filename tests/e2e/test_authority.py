@@ -11,6 +11,7 @@ event happens at is the same on any machine.
 from __future__ import annotations
 
 import contextlib
+import logging
 import threading
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ import pytest
 
 from sitl_mock.autopilot import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import mock_config
+from tests.e2e.conftest import mock_config, realtime_priority
 from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, sent_after
 from tests.peers.tlog import read_tlog
 from vt_offboard.bridge import Bridge, FlyConfig
@@ -273,11 +274,14 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
     lockstep clock here. The simulated clock, not the wall's: on a machine loaded many times over
     its cores a gap the whole process spends descheduled is a gap in the simulation too (the
     mock's clock slows, it never jumps), while one in which the mock runs and we do not is the
-    vehicle's (CI of issue 24: 74 ms of wall time at a load average of 13)."""
+    vehicle's (CI of issue 24: 74 ms of wall time at a load average of 13). At the priority a
+    busy companion runs the bridge at (``--realtime``), where permitted: at normal priority a
+    machine loaded 7 times over starved the process for 42 ms of the mock's time."""
     from tests.lossy_relay import LossyRelay
 
     modes: list[tuple[float, str]] = []  # (the mock's simulated s, its mode) at each change
-    with SitlMock(mock_config(1.0, lockstep=False)) as mock:
+    with realtime_priority() as priority, SitlMock(mock_config(1.0, lockstep=False)) as mock:
+        logging.getLogger(__name__).info("flown at %s", priority)
         stop = threading.Event()
 
         def watch() -> None:  # the mock's own mode timeline
