@@ -215,7 +215,9 @@ def test_log_directory_problems_exit_2_before_anything_is_sent(
     (tmp_path / "a-file").write_text("not a directory")
     if free_bytes is not None:
         usage = shutil.disk_usage(tmp_path)._replace(free=free_bytes)
-        monkeypatch.setattr(flightlog, "shutil", _ModuleWith(shutil, disk_usage=lambda _: usage))
+        monkeypatch.setattr(
+            flightlog.logdir, "shutil", _ModuleWith(shutil, disk_usage=lambda _: usage)
+        )
     with SitlMock(mock_config(SPEED)) as mock:
         host, port = mock.address
         argv = ["fly", "--connect", f"udpout:{host}:{port}", "--arm", "--lockstep"]
@@ -246,7 +248,7 @@ def test_a_slow_disk_does_not_stall_the_loop(
         time.sleep(2.0)
         real_replace(a, b)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(flightlog, "os", _ModuleWith(os, replace=slow_replace))
+    monkeypatch.setattr(flightlog.writer, "os", _ModuleWith(os, replace=slow_replace))
     with SitlMock(mock_config(SPEED)) as mock:
         t0 = time.monotonic()
         _, rep = fly(mock, tmp_path, duration_s=30.0)

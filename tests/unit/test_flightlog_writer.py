@@ -88,7 +88,7 @@ def test_write_errors_are_counted_never_raised_to_the_loop(
             return full_disk if name == "fsync" else getattr(os, name)
 
     w = FlightLogWriter(tmp_path / "flight.npz", {}, chunk_rows=4, poll_s=0.01)
-    monkeypatch.setattr(flightlog, "os", OsWithAFullDisk())
+    monkeypatch.setattr(flightlog.writer, "os", OsWithAFullDisk())
     for i in range(10):
         w.append(_row(i))  # must not raise
     w.close()  # the export itself does not fsync: it succeeds with what was written
