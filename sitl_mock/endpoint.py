@@ -5,13 +5,13 @@ Time: simulated, fixed-step physics (:mod:`sitl_mock.clock`); ``speedup`` N runs
 real time, and every timestamp (``time_boot_ms``, ``time_usec``, SYSTEM_TIME) is simulated time so
 a client that keys its loop to telemetry stays in step. The jobs live in their modules:
 :mod:`sitl_mock.config` (what the mock is told, checked), :mod:`sitl_mock.link` (socket, codec,
-peers, counters), :mod:`sitl_mock.streams` (the stream table and one encoder per message),
-:mod:`sitl_mock.handlers` (what each received message does), :mod:`sitl_mock.commands`
-(COMMAND_LONG, SET_MODE, PARAM_*: pure), :mod:`sitl_mock.reported` (latency and estimator: what
-the telemetry reports), :mod:`sitl_mock.environment` (wind, telemetry noise),
-:mod:`sitl_mock.truth_log` (the ground truth as CSV), :mod:`sitl_mock.clock` (the step grid, the
-pacing, the lockstep state). This module keeps the loop, what is sent each step and lockstep's
-sequencing.
+peers, counters), :mod:`sitl_mock.streams` (the stream table), :mod:`sitl_mock.encoders` (one
+encoder per message), :mod:`sitl_mock.health` (the health reported), :mod:`sitl_mock.handlers` (what
+each received message does), :mod:`sitl_mock.commands` (COMMAND_LONG, SET_MODE, PARAM_*: pure),
+:mod:`sitl_mock.reported` (latency and estimator: what the telemetry reports),
+:mod:`sitl_mock.environment` (wind, telemetry noise), :mod:`sitl_mock.truth_log` (the ground truth
+as CSV), :mod:`sitl_mock.clock` (the step grid, the pacing, the lockstep state). This module keeps
+the loop, what is sent each step and lockstep's sequencing.
 """
 
 from __future__ import annotations

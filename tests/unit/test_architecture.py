@@ -136,6 +136,8 @@ FLIGHT = ("bridge", "shadow", "streaming", "handover", "recorder", "flightlog", 
 DECISION = ("flight", "trajectory", "supervisor", "pilot", "authority", "preflight", "simulate")
 MAVLINK_IO = (
     "mavlink.link",
+    "mavlink.transport",
+    "mavlink.connection",
     "mavlink.session",
     "mavlink.tlog",
     "mavlink.pacing",
