@@ -29,6 +29,7 @@ Array = NDArray[np.float64]
 
 C_NED_ENU: Array = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 B_FRD_FLU: Array = np.diag([1.0, -1.0, -1.0])
+_SQRT_HALF = math.sqrt(0.5)
 
 
 def ned_to_enu(v_ned: ArrayLike) -> Array:
@@ -92,6 +93,16 @@ def rotation_enu_flu(q_wxyz_ned_frd: ArrayLike) -> Array:
     """``R_enu_flu = C R_ned_frd B`` (body FLU → world ENU) of a MAVLink attitude quaternion."""
     R = rotation_ned_frd(q_wxyz_ned_frd)
     return C_NED_ENU @ R @ B_FRD_FLU
+
+
+def q_enu_flu_xyzw(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """The attitude FLU → ENU of a MAVLink ``q_wxyz`` (FRD → NED), in (x, y, z, w) order (the
+    Foxglove view's): ``q_C ⊗ q_ned_frd ⊗ q_B = (w + z, x + y, x − y, w − z) / √2`` (w, x, y, z),
+    with ``q_C = (0, 1, 1, 0)/√2`` (the half-turn about (1, 1, 0)/√2 that maps NED onto ENU) and
+    ``q_B = (0, 1, 0, 0)`` (the half-turn about x that maps FRD onto FLU): the quaternion form of
+    ``R_enu_flu = C R_ned_frd B`` (:func:`rotation_enu_flu`)."""
+    s = _SQRT_HALF
+    return (s * (x + y), s * (x - y), s * (w - z), s * (w + z))
 
 
 def q_wxyz_from_euler_ned(roll: float, pitch: float, yaw: float) -> Array:

@@ -18,6 +18,7 @@ from vt_offboard.frames import (
     paper_attitude_batch,
     paper_attitude_floats,
     paper_state_floats,
+    q_enu_flu_xyzw,
     q_wxyz_from_euler_ned,
     rotation_enu_flu,
     wrap_pi,
@@ -383,3 +384,21 @@ def test_the_batch_attitude_normalises_its_quaternions() -> None:
     np.testing.assert_allclose(n[0], [math.sin(A), 0.0, math.cos(A)], atol=1e-12)
     np.testing.assert_allclose(R[0] @ R[0].T, np.eye(3), atol=1e-12)  # a rotation
     np.testing.assert_allclose(omega, 0.0, atol=1e-15)
+
+
+def test_the_foxglove_attitude_is_r_enu_flu_as_a_quaternion() -> None:
+    """Hand-worked: level facing north, body x (forward) is ENU y and body z is up, a +90° turn
+    about z: (x, y, z, w) = (0, 0, √½, √½). Then, for random attitudes, the quaternion rotates
+    each FLU axis where the MAVLink attitude puts it: FLU → FRD (y, z negated), FRD → NED by
+    ``q`` (quaternion algebra, :func:`_qrot`), NED → ENU (x, y swapped, z negated), by hand."""
+    s = math.sqrt(0.5)
+    np.testing.assert_allclose(q_enu_flu_xyzw(1.0, 0.0, 0.0, 0.0), (0, 0, s, s), atol=1e-15)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        x, y, z, w = q_enu_flu_xyzw(*(float(c) for c in q))
+        for axis in np.eye(3):
+            ned = _qrot(q, axis * [1.0, -1.0, -1.0])
+            enu = np.array([ned[1], ned[0], -ned[2]])
+            np.testing.assert_allclose(_qrot(np.array([w, x, y, z]), axis), enu, atol=1e-12)

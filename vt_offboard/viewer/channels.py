@@ -4,15 +4,14 @@ them, and the MCAP reader reads the flight log's columns back from them.
 Frames. Foxglove's 3-D world is z-up, so the scene's fixed frame ``world`` is **ENU** (x east,
 y north, z up) at the autopilot's local origin, the paper's frame, in which the law's columns
 (``p_ref``, ``pos``, ``n`` …) already are. The vehicle's frame ``base_link`` is **FLU** (x
-forward, y left, z up: the thrust axis). The telemetry (NED/FRD, as received) is converted once,
-here, for ``/tf`` and the path (:func:`enu_from_ned`, :func:`q_enu_flu_xyzw`):
+forward, y left, z up: the thrust axis). The telemetry (NED/FRD, as received) is converted for
+``/tf`` and the path by :mod:`vt_offboard.frames`, the frame boundary
+(:func:`~vt_offboard.frames.ned_to_enu_floats`, :func:`~vt_offboard.frames.q_enu_flu_xyzw`):
 
     p_enu = (y, x, −z)_ned
     q_enu_flu = q_C ⊗ q_ned_frd ⊗ q_B = (w + z, x + y, x − y, w − z) / √2   (w, x, y, z order)
 
-with ``q_C = (0, 1, 1, 0)/√2`` (the half-turn about (1, 1, 0)/√2 that maps NED onto ENU) and
-``q_B = (0, 1, 0, 0)`` (the half-turn about x that maps FRD onto FLU): the quaternion form of
-``R_enu_flu = C R_ned_frd B`` in :mod:`vt_offboard.frames`.
+the quaternion form of ``R_enu_flu = C R_ned_frd B``.
 
 Channels (times: the autopilot's, ``t_s``, as the message's log time and timestamp):
 
@@ -25,7 +24,8 @@ Channels (times: the autopilot's, ``t_s``, as the message's log time and timesta
 - JSON channels, one message per row, the fields of :data:`JSON_TOPICS`: every column of the
   flight log once (so a flight log can be read back from them exactly: JSON carries a float as
   its shortest repr, which reads back bit for bit), plus derived fields (the error's norm, ξ's
-  bound ε, the action's name, the supervisor's reason, the mode's name). NaN is ``null``.
+  bound ε and W's bound 0, the action's name, the supervisor's reason, the mode's name). NaN is
+  ``null``.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from vt_offboard.flightlog import COLUMNS
+from vt_offboard.frames import ned_to_enu_floats, q_enu_flu_xyzw
 from vt_offboard.viewer import require
 
 WORLD_FRAME = "world"  # ENU at the autopilot's local origin
@@ -184,14 +185,8 @@ def json_schema(spec: JsonTopic) -> dict[str, Any]:
 
 
 def enu_from_ned(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """A world vector NED → ENU (m)."""
-    return (y, x, -z)
-
-
-def q_enu_flu_xyzw(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
-    """The FLU → ENU attitude (x, y, z, w: Foxglove's order) of a MAVLink ``q_wxyz`` (FRD →
-    NED); see the module docstring."""
-    return (_S * (x + y), _S * (x - y), _S * (w - z), _S * (w + z))
+    """A world vector NED → ENU (m), by :func:`~vt_offboard.frames.ned_to_enu_floats`."""
+    return ned_to_enu_floats((x, y, z))
 
 
 def _num(v: float) -> float | None:
@@ -199,8 +194,8 @@ def _num(v: float) -> float | None:
 
 
 def xi_eps_of(meta: Mapping[str, Any]) -> float:
-    """ε of the flown law (``meta["xi_eps"]``, which the bridge records; NaN when unknown).
-    (Not rebuilt from the law's settings: :mod:`vt_offboard.config` imports the bridge.)"""
+    """ε of the flown law, as ``fly`` records it (``meta["xi_eps"]``); NaN in a log without it
+    (``shadow``'s, ``simulate``'s, one older than the Foxglove views)."""
     v = meta.get("xi_eps")
     return float(v) if isinstance(v, int | float) else math.nan
 
