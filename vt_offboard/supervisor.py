@@ -15,14 +15,14 @@ ground margin, and a take-off that never leaves the ground abort to land at once
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import Enum
 
 from numpy.typing import ArrayLike
 
-from vt_offboard.errors import ConfigError
 from vt_offboard.frames import Vec3, ned_to_enu_floats
 from vt_offboard.mavlink.telemetry import Estimate
+from vt_offboard.settings.limits import LimitsSettings
 
 
 class Action(Enum):
@@ -36,42 +36,9 @@ class Action(Enum):
     HANDOVER = "handover"
 
 
-@dataclass(frozen=True, slots=True)
-class SafetyLimits:
-    """Limits: staleness (s, autopilot clock), tilt cone (deg from vertical), geofence box (m
-    around the start: ± ``fence_xy_m`` horizontally, ``fence_down_m`` below and ``fence_up_m``
-    above), how long a fallback may last before landing (s), the largest tracking error (m) and
-    the ground margin (m above the start that the route must keep, and below which a vehicle
-    that should be up is taken to be on the ground)."""
-
-    stale_s: float = 0.2
-    tilt_max_deg: float = 45.0
-    fence_xy_m: float = 15.0
-    fence_up_m: float = 10.0
-    fence_down_m: float = 2.0
-    fallback_s: float = 1.0
-    max_error_m: float = 3.0
-    ground_margin_m: float = 0.3
-
-    def __post_init__(self) -> None:
-        for f in fields(self):  # every limit is a number: NaN must not switch a rule off
-            name, v = f.name, getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ConfigError(f"safety limit {name} must be a finite number, got {v!r}")
-        if not 0 < self.stale_s <= 2.0:
-            raise ConfigError(f"stale limit must be in (0, 2] s, got {self.stale_s}")
-        if not 5 <= self.tilt_max_deg <= 90:
-            raise ConfigError(f"tilt limit must be in [5, 90] deg, got {self.tilt_max_deg}")
-        if min(self.fence_xy_m, self.fence_up_m, self.fence_down_m) <= 0:
-            raise ConfigError("geofence sizes must be > 0 m")
-        if not 0 <= self.fallback_s <= 30:
-            raise ConfigError(f"fallback duration must be in [0, 30] s, got {self.fallback_s}")
-        if not self.max_error_m > 0:
-            raise ConfigError(f"the tracking error limit must be > 0 m, got {self.max_error_m}")
-        if not 0 < self.ground_margin_m < self.fence_up_m:
-            raise ConfigError(
-                f"the ground margin must be in (0, fence_up) m, got {self.ground_margin_m}"
-            )
+#: the limits the supervisor applies: the ``[limits]`` settings themselves (declared once, with
+#: their defaults and bounds, in :mod:`vt_offboard.settings.limits`)
+SafetyLimits = LimitsSettings
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,6 +63,7 @@ class Supervisor:
     """
 
     def __init__(self, limits: SafetyLimits) -> None:
+        limits.check_relations()  # ConfigError: the fields alone were checked when made
         self.limits = limits
         self.start_enu: Vec3 | None = None
         self._fallback_since: float | None = None

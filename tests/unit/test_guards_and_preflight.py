@@ -74,21 +74,22 @@ def test_landing_at_the_end_of_a_low_route_is_not_a_fault() -> None:
 
 
 @pytest.mark.parametrize(
-    "field",
+    ("field", "option"),
     [
-        "stale_s",
-        "tilt_max_deg",
-        "fence_xy_m",
-        "fence_up_m",
-        "fence_down_m",
-        "fallback_s",
-        "max_error_m",
-        "ground_margin_m",
+        ("stale_s", "--stale-s"),
+        ("tilt_max_deg", "--tilt-max-deg"),
+        ("fence_xy_m", "--fence-xy"),
+        ("fence_up_m", "--fence-up"),
+        ("fence_down_m", "--fence-down"),
+        ("fallback_s", "--fallback-s"),
+        ("max_error_m", "--max-error-m"),
+        ("ground_margin_m", "--ground-margin-m"),
     ],
 )
 @pytest.mark.parametrize("bad", [math.nan, math.inf, True, "1"])
-def test_every_safety_limit_must_be_a_finite_number(field: str, bad: object) -> None:
-    with pytest.raises(ConfigError, match=field):
+def test_every_safety_limit_must_be_a_finite_number(field: str, option: str, bad: object) -> None:
+    """Refused, naming the option that sets it (the limits are the ``[limits]`` settings)."""
+    with pytest.raises(ConfigError, match=f"^{option} must be "):
         SafetyLimits(**{field: bad})  # type: ignore[arg-type]
 
 

@@ -179,7 +179,11 @@ def test_the_documented_defaults() -> None:
         "udpin:0.0.0.0:14540",
     )
     assert (fly.law.preset, fly.law.gravity, fly.flight.arm) == ("flight", 9.80665, False)
-    assert (fly.limits.stale_s, fly.limits.tilt_max_deg, fly.limits.fence_down) == (0.2, 45.0, 2.0)
+    assert (fly.limits.stale_s, fly.limits.tilt_max_deg, fly.limits.fence_down_m) == (
+        0.2,
+        45.0,
+        2.0,
+    )
     assert (demo.flight.autopilot, demo.flight.log_dir, demo.flight.wait_landed) == (
         "px4",
         "out/demo",
@@ -245,7 +249,7 @@ def test_law_settings_built_in_code_are_checked_too() -> None:
     with pytest.raises(ConfigError, match=r"--k-theta must be in \(0, 1000\], got -1"):
         LawSettings(k_theta=-1.0)
     with pytest.raises(ConfigError, match="--fence-xy must be in"):
-        LimitsSettings(fence_xy=0.0)
+        LimitsSettings(fence_xy_m=0.0)
 
 
 def test_link_security_comes_from_the_toml_link_table_as_from_the_options(tmp_path: Path) -> None:

@@ -53,23 +53,32 @@ def test_limits_on_the_edge_of_their_range_are_accepted(kw: dict[str, float]) ->
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"stale_s": 0.0}, "stale limit"),
-        ({"stale_s": 2.5}, "stale limit"),
-        ({"tilt_max_deg": 4.5}, "tilt limit"),
-        ({"tilt_max_deg": 90.5}, "tilt limit"),
-        ({"fence_xy_m": 0.0}, "geofence sizes"),
-        ({"fence_down_m": 0.0}, "geofence sizes"),
-        ({"fence_up_m": 0.0}, "geofence sizes"),
-        ({"fallback_s": 30.5}, "fallback duration"),
-        ({"fallback_s": -0.5}, "fallback duration"),
-        ({"max_error_m": 0.0}, "tracking error limit"),
-        ({"ground_margin_m": 0.0}, "ground margin"),
-        ({"ground_margin_m": 10.0}, "ground margin"),  # = fence_up: no room to fly
+        # each bound is its declaration's (vt_offboard.settings.limits), named by its option
+        ({"stale_s": 0.0}, r"--stale-s must be in \(0, 2\] s, got 0"),
+        ({"stale_s": 2.5}, r"--stale-s must be in \(0, 2\] s, got 2.5"),
+        ({"tilt_max_deg": 4.5}, r"--tilt-max-deg must be in \[5, 90\] deg, got 4.5"),
+        ({"tilt_max_deg": 90.5}, r"--tilt-max-deg must be in \[5, 90\] deg, got 90.5"),
+        ({"fence_xy_m": 0.0}, r"--fence-xy must be in \(0, 10000\] m, got 0"),
+        ({"fence_down_m": 0.0}, r"--fence-down must be in \(0, 10000\] m, got 0"),
+        ({"fence_up_m": 0.0}, r"--fence-up must be in \(0, 10000\] m, got 0"),
+        ({"fallback_s": 30.5}, r"--fallback-s must be in \[0, 30\] s, got 30.5"),
+        ({"fallback_s": -0.5}, r"--fallback-s must be in \[0, 30\] s, got -0.5"),
+        ({"max_error_m": 0.0}, r"--max-error-m must be in \(0, 1000\] m, got 0"),
+        ({"ground_margin_m": 0.0}, r"--ground-margin-m must be in \(0, 100\] m, got 0"),
     ],
 )
 def test_limits_just_outside_their_range_are_refused(kw: dict[str, float], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         SafetyLimits(**kw)
+
+
+@pytest.mark.parametrize("margin_m", [10.0, 12.0])  # = fence_up, beyond it: no room to fly
+def test_a_ground_margin_not_below_the_fence_is_refused_by_the_supervisor(margin_m: float) -> None:
+    """Each limit alone is valid (a group is built one field at a time); the supervisor that
+    would apply them refuses the pair."""
+    lim = SafetyLimits(ground_margin_m=margin_m)
+    with pytest.raises(ConfigError, match=r"ground margin \(--ground-margin-m 1[02]\) must be"):
+        Supervisor(lim)
 
 
 # -- check: which sample is stale ------------------------------------------------------------------

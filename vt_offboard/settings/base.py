@@ -6,6 +6,7 @@ use."""
 from __future__ import annotations
 
 import contextlib
+import numbers
 import typing
 from collections.abc import Iterator
 from typing import Any
@@ -63,8 +64,27 @@ def from_toml(s: Setting, value: Any, where: str) -> Any:
 # -- the setting groups ---------------------------------------------------------------------------
 class Checked:
     """A settings group checks every field on construction (:func:`check_value`), so a group
-    built in code is held to the same rules as one read from the command line or TOML."""
+    built in code is held to the same rules as one read from the command line or TOML; a group
+    built in code must also give numbers where numbers are declared (the command line's and
+    TOML's values are read into their types first): ``True`` or ``"1"`` for a limit is refused,
+    not compared."""
 
     def __post_init__(self) -> None:
         for s in settings_of(type(self)):
-            check_value(s, getattr(self, s.name))
+            value = getattr(self, s.name)
+            _check_numbers(s, value)
+            check_value(s, value)
+
+
+def _check_numbers(s: Setting, value: Any) -> None:
+    """ConfigError unless a number setting holds a number (not a bool), a number list numbers."""
+    if value is None or s.kind not in ("float", "int", "floats"):
+        return
+    want: type = numbers.Integral if s.kind == "int" else numbers.Real
+    items = value if s.kind == "floats" and isinstance(value, tuple | list) else (value,)
+    if s.kind == "floats" and len(items) != s.count:
+        raise ConfigError(f"{s.option} must be {s.count} numbers, got {value!r}")
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, want):
+            what = "a whole number" if s.kind == "int" else "a number"
+            raise ConfigError(f"{s.option} must be {what}, got {value!r}")

@@ -295,6 +295,7 @@ class ShadowCommand:
         from vt_offboard.shadow import ShadowConfig  # noqa: PLC0415 (pymavlink: only here)
 
         f = self.flight
+        self.limits.check_relations()
         return ShadowConfig(
             connect=self.link.connect,
             duration_s=f.duration,
@@ -307,7 +308,7 @@ class ShadowCommand:
             fit_window_s=self.shadow.fit_window_s,
             discover_timeout_s=self.link.heartbeat_wait_s,
             flight=f.flight_config(self.law.preset),
-            limits=self.limits.safety_limits(),
+            limits=self.limits,
             security=self.link.link_security(),
         )
 
@@ -353,6 +354,7 @@ def fly_config(
     from vt_offboard.fly_config import FlyConfig  # noqa: PLC0415 (pymavlink: only when flying)
     from vt_offboard.mavlink.signing import LinkSecurity  # noqa: PLC0415
 
+    limits.check_relations()
     return FlyConfig(
         connect=connect,
         autopilot=flight.autopilot,
@@ -374,6 +376,6 @@ def fly_config(
         lockstep=flight.lockstep,
         discover_timeout_s=discover_timeout_s,
         flight=flight.flight_config(law.preset),
-        limits=limits.safety_limits(),
+        limits=limits,
         security=security if security is not None else LinkSecurity(),
     )
