@@ -1,4 +1,4 @@
-"""The flight extensions of ``g(t)`` (vt_offboard/flight.py): off, the paper's inputs exactly;
+"""The flight extensions of ``g(t)`` (vt_offboard/flight/): off, the paper's inputs exactly;
 on, ``g``, ``ġ``, ``g̈`` still one signal and its derivatives (numerical differentiation).
 
 Deviation from the paper under test: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` with the drag
@@ -361,10 +361,11 @@ def test_drag_estimate_derivatives_are_those_of_its_value() -> None:
     ("settings", "match"),
     [
         ({"drag_per_mass": 1.0, "drag_max": 0.5}, "within its bound"),
-        ({"drag_max": math.nan}, "bound must be ≥ 0"),
-        ({"drag_max": -1.0}, "bound must be ≥ 0"),
-        ({"drag_max": 2.0, "drag_tau_s": 0.01}, "smoothing must be ≥ 0.05 s"),
-        ({"drag_max": 2.0, "drag_drift_per_s": 0.0}, "drift > 0"),
+        # the bounds of their declarations (vt_offboard.settings.flight), named by the option
+        ({"drag_max": math.nan}, r"--drag-max must be in \[0, 100\] 1/s, got nan"),
+        ({"drag_max": -1.0}, r"--drag-max must be in \[0, 100\] 1/s, got -1"),
+        ({"drag_max": 2.0, "drag_tau_s": 0.01}, r"--drag-tau-s must be in \[0.05, 10\] s"),
+        ({"drag_max": 2.0, "drag_drift_per_s": 0.0}, r"--drag-drift-per-s must be in \(0, 10\]"),
     ],
 )
 def test_the_drag_estimates_settings_are_checked(settings: dict[str, float], match: str) -> None:

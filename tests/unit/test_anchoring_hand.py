@@ -1,7 +1,7 @@
 """Anchoring, socket-free: FlightLaw's reference against hand-worked points at several headings.
 
-The rule (README, flight.py): origin at the vehicle, x along its heading, z up. For a heading ψ
-(NED, from north, clockwise) a route point (x, y, z) is, relative to the start,
+The rule (README, vt_offboard/flight/law.py): origin at the vehicle, x along its heading, z
+up. For a heading ψ (NED, from north, clockwise) a route point (x, y, z) is, relative to the start,
 
     north = x cos ψ + y sin ψ        east = x sin ψ − y cos ψ        up = z
 

@@ -1,11 +1,19 @@
-"""``[flight]``: how ``fly`` and ``demo`` fly (:class:`FlightSettings`): arming, rates, logs, the
-health gates, the flight extensions (named deviations from the paper, :mod:`vt_offboard.flight`)."""
+"""``[flight]``: how the law flies, declared once (:class:`FlightConfig`), and how ``fly`` and
+``demo`` fly (:class:`FlightSettings`): arming, rates, logs, the health gates, the start segment
+and the flight extensions (named deviations from the paper, :mod:`vt_offboard.flight`).
+
+:class:`FlightConfig` is the object :class:`vt_offboard.flight.FlightLaw` reads; every field is
+declared here once, with its default, unit and bounds. The options of :class:`FlightSettings`
+that set one of its fields are that field's declaration (:func:`_option_of`): the same default
+and bounds, or, where the option's "unless given" is None (the autopilot's hover parameter, the
+law preset's extensions), the same bounds; :meth:`FlightSettings.flight_config` fills those in."""
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 from sitl_mock.declare import setting
 from vt_offboard.control.presets import EXTENSIONS
@@ -13,14 +21,159 @@ from vt_offboard.errors import ConfigError
 from vt_offboard.settings.base import MAX_FLY_S, Checked
 
 if typing.TYPE_CHECKING:
-    from vt_offboard.flight import FlightConfig
     from vt_offboard.mavlink.health import HealthOptions
 
 
 @dataclass(frozen=True)
+class FlightConfig(Checked):
+    """How the law's outputs become a MAVLink command (:class:`vt_offboard.flight.FlightLaw`).
+
+    ``hover_thrust`` (0..1) is the normalised thrust that balances gravity; ``thrust_norm =
+    T / g × hover_thrust`` (clipped to ``thrust_limits``). With ``estimate_hover`` it is refined
+    in flight by :class:`~vt_offboard.flight.HoverThrustKF` (``hover_drift_per_s``: how fast the
+    true value may drift, relative, per √s; ``imu_noise_m_s2``: the accelerometer's noise per
+    sample). ``rate_source``: ``omega-cl`` sends ``ω^cl`` (25); ``tau-cl`` integrates ``τ^cl``
+    (31) into a rate reference. ``yaw``: ``hold`` the start heading or ``follow`` the reference
+    velocity, with a P law (``yaw_gain``, 1/s) and a rate limit (rad/s). ``frame``: ``start``
+    anchors the trajectory at the vehicle; ``local`` reads it in the autopilot's local frame (ENU
+    of its NED origin). ``takeoff_s`` and ``ramp_s``: the
+    :class:`~vt_offboard.flight.StartSegment` (a transfer to the route's first point, then a
+    gentle start along it).
+
+    Flight extensions (deviation from the paper, :mod:`vt_offboard.flight`): ``drag_per_mass``
+    (1/s) is the linear drag per unit mass fed forward along the reference; with ``drag_max`` > 0
+    (1/s) it is only where :class:`~vt_offboard.flight.DragEstimator` starts, and the drag is
+    estimated in flight within ``[0, drag_max]`` (``drag_tau_s`` its smoothing stages,
+    ``drag_drift_per_s`` how fast it may drift, per √s, ``drag_min_speed_m_s`` the horizontal
+    speed of the reference from which it learns); ``disturbance_bw`` (rad/s, 0 = off) the
+    bandwidth of :class:`~vt_offboard.flight.DisturbanceObserver`, ``disturbance_tau_s`` its
+    smoothing stages and ``disturbance_max`` (xy, z; m/s²) the bound of its estimate. All of
+    them 0 (the ``paper`` preset's): the paper's law.
+
+    Each field is checked on its own (its bounds, :class:`Checked`), then the relations: the
+    hover thrust within its bounds, the bounds and the thrust limits in order, the drag
+    estimate's start within its bound.
+    """
+
+    hover_thrust: float = setting(
+        0.5, "normalised hover thrust, where its estimate starts", gt=0.05, lt=0.95
+    )
+    estimate_hover: bool = setting(True, "refine the hover thrust in flight (HoverThrustKF)")
+    hover_bounds: tuple[float, float] = setting(
+        (0.1, 0.9), "the hover thrust's estimate stays within these", gt=0, lt=1
+    )
+    hover_drift_per_s: float = setting(
+        0.001, "how fast the true hover thrust may drift, relative, per √s", "1/√s", gt=0, le=1
+    )
+    imu_noise_m_s2: float = setting(
+        1.0, "the accelerometer's noise per sample", "m/s²", gt=0, le=100
+    )
+    thrust_limits: tuple[float, float] = setting(
+        (0.0, 1.0), "the normalised thrust command's range", ge=0, le=1
+    )
+    rate_source: Literal["omega-cl", "tau-cl"] = setting(
+        "omega-cl", "body rates from ω^cl (25) directly, or from τ^cl (31) integrated"
+    )
+    yaw: Literal["hold", "follow"] = setting(
+        "hold", "hold the start heading, or face along the reference velocity"
+    )
+    yaw_gain: float = setting(1.0, "the yaw law's gain", "1/s", ge=0, le=100)
+    max_yaw_rate: float = setting(1.0, "the yaw law's rate limit", "rad/s", gt=0, le=100)
+    max_rate: float = setting(3.0, "the body-rate command's limit", "rad/s", gt=0, le=100)
+    frame: Literal["start", "local"] = setting(
+        "start",
+        "route relative to the vehicle at the start (x along its heading), or in the "
+        "autopilot's local frame (ENU of its NED origin)",
+    )
+    takeoff_s: float = setting(
+        5.0,
+        "transfer from the start to the route's first point, rest to rest, C⁴",
+        "s",
+        gt=0,
+        le=600,
+    )
+    ramp_s: float = setting(
+        4.0,
+        "gentle start along the route: its clock speeds up from 0 to 1 over this",
+        "s",
+        ge=0,
+        le=600,
+    )
+    drag_per_mass: float = setting(
+        0.0,
+        "linear drag per unit mass, fed forward along the reference through g(t) (deviation "
+        "from the paper); with drag_max, where its in-flight estimate starts",
+        "1/s",
+        metavar="K_D",
+        ge=0,
+        le=100,
+    )
+    drag_max: float = setting(
+        0.0,
+        "estimate the drag per unit mass in flight within [0, K_MAX] (deviation from the "
+        "paper; 0 = off)",
+        "1/s",
+        metavar="K_MAX",
+        ge=0,
+        le=100,
+    )
+    drag_tau_s: float = setting(0.3, "the drag estimate's smoothing stages", "s", ge=0.05, le=10)
+    drag_drift_per_s: float = setting(
+        0.01, "how fast the drag may drift, per √s", "1/s per √s", gt=0, le=10
+    )
+    drag_min_speed_m_s: float = setting(
+        0.3, "the reference's horizontal speed from which the drag is learnt", "m/s", ge=0, le=100
+    )
+    disturbance_bw: float = setting(
+        0.0,
+        "bandwidth of the disturbance observer whose estimate enters g(t) (deviation from the "
+        "paper; 0 = off)",
+        "rad/s",
+        metavar="RAD_S",
+        ge=0,
+        le=100,
+    )
+    disturbance_tau_s: float = setting(
+        0.2, "the disturbance estimate's smoothing stages", "s", gt=0, le=10
+    )
+    disturbance_max: tuple[float, float] = setting(
+        (3.0, 3.0), "the disturbance estimate's bound (xy, z)", "m/s²", ge=0, le=100
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        lo, hi = self.hover_bounds
+        if not lo < hi:
+            raise ConfigError(
+                f"hover thrust bounds must satisfy 0 < lo < hi < 1, got {self.hover_bounds}"
+            )
+        if not lo <= self.hover_thrust <= hi:
+            raise ConfigError(
+                f"hover thrust {self.hover_thrust} outside its bounds {self.hover_bounds}"
+            )
+        if not self.thrust_limits[0] < self.thrust_limits[1]:
+            raise ConfigError(f"thrust limits must lie in [0, 1], got {self.thrust_limits}")
+        if self.drag_max > 0 and self.drag_per_mass > self.drag_max:
+            raise ConfigError(
+                f"the drag estimate starts at the drag per unit mass ({self.drag_per_mass:g}/s), "
+                f"which must lie within its bound [0, {self.drag_max:g}]/s"
+            )
+
+
+def _option_of(name: str, **changes: Any) -> Any:
+    """:class:`FlightConfig`'s declaration of ``name`` as an option of :class:`FlightSettings`:
+    its default, help, unit and bounds, but for ``changes`` (``default``, or a field of
+    :class:`~sitl_mock.declare.Meta`: the option's own help where it says what None means)."""
+    f = FlightConfig.__dataclass_fields__[name]
+    default = changes.pop("default", f.default)
+    meta = dataclasses.replace(f.metadata["setting"], **changes)
+    return dataclasses.field(default=default, metadata={"setting": meta})
+
+
+@dataclass(frozen=True)
 class FlightSettings(Checked):
-    """How ``fly`` and ``demo`` fly: :class:`vt_offboard.bridge.FlyConfig` and
-    :class:`vt_offboard.flight.FlightConfig`."""
+    """How ``fly`` and ``demo`` fly: :class:`vt_offboard.fly_config.FlyConfig` and, through
+    :meth:`flight_config`, :class:`FlightConfig` (whose declarations its law options are)."""
 
     TITLE: ClassVar[str] = "flight"
 
@@ -73,67 +226,37 @@ class FlightSettings(Checked):
         "permits it; a warning otherwise",
     )
     wait_landed: bool = setting(False, "after --on-exit land, wait until the autopilot disarms")
-    hover_thrust: float | None = setting(
-        None,
-        "normalised hover thrust (default: MPC_THR_HOVER / MOT_THST_HOVER, else 0.5)",
-        gt=0.05,
-        lt=0.95,
+    hover_thrust: float | None = _option_of(
+        "hover_thrust",
+        default=None,
+        help="normalised hover thrust (default: MPC_THR_HOVER / MOT_THST_HOVER, else 0.5)",
     )
     no_hover_estimate: bool = setting(False, "do not adapt the hover thrust in flight")
-    drag_per_mass: float | None = setting(
-        None,
-        "linear drag per unit mass, fed forward along the reference through g(t) (deviation "
+    drag_per_mass: float | None = _option_of(
+        "drag_per_mass",
+        default=None,
+        help="linear drag per unit mass, fed forward along the reference through g(t) (deviation "
         "from the paper; PX4 SIH: SIH_KDV / SIH_MASS = 1.0); with --drag-max, where its "
         "in-flight estimate starts; unless given, the law preset's (flight 0.5, paper 0)",
-        "1/s",
-        metavar="K_D",
-        ge=0,
-        le=100,
     )
-    drag_max: float | None = setting(
-        None,
-        "estimate the drag per unit mass in flight, from the IMU across the thrust axis, within "
-        "[0, K_MAX], starting from --drag-per-mass (deviation from the paper; 0 = off: the drag "
-        "is --drag-per-mass, fixed); unless given, the law preset's (flight 2, paper 0)",
-        "1/s",
-        metavar="K_MAX",
-        ge=0,
-        le=100,
+    drag_max: float | None = _option_of(
+        "drag_max",
+        default=None,
+        help="estimate the drag per unit mass in flight, from the IMU across the thrust axis, "
+        "within [0, K_MAX], starting from --drag-per-mass (deviation from the paper; 0 = off: "
+        "the drag is --drag-per-mass, fixed); unless given, the law preset's (flight 2, paper 0)",
     )
-    disturbance_bw: float | None = setting(
-        None,
-        "bandwidth of the disturbance observer whose estimate enters g(t) (deviation from the "
-        "paper; 0 = off); unless given, the law preset's (flight 4.5, paper 0)",
-        "rad/s",
-        metavar="RAD_S",
-        ge=0,
-        le=100,
+    disturbance_bw: float | None = _option_of(
+        "disturbance_bw",
+        default=None,
+        help="bandwidth of the disturbance observer whose estimate enters g(t) (deviation from "
+        "the paper; 0 = off); unless given, the law preset's (flight 4.5, paper 0)",
     )
-    rate_source: Literal["omega-cl", "tau-cl"] = setting(
-        "omega-cl", "body rates from ω^cl (25) directly, or from τ^cl (31) integrated"
-    )
-    yaw: Literal["hold", "follow"] = setting(
-        "hold", "hold the start heading, or face along the reference velocity"
-    )
-    frame: Literal["start", "local"] = setting(
-        "start",
-        "route relative to the vehicle at the start (x along its heading), or in the "
-        "autopilot's local frame (ENU of its NED origin)",
-    )
-    takeoff_s: float = setting(
-        5.0,
-        "transfer from the start to the route's first point, rest to rest, C⁴",
-        "s",
-        gt=0,
-        le=600,
-    )
-    ramp_s: float = setting(
-        4.0,
-        "gentle start along the route: its clock speeds up from 0 to 1 over this",
-        "s",
-        ge=0,
-        le=600,
-    )
+    rate_source: Literal["omega-cl", "tau-cl"] = _option_of("rate_source")
+    yaw: Literal["hold", "follow"] = _option_of("yaw")
+    frame: Literal["start", "local"] = _option_of("frame")
+    takeoff_s: float = _option_of("takeoff_s")
+    ramp_s: float = _option_of("ramp_s")
     fix_guid_options: bool = setting(
         False, "ArduPilot: set GUID_OPTIONS bit 3 so thrust is read as thrust"
     )
@@ -213,10 +336,9 @@ class FlightSettings(Checked):
         )
 
     def flight_config(self, preset: str) -> FlightConfig:
-        """The :class:`~vt_offboard.flight.FlightConfig` (extensions: the option, else the
-        law preset's)."""
-        from vt_offboard.flight import FlightConfig  # noqa: PLC0415
-
+        """The :class:`FlightConfig` these options set (extensions: the option, else the law
+        preset's; the hover thrust: :class:`~vt_offboard.fly_config.FlyConfig`'s, read from the
+        autopilot when not given, so left at its default here)."""
         ext = EXTENSIONS[preset]
         return FlightConfig(
             estimate_hover=not self.no_hover_estimate,
