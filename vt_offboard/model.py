@@ -20,6 +20,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+#: The state ``x = (p, v, n, ω)``: the first component of each triple (``x[X_N + 2]`` is
+#: ``n_z``), each triple's slice, and the state's length.
+X_P, X_V, X_N, X_W = 0, 3, 6, 9
+S_P, S_V, S_N, S_W = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+X_DIM = 12
 #: Columns of the per-run parameter row ``pr`` (and of the campaign's (N, P_COLS) matrix).
 P_INV_MASS, P_TMAX, P_KQ, P_DRAG, P_WIND = 0, 1, 2, 3, 4  # wind: 4..6
 P_GUST_STD, P_INV_LAG, P_MAX_RATE, P_INV_INERTIA, P_NOISE = 7, 8, 9, 10, 11  # noise: 11..14

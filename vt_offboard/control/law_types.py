@@ -119,6 +119,7 @@ class LawOutputBatch:
 #: The fields of :class:`LawOutput` and of :class:`LawInput`, in order.
 FIELDS = LawOutput._fields
 INPUTS = LawInput._fields
+_N, _G = INPUTS.index("n"), INPUTS.index("g")
 #: ``LawOutput`` from a 12-tuple, as ``LawOutput._make`` builds it but without its checks
 new_output = functools.partial(tuple.__new__, LawOutput)
 new_input = functools.partial(tuple.__new__, LawInput)
@@ -192,7 +193,7 @@ def checked_values(*args: ArrayLike) -> list[Any]:
         vals = [as3(name, x) for name, x in zip(INPUTS, args, strict=True)]
         total = sum(sum(x) for x in vals)
     finite = math.isfinite(total)
-    n, g = vals[2], vals[4]
+    n, g = vals[_N], vals[_G]
     if not finite:  # the slow path only names the culprit
         bad = [n for n, x in zip(INPUTS, vals, strict=True) if not all(map(math.isfinite, x))]
         raise InvalidStateError(f"non-finite input to the law: {', '.join(bad) or 'overflow'}")
