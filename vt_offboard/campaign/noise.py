@@ -31,9 +31,10 @@ _TWO_M53 = 1.0 / 2.0**53
 
 
 def _splitmix(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
+    """splitmix64's finaliser on each element (arithmetic modulo 2⁶⁴)."""
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
 
 
 def uniforms(
@@ -47,7 +48,7 @@ def uniforms(
         base = seed * _GOLD + np.uint64((counter * m) % 2**64) * _GOLD
         for j in range(a, b):
             z = _splitmix(base + np.uint64(j + 1) * _GOLD)
-            out[j - a] = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 2.0**53)
+            out[j - a] = ((z >> _S11).astype(np.float64) + 0.5) * _TWO_M53
     return out
 
 

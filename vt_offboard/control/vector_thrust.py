@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Final, Literal
 
 from numpy.typing import ArrayLike
 
@@ -43,6 +43,10 @@ from vt_offboard.errors import ConfigError
 
 #: Standard gravity (m/s²), the paper's ``g``.
 G_STANDARD = 9.81
+#: The index of ``xi`` (22) in a :class:`LawOutput`.
+_XI: Final = 5
+if LawOutput._fields[_XI] != "xi":  # pragma: no cover (a field added before it)
+    raise ImportError("LawOutput's fields changed: update vector_thrust._XI")
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,7 +185,7 @@ class VectorThrustController:
         """
         # the checked values go to the kernel as they are (it unpacks seven 3-vectors)
         r = self._kernel(checked_values(p, v, n, omega, g, g_dot, g_ddot))  # type: ignore[arg-type]
-        xi = r.xi
+        xi = r[_XI]  # r.xi without the attribute lookup (this path is timed per cycle)
         if not xi < self.v_theta.eps:  # also false for NaN
             self._check_result(xi, math.isfinite(xi))
         return r
