@@ -225,7 +225,8 @@ class VectorThrustController:
         With numba installed (the extra ``fast``) the saturated PD with a linear or barrier
         ``V_θ`` runs compiled (:mod:`vt_offboard.control.batch_compiled`, the same numbers to
         rounding) for 100 000 states or more, or once numba is loaded; otherwise, and for any
-        other law, numpy runs the kernel block by block.
+        other law, numpy runs the kernel block by block (both:
+        :func:`vt_offboard.control.batch.law_batch`).
         """
         return law_batch(
             self._kernel,
