@@ -57,7 +57,12 @@ def test_estimate_lost_in_flight_hands_over_and_lands(tmp_path: Path, flavour: F
         assert rep.outcome == "health", rep.reason
         assert rep.reason.startswith("estimator: velocity, horizontal position invalid")
         assert ap.mode.behaviour is Behaviour.LAND
-        assert fail_s + 1.0 <= rep.handover_t_s <= fail_s + 0.2 + 1.0 + 0.05
+        # PX4's ESTIMATOR_STATUS carries its own time: the loss counts from 20 s exactly.
+        # ArduPilot's EKF_STATUS_REPORT carries none: the bridge knows when it was sent only to
+        # the attitude sample before it, one loop period (10 ms at 100 Hz) at most, so the loss
+        # may count from up to one period before 20 s (seen: the hand-over at 20.995 s)
+        timeless_s = 0.01 if flavour is Flavour.ARDUPILOT else 0.0
+        assert fail_s + 1.0 - timeless_s <= rep.handover_t_s <= fail_s + 0.2 + 1.0 + 0.05
 
 
 def test_a_draining_battery_lands_at_the_land_level(tmp_path: Path) -> None:

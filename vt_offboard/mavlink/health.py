@@ -189,7 +189,9 @@ def _own_time_s(msg: Any, arrived_t_s: float) -> float:
     ``time_usec`` where it has one on the same clock, else its arrival's time. Why: the arrival
     is stamped with the latest attitude sample's time, up to a sample period before the status
     was sent (lockstep: 5 ms early, so a loss 0.995 s long was reported as 1.0 s and handed
-    over early; CI, the PX4 flavour). EKF_STATUS_REPORT carries no time: its arrival's."""
+    over early; CI, the PX4 flavour). EKF_STATUS_REPORT carries no time: its arrival's, so an
+    ArduPilot loss is measured to one loop period (it may count from up to a period before the
+    status was sent: a hand-over that much early, never late)."""
     own_us = getattr(msg, "time_usec", 0)
     if own_us > 0:
         own_s = own_us / 1e6
