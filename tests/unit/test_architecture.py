@@ -204,11 +204,13 @@ def rule_offline_stays_offline(t: Tree) -> list[str]:
 
 
 def rule_only_entry_imports_cli(t: Tree) -> list[str]:
-    """6. Only ``entry`` imports the command line."""
+    """6. Only ``entry`` imports the command line (``cli/``: its modules import each other)."""
     return [
-        f"{m} imports vt_offboard.cli"
+        f"{m} imports {d}"
         for m, i in t.items()
-        if "vt_offboard.cli" in i.modules and m != "vt_offboard.entry"
+        if m != "vt_offboard.entry" and not _in(m, "cli")
+        for d in i.modules
+        if _in(d, "cli")
     ]
 
 
@@ -221,7 +223,7 @@ def rule_mock_is_apart(t: Tree) -> list[str]:
         for d in i.modules
         if d.startswith("sitl_mock")
         and d != "sitl_mock.declare"
-        and not (m == "vt_offboard.cli" and d == "sitl_mock.process")
+        and not (_in(m, "cli") and d == "sitl_mock.process")
     ]
 
 
@@ -256,7 +258,7 @@ PLANTED: dict[str, tuple[str, str]] = {
 @pytest.mark.parametrize("rule", sorted(RULES))
 def test_the_source_keeps_the_rule(rule: str) -> None:
     tree = walk("vt_offboard")
-    assert "vt_offboard.config" in tree["vt_offboard.cli"].modules  # the walk sees imports
+    assert "vt_offboard.config" in tree["vt_offboard.cli.common"].modules  # the walk sees imports
     # also in functions
     assert "vt_offboard.fly_config" in tree["vt_offboard.settings.commands"].modules
     assert RULES[rule](tree) == [], rule
