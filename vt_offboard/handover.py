@@ -14,6 +14,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from vt_offboard.attach import loop_wait_s
 from vt_offboard.authority import Control, Event, SetpointEcho
 from vt_offboard.authority import step as authority_step
 from vt_offboard.errors import CommandRejected, LinkTimeout
@@ -283,12 +284,7 @@ class HandOverMixin:
     def _wait_s(self) -> float:
         """How long the loop may sleep in ``select``: until the next minimum-rate setpoint is due
         (converted to local time with the clock model), at most 20 ms; new data wakes it at once."""
-        s = self.session
-        if s is None or s.telem is None:
-            return 0.005
-        now = s.telem.clock.now(time.monotonic())
-        due = (self._next_out_ap - now) / max(s.telem.clock.rate, 1e-3)
-        return min(max(due, 0.0), 0.02)
+        return loop_wait_s(self.session, self._next_out_ap)
 
     @contextmanager
     def _waiting(self, what: str) -> Iterator[None]:

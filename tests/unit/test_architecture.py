@@ -131,7 +131,17 @@ LAW_EXTERNAL = {
 #: modules that do I/O or read a clock
 IO_MODULES = {"socket", "select", "time", "threading", "subprocess", "os"}
 #: the modules of a running flight (and the command line): what the decision never imports
-FLIGHT = ("bridge", "shadow", "streaming", "handover", "recorder", "flightlog", "cli")
+FLIGHT = (
+    "bridge",
+    "setup_phase",
+    "attach",
+    "shadow",
+    "streaming",
+    "handover",
+    "recorder",
+    "flightlog",
+    "cli",
+)
 #: the modules of the decision: estimate and time in, command out
 DECISION = ("flight", "trajectory", "supervisor", "pilot", "authority", "preflight", "simulate")
 MAVLINK_IO = (
@@ -199,7 +209,7 @@ def rule_offline_stays_offline(t: Tree) -> list[str]:
         for m, i in t.items()
         if _in(m, "replay", "campaign", "simulate", "plots")
         for d in i.modules
-        if _in(d, "mavlink", "bridge", "shadow", "streaming", "handover")
+        if _in(d, "mavlink", "bridge", "setup_phase", "attach", "shadow", "streaming", "handover")
     ]
 
 
