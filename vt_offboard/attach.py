@@ -1,7 +1,8 @@
 """Attaching to a live autopilot: the steps ``fly`` (:mod:`vt_offboard.bridge`) and ``shadow``
 (:mod:`vt_offboard.shadow`) share, defined once. The streams the law reads, the hover thrust
 read from the autopilot's parameter, the wait for a position estimate in the autopilot's time,
-how long a loop may sleep until its next cycle is due, and the two ways a live link ends (a
+when a cycle runs and for which instant, how long a loop may sleep until the next is due, and
+the two ways a live link ends (a
 reboot, silence). Each takes the :class:`~vt_offboard.mavlink.session.Session`; what a caller
 does with a failure (its error, its exit code) stays the caller's.
 """
@@ -14,6 +15,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from vt_offboard.errors import LinkTimeout
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.telemetry import Telemetry
 
@@ -69,19 +71,36 @@ def wait_estimate(s: Session, timeout_s: float, spin: Callable[[], object]) -> b
     False once ``timeout_s`` of the autopilot's time has passed without (a simulator slowed
     down by a busy machine gets its time), or a wall-clock bound of ``4 timeout_s + 10`` s for
     an autopilot whose clock does not run at all."""
-    assert s.telem is not None
+    telem = s.telem
+    if telem is None:  # discover() makes it: a session that never discovered has no estimate
+        raise LinkTimeout("no telemetry from the autopilot")
     wall_end = time.monotonic() + 4 * timeout_s + 10.0
     t0: float | None = None
     while time.monotonic() < wall_end:
         spin()
-        if s.telem.est.has_position and s.telem.est.has_attitude:
+        if telem.est.has_position and telem.est.has_attitude:
             return True
-        now = s.telem.clock.t_last_s
+        now = telem.clock.t_last_s
         if now is not None:
             t0 = now if t0 is None else t0
             if now - t0 >= timeout_s:
                 break
     return False
+
+
+def cycle_instant(telem: Telemetry, new_att: bool, wall: float) -> float:
+    """The autopilot time a cycle is computed for: a cycle on a new attitude sample at the
+    sample's instant (the reference, the position brought forward and the stale check all at its
+    time); a cycle on the timer, when samples stop, at the autopilot's time now (``wall``, local),
+    so that staleness shows."""
+    return telem.est.t_att_s if new_att else telem.clock.now(wall)
+
+
+def next_cycle_due(now: float, new_att: bool, rate_hz: float) -> float:
+    """The autopilot time the timer's next cycle is due after a cycle at ``now``: one period
+    of ``rate_hz`` after a timer cycle; 1.2 periods after a sample's, so that telemetry at about
+    the loop rate does not get an extra timer cycle between its samples."""
+    return now + (1.2 if new_att else 1.0) / rate_hz
 
 
 def loop_wait_s(s: Session | None, next_out_ap: float) -> float:

@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable
 
+from vt_offboard.attach import cycle_instant, next_cycle_due
 from vt_offboard.authority import Stream
 from vt_offboard.flight import FlightLaw
 from vt_offboard.handover import HandOverMixin
@@ -52,15 +53,10 @@ class StreamingMixin(HandOverMixin):
         stream = self.control.stream
         if stream is Stream.NOTHING or not self._streaming:
             return
-        # A cycle on a new sample is computed for the sample's instant (the reference, the
-        # position brought forward and the stale check all at its time); a cycle on the timer,
-        # when samples stop, at the autopilot's time now, so that staleness shows.
-        now = s.telem.est.t_att_s if new_att else s.telem.clock.now(wall)
+        now = cycle_instant(s.telem, new_att, wall)
         if not (new_att or now >= self._next_out_ap or not math.isfinite(now)):
             return
-        # after a sample-driven cycle the timer waits a little longer than one period, so that
-        # telemetry at about the minimum rate does not get an extra timer cycle between samples
-        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.rate_hz
+        self._next_out_ap = next_cycle_due(now, new_att, self.rate_hz)
         if stream is Stream.PRESTREAM:
             if self._prestream_t0 is None:
                 self._prestream_t0 = s.telem.est.t_att_s

@@ -15,9 +15,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.attach import (
     clamp_hover,
+    cycle_instant,
     estimate_streams,
     link_ended,
     loop_wait_s,
+    next_cycle_due,
     read_hover_thrust,
     wait_estimate,
 )
@@ -236,10 +238,10 @@ class Shadow:
         t0 = self._t_start
         if s is None or s.telem is None or t0 is None:
             return
-        now = s.telem.est.t_att_s if new_att else s.telem.clock.now(wall)
+        now = cycle_instant(s.telem, new_att, wall)
         if not (new_att or now >= self._next_out_ap) or not now >= t0:
             return
-        self._next_out_ap = now + (1.2 if new_att else 1.0) / self.cfg.rate_hz
+        self._next_out_ap = next_cycle_due(now, new_att, self.cfg.rate_hz)
         self._cycle(s, now, recv_wall if new_att else wall)
 
     def _cycle(self, s: Session, now: float, recv_wall: float) -> None:
