@@ -44,7 +44,8 @@ same in the printed summary and in ``vt-offboard replay DIR``.
 The rooms: :mod:`~vt_offboard.shadow.link` (the link that cannot command),
 :mod:`~vt_offboard.shadow.targets` (the autopilot's ATTITUDE_TARGET and setpoints, tapped),
 :mod:`~vt_offboard.shadow.reference` (the setpoint as the law's reference),
-:mod:`~vt_offboard.shadow.config` (what shadow is told, its report and summary, its columns),
+:mod:`~vt_offboard.shadow.config` (what shadow is told, the columns it adds),
+:mod:`~vt_offboard.shadow.report` (its report and the summary's lines),
 :mod:`~vt_offboard.shadow.run` (the sequence and each cycle); what it shares with ``fly``
 (streams, the hover thrust, the estimate wait, the loop's wait, the link's end) is
 :mod:`vt_offboard.attach`. Every name the single ``shadow.py`` had is importable from here.
@@ -52,13 +53,7 @@ The rooms: :mod:`~vt_offboard.shadow.link` (the link that cannot command),
 
 from __future__ import annotations
 
-from vt_offboard.shadow.config import (
-    MAX_VERDICTS,
-    SHADOW_COLUMNS,
-    ShadowConfig,
-    ShadowReport,
-    summary_lines,
-)
+from vt_offboard.shadow.config import MAX_VERDICTS, SHADOW_COLUMNS, ShadowConfig
 from vt_offboard.shadow.link import ListenOnlyLink, shadow_may_send
 from vt_offboard.shadow.reference import (
     _ACC_IGNORE,
@@ -72,6 +67,7 @@ from vt_offboard.shadow.reference import (
     Vec3,
     _f3,
 )
+from vt_offboard.shadow.report import ShadowReport, summary_lines
 from vt_offboard.shadow.run import _NO_EXTRA_REF, Shadow
 from vt_offboard.shadow.targets import AutopilotCommand, TargetTap
 

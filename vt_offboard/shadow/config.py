@@ -1,19 +1,16 @@
-"""What ``vt-offboard shadow`` is told (:class:`ShadowConfig`, checked), what it reports
-(:class:`ShadowReport`, :func:`summary_lines`: the printed summary) and the columns it adds to
-the flight log (:data:`SHADOW_COLUMNS`)."""
+"""What ``vt-offboard shadow`` is told (:class:`ShadowConfig`, checked) and the columns it adds
+to the flight log (:data:`SHADOW_COLUMNS`)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 from vt_offboard.errors import ConfigError
 from vt_offboard.flight import FlightConfig
 from vt_offboard.mavlink.signing import LinkSecurity
-from vt_offboard.recorder import FlightReport
-from vt_offboard.replay.shadow import comparison_lines
 from vt_offboard.supervisor import SafetyLimits
 
 #: the columns shadow adds to the flight log (after :data:`~vt_offboard.flightlog.COLUMNS`):
@@ -81,44 +78,3 @@ class ShadowConfig:
             )
         if self.security.setup_signing:
             raise ConfigError("shadow sends no SETUP_SIGNING: it changes nothing on the vehicle")
-
-
-@dataclass
-class ShadowReport(FlightReport):
-    """A flight report (cycles, latency, the law's tracking error, the hover thrust, link
-    counters, log paths) plus what shadow compared."""
-
-    reference: str = ""
-    #: :func:`vt_offboard.replay.shadow.compare` of the log's rows
-    comparison: dict[str, Any] = field(default_factory=dict)
-    #: what we sent, by message (COMMAND_LONG by command id)
-    sent: dict[str, int] = field(default_factory=dict)
-    #: cycles with no reference yet (no whole position setpoint received)
-    no_reference_cycles: int = 0
-    #: ATTITUDE_TARGET / POSITION_TARGET_LOCAL_NED received; setpoints refused, by reason
-    targets: dict[str, int] = field(default_factory=dict)
-    setpoints_refused: dict[str, int] = field(default_factory=dict)
-
-
-def summary_lines(r: ShadowReport) -> list[str]:
-    """The printed summary: how it ended, the reference, the comparison, what was sent."""
-    lines = [f"shadow {(r.outcome or 'ended').replace('_', ' ')}: {r.reason}"]
-    lines.append(f"  autopilot {r.autopilot or '?'}; reference: {r.reference or '-'}")
-    if r.cycles:
-        lines.append(
-            f"  decisions {r.cycles} ({r.output_rate_hz:.0f} Hz), the law's tracking error RMS "
-            f"{r.rms_error_m * 100:.2f} cm, hover thrust {r.hover_thrust:.4f}"
-        )
-    if r.no_reference_cycles:
-        lines.append(f"  {r.no_reference_cycles} cycles without a reference (no setpoint yet)")
-    if r.comparison:
-        lines.extend(comparison_lines(r.comparison))
-    sent = ", ".join(f"{k} {v}" for k, v in sorted(r.sent.items())) or "nothing"
-    lines.append(f"  sent: {sent} (nothing that commands)")
-    refused = r.link_counters.get("tx_refused_shadow", 0)
-    if refused:
-        lines.append(f"  warning: {refused} messages refused by the listen-only link (a bug)")
-    if r.log_path:
-        lines.append(f"  log: {r.log_path}  tlog: {r.tlog_path}")
-    lines.extend(f"  warning: {problem}" for problem in r.log_problems)
-    return lines

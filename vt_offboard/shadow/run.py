@@ -33,9 +33,10 @@ from vt_offboard.mavlink.session import Session
 from vt_offboard.pilot import Decision, Pilot
 from vt_offboard.recorder import FlightRecorder
 from vt_offboard.replay.shadow import compare
-from vt_offboard.shadow.config import MAX_VERDICTS, SHADOW_COLUMNS, ShadowConfig, ShadowReport
+from vt_offboard.shadow.config import MAX_VERDICTS, SHADOW_COLUMNS, ShadowConfig
 from vt_offboard.shadow.link import ListenOnlyLink
 from vt_offboard.shadow.reference import _ZERO3, SetpointReference
+from vt_offboard.shadow.report import ShadowReport
 from vt_offboard.shadow.targets import TargetTap
 from vt_offboard.stop import StopRequest
 from vt_offboard.supervisor import Action, Supervisor
