@@ -13,6 +13,11 @@ mode, disarms, or streams setpoints, the bridge sends nothing more (:class:`Take
 Its own hand-over streams a level-attitude setpoint at the loop rate until the autopilot confirms
 the new mode. Stop requests (:mod:`vt_offboard.stop`) are looked at by every wait: before the
 vehicle is ours they end the run having commanded nothing; after, they start the hand-over.
+
+The rooms of a flight: this module is the sequence, the loop's end checks and the report; the
+set-up's steps are :mod:`vt_offboard.setup_phase`'s, each pass's sending and the status line
+:mod:`vt_offboard.streaming`'s, the authority watch and the hand-over
+:mod:`vt_offboard.handover`'s; what ``shadow`` shares, :mod:`vt_offboard.attach`'s.
 """
 
 from __future__ import annotations
