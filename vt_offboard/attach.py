@@ -1,10 +1,9 @@
 """Attaching to a live autopilot: the steps ``fly`` (:mod:`vt_offboard.bridge`) and ``shadow``
 (:mod:`vt_offboard.shadow`) share, defined once. The streams the law reads, the hover thrust
 read from the autopilot's parameter, the wait for a position estimate in the autopilot's time,
-when a cycle runs and for which instant, how long a loop may sleep until the next is due, and
-the two ways a live link ends (a
-reboot, silence). Each takes the :class:`~vt_offboard.mavlink.session.Session`; what a caller
-does with a failure (its error, its exit code) stays the caller's.
+when a cycle runs and for which instant, how long a loop may sleep until the next is due,
+the two ways a live link ends (a reboot, silence), and the settings every log of a live run
+records. What a caller does with a failure (its error, its exit code) stays the caller's.
 """
 
 from __future__ import annotations
@@ -12,12 +11,16 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from dataclasses import asdict
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import LinkTimeout
+from vt_offboard.flight import FlightConfig
 from vt_offboard.mavlink.session import Session
 from vt_offboard.mavlink.telemetry import Telemetry
+from vt_offboard.supervisor import SafetyLimits
 
 #: the estimator's status message: PX4's ESTIMATOR_STATUS, ArduPilot's EKF_STATUS_REPORT (193,
 #: its own dialect)
@@ -126,3 +129,27 @@ def link_ended(telem: Telemetry, reboots: int, wall: float, heartbeat_timeout_s:
     if telem.link_age_s(wall) > heartbeat_timeout_s:
         return f"nothing from the autopilot for {heartbeat_timeout_s:g} s: link lost"
     return ""
+
+
+class LiveRunSettings(Protocol):
+    """What ``FlyConfig`` and ``ShadowConfig`` both carry into their logs."""
+
+    @property
+    def connect(self) -> str: ...
+    @property
+    def rate_hz(self) -> float: ...
+    @property
+    def flight(self) -> FlightConfig: ...
+    @property
+    def limits(self) -> SafetyLimits: ...
+
+
+def log_settings(cfg: LiveRunSettings) -> dict[str, Any]:
+    """The settings a live run's log records (its metadata, after ``source``): the connection,
+    the loop rate (Hz), the flight's and the limits' settings."""
+    return {
+        "connect": cfg.connect,
+        "rate_hz": cfg.rate_hz,
+        "flight": asdict(cfg.flight),
+        "limits": asdict(cfg.limits),
+    }

@@ -18,7 +18,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.attach import ESTIMATOR_STATUS_ID, estimate_streams, wait_estimate
+from vt_offboard.attach import ESTIMATOR_STATUS_ID, estimate_streams, log_settings, wait_estimate
 from vt_offboard.authority import Control, Event
 from vt_offboard.control import VectorThrustController
 from vt_offboard.errors import CommandRejected, FlightRefused, LinkTimeout, StopRequested, TakenOver
@@ -203,10 +203,7 @@ class SetUpMixin(HandOverMixin):
         meta = {
             "source": "fly",
             "autopilot": kind,
-            "connect": self.cfg.connect,
-            "rate_hz": self.cfg.rate_hz,
-            "flight": asdict(self.cfg.flight),
-            "limits": asdict(self.cfg.limits),
+            **log_settings(self.cfg),
             "xi_eps": self.ctrl.v_theta.eps,  # ξ's bound, for the Foxglove views (issue 21)
             **self.meta,
         }

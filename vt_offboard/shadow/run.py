@@ -7,7 +7,7 @@ import collections
 import logging
 import math
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,7 @@ from vt_offboard.attach import (
     cycle_instant,
     estimate_streams,
     link_ended,
+    log_settings,
     loop_wait_s,
     next_cycle_due,
     read_hover_thrust,
@@ -120,10 +121,7 @@ class Shadow:
         # opened before discovery: a run stopped at once still leaves its (empty) flight.npz
         meta = {
             "source": "shadow",
-            "connect": self.cfg.connect,
-            "rate_hz": self.cfg.rate_hz,
-            "flight": asdict(self.cfg.flight),
-            "limits": asdict(self.cfg.limits),
+            **log_settings(self.cfg),
             "shadow_columns": list(SHADOW_COLUMNS),
             **self.meta,
         }
