@@ -282,6 +282,17 @@ def test_a_planted_import_breaks_the_rule_and_is_named(rule: str) -> None:
     assert all(b.startswith(mod) for b in bad), bad
 
 
+def test_a_command_module_imported_from_below_is_seen_and_cli_may_import_itself() -> None:
+    """Rule 6 reads ``cli/`` as one area: its modules import each other; from outside, one of
+    its modules is the command line as much as its package."""
+    planted = "from vt_offboard.cli.fly import _print_report"
+    bad = rule_only_entry_imports_cli(walk("vt_offboard", {"vt_offboard.recorder": planted}))
+    assert bad == ["vt_offboard.recorder imports vt_offboard.cli.fly"], bad
+    tree = walk("vt_offboard")
+    assert "vt_offboard.cli.common" in tree["vt_offboard.cli.fly"].modules
+    assert rule_only_entry_imports_cli(tree) == []
+
+
 def test_a_global_statement_in_the_law_is_seen() -> None:
     bad = rule_law_is_pure(
         walk("vt_offboard", {"vt_offboard.control.geometry": "def f():\n    global X"})
