@@ -131,7 +131,17 @@ LAW_EXTERNAL = {
 #: modules that do I/O or read a clock
 IO_MODULES = {"socket", "select", "time", "threading", "subprocess", "os"}
 #: the modules of a running flight (and the command line): what the decision never imports
-FLIGHT = ("bridge", "shadow", "streaming", "handover", "recorder", "flightlog", "cli")
+FLIGHT = (
+    "bridge",
+    "setup_phase",
+    "attach",
+    "shadow",
+    "streaming",
+    "handover",
+    "recorder",
+    "flightlog",
+    "cli",
+)
 #: the modules of the decision: estimate and time in, command out
 DECISION = ("flight", "trajectory", "supervisor", "pilot", "authority", "preflight", "simulate")
 MAVLINK_IO = (
@@ -201,16 +211,18 @@ def rule_offline_stays_offline(t: Tree) -> list[str]:
         for m, i in t.items()
         if _in(m, "replay", "campaign", "simulate", "plots")
         for d in i.modules
-        if _in(d, "mavlink", "bridge", "shadow", "streaming", "handover")
+        if _in(d, "mavlink", "bridge", "setup_phase", "attach", "shadow", "streaming", "handover")
     ]
 
 
 def rule_only_entry_imports_cli(t: Tree) -> list[str]:
-    """6. Only ``entry`` imports the command line."""
+    """6. Only ``entry`` imports the command line (``cli/``: its modules import each other)."""
     return [
-        f"{m} imports vt_offboard.cli"
+        f"{m} imports {d}"
         for m, i in t.items()
-        if "vt_offboard.cli" in i.modules and m != "vt_offboard.entry"
+        if m != "vt_offboard.entry" and not _in(m, "cli")
+        for d in i.modules
+        if _in(d, "cli")
     ]
 
 
@@ -223,7 +235,7 @@ def rule_mock_is_apart(t: Tree) -> list[str]:
         for d in i.modules
         if d.startswith("sitl_mock")
         and d != "sitl_mock.declare"
-        and not (m == "vt_offboard.cli" and d == "sitl_mock.process")
+        and not (_in(m, "cli") and d == "sitl_mock.process")
     ]
 
 
@@ -258,7 +270,7 @@ PLANTED: dict[str, tuple[str, str]] = {
 @pytest.mark.parametrize("rule", sorted(RULES))
 def test_the_source_keeps_the_rule(rule: str) -> None:
     tree = walk("vt_offboard")
-    assert "vt_offboard.config" in tree["vt_offboard.cli"].modules  # the walk sees imports
+    assert "vt_offboard.config" in tree["vt_offboard.cli.common"].modules  # the walk sees imports
     # also in functions
     assert "vt_offboard.fly_config" in tree["vt_offboard.settings.commands"].modules
     assert RULES[rule](tree) == [], rule
@@ -270,6 +282,17 @@ def test_a_planted_import_breaks_the_rule_and_is_named(rule: str) -> None:
     bad = RULES[rule](walk("vt_offboard", {mod: line}))
     assert bad, f"{rule}: planting {line!r} in {mod} went unseen"
     assert all(b.startswith(mod) for b in bad), bad
+
+
+def test_a_command_module_imported_from_below_is_seen_and_cli_may_import_itself() -> None:
+    """Rule 6 reads ``cli/`` as one area: its modules import each other; from outside, one of
+    its modules is the command line as much as its package."""
+    planted = "from vt_offboard.cli.fly import _print_report"
+    bad = rule_only_entry_imports_cli(walk("vt_offboard", {"vt_offboard.recorder": planted}))
+    assert bad == ["vt_offboard.recorder imports vt_offboard.cli.fly"], bad
+    tree = walk("vt_offboard")
+    assert "vt_offboard.cli.common" in tree["vt_offboard.cli.fly"].modules
+    assert rule_only_entry_imports_cli(tree) == []
 
 
 def test_a_global_statement_in_the_law_is_seen() -> None:
