@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 from sitl_mock import __version__
-from sitl_mock.autopilot import Flavour
 from sitl_mock.config import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.declare import (
     Checked,
@@ -32,6 +31,7 @@ from sitl_mock.declare import (
     setting,
 )
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from sitl_mock.vehicle import VehicleConfigError, VehicleParams
 
 #: the longest run, the latest fault times (s): far beyond any test, and no overflow later

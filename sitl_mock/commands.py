@@ -16,14 +16,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import (
-    ACCEPTED,
-    DENIED,
-    TEMPORARILY_REJECTED,
-    UNSUPPORTED,
-    Autopilot,
-    Flavour,
-)
+from sitl_mock.autopilot import Autopilot
+from sitl_mock.modes import ACCEPTED, DENIED, TEMPORARILY_REJECTED, UNSUPPORTED, Flavour
 
 M = mavlink
 

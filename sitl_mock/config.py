@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.environment import NoiseConfig, WindConfig
 from sitl_mock.estimator import EstimatorConfig
+from sitl_mock.modes import Flavour
 from sitl_mock.radio import DEFAULT_FIFO_BYTES
 from sitl_mock.rate_loop import RateGains
 from sitl_mock.streams import HealthFaults
@@ -66,7 +66,7 @@ class MockConfig:
     signing_key: bytes | None = field(default=None, repr=False)
     #: Talk over this tty instead of UDP ("pty": make a pty pair and offer its slave), through
     #: a radio paced at ``baud / 10`` bytes per simulated second with a FIFO of
-    #: ``radio_fifo_bytes`` each way (:class:`sitl_mock.link.SerialLink`); None: UDP.
+    #: ``radio_fifo_bytes`` each way (:class:`sitl_mock.serial_link.SerialLink`); None: UDP.
     serial: str | None = None
     baud: int = 57600
     radio_fifo_bytes: int = DEFAULT_FIFO_BYTES

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import Autopilot, Behaviour, Flavour
+from sitl_mock.autopilot import Autopilot
 from sitl_mock.dynamics import BodyState, euler_from_q, rotation_ned_frd
 from sitl_mock.health import (
     BATTERY_CELLS,
@@ -27,6 +27,7 @@ from sitl_mock.health import (
     reported_pct,
 )
 from sitl_mock.link import Wire
+from sitl_mock.modes import Behaviour, Flavour
 
 M = mavlink
 EKF_STATUS_REPORT = ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT

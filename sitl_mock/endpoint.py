@@ -23,14 +23,16 @@ import threading
 import time
 from typing import Any
 
-from sitl_mock.autopilot import Autopilot, Behaviour, Flavour
+from sitl_mock.autopilot import Autopilot
 from sitl_mock.clock import ClockStats, LockstepState, StepGrid, Take
 from sitl_mock.config import MockConfig, NoiseConfig, WindConfig
 from sitl_mock.dynamics import BodyState
 from sitl_mock.environment import Environment
 from sitl_mock.handlers import MessageHandlers
-from sitl_mock.link import Link, SerialLink
+from sitl_mock.link import Link
+from sitl_mock.modes import Behaviour, Flavour
 from sitl_mock.reported import ReportedState
+from sitl_mock.serial_link import SerialLink
 from sitl_mock.streams import (
     DEFAULT_RATES_HZ,
     HEARTBEAT,

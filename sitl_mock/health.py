@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import Autopilot, Flavour
+from sitl_mock.autopilot import Autopilot
+from sitl_mock.modes import Flavour
 
 M = mavlink
 

@@ -14,7 +14,6 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import ACCEPTED, DENIED, UNSUPPORTED, Flavour
 from sitl_mock.clock import StepGrid
 from sitl_mock.encoders import (
     CAPABILITIES,
@@ -73,6 +72,7 @@ from sitl_mock.health import (
     gps_satellites,
     reported_pct,
 )
+from sitl_mock.modes import ACCEPTED, DENIED, UNSUPPORTED, Flavour
 
 __all__ = [
     "ATT",

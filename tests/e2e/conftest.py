@@ -9,9 +9,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.config import build_controller
 from vt_offboard.flight import FlightConfig

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sitl_mock.autopilot import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
 from tests.e2e.conftest import mock_config, realtime_priority
 from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, sent_after
 from tests.peers.tlog import read_tlog
@@ -324,7 +324,7 @@ def test_when_every_hand_over_is_refused_the_level_setpoint_streams_until_the_pi
     hover thrust streams until the pilot takes the vehicle (POSCTL), then nothing more (exit
     7). Verdicts from the mock: its last setpoint came at the pilot's switch, attitude not
     rates, and it stayed armed throughout."""
-    from sitl_mock.autopilot import PX4_MAIN_POSCTL, TEMPORARILY_REJECTED
+    from sitl_mock.modes import PX4_MAIN_POSCTL, TEMPORARILY_REJECTED
 
     switched: list[float] = []
     with SitlMock(mock_config(4.0)) as mock:

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_mock.autopilot import TEMPORARILY_REJECTED
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import TEMPORARILY_REJECTED
 from tests.e2e.conftest import fly, mock_config
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main

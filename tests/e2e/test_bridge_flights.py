@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from tests.e2e.conftest import fly, fly_counting_misses, mock_config
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.trajectory import WaypointRoute, circle

@@ -16,8 +16,8 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from sitl_mock.vehicle import VehicleParams
 from tests.e2e.conftest import fly, mock_config, replace
 from tests.mock.client import Client

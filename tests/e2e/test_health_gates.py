@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl_mock.autopilot import Behaviour, Flavour
+from sitl_mock.modes import Behaviour, Flavour
 from tests.e2e.conftest import SitlMock, fly, mock_config
 from vt_offboard.errors import FlightRefused
 from vt_offboard.mavlink.health import HealthOptions

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_mock.autopilot import Behaviour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Behaviour
 from tests.e2e.conftest import mock_config
 from vt_offboard.cli import main
 from vt_offboard.flightlog import read_flight_log

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M  # noqa: N812 (pymavlink's usual alias)
 
-from sitl_mock.autopilot import Behaviour, Flavour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Behaviour, Flavour
 from sitl_mock.process import MockProcess
 from sitl_mock.streams import EKF_STATUS_REPORT
 from tests.e2e.conftest import mock_config

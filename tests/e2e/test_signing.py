@@ -17,8 +17,8 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import Behaviour, Flavour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Behaviour, Flavour
 from sitl_mock.process import MockProcess
 from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import fly, mock_config, replace

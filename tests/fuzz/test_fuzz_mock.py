@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import Behaviour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Behaviour
 from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import mock_config
 from tests.fuzz.mutate import command_frames, datagrams

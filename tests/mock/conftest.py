@@ -7,9 +7,9 @@ from collections.abc import Iterator
 
 import pytest
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from tests.mock.client import Client
 
 SPEEDUP = 5.0

@@ -16,7 +16,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock import commands
-from sitl_mock.autopilot import Autopilot, Flavour
+from sitl_mock.autopilot import Autopilot
+from sitl_mock.modes import Flavour
 from sitl_mock.vehicle import VehicleParams
 
 M = mavlink

@@ -14,10 +14,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
-from sitl_mock.autopilot import Autopilot, Flavour
+from sitl_mock.autopilot import Autopilot
 from sitl_mock.cli import main as mock_main
 from sitl_mock.dynamics import BodyState
 from sitl_mock.link import Link
+from sitl_mock.modes import Flavour
 from sitl_mock.streams import EKF_STATUS_REPORT, Frame, HealthFaults, Telemetry
 from sitl_mock.vehicle import VehicleParams
 from tests.mock.client import Client

@@ -10,8 +10,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from sitl_mock.autopilot import Flavour
 from sitl_mock.mock import SitlMock
+from sitl_mock.modes import Flavour
 from tests.mock.client import Client
 from tests.mock.conftest import SPEEDUP, make_mock, wait_ready, wait_sim
 

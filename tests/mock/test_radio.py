@@ -11,8 +11,8 @@ from collections.abc import Iterator
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.link import SerialLink
 from sitl_mock.radio import Radio
+from sitl_mock.serial_link import SerialLink
 
 
 def test_bytes_leave_at_the_rate_and_frames_split_across_steps() -> None:

@@ -17,9 +17,10 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.autopilot import AttitudeSetpoint, Autopilot, Flavour
+from sitl_mock.autopilot import AttitudeSetpoint, Autopilot
 from sitl_mock.dynamics import BodyState, euler_from_q, rotation_ned_frd
 from sitl_mock.link import Link, x25crc
+from sitl_mock.modes import Flavour
 from sitl_mock.streams import (
     CAPABILITIES,
     EARTH_R,

@@ -263,7 +263,7 @@ PLANTED: dict[str, tuple[str, str]] = {
     ),
     "offline stays offline": ("vt_offboard.replay.analysis", "import vt_offboard.bridge"),
     "only entry imports cli": ("vt_offboard.recorder", "from vt_offboard import cli"),
-    "the mock is apart": ("vt_offboard.flight", "from sitl_mock.autopilot import Autopilot"),
+    "the mock is apart": ("vt_offboard.flight", "from sitl_mock.modes import Autopilot"),
 }
 
 

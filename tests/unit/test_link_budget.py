@@ -31,18 +31,20 @@ from pymavlink.dialects.v20 import common as M  # noqa: N812 (pymavlink's usual 
 
 from vt_offboard.errors import ConfigError
 from vt_offboard.mavlink.budget import (
-    AUTOPILOT_EXTRA_DELAY_S,
-    DELAY_MARGIN_S,
     POSITION_STREAMS,
-    RATE_FLOOR_HZ,
     autopilot_downlink_share,
     capacity_bytes_s,
     frame_bytes,
-    min_rate_for_delay,
     plan_link,
     streams_for,
     unasked_streams,
     worst_case_autopilot,
+)
+from vt_offboard.mavlink.delay import (
+    AUTOPILOT_EXTRA_DELAY_S,
+    DELAY_MARGIN_S,
+    RATE_FLOOR_HZ,
+    min_rate_for_delay,
 )
 
 AQ = M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION

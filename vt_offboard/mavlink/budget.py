@@ -15,12 +15,9 @@ the floors first, then the setpoint rate (up to the asked one), then the other s
 listed order, toward their wishes. When even the law at its minimum rate with the floors does
 not fit, :func:`plan_link` refuses (ConfigError) with the smallest baud that would carry it.
 
-The minimum rate comes from the flight preset's delay margin (:data:`DELAY_MARGIN_S`, measured
-on the mock): the loop's delay beyond the autopilot's own is the link's (a sample's frames down,
-the setpoint's up, at the line's rate), the autopilot's rate loop's excess over the mock's, and
-the setpoint's sample-and-hold, half a period; at its minimum rate these fill the margin
-(:func:`min_rate_for_delay`), never below 20 Hz (:data:`RATE_FLOOR_HZ`). A slow link thus needs a
-higher rate than a fast one, and a link whose frames alone eat the margin is refused.
+The minimum rate comes from the flight preset's delay margin (:mod:`vt_offboard.mavlink.delay`):
+a slow link needs a higher rate than a fast one, and a link whose frames alone eat the margin is
+refused.
 
 The streams depend on the autopilot (:func:`streams_for`): the estimator's status is PX4's
 ESTIMATOR_STATUS or ArduPilot's EKF_STATUS_REPORT (msg 193, ardupilotmega only), with a floor of
@@ -47,6 +44,13 @@ from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError
+from vt_offboard.mavlink.delay import (
+    AUTOPILOT_EXTRA_DELAY_S,
+    DELAY_MARGIN_S,
+    RATE_FLOOR_HZ,
+    link_delay_s,
+    min_rate_for_delay,
+)
 
 HEADER_BYTES = 10
 CRC_BYTES = 2
@@ -54,29 +58,6 @@ SIGNATURE_BYTES = 13
 #: UART rates a radio or a flight controller's port is commonly set to, for the refusal's advice
 STANDARD_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1500000)
 DEFAULT_SHARE = 0.6
-#: The least setpoint rate on any link: MAVSDK resends offboard setpoints at 20 Hz or more, and
-#: ``--rate-hz`` is bounded there (FlyConfig).
-RATE_FLOOR_HZ = 20.0
-DEFAULT_MIN_RATE_HZ = RATE_FLOOR_HZ
-#: The flight preset's delay margin (s): the largest loop delay beyond the autopilot's own rate
-#: loop at which the law still tracks the paper route (RMS < 25 cm over its 15-25 s, no abort),
-#: measured on the mock in lockstep with PX4 SIH's vehicle and PX4's rate loop, the truth
-#: reported ``--latency-ms`` late, at three setpoint rates (``python
-#: benchmarks/bench_delay_margin.py --latencies-ms 0,50,60,70,80,90,100``):
-#:
-#:     rate     tracks up to    fails from                  tracked + half a period
-#:     100 Hz   80 ms (8.8 cm)  90 ms (aborts: tilt cone)   85 ms
-#:      50 Hz   70 ms (7.4 cm)  80 ms (37 cm), 90 aborts    80 ms
-#:      25 Hz   60 ms (5.9 cm)  70 ms (aborts: tilt cone)   80 ms
-#:
-#: (0 ms: 1.3, 1.7, 2.5 cm.) Latency + half a period (the setpoint's sample-and-hold) is the
-#: same 80-85 ms at every rate: the margin, 80 ms taken.
-DELAY_MARGIN_S = 0.080
-#: What the autopilot's rate loop takes beyond the mock's: PX4 v1.16 SIH's body rate follows a
-#: command ~90 ms later, the mock's ~70 ms (README, "Flying PX4 SITL"). ArduPilot's is not
-#: measured; the same is assumed.
-AUTOPILOT_EXTRA_DELAY_S = 0.020
-
 M = mavlink
 
 
@@ -321,29 +302,6 @@ class LinkPlan:
             f"{head}\nuplink   {used(self.uplink_bytes_s, self.budget_bytes_s)}: {up}\n"
             f"downlink {used(self.downlink_bytes_s, self.downlink_budget_bytes_s)}: {down}"
         )
-
-
-def link_delay_s(capacity: float, sample_bytes: int, setpoint_bytes: int) -> float:
-    """The link's share of the loop delay (s): a sample's frames down and the setpoint up, each
-    whole at the line's rate (``capacity`` B/s; ∞: none). Queueing is left out: the shares keep
-    each direction's queue short on average."""
-    if math.isinf(capacity):
-        return 0.0
-    return (sample_bytes + setpoint_bytes) / capacity
-
-
-def min_rate_for_delay(capacity: float, sample_bytes: int, setpoint_bytes: int) -> float:
-    """The least setpoint rate (Hz, whole) whose sample-and-hold (half a period) fits in what
-    the delay margin leaves after the autopilot's excess and the link (:func:`link_delay_s`),
-    never below :data:`RATE_FLOOR_HZ`; ∞ when the link alone eats the margin."""
-    left = (
-        DELAY_MARGIN_S
-        - AUTOPILOT_EXTRA_DELAY_S
-        - link_delay_s(capacity, sample_bytes, setpoint_bytes)
-    )
-    if left <= 0:
-        return math.inf
-    return max(RATE_FLOOR_HZ, float(math.ceil(1.0 / (2.0 * left) - 1e-9)))
 
 
 def _floor_hz(x: float) -> float:
