@@ -1,78 +1,185 @@
-"""Benchmark against the real ArduCopter 4.7-dev SITL: the figures of the tests' flights.
+"""Benchmark against the real ArduCopter 4.7-dev SITL: our law vs ArduCopter's own controller.
 
-Prints its figures (not a test; nothing in it can fail on a number). Flies the same runs as
-``tests/ardupilot`` on one ArduCopter boot (:func:`tests.ardupilot.campaign.fly_campaign`: the
-GUID_OPTIONS refusal, the hover with ``--fix-guid-options``, the paper's route, the paper's route
-taken over by a ground station's BRAKE) and measures them from ArduCopter's dataflash log only:
-RMS error against EKF3's estimate (XKF1 core 0) and the simulator's truth (SIM2), the
-estimate's own error, the hover thrust against ArduCopter's throttle out (CTUN.ThO) in the
-still hover, and the setpoints GUIDED took (GUIA).
+Prints its figures (not a test; nothing in it can fail on a number). Each route (hover, the
+paper's) is flown ``--repeats`` times by each controller, every flight on a fresh ArduCopter
+boot (parameters wiped to copter.parm's), interleaved: repeat 1 of every route (ours and
+ArduCopter's side by side, on two instances at once), then repeat 2, and so on.
 
-    .venv/bin/python benchmarks/bench_ardupilot.py [--speed 4] [--instance 3]
+- ``ours``: ``vt-offboard fly --autopilot ardupilot --fix-guid-options`` (the ``flight`` preset;
+  SET_ATTITUDE_TARGET with GUID_OPTIONS 8), as the tests fly it
+  (:func:`tests.ardupilot.flights.fly`);
+- ``ArduCopter``: its own position controller in GUIDED, SET_POSITION_TARGET_LOCAL_NED with the
+  position, velocity and acceleration of the same reference, all defaults
+  (:func:`tests.ardupilot.flights.fly_ardupilot_cascade`: its NAV_TAKEOFF replaces the
+  transfer; ``--ardupilot-drag-ff K`` adds K·v_ref to the acceleration, default 0: this
+  simulator's drag is not SIH's, and ArduCopter's defaults are its best known tuning).
+
+Figures from ArduCopter's dataflash log only (:func:`tests.ardupilot.flights.route_figures`),
+over the route's window (the PX4 benchmark's: hover 10–20 s, the paper's 15–25 s of route
+clock): RMS error against EKF3's estimate (XKF1 core 0) and against the simulator's truth, the
+vehicle's (SIM2, in EKF3's origin frame by the offset at rest after arming); the estimator's own
+error (XKF1 vs SIM2, RMS over the window); the largest true tilt (SIM) from arming to the
+window's end. Per route and controller: median and min–max. A failed flight is a row saying so
+and why, never flown again (``--keep DIR`` keeps its logs).
+
+    .venv/bin/python benchmarks/bench_ardupilot.py [--speed 4] [--repeats 5] [--instance 6]
+        [--routes hover,paper] [--keep DIR]
+
+ArduCopter instances ``--instance`` and the next (6 and 7 by default: 3–5 are the tests').
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.ardupilot.campaign import HOVER_S, PAPER_S, fly_campaign  # noqa: E402
-from tests.ardupilot.flights import INSTANCE, SPEED, armed_at, route_figures  # noqa: E402
-from tests.ardupilot.sitl import ardupilot_missing_reason  # noqa: E402
+from benchmarks.compare import HEADER, Result, failure_text, flight_row, print_summary  # noqa: E402
+from tests.ardupilot.flights import (  # noqa: E402
+    EXIT_OK,
+    SPEED,
+    Flown,
+    armed_at,
+    fly,
+    fly_ardupilot_cascade,
+    max_tilt_deg,
+    route_figures,
+)
+from tests.ardupilot.records import read_dataflashes  # noqa: E402
+from tests.ardupilot.sitl import ardupilot_missing_reason, start_arducopter  # noqa: E402
+from tests.px4.flights import Route, routes  # noqa: E402
+
+#: this process and all it starts (ArduCopter, our bridge) at nice −10 where permitted
+NICE = -10
+LABELS = {"ours": "ours", "ArduCopter": "ArduCopter's own"}
+
+
+def _fly(
+    who: str, route: Route, workdir: Path, instance: int, speed: float, repeat: int, drag_ff: float
+) -> Result:
+    """One flight on a fresh ArduCopter, measured from its dataflash log; any failure is the
+    result (no re-fly)."""
+    wd = workdir / f"{route.name}-{repeat}-{who}"
+    wd.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    note = ""
+    try:
+        with start_arducopter(wd / "sitl", instance, speed) as sitl:
+            flight: Flown
+            if who == "ours":
+                args = ("--fix-guid-options", *route.args, "--duration", f"{route.duration_s:g}")
+                f = fly(sitl, route.name, args, wd / "log", route_s=route.duration_s + 10.0)
+                r = f.report
+                if f.returncode != EXIT_OK or f.problem:
+                    raise RuntimeError(
+                        f"fly exit {f.returncode}, outcome {r.get('outcome')!r} "
+                        f"({r.get('reason', '')}) {f.problem}\n{f.output[-1500:]}"
+                    )
+                note = f"hover thrust {float(r.get('hover_thrust', float('nan'))):.4f}"
+                flight = f
+            else:
+                flight = fly_ardupilot_cascade(
+                    sitl,
+                    route.name,
+                    route.trajectory_settings(),
+                    route.duration_s,
+                    drag_ff_per_s=drag_ff,
+                )
+            sitl.stop()
+            df = read_dataflashes(sitl.dataflash_logs())
+        t_arm = armed_at(df, flight)
+        fig = route_figures(flight, df, t_arm, route.window_s)
+        if fig.samples == 0:
+            raise RuntimeError("the dataflash log has no XKF1 in the route's window")
+        figs = {
+            "rms_estimate_m": fig.rms_estimate_m,
+            "rms_truth_m": fig.rms_truth_m,
+            "max_tilt_deg": max_tilt_deg(df, t_arm, fig.window_s[1]),
+            "estimate_vs_truth_m": fig.rms_estimate_vs_truth_m,
+        }
+    except Exception as exc:  # every failure, the machine's or the law's, is a row of the table
+        return Result(route.name, who, repeat, None, failure_text(exc), time.monotonic() - t0, wd)
+    return Result(route.name, who, repeat, figs, "", time.monotonic() - t0, wd, note)
 
 
 def main() -> int:
+    """Fly every route ``--repeats`` times with each controller, interleaved; print the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=SPEED, help="ArduCopter's -s (default 4)")
-    ap.add_argument("--instance", type=int, default=INSTANCE, help="ArduCopter's -I (default 3)")
+    ap.add_argument("--repeats", type=int, default=5, help="flights per controller and route")
+    ap.add_argument("--routes", default="hover,paper")
+    ap.add_argument("--instance", type=int, default=6, help="ArduCopter's -I: this and the next")
+    ap.add_argument(
+        "--ardupilot-drag-ff",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="add K (1/s) times v_ref to ArduCopter's acceleration target (default 0)",
+    )
+    ap.add_argument(
+        "--jobs", type=int, default=2, choices=(1, 2), help="flights at once (2: ours and its own)"
+    )
+    ap.add_argument("--keep", metavar="DIR", help="keep the working directories and logs here")
     args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be at least 1")
+    names = args.routes.split(",")
+    unknown = [n for n in names if n not in ("hover", "paper")]
+    if unknown:
+        ap.error(f"unknown routes {unknown}: choose from hover, paper")
     reason = ardupilot_missing_reason()
     if reason:
-        print(f"skipped: {reason}")
+        print(f"bench_ardupilot: skipped: {reason}")
         return 0
-    t0 = time.monotonic()
+    try:
+        os.nice(NICE)
+    except PermissionError:
+        print(f"(nice {NICE} not permitted: at the default priority)")
+    results: list[Result] = []
+    t_start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench-ardupilot-") as tmp:
-        c = fly_campaign(Path(tmp), args.instance, args.speed)
-        df = c.dataflash
-        assert df is not None
-        print(f"ArduCopter -s {args.speed:g}: {time.monotonic() - t0:.0f} s of wall time")
-        print(f"GUID_OPTIONS read: {c.guid_options}")
-        for f in c.flights.values():
-            r = f.report
-            print(
-                f"{f.name}: exit {f.returncode}, outcome {r.get('outcome')!r} "
-                f"({r.get('reason', '')}); {f.notes}"
-            )
-        for name, route_s in (("hover", HOVER_S), ("paper", PAPER_S)):
-            f = c.flight(name)
-            if f.returncode != 0:
-                continue
-            t_arm = armed_at(df, f)
-            for label, w in (("route", (0.0, route_s)), ("last 5 s", (route_s - 5, route_s))):
-                fig = route_figures(f, df, t_arm, w)
-                print(
-                    f"  {name} {label}: RMS {fig.rms_estimate_m * 100:.1f} cm vs XKF1, "
-                    f"{fig.rms_truth_m * 100:.1f} cm vs SIM2; estimate vs truth RMS "
-                    f"{fig.rms_estimate_vs_truth_m * 100:.1f} cm, max "
-                    f"{fig.max_estimate_vs_truth_m * 100:.1f} cm"
-                )
-            a = f.anchor()
-            w1 = a.t0_s + f.takeoff_s() + route_s
-            ctun = df.msg("CTUN", w1 - 5.0, w1)
-            guia = df.msg("GUIA", t_arm, w1)["t_s"]
-            print(
-                f"  {name}: hover thrust {f.report.get('hover_thrust', np.nan):.4f} (ArduCopter's "
-                f"ThO {np.mean(ctun['ThO']):.4f} over the last 5 s); {guia.size} GUIA, largest "
-                f"gap {np.max(np.diff(guia)) * 1e3:.0f} ms"
-            )
+        workdir = Path(args.keep or tmp)
+        table = routes(workdir)
+        print(
+            f"ArduCopter 4.7-dev SITL at -s {args.speed:g}, a fresh boot per flight, "
+            f"{args.repeats} repeats, interleaved; ArduCopter's own controller: p, v, a"
+            + (f" + {args.ardupilot_drag_ff:g} 1/s x v_ref" if args.ardupilot_drag_ff else "")
+        )
+        print(HEADER, flush=True)
+        for rep in range(1, args.repeats + 1):
+            # alternate the instances, so neither controller always has the same one
+            first, second = args.instance, args.instance + 1
+            inst = {"ours": first, "ArduCopter": second}
+            if rep % 2 == 0:
+                inst = {"ours": second, "ArduCopter": first}
+            for name in names:
+                route = table[name]
+                with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                    jobs = [
+                        pool.submit(
+                            _fly,
+                            who,
+                            route,
+                            workdir,
+                            inst[who],
+                            args.speed,
+                            rep,
+                            args.ardupilot_drag_ff,
+                        )
+                        for who in LABELS
+                    ]
+                    for job in jobs:
+                        r = job.result()
+                        results.append(r)
+                        print(flight_row(r), flush=True)
+        print_summary(results, names, LABELS, time.monotonic() - t_start)
     return 0
 
 

@@ -1,23 +1,34 @@
-"""Benchmark against the real PX4 v1.16 SIH: our law vs PX4's own position controller.
+"""Benchmark against the real PX4 v1.16 SIH: our law vs PX4's own position controller, repeated.
 
-Prints its figures (not a test; nothing in it can fail on a number). For each route it starts two
-fresh PX4 SIH instances at once and flies the route on both in the same run:
+Prints its figures (not a test; nothing in it can fail on a number). Each route is flown
+``--repeats`` times by each controller, every flight on a fresh PX4 SIH instance, interleaved:
+repeat 1 of every route (ours and PX4's side by side, on two instances at once), then repeat 2,
+and so on, so a change of the machine's load falls on both controllers alike.
 
-- ``ours``: ``vt-offboard fly`` (the paper's law, ``flight`` preset; SET_ATTITUDE_TARGET with
-  normalised thrust and body rates), through its Bridge in a subprocess;
+- ``ours``: ``vt-offboard fly`` (the ``flight`` preset; SET_ATTITUDE_TARGET with normalised
+  thrust and body rates), through its Bridge in a subprocess;
 - ``PX4``: PX4's own cascade, SET_POSITION_TARGET_LOCAL_NED with the position, velocity and
-  acceleration of the same reference (same anchor, transfer and ramp), yaw held.
+  acceleration of the same reference (same anchor, transfer and ramp), yaw held; by default also
+  the drag feed-forward (``--px4-drag-ff``): SIH_KDV / SIH_MASS (1 1/s, SIH's drag, which the
+  ``flight`` preset also starts from) times the reference velocity, added to the acceleration
+  (SIH's drag force is −SIH_KDV·v: :mod:`tests.peers.cascade`). ``--no-px4-drag-ff``: the
+  reference's acceleration alone.
 
-Figures from PX4's ULog only: RMS position error against PX4's estimate
-(``vehicle_local_position``) and against the simulator's truth
-(``vehicle_local_position_groundtruth``, aligned by the mean offset at rest before arming), over
-the route's window (hover: 10–20 s of hold time; the paper's route: 15–25 s), the largest true
-tilt from arming to the window's end, and ours' hover-thrust estimate.
+Figures from PX4's ULog only (:func:`tests.px4.flights.ulog_figures`): RMS position error
+against PX4's estimate (``vehicle_local_position``) and against the simulator's truth, the
+vehicle's (``vehicle_local_position_groundtruth``, aligned by the mean offset at rest before
+arming), over the route's window; the largest true tilt from arming to the window's end; and the
+estimator's own error (estimate vs truth, RMS over the same window), which bounds what any
+controller flying on the estimate can reach against the truth. Per route and controller: the
+median and the spread (min–max) over the flights that flew. A flight that fails is a row saying
+so and why; it is never flown again (its ULog stays in ``--keep DIR``).
 
-    .venv/bin/python benchmarks/bench_px4.py [--speed 2] [--routes hover,paper,waypoints,lissajous]
+    .venv/bin/python benchmarks/bench_px4.py [--speed 2] [--repeats 5] [--no-px4-drag-ff]
+        [--routes hover,paper,waypoints,lissajous] [--keep DIR]
 
-PX4 instances 0–5 (two at a time, or one with ``--jobs 1``); each in its own working directory,
-stopped by its pid.
+PX4 instances from 0 and from 3 (two at a time, or one with ``--jobs 1``); each in its own
+working directory, stopped by its pid. PX4, our bridge and this process at nice −10 where
+permitted.
 """
 
 from __future__ import annotations
@@ -28,14 +39,14 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.compare import HEADER, Result, failure_text, flight_row, print_summary  # noqa: E402
 from tests.px4.flights import (  # noqa: E402
-    Figures,
-    Flight,
     Route,
     fly_ours,
     fly_px4_cascade,
@@ -44,101 +55,103 @@ from tests.px4.flights import (  # noqa: E402
 )
 from tests.px4.sitl import px4_missing_reason, realtime_prefix, start_px4  # noqa: E402
 
-PHYSICAL_HOVER = 1.0 * 9.80665 / (4 * 5.0)  # SIH_MASS g / (4 SIH_T_MAX)
+G = 9.80665
+#: SIH's vehicle as started (its defaults, or the PX4_PARAM_* overrides px4-sih passes on)
+SIH_MASS_KG = float(os.environ.get("PX4_PARAM_SIH_MASS", "1.0"))
+SIH_KDV = float(os.environ.get("PX4_PARAM_SIH_KDV", "1.0"))  # N per m/s
+SIH_T_MAX_N = float(os.environ.get("PX4_PARAM_SIH_T_MAX", "5.0"))
+PHYSICAL_HOVER = SIH_MASS_KG * G / (4 * SIH_T_MAX_N)
 #: PX4, our bridge and the PX4 cascade's client (this process) at nice −10 where permitted: both
 #: laws get the same treatment, and other jobs on a shared machine do not stall them
 NICE = -10
+LABELS = {"ours": "ours", "PX4": "PX4's own"}
 
 
-#: the machine failed the flight, not the law (the test's rule: tests/px4/test_px4_flights.py)
-MACHINE_FAULTS = ("the control loop stalled", "link lost", "PX4 left the flight")
-
-
-def _fly(who: str, route: Route, workdir: Path, instance: int, speed: float) -> Flight:
-    """One flight on a fresh PX4; once more only after a machine fault (said on stdout)."""
-    for attempt in (1, 2):
-        wd = workdir / f"{route.name}-{who}-{attempt}"
-        wd.mkdir(parents=True, exist_ok=True)
+def _fly(
+    who: str, route: Route, workdir: Path, instance: int, speed: float, repeat: int, drag_ff: float
+) -> Result:
+    """One flight on a fresh PX4, measured from its ULog; any failure is the result (no re-fly)."""
+    wd = workdir / f"{route.name}-{repeat}-{who}"
+    wd.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    note = ""
+    try:
         px4 = start_px4(wd, instance=instance, speed=speed, tries=3, nice=NICE)
         try:
             if who == "ours":
-                return fly_ours(px4, route, wd, nice=NICE)
-            return fly_px4_cascade(px4, route)
-        except RuntimeError as exc:
-            if attempt == 2 or not any(m in str(exc) for m in MACHINE_FAULTS):
-                raise
-            last = str(exc).splitlines()[-1]
-            print(f"  ({route.name}, {who}: machine fault, flown again: {last})")
+                flight = fly_ours(px4, route, wd, nice=NICE)
+                h = float(flight.report.get("hover_thrust", float("nan")))
+                note = f"hover thrust {h:.4f} ({(h / PHYSICAL_HOVER - 1) * 100:+.1f} %)"
+            else:
+                flight = fly_px4_cascade(px4, route, drag_ff_per_s=drag_ff)
         finally:
             px4.stop()
-    raise AssertionError("unreachable")
-
-
-def _row(route: str, who: str, f: Figures | str, hover: str = "") -> str:
-    if isinstance(f, str):
-        return f"{route:<10} {who:<5} {f}"
-    return (
-        f"{route:<10} {who:<5} {f.rms_estimate_m * 100:9.1f} {f.rms_truth_m * 100:9.1f} "
-        f"{f.max_tilt_deg:8.1f} {f.estimate_vs_truth_m * 100:10.1f} {hover}"
-    )
+        figs = ulog_figures(flight)
+        if figs.samples == 0:
+            raise RuntimeError("the ULog has no estimate in the route's window")
+    except Exception as exc:  # every failure, the machine's or the law's, is a row of the table
+        return Result(route.name, who, repeat, None, failure_text(exc), time.monotonic() - t0, wd)
+    return Result(route.name, who, repeat, asdict(figs), "", time.monotonic() - t0, wd, note)
 
 
 def main() -> int:
-    """Fly every route twice (ours, PX4's) and print the table."""
+    """Fly every route ``--repeats`` times with each controller, interleaved; print the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=2.0, help="PX4_SIM_SPEED_FACTOR")
     ap.add_argument("--routes", default="hover,paper,waypoints,lissajous")
+    ap.add_argument("--repeats", type=int, default=5, help="flights per controller and route")
+    ap.add_argument(
+        "--px4-drag-ff",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="feed SIH's drag forward to PX4's controller (SIH_KDV/SIH_MASS times v_ref)",
+    )
     ap.add_argument(
         "--jobs", type=int, default=2, choices=(1, 2), help="flights at once (2: ours and PX4's)"
     )
     ap.add_argument("--keep", metavar="DIR", help="keep the PX4 working directories and ULogs here")
     args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be at least 1")
+    table_all = routes(Path(tempfile.gettempdir()) / "bench-px4-routes")
+    names = args.routes.split(",")
+    unknown = [n for n in names if n not in table_all]
+    if unknown:
+        ap.error(f"unknown routes {unknown}: choose from {sorted(table_all)}")
     reason = px4_missing_reason()
     if reason:
         print(f"bench_px4: skipped: {reason}")
         return 0
     if realtime_prefix(NICE):
         os.nice(NICE)
+    drag_ff = SIH_KDV / SIH_MASS_KG if args.px4_drag_ff else 0.0
+    results: list[Result] = []
+    t_start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
         workdir = Path(args.keep or tmp)
         table = routes(workdir)
-        print(f"PX4 v1.16 SIH at {args.speed:g}x, fresh instances; RMS over each route's window")
         print(
-            f"{'route':<10} {'law':<5} {'est (cm)':>9} {'truth(cm)':>9} {'tilt(°)':>8} "
-            f"{'est-truth':>10} hover thrust"
+            f"PX4 v1.16 SIH at {args.speed:g}x, a fresh instance per flight, {args.repeats} "
+            f"repeats, interleaved; PX4's own controller: p, v, a"
+            + (f" + drag feed-forward {drag_ff:g} 1/s x v_ref" if drag_ff else " (no drag ff)")
         )
-        for name in args.routes.split(","):
-            route = table[name]
-            t0 = time.monotonic()
-            with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-                jobs = {
-                    who: pool.submit(_fly, who, route, workdir, inst, args.speed)
-                    for who, inst in (("ours", 0), ("PX4", 3))
-                }
-                figs: dict[str, tuple[Figures | str, str]] = {}
-                for who, job in jobs.items():
-                    try:
-                        flight = job.result()
-                        hover = ""
-                        if who == "ours":
-                            h = float(flight.report.get("hover_thrust", float("nan")))
-                            hover = f"{h:.4f} ({(h / PHYSICAL_HOVER - 1) * 100:+.1f} %)"
-                        figs[who] = (ulog_figures(flight), hover)
-                    except (RuntimeError, OSError, ValueError) as exc:
-                        lines = [x for x in str(exc).splitlines() if x.strip()]
-                        figs[who] = (f"failed: {lines[0]} ... {lines[-1]}", "")
-            for who in ("ours", "PX4"):
-                print(_row(name, who, *figs[who]), flush=True)
-            ours, px4 = figs["ours"][0], figs["PX4"][0]
-            if isinstance(ours, Figures) and isinstance(px4, Figures):
-                r_est = px4.rms_estimate_m / ours.rms_estimate_m
-                r_tru = px4.rms_truth_m / ours.rms_truth_m
-                print(
-                    f"{'':<10} ratio PX4/ours: estimate {r_est:.1f}x, truth {r_tru:.1f}x "
-                    f"({time.monotonic() - t0:.0f} s wall)",
-                    flush=True,
-                )
-        print(f"physical hover thrust of SIH: {PHYSICAL_HOVER:.4f}")
+        print(HEADER, flush=True)
+        for rep in range(1, args.repeats + 1):
+            # alternate the instances, so neither controller always has the same one
+            inst = {"ours": 0, "PX4": 3} if rep % 2 else {"ours": 3, "PX4": 0}
+            for name in names:
+                route = table[name]
+                with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                    jobs = [
+                        pool.submit(_fly, who, route, workdir, inst[who], args.speed, rep, drag_ff)
+                        for who in LABELS
+                    ]
+                    for job in jobs:
+                        r = job.result()
+                        results.append(r)
+                        print(flight_row(r), flush=True)
+        print_summary(results, names, LABELS, time.monotonic() - t_start)
+        print(f"\nphysical hover thrust of SIH: {PHYSICAL_HOVER:.4f}")
     return 0
 
 

@@ -12,6 +12,10 @@ bridge was asked to fly (rebuilt from the anchor and the settings in its ``fligh
 error against EKF3's estimate (``XKF1`` core 0, the LOCAL_POSITION_NED the bridge flew on) and
 against the simulator's truth (``SIM2``, moved into the EKF origin's frame by the offset between
 the two while the vehicle stood at arming: they have different origins).
+
+:func:`fly_ardupilot_cascade` flies ArduCopter's own position controller along the same
+reference (GUIDED, SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration), for
+the benchmark: :class:`CascadeFlight` is measured by the same :func:`route_figures`.
 """
 
 from __future__ import annotations
@@ -19,23 +23,29 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from pymavlink.dialects.v20 import common as mavlink
 
 from tests.ardupilot.gcs import GUIDED, LAND, GroundStation, mode_name
 from tests.ardupilot.records import Dataflash
 from tests.ardupilot.sitl import ArduCopterSitl
+from tests.peers.cascade import send_reference_target
 from tests.peers.tlog import TlogFrame, read_tlog
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.frames import enu_to_ned
+from vt_offboard.mavlink import offboard
+from vt_offboard.mavlink.link import Link, open_transport
+from vt_offboard.mavlink.session import Session
 
 Array = NDArray[np.float64]
 
@@ -207,6 +217,166 @@ def wait_armed_guided(gcs: GroundStation, proc: subprocess.Popen[bytes], timeout
     )
 
 
+class Flown(Protocol):
+    """What :func:`route_figures` and :func:`armed_at` need of a flight, ours or ArduCopter's."""
+
+    name: str
+    t_start_s: float
+    t_end_s: float
+
+    def anchor(self) -> Anchor:
+        """Where and when (ArduPilot s) the route was anchored."""
+        ...
+
+    def takeoff_s(self) -> float:
+        """The transfer before the route (s)."""
+        ...
+
+    def reference_ned(self, t_s: Array) -> Array:
+        """The reference position (NED in EKF3's origin frame, m) at ArduPilot times."""
+        ...
+
+
+@dataclass
+class CascadeFlight:
+    """ArduCopter's own controller along a route (:func:`fly_ardupilot_cascade`)."""
+
+    name: str
+    trajectory: dict[str, Any]
+    anchor_: Anchor
+    takeoff: float
+    ramp_s: float
+    t_start_s: float  # ArduPilot s: the client saw the estimate, before GUIDED and arming
+    t_end_s: float  # ArduPilot s: disarmed after the landing
+    notes: list[str] = field(default_factory=list)
+
+    def anchor(self) -> Anchor:
+        """Where and when (ArduPilot s) the route was anchored (route clock 0 at t0 + takeoff)."""
+        return self.anchor_
+
+    def takeoff_s(self) -> float:
+        """The transfer before the route (s), as in the reference."""
+        return self.takeoff
+
+    def reference_ned(self, t_s: Array) -> Array:
+        """The reference position (NED in EKF3's origin frame, m) at ArduPilot times ``t_s``."""
+        law = FlightLaw(
+            build_controller(g=9.80665),
+            build_trajectory(**self.trajectory),
+            FlightConfig(takeoff_s=self.takeoff, ramp_s=self.ramp_s),
+        )
+        law.anchor = self.anchor_
+        return np.array([enu_to_ned(law.reference(float(t)).position) for t in t_s])
+
+
+def fly_ardupilot_cascade(
+    sitl: ArduCopterSitl,
+    name: str,
+    trajectory: dict[str, Any],
+    duration_s: float,
+    takeoff_s: float = 5.0,
+    ramp_s: float = 4.0,
+    rate_hz: float = RATE_HZ,
+    drag_ff_per_s: float = 0.0,
+    hold_s: float = 5.0,
+) -> CascadeFlight:
+    """ArduCopter's own position controller along ``trajectory`` for ``duration_s`` of route
+    clock, on SERIAL0 (where ``fly`` would be): GUIDED, arm, 1.5 s at rest (the truth's offset,
+    :func:`truth_offset_ned`), NAV_TAKEOFF to the route's start height (position targets are
+    ignored while landed: README), then SET_POSITION_TARGET_LOCAL_NED with position, velocity
+    and acceleration (:func:`tests.peers.cascade.send_reference_target`) at ``rate_hz`` of
+    ArduPilot's time: ``hold_s`` at the route's start point, then the route; then LAND until
+    disarmed. The reference is the bridge's (anchored at the vehicle on the ground, x along its
+    heading; the same route and ramp); the transfer (``takeoff_s``) is ArduCopter's take-off
+    instead, so the route clock starts when the hold ends. RuntimeError when ArduCopter leaves
+    the flight or a step does not finish in time."""
+    law = FlightLaw(
+        build_controller(g=9.80665),
+        build_trajectory(**trajectory),
+        FlightConfig(takeoff_s=takeoff_s, ramp_s=ramp_s),
+    )
+    link = Link(open_transport(sitl.connect), system_id=246)
+    s = Session(link)
+    wall_s = max(60.0, 4 * (duration_s + takeoff_s + hold_s + 40.0) / sitl.speed)
+    give_up = time.monotonic() + wall_s
+
+    def spin_until(what: str, done: Callable[[], bool]) -> None:
+        while not done():
+            if time.monotonic() > give_up:
+                raise RuntimeError(f"ArduCopter's own flight: {what} not within {wall_s:.0f} s")
+            s.spin(0.005)
+
+    try:
+        s.discover(10.0)
+        telem = s.telem
+        assert telem is not None
+        for msg_id in (
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE,
+        ):
+            s.set_interval(msg_id, 50.0)
+        e = telem.est
+        spin_until("a position estimate", lambda: e.has_position and e.has_attitude)
+
+        def now() -> float:
+            return telem.clock.now(time.monotonic())
+
+        t_start = now()
+        ground = law.start(t_start, e.position_ned, e.q_wxyz)
+        yaw_ned = math.pi / 2 - ground.yaw_enu
+        # the route's start point (route clock 0): its height above the ground point
+        start_ned = enu_to_ned(law.reference(t_start + takeoff_s).position)
+        climb_m = float(e.position_ned[2] - start_ned[2])
+        offboard.set_offboard_mode(s, "ardupilot")
+        offboard.arm(s)
+        t_arm = now()
+        spin_until("1.5 s at rest after arming", lambda: now() >= t_arm + 1.5)
+        s.command("NAV_TAKEOFF", mavlink.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, 0, 0, climb_m))
+        spin_until(
+            f"the take-off to {climb_m:.2f} m",
+            lambda: e.position_ned[2] <= start_ned[2] + 0.1,
+        )
+        state = {"next": -math.inf, "route": False}
+
+        def send(_new: bool, _recv: float, wall: float) -> None:
+            t = telem.clock.now(wall)
+            if t < state["next"]:
+                return
+            state["next"] = t + 1.0 / rate_hz
+            if not state["route"]:
+                # hold the route's start point: the route clock starts when the hold ends
+                law.anchor = Anchor(ground.origin_enu, ground.yaw_enu, t - takeoff_s)
+            send_reference_target(s, law, t, yaw_ned, drag_ff_per_s)
+
+        s.on_pass = send
+        t_hold = now()
+        spin_until(f"{hold_s:g} s of hold", lambda: now() >= t_hold + hold_s)
+        state["route"] = True
+        assert law.anchor is not None
+        t_route_end = law.anchor.t0_s + takeoff_s + duration_s
+
+        def route_done() -> bool:
+            hb = telem.heartbeat
+            if hb is not None and not (hb.armed and hb.custom_mode == GUIDED):
+                mode = mode_name(hb.custom_mode)
+                raise RuntimeError(f"ArduCopter left the flight (armed {hb.armed}, mode {mode})")
+            return now() >= t_route_end
+
+        spin_until("the route", route_done)
+        s.on_pass = None
+        offboard.request_mode(s, "ardupilot", "land")
+        spin_until(
+            "the disarm after LAND",
+            lambda: telem.heartbeat is not None and not telem.heartbeat.armed,
+        )
+        t_end = now()
+        anchor = law.anchor
+    finally:
+        link.close()
+    return CascadeFlight(name, trajectory, anchor, takeoff_s, ramp_s, t_start, t_end)
+
+
 @dataclass(frozen=True)
 class Figures:
     """A flight over a window of its route, from the dataflash log (m)."""
@@ -242,7 +412,7 @@ def truth_offset_ned(df: Dataflash, t_arm_s: float, rest_s: float = 1.0) -> Arra
 
 
 def route_figures(
-    flight: Flight, df: Dataflash, t_arm_s: float, window: tuple[float, float]
+    flight: Flown, df: Dataflash, t_arm_s: float, window: tuple[float, float]
 ) -> Figures:
     """RMS error over ``window`` (s of the route's clock: 0 where the route begins, after the
     transfer) against EKF3's estimate and against the truth, and the estimate's error."""
@@ -272,7 +442,18 @@ def route_figures(
     )
 
 
-def armed_at(df: Dataflash, flight: Flight) -> float:
+def max_tilt_deg(df: Dataflash, t0_s: float, t1_s: float) -> float:
+    """The largest true tilt (deg) between ``t0_s`` and ``t1_s`` (ArduPilot s): the angle of the
+    body z axis from the vertical, ``acos(cos roll · cos pitch)``, from the simulator's ``SIM``
+    (nan when there is none)."""
+    sim = df.msg("SIM", t0_s, t1_s)
+    if sim["t_s"].size == 0:
+        return math.nan
+    c = np.cos(np.radians(sim["Roll"])) * np.cos(np.radians(sim["Pitch"]))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))).max())
+
+
+def armed_at(df: Dataflash, flight: Flown) -> float:
     """When ArduCopter armed for ``flight`` (ArduPilot s): its ARM message (ArmState 1) in the
     flight's time, or where the log begins when it began in it (the log starts at the first
     arming, LOG_DISARMED 0, and the ARM message of that arming precedes it)."""

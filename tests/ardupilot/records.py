@@ -11,7 +11,8 @@ clock of ``time_boot_ms``):
   deg/s, Thrust);
 - ``XKF1`` (core ``C`` 0): EKF3's position in its origin's NED frame, what LOCAL_POSITION_NED
   carries (README: equal to the mm), 10 Hz;
-- ``SIM2``: the simulator's truth, NED from the home point, 400 Hz;
+- ``SIM2``: the simulator's truth, NED from the home point, 400 Hz; ``SIM``: its attitude
+  (Roll, Pitch, deg), 10 Hz;
 - ``CTUN``: ThI (the throttle in), ThO (out, after angle boost), ThH (hover throttle learnt);
 - ``PARM``: parameter values at the start of a log and on change.
 
@@ -39,6 +40,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
     "GUIA": ("Type", "RollRt", "PitchRt", "YawRt", "Thrust"),
     "XKF1": ("C", "PN", "PE", "PD"),
     "SIM2": ("PN", "PE", "PD", "VN", "VE", "VD"),
+    "SIM": ("Roll", "Pitch"),
     "CTUN": ("ThI", "ThO", "ThH"),
 }
 

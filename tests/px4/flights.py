@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog
 
+from tests.peers.cascade import send_reference_target
 from tests.px4.sitl import Px4Sitl, realtime_prefix
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
@@ -192,11 +193,14 @@ def fly_px4_cascade(
     ramp_s: float = 4.0,
     rate_hz: float = 50.0,
     timeout_s: float = 240.0,
+    drag_ff_per_s: float = 0.0,
 ) -> Flight:
     """PX4's own cascade along ``route``: SET_POSITION_TARGET_LOCAL_NED with p, v, a; yaw held.
 
     The reference is the bridge's (anchored at the vehicle, x along its heading; the same
     transfer and ramp), streamed at ``rate_hz`` in PX4's clock; then AUTO.LAND until disarmed.
+    ``drag_ff_per_s`` (1/s): the drag feed-forward added to the acceleration
+    (:func:`tests.peers.cascade.send_reference_target`; SIH_KDV / SIH_MASS = 1 is SIH's drag).
     """
     ctrl = build_controller(g=9.80665)
     traj = build_trajectory(**route.trajectory_settings())  # type: ignore[arg-type]
@@ -230,23 +234,7 @@ def fly_px4_cascade(
             if not state["flying"]:
                 # hold the start point until armed: the clock starts at arming (as the bridge's)
                 law.start(now, e.position_ned, e.q_wxyz)
-            ref = law.reference(now)
-            assert law.anchor is not None
-            p, v, a = (enu_to_ned(x) for x in (ref.position, ref.velocity, ref.acceleration))
-            s.link.send(
-                s.link.mav.set_position_target_local_ned_encode(
-                    max(0, int(now * 1000)) & 0xFFFFFFFF,
-                    s.info.system_id,
-                    s.info.component_id,
-                    mavlink.MAV_FRAME_LOCAL_NED,
-                    mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
-                    *(float(x) for x in p),
-                    *(float(x) for x in v),
-                    *(float(x) for x in a),
-                    float(yaw_ned),
-                    0.0,
-                )
-            )
+            send_reference_target(s, law, now, yaw_ned, drag_ff_per_s)
 
         s.on_pass = send
         end = time.monotonic() + 1.2 / max(s.telem.clock.rate, 1e-3)
