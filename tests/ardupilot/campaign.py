@@ -10,8 +10,8 @@ GUID_OPTIONS verdicts need: the boot's default first, then the fix, which persis
    (:func:`pilot_brakes_mid_route`).
 
 The ground station reads GUID_OPTIONS (PARAM_VALUE) at boot and after runs 1 and 2. Then
-ArduCopter is stopped (SIGTERM) and its dataflash log read. Shared by the tests and
-``benchmarks/bench_ardupilot.py``.
+ArduCopter is stopped (SIGTERM) and its dataflash log read. The tests' (``test_arducopter.py``);
+the benchmark, ``benchmarks/bench_ardupilot.py``, flies fresh boots of its own.
 """
 
 from __future__ import annotations
