@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from tests.ardupilot.gcs import GUIDED, LAND, GroundStation, mode_name
 from tests.ardupilot.records import Dataflash
 from tests.ardupilot.sitl import ArduCopterSitl
-from tests.peers.cascade import send_reference_target
+from tests.peers.cascade import reference_ned, send_reference_target
 from tests.peers.tlog import TlogFrame, read_tlog
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
@@ -128,13 +128,8 @@ class Flight:
         """The reference position (NED in EKF3's origin frame, m) at ArduPilot times ``t_s``."""
         trajectory = self.args[self.args.index("--trajectory") + 1]
         fc = self.log.meta["flight"]
-        law = FlightLaw(
-            build_controller(g=9.80665),
-            build_trajectory(name=trajectory),
-            FlightConfig(takeoff_s=float(fc["takeoff_s"]), ramp_s=float(fc["ramp_s"])),
-        )
-        law.anchor = self.anchor()
-        return np.array([enu_to_ned(law.reference(float(t)).position) for t in t_s])
+        takeoff, ramp = float(fc["takeoff_s"]), float(fc["ramp_s"])
+        return reference_ned({"name": trajectory}, takeoff, ramp, self.anchor(), t_s)
 
 
 Pilot = Callable[[GroundStation, "subprocess.Popen[bytes]", Flight], None]
@@ -248,7 +243,6 @@ class CascadeFlight:
     ramp_s: float
     t_start_s: float  # ArduPilot s: the client saw the estimate, before GUIDED and arming
     t_end_s: float  # ArduPilot s: disarmed after the landing
-    notes: list[str] = field(default_factory=list)
 
     def anchor(self) -> Anchor:
         """Where and when (ArduPilot s) the route was anchored (route clock 0 at t0 + takeoff)."""
@@ -260,13 +254,7 @@ class CascadeFlight:
 
     def reference_ned(self, t_s: Array) -> Array:
         """The reference position (NED in EKF3's origin frame, m) at ArduPilot times ``t_s``."""
-        law = FlightLaw(
-            build_controller(g=9.80665),
-            build_trajectory(**self.trajectory),
-            FlightConfig(takeoff_s=self.takeoff, ramp_s=self.ramp_s),
-        )
-        law.anchor = self.anchor_
-        return np.array([enu_to_ned(law.reference(float(t)).position) for t in t_s])
+        return reference_ned(self.trajectory, self.takeoff, self.ramp_s, self.anchor_, t_s)
 
 
 def fly_ardupilot_cascade(

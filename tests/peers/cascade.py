@@ -1,4 +1,4 @@
-"""The autopilot's own position controller fed our reference: one SET_POSITION_TARGET_LOCAL_NED.
+"""Our reference, fed to an autopilot's own position controller and rebuilt to judge a flight.
 
 Shared by the PX4 and the ArduCopter flights of the autopilots' own controllers
 (:func:`tests.px4.flights.fly_px4_cascade`, :func:`tests.ardupilot.flights.fly_ardupilot_cascade`)
@@ -14,11 +14,34 @@ acceleration setpoint into thrust against gravity alone, so the drag's share is 
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.flight import FlightLaw
+from vt_offboard.config import build_controller, build_trajectory
+from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
 from vt_offboard.frames import enu_to_ned
 from vt_offboard.mavlink.session import Session
+
+Array = NDArray[np.float64]
+
+
+def reference_ned(
+    trajectory: dict[str, Any], takeoff_s: float, ramp_s: float, anchor: Anchor, t_s: Array
+) -> Array:
+    """The bridge's reference position (NED, m) at autopilot times ``t_s`` (s): the route
+    ``trajectory`` (:func:`build_trajectory`'s keywords) anchored at ``anchor``, after the
+    transfer ``takeoff_s`` and the clock's ramp ``ramp_s``. What a flight is judged against,
+    whoever flew it."""
+    law = FlightLaw(
+        build_controller(g=9.80665),
+        build_trajectory(**trajectory),
+        FlightConfig(takeoff_s=takeoff_s, ramp_s=ramp_s),
+    )
+    law.anchor = anchor
+    return np.array([enu_to_ned(law.reference(float(t)).position) for t in t_s])
 
 
 def send_reference_target(

@@ -30,11 +30,10 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 from pyulog import ULog
 
-from tests.peers.cascade import send_reference_target
+from tests.peers.cascade import reference_ned, send_reference_target
 from tests.px4.sitl import Px4Sitl, realtime_prefix
 from vt_offboard.config import build_controller, build_trajectory
 from vt_offboard.flight import Anchor, FlightConfig, FlightLaw
-from vt_offboard.frames import enu_to_ned
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.link import Link, open_transport
 from vt_offboard.mavlink.session import Session
@@ -105,13 +104,7 @@ class Flight:
 
     def reference_ned(self, t_px4_s: Array) -> Array:
         """The reference position (NED, m) at PX4 times (s since boot)."""
-        law = FlightLaw(
-            build_controller(g=9.80665),
-            build_trajectory(**self.trajectory),
-            FlightConfig(takeoff_s=self.takeoff_s, ramp_s=self.ramp_s),
-        )
-        law.anchor = self.anchor
-        return np.array([enu_to_ned(law.reference(float(t)).position) for t in t_px4_s])
+        return reference_ned(self.trajectory, self.takeoff_s, self.ramp_s, self.anchor, t_px4_s)
 
 
 @dataclass(frozen=True)
