@@ -92,11 +92,13 @@ def test_three_stop_requests_spread_out_do_not_force() -> None:
 
 def test_the_handler_records_and_raises_nothing() -> None:
     s = StopRequest()
+    # what was there before (the default, or SIG_IGN in a background job of a shell)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGHUP)}
     with handling_stop_signals(s):
         signal.raise_signal(signal.SIGHUP)  # the default action would end the process
         signal.raise_signal(signal.SIGINT)  # the default would raise KeyboardInterrupt
     assert s.names == ["SIGHUP", "SIGINT"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert {sig: signal.getsignal(sig) for sig in before} == before  # restored
 
 
 def _rates(r: tuple[float, float, float]) -> AttitudeTarget:
