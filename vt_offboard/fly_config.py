@@ -88,7 +88,7 @@ def link_plan(cfg: FlyConfig, autopilot: str | None = None) -> LinkPlan | None:
     capacity, else the plan for ``autopilot``'s streams (None: ``--autopilot``, or for
     ``auto`` the autopilot whose streams cost more, :func:`worst_case_autopilot`);
     ConfigError when the link cannot carry the law at the lowest rate it is stable at
-    (:data:`~vt_offboard.mavlink.budget.DEFAULT_MIN_RATE_HZ`)."""
+    (:data:`~vt_offboard.mavlink.delay.DEFAULT_MIN_RATE_HZ`)."""
     ep = parse_connection(cfg.connect)
     cap = capacity_bytes_s(ep.baud if ep.kind == "serial" else None, cfg.link_bytes_per_s)
     if not math.isfinite(cap):
