@@ -22,10 +22,9 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import FrameType
 
 #: the signals that ask the bridge to stop
@@ -42,7 +41,9 @@ EXIT_FORCED = 8
 class StopRequest:
     """What the user asked for, by signal: how many requests, when, and which signal."""
 
-    def __init__(self) -> None:
+    def __init__(self, say: Callable[[str], None] | None = None) -> None:
+        #: what the user is told at once, on each request (the console script: stderr)
+        self.say = say if say is not None else (lambda _text: None)
         self.times: list[float] = []
         self.names: list[str] = []
         self._backstop: threading.Timer | None = None
@@ -76,15 +77,17 @@ class StopRequest:
         self.times.append(time.monotonic() if now_s is None else now_s)
         self.names.append(name)
         if self.count == 1:
-            _say(f"vt-offboard: {name}: stopping (the vehicle is handed over if it is armed)")
+            self.say(f"vt-offboard: {name}: stopping (the vehicle is handed over if it is armed)")
         elif self.forced:
-            _say(
+            self.say(
                 f"vt-offboard: {name} a third time: forced exit, nothing more is sent; the "
                 "autopilot's offboard-loss failsafe takes the vehicle"
             )
             self._arm_backstop()
         else:
-            _say(f"vt-offboard: {name} again: noted, the hand-over goes on (a third forces exit)")
+            self.say(
+                f"vt-offboard: {name} again: noted, the hand-over goes on (a third forces exit)"
+            )
 
     def _arm_backstop(self) -> None:
         if self._backstop is None:
@@ -100,12 +103,6 @@ class StopRequest:
     def handler(self, signum: int, _frame: FrameType | None) -> None:
         """The signal handler: record, raise nothing."""
         self.record(signal.Signals(signum).name)
-
-
-def _say(text: str) -> None:
-    # stderr, unbuffered enough for a terminal: the user sees at once that the request arrived
-    with contextlib.suppress(OSError, ValueError):
-        print(text, file=sys.stderr, flush=True)
 
 
 @contextlib.contextmanager

@@ -80,6 +80,7 @@ from vt_offboard.cli.simulate import (
     write_run_csv,
     write_sim_log,
 )
+from vt_offboard.entry import say_on_stderr
 from vt_offboard.errors import (
     CommandRejected,
     ConfigError,
@@ -143,7 +144,7 @@ def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> 
     stop handlers first). ``stop``: the stop requests to honour; None: this call installs its
     own handlers for SIGINT, SIGTERM and SIGHUP (main thread only) for its duration."""
     if stop is None:
-        own = StopRequest()
+        own = StopRequest(say_on_stderr)
         with handling_stop_signals(own):
             return main(argv, own)
     ap = _parser()

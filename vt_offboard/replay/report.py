@@ -21,6 +21,7 @@ from vt_offboard.config import (
 from vt_offboard.control import VectorThrustController
 from vt_offboard.replay.analysis import Replay, foreign_replay, metrics, own_replay
 from vt_offboard.replay.readers import FlightData, read_log
+from vt_offboard.replay.readers.rows import Reading
 from vt_offboard.trajectory import Trajectory
 
 log = logging.getLogger("vt_offboard.replay")
@@ -38,10 +39,11 @@ def analyse(
     rate_hz: float = 50.0,
     trajectory: Trajectory | None = None,
     progress: Progress | None = None,
+    reading: Reading | None = None,
 ) -> tuple[FlightData, Replay, dict[str, Any]]:
     """Read, replay and measure a log (``ctrl`` None: the log's own law, else the paper's);
-    ``progress`` hears each stage as it ends."""
-    data = read_log(path)
+    ``progress`` hears each stage as it ends, ``reading`` the fraction of the log read."""
+    data = read_log(path, reading)
     if progress is not None:
         progress(f"read {data.fmt} log {path.name}")
     if ctrl is None:
@@ -276,7 +278,9 @@ def html_report(m: dict[str, Any], images: list[Path], out: Path) -> Path:
     return path
 
 
-def run_replay(cmd: ReplayCommand, progress: Progress | None = None) -> list[str]:
+def run_replay(
+    cmd: ReplayCommand, progress: Progress | None = None, reading: Reading | None = None
+) -> list[str]:
     """``vt-offboard replay`` from its typed settings: metrics.json, and unless ``--no-plots``
     the plots and report.html, in ``--out``; returns the lines for the user."""
     opts = cmd.replay
@@ -284,7 +288,7 @@ def run_replay(cmd: ReplayCommand, progress: Progress | None = None) -> list[str
     out.mkdir(parents=True, exist_ok=True)
     ctrl = cmd.law.build() if cmd.law_given() else None
     traj = cmd.trajectory.build() if cmd.trajectory.trajectory else None
-    data, rep, m = analyse(Path(opts.log), ctrl, opts.rate_hz, traj, progress)
+    data, rep, m = analyse(Path(opts.log), ctrl, opts.rate_hz, traj, progress, reading)
     (out / "metrics.json").write_text(
         json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
     )

@@ -19,7 +19,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -222,9 +222,16 @@ def play_log(
     return n
 
 
-def play_file(path: Path, address: str, speed: float, wait_viewer_s: float = 30.0) -> None:
+def play_file(
+    path: Path,
+    address: str,
+    speed: float,
+    wait_viewer_s: float = 30.0,
+    say: Callable[[str], None] = lambda _line: None,
+) -> None:
     """``replay LOG --live [HOST:]PORT``: our flight log (``.npz``, its directory or ``.mcap``)
-    played to a viewer; waits ``wait_viewer_s`` for one to subscribe before playing."""
+    played to a viewer; waits ``wait_viewer_s`` for one to subscribe before playing. ``say``
+    hears what a person waiting should read (the command line prints it)."""
     from vt_offboard.replay.readers import detect_format  # noqa: PLC0415
 
     fmt = detect_format(path)
@@ -242,10 +249,10 @@ def play_file(path: Path, address: str, speed: float, wait_viewer_s: float = 30.
         lg = read_flight_log(path)
     with LiveView(address) as view:
         view.start_flight(lg.meta)  # the channels are advertised: a viewer can subscribe
-        print(f"live: {view.url} (open {LAYOUT} in Foxglove); waiting for a viewer ...")
+        say(f"live: {view.url} (open {LAYOUT} in Foxglove); waiting for a viewer ...")
         if not view.wait_for_viewer(wait_viewer_s):
-            print(f"live: no viewer within {wait_viewer_s:g} s: playing anyway")
+            say(f"live: no viewer within {wait_viewer_s:g} s: playing anyway")
         span = float(lg.columns["t_s"][-1] - lg.columns["t_s"][0]) if len(lg) else 0.0
-        print(f"live: playing {len(lg)} rows ({span:.1f} s of flight) at {speed:g}x")
+        say(f"live: playing {len(lg)} rows ({span:.1f} s of flight) at {speed:g}x")
         play_log(lg, view, speed)
         view.drain(10.0)

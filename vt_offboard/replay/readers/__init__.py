@@ -25,6 +25,7 @@ from vt_offboard.replay.readers.data import Array, FlightData, Topic
 from vt_offboard.replay.readers.dataflash import read_bin
 from vt_offboard.replay.readers.mcap import read_mcap
 from vt_offboard.replay.readers.own import read_own
+from vt_offboard.replay.readers.rows import Reading
 from vt_offboard.replay.readers.tlog import read_tlog
 from vt_offboard.replay.readers.ulog import read_ulog
 
@@ -77,17 +78,16 @@ def detect_format(path: Path) -> str:
     )
 
 
-def read_log(path: Path) -> FlightData:
-    """Read any supported log."""
+def read_log(path: Path, show: Reading | None = None) -> FlightData:
+    """Read any supported log; ``show`` hears the fraction read of a MAVLink log (.tlog, .bin:
+    the slow ones), now and then."""
     fmt = detect_format(path)
-    reader = {
-        "own": read_own,
-        "mcap": read_mcap,
-        "tlog": read_tlog,
-        "ulog": read_ulog,
-        "bin": read_bin,
-    }[fmt]
-    data = reader(path)
+    if fmt == "tlog":
+        data = read_tlog(path, show)
+    elif fmt == "bin":
+        data = read_bin(path, show)
+    else:
+        data = {"own": read_own, "mcap": read_mcap, "ulog": read_ulog}[fmt](path)
     for name in ("attitude", "rates", "position"):
         if getattr(data, name) is None:
             data.notes.append(

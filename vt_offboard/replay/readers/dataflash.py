@@ -24,6 +24,7 @@ from vt_offboard.replay.readers.rows import (
     _POS_WIDTH,
     _T,
     _VEL,
+    Reading,
     _arr,
     _messages,
 )
@@ -45,7 +46,7 @@ def _bad_format_records(data: bytes) -> list[int]:
     return bad
 
 
-def read_bin(path: Path) -> FlightData:
+def read_bin(path: Path, show: Reading | None = None) -> FlightData:
     """An ArduPilot dataflash log through pymavlink's DFReader (ATT, RATE, XKF1/NKF1, MODE)."""
     from pymavlink.DFReader import DFReader_binary  # noqa: PLC0415
 
@@ -68,13 +69,15 @@ def read_bin(path: Path) -> FlightData:
             f"{bad[0]}) skipped: the messages they describe are not read"
         )
         try:
-            return _read_bin_file(Path(tmp.name), d, DFReader_binary)
+            return _read_bin_file(Path(tmp.name), d, DFReader_binary, show)
         finally:
             os.unlink(tmp.name)
-    return _read_bin_file(path, d, DFReader_binary)
+    return _read_bin_file(path, d, DFReader_binary, show)
 
 
-def _read_bin_file(path: Path, d: FlightData, reader: Any) -> FlightData:
+def _read_bin_file(
+    path: Path, d: FlightData, reader: Any, show: Reading | None = None
+) -> FlightData:
     try:
         mlog = reader(str(path))
     except Exception as exc:
@@ -85,7 +88,7 @@ def _read_bin_file(path: Path, d: FlightData, reader: Any) -> FlightData:
     modes: list[tuple[float, str]] = []
     kinds = ["ATT", "RATE", "XKF1", "NKF1", "MODE"]
     lacking: set[str] = set()
-    for m in _messages(mlog, d, "truncated or corrupt after what was read", type=kinds):
+    for m in _messages(mlog, d, "truncated or corrupt after what was read", show, type=kinds):
         try:
             kind = m.get_type()
             t = getattr(m, "TimeUS", None)

@@ -4,9 +4,7 @@ rows they collect, and pymavlink's messages read to the end or a corrupt tail.""
 from __future__ import annotations
 
 import contextlib
-import sys
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,30 +29,19 @@ _CMD_RATES, _CMD_THRUST, _CMD_WIDTH = slice(1, 4), 4, 5
 _DF_RATES, _DF_RATES_WANTED, _DF_RATE_WIDTH = slice(1, 4), slice(4, 7), 7
 
 
+#: a reader's progress: the fraction of the file read so far, 0 to 1
+Reading = Callable[[float], None]
+
+
 def _arr(rows: list[list[float]], k: int) -> Array:
     return np.array(rows, dtype=float).reshape(-1, k)
 
 
-def _progress_bar(path: Path) -> Callable[[float], None] | None:
-    """A text progress bar on stderr for logs big enough to make a person wait (> 20 MB)."""
-    if path.stat().st_size < 20_000_000:
-        return None
-
-    def show(fraction: float) -> None:
-        n = int(30 * fraction)
-        print(
-            f"\rreading {path.name} [{'#' * n}{'.' * (30 - n)}] {fraction * 100:5.1f} %",
-            end="" if fraction < 1 else "\n",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    return show
-
-
-def _messages(mlog: Any, d: FlightData, why: str, **match: Any) -> Iterator[Any]:
-    """pymavlink's messages until the end or a corrupt tail (noted); closes the file."""
-    show = _progress_bar(d.path)
+def _messages(
+    mlog: Any, d: FlightData, why: str, show: Reading | None = None, **match: Any
+) -> Iterator[Any]:
+    """pymavlink's messages until the end or a corrupt tail (noted); closes the file.
+    ``show`` hears the fraction of the file read, now and then (the command line's bar)."""
     size = max(1, d.path.stat().st_size)
     count = 0
     try:

@@ -30,12 +30,13 @@ from vt_offboard.replay.readers.rows import (
     _POS_WIDTH,
     _T,
     _VEL,
+    Reading,
     _arr,
     _messages,
 )
 
 
-def read_tlog(path: Path) -> FlightData:
+def read_tlog(path: Path, show: Reading | None = None) -> FlightData:
     """A MAVLink telemetry log (QGroundControl, MAVProxy, our ``flight.tlog``).
 
     Times are the autopilot's (:mod:`vt_offboard.replay.clock`): a message's own
@@ -63,7 +64,7 @@ def read_tlog(path: Path) -> FlightData:
     target: int | None = None
     target_source: int | None = None
     bad = 0
-    for index, m in enumerate(_messages(mlog, d, "stopped reading at a corrupt frame")):
+    for index, m in enumerate(_messages(mlog, d, "stopped reading at a corrupt frame", show)):
         kind = m.get_type()
         if kind == "BAD_DATA":
             bad += 1
