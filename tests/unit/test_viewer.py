@@ -13,7 +13,7 @@ from vt_offboard.errors import ConfigError, UnknownLogFormat
 from vt_offboard.flightlog import COLUMNS
 from vt_offboard.stop import StopRequest
 from vt_offboard.viewer import INSTALL_HINT, MissingExtra, require
-from vt_offboard.viewer.channels import JSON_TOPICS
+from vt_offboard.viewer.channels import JSON_TOPICS, json_schema
 from vt_offboard.viewer.live import parse_address
 
 
@@ -90,3 +90,19 @@ def test_an_mcap_we_did_not_write_is_refused_saying_so(tmp_path: Path) -> None:
     assert detect_format(path) == "mcap"
     with pytest.raises(UnknownLogFormat, match="not one vt-offboard wrote"):
         read_log(path)
+
+
+def test_json_schemas_name_one_type_per_field() -> None:
+    """Lichtblick's JSON Schema reader (parseJsonSchema, Foxglove Studio's) takes ``type`` as
+    one of boolean, string, number, integer, object, array (an array's items likewise) and
+    refuses the whole channel otherwise: ``["number", "null"]`` left /law/error, /law/command and
+    /law/lyapunov out of every panel in Lichtblick."""
+    scalar = {"boolean", "string", "number", "integer"}
+    for spec in JSON_TOPICS:
+        schema = json_schema(spec)
+        assert schema["type"] == "object", spec.topic
+        for key, field in schema["properties"].items():
+            kind = field["type"]
+            assert kind in scalar | {"array"}, (spec.topic, key, kind)
+            if kind == "array":
+                assert field["items"]["type"] in scalar, (spec.topic, key)

@@ -168,17 +168,22 @@ _ACTION_NAMES = {0: "fly", 1: "fallback", 2: "land", 3: "handover"}  # recorder.
 
 
 def json_schema(spec: JsonTopic) -> dict[str, Any]:
-    """The JSON Schema of a topic's messages (numbers may be null: NaN, not evaluated)."""
+    """The JSON Schema of a topic's messages (numbers may be null: NaN, not evaluated).
+
+    Each field names one type, not ``["number", "null"]``: Lichtblick's JSON Schema reader (the
+    one of Foxglove Studio, which it forked) takes a single type name per field and refuses the
+    whole channel on a union ("Unsupported type"): no panel showed it. Null is still sent (a gap).
+    """
     props: dict[str, Any] = {}
     for f in spec.fields:
-        num = {"type": ["number", "null"]}
+        num = {"type": "number", "description": "null: NaN or not evaluated"}
         props[f.key] = (
             num
             if len(f.columns) == 1
             else {"type": "array", "items": num, "minItems": len(f.columns)}
         )
     for key, kind, text in spec.derived:
-        props[key] = {"type": [kind, "null"], "description": text}
+        props[key] = {"type": kind, "description": text}
     return {"title": spec.schema_name, "description": spec.description, "type": "object",
             "properties": props}  # fmt: skip
 
