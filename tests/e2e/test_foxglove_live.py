@@ -50,10 +50,15 @@ def _free_port() -> int:
     return port
 
 
-async def _listen(port: int, deadline_s: float, ready: threading.Event | None = None) -> Got:
+async def _listen(
+    port: int,
+    deadline_s: float,
+    ready: threading.Event | None = None,
+    times: list[int] | None = None,
+) -> Got:
     """Connect (retrying until the server is up), subscribe to WANTED as they are advertised
     (``ready`` set once all are), and collect (log time ns, decoded message) until the server
-    closes the connection."""
+    closes the connection; the server's clock broadcasts (ns) into ``times`` when given."""
     end = time.monotonic() + deadline_s
     while True:
         try:
@@ -101,6 +106,8 @@ async def _listen(port: int, deadline_s: float, ready: threading.Event | None = 
                     sub_id, log_time = struct.unpack_from("<IQ", frame, 1)
                     topic, decode = decoders[sub_id]
                     got[topic].append((log_time, decode(bytes(frame[13:]))))
+                elif frame[0] == 2 and times is not None:  # time: u64 ns
+                    times.append(struct.unpack_from("<Q", frame, 1)[0])
         except websockets.ConnectionClosed:
             pass  # the flight is over: the server stopped
     return got
@@ -173,6 +180,49 @@ def test_every_row_of_a_flight_reaches_a_subscribed_viewer(tmp_path: Path) -> No
     for topic in WANTED:
         assert len(got[topic]) == view.published_rows, topic
     _check_against_log(got, lg)
+
+
+def test_the_live_clock_and_log_times_never_go_back() -> None:
+    """A free-running flight's autopilot clock steps back a few ms now and then; a viewer
+    (Lichtblick, Foxglove) takes a server clock going back as a seek and clears its 3-D scene and
+    state transitions. The clock broadcast and the log times hold instead."""
+    from vt_offboard.flightlog import COLUMNS
+    from vt_offboard.viewer.live import LiveView
+
+    t_s = [5.0 + 0.01 * k for k in range(40)]
+    t_s[10] = t_s[9] - 0.003
+    t_s[25] = t_s[24] - 0.001
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    rows = []
+    for t in t_s:
+        row = [math.nan] * len(COLUMNS)
+        row[col["t_s"]] = t
+        for c in ("x_ned", "y_ned", "z_ned", "qx", "qy", "qz"):
+            row[col[c]] = 0.0
+        row[col["qw"]] = 1.0
+        rows.append(row)
+    held_ns = [round(max(t_s[: k + 1]) * 1e9) for k in range(len(t_s))]  # the running maximum
+
+    view = LiveView("127.0.0.1:0")
+    ready = threading.Event()
+    got: Got = {}
+    times: list[int] = []
+    client = threading.Thread(
+        target=lambda: got.update(asyncio.run(_listen(view.port, 60.0, ready, times)))
+    )
+    client.start()
+    try:
+        assert ready.wait(30.0), "the client did not subscribe"
+        view.start_flight({})
+        for row in rows:
+            view.offer(row)
+    finally:
+        view.close()
+        client.join(timeout=60.0)
+    assert (view.published_rows, view.dropped_rows, view.errors) == (len(rows), 0, 0)
+    assert times == held_ns
+    assert [t for t, _ in got["/tf"]] == held_ns
+    assert [t for t, _ in got["/law/lyapunov"]] == held_ns
 
 
 def test_fly_live_from_the_command_line(tmp_path: Path) -> None:

@@ -14,7 +14,8 @@ with ``q_C = (0, 1, 1, 0)/√2`` (the half-turn about (1, 1, 0)/√2 that maps N
 ``q_B = (0, 1, 0, 0)`` (the half-turn about x that maps FRD onto FLU): the quaternion form of
 ``R_enu_flu = C R_ned_frd B`` in :mod:`vt_offboard.frames`.
 
-Channels (times: the autopilot's, ``t_s``, as the message's log time and timestamp):
+Channels (times: the autopilot's, ``t_s``, as the message's log time and timestamp, held
+where that clock steps back so that they never decrease):
 
 - ``/tf`` (``foxglove.FrameTransform``): ``world`` → ``base_link``, one per row;
 - ``/scene`` (``foxglove.SceneUpdate``), every :data:`SCENE_PERIOD_S`: the new piece of the
@@ -252,6 +253,7 @@ class FlightChannels:
         self._segment = 0
         self._next_scene_s = -math.inf
         self._next_static_s = -math.inf
+        self._last_ns = 0  # the latest log time given: the next is never earlier
         self._last_t_s: float | None = None
         self.fence_center_enu: tuple[float, float, float] | None = None
         self.set_meta(meta)
@@ -265,6 +267,11 @@ class FlightChannels:
         c = meta.get("fence_center_enu")
         if isinstance(c, list | tuple) and len(c) == 3:
             self.fence_center_enu = (float(c[0]), float(c[1]), float(c[2]))
+
+    @property
+    def log_time_ns(self) -> int:
+        """The latest log time given to a message (ns, the autopilot's clock, never decreasing)."""
+        return self._last_ns
 
     # -- one row ---------------------------------------------------------------------------------
     def publish(self, row: Sequence[float], reason: str = "") -> None:
@@ -323,7 +330,11 @@ class FlightChannels:
             self._publish_scene(self._last_t_s, *self._stamp(self._last_t_s))
 
     def _stamp(self, t_s: float) -> tuple[int, Any]:
-        ns = max(0, round(t_s * 1e9))
+        # Never back in time: the autopilot's clock of a free-running flight steps back a few ms
+        # now and then (rows stamped from different messages), and a live viewer takes a message
+        # older than the last as a seek back: Lichtblick's 3-D panel then dropped the path drawn
+        # so far and its state transitions restarted. The messages' own t_s keep the raw value.
+        ns = self._last_ns = max(0, round(t_s * 1e9), self._last_ns)
         return ns, self._m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
     def _derive(self, topic: str, msg: dict[str, Any], row: Sequence[float], reason: str) -> None:

@@ -144,7 +144,8 @@ class LiveView:
             row, reason = self._rows.popleft()
             try:
                 self._channels.publish(row, reason)
-                self.server.broadcast_time(max(0, round(row[0] * 1e9)))
+                # the channels' time, never back: a viewer takes a clock going back as a seek
+                self.server.broadcast_time(self._channels.log_time_ns)
                 self.published_rows += 1
             except Exception:
                 self.errors += 1
