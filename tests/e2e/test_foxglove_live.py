@@ -216,6 +216,11 @@ def test_the_live_clock_and_log_times_never_go_back() -> None:
         view.start_flight({})
         for row in rows:
             view.offer(row)
+        # stopping the server may cut what is still in flight: wait for the last row's clock
+        # (sent after its messages, on the same socket), 30 s at most
+        end = time.monotonic() + 30.0
+        while len(times) < len(rows) and time.monotonic() < end:
+            time.sleep(0.01)
     finally:
         view.close()
         client.join(timeout=60.0)
