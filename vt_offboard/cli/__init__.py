@@ -80,7 +80,6 @@ from vt_offboard.cli.simulate import (
     write_run_csv,
     write_sim_log,
 )
-from vt_offboard.entry import say_on_stderr
 from vt_offboard.errors import (
     CommandRejected,
     ConfigError,
@@ -139,12 +138,18 @@ __all__ = [
 ]
 
 
+def _say_on_stderr(text: str) -> None:
+    """A stop request acknowledged at once (the console script has its own, in
+    :mod:`vt_offboard.entry`, which must not import this package before its handlers)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def main(argv: Sequence[str] | None = None, stop: StopRequest | None = None) -> int:
     """Entry point (the console script is :func:`vt_offboard.entry.main`, which installs the
     stop handlers first). ``stop``: the stop requests to honour; None: this call installs its
     own handlers for SIGINT, SIGTERM and SIGHUP (main thread only) for its duration."""
     if stop is None:
-        own = StopRequest(say_on_stderr)
+        own = StopRequest(_say_on_stderr)
         with handling_stop_signals(own):
             return main(argv, own)
     ap = _parser()
