@@ -225,6 +225,46 @@ def paper_attitude_floats(
     )
 
 
+def enu_to_ned_floats(v_enu: ArrayLike) -> Vec3:
+    """:func:`enu_to_ned` of one vector, as floats."""
+    e, n, u = floats3(v_enu)
+    return (n, e, -u)
+
+
+def q_wxyz_of_thrust_axis(n_enu: Vec3) -> tuple[float, float, float, float]:
+    """The MAVLink ``q_wxyz`` (FRD → NED) of the attitude whose thrust axis (body FLU z) is the
+    unit ``n_enu``, reached from level at ENU heading 0 (body x east) by the shortest rotation
+    (about ``e3 × n``; about x when ``n = −e3``): the attitude of a model that carries ``n``
+    alone, without a heading (the campaign's reduced state).
+
+    ``q_enu_flu = (cos θ/2, sin θ/2 · a)`` with ``cos θ = n_z``, ``a = e3 × n / ‖e3 × n‖``; then
+    the inverse of :func:`q_enu_flu_xyzw`'s map: ``w = (W + Z)/√2``, ``x = (X + Y)/√2``,
+    ``y = (X − Y)/√2``, ``z = (W − Z)/√2``."""
+    nx, ny, nz = n_enu
+    s_axis = math.sqrt(nx * nx + ny * ny)  # ‖e3 × n‖ = sin θ
+    c_half = math.sqrt(max(0.0, 0.5 * (1.0 + nz)))
+    s_half = math.sqrt(max(0.0, 0.5 * (1.0 - nz)))
+    if s_axis > 1e-12:
+        ax, ay = -ny / s_axis, nx / s_axis  # e3 × n = (−n_y, n_x, 0)
+    else:
+        ax, ay = (1.0, 0.0) if nz < 0 else (0.0, 0.0)
+    W, X, Y, Z = c_half, s_half * ax, s_half * ay, 0.0
+    r = _SQRT_HALF
+    return (r * (W + Z), r * (X + Y), r * (X - Y), r * (W - Z))
+
+
+def world_enu_to_body_frd_floats(R_enu_flu: Rows3, v_enu: Vec3) -> Vec3:
+    """A world vector (ENU) in the body's FRD axes: ``B Rᵀ v`` (a specific force as the IMU
+    reads it), ``R`` the rows of ``R_enu_flu``."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_enu_flu
+    v0, v1, v2 = v_enu
+    return (
+        a00 * v0 + a10 * v1 + a20 * v2,
+        -(a01 * v0 + a11 * v1 + a21 * v2),
+        -(a02 * v0 + a12 * v1 + a22 * v2),
+    )
+
+
 def paper_state_floats(
     position_ned: ArrayLike, velocity_ned: ArrayLike, q_wxyz: ArrayLike, rates_frd: ArrayLike
 ) -> tuple[Vec3, Vec3, Vec3, Vec3, Rows3, float]:

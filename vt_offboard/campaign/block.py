@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vt_offboard.campaign.flown import FlownLaws
 from vt_offboard.campaign.runs import (
     CONVERGED,
     DIVERGED,
@@ -32,6 +33,7 @@ from vt_offboard.campaign.runs import (
 from vt_offboard.campaign.vehicle import Vehicle, normalise
 from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError
+from vt_offboard.flight import FlightConfig
 from vt_offboard.model import S_N, S_P, S_V, S_W, X_N, X_P, X_V, X_W
 from vt_offboard.trajectory import Trajectory, gravity
 
@@ -74,14 +76,25 @@ def simulate_block(
     runs: Runs,
     settings: SimSettings,
     trajectory: Trajectory | None,
+    flight: FlightConfig | None = None,
 ) -> Outcome:
-    """:func:`~vt_offboard.campaign.sim.simulate_batch` on one block of runs, all at once."""
+    """:func:`~vt_offboard.campaign.sim.simulate_batch` on one block of runs, all at once;
+    with ``flight``, each run flown by its own :class:`~vt_offboard.flight.FlightLaw`
+    (:mod:`~vt_offboard.campaign.flown`) instead of the law's batch path."""
     N, h, steps = runs.count, settings.dt_s, settings.steps
     g0 = controller.g
     eps = controller.v_theta.eps
     veh = Vehicle(runs, g0)
     if veh.noisy and settings.control != "sampled":
         raise ConfigError("estimate noise needs sampled control")
+    flown: FlownLaws | None = None
+    if flight is not None:
+        if settings.control != "sampled" or not veh.rate_mode or trajectory is not None:
+            raise ConfigError(
+                "FlightLaw flies a sampled vehicle with a rate loop (control = sampled, "
+                "rate_lag_s > 0), about a hover at the origin"
+            )
+        flown = FlownLaws(controller, flight, N)
     if trajectory is None:
         G_all = Gd_all = Gdd_all = vref_all = None
         g_const = np.array([[0.0], [0.0], [g0]])
@@ -208,13 +221,20 @@ def simulate_block(
                     break
         # the law at the step's start: on the true state, or on the (delayed, noisy) estimate
         if sampled:
-            live.history.append(xs.copy())
-            if len(live.history) > s.delay_steps + 1:
-                live.history.pop(0)
-            xh = live.history[0]
+            hist = live.history
+            hist.append(xs.copy())
+            # the delayed state and, for FlightLaw's IMU, the one a step before it
+            if len(hist) > s.delay_steps + (2 if flown is not None else 1):
+                hist.pop(0)
+            at = max(0, len(hist) - 1 - s.delay_steps)
+            xh = hist[at]
             if veh.noisy:
                 xh = veh.estimate(xh, live.seed, live.par, k)
-            T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xh, 2 * k)
+            if flown is not None:
+                prev = hist[at - 1] if at > 0 else None
+                T1, tau1, wcl1, V1, xi1, ok1 = flown.evaluate(xh, prev, hist[at], live.idx, t, h)
+            else:
+                T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xh, 2 * k)
         else:
             T1, tau1, wcl1, V1, xi1, ok1 = evaluate(xs, 2 * k)
         acc = live.acc

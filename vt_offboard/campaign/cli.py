@@ -27,7 +27,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     ap.add_argument("spec", nargs="?", metavar="SPEC.toml", help="campaign spec (TOML)")
     ap.add_argument(
-        "--preset", choices=("robustness",), help="a built-in campaign instead of SPEC.toml"
+        "--preset",
+        choices=("robustness", "flight"),
+        help="a built-in campaign instead of SPEC.toml: 'robustness' (10⁶ runs: the paper's "
+        "law, compiled, on model (1) and five vehicle variants) or 'flight' (2·10⁴ runs: the "
+        "law fly flies, FlightLaw with the flight preset's drag estimate, disturbance "
+        "observer and hover-thrust filter, against the paper's law with the same gains, on "
+        "the honest vehicle: drag, estimate noise and latency, the rate loop; calm and windy). "
+        "Example: vt-offboard campaign --preset flight --out out/flight --runs 2000",
     )
     ap.add_argument("--out", required=True, help="output directory (Parquet chunks, report)")
     ap.add_argument("--runs", type=int, default=None, help="total runs (default: the spec's)")

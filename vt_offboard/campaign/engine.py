@@ -54,7 +54,7 @@ def compute_chunk(spec: CampaignSpec, index: int) -> pa.Table:
     cr = chunk_runs(spec, chunk)
     ctrl = group.controller()
     t0, c0 = time.perf_counter(), time.process_time()
-    out = simulate_batch(ctrl, cr.runs, spec.settings(group))
+    out = simulate_batch(ctrl, cr.runs, spec.settings(group), flight=group.flight_config())
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     eps = ctrl.v_theta.eps
     n = chunk.count
@@ -65,6 +65,7 @@ def compute_chunk(spec: CampaignSpec, index: int) -> pa.Table:
         "law": pa.array([group.law_name] * n, pa.string()),
         "vehicle": pa.array([group.vehicle_name] * n, pa.string()),
         "nominal": np.full(n, group.nominal),
+        "flight_law": np.full(n, group.flown),
         "converged": out.converged,
         "status": pa.array([STATUS_NAMES[s] for s in out.status.tolist()], pa.string()),
         "t_end_s": out.t_end_s,

@@ -87,6 +87,7 @@ from vt_offboard.campaign.vehicle import Vehicle
 from vt_offboard.control.kernel_scalar import LawParams, law_params
 from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError
+from vt_offboard.flight import FlightConfig
 from vt_offboard.model import S_N, S_P, S_V, S_W, X_DIM
 from vt_offboard.trajectory import Trajectory, gravity
 
@@ -116,6 +117,7 @@ def simulate_batch(
     *,
     block_runs: int = BLOCK_RUNS,
     compiled: bool | None = None,
+    flight: FlightConfig | None = None,
 ) -> Outcome:
     """Fly every run of ``runs`` under ``controller`` (hover at the origin without a trajectory).
 
@@ -128,9 +130,17 @@ def simulate_batch(
     ``True`` forces the per-run loop (uncompiled without numba: slow, for tests), ``False``
     the numpy path, which flies the runs in blocks of at most ``block_runs``
     (:data:`BLOCK_RUNS`). Both give the same outcomes to rounding.
+
+    ``flight``: each run flown by its own :class:`~vt_offboard.flight.FlightLaw` of
+    ``controller`` and this config (:mod:`~vt_offboard.campaign.flown`: ``fly``'s law, its
+    extensions included; sampled control with a rate loop), on the numpy path's vehicle.
     """
     if block_runs < 1:
         raise ConfigError(f"block_runs must be ≥ 1, got {block_runs}")
+    if flight is not None:
+        if compiled:
+            raise ConfigError("FlightLaw is Python: its runs have no compiled path")
+        compiled = False
     if compiled is None or compiled:
         try:
             lp = law_params(controller)
@@ -141,11 +151,11 @@ def simulate_batch(
             if compiled or _jit.ENABLED:
                 return _simulate_compiled(controller, lp, runs, settings, trajectory)
     if runs.count <= block_runs:
-        return simulate_block(controller, runs, settings, trajectory)
+        return simulate_block(controller, runs, settings, trajectory, flight)
     Vehicle(runs, controller.g)  # the batch-wide checks (a block could pass them alone)
     size = -(-runs.count // -(-runs.count // block_runs))  # equal blocks: no small last one
     parts = [
-        simulate_block(controller, _slice_runs(runs, a, a + size), settings, trajectory)
+        simulate_block(controller, _slice_runs(runs, a, a + size), settings, trajectory, flight)
         for a in range(0, runs.count, size)
     ]
     return Outcome(

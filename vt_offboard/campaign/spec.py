@@ -20,6 +20,13 @@ Layout (every key optional but ``[[law]]`` and ``[[vehicle]]`` default to one no
     name = "paper"
     preset = "paper"
 
+    [[law]]                # FlightLaw, as fly builds it for the preset (vt_offboard.campaign.flown)
+    name = "fly"
+    preset = "flight"
+    flight_law = true
+    disturbance_bw = 0.0   # fly's own options: drag_per_mass, drag_max, disturbance_bw,
+                           # no_hover_estimate (unset: the preset's)
+
     [[vehicle]]            # control mode, delay and any Runs parameter (distributions allowed)
     name = "lagged"
     control = "sampled"
@@ -42,11 +49,13 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from vt_offboard.campaign.flown import FLIGHT_OPTIONS, flight_config
 from vt_offboard.campaign.sim import Runs, SimSettings
-from vt_offboard.config import build_controller
+from vt_offboard.config import FlyCommand, build_controller
 from vt_offboard.control.presets import PRESETS
 from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError
+from vt_offboard.flight import FlightConfig
 
 Array = NDArray[np.float64]
 _N = TypeVar("_N", int, float)
@@ -82,6 +91,8 @@ LAW_KEYS = (
     "k_omega",
     "g",
     "g_box",
+    "flight_law",
+    *FLIGHT_OPTIONS,
 )
 CAMPAIGN_KEYS = ("name", "runs", "chunk_runs", "seed", "dt_s", "horizon_s")
 
@@ -158,7 +169,71 @@ noise_attitude_rad = 0.005
 noise_rate_rad_s = 0.02
 """
 
-PRESET_SPECS = {"robustness": ROBUSTNESS_TOML}
+#: ``vt-offboard campaign --preset flight``: the law ``fly`` flies (FlightLaw, the ``flight``
+#: preset: drag feed-forward and its in-flight estimate, the disturbance observer, the
+#: hover-thrust filter) against the paper's law with the same gains (the compiled kernel, what
+#: the ``robustness`` campaign flies), on the honest vehicle: PX4 SIH's drag (1 /s), a 20 ms
+#: estimate latency with estimate noise, a rate loop (50 ms lag, 6 rad/s), thrust up to twice
+#: the hover (the command's 0..1 at a hover thrust of 0.5); calm, and in a steady wind of up to
+#: 1.5 m/s (a push of up to 1.5 m/s² through the drag; no gusts, so that "converged" keeps its
+#: meaning). FlightLaw is Python (~10 ms of CPU a run): small chunks, so that a resumed campaign
+#: loses little.
+FLIGHT_TOML = """
+[campaign]
+name = "flight"
+runs = 20_000
+chunk_runs = 1_000
+seed = 2026
+dt_s = 0.02
+horizon_s = 6.0
+
+[initial]
+position_error_m = {uniform = [0.0, 2.0]}
+velocity_m_s = {uniform = [0.0, 1.0]}
+tilt_deg = {uniform = [0.0, 180.0]}
+rate_rad_s = {uniform = [0.0, 1.0]}
+
+[[law]]
+name = "paper-law"
+preset = "flight"
+g = 9.80665
+
+[[law]]
+name = "fly"
+preset = "flight"
+flight_law = true
+
+[[vehicle]]
+name = "honest"
+control = "sampled"
+settle_s = 1.0
+delay_steps = 1
+rate_lag_s = 0.05
+max_rate_rad_s = 6.0
+thrust_max_m_s2 = 19.6133
+drag_per_mass = 1.0
+noise_position_m = 0.01
+noise_velocity_m_s = 0.02
+noise_attitude_rad = 0.005
+noise_rate_rad_s = 0.02
+
+[[vehicle]]
+name = "honest-windy"
+control = "sampled"
+settle_s = 1.0
+delay_steps = 1
+rate_lag_s = 0.05
+max_rate_rad_s = 6.0
+thrust_max_m_s2 = 19.6133
+drag_per_mass = 1.0
+wind_m_s = {uniform = [0.0, 1.5]}
+noise_position_m = 0.01
+noise_velocity_m_s = 0.02
+noise_attitude_rad = 0.005
+noise_rate_rad_s = 0.02
+"""
+
+PRESET_SPECS = {"robustness": ROBUSTNESS_TOML, "flight": FLIGHT_TOML}
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,12 +298,33 @@ class Group:
     runs: int
 
     def controller(self) -> VectorThrustController:
-        """The law of this group."""
-        settings = {k: v for k, v in self.law.items() if k not in ("name", "preset")}
+        """The law of this group (a FlightLaw group's at ``fly``'s gravity unless ``g`` is
+        given)."""
+        settings = {
+            k: v
+            for k, v in self.law.items()
+            if k not in ("name", "preset", "flight_law", *FLIGHT_OPTIONS)
+        }
         base = dict(PRESETS[self.law.get("preset", "paper")])
+        if self.flown:
+            base["g"] = FlyCommand().law.gravity
         base.update(settings)
         base["g_box"] = tuple(base["g_box"])
         return build_controller(**base)
+
+    @property
+    def flown(self) -> bool:
+        """Whether FlightLaw flies this group (``flight_law = true``), not the law's kernel."""
+        return bool(self.law.get("flight_law", False))
+
+    def flight_config(self) -> FlightConfig | None:
+        """A FlightLaw group's :class:`FlightConfig`: ``fly``'s for the law's preset and the
+        group's flight options (:func:`~vt_offboard.campaign.flown.flight_config`); None for
+        a kernel group."""
+        if not self.flown:
+            return None
+        options = {k: self.law[k] for k in FLIGHT_OPTIONS if k in self.law}
+        return flight_config(str(self.law.get("preset", "paper")), options)
 
     @property
     def settings_control(self) -> str:
@@ -355,6 +451,7 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
         )
         try:  # the law's own checks (assumption (9), ε, gains) now, not on a worker
             g.controller()
+            _check_flown(g)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{where} law {g.law_name}: {exc}") from exc
         if "delay_steps" in ve:
@@ -379,6 +476,26 @@ def parse_spec(text: str, *, runs: int | None = None, where: str = "spec") -> Ca
     for g in spec.groups:
         spec.settings(g)
     return spec
+
+
+def _check_flown(g: Group) -> None:
+    """A FlightLaw group's settings: the flag a boolean, the flight options only with it
+    (checked as ``fly`` checks them), a sampled vehicle with a rate loop (FlightLaw commands
+    body rates once a step)."""
+    flag = g.law.get("flight_law", False)
+    if not isinstance(flag, bool):
+        raise ConfigError(f"flight_law must be true or false, got {flag!r}")
+    given = [k for k in FLIGHT_OPTIONS if k in g.law]
+    if not flag:
+        if given:
+            raise ConfigError(f"{', '.join(given)} set a FlightLaw: they need flight_law = true")
+        return
+    g.flight_config()
+    if g.vehicle.get("control") != "sampled" or "rate_lag_s" not in g.vehicle:
+        raise ConfigError(
+            f"FlightLaw flies a sampled vehicle with a rate loop: vehicle {g.vehicle_name} "
+            'needs control = "sampled" and rate_lag_s > 0'
+        )
 
 
 def _number(where: str, key: str, value: Any, kind: type[_N]) -> _N:
@@ -411,7 +528,7 @@ def load_spec(path: str | Path, *, runs: int | None = None) -> CampaignSpec:
 
 
 def preset_spec(name: str, *, runs: int | None = None) -> CampaignSpec:
-    """A named campaign (``robustness``)."""
+    """A named campaign (``robustness``, ``flight``)."""
     if name not in PRESET_SPECS:
         raise ConfigError(f"unknown campaign preset {name!r}; known: {', '.join(PRESET_SPECS)}")
     return parse_spec(PRESET_SPECS[name], runs=runs, where=f"preset {name}")
