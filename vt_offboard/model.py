@@ -112,4 +112,20 @@ def rhs(x: Any, c: Any, g: Any, vref: Any, gust: Any, pr: Sequence[Any], vf: Veh
     )  # fmt: skip
 
 
-__all__ = ["NOMINAL", "P_COLS", "VehicleFlags", "clip01", "rate_factor", "rhs"]
+def hover_g(g: Any, vref: Any, pr: Sequence[Any], vf: VehicleFlags) -> Any:
+    """The thrust (m/s², 3 components) that holds the vehicle on the reference, zero error:
+    ``T n = g + k_d (ṗ_d − w̄)`` by (1) with the drag on the mean wind ``w̄`` (gusts average
+    out); ``g`` itself on the paper's model. Its direction is the attitude a converged run
+    has: ``n⋆`` (15) of the paper's ``g`` when there is no drag (deviation from the paper:
+    with drag in a wind the vehicle must lean into it, and a run that hovers on the point
+    tilted so is converged)."""
+    if not vf.drag_on:
+        return g
+    d = pr[P_DRAG]
+    a0, a1, a2 = vref[0], vref[1], vref[2]
+    if vf.wind_on:
+        a0, a1, a2 = a0 - pr[P_WIND], a1 - pr[P_WIND + 1], a2 - pr[P_WIND + 2]
+    return (g[0] + d * a0, g[1] + d * a1, g[2] + d * a2)
+
+
+__all__ = ["NOMINAL", "P_COLS", "VehicleFlags", "clip01", "hover_g", "rate_factor", "rhs"]

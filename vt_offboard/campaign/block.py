@@ -191,11 +191,12 @@ def simulate_block(
         np.maximum(acc[_A_MAXWW], ww, out=acc[_A_MAXWW])
         if s.stop or k == steps:
             vv = xs[X_V] * xs[X_V] + xs[X_V + 1] * xs[X_V + 1] + xs[X_V + 2] * xs[X_V + 2]
-            G = refs(2 * k if k < steps else 2 * steps)[0]
+            G, _, _, vr = refs(2 * k if k < steps else 2 * steps)
+            G = veh.hover_g(G, vr, live.par)  # the converged attitude's thrust, model.hover_g
             gn = 1.0 / np.sqrt(G[0] * G[0] + G[1] * G[1] + G[2] * G[2])
             xi_star = 1.0 - gn * (
                 xs[X_N] * G[0] + xs[X_N + 1] * G[1] + xs[X_N + 2] * G[2]
-            )  # 1 − nᵀn⋆ (15)
+            )  # 1 − nᵀn⋆
             bad = ~(np.isfinite(xs).all(axis=0))
             bad |= pp > s.div_position_m**2
             bad |= vv > s.div_velocity_m_s**2

@@ -69,6 +69,7 @@ from vt_offboard.campaign.loop_step import (
     estimate,
     finish,
     gust_of,
+    hover_g,
     law_cmd,
     rhs,
     rk4,
@@ -276,7 +277,8 @@ def _fly_block(
             q = act[qi]
             r = b0 + q
             xq = _row(x, q)
-            code = step_start(xq, q, k, t, g1, st, acc)
+            gh = hover_g(g1, _vec(VR, i0), _prow(P, r), vf) if vf.drag_on else g1
+            code = step_start(xq, q, k, t, gh, st, acc)
             if code == RUNNING and not last:
                 if st.sampled:
                     xe = xq

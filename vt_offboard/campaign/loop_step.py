@@ -130,6 +130,8 @@ jitable_as(model.clip01, _clip01_compiled)
 jitable_as(model.rate_factor, _rate_factor_compiled)
 #: ``ẋ`` of the vehicle model, one run (:func:`vt_offboard.model.rhs`, compiled).
 rhs = jit(model.rhs)
+#: The thrust that holds a run on the reference (:func:`vt_offboard.model.hover_g`, compiled).
+hover_g = jit(model.hover_g)
 
 
 @jit
@@ -192,7 +194,8 @@ def step_start(
     x: State, q: int, k: int, t: float, g: Vec3, st: LoopSettings, acc: NDArray[np.float64]
 ) -> int:
     """The statistics at the step's start and the stop checks (convergence, divergence,
-    the horizon): the run's new status (``RUNNING`` to fly on)."""
+    the horizon; ``g`` the run's :func:`hover_g`): the run's new status (``RUNNING`` to fly
+    on)."""
     pp = x[X_P] * x[X_P] + x[X_P + 1] * x[X_P + 1] + x[X_P + 2] * x[X_P + 2]
     ww = x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2]
     near = pp <= st.near2
@@ -209,7 +212,7 @@ def step_start(
         return RUNNING
     vv = x[X_V] * x[X_V] + x[X_V + 1] * x[X_V + 1] + x[X_V + 2] * x[X_V + 2]
     gn = 1.0 / math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-    xi_star = 1.0 - gn * (x[X_N] * g[0] + x[X_N + 1] * g[1] + x[X_N + 2] * g[2])  # 1 − nᵀn⋆ (15)
+    xi_star = 1.0 - gn * (x[X_N] * g[0] + x[X_N + 1] * g[1] + x[X_N + 2] * g[2])  # 1 − nᵀn⋆
     finite = True
     for i in range(X_DIM):
         if not math.isfinite(x[i]):

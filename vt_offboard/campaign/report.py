@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vt_offboard.campaign.engine import read_results
+from vt_offboard.campaign.flown import FLIGHT_OPTIONS
 from vt_offboard.campaign.spec import CampaignSpec, Group
 
 Array = NDArray[np.float64]
@@ -138,6 +139,20 @@ def rerun_command(spec: CampaignSpec, group: Group, cols: dict[str, Any], i: int
     return " ".join(parts)
 
 
+def _flown_by(g: Group) -> str:
+    """What evaluates a group's law: FlightLaw as ``fly`` builds it, or the law's kernel."""
+    preset = g.law.get("preset", "paper")
+    if g.flown:
+        opts = {k: g.law[k] for k in FLIGHT_OPTIONS if k in g.law}
+        extra = "".join(
+            f" --{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}")
+            for k, v in opts.items()
+            if v is not False
+        )
+        return f"FlightLaw (fly --preset {preset}{extra})"
+    return f"the law's kernel ({preset} gains)"
+
+
 def _esc(x: Any) -> str:
     return html.escape(str(x))
 
@@ -169,6 +184,7 @@ def write_report(
     body.append("<h2>Presets and vehicles compared</h2><table><tr>")
     heads = (
         "law",
+        "flown by",
         "vehicle",
         "runs",
         "converged %",
@@ -192,6 +208,7 @@ def write_report(
         t5 = cols["time_to_5cm_s"][m]
         row = (
             g.law_name,
+            _flown_by(g),
             g.vehicle_name + (" (model (1))" if g.nominal else ""),
             int(m.sum()),
             _fmt(100 * float(np.mean(cols["converged"][m])), 1),
@@ -286,7 +303,8 @@ def write_report(
         "<h2>Worst cases</h2><p>Per group, the failed runs with the mildest starts (smallest "
         "initial tilt/180° + ‖p‖/max‖p‖). The command re-flies the start under the same law "
         "with <code>vt-offboard simulate</code> (plots in its --out); it models (1) only, "
-        "so a vehicle variant's options (listed) are not in the re-run.</p>"
+        "so a vehicle variant's options (listed) are not in the re-run, and it flies the "
+        "paper's law of the group's gains: a FlightLaw group's extensions are not in it.</p>"
     )
     pmax = max(float(np.max(cols["position_error_m"])), 1e-9)
     for g in spec.groups:

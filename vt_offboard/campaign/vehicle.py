@@ -140,6 +140,18 @@ class Vehicle:
         c = (T, tau[0], tau[1], tau[2], omega_cl[0], omega_cl[1], omega_cl[2])
         return np.array(model.rhs(s, c, g, _ZERO3 if vref is None else vref, gust, pr, self.flags))
 
+    def hover_g(self, g: Array, vref: Array | None, par: dict[str, Array]) -> Array:
+        """The thrust (3, M) that holds the runs of ``par`` on the reference at zero error:
+        :func:`vt_offboard.model.hover_g` on their rows (``g`` (3, 1) without drag)."""
+        if not self.drag_on:
+            return g
+        pr: list[Any] = [None] * model.P_COLS
+        pr[model.P_DRAG] = par["drag"]
+        if self.wind_on:
+            pr[model.P_WIND], pr[model.P_WIND + 1], pr[model.P_WIND + 2] = par["wind"]
+        v = _ZERO3 if vref is None else vref
+        return np.array(model.hover_g(g, v, pr, self.flags))
+
     def _gust(self, t_s: float, par: dict[str, Array]) -> Array:
         """The gust at ``t_s`` for the runs of ``par``, memoised: RK4 asks twice at the
         mid-step and a step's end is the next one's start."""
