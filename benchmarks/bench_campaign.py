@@ -12,11 +12,13 @@
 - **the robustness preset's cost**: CPU seconds per run of each (law, vehicle) group on a
   sample of its runs (its own spec: horizon, stops, control), weighted by the group's share
   of the 10⁶ runs, and the wall time that makes on an idle two-core machine (CPU / 2);
+- **the flight preset's cost**: the same for the ``flight`` campaign (400 runs a group): the
+  runs FlightLaw flies (Python) against the kernel's on the same vehicle and starts;
 - **Dask scaling**: runs/s of the same campaign (200 000 runs of 3 s in 8 chunks) on a local
   cluster of 1 and of 2 worker processes (the ratio is the figure; absolute rates move with
   the machine's load; the workers load the numba cache the first figure wrote).
 
-Usage: ``python benchmarks/bench_campaign.py [--runs N]``.
+Usage: ``python benchmarks/bench_campaign.py [--runs N] [--flight-only]``.
 """
 
 from __future__ import annotations
@@ -194,6 +196,47 @@ def preset_cost(sample: int) -> None:
     )
 
 
+def flight_preset_cost(sample: int) -> None:
+    """CPU per run of the ``flight`` preset's groups on ``sample`` runs each: FlightLaw (Python,
+    one law object a run) against the kernel on the same vehicle and starts (the baseline,
+    timed in the same run)."""
+    spec = preset_spec("flight")
+    cost: dict[tuple[str, str], float] = {}
+    total_cpu = 0.0
+    for g in spec.groups:
+        cr = chunk_runs(spec, Chunk(10_000 + g.index, g.index, 0, sample, 0))
+        ctrl = g.controller()
+        simulate_batch(ctrl, _slice(cr.runs, 2), spec.settings(g), flight=g.flight_config())
+        c0 = time.process_time()  # (after a warm-up: the kernel's compile is compile_time's)
+        out = simulate_batch(ctrl, cr.runs, spec.settings(g), flight=g.flight_config())
+        cpu = (time.process_time() - c0) / sample
+        cost[(g.law_name, g.vehicle_name)] = cpu
+        total_cpu += cpu * g.runs
+        steps = float(np.mean(out.t_end_s)) / spec.dt_s
+        print(
+            f"  {g.law_name:10s} {g.vehicle_name:13s} {g.runs:6d} runs  {cpu * 1e3:8.3f} ms CPU "
+            f"a run = {1 / cpu:8.0f} runs/s a core  ({steps:5.1f} steps a run on average)"
+        )
+    for vehicle in dict.fromkeys(v for _, v in cost):
+        ratio = cost[("fly", vehicle)] / cost[("paper-law", vehicle)]
+        print(f"  FlightLaw / kernel on {vehicle:13s}    {ratio:8.0f}x the CPU a run")
+    print(
+        f"flight preset ({spec.runs} runs):     {total_cpu:8.0f} CPU-s, "
+        f"{total_cpu / spec.runs * 1e3:.2f} ms a run; on an idle 2-core machine "
+        f"~{total_cpu / 2 / 60:.1f} min"
+    )
+
+
+def _slice(runs: Runs, n: int) -> Runs:
+    """The first ``n`` runs."""
+    return Runs(
+        **{
+            f: (None if getattr(runs, f) is None else getattr(runs, f)[:n])
+            for f in Runs.__dataclass_fields__
+        }
+    )
+
+
 def scaling(total: int) -> None:
     """Runs/s of one campaign on 1 and 2 local Dask workers (cluster start-up not counted)."""
     spec = parse_spec(SCALING_SPEC.format(runs=total, chunk=max(1, total // 8)))
@@ -226,12 +269,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200_000, help="runs of the scaling campaign")
     ap.add_argument("--sample", type=int, default=4000, help="runs per group of the preset cost")
+    ap.add_argument(
+        "--flight-only", action="store_true", help="only the flight preset's cost (FlightLaw)"
+    )
     args = ap.parse_args()
     load = os.getloadavg()[0]
     print(f"{os.cpu_count()} cores, load average {load:.1f} (figures shrink with other work)")
+    if args.flight_only:
+        flight_preset_cost(min(args.sample, 400))
+        return
     compile_time()
     per_core()
     preset_cost(args.sample)
+    flight_preset_cost(min(args.sample, 400))
     scaling(args.runs)
 
 

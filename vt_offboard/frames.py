@@ -253,6 +253,18 @@ def q_wxyz_of_thrust_axis(n_enu: Vec3) -> tuple[float, float, float, float]:
     return (r * (W + Z), r * (X + Y), r * (X - Y), r * (W - Z))
 
 
+def body_frd_to_world_enu_floats(R_enu_flu: Rows3, v_frd: Vec3) -> Vec3:
+    """A body vector (FRD) in the world's ENU axes: ``R B v`` (:func:`world_enu_to_body_frd_floats`
+    undone), ``R`` the rows of ``R_enu_flu``."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R_enu_flu
+    x, y, z = v_frd[0], -v_frd[1], -v_frd[2]
+    return (
+        a00 * x + a01 * y + a02 * z,
+        a10 * x + a11 * y + a12 * z,
+        a20 * x + a21 * y + a22 * z,
+    )
+
+
 def world_enu_to_body_frd_floats(R_enu_flu: Rows3, v_enu: Vec3) -> Vec3:
     """A world vector (ENU) in the body's FRD axes: ``B Rᵀ v`` (a specific force as the IMU
     reads it), ``R`` the rows of ``R_enu_flu``."""

@@ -43,6 +43,7 @@ from vt_offboard.control.vector_thrust import VectorThrustController
 from vt_offboard.errors import ConfigError, InvalidStateError
 from vt_offboard.flight import FlightConfig, FlightLaw
 from vt_offboard.frames import (
+    body_frd_to_world_enu_floats,
     enu_to_ned_floats,
     paper_attitude_floats,
     q_wxyz_of_thrust_axis,
@@ -109,7 +110,6 @@ class FlownLaws:
         X = xh.T.tolist()  # rows of Python floats: the law's path is on floats
         if imu_prev is not None:
             dv = ((imu_now[X_V : X_V + 3] - imu_prev[X_V : X_V + 3]) / h_s).T.tolist()
-            n_imu = imu_now[X_N : X_N + 3].T.tolist()
         g0, k_acc = self.g, self.accel_per_command
         for j in range(M):
             r = X[j]
@@ -119,12 +119,10 @@ class FlownLaws:
             rates = world_enu_to_body_frd_floats(R, (r[X_W], r[X_W + 1], r[X_W + 2]))
             accel = None
             if imu_prev is not None:
+                # the IMU is in the true body axes; the estimate's (≤ its attitude noise off)
+                # stand in for them: their heading is the same convention's
                 a = dv[j]
-                nt = n_imu[j]
-                R_true = paper_attitude_floats(
-                    q_wxyz_of_thrust_axis((nt[0], nt[1], nt[2])), (0.0, 0.0, 0.0)
-                )[3]
-                accel = world_enu_to_body_frd_floats(R_true, (a[0], a[1], a[2] + g0))
+                accel = world_enu_to_body_frd_floats(R, (a[0], a[1], a[2] + g0))
             law = self.laws[int(idx[j])]
             try:
                 cyc = law.step(
@@ -143,8 +141,11 @@ class FlownLaws:
                 ok[j] = False
                 continue
             T[j] = cyc.thrust_norm * k_acc
-            w = paper_attitude_floats(q, cyc.rates_frd)[1]  # Π(n) R Ω: the rate setpoint
-            wcl[0, j], wcl[1, j], wcl[2, j] = w
+            # the rate setpoint Π(n) R Ω: the body command in the world, less its yaw (the
+            # reduced model has no axis for it)
+            w0, w1, w2 = body_frd_to_world_enu_floats(R, cyc.rates_frd)
+            nw = n[0] * w0 + n[1] * w1 + n[2] * w2
+            wcl[0, j], wcl[1, j], wcl[2, j] = w0 - nw * n[0], w1 - nw * n[1], w2 - nw * n[2]
             V[j], xi[j] = cyc.law.V, cyc.law.xi
         return T, tau, wcl, V, xi, ok
 

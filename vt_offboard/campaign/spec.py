@@ -176,8 +176,9 @@ noise_rate_rad_s = 0.02
 #: estimate latency with estimate noise, a rate loop (50 ms lag, 6 rad/s), thrust up to twice
 #: the hover (the command's 0..1 at a hover thrust of 0.5); calm, and in a steady wind of up to
 #: 1.5 m/s (a push of up to 1.5 m/s² through the drag; no gusts, so that "converged" keeps its
-#: meaning). FlightLaw is Python (~10 ms of CPU a run): small chunks, so that a resumed campaign
-#: loses little.
+#: meaning). 10 s flights: fly's command limits (3 rad/s a body axis) make a recovery from a
+#: large tilt take longer than the kernel's, which has none. FlightLaw is Python (~20 ms of CPU
+#: a run): small chunks, so that a resumed campaign loses little.
 FLIGHT_TOML = """
 [campaign]
 name = "flight"
@@ -185,7 +186,7 @@ runs = 20_000
 chunk_runs = 1_000
 seed = 2026
 dt_s = 0.02
-horizon_s = 6.0
+horizon_s = 10.0
 
 [initial]
 position_error_m = {uniform = [0.0, 2.0]}
