@@ -18,7 +18,8 @@ the local frame (``--frame local``: the campaign's initial error is the error th
 - gives each law the run's estimate (the delayed, noisy state of
   :meth:`~vt_offboard.campaign.vehicle.Vehicle.estimate`) at the step's time, and the IMU: the
   specific force over the last step of the true state as the estimate is delayed,
-  ``(v_k − v_{k−1})/h + g e3``, in the body axes (a delta-velocity IMU, noise-free);
+  ``(v_k − v_{k−1})/h + g e3``, in the body axes of the estimate's attitude (a delta-velocity
+  IMU, noise-free; the true attitude is within the estimate's noise of it);
 - turns the command back into the vehicle's inputs: the thrust acceleration
   ``thrust_norm · g / hover_thrust`` (the vehicle's thrust per unit command at its nominal mass,
   the config's hover thrust; a mass error or a thrust curve then acts as on ``fly``'s vehicle
@@ -26,8 +27,8 @@ the local frame (``--frame local``: the campaign's initial error is the error th
   vehicle's rate loop (``rate_lag_s`` > 0: FlightLaw commands rates, not torques).
 
 ``V`` and ``ξ`` are the law's own (at its ``g(t)``, ŵ included). This path is Python (FlightLaw
-is): ~10³ times slower a run than the compiled kernel; the campaign still runs it in chunks on
-Dask, resumable, like any other group.
+is): ~60 µs a step, ~200 times the CPU of the compiled kernel's run (``benchmarks/
+bench_campaign.py``); the campaign runs it in chunks on Dask, resumable, like any other group.
 """
 
 from __future__ import annotations

@@ -14,7 +14,9 @@ chosen by :func:`simulate_batch`:
   :meth:`~vt_offboard.control.vector_thrust.VectorThrustController.evaluate_batch`
   (``invalid="mask"``: a run that leaves the admissible set ``ξ < ε`` (22) gets NaN and stops).
 
-They agree run by run to rounding (``tests/campaign/test_equivalence.py``: 1e-9).
+They agree run by run to rounding (``tests/campaign/test_equivalence.py``: 1e-9). A third law,
+on the numpy path's vehicle: ``flight`` (:mod:`vt_offboard.campaign.flown`), each run flown by
+its own :class:`~vt_offboard.flight.FlightLaw`, the law ``fly`` flies (Python).
 
 Rooms: this module is the batch machinery (the choice of path, blocks, the compiled path's
 arrays); :mod:`~vt_offboard.campaign.runs` the scenario (settings, runs, outcome),
@@ -49,8 +51,9 @@ state (deviation from the paper's model, each off by default):
 - ``noise_*`` standard deviations on the estimate (sampled control only).
 
 A run stops when it converges (``‖p‖``, ``‖v‖``, ``‖ω‖`` and ``1 − nᵀn⋆`` below the
-:class:`SimSettings` thresholds, ``n⋆`` (15)), diverges (a bound exceeded or a non-finite
-state) or leaves the admissible set; the others run to the horizon. Stopped runs are removed
+:class:`SimSettings` thresholds, ``n⋆`` (15) of :func:`vt_offboard.model.hover_g`: the paper's
+``g`` without drag; with drag in a mean wind, the attitude that hovers against it), diverges
+(a bound exceeded or a non-finite state) or leaves the admissible set; the others run to the horizon. Stopped runs are removed
 from the arrays, so the work per step is proportional to the runs still flying.
 """
 
