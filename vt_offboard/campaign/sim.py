@@ -53,8 +53,9 @@ state (deviation from the paper's model, each off by default):
 A run stops when it converges (``‖p‖``, ``‖v‖``, ``‖ω‖`` and ``1 − nᵀn⋆`` below the
 :class:`SimSettings` thresholds, ``n⋆`` (15) of :func:`vt_offboard.model.hover_g`: the paper's
 ``g`` without drag; with drag in a mean wind, the attitude that hovers against it), diverges
-(a bound exceeded or a non-finite state) or leaves the admissible set; the others run to the horizon. Stopped runs are removed
-from the arrays, so the work per step is proportional to the runs still flying.
+(a bound exceeded or a non-finite state) or leaves the admissible set; the others run to the
+horizon. Stopped runs are removed from the arrays, so the work per step is proportional to the
+runs still flying.
 """
 
 from __future__ import annotations
