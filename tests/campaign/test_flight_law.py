@@ -10,6 +10,7 @@ the report work for these groups as for any other.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from pathlib import Path
@@ -18,12 +19,13 @@ import numpy as np
 import pytest
 
 from tests.campaign.helpers import assert_tables_equal
+from vt_offboard.campaign.cli import add_parser
 from vt_offboard.campaign.engine import chunk_path, read_results, run_campaign
 from vt_offboard.campaign.flown import flight_config
 from vt_offboard.campaign.report import write_report
 from vt_offboard.campaign.runs import CONVERGED
 from vt_offboard.campaign.sim import Outcome, Runs, SimSettings, simulate_batch
-from vt_offboard.campaign.spec import parse_spec, preset_spec
+from vt_offboard.campaign.spec import PRESET_SPECS, parse_spec, preset_spec
 from vt_offboard.config import FlyCommand, controller_from_kwargs
 from vt_offboard.errors import ConfigError
 
@@ -206,3 +208,12 @@ def test_a_flight_law_group_that_cannot_fly_is_refused_naming_why(
     text = f'[[law]]\nname = "fly"\n{law}\n\n[[vehicle]]\nname = "v"\n{vehicle}\n'
     with pytest.raises(ConfigError, match=says):
         parse_spec(text)
+
+
+def test_the_command_line_offers_every_campaign_preset() -> None:
+    """``--preset``'s choices (written out in ``campaign/cli.py``, which imports no numpy) are
+    the presets ``preset_spec`` knows."""
+    sub = argparse.ArgumentParser().add_subparsers()
+    ap = add_parser(sub)
+    (action,) = [a for a in ap._actions if a.dest == "preset"]
+    assert tuple(action.choices or ()) == tuple(PRESET_SPECS)
