@@ -61,7 +61,6 @@ from vt_offboard.settings.commands import (
     ReplayCommand,
     ReplaySettings,
     ShadowCommand,
-    ShadowSettings,
     SimulateCommand,
     SimulateSettings,
     command_settings,
@@ -72,6 +71,7 @@ from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.settings.law import Gains, LawSettings
 from vt_offboard.settings.limits import LimitsSettings
 from vt_offboard.settings.link import LinkSettings
+from vt_offboard.settings.shadow import ShadowSettings
 from vt_offboard.settings.sources import add_options, from_namespace, from_sources, read_toml
 from vt_offboard.settings.trajectory import TrajectorySettings
 

@@ -6,6 +6,7 @@ use."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import numbers
 import typing
 from collections.abc import Iterator
@@ -62,6 +63,20 @@ def from_toml(s: Setting, value: Any, where: str) -> Any:
 
 
 # -- the setting groups ---------------------------------------------------------------------------
+def declared(group: type, name: str, **changes: Any) -> Any:
+    """``group``'s declaration of field ``name`` as a field of another group or runtime object:
+    the same default, help, unit, option name (so an error names the option the user writes)
+    and bounds, but for ``changes`` (``default``, or a field of :class:`~sitl_mock.declare.Meta`).
+    One declaration, however many objects carry the value."""
+    f = {f.name: f for f in dataclasses.fields(group)}[name]
+    default = changes.pop("default", f.default)
+    meta = f.metadata["setting"]
+    if meta.option is None and "option" not in changes:
+        changes["option"] = "--" + name.replace("_", "-")
+    meta = dataclasses.replace(meta, **changes)
+    return dataclasses.field(default=default, metadata={"setting": meta})
+
+
 class Checked:
     """A settings group checks every field on construction (:func:`check_value`), so a group
     built in code is held to the same rules as one read from the command line or TOML; a group

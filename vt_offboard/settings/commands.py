@@ -20,6 +20,7 @@ from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.settings.law import LawSettings
 from vt_offboard.settings.limits import LimitsSettings
 from vt_offboard.settings.link import LinkSettings
+from vt_offboard.settings.shadow import ShadowSettings
 from vt_offboard.settings.trajectory import TrajectorySettings
 
 if typing.TYPE_CHECKING:
@@ -222,32 +223,6 @@ class ReplayCommand:
 
 
 # -- shadow (issue 21): the law beside an autopilot that flies itself ---------------------------
-@dataclass(frozen=True)
-class ShadowSettings(Checked):
-    """What only ``shadow`` has (:class:`vt_offboard.shadow.ShadowConfig`)."""
-
-    TITLE: ClassVar[str] = "shadow"
-
-    target_hz: float = setting(
-        50.0,
-        "rate asked for the autopilot's ATTITUDE_TARGET and POSITION_TARGET_LOCAL_NED (PX4 "
-        "sends ATTITUDE_TARGET at ~10 Hz on its onboard link unless asked)",
-        "Hz",
-        ge=1,
-        le=500,
-    )
-    setpoint_derivatives: Literal["auto", "message", "fit"] = setting(
-        "auto",
-        "the reference's velocity and acceleration: 'message' the setpoint's fields where its "
-        "type_mask gives them, 'fit' a least-squares quadratic through the last "
-        "--fit-window-s of setpoints; 'auto': fit for PX4 (its fields are its loops' outputs, "
-        "not the reference's derivatives), message otherwise",
-    )
-    fit_window_s: float = setting(
-        0.3, "window of the setpoint fit (at least 3 setpoints wide)", "s", gt=0.01, le=5
-    )
-
-
 def _shadow_link() -> LinkSettings:
     return LinkSettings(connect="udpin:0.0.0.0:14550")  # PX4's GCS link, beside a ground station
 

@@ -10,7 +10,6 @@ law preset's extensions), the same bounds; :meth:`FlightSettings.flight_config` 
 
 from __future__ import annotations
 
-import dataclasses
 import typing
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
@@ -18,7 +17,7 @@ from typing import Any, ClassVar, Literal
 from sitl_mock.declare import setting
 from vt_offboard.control.presets import EXTENSIONS
 from vt_offboard.errors import ConfigError
-from vt_offboard.settings.base import MAX_FLY_S, Checked
+from vt_offboard.settings.base import MAX_FLY_S, Checked, declared
 
 if typing.TYPE_CHECKING:
     from vt_offboard.mavlink.health import HealthOptions
@@ -161,13 +160,9 @@ class FlightConfig(Checked):
 
 
 def _option_of(name: str, **changes: Any) -> Any:
-    """:class:`FlightConfig`'s declaration of ``name`` as an option of :class:`FlightSettings`:
-    its default, help, unit and bounds, but for ``changes`` (``default``, or a field of
-    :class:`~sitl_mock.declare.Meta`: the option's own help where it says what None means)."""
-    f = FlightConfig.__dataclass_fields__[name]
-    default = changes.pop("default", f.default)
-    meta = dataclasses.replace(f.metadata["setting"], **changes)
-    return dataclasses.field(default=default, metadata={"setting": meta})
+    """:class:`FlightConfig`'s declaration of ``name`` as an option of :class:`FlightSettings`
+    (:func:`~vt_offboard.settings.base.declared`)."""
+    return declared(FlightConfig, name, **changes)
 
 
 @dataclass(frozen=True)

@@ -3,14 +3,17 @@ to the flight log (:data:`SHADOW_COLUMNS`)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from vt_offboard.errors import ConfigError
 from vt_offboard.flight import FlightConfig
+from vt_offboard.fly_config import FlyConfig
 from vt_offboard.mavlink.signing import LinkSecurity
+from vt_offboard.settings.base import Checked, declared
+from vt_offboard.settings.link import LinkSettings
+from vt_offboard.settings.shadow import ShadowSettings
 from vt_offboard.supervisor import SafetyLimits
 
 #: the columns shadow adds to the flight log (after :data:`~vt_offboard.flightlog.COLUMNS`):
@@ -43,38 +46,33 @@ MAX_VERDICTS = 200
 
 
 @dataclass(frozen=True)
-class ShadowConfig:
-    """Everything ``vt-offboard shadow`` is told (units in the names; see ``--help``)."""
+class ShadowConfig(Checked):
+    """Everything ``vt-offboard shadow`` is told (units in the names; see ``--help``).
 
-    connect: str = "udpin:0.0.0.0:14550"
-    duration_s: float = 20.0
-    rate_hz: float = 100.0
+    As :class:`~vt_offboard.fly_config.FlyConfig`: a field an option sets is that option's
+    declaration, checked on construction, the error naming the option."""
+
+    connect: str = declared(LinkSettings, "connect", default="udpin:0.0.0.0:14550")
+    duration_s: float = declared(FlyConfig, "duration_s")
+    rate_hz: float = declared(FlyConfig, "rate_hz")
     log_dir: Path | None = None
-    autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
-    hover_thrust: float | None = None
+    autopilot: Literal["auto", "px4", "ardupilot"] = declared(FlyConfig, "autopilot")
+    hover_thrust: float | None = declared(FlyConfig, "hover_thrust")
     #: the rate asked for ATTITUDE_TARGET and POSITION_TARGET_LOCAL_NED (Hz)
-    target_hz: float = 50.0
-    setpoint_derivatives: Literal["auto", "message", "fit"] = "auto"
-    fit_window_s: float = 0.3
-    system_id: int = 245
-    discover_timeout_s: float = 10.0
-    position_timeout_s: float = 5.0
-    heartbeat_timeout_s: float = 3.0
+    target_hz: float = declared(ShadowSettings, "target_hz")
+    setpoint_derivatives: Literal["auto", "message", "fit"] = declared(
+        ShadowSettings, "setpoint_derivatives"
+    )
+    fit_window_s: float = declared(ShadowSettings, "fit_window_s")
+    system_id: int = declared(FlyConfig, "system_id")
+    discover_timeout_s: float = declared(FlyConfig, "discover_timeout_s")
+    position_timeout_s: float = declared(FlyConfig, "position_timeout_s")
+    heartbeat_timeout_s: float = declared(FlyConfig, "heartbeat_timeout_s")
     flight: FlightConfig = field(default_factory=FlightConfig)
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     security: LinkSecurity = field(default_factory=LinkSecurity)
 
     def __post_init__(self) -> None:
-        if not 0 < self.duration_s < math.inf:
-            raise ConfigError(f"--duration must be > 0 s and finite, got {self.duration_s}")
-        if not 20.0 <= self.rate_hz <= 500.0:
-            raise ConfigError(f"--rate-hz must be in [20, 500], got {self.rate_hz}")
-        if not 1.0 <= self.target_hz <= 500.0:
-            raise ConfigError(f"--target-hz must be in [1, 500], got {self.target_hz}")
-        if self.setpoint_derivatives not in ("auto", "message", "fit"):
-            raise ConfigError(
-                "--setpoint-derivatives must be auto, message or fit, got "
-                f"{self.setpoint_derivatives!r}"
-            )
+        super().__post_init__()
         if self.security.setup_signing:
             raise ConfigError("shadow sends no SETUP_SIGNING: it changes nothing on the vehicle")
