@@ -90,15 +90,17 @@ class MockProcess:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
             start_new_session=True,
         )
-        assert self.proc.stdout is not None
+        out = self.proc.stdout
+        if out is None:  # not an assert: it must hold under python -O too
+            raise RuntimeError("the mock's stdout is not a pipe")
         deadline = time.monotonic() + self.start_timeout_s
         while time.monotonic() < deadline:
             if self.stop_requested():
                 self.stop()
                 return False
-            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            ready, _, _ = select.select([out], [], [], 0.1)
             if ready:
-                line = self.proc.stdout.readline()
+                line = out.readline()
                 self.output += line
                 m = _ADDRESS.search(line) or _SERIAL.search(line)
                 if m:

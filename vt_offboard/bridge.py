@@ -45,6 +45,7 @@ from vt_offboard.errors import (
     LinkTimeout,
     StopRequested,
     TakenOver,
+    required,
 )
 from vt_offboard.flight import FlightConfig, FlightLaw, elapsed_s
 from vt_offboard.fly_config import FlyConfig, link_plan
@@ -225,8 +226,7 @@ class Bridge(SetUpMixin, StreamingMixin):
         if self.link_plan is not None and self.link_plan.autopilot != kind:
             # planned before the HEARTBEAT named the autopilot: its own streams now
             self.link_plan = link_plan(cfg, kind)
-            assert self.link_plan is not None
-            self.rate_hz = self.link_plan.setpoint_rate_hz
+            self.rate_hz = required(self.link_plan, "the link plan").setpoint_rate_hz
         if self.link_plan is not None:
             log.info("link budget:\n%s", self.link_plan)
         self._refuse_if_flown_by_another(s)
@@ -268,21 +268,21 @@ class Bridge(SetUpMixin, StreamingMixin):
 
     # -- the loop -------------------------------------------------------------------------------
     def _loop(self, s: Session) -> None:
-        assert s.telem is not None
-        assert self._t_fly0 is not None
+        telem = s.telemetry()
+        t_fly0 = required(self._t_fly0, "the flight's start")
         self._t_flight_start_wall = time.monotonic()
-        reboots = s.telem.reboots
+        reboots = telem.reboots
         self._prev_wall = time.monotonic()
-        self._prev_sample = s.telem.est.t_att_s
+        self._prev_sample = telem.est.t_att_s
         end_reason: str | None = None
         while self.control is Control.OURS:
             s.spin(self._wait_s())  # ForcedExit propagates: nothing more is sent
             if self.control is not Control.OURS:
                 break  # taken over during the pass: nothing more is sent
             wall = time.monotonic()
-            now = s.telem.clock.now(wall)
+            now = telem.clock.now(wall)
             self._note_stall(s, wall)
-            ended = link_ended(s.telem, reboots, wall, self.cfg.heartbeat_timeout_s)
+            ended = link_ended(telem, reboots, wall, self.cfg.heartbeat_timeout_s)
             if ended:
                 self._abort = ended
                 self.report.outcome = "link"
@@ -301,19 +301,19 @@ class Bridge(SetUpMixin, StreamingMixin):
                 break
             # elapsed_s: the same verdict at the same sample wherever the clock started; 1 µs
             # of slack for a duration + take-off sum that lands a hair above a whole step
-            if elapsed_s(now, self._t_fly0) >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
+            if elapsed_s(now, t_fly0) >= self.cfg.duration_s + self.law_takeoff_s - 1e-6:
                 self.report.outcome = "completed"
                 end_reason = f"flew {self.cfg.duration_s:g} s"
                 break
-        self._t_fly_end = s.telem.clock.now(time.monotonic())
+        self._t_fly_end = telem.clock.now(time.monotonic())
         if self.control is Control.TAKEN_OVER:
             # A rebooted autopilot shows first as a disarmed vehicle in its boot mode, before
             # its clock is seen to go back (REBOOT_CONFIRM_S): listen a moment longer, sending
             # nothing, to tell the two apart.
             end = time.monotonic() + REBOOT_LISTEN_S
-            while time.monotonic() < end and s.telem.reboots == reboots:
+            while time.monotonic() < end and telem.reboots == reboots:
                 s.spin(0.01)
-            if s.telem.reboots == reboots:
+            if telem.reboots == reboots:
                 raise TakenOver(self.report.reason)
             self.report.outcome = "link"
             self._abort = REBOOTED
@@ -338,10 +338,10 @@ class Bridge(SetUpMixin, StreamingMixin):
         between passes (scaled by the clock model's speed estimate) and as the autopilot's own
         time the samples queued meanwhile span; the smaller is taken, so that neither a wrong
         speed estimate nor an autopilot that paused is taken for a stall."""
-        assert s.telem is not None
-        t_sample = s.telem.est.t_att_s
+        telem = s.telemetry()
+        t_sample = telem.est.t_att_s
         queued = t_sample - self._prev_sample if math.isfinite(self._prev_sample) else 0.0
-        stall = min((wall - self._prev_wall) * s.telem.clock.rate, max(queued, 0.0))
+        stall = min((wall - self._prev_wall) * telem.clock.rate, max(queued, 0.0))
         self._prev_wall, self._prev_sample = wall, t_sample
         if not self.cfg.lockstep and stall > self.cfg.limits.stale_s:
             self.report.loop_stalls += 1

@@ -1,4 +1,9 @@
-"""The project's exception hierarchy: one base, each error also a builtin."""
+"""The project's exception hierarchy: one base, each error also a builtin; and
+:func:`required`, the check that a step's prerequisite was set up."""
+
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 class VtOffboardError(Exception):
@@ -64,3 +69,16 @@ class StopRequested(VtOffboardError, RuntimeError):
 class ForcedExit(VtOffboardError, RuntimeError):
     """Three stop requests within two seconds: the bridge leaves at once, sending nothing more;
     the autopilot's offboard-loss failsafe takes the vehicle (exit 8)."""
+
+
+class SequenceError(VtOffboardError, RuntimeError):
+    """A step ran before the step that sets up what it needs (the session before discovery, the
+    law before the setup): a bug of this package, named. Not an ``assert``: that vanishes
+    under ``python -O`` and leaves an AttributeError on None in its place."""
+
+
+def required(value: T | None, what: str) -> T:
+    """``value``, or :class:`SequenceError` saying ``what`` is not set up yet."""
+    if value is None:
+        raise SequenceError(f"{what} is not set up yet")
+    return value

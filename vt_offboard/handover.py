@@ -17,7 +17,7 @@ from contextlib import contextmanager
 from vt_offboard.attach import loop_wait_s
 from vt_offboard.authority import Control, Event, SetpointEcho
 from vt_offboard.authority import step as authority_step
-from vt_offboard.errors import CommandRejected, LinkTimeout
+from vt_offboard.errors import CommandRejected, LinkTimeout, required
 from vt_offboard.fly_config import FlyConfig
 from vt_offboard.mavlink import offboard
 from vt_offboard.mavlink.session import Session
@@ -94,8 +94,7 @@ class HandOverMixin:
             self._note_take_over(f"{rule.note}: {detail}" if detail else rule.note)
 
     def _note_take_over(self, why: str) -> None:
-        s = self.session
-        assert s is not None
+        s = required(self.session, "the session")
         self.report.outcome = "taken_over"
         self.report.reason = why
         recent = time.monotonic() - 5.0
@@ -254,8 +253,8 @@ class HandOverMixin:
     def _lost_during_hand_over(self, s: Session) -> None:
         """The link died while handing over: nothing can be confirmed through it; silence lets
         the autopilot's own offboard-loss failsafe act. Raises LinkTimeout."""
-        assert s.telem is not None
-        age = s.telem.link_age_s(time.monotonic())
+        telem = s.telemetry()
+        age = telem.link_age_s(time.monotonic())
         self.report.outcome = "link"
         self._abort = (
             f"{self._abort or self.report.reason}; nothing from the autopilot for {age:.1f} s "
@@ -271,13 +270,13 @@ class HandOverMixin:
         """``--wait-landed``: watch (sending nothing) until the autopilot disarms."""
         if not (self.cfg.wait_landed and (self._handover_mode == "land")):
             return
-        assert s.telem is not None
+        telem = s.telemetry()
         self.phase = "landing"
-        end = time.monotonic() + WAIT_LANDED_S / max(s.telem.clock.rate, 1e-3)
+        end = time.monotonic() + WAIT_LANDED_S / max(telem.clock.rate, 1e-3)
         while time.monotonic() < end:
             with self._waiting("waiting for the landing (disarm)"):
                 s.spin(0.02)
-            hb = s.telem.heartbeat
+            hb = telem.heartbeat
             if hb and not hb.armed:
                 break
 

@@ -21,7 +21,14 @@ from pymavlink.dialects.v20 import common as mavlink
 from vt_offboard.attach import ESTIMATOR_STATUS_ID, estimate_streams, log_settings, wait_estimate
 from vt_offboard.authority import Control, Event
 from vt_offboard.control import VectorThrustController
-from vt_offboard.errors import CommandRejected, FlightRefused, LinkTimeout, StopRequested, TakenOver
+from vt_offboard.errors import (
+    CommandRejected,
+    FlightRefused,
+    LinkTimeout,
+    StopRequested,
+    TakenOver,
+    required,
+)
 from vt_offboard.flight import FlightLaw, elapsed_s
 from vt_offboard.frames import ned_to_enu
 from vt_offboard.handover import HandOverMixin
@@ -146,15 +153,15 @@ class SetUpMixin(HandOverMixin):
         """The health gates (:meth:`~vt_offboard.mavlink.health.Health.not_ready`): a vehicle
         that is not ready yet is waited for, up to ``wait_ready_s`` of its time from the start
         of the wait, saying what is awaited; then FlightRefused (exit 5) with every reason."""
-        assert s.telem is not None
+        telem = s.telemetry()
         opts = self.cfg.health
-        t0 = s.telem.clock.now(time.monotonic())
+        t0 = telem.clock.now(time.monotonic())
         wall_end = time.monotonic() + 4 * self.cfg.wait_ready_s + 10.0
         said: list[str] = []
         # a moment for the streams just asked for to bring their first samples
         settle_end = t0 + 1.5
         while True:
-            now = s.telem.clock.now(time.monotonic())
+            now = telem.clock.now(time.monotonic())
             reasons = s.health.not_ready(self._kind, opts)
             if not reasons and now >= settle_end:
                 break
@@ -175,13 +182,13 @@ class SetUpMixin(HandOverMixin):
     def _check_route(self, s: Session) -> None:
         """The whole route, anchored where the vehicle is now, against the limits and the law's
         assumptions (:mod:`vt_offboard.preflight`); RouteRejected (exit 2) before anything moves."""
-        assert s.telem is not None
-        assert self.law is not None
-        e = s.telem.est
-        self.law.start(e.t_att_s, e.position_ned, e.q_wxyz)  # provisional: re-anchored at take-off
+        telem = s.telemetry()
+        law = required(self.law, "the law (the setup)")
+        e = telem.est
+        law.start(e.t_att_s, e.position_ned, e.q_wxyz)  # provisional: re-anchored at take-off
         start = ned_to_enu(e.position_ned)
         self.route = r = check_route(
-            self.law,
+            law,
             (float(start[0]), float(start[1]), float(start[2])),
             self.cfg.duration_s,
             self.cfg.rate_hz,
@@ -212,10 +219,9 @@ class SetUpMixin(HandOverMixin):
     def _dry_run_summary(self, s: Session, hover: float) -> None:
         """``--dry-run``: every check passed; what would be flown, for the report (the CLI
         prints it). Nothing that changes the vehicle was sent."""
-        assert s.telem is not None
-        assert self.route is not None
-        hb = s.telem.heartbeat
-        r = self.route
+        telem = s.telemetry()
+        r = required(self.route, "the route (the setup)")
+        hb = telem.heartbeat
         ctrl = self.ctrl
         self.report.outcome = "dry_run"
         self.report.reason = "every check passed; nothing was sent that changes the vehicle"
@@ -240,7 +246,7 @@ class SetUpMixin(HandOverMixin):
     def _prestream(self, s: Session) -> None:
         """Stream idle/level setpoints for ``prestream_s`` of the autopilot's time, counted from
         the first sample answered (a wall-clock bound guards a clock that stands still)."""
-        assert s.telem is not None
+        telem = s.telemetry()
         self.phase = "prestream"
         self._streaming = True
         self._prestream_t0 = None
@@ -248,7 +254,7 @@ class SetUpMixin(HandOverMixin):
         while time.monotonic() < wall_end:
             s.spin(0.005)
             t0 = self._prestream_t0
-            now = s.telem.clock.now(time.monotonic())
+            now = telem.clock.now(time.monotonic())
             if t0 is not None and elapsed_s(now, t0) >= self.cfg.prestream_s:
                 return
         raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
@@ -256,10 +262,10 @@ class SetUpMixin(HandOverMixin):
     def _slow_redundant_streams(self, s: Session) -> None:
         """Ask for :meth:`Telemetry.redundant_streams` at ``REDUNDANT_STREAM_HZ``: after the
         pre-stream, when the preferred streams have shown that they flow at the asked rate."""
-        assert s.telem is not None
+        telem = s.telemetry()
         if self.link_plan is not None:
             return  # the plan has set every stream's rate already
-        for msg_id in s.telem.redundant_streams():
+        for msg_id in telem.redundant_streams():
             if s.set_interval(msg_id, REDUNDANT_STREAM_HZ):
                 log.info(
                     "%s slowed to %g Hz: %s carries the same",
@@ -272,8 +278,7 @@ class SetUpMixin(HandOverMixin):
         """OFFBOARD/GUIDED, then arming when asked. Not interruptible: a stop request that
         arrives meanwhile is acted on once the vehicle's state is known (armed: the hand-over;
         not armed: nothing more is commanded)."""
-        telem = s.telem
-        assert telem is not None  # discover() made it
+        telem = s.telemetry()
         s.check_stop()
         if self.control is Control.TAKEN_OVER:  # another controller showed during the set-up
             raise TakenOver(self.report.reason)
@@ -296,11 +301,11 @@ class SetUpMixin(HandOverMixin):
         self._apply(Event.ENTERED)
 
     def _start_flight(self, s: Session) -> None:
-        assert s.telem is not None
-        assert self.law is not None
-        e = s.telem.est
-        now = s.telem.clock.now(time.monotonic())
-        anchor = self.law.start(now, e.position_ned, e.q_wxyz)
+        telem = s.telemetry()
+        law = required(self.law, "the law (the setup)")
+        e = telem.est
+        now = telem.clock.now(time.monotonic())
+        anchor = law.start(now, e.position_ned, e.q_wxyz)
         self.supervisor.arm_fence(e.position_ned)
         self._t_fly0 = now
         self.recorder.note_anchor(anchor, self.supervisor.start_enu)

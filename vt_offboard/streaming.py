@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 from vt_offboard.attach import cycle_instant, next_cycle_due
 from vt_offboard.authority import Stream
+from vt_offboard.errors import required
 from vt_offboard.flight import FlightLaw
 from vt_offboard.handover import HandOverMixin
 from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
@@ -68,17 +69,15 @@ class StreamingMixin(HandOverMixin):
 
     def _emit_status(self, wall: float) -> None:
         """The live status line's snapshot, once a second."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.on_status is not None
+        s = required(self.session, "the session")
+        t = s.telemetry()
+        on_status = required(self.on_status, "the status line")
         first = not math.isfinite(self._status_next)
         self._status_next = wall + 1.0
         cycles = self.recorder.cycles
         loop_hz = 0.0 if first else float(cycles - self._status_cycles)
         self._status_cycles = cycles
-        hb = s.telem.heartbeat
-        t = s.telem
+        hb = t.heartbeat
         expected = t.rx_seen + t.rx_lost
         route_t = math.nan
         if self._t_fly0 is not None and self.phase in ("flying", "handover"):
@@ -86,7 +85,7 @@ class StreamingMixin(HandOverMixin):
         phase, waiting = self.phase, math.nan
         if self._wait is not None:
             phase, waiting = self._wait[0], wall - self._wait[1]
-        self.on_status(
+        on_status(
             Status(
                 phase=phase,
                 mode=self._mode_now() if hb else "",
@@ -104,45 +103,41 @@ class StreamingMixin(HandOverMixin):
 
     def _send_prestream(self) -> None:
         """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        hb = s.telem.heartbeat
-        self._send(self.pilot.prestream(s.telem.est, s.landed_state, bool(hb and hb.armed)))
+        s = required(self.session, "the session")
+        telem = s.telemetry()
+        pilot = required(self.pilot, "the pilot (the setup)")
+        hb = telem.heartbeat
+        self._send(pilot.prestream(telem.est, s.landed_state, bool(hb and hb.armed)))
 
     def _send_safe(self, now: float, recv_wall: float) -> None:
         """The hand-over's setpoint: level attitude at the hover thrust (:meth:`Pilot.off`)."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        e = s.telem.est
-        cmd = self.pilot.off(e)
+        telem = required(self.session, "the session").telemetry()
+        pilot = required(self.pilot, "the pilot (the setup)")
+        e = telem.est
+        cmd = pilot.off(e)
         self._send(cmd)
         t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
         d = Decision(Action.HANDOVER, cmd, "hand-over")
-        self.recorder.record(now, time.monotonic(), recv_wall, e, d, s.telem.heartbeat, t_traj)
+        self.recorder.record(now, time.monotonic(), recv_wall, e, d, telem.heartbeat, t_traj)
 
     def _send(self, cmd: AttitudeTarget) -> bool:
         """SET_ATTITUDE_TARGET, unless a field is not finite (then nothing, counted: the last
         check before the wire; :meth:`Pilot.decide` has already made such a cycle a fallback)."""
-        s = self.session
-        assert s is not None
-        assert s.info is not None
-        assert s.telem is not None
+        s = required(self.session, "the session")
+        info = s.autopilot()
+        telem = s.telemetry()
         if not cmd.is_finite():
             s.link.counters["tx_refused_non_finite"] += 1
             log.error("a setpoint with a non-finite field was not sent: %s", cmd)
             return False
         # stamped with the attitude sample it answers: a lockstep autopilot waits for exactly it
-        t_att = s.telem.est.t_att_s
+        t_att = telem.est.t_att_s
         t_ms = round(t_att * 1000) & 0xFFFFFFFF if math.isfinite(t_att) else 0
         s.link.send(
             s.link.mav.set_attitude_target_encode(
                 t_ms,
-                s.info.system_id,
-                s.info.component_id,
+                info.system_id,
+                info.component_id,
                 cmd.type_mask,
                 list(cmd.q_wxyz),
                 *cmd.rates_frd,
@@ -154,12 +149,10 @@ class StreamingMixin(HandOverMixin):
 
     def _cycle(self, now: float, recv_wall: float) -> None:
         """One decision (:meth:`Pilot.decide`), sent and recorded; a LAND ends the flight."""
-        s = self.session
-        assert s is not None
-        assert s.telem is not None
-        assert self.pilot is not None
-        e = s.telem.est
-        d = self.pilot.decide(e, now, s.landed_state)
+        s = required(self.session, "the session")
+        telem = s.telemetry()
+        e = telem.est
+        d = required(self.pilot, "the pilot (the setup)").decide(e, now, s.landed_state)
         if d.command is not None:
             self._send(d.command)
         if d.action is Action.LAND and self._abort is None:
@@ -169,4 +162,4 @@ class StreamingMixin(HandOverMixin):
             self._next_out_ap = -math.inf
         sent = time.monotonic()
         t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
-        self.recorder.record(now, sent, recv_wall, e, d, s.telem.heartbeat, t_traj)
+        self.recorder.record(now, sent, recv_wall, e, d, telem.heartbeat, t_traj)

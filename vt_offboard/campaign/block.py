@@ -82,8 +82,9 @@ def simulate_block(
     veh = Vehicle(runs, g0)
     if veh.noisy and settings.control != "sampled":
         raise ConfigError("estimate noise needs sampled control")
+    # the reference's g, ġ, g̈ and velocity at every RK4 stage; None: hover at the origin
+    stages: tuple[Array, Array, Array, Array] | None = None
     if trajectory is None:
-        G_all = Gd_all = Gdd_all = vref_all = None
         g_const = np.array([[0.0], [0.0], [g0]])
         gz = np.zeros((3, 1))
     else:
@@ -93,14 +94,13 @@ def simulate_block(
         if not all(np.isfinite(a).all() for a in (G_all, Gd_all, Gdd_all, vref_all)):
             raise ConfigError("the trajectory gives a non-finite g(t), ġ or g̈ (assumption (2))")
         g_const = gz = np.zeros((3, 1))
+        stages = (G_all, Gd_all, Gdd_all, vref_all)
 
     def refs(i: int) -> tuple[Array, Array, Array, Array | None]:
-        if G_all is None:
+        if stages is None:
             return g_const, gz, gz, None
-        assert Gd_all is not None
-        assert Gdd_all is not None
-        assert vref_all is not None
-        return G_all[i][:, None], Gd_all[i][:, None], Gdd_all[i][:, None], vref_all[i][:, None]
+        G, Gd, Gdd, vref = stages
+        return G[i][:, None], Gd[i][:, None], Gdd[i][:, None], vref[i][:, None]
 
     x = initial_state(runs, trajectory)
 

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vt_offboard.control import LawOutput, VectorThrustController
+from vt_offboard.errors import required
 from vt_offboard.flight.drag import DragEstimator
 from vt_offboard.flight.hover import HoverThrustKF
 from vt_offboard.flight.observer import DisturbanceObserver
@@ -237,8 +238,7 @@ class FlightLaw:
 
         One state on floats throughout (float 3-tuples in the :class:`Cycle`): a small numpy
         array costs more to make than the arithmetic done with it."""
-        anchor = self._anchor
-        assert anchor is not None, "start() first"
+        anchor = required(self._anchor, "the route's anchor (start() first)")
         cfg = self.cfg
         t_rel = elapsed_s(t_s, anchor.t0_s)
         r_p, r_v, r_a, r_j, r_s = self._reference_after(t_rel, anchor)

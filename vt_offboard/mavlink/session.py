@@ -22,6 +22,7 @@ from vt_offboard.errors import (
     ForcedExit,
     LinkTimeout,
     StopRequested,
+    required,
 )
 from vt_offboard.mavlink.health import Health
 from vt_offboard.mavlink.link import Link
@@ -274,14 +275,23 @@ class Session:
         self.link.counters["rx_other_autopilot"] += 1
         if ids not in self._other_autopilots:
             self._other_autopilots.add(ids)
-            assert self.info is not None
+            info = self.autopilot()
             log.warning(
                 "another autopilot (system %d, component %d) on the link: ignored; flying "
                 "system %d, component %d",
                 *ids,
-                self.info.system_id,
-                self.info.component_id,
+                info.system_id,
+                info.component_id,
             )
+
+    # -- what discovery sets up --------------------------------------------------------------------
+    def autopilot(self) -> AutopilotInfo:
+        """The autopilot :meth:`discover` found (SequenceError before it)."""
+        return required(self.info, "the autopilot's address (discover)")
+
+    def telemetry(self) -> Telemetry:
+        """The telemetry :meth:`discover` started (SequenceError before it)."""
+        return required(self.telem, "the autopilot's telemetry (discover)")
 
     # -- discovery ------------------------------------------------------------------------------
     def discover(self, timeout_s: float) -> AutopilotInfo:
@@ -330,20 +340,20 @@ class Session:
         """Send the key to the autopilot (SETUP_SIGNING, ArduPilot) and wait for its first
         HEARTBEAT signed with it. SETUP_SIGNING has no ACK: the signed HEARTBEAT is the answer.
         The key travels in clear: do this over a link you trust (USB, a wire), once."""
-        assert self.info is not None
+        info = self.autopilot()
         key = self.link.verifier and self.security.signing_key
         if not key:
             raise FlightRefused("--setup-signing needs --signing-key FILE")
-        if self.info.kind != "ardupilot":
+        if info.kind != "ardupilot":
             why = (
                 "PX4 v1.16 does not implement MAVLink 2 signing (no SETUP_SIGNING); fly it "
                 "without --signing-key"
-                if self.info.kind == "px4"
-                else f"autopilot type {self.info.autopilot} does not take SETUP_SIGNING"
+                if info.kind == "px4"
+                else f"autopilot type {info.autopilot} does not take SETUP_SIGNING"
             )
             raise FlightRefused(f"--setup-signing: {why}")
         msg = self.link.mav.setup_signing_encode(
-            self.info.system_id, self.info.component_id, list(key), timestamp_now()
+            info.system_id, info.component_id, list(key), timestamp_now()
         )
         self.link.verify = True
         end = time.monotonic() + timeout_s
@@ -354,8 +364,8 @@ class Session:
                 next_send = time.monotonic() + 0.5
             for m in self.link.recv(0.05):
                 mine = (m.get_srcSystem(), m.get_srcComponent()) == (
-                    self.info.system_id,
-                    self.info.component_id,
+                    info.system_id,
+                    info.component_id,
                 )
                 if mine and m.get_type() == "HEARTBEAT":
                     log.info("signing: the autopilot signs with our key")
@@ -382,7 +392,7 @@ class Session:
         that already shows the mode asked for confirms a mode change whose ACK was lost; a
         take-over ends the wait for good). Every pass of the wait is a pass of :meth:`spin`, so
         whatever the caller streams (setpoints) keeps flowing while it waits."""
-        assert self.info is not None
+        info = self.autopilot()
         if self.lockstep:
             # a lockstep simulator is local (nothing is lost) and what it does must depend on
             # the messages alone: a resend on the wall clock of a busy machine would be one more
@@ -397,7 +407,7 @@ class Session:
             self.acks.pop(cmd, None)
             self.link.send(
                 self.link.mav.command_long_encode(
-                    self.info.system_id, self.info.component_id, cmd, attempt & 0xFF, *p
+                    info.system_id, info.component_id, cmd, attempt & 0xFF, *p
                 )
             )
             attempt += 1
@@ -449,14 +459,14 @@ class Session:
 
     def read_param(self, name: str, timeout_s: float = 0.3, tries: int = 7) -> float | None:
         """PARAM_REQUEST_READ, asked again every ``timeout_s``; None when it does not come."""
-        assert self.info is not None
+        info = self.autopilot()
         if self.lockstep:  # one request, the whole wait (see command)
             timeout_s, tries = timeout_s * tries, 1
         self.params.pop(name, None)
         for _ in range(tries):
             self.link.send(
                 self.link.mav.param_request_read_encode(
-                    self.info.system_id, self.info.component_id, name.encode(), -1
+                    info.system_id, info.component_id, name.encode(), -1
                 )
             )
             end = time.monotonic() + timeout_s
@@ -471,16 +481,16 @@ class Session:
     ) -> bool:
         """PARAM_SET, encoded the autopilot's way, confirmed by the echoed PARAM_VALUE (sent
         again every ``timeout_s`` without an echo: setting a value twice is setting it)."""
-        assert self.info is not None
+        info = self.autopilot()
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
-        raw = encode_param(value, ptype, self.info.params_bytewise)
+        raw = encode_param(value, ptype, info.params_bytewise)
         if self.lockstep:  # one request, the whole wait (see command)
             timeout_s, tries = timeout_s * tries, 1
         self.params.pop(name, None)
         for _ in range(tries):
             self.link.send(
                 self.link.mav.param_set_encode(
-                    self.info.system_id, self.info.component_id, name.encode(), raw, ptype
+                    info.system_id, info.component_id, name.encode(), raw, ptype
                 )
             )
             end = time.monotonic() + timeout_s

@@ -76,7 +76,8 @@ def _interp_quaternion(t: Array, topic: Topic) -> Array:
 def own_replay(data: FlightData, ctrl: VectorThrustController) -> Replay:
     """Our own logs: the law's logged inputs, re-evaluated (reproduces the logged outputs)."""
     lg = data.own
-    assert lg is not None
+    if lg is None:
+        raise ValueError(f"{data.path}: a {data.fmt} log, not one of vt-offboard's own flight logs")
     c = lg.columns
     rows = np.isfinite(c["T"]) if "T" in c else np.zeros(len(lg), bool)
     if not rows.any():
@@ -181,7 +182,8 @@ def flown_replay(data: FlightData, ctrl: VectorThrustController, trajectory: Tra
     :mod:`vt_offboard.frames`. Times on the route's clock (``t_traj_s``, 0 where it begins).
     """
     lg = data.own
-    assert lg is not None
+    if lg is None:
+        raise ValueError(f"{data.path}: a {data.fmt} log, not one of vt-offboard's own flight logs")
     c = lg.columns
     t_all = c["t_s"]
     q_all = np.column_stack([c["qw"], c["qx"], c["qy"], c["qz"]])

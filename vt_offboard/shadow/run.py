@@ -25,7 +25,7 @@ from vt_offboard.attach import (
     wait_estimate,
 )
 from vt_offboard.control import VectorThrustController
-from vt_offboard.errors import ConfigError, ForcedExit, LinkTimeout, StopRequested
+from vt_offboard.errors import ConfigError, ForcedExit, LinkTimeout, StopRequested, required
 from vt_offboard.flight import Anchor, FlightLaw, elapsed_s
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.frames import paper_attitude_floats
@@ -190,35 +190,35 @@ class Shadow:
         """Start the route's clock at the newest attitude sample, anchored: the trajectory as
         ``fly`` anchors it, or the setpoints in the local frame turned to the vehicle's
         heading (the law holds that heading, as ``fly`` does)."""
-        assert s.telem is not None
-        assert self.law is not None
-        e = s.telem.est
+        telem = s.telemetry()
+        law = required(self.law, "the law (the setup)")
+        e = telem.est
         t0 = e.t_att_s
         if self.setpoints is not None:
             yaw = paper_attitude_floats(e.q_wxyz, _ZERO3)[4]
             self.setpoints.anchor(t0, yaw)
             # the transfer lies before the start: route time 0 is shadow's first sample
-            self.law.anchor = Anchor((0.0, 0.0, 0.0), yaw, t0 - self.law.cfg.takeoff_s)
+            law.anchor = Anchor((0.0, 0.0, 0.0), yaw, t0 - law.cfg.takeoff_s)
         else:
-            self.recorder.note_anchor(self.law.start(t0, e.position_ned, e.q_wxyz))
+            self.recorder.note_anchor(law.start(t0, e.position_ned, e.q_wxyz))
         self.supervisor.arm_fence(e.position_ned)
         self._t_start = t0
         log.info("shadow started at autopilot time %.3f s", t0)
 
     def _loop(self, s: Session) -> None:
-        assert s.telem is not None
-        assert self._t_start is not None
+        telem = s.telemetry()
+        t_start = required(self._t_start, "the start")
         cfg = self.cfg
-        reboots = s.telem.reboots
+        reboots = telem.reboots
         wall_end = time.monotonic() + 4 * cfg.duration_s + 10.0  # a clock that stops
         while True:
             s.spin(self._wait_s())
             wall = time.monotonic()
-            now = s.telem.clock.now(wall)
-            why = link_ended(s.telem, reboots, wall, cfg.heartbeat_timeout_s)
+            now = telem.clock.now(wall)
+            why = link_ended(telem, reboots, wall, cfg.heartbeat_timeout_s)
             if not why and wall > wall_end:
                 why = "the autopilot's clock stopped advancing"
-            if not why and elapsed_s(now, self._t_start) >= cfg.duration_s:
+            if not why and elapsed_s(now, t_start) >= cfg.duration_s:
                 self.report.outcome = "completed"
                 self.report.reason = f"shadowed {cfg.duration_s:g} s, nothing commanded"
                 return
@@ -244,20 +244,20 @@ class Shadow:
         self._cycle(s, now, recv_wall if new_att else wall)
 
     def _cycle(self, s: Session, now: float, recv_wall: float) -> None:
-        assert s.telem is not None
-        assert self.pilot is not None
-        assert self.law is not None
+        telem = s.telemetry()
+        pilot = required(self.pilot, "the pilot (the setup)")
+        law = required(self.law, "the law (the setup)")
         sp = self.setpoints
         if sp is not None and sp.latest is None:
             self.report.no_reference_cycles += 1
             return
-        e = s.telem.est
+        e = telem.est
         at = self.tap.command
         if at is not None and now - at.t_s <= self.cfg.limits.stale_s:
             # the thrust models (hover estimate, disturbance observer) see what was flown: the
             # autopilot's thrust; a stale one (PX4's, frozen, in rates-only offboard) is not
-            self.law.thrust_flown(at.thrust_norm)
-        d = self.pilot.decide(e, now, s.landed_state)  # pure; its command is discarded
+            law.thrust_flown(at.thrust_norm)
+        d = pilot.decide(e, now, s.landed_state)  # pure; its command is discarded
         decided = time.monotonic()
         self._note_verdict(now, d)
         cyc = d.cycle
@@ -271,10 +271,10 @@ class Shadow:
         spv = (latest.t_s, float(latest.type_mask)) if latest is not None else (math.nan,) * 2
         ref: tuple[float, ...] = _NO_EXTRA_REF
         if cyc is not None:
-            _, v, a, _, _ = self.law.reference_floats(now)
+            _, v, a, _, _ = law.reference_floats(now)
             ref = (*v, *a)
         self.recorder.record(
-            now, decided, recv_wall, e, d, s.telem.heartbeat, t_traj, (*ap, *spv, *ref)
+            now, decided, recv_wall, e, d, telem.heartbeat, t_traj, (*ap, *spv, *ref)
         )
 
     def _note_verdict(self, now: float, d: Decision) -> None:
