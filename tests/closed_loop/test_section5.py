@@ -117,18 +117,39 @@ def test_thm7_with_barrier_n_converges_to_n_star(seed: int) -> None:
 
 
 @pytest.mark.parametrize("eps", [0.3, 0.6, 1.0])
-def test_remark9_tilt_stays_within_the_bound(eps: float) -> None:
-    """With ε ≤ 1, n stays within arccos(1 − ε) + α⋆ of e3 for all time."""
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_remark9_tilt_stays_within_the_bound_from_a_start_near_it(eps: float, side: float) -> None:
+    """Remark 9: with ε ≤ 1, ``n`` stays within ``arccos(1 − ε) + α⋆`` of ``e3`` for all time.
+    The start is put near that bound, where the remark has something to say: the position and
+    velocity errors saturate the law, so ``n_cl(0)`` leans as far as the hover's box lets it
+    (α⋆), and ``n(0)`` leans a further ``arccos(1 − 0.97 ε)`` beyond ``n_cl(0)``, away from
+    ``e3`` (``ξ(0) = 0.97 ε``: admissible, within 3 % of the boundary)."""
     ctrl = VectorThrustController(v_theta=BarrierVTheta(k=1.0, eps=eps))
-    # α⋆ of the paper's law and box by hand (Proposition 2): a = 9.81 − 0.5, b = 2.5 + 0.5
-    bound = math.acos(1 - eps) + math.acos(9.31 / math.sqrt(9.31**2 + 2 * 3.0**2))
-    rng = np.random.default_rng(int(eps * 10))
-    for _ in range(3):
-        init = _random_initial(rng, 0.0)
-        init = InitialState(position=init.position, velocity=init.velocity)  # n(0) = e3: ξ(0) small
-        run = simulate(
-            ctrl, Setpoint((0.0, 0.0, 1.0)), 15.0, dt_s=0.005, output_dt_s=0.05, initial=init
-        )
-        tilt = np.arccos(np.clip(run.n[:, 2], -1, 1))
-        assert tilt.max() <= bound
-        assert np.all(run.xi < eps)
+    # α⋆ of this run by hand (Proposition 2): a hover has g = g e3 exactly, so the box is the
+    # law's own bound u∞ = 0.5 per axis: a = 9.81 − 0.5 below, b = 0.5 on each horizontal axis
+    alpha = math.acos(9.31 / math.sqrt(9.31**2 + 2 * 0.5**2))
+    bound = math.acos(1 - eps) + alpha
+    # far from the set point and moving away from it: u saturates at (−0.5, −0.5, −0.5)·side
+    p0 = (side * 20.0, side * 20.0, 1.0 + 20.0)
+    v0 = (side * 8.0, side * 8.0, 8.0)
+    g = np.array([0.0, 0.0, ctrl.g])
+    n_cl = ref.reference(
+        ctrl, np.array(p0), np.array(v0), np.array([0, 0, 1.0]), np.zeros(3), g, np.zeros(3)
+    ).n_cl
+    # rotate n_cl about the horizontal axis e3 × n_cl by θ0, away from e3
+    theta0 = math.acos(1 - 0.97 * eps)
+    axis = np.cross([0.0, 0.0, 1.0], n_cl)
+    axis /= np.linalg.norm(axis)
+    n0 = n_cl * math.cos(theta0) + np.cross(axis, n_cl) * math.sin(theta0)
+    # the law is saturated (n_cl at α⋆) and n(0) is θ0 beyond it: near the bound
+    assert math.acos(n_cl[2]) == pytest.approx(alpha, abs=1e-4)
+    assert math.acos(n0[2]) == pytest.approx(math.acos(n_cl[2]) + theta0, abs=1e-9)
+    init = InitialState(position=p0, velocity=v0, n=tuple(float(x) for x in n0))
+    target = Setpoint((0.0, 0.0, 1.0))
+    run = simulate(ctrl, target, 20.0, dt_s=0.002, output_dt_s=0.002, initial=init)
+    tilt = np.arccos(np.clip(run.n[:, 2], -1, 1))
+    assert tilt.max() <= bound, f"tilt {math.degrees(tilt.max()):.3f}° > {math.degrees(bound):.3f}°"
+    assert np.all(run.xi < eps), "the state left the admissible set"
+    assert run.xi[0] == pytest.approx(
+        0.97 * eps, rel=1e-6
+    )  # the start meant (to 1e-6: a check of intent)
