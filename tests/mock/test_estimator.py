@@ -103,8 +103,21 @@ def test_sih_like_defaults_over_udp_report_an_estimate_and_mpc_thr_hover_half() 
                 for m in c.of_type("LOCAL_POSITION_NED", since=t0)
             ]
             assert len(err) > 10
+            # Not the truth: every sample carries a fix's noise (3 cm xy, 6 cm z, σ) on top of
+            # the walk, so a 3-D error under 1 mm has odds below (1 mm / 3 cm)³ per sample.
             assert min(err) > 1e-3, "the reported position is not the truth"
-            assert max(err) < 1.5, "but an estimate of it"
+            # But an estimate of it: the walks are stationary with σ (xy, xy, z) and the fix
+            # noise adds its own; 4 σ of their 3-D sum is exceeded with odds below 1e-3.
+            e = mock.config.estimator
+            sigma = math.hypot(
+                e.position_walk_xy_m,
+                e.position_walk_xy_m,
+                e.position_walk_z_m,
+                e.position_noise_xy_m,
+                e.position_noise_xy_m,
+                e.position_noise_z_m,
+            )
+            assert max(err) < 4 * sigma, f"but an estimate of it (4 σ = {4 * sigma:.2f} m)"
             assert mock.truth().position_ned == (0.0, 0.0, 0.0)
         finally:
             c.close()
