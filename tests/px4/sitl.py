@@ -30,14 +30,20 @@ class Px4Sitl(SitlProcess):
     """A running PX4 SITL instance: ports, working directory, and its ULog after it stopped."""
 
     @property
+    def offboard_port(self) -> int:
+        """The UDP port its onboard link sends to: 14540 + N, but 14549 for every instance
+        above 9 (PX4's ``px4-rc.mavlink``: 14550 on would be the ground stations' port)."""
+        return 14549 if self.instance > 9 else 14540 + self.instance
+
+    @property
     def connect(self) -> str:
         """The pymavlink/vt-offboard connection string for its onboard link (PX4 sends here)."""
-        return f"udpin:127.0.0.1:{14540 + self.instance}"
+        return f"udpin:127.0.0.1:{self.offboard_port}"
 
     @property
     def mavsdk_url(self) -> str:
         """The MAVSDK system address for its onboard link."""
-        return f"udpin://127.0.0.1:{14540 + self.instance}"
+        return f"udpin://127.0.0.1:{self.offboard_port}"
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Block until PX4 prints "Ready for takeoff!" (raises RuntimeError with its console)."""

@@ -180,7 +180,7 @@ def _relay(px4: Px4Sitl, loss: float) -> LossyRelay:
         loss_up=loss,
         loss_down=loss,
         seed=20240607,
-        autopilot_side=("127.0.0.1", 14540 + px4.instance),
+        autopilot_side=("127.0.0.1", px4.offboard_port),
         client=("127.0.0.1", _free_udp_port()),
     ).start()
 
