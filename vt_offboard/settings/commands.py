@@ -106,7 +106,8 @@ class LiveSettings(Checked):
     live: str | None = setting(
         None,
         "serve the flight live to Foxglove on [HOST:]PORT (WebSocket; HOST 127.0.0.1 unless "
-        "given, PORT 0: any free port); open docs/foxglove/vt-offboard.json there",
+        "given, PORT 0: any free port); its layout: docs/foxglove/vt-offboard.json (Foxglove), "
+        "vt-offboard.lichtblick.json (Lichtblick)",
         metavar="[HOST:]PORT",
     )
 
