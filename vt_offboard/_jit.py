@@ -9,16 +9,25 @@ rounds as the pure code does (IEEE, no reassociation), so the two agree to round
 :data:`ENABLED` tells a caller whether kernels are compiled (a caller with a faster pure path
 of its own, such as the campaign's numpy closed loop, uses that one when they are not).
 
-numba's on-disk cache (``__pycache__/*.nbi``, ``*.nbc`` beside the source) is keyed by the
-source file of the decorated function only: a kernel that calls a kernel of *another* module
-is not recompiled when only that other module changes. Touch the caller's file (or delete
-its cache files) after editing a callee; the campaign's equivalence tests catch a stale one.
+numba's on-disk cache is keyed by the source file of the decorated function only: a kernel
+that inlines a kernel of *another* module (the campaign's loop inlines the law, the model and
+the noise) would not be recompiled when only that other module changes, and would run the old
+law. So the cache lives in a directory of its own per version of the whole package
+(:func:`cache_dir`: a hash of every ``.py`` file of the kernel's top-level package), under
+``NUMBA_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/vt-offboard/numba`` (``~/.cache``); the
+four newest versions are kept.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
 import os
-from collections.abc import Callable
+import shutil
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -39,6 +48,84 @@ _NUMBA = _numba()
 ENABLED: bool = _NUMBA is not None
 
 
+#: how many versions of a package's compiled kernels are kept on disk
+KEEP_VERSIONS = 4
+
+
+def package_root(fn: Callable[..., Any]) -> Path | None:
+    """The directory of ``fn``'s top-level package (None for a function of no file)."""
+    file = getattr(sys.modules.get(fn.__module__), "__file__", None)
+    if file is None:
+        return None
+    root = Path(file).resolve().parent
+    if not (root / "__init__.py").exists():
+        return root  # a module outside any package: its own directory
+    while (root.parent / "__init__.py").exists():
+        root = root.parent
+    return root
+
+
+@functools.cache
+def source_key(root: Path) -> str:
+    """A hash of every ``.py`` file under ``root`` (names and contents): it changes when any
+    of them does."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def cache_dir(root: Path, base: Path) -> Path:
+    """The cache directory of ``root``'s kernels as its sources are now, under ``base``; older
+    versions beyond the :data:`KEEP_VERSIONS` newest are removed (a removal that fails, say
+    because another process removes it too, is left)."""
+    here = base / f"{root.name}-{source_key(root)}"
+    here.mkdir(parents=True, exist_ok=True)
+    os.utime(here)  # the newest: the one in use
+    others = sorted(
+        (p for p in base.glob(f"{root.name}-*") if p.is_dir() and p != here),
+        key=lambda p: p.stat().st_mtime,
+        reverse=True,
+    )
+    for old in others[KEEP_VERSIONS - 1 :]:
+        shutil.rmtree(old, ignore_errors=True)
+    return here
+
+
+def _cache_base(user_dir: str) -> Path | None:
+    if user_dir:
+        return Path(user_dir)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    try:
+        home = Path(xdg) if xdg else Path.home() / ".cache"
+    except RuntimeError:  # no home directory: numba's own cache beside the sources
+        return None
+    return home / "vt-offboard" / "numba"
+
+
+@contextlib.contextmanager
+def _cached_in_package_dir(fn: Callable[..., Any]) -> Iterator[None]:
+    """numba's cache directory set to :func:`cache_dir` of ``fn``'s package while ``fn`` is
+    decorated (numba fixes a function's cache path then), and restored after: numba's setting
+    is the process's, other users of numba keep theirs."""
+    numba = _NUMBA
+    root = package_root(fn)
+    before = numba.config.CACHE_DIR
+    base = _cache_base(before)
+    if root is None or base is None:
+        yield
+        return
+    try:
+        numba.config.CACHE_DIR = str(cache_dir(root, base))
+    except OSError:  # not writable: numba's own cache beside the sources
+        yield
+        return
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = before
+
+
 def jit(fn: F) -> F:
     """``numba.njit(cache=True)`` of ``fn`` (no fastmath) when :data:`ENABLED`, else ``fn``.
 
@@ -46,7 +133,8 @@ def jit(fn: F) -> F:
     """
     if _NUMBA is None:
         return fn
-    compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy")(fn)
+    with _cached_in_package_dir(fn):
+        compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy")(fn)
     return compiled
 
 
@@ -57,7 +145,10 @@ def jit_inline(fn: F) -> F:
     """
     if _NUMBA is None:
         return fn
-    compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(fn)
+    with _cached_in_package_dir(fn):
+        compiled: F = _NUMBA.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(
+            fn
+        )
     return compiled
 
 

@@ -55,6 +55,7 @@ from pyulog import ULog  # type: ignore[import-untyped]
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
+from tests.e2e.conftest import realtime_priority
 from tests.px4.sitl import px4_missing_reason, start_px4
 from vt_offboard.cli import main
 from vt_offboard.flightlog import read_flight_log
@@ -395,8 +396,6 @@ def _fly_hover_rms_m(connect: str, log_dir: Path, *extra: str) -> float:
             "hover",
             "--duration",
             "15",
-            "--stale-s",  # a busy machine can stall the loop; PX4's own loss timeout is 1 s
-            "1.0",
             "--log",
             str(log_dir),
             *extra,
@@ -414,7 +413,12 @@ def test_the_bridge_tracks_the_mock_about_as_well_as_px4(tmp_path: Path) -> None
     run), 13.7–22.9 cm on PX4 at 1x on a loaded machine. With the paper preset: 108 cm on the
     mock, 107 cm on PX4, and 0.5 cm on ``MockConfig.ideal()`` (the former mock's behaviour, 200x
     better than PX4)."""
-    with start_px4(tmp_path / "px4", instance=6, speed=1.0, tries=4) as px4:
+    # at the supervisor's own stale limit (0.2 s), at the priority a busy companion computer's
+    # bridge is told to run at (--realtime): the flight is free-running against PX4's clock
+    with (
+        start_px4(tmp_path / "px4", instance=6, speed=1.0, tries=4) as px4,
+        realtime_priority(),
+    ):
         rms_px4 = _fly_hover_rms_m(px4.connect, tmp_path / "log_px4")
     cfg = MockConfig(bind=("127.0.0.1", 0), target=None, speedup=2.0, lockstep=True)
     with SitlMock(cfg) as mock:

@@ -11,8 +11,8 @@ gust sines, :func:`step_start`/:func:`after_law` the statistics and stop rules o
 and units: the paper's z-up frame, SI; the state is ``x = (p, v, n, ω)``, indexed by
 :mod:`vt_offboard.model`'s ``X_`` names.
 
-numba's cache of a compiled caller (:mod:`vt_offboard.campaign.loop`) is keyed on the caller's
-file only: after editing this module, touch ``loop.py`` (or delete its cache files).
+Its compiled caller (:mod:`vt_offboard.campaign.loop`) inlines these; the cache of compiled
+code follows every file of the package (:mod:`vt_offboard._jit`), so an edit here recompiles it.
 """
 
 from __future__ import annotations
