@@ -163,14 +163,23 @@ def test_a_stop_on_the_route_and_a_second_during_the_hand_over(
 def test_three_stops_within_2_s_force_the_exit_and_the_autopilot_fails_safe(
     tmp_path: Path, monkeypatch: Any, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _on_route_cycle(monkeypatch, 700, _raising(signal.SIGINT, times=3))
+    at_stop: dict[str, int] = {}
     with SitlMock(mock_config(4.0, lockstep=False)) as mock:
+
+        def stop_three_times() -> None:
+            _raising(signal.SIGINT, times=3)()
+            with mock.lock:  # what the mock had received when the third request came
+                at_stop["commands"] = mock.endpoint.received["COMMAND_LONG"]
+
+        _on_route_cycle(monkeypatch, 700, stop_three_times)
         rc = _fly(mock, tmp_path)
         with mock.lock:
             sent = mock.endpoint.received["SET_ATTITUDE_TARGET"]
             commands = mock.endpoint.received["COMMAND_LONG"]
-            mode_at_exit = mock.autopilot.mode.name
-        # the mock's own offboard-loss failsafe (COM_OF_LOSS_T) takes the vehicle
+        # the mock's own offboard-loss failsafe (COM_OF_LOSS_T) takes the vehicle. The mode
+        # when fly returned is not asked: the mock runs free at 4x, so on a busy machine its
+        # failsafe may already have acted while fly wrote its log. "Nothing commanded on the way
+        # out" is what the mock received from the third request on: no command at all.
         end = time.monotonic() + 30.0
         while time.monotonic() < end:
             with mock.lock:
@@ -184,6 +193,6 @@ def test_three_stops_within_2_s_force_the_exit_and_the_autopilot_fails_safe(
     out = capsys.readouterr()
     assert rc == EXIT_FORCED, out.err
     assert "forced" in out.err and "Traceback" not in out.err
-    assert mode_at_exit == "OFFBOARD"  # nothing was commanded on the way out
+    assert commands == at_stop["commands"]  # no mode command, no disarm on the way out
     assert sent_after == sent and commands_after == commands  # nothing more was sent
     assert mode_now != "OFFBOARD"  # the autopilot's failsafe acted
