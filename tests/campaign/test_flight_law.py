@@ -28,6 +28,7 @@ from vt_offboard.campaign.sim import Outcome, Runs, SimSettings, simulate_batch
 from vt_offboard.campaign.spec import PRESET_SPECS, parse_spec, preset_spec
 from vt_offboard.config import FlyCommand, controller_from_kwargs
 from vt_offboard.errors import ConfigError
+from vt_offboard.model import P_COLS, P_DRAG, P_WIND, VehicleFlags, hover_g
 
 #: fly's controller for its default (flight) preset
 CTRL = controller_from_kwargs(FlyCommand().law.controller_kwargs())
@@ -217,3 +218,19 @@ def test_the_command_line_offers_every_campaign_preset() -> None:
     ap = add_parser(sub)
     (action,) = [a for a in ap._actions if a.dest == "preset"]
     assert tuple(action.choices or ()) == tuple(PRESET_SPECS)
+
+
+def test_a_converged_run_in_a_steady_wind_leans_into_it() -> None:
+    """Hand-worked: at rest on the point with drag 1 /s in a 1 m/s wind along x, (1) asks
+    ``T n = g e3 − k_d w = (−1, 0, g)``: the thrust leans upwind by atan(1/g) (5.8°, so
+    ``1 − nᵀe3 = 5.2e-3``, beyond the 1e-3 of convergence, which is why the convergence test
+    takes this attitude and not the paper's n⋆ = e3). Without drag, the paper's g."""
+    g = (0.0, 0.0, 9.81)
+    pr = [0.0] * P_COLS
+    pr[P_DRAG], pr[P_WIND] = 1.0, 1.0
+    flags = VehicleFlags(*(False,) * 13)._replace(drag_on=True, wind_on=True)
+    assert hover_g(g, (0.0, 0.0, 0.0), pr, flags) == (-1.0, 0.0, 9.81)
+    # along a reference moving at 2 m/s upwind the drag on the air speed adds to the lean
+    assert hover_g(g, (-2.0, 0.0, 0.0), pr, flags) == (-3.0, 0.0, 9.81)
+    assert hover_g(g, (-2.0, 0.0, 0.0), pr, VehicleFlags(*(False,) * 13)) == g
+    assert 1.0 - 9.81 / math.hypot(1.0, 9.81) == pytest.approx(5.2e-3, abs=1e-4)
