@@ -45,8 +45,8 @@ class LinearVTheta:
             raise ConfigError(f"linear V_θ needs ε > 2 (21), got ε = {self.eps!r}")
 
     def eval(self, s: Scalar) -> tuple[Scalar, Scalar, Scalar]:
-        """``(k s, k, 0)``."""
-        return self.k * s, self.k + 0.0 * s, 0.0 * s
+        """``(k s, k, 0)`` (:func:`linear_terms`)."""
+        return linear_terms(s, self.k)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +74,14 @@ class BarrierVTheta:
     def eval(self, s: Scalar) -> tuple[Scalar, Scalar, Scalar]:
         """``(V_θ, V_θ', V_θ'')`` at ``s ∈ [0, ε)`` (:func:`barrier_terms`)."""
         return barrier_terms(s, self.k, self.eps, self.alpha)
+
+
+def linear_terms(s: Scalar, k: float) -> tuple[Scalar, Scalar, Scalar]:
+    """``(V_θ, V_θ', V_θ'') = (k s, k, 0)`` of the linear ``V_θ`` (21) at ``s``: the one
+    formula of it, plain Python on a float or an (N,) array (``V_θ'`` and ``V_θ''`` are floats
+    either way: they broadcast), and inlined into the compiled kernel
+    (:mod:`vt_offboard.control.kernel_scalar`)."""
+    return k * s, k, 0.0
 
 
 def barrier_terms(s: Scalar, k: float, eps: float, alpha: float) -> tuple[Scalar, Scalar, Scalar]:

@@ -114,17 +114,9 @@ class VectorThrustController:
         lp = self._lp
         if lp is None:
             return self._kernel_general(x)
-        (p0, p1, p2), (v0, v1, v2), (n0, n1, n2), (w0, w1, w2), (g0, g1, g2), gd, gdd = x
-        # LawOutput's fields in order, vectors flat: T^cl, ω^cl (W), τ^cl (t), V, W, ξ, n_cl
-        # (c), n⋆ (s), ω⋆ (o), ω_n_cl (m), e_ω (e), τ_ω_cl (d)
+        p, v, n, w, g, gd, gdd = x
         try:
-            (
-                T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
-                m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
-            ) = law_terms(
-                p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
-                gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
-            )  # fmt: skip
+            out, valid = law_terms(p, v, n, w, g, gd, gdd, lp)
             if not valid:
                 return self._kernel_general(x)
         except ZeroDivisionError:
@@ -132,22 +124,7 @@ class VectorThrustController:
             # direction) or ξ = ε (V_θ's barrier); named for the caller
             self._boundary_error(x)
             raise
-        return new_output(  # LawOutput(...) without its Python-level __new__
-            (
-                T,
-                (W0, W1, W2),
-                (t0, t1, t2),
-                V,
-                W,
-                xi,
-                (c0, c1, c2),
-                (s0, s1, s2),
-                (o0, o1, o2),
-                (m0, m1, m2),
-                (e0, e1, e2),
-                (d0, d1, d2),
-            )
-        )
+        return new_output(out)  # LawOutput(...) without its Python-level __new__
 
     def _boundary_error(self, x: LawInput) -> None:
         """Raise the :class:`InvalidStateError` for a state exactly on the admissible set's
