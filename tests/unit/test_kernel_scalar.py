@@ -1,9 +1,10 @@
-"""The scalar law kernel (``control/kernel_scalar.py``, the law's one source for the laws it
-covers: ``evaluate`` runs the same ``law_core.law_terms``) against the controller's general
-form ``VectorThrustController._kernel_general`` (a second, independent writing of (13)–(32)
-through the ``DoubleIntegratorLaw`` and ``VTheta`` objects: their jets, Jacobians and
-``V_θ.eval``), over random states including near-singular tilts, every law setting the
-campaigns vary, and its compiled form against the plain one."""
+"""The scalar law kernel (``control/kernel_scalar.py``, ``law_core.law_terms`` compiled: the
+saturated PD's diagonal jet fed to the law's stages) against the independent reference of
+``tests/numerics/reference_law.py`` ((13)–(32) in matrix form, ``τ_ω_cl`` (30) by numerical
+differentiation), over random states including near-singular tilts and every law setting the
+campaigns vary; the general form (``law_general``: the same stages fed through the
+``DIJet``/``VTheta`` objects) against the kernel, which checks the jet's plumbing; and the
+compiled kernel against its plain Python."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import math
 import numpy as np
 import pytest
 
+from tests.helpers import assert_close
+from tests.numerics import reference_law as ref
 from vt_offboard.config import build_controller
 from vt_offboard.control.barrier import BarrierVTheta
 from vt_offboard.control.double_integrator import AxisGains, SaturatedPD
@@ -108,15 +111,40 @@ def _agree(kernel: ScalarLawOutput, ref: object, tol: float) -> None:
         assert np.all(np.abs(got - want) <= tol * scale), (name, got, want)
 
 
+def _agree_with_reference(
+    kernel: ScalarLawOutput,
+    ctrl: VectorThrustController,
+    x: tuple[np.ndarray, ...],
+    with_tau: bool,
+) -> None:
+    """Every output against the reference: the algebraic ones to 1e-9 relative; ``τ_ω_cl``
+    (30) and ``τ^cl`` (31) against the reference's numerical derivative (``with_tau``)."""
+    r = ref.reference(ctrl, *x[:6])
+    got = _fields(kernel)
+    for name in ("thrust", "xi", "V", "W", "n_cl", "omega_n_cl", "omega_cl", "e_omega",
+                 "n_star", "omega_star"):  # fmt: skip
+        want = np.atleast_1d(np.asarray(getattr(r, name), dtype=float))
+        scale = np.maximum(1.0, np.abs(want))
+        assert np.all(np.abs(np.asarray(got[name]) - want) <= 1e-9 * scale), (name, got, want)
+    if with_tau:
+        assert_close(got["tau_omega_cl"], ref.tau_omega_cl(ctrl, x), 1e-6, 1e-7, "τ_ω_cl (30)")
+        assert_close(got["tau"], ref.tau_cl(ctrl, x), 1e-6, 1e-7, "τ^cl (31)")
+
+
 @pytest.mark.parametrize("law", sorted(LAWS))
-def test_kernel_equals_the_general_form_over_random_and_near_singular_states(law: str) -> None:
+def test_kernel_matches_the_reference_over_random_and_near_singular_states(law: str) -> None:
+    """The kernel against the independent reference (``τ`` by numerical differentiation at
+    the regular states: near a singular tilt a finite difference is not accurate to 1e-6),
+    and the general form ``law_general`` (the stages through the objects' jet) against the
+    kernel to 1e-12 at every state."""
     ctrl = _controller(law)
     lp = law_params(ctrl)
     rng = np.random.default_rng(sum(map(ord, law)))
     checked = singular = 0
     for i, x0 in enumerate(_states(rng, 300)):
         x = x0
-        if i % 3 == 0:
+        near = i % 3 == 0
+        if near:
             try:
                 x = (x0[0], x0[1], _near_singular(ctrl, x0, rng), *x0[3:])
             except InvalidStateError:
@@ -130,8 +158,9 @@ def test_kernel_equals_the_general_form_over_random_and_near_singular_states(law
             continue
         got = law_scalar(*(float(c) for a in x for c in a), lp)
         assert got.valid
-        ref = ctrl._kernel_general(LawInput(*(tuple(float(c) for c in a) for a in x)))
-        _agree(got, ref, 1e-12)
+        _agree_with_reference(got, ctrl, x, with_tau=not near)
+        general = ctrl._kernel_general(LawInput(*(tuple(float(c) for c in a) for a in x)))
+        _agree(got, general, 1e-12)
         checked += 1
     assert checked >= 150 and singular >= 50  # a small ε leaves many random tilts outside
 
