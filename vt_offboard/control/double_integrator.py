@@ -25,7 +25,7 @@ from typing import Any, Literal, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from vt_offboard.control.geometry import Scalar, Vec, dot
+from vt_offboard.control.geometry import Scalar, Vec
 from vt_offboard.errors import ConfigError
 
 
@@ -79,8 +79,20 @@ class DoubleIntegratorLaw(Protocol):
 
 
 def W_di(jet: DIJet, v: Vec) -> Scalar:
-    """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12), positive definite for a valid pair."""
-    return -dot(jet.grad_p, v) - dot(jet.grad_v, jet.u)
+    """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12), positive definite for a valid pair
+    (:func:`w_di` of the jet's values)."""
+    return w_di(jet.grad_p, jet.grad_v, jet.u, v)
+
+
+def w_di(grad_p: Vec, grad_v: Vec, u: Vec, v: Vec) -> Scalar:
+    """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12) from ``∂V_di/∂p``, ``∂V_di/∂v``, ``u`` and
+    ``v``: the one formula of it, plain Python on floats or (N,) arrays, and inlined into the
+    compiled kernel (:mod:`vt_offboard.control.kernel_scalar`)."""
+    gp0, gp1, gp2 = grad_p
+    q0, q1, q2 = grad_v
+    u0, u1, u2 = u
+    v0, v1, v2 = v
+    return -(gp0 * v0 + gp1 * v1 + gp2 * v2) - (q0 * u0 + q1 * u1 + q2 * u2)
 
 
 def jacobians(jet: DIJet) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -5,7 +5,8 @@ module only compiles it. :func:`law_scalar` is
 :func:`vt_offboard.control.law_core.law_scalar` through :func:`vt_offboard._jit.jit_inline`
 (numba when it imports and ``VT_PURE`` is not 1, else the plain function; ``.py_func`` is
 the plain one), and its callees, the one formula of each term
-(:func:`~vt_offboard.control.double_integrator.axis_jet` (8)–(12),
+(:func:`~vt_offboard.control.double_integrator.axis_jet` (8)–(11), :func:`~vt_offboard.
+control.double_integrator.w_di` (12),
 :func:`~vt_offboard.control.barrier.barrier_terms` and :func:`~vt_offboard.control.barrier.
 linear_terms` (21), :func:`~vt_offboard.control.law_core.outside` (22), the law's three
 stages :func:`~vt_offboard.control.law_core.thrust_terms`, :func:`~vt_offboard.control.
@@ -24,7 +25,7 @@ from __future__ import annotations
 from vt_offboard._jit import jit_inline, jitable, jitable_as
 from vt_offboard.control import law_core
 from vt_offboard.control.barrier import barrier_terms, linear_terms
-from vt_offboard.control.double_integrator import axis_jet
+from vt_offboard.control.double_integrator import axis_jet, w_di
 from vt_offboard.control.law_core import LawParams, ScalarLawOutput, law_params
 
 
@@ -34,6 +35,7 @@ def _outside_compiled(xi: float, eps: float) -> bool:
 
 
 jitable(axis_jet)
+jitable(w_di)
 jitable(barrier_terms)
 jitable(linear_terms)
 jitable(law_core.thrust_terms)

@@ -37,7 +37,7 @@ import math
 from typing import Any, NamedTuple
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, barrier_terms, linear_terms
-from vt_offboard.control.double_integrator import SaturatedPD, axis_jet
+from vt_offboard.control.double_integrator import SaturatedPD, axis_jet, w_di
 from vt_offboard.control.geometry import Scalar, Vec
 from vt_offboard.errors import ConfigError
 
@@ -363,6 +363,7 @@ def law_terms(
     )  # fmt: skip
     # V_θ (21) and its derivatives at ξ: the barrier or the linear family
     Vth, Vth1, Vth2 = barrier_terms(xi, vt_k, eps, alpha) if barrier else linear_terms(xi, vt_k)
+    q = (q0, q1, q2)  # ∂V_di/∂v
     out = omega_tau_terms(
         N, iN, c, xi, T, D, m,
         (  # J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)], diagonal, no mixed p–v term
@@ -370,10 +371,10 @@ def law_terms(
             (up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1),
             (up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2),
         ),
-        (q0, q1, q2),
+        q,
         (gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2),  # d/dt ∂V/∂v
         V_0 + V_1 + V_2,
-        -(gp0 * v0 + gp1 * v1 + gp2 * v2) - (q0 * u0 + q1 * u1 + q2 * u2),  # W_di (12)
+        w_di((gp0, gp1, gp2), q, (u0, u1, u2), v),  # (12)
         Vth, Vth1, Vth2, n, w, g, gd, gdd, k_theta, v_omega, k_omega,
     )  # fmt: skip
     return out, True
