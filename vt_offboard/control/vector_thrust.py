@@ -105,9 +105,9 @@ class VectorThrustController:
         """The whole law on components (floats: one state; (N,) arrays: N states).
 
         No check here: the public paths validate first. For the laws the scalar kernel covers
-        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms`, the one
-        source of the law's arithmetic (also what the compiled paths run); any other law goes
-        through :meth:`_kernel_general`. A single state outside the admissible set (the
+        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms` (also what
+        the compiled paths run); any other law goes through :meth:`_kernel_general`. Both run
+        the law's one arithmetic, :mod:`~vt_offboard.control.law_core`'s three stages. A single state outside the admissible set (the
         kernel's NaN) is evaluated by :meth:`_kernel_general` too, for its ``ξ`` (22), which the
         callers name in their error.
         """
