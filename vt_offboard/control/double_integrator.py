@@ -81,17 +81,27 @@ class DoubleIntegratorLaw(Protocol):
 def W_di(jet: DIJet, v: Vec) -> Scalar:
     """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12), positive definite for a valid pair
     (:func:`w_di` of the jet's values)."""
-    return w_di(jet.grad_p, jet.grad_v, jet.u, v)
+    (gp0, gp1, gp2), (q0, q1, q2), (u0, u1, u2), (v0, v1, v2) = jet.grad_p, jet.grad_v, jet.u, v
+    return w_di(gp0, gp1, gp2, q0, q1, q2, u0, u1, u2, v0, v1, v2)
 
 
-def w_di(grad_p: Vec, grad_v: Vec, u: Vec, v: Vec) -> Scalar:
-    """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12) from ``∂V_di/∂p``, ``∂V_di/∂v``, ``u`` and
-    ``v``: the one formula of it, plain Python on floats or (N,) arrays, and inlined into the
-    compiled kernel (:mod:`vt_offboard.control.kernel_scalar`)."""
-    gp0, gp1, gp2 = grad_p
-    q0, q1, q2 = grad_v
-    u0, u1, u2 = u
-    v0, v1, v2 = v
+def w_di(
+    gp0: Scalar,
+    gp1: Scalar,
+    gp2: Scalar,
+    q0: Scalar,
+    q1: Scalar,
+    q2: Scalar,
+    u0: Scalar,
+    u1: Scalar,
+    u2: Scalar,
+    v0: Scalar,
+    v1: Scalar,
+    v2: Scalar,
+) -> Scalar:
+    """``W_di = −∂V_di/∂p · v − ∂V_di/∂v · u`` (12) from the components of ``∂V_di/∂p`` (gp),
+    ``∂V_di/∂v`` (q), ``u`` and ``v``: the one formula of it, plain Python on floats or (N,)
+    arrays, and inlined into the compiled kernel (:mod:`vt_offboard.control.kernel_scalar`)."""
     return -(gp0 * v0 + gp1 * v1 + gp2 * v2) - (q0 * u0 + q1 * u1 + q2 * u2)
 
 
@@ -240,69 +250,106 @@ class SaturatedPD:
             axis, cxy, cz = self._cache["plan"]
         except KeyError:
             axis, cxy, cz = self._plan
-        return axis(p[0], v[0], *cxy), axis(p[1], v[1], *cxy), axis(p[2], v[2], *cz)
+        return axis(p[0], v[0], cxy), axis(p[1], v[1], cxy), axis(p[2], v[2], cz)
 
     @property
-    def _plan(self) -> tuple[Any, tuple[float, ...], tuple[float, ...]]:
+    def _plan(self) -> tuple[Any, AxisConstants, AxisConstants]:
         """The axis function and its constants, computed once (the jet runs every cycle)."""
         plan = self._cache.get("plan")
         if plan is None:
             b_xy, b_z = self.betas
             xy, z = self.xy, self.z
+            version_b = self.lyapunov == "B"
             plan = (
                 axis_jet,
-                (xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy, self.lyapunov == "B"),
-                (z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z, self.lyapunov == "B"),
+                axis_constants(xy.k_p, xy.k_v, xy.sigma_p, xy.sigma_v, b_xy, version_b),
+                axis_constants(z.k_p, z.k_v, z.sigma_p, z.sigma_v, b_z, version_b),
             )
             self._cache["plan"] = plan
         return plan
 
 
-def axis_jet(
-    p: Scalar, v: Scalar, kp: float, kv: float, sp: float, sv: float, beta: float, version_b: bool
-) -> tuple[Scalar, ...]:
+#: The constants of :func:`axis_jet` on one axis (:func:`axis_constants` builds them).
+AxisConstants = tuple[
+    bool, float, float, float, float, float, float, float, float, float, float, float
+]
+
+
+def axis_constants(
+    kp: float, kv: float, sp: float, sv: float, beta: float, version_b: bool
+) -> AxisConstants:
+    """The constants of :func:`axis_jet` for gains ``k_p`` (1/s²), ``k_v`` (1/s), ``σ_p`` (m),
+    ``σ_v`` (m/s), the Lyapunov ``β`` and version (B if ``version_b``, else A): the products of
+    gains its formulas begin with, computed once per law, not once per axis and state.
+
+    Each is the leading product of a formula as :func:`axis_jet` writes it (``k_p σ_p³`` is
+    ``((k_p σ_p) σ_p) σ_p`` there too), so the numbers are those of the formulas unfolded.
+    Version A: ``(False, σ_p², σ_v², σ_p, k_p σ_p, k_p σ_p³, k_v σ_v, k_v σ_v³, k_v², 1 + β k_v²,
+    β, β/2)``; version B: ``(True, σ_p², σ_v², σ_p, σ_p³, σ_v, σ_v³, k_p σ_p, k_p, k_v, β, 0)``.
+    """
+    sp2, sv2 = sp * sp, sv * sv
+    if not version_b:
+        kv2 = kv * kv
+        return (
+            False, sp2, sv2, sp, kp * sp, kp * sp * sp * sp, kv * sv, kv * sv * sv * sv, kv2,
+            1.0 + beta * kv2, beta, 0.5 * beta,
+        )  # fmt: skip
+    return (True, sp2, sv2, sp, sp * sp * sp, sv, sv * sv * sv, kp * sp, kp, kv, beta, 0.0)
+
+
+def axis_jet(p: Scalar, v: Scalar, k: AxisConstants) -> tuple[Scalar, ...]:
     """One axis of the saturated PD and its Lyapunov function, version A (8)–(12) or B
     (equations.md, "The double-integrator law"): ``(u, V, ∂V/∂p, ∂V/∂v, u_p, u_v, u_pp, u_vv,
-    gv_p, gv_v)``, the fields of :class:`SeparableJet` for this axis.
+    gv_p, gv_v)``, the fields of :class:`SeparableJet` for this axis, at ``p`` (m), ``v``
+    (m/s), with the gains' constants ``k`` (:func:`axis_constants`).
 
-    Version A: ``h1 = k_p σ(p)``, ``h2 = k_v σ(v)``, ``H1 = ∫₀^p h1``, ``β = 1/(2 k_p)``;
-    version B: ``V = H1 + β σ(p) σ(v) + v²/2``. The one formula of the saturated PD: plain
-    Python on floats or (N,) arrays (``p``, ``v``), and inlined into the compiled kernel
+    ``u = −k_p σ(p; σ_p) − k_v σ(v; σ_v)`` with ``σ(x; s) = s x / √(s² + x²)``. Version A:
+    ``h1 = k_p σ(p)``, ``h2 = k_v σ(v)``, ``H1 = ∫₀^p h1``, ``β = 1/(2 k_p)``; version B:
+    ``V = H1 + β σ(p) σ(v) + v²/2``. The one formula of the saturated PD: plain Python on
+    floats or (N,) arrays (``p``, ``v``), and inlined into the compiled kernel
     (:mod:`vt_offboard.control.kernel_scalar`).
     """
     # one division per variable: 1/r and 1/r² = (1/r)² stand in for the divisions by r, q
     # and q r (divisions are the slow part); ** 0.5 serves floats and arrays
-    qp = sp * sp + p * p
-    rp = qp**0.5
-    irp = 1.0 / rp
-    iqp = irp * irp
-    qv = sv * sv + v * v
-    rv = qv**0.5
-    irv = 1.0 / rv
-    iqv = irv * irv
-    if not version_b:
-        h1 = kp * sp * p * irp
-        h1d = kp * sp * sp * sp * (iqp * irp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
+    if not k[0]:  # version A
+        _, sp2, sv2, sp, kp_sp, kp_sp3, kv_sv, kv_sv3, kv2, c, beta, half_beta = k
+        qp = sp2 + p * p
+        rp = qp**0.5
+        irp = 1.0 / rp
+        iqp = irp * irp
+        qv = sv2 + v * v
+        rv = qv**0.5
+        irv = 1.0 / rv
+        iqv = irv * irv
+        h1 = kp_sp * p * irp
+        h1d = kp_sp3 * (iqp * irp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
         h1dd = -3.0 * p * h1d * iqp  # k_p σ''(p)
-        h2 = kv * sv * v * irv
-        h2d = kv * sv * sv * sv * (iqv * irv)
+        h2 = kv_sv * v * irv
+        h2d = kv_sv3 * (iqv * irv)
         h2dd = -3.0 * v * h2d * iqv
-        H1 = kp * sp * (rp - sp)
-        kv2 = kv * kv
-        c = 1.0 + beta * kv2
-        V = c * H1 + beta * h1 * h2 + 0.5 * v * v + 0.5 * beta * (kv2 * v * v - h2 * h2)
+        H1 = kp_sp * (rp - sp)
+        V = c * H1 + beta * h1 * h2 + 0.5 * v * v + half_beta * (kv2 * v * v - h2 * h2)
         Vp = c * h1 + beta * h1d * h2
         Vv = beta * h1 * h2d + v + beta * (kv2 * v - h2 * h2d)
         gv_p = beta * h1d * h2d
         gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
         return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
+    _, sp2, sv2, sp, sp3, sv, sv3, kp_sp, kp, kv, beta, _ = k
+    qp = sp2 + p * p
+    rp = qp**0.5
+    irp = 1.0 / rp
+    iqp = irp * irp
+    qv = sv2 + v * v
+    rv = qv**0.5
+    irv = 1.0 / rv
+    iqv = irv * irv
     s_p = sp * p * irp  # σ(p; σ_p)
-    s_pd = sp * sp * sp * (iqp * irp)
+    s_pd = sp3 * (iqp * irp)
     s_pdd = -3.0 * p * s_pd * iqp
     s_v = sv * v * irv
-    s_vd = sv * sv * sv * (iqv * irv)
+    s_vd = sv3 * (iqv * irv)
     s_vdd = -3.0 * v * s_vd * iqv
-    H1 = kp * sp * (rp - sp)
+    H1 = kp_sp * (rp - sp)
     V = H1 + beta * s_p * s_v + 0.5 * v * v
     Vp = kp * s_p + beta * s_pd * s_v
     Vv = beta * s_p * s_vd + v

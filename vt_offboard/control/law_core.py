@@ -37,7 +37,13 @@ import math
 from typing import Any, NamedTuple
 
 from vt_offboard.control.barrier import BarrierVTheta, LinearVTheta, barrier_terms, linear_terms
-from vt_offboard.control.double_integrator import SaturatedPD, axis_jet, w_di
+from vt_offboard.control.double_integrator import (
+    AxisConstants,
+    SaturatedPD,
+    axis_constants,
+    axis_jet,
+    w_di,
+)
 from vt_offboard.control.geometry import Scalar, Vec
 from vt_offboard.errors import ConfigError
 
@@ -45,24 +51,16 @@ from vt_offboard.errors import ConfigError
 class LawParams(NamedTuple):
     """The law's settings as floats and flags (:func:`law_params` builds it).
 
-    Saturated PD per axis group ``xy`` and ``z``: ``k_p`` (1/s²), ``k_v`` (1/s), ``σ_p`` (m),
-    ``σ_v`` (m/s) and the Lyapunov ``β`` of the version in use (``lyapunov_b``: version B,
-    else A). ``V_θ`` (21): ``barrier`` (else linear ``k s``), gain ``vt_k``, ``eps`` (``inf``
-    for the linear one unless set), exponent ``alpha``. Then ``k_θ``, ``v_ω``, ``k_ω`` of
-    (25), (31), (32).
+    The saturated PD per axis group, ``axis_xy`` (x and y) and ``axis_z``: the constants of
+    :func:`~vt_offboard.control.double_integrator.axis_jet` (its gains ``k_p`` 1/s², ``k_v``
+    1/s, ``σ_p`` m, ``σ_v`` m/s and the Lyapunov ``β`` and version, by
+    :func:`~vt_offboard.control.double_integrator.axis_constants`). ``V_θ`` (21): ``barrier``
+    (else linear ``k s``), gain ``vt_k``, ``eps`` (``inf`` for the linear one unless set),
+    exponent ``alpha``. Then ``k_θ``, ``v_ω``, ``k_ω`` of (25), (31), (32).
     """
 
-    kp_xy: float
-    kv_xy: float
-    sp_xy: float
-    sv_xy: float
-    beta_xy: float
-    kp_z: float
-    kv_z: float
-    sp_z: float
-    sv_z: float
-    beta_z: float
-    lyapunov_b: bool
+    axis_xy: AxisConstants
+    axis_z: AxisConstants
     barrier: bool
     vt_k: float
     eps: float
@@ -127,18 +125,24 @@ def law_params(controller: Any) -> LawParams:
         raise ConfigError(f"the scalar kernel covers linear and barrier V_θ, not {type(vt)}")
     b_xy, b_z = law.betas
     xy, z = law.xy, law.z
+    version_b = law.lyapunov == "B"
     return LawParams(
-        float(xy.k_p),
-        float(xy.k_v),
-        float(xy.sigma_p),
-        float(xy.sigma_v),
-        float(b_xy),
-        float(z.k_p),
-        float(z.k_v),
-        float(z.sigma_p),
-        float(z.sigma_v),
-        float(b_z),
-        law.lyapunov == "B",
+        axis_constants(
+            float(xy.k_p),
+            float(xy.k_v),
+            float(xy.sigma_p),
+            float(xy.sigma_v),
+            float(b_xy),
+            version_b,
+        ),
+        axis_constants(
+            float(z.k_p),
+            float(z.k_v),
+            float(z.sigma_p),
+            float(z.sigma_v),
+            float(b_z),
+            version_b,
+        ),
         barrier,
         float(vt.k),
         float(vt.eps),
@@ -160,9 +164,10 @@ def outside(xi: Scalar, eps: float) -> bool:
 
 
 _NAN = math.nan
-#: ``LawOutput``'s fields, nested (vectors as 3-tuples), all NaN: a state outside the set (22).
+#: What :func:`law_terms` gives for a single state outside the admissible set (22), this very
+#: object (a caller tests ``out is NAN_OUTPUT``): ``LawOutput``'s fields, nested, all NaN.
 _NAN3 = (_NAN, _NAN, _NAN)
-_NAN_OUTPUT = (_NAN, _NAN3, _NAN3, _NAN, _NAN, _NAN, _NAN3, _NAN3, _NAN3, _NAN3, _NAN3, _NAN3)
+NAN_OUTPUT = (_NAN, _NAN3, _NAN3, _NAN, _NAN, _NAN, _NAN3, _NAN3, _NAN3, _NAN3, _NAN3, _NAN3)
 
 
 # The law in three stages, for any double-integrator law and any V_θ: between them the caller
@@ -215,9 +220,15 @@ def omega_tau_terms(
     T: Scalar,
     D: Vec,
     m: Vec,
-    h: Vec,
-    q: Vec,
-    r: Vec,
+    h0: Scalar,
+    h1: Scalar,
+    h2: Scalar,
+    q0: Scalar,
+    q1: Scalar,
+    q2: Scalar,
+    r0: Scalar,
+    r1: Scalar,
+    r2: Scalar,
     V_di: Scalar,
     W_di: Scalar,
     Vth: Scalar,
@@ -246,9 +257,6 @@ def omega_tau_terms(
     c0, c1, c2 = c
     D0, D1, D2 = D
     m0, m1, m2 = m
-    h0, h1, h2 = h
-    q0, q1, q2 = q
-    r0, r1, r2 = r
     n0, n1, n2 = n
     w0, w1, w2 = w
     g0, g1, g2 = g
@@ -327,33 +335,28 @@ def law_terms(
     gd: Vec,
     gdd: Vec,
     lp: LawParams,
-) -> tuple[tuple[Any, ...], bool]:
+) -> tuple[Any, ...]:
     """The law (13)–(32) at the state ``(p, v, n, ω)`` and reference ``(g, ġ, g̈)`` (z-up, SI)
-    for the saturated PD (8)–(12) and a linear or barrier ``V_θ`` (21): ``(out, valid)``,
-    ``out`` :class:`~vt_offboard.control.law_types.LawOutput`'s fields in order (vectors as
-    3-tuples; :func:`law_scalar` names them flat).
+    for the saturated PD (8)–(12) and a linear or barrier ``V_θ`` (21):
+    :class:`~vt_offboard.control.law_types.LawOutput`'s fields in order (vectors as 3-tuples;
+    :func:`law_scalar` names them flat).
 
     The three stages (:func:`thrust_terms`, :func:`flow_terms`, :func:`omega_tau_terms`) fed
     with :func:`~vt_offboard.control.double_integrator.axis_jet`'s diagonal jet and
     :func:`~vt_offboard.control.barrier.barrier_terms` or :func:`~vt_offboard.control.barrier.
-    linear_terms`. NaN and ``valid = False`` when ``ξ ≥ ε`` (22) at a single state.
+    linear_terms`. :data:`NAN_OUTPUT` when ``ξ ≥ ε`` (22) at a single state.
     """
     p0, p1, p2 = p
     v0, v1, v2 = v
     # the settings unpacked once (one unpack, not an attribute lookup per use)
-    (
-        kp, kv, sp, sv, b, kpz, kvz, spz, svz, bz, ver_b, barrier, vt_k, eps, alpha,
-        k_theta, v_omega, k_omega,
-    ) = lp  # fmt: skip
+    axy, az, barrier, vt_k, eps, alpha, k_theta, v_omega, k_omega = lp
     # the double-integrator law per axis (8)–(12): diagonal Jacobians
-    u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0 = axis_jet(p0, v0, kp, kv, sp, sv, b, ver_b)
-    u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1 = axis_jet(p1, v1, kp, kv, sp, sv, b, ver_b)
-    u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2 = axis_jet(
-        p2, v2, kpz, kvz, spz, svz, bz, ver_b
-    )
+    u0, V_0, gp0, q0, up0, uv0, upp0, uvv0, gvp0, gvv0 = axis_jet(p0, v0, axy)
+    u1, V_1, gp1, q1, up1, uv1, upp1, uvv1, gvp1, gvv1 = axis_jet(p1, v1, axy)
+    u2, V_2, gp2, q2, up2, uv2, upp2, uvv2, gvp2, gvv2 = axis_jet(p2, v2, az)
     A, N, iN, c, xi, T, a = thrust_terms(u0, u1, u2, g, n)
     if outside(xi, eps):  # outside the admissible set (also a NaN ξ from ‖g + u‖ = 0)
-        return _NAN_OUTPUT, False
+        return NAN_OUTPUT
     a0, a1, a2 = a
     D, m, (b0, b1, b2) = flow_terms(
         up0 * v0 + uv0 * a0,  # J_p u v + J_v u v̇, diagonal
@@ -363,21 +366,18 @@ def law_terms(
     )  # fmt: skip
     # V_θ (21) and its derivatives at ξ: the barrier or the linear family
     Vth, Vth1, Vth2 = barrier_terms(xi, vt_k, eps, alpha) if barrier else linear_terms(xi, vt_k)
-    q = (q0, q1, q2)  # ∂V_di/∂v
-    out = omega_tau_terms(
+    return omega_tau_terms(
         N, iN, c, xi, T, D, m,
-        (  # J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)], diagonal, no mixed p–v term
-            (up0 * a0 + uv0 * b0) + (upp0 * v0 * v0 + uvv0 * a0 * a0),
-            (up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1),
-            (up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2),
-        ),
-        q,
-        (gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2),  # d/dt ∂V/∂v
+        # J u (v̇, v̈) + D²u[(v, v̇), (v, v̇)], diagonal, no mixed p–v term
+        (up0 * a0 + uv0 * b0) + (upp0 * v0 * v0 + uvv0 * a0 * a0),
+        (up1 * a1 + uv1 * b1) + (upp1 * v1 * v1 + uvv1 * a1 * a1),
+        (up2 * a2 + uv2 * b2) + (upp2 * v2 * v2 + uvv2 * a2 * a2),
+        q0, q1, q2,
+        gvp0 * v0 + gvv0 * a0, gvp1 * v1 + gvv1 * a1, gvp2 * v2 + gvv2 * a2,  # d/dt ∂V/∂v
         V_0 + V_1 + V_2,
-        w_di((gp0, gp1, gp2), q, (u0, u1, u2), v),  # (12)
+        w_di(gp0, gp1, gp2, q0, q1, q2, u0, u1, u2, v0, v1, v2),  # (12)
         Vth, Vth1, Vth2, n, w, g, gd, gdd, k_theta, v_omega, k_omega,
     )  # fmt: skip
-    return out, True
 
 
 def law_scalar(
@@ -404,22 +404,23 @@ def law_scalar(
     gdd2: Scalar,
     lp: LawParams,
 ) -> ScalarLawOutput:
-    """:func:`law_terms` as a :class:`ScalarLawOutput` (its fields named, flat)."""
+    """:func:`law_terms` as a :class:`ScalarLawOutput` (its fields named, flat; ``valid``:
+    ``ξ < ε`` (22), false for the NaN of a state outside)."""
     (
-        (T, (W0, W1, W2), (t0, t1, t2), V, W, xi, (c0, c1, c2), (s0, s1, s2), (o0, o1, o2),
-         (m0, m1, m2), (e0, e1, e2), (d0, d1, d2)),
-        valid,
+        T, (W0, W1, W2), (t0, t1, t2), V, W, xi, (c0, c1, c2), (s0, s1, s2), (o0, o1, o2),
+        (m0, m1, m2), (e0, e1, e2), (d0, d1, d2),
     ) = law_terms(
         (p0, p1, p2), (v0, v1, v2), (n0, n1, n2), (w0, w1, w2), (g0, g1, g2),
         (gd0, gd1, gd2), (gdd0, gdd1, gdd2), lp,
     )  # fmt: skip
     return ScalarLawOutput(
         T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
-        m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
+        m0, m1, m2, e0, e1, e2, d0, d1, d2, xi < lp.eps,
     )  # fmt: skip
 
 
 __all__ = [
+    "NAN_OUTPUT",
     "LawParams",
     "ScalarLawOutput",
     "flow_terms",

@@ -44,11 +44,11 @@ def law_general(
     h = jet.du(a, b)  # J u (v̇, v̈)
     f = jet.d2u(v, a)  # D²u[(v, v̇), (v, v̇)]
     Vth, Vth1, Vth2 = v_theta.eval(xi)
-    r = jet.dgrad_v(v, a)  # d/dt ∂V_di/∂v
-    hf = (h[0] + f[0], h[1] + f[1], h[2] + f[2])
+    q0, q1, q2 = jet.grad_v
+    r0, r1, r2 = jet.dgrad_v(v, a)  # d/dt ∂V_di/∂v
     out = omega_tau_terms(
-        N, iN, c, xi, T, D, m, hf, jet.grad_v, r, jet.V, W_di(jet, v), Vth, Vth1, Vth2,
-        n, w, g, gd, gdd, k_theta, v_omega, k_omega,
+        N, iN, c, xi, T, D, m, h[0] + f[0], h[1] + f[1], h[2] + f[2], q0, q1, q2, r0, r1, r2,
+        jet.V, W_di(jet, v), Vth, Vth1, Vth2, n, w, g, gd, gdd, k_theta, v_omega, k_omega,
     )  # fmt: skip
     return new_output(out)  # LawOutput(...) without its Python-level __new__
 

@@ -28,7 +28,7 @@ from vt_offboard.control.batch import BLOCK as _BLOCK
 from vt_offboard.control.batch import COMPILED_MIN_ROWS as _COMPILED_MIN_ROWS
 from vt_offboard.control.batch import law_batch
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
-from vt_offboard.control.law_core import LawParams, law_params, law_terms
+from vt_offboard.control.law_core import NAN_OUTPUT, LawParams, law_params, law_terms
 from vt_offboard.control.law_general import law_general
 from vt_offboard.control.law_types import (
     UNIT_TOL,
@@ -107,17 +107,17 @@ class VectorThrustController:
         No check here: the public paths validate first. For the laws the scalar kernel covers
         (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms` (also what
         the compiled paths run); any other law goes through :meth:`_kernel_general`. Both run
-        the law's one arithmetic, :mod:`~vt_offboard.control.law_core`'s three stages. A single state outside the admissible set (the
-        kernel's NaN) is evaluated by :meth:`_kernel_general` too, for its ``ξ`` (22), which the
-        callers name in their error.
+        the law's one arithmetic, :mod:`~vt_offboard.control.law_core`'s three stages. A
+        single state outside the admissible set (the kernel's NaN) is evaluated by
+        :meth:`_kernel_general` too, for its ``ξ`` (22), which the callers name in their error.
         """
         lp = self._lp
         if lp is None:
             return self._kernel_general(x)
         p, v, n, w, g, gd, gdd = x
         try:
-            out, valid = law_terms(p, v, n, w, g, gd, gdd, lp)
-            if not valid:
+            out = law_terms(p, v, n, w, g, gd, gdd, lp)
+            if out is NAN_OUTPUT:  # a single state outside the admissible set (22)
                 return self._kernel_general(x)
         except ZeroDivisionError:
             # exactly on the boundary, where the law divides by zero: ‖g + u‖ = 0 (no thrust
