@@ -26,9 +26,10 @@ caller supplies the double-integrator law's jet along the closed-loop flow and `
 This module imports no numba: the bridge's law loads without it.
 
 No input check (the public paths validate): ``n`` must be unit and the inputs finite. Outside
-the admissible set (``ξ ≥ ε`` (22), or ``‖g + u‖ = 0`` giving a NaN ``ξ``) every output of a
-single state is NaN and ``valid`` is False, as a masked row of ``evaluate_batch``; on arrays
-every row is computed (``valid`` True) and the caller masks the rows with ``ξ ≥ ε``.
+the admissible set (``ξ ≥ ε`` (22), or ``‖g + u‖ = 0`` giving a NaN ``ξ``) a single state
+gives :data:`NAN_OUTPUT` (every output NaN; :func:`law_scalar`'s ``valid`` False), as a masked
+row of ``evaluate_batch``; on arrays every row is computed and the caller masks the rows with
+``ξ ≥ ε``.
 """
 
 from __future__ import annotations
