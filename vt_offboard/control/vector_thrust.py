@@ -28,7 +28,7 @@ from vt_offboard.control.batch import BLOCK as _BLOCK
 from vt_offboard.control.batch import COMPILED_MIN_ROWS as _COMPILED_MIN_ROWS
 from vt_offboard.control.batch import law_batch
 from vt_offboard.control.double_integrator import DoubleIntegratorLaw, SaturatedPD
-from vt_offboard.control.law_core import LawParams, law_params, law_terms
+from vt_offboard.control.law_core import NAN_OUTPUT, LawParams, law_params, law_terms
 from vt_offboard.control.law_general import law_general
 from vt_offboard.control.law_types import (
     UNIT_TOL,
@@ -105,49 +105,26 @@ class VectorThrustController:
         """The whole law on components (floats: one state; (N,) arrays: N states).
 
         No check here: the public paths validate first. For the laws the scalar kernel covers
-        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms`, the one
-        source of the law's arithmetic (also what the compiled paths run); any other law goes
-        through :meth:`_kernel_general`. A single state outside the admissible set (the
-        kernel's NaN) is evaluated by :meth:`_kernel_general` too, for its ``ξ`` (22), which the
-        callers name in their error.
+        (:attr:`_lp` set) this is :func:`~vt_offboard.control.law_core.law_terms` (also what
+        the compiled paths run); any other law goes through :meth:`_kernel_general`. Both run
+        the law's one arithmetic, :mod:`~vt_offboard.control.law_core`'s three stages. A
+        single state outside the admissible set (the kernel's NaN) is evaluated by
+        :meth:`_kernel_general` too, for its ``ξ`` (22), which the callers name in their error.
         """
         lp = self._lp
         if lp is None:
             return self._kernel_general(x)
-        (p0, p1, p2), (v0, v1, v2), (n0, n1, n2), (w0, w1, w2), (g0, g1, g2), gd, gdd = x
-        # LawOutput's fields in order, vectors flat: T^cl, ω^cl (W), τ^cl (t), V, W, ξ, n_cl
-        # (c), n⋆ (s), ω⋆ (o), ω_n_cl (m), e_ω (e), τ_ω_cl (d)
+        p, v, n, w, g, gd, gdd = x
         try:
-            (
-                T, W0, W1, W2, t0, t1, t2, V, W, xi, c0, c1, c2, s0, s1, s2, o0, o1, o2,
-                m0, m1, m2, e0, e1, e2, d0, d1, d2, valid,
-            ) = law_terms(
-                p0, p1, p2, v0, v1, v2, n0, n1, n2, w0, w1, w2, g0, g1, g2,
-                gd[0], gd[1], gd[2], gdd[0], gdd[1], gdd[2], lp,
-            )  # fmt: skip
-            if not valid:
+            out = law_terms(p, v, n, w, g, gd, gdd, lp)
+            if out is NAN_OUTPUT:  # a single state outside the admissible set (22)
                 return self._kernel_general(x)
         except ZeroDivisionError:
             # exactly on the boundary, where the law divides by zero: ‖g + u‖ = 0 (no thrust
             # direction) or ξ = ε (V_θ's barrier); named for the caller
             self._boundary_error(x)
             raise
-        return new_output(  # LawOutput(...) without its Python-level __new__
-            (
-                T,
-                (W0, W1, W2),
-                (t0, t1, t2),
-                V,
-                W,
-                xi,
-                (c0, c1, c2),
-                (s0, s1, s2),
-                (o0, o1, o2),
-                (m0, m1, m2),
-                (e0, e1, e2),
-                (d0, d1, d2),
-            )
-        )
+        return new_output(out)  # LawOutput(...) without its Python-level __new__
 
     def _boundary_error(self, x: LawInput) -> None:
         """Raise the :class:`InvalidStateError` for a state exactly on the admissible set's
