@@ -62,7 +62,12 @@ def dask_cluster(tmp: Path, workers: int = 2) -> Iterator[str]:
     try:
         procs.append(
             subprocess.Popen(
-                [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                [
+                    *(dask, "scheduler", "--host", "127.0.0.1", "--port", str(port)),
+                    # --no-dashboard still serves /health and /metrics on the dashboard's
+                    # address, :8787 unless given: any other dask on the machine made it fail
+                    *("--no-dashboard", "--dashboard-address", "127.0.0.1:0"),
+                ],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 cwd=tmp,
