@@ -390,3 +390,55 @@ def test_with_the_estimate_off_the_drag_is_the_setting_at_every_step() -> None:
     for a, b in zip(Ga, Gb, strict=True):
         np.testing.assert_array_equal(a, b)
     assert law_a.drag_per_mass == 1.0
+
+
+def test_a_late_sample_after_a_timer_cycle_integrates_no_time_twice() -> None:
+    """Late telemetry: the bridge's timer cycle (no sample within 1.2 periods, by its clock
+    model) runs the law at an instant the next sample then turns out to precede. Measured on
+    ArduCopter SITL at ``-s 4`` (issue 23): one 50 Hz sample in 8 came late, the timer cycle
+    27 ms after the sample before it, the late one 20 ms after. The law's filters must integrate
+    the elapsed time once: the same vehicle's samples, with and without those timer cycles in
+    between (each on the previous sample brought forward by its velocity, as
+    :meth:`Pilot.decide` hands it), give the same disturbance estimate ŵ and drag estimate.
+
+    The tolerances: with the filters' clock set back at the late sample (the bug), the 6.9 ms
+    between the late sample and the timer cycle was integrated twice, once every 8 samples:
+    ŵ then differed by 0.07 m/s² RMS along the route and k̂_d by 0.014 /s (the drag estimate
+    read 5 % high, as it did in ArduCopter's 7 cm flights); without it the extra cycles only
+    split the observer's Euler steps differently and hold the thrust over other intervals,
+    0.003 m/s² and 1e-5 /s. Guards 0.01 m/s² and 0.002 /s."""
+    cfg = FlightConfig(
+        frame="local",
+        takeoff_s=1.0,
+        ramp_s=0.0,
+        estimate_hover=False,
+        drag_per_mass=0.5,  # the flight preset's extensions (control/presets.py)
+        drag_max=2.0,
+        disturbance_bw=4.5,
+    )
+    clean, with_timer = (FlightLaw(paper_controller(), paper_trajectory(), cfg) for _ in "ab")
+    for law in (clean, with_timer):
+        law.start(0.0, np.zeros(3), Q_LEVEL)
+
+    def sample(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The vehicle 5 cm off the reference, its IMU reading a drag of 0.3 /s (level)."""
+        ref = clean.reference(t)
+        pos = enu_to_ned(ref.position + np.array([0.05 * math.sin(0.7 * t), 0.02, 0.0]))
+        vel = enu_to_ned(ref.velocity)
+        return pos, vel, np.array([-0.3 * vel[0], -0.3 * vel[1], -9.81])
+
+    period_s, ahead_s = 0.02, 0.0269
+    w_clean, w_timer = [], []
+    for i in range(1, 751):  # 15 s: the transfer and the route
+        t = i * period_s
+        if i % 8 == 0:
+            p0, v0, imu0 = sample(t - period_s)
+            t_timer = t - period_s + ahead_s
+            with_timer.step(t_timer, p0 + v0 * ahead_s, v0, Q_LEVEL, np.zeros(3), imu0, True)
+        pos, vel, imu = sample(t)
+        w_clean.append(clean.step(t, pos, vel, Q_LEVEL, np.zeros(3), imu, True).w_hat)
+        w_timer.append(with_timer.step(t, pos, vel, Q_LEVEL, np.zeros(3), imu, True).w_hat)
+    diff = np.array(w_timer) - np.array(w_clean)
+    assert np.abs(np.array(w_clean)).max() > 0.1  # the observer is estimating something
+    assert np.sqrt(np.mean(np.sum(diff**2, axis=1))) < 0.01
+    assert abs(with_timer.drag_per_mass - clean.drag_per_mass) < 0.002

@@ -248,11 +248,18 @@ class FlightLaw:
         g0 = self.ctrl.g
         # (conditional expressions, not min/max: a builtin call costs more than the comparison;
         # the same results, NaN included)
+        # The filters' clock never runs back: a sample that arrives after a timer cycle has
+        # already been computed past its instant (late telemetry: the bridge's clock model ran
+        # ahead) advances them by nothing, and the next step by the time from the latest instant
+        # they reached; had it been set back, the interval between would be integrated twice
+        # (ArduCopter SITL at -s 4, one late sample in 8: the observer and the drag estimate
+        # biased along the velocity, 7 cm of RMS on the paper route instead of 3).
         t_prev = self._t_prev
         d = 0.0 if t_prev is None else elapsed_s(t_s, t_prev)
         dt_raw = 0.0 if d < 0.0 else d
         dt = 0.05 if dt_raw > 0.05 else dt_raw
-        self._t_prev = t_s
+        if d >= 0.0 or t_prev is None:
+            self._t_prev = t_s
         drag = self._drag
         kd = cfg.drag_per_mass if drag is None else drag.value()[0]
         dob = self._dob
