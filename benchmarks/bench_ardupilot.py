@@ -20,7 +20,9 @@ clock): RMS error against EKF3's estimate (XKF1 core 0) and against the simulato
 vehicle's (SIM2, in EKF3's origin frame by the offset at rest after arming); the estimator's own
 error (XKF1 vs SIM2, RMS over the window); the largest true tilt (SIM) from arming to the
 window's end. Per route and controller: median and min–max. A failed flight is a row saying so
-and why, never flown again (``--keep DIR`` keeps its logs).
+and why, never flown again (``--keep DIR`` keeps its logs). Each of ours' rows also notes its
+hover-thrust estimate and, from our flight log, the share of late samples
+(:func:`late_samples_pct`): how often this run's telemetry came late of the bridge's clock.
 
     .venv/bin/python benchmarks/bench_ardupilot.py [--speed 4] [--repeats 5] [--instance 6]
         [--routes hover,paper] [--keep DIR]
@@ -37,6 +39,9 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -61,6 +66,18 @@ NICE = -10
 LABELS = {"ours": "ours", "ArduCopter": "ArduCopter's own"}
 
 
+def late_samples_pct(columns: dict[str, Any]) -> float:
+    """The share (%) of our cycles on the route (``t_traj_s`` ≥ 0, our flight log) computed
+    for an earlier instant than the cycle before: a sample that arrived after the bridge's timer
+    cycle had already passed its instant (telemetry late of the clock model). At ``-s 4`` it
+    was 1–13 % of the cycles; before the law's filters kept their clock from running back (issue
+    23), the flights with the most flew the paper route at ~7 cm instead of ~3 cm."""
+    t = np.asarray(columns["t_s"], dtype=float)
+    on_route = np.asarray(columns["t_traj_s"], dtype=float)[1:] >= 0.0
+    back = np.diff(t)[on_route] < 0.0
+    return 100.0 * float(back.mean()) if back.size else float("nan")
+
+
 def _fly(
     who: str, route: Route, workdir: Path, instance: int, speed: float, repeat: int, drag_ff: float
 ) -> Result:
@@ -82,7 +99,10 @@ def _fly(
                         f"fly exit {f.returncode}, outcome {r.get('outcome')!r} "
                         f"({r.get('reason', '')}) {f.problem}\n{f.output[-1500:]}"
                     )
-                note = f"hover thrust {float(r.get('hover_thrust', float('nan'))):.4f}"
+                note = (
+                    f"hover thrust {float(r.get('hover_thrust', float('nan'))):.4f}, "
+                    f"late samples {late_samples_pct(f.log.columns):.1f} %"
+                )
                 flight = f
             else:
                 flight = fly_ardupilot_cascade(
