@@ -160,6 +160,7 @@ class Pilot:
             cyc.t_traj_s,
         )
         if guard is not None:
+            self.law.interrupt()
             return Decision(guard.action, None, guard.reason, cyc)
         cmd = AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm)
         if not cmd.is_finite():  # the last check before the wire: never a NaN to the vehicle
@@ -168,6 +169,9 @@ class Pilot:
         return Decision(Action.FLY, cmd, "", cyc)
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
+        # the law's command is not flown this cycle: its observer starts again when it next
+        # flies (the reset rule, vt_offboard.flight.law)
+        self.law.interrupt()
         if verdict.action is Action.FALLBACK:
             off = self.off(est)
             return Decision(Action.FALLBACK, off if off.is_finite() else None, verdict.reason)

@@ -241,6 +241,7 @@ class FlightRecorder:
             row.append(cyc.thrust_norm)
             extend(cyc.rates_frd)
             extend((cyc.yaw_rate_up, cyc.hover_thrust, cyc.k_d))
+            extend(cyc.w_hat)
         else:
             extend(_NO_LAW)
         extend(

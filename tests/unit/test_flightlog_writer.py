@@ -196,13 +196,13 @@ def test_log_directory_problems_name_the_directory(tmp_path: Path) -> None:
 
 
 def test_the_space_estimate_covers_a_measured_flight() -> None:
-    """BYTES_PER_CYCLE against independent sizes: a raw float64 row is 8 × 64 bytes (the chunk,
+    """BYTES_PER_CYCLE against independent sizes: a raw float64 row is 8 × 67 bytes (the chunk,
     then the export at worst uncompressed); e2e flights at 100 Hz wrote 0.66-1.17 kB of .tlog
     per logged cycle."""
-    assert len(COLUMNS) == 64
-    assert flightlog.BYTES_PER_CYCLE >= 2 * 8 * 64 + 1200
+    assert len(COLUMNS) == 67
+    assert flightlog.BYTES_PER_CYCLE >= 2 * 8 * 67 + 1200
     need = flightlog.estimate_log_bytes(100.0, 600.0)
-    assert 60_000 * (2 * 8 * 64 + 1200) <= need < 1e9
+    assert 60_000 * (2 * 8 * 67 + 1200) <= need < 1e9
 
 
 def test_meta_json_of_a_running_writer_is_valid_json(tmp_path: Path) -> None:

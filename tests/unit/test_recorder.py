@@ -149,7 +149,7 @@ def test_every_column_of_a_row_is_its_named_source(tmp_path: Path) -> None:
         want.update(zip(names, map(float, vals), strict=True))
     vectors = {"p": c.p, "v": c.v, "n": c.n, "omega": c.omega, "g": c.g, "g_dot": c.g_dot}
     vectors |= {"g_ddot": c.g_ddot, "omega_cl": o.omega_cl, "tau": o.tau, "p_ref": c.p_ref_enu}
-    vectors |= {"pos": c.position_enu, "rate_cmd": c.rates_frd}
+    vectors |= {"pos": c.position_enu, "rate_cmd": c.rates_frd, "w_hat": c.w_hat}
     for name, vec in vectors.items():
         want.update(zip((f"{name}_x", f"{name}_y", f"{name}_z"), vec, strict=True))
     assert set(want) == set(lg.columns)

@@ -7,7 +7,8 @@ One job a module:
   with the flight extensions, the law, the command), :class:`Anchor`, :class:`Cycle`,
   :func:`elapsed_s`;
 - :mod:`~vt_offboard.flight.start`: :class:`StartSegment` (the transfer and the gentle start);
-- :mod:`~vt_offboard.flight.observer`: :class:`DisturbanceObserver` (ŵ);
+- :mod:`~vt_offboard.flight.observer`: :class:`DisturbanceObserver` (ŵ),
+  :func:`observer_bounds` (what it guarantees, :class:`ObserverBounds`);
 - :mod:`~vt_offboard.flight.drag`: :class:`DragEstimator` (k̂_d);
 - :mod:`~vt_offboard.flight.hover`: :class:`HoverThrustKF` (the hover thrust).
 
@@ -17,12 +18,13 @@ Every name is importable from here (``from vt_offboard.flight import FlightLaw``
 
 from vt_offboard.flight.drag import DragEstimator
 from vt_offboard.flight.hover import HoverThrustKF
-from vt_offboard.flight.law import Anchor, Cycle, FlightLaw, elapsed_s
-from vt_offboard.flight.observer import DisturbanceObserver
+from vt_offboard.flight.law import GROUND_HOLD_S, Anchor, Cycle, FlightLaw, elapsed_s
+from vt_offboard.flight.observer import DisturbanceObserver, ObserverBounds, observer_bounds
 from vt_offboard.flight.start import StartSegment
 from vt_offboard.settings.flight import FlightConfig
 
 __all__ = [
+    "GROUND_HOLD_S",
     "Anchor",
     "Cycle",
     "DisturbanceObserver",
@@ -30,6 +32,8 @@ __all__ = [
     "FlightConfig",
     "FlightLaw",
     "HoverThrustKF",
+    "ObserverBounds",
     "StartSegment",
     "elapsed_s",
+    "observer_bounds",
 ]

@@ -21,6 +21,19 @@ drag feed-forward along the reference (its derivatives from the reference's jerk
 ``ŵ`` is :class:`DisturbanceObserver`'s estimate, whose ``ŵ̇`` and ``ŵ̈`` come from its filter
 state, so ``g, ġ, g̈`` are exact derivatives of one signal and (19)–(31) hold as written for the
 estimated system. With ``drag_per_mass = 0`` and the observer off, ``g, ġ, g̈`` are the paper's.
+The observer's part is bounded with its two derivatives, ``|ŵ_i| ≤ b_i``, ``|ŵ̇_i| ≤ 2b_i/τ``,
+``|ŵ̈_i| ≤ 4b_i/τ²`` (:class:`DisturbanceObserver`; :attr:`FlightLaw.observer_bounds`):
+assumption (2) holds for ``g`` when the route's part is within ``r − b``, which
+:mod:`vt_offboard.preflight` checks.
+
+The observer restarts from the measured state (``ŵ = 0``) on the same events wherever the law
+flies (``fly``, ``shadow``): ground contact, i.e. not airborne (the caller's test: the landed
+state not IN_AIR and within 0.3 m of the start height) for :data:`GROUND_HOLD_S` on end, or
+from the flight's start until it first is airborne; and every cycle the law's command is not
+flown (a fallback: :meth:`FlightLaw.interrupt`). A shorter drop of "airborne" is not ground
+contact: the landed state flickers in flight (PX4's land detector passes through "maybe landed"
+in a slow low descent, ArduCopter's ``land_complete_maybe`` at low thrust), and resetting ``ŵ``
+there would throw away the estimate exactly when the vehicle is low and needs it.
 
 The drag need not be known (``drag_max > 0``): :class:`DragEstimator` identifies ``k_d`` in
 flight from the IMU across the thrust axis (where the thrust drops out), within
@@ -51,7 +64,7 @@ from numpy.typing import ArrayLike
 from vt_offboard.control import LawOutput, VectorThrustController
 from vt_offboard.flight.drag import DragEstimator
 from vt_offboard.flight.hover import HoverThrustKF
-from vt_offboard.flight.observer import DisturbanceObserver
+from vt_offboard.flight.observer import NO_OBSERVER, DisturbanceObserver, ObserverBounds
 from vt_offboard.flight.start import StartSegment
 from vt_offboard.frames import (
     Rows3,
@@ -117,6 +130,13 @@ class Cycle(NamedTuple):
 
 _new_cycle = functools.partial(tuple.__new__, Cycle)
 
+#: how long (s, autopilot time) "not airborne" must last, once the vehicle has flown, to be
+#: ground contact (the observer's reset): longer than a land detector's flicker in flight (a
+#: cycle or a few), shorter than the ~1 s a take-off takes to leave the ground again or PX4's
+#: 2 s before it disarms a landed vehicle (COM_DISARM_LAND), so a vehicle that really landed
+#: takes off again with ``ŵ = 0``
+GROUND_HOLD_S = 0.5
+
 
 class FlightLaw:
     """State → command for one flight. ``start`` anchors it; ``step`` evaluates it."""
@@ -163,6 +183,21 @@ class FlightLaw:
         self._start = StartSegment(trajectory, config.takeoff_s, config.ramp_s)
         self._yaw_follow = config.yaw == "follow"
         self._drag_min_speed2 = config.drag_min_speed_m_s**2
+        self._been_airborne = False
+        self._ground_since_s: float | None = None
+
+    @property
+    def observer_bounds(self) -> ObserverBounds:
+        """The bounds of ``ŵ`` and its derivatives (:func:`~vt_offboard.flight.observer_bounds`;
+        all zero when the observer is off)."""
+        return NO_OBSERVER if self._dob is None else self._dob.bounds
+
+    def interrupt(self) -> None:
+        """This cycle's command is not the law's (a fallback: level at the hover thrust): the
+        observer's model no longer describes what is flown, so it starts again from the
+        measured state when the law next flies (the module docstring's reset rule)."""
+        if self._dob is not None:
+            self._dob.clear()
 
     @property
     def anchor(self) -> Anchor | None:
@@ -238,7 +273,8 @@ class FlightLaw:
         One state on floats throughout (float 3-tuples in the :class:`Cycle`): a small numpy
         array costs more to make than the arithmetic done with it."""
         anchor = self._anchor
-        assert anchor is not None, "start() first"
+        if anchor is None:
+            raise RuntimeError("FlightLaw.start() must be called before step()")
         cfg = self.cfg
         t_rel = elapsed_s(t_s, anchor.t0_s)
         r_p, r_v, r_a, r_j, r_s = self._reference_after(t_rel, anchor)
@@ -253,6 +289,16 @@ class FlightLaw:
         dt_raw = 0.0 if d < 0.0 else d
         dt = 0.05 if dt_raw > 0.05 else dt_raw
         self._t_prev = t_s
+        # ground contact (the module docstring): not airborne for GROUND_HOLD_S, or not yet flown
+        grounded = False
+        if airborne:
+            self._been_airborne = True
+            self._ground_since_s = None
+        else:
+            since = self._ground_since_s
+            if since is None:
+                since = self._ground_since_s = t_s
+            grounded = not self._been_airborne or t_s - since >= GROUND_HOLD_S
         drag = self._drag
         kd = cfg.drag_per_mass if drag is None else drag.value()[0]
         dob = self._dob
@@ -286,12 +332,12 @@ class FlightLaw:
         w_hat: Vec3 = (0.0, 0.0, 0.0)
         if dob is not None:
             dob.kd = kd  # the observer's model has the drag the law has
-            if airborne:
+            if grounded or not dob.started:
+                dob.reset(pos, vel)  # on the ground, or again after an interruption
+            else:
                 # the thrust made: the command as the motors lag it, through the thrust model
                 f = self._thrust_lag / self._k
                 dob.update(min(dt_raw, 0.5), pos, (f * n[0], f * n[1], f * n[2]), g0)
-            else:
-                dob.reset(pos, vel)
             # deviation from the paper: the law's velocity is the observer's (class docstring)
             vel = dob.v_floats
             w_hat, w_dot, w_ddot = dob.value_floats()

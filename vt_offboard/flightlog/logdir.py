@@ -21,7 +21,7 @@ log = logging.getLogger("vt_offboard.flightlog")
 
 #: bytes of disk a cycle may take: the chunk row and its export (uncompressed, the worst case)
 #: plus the .tlog's share (0.7-1.2 kB per cycle measured at 100 Hz: every message in and out)
-BYTES_PER_CYCLE = 2 * 8 * 64 + 1500
+BYTES_PER_CYCLE = 2 * 8 * 67 + 1500
 #: room kept free on top of the estimate (metadata, plots, the file system's own needs)
 SPARE_BYTES = 16 << 20
 

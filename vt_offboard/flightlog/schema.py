@@ -31,6 +31,7 @@ Columns (SI; ``*_ned``/``*_frd`` in MAVLink's frames, the rest in the paper's z-
 ``yaw_rate_up``     the yaw law's rate about the thrust axis (rad/s, CCW from above)
 ``hover_thrust``    hover-thrust estimate in use (0..1)
 ``k_d``             drag per unit mass in ``g`` (1/s): the setting, or its in-flight estimate
+``w_hat_x`` …       the disturbance observer's ``ŵ`` in ``g`` (m/s², ENU; 0 with it off)
 ``action``          0 fly (law), 1 fallback (level, hover thrust), 2 land commanded, 3 hand-over
                     (level, hover thrust, until the autopilot confirms the mode handed to)
 ``armed``, ``custom_mode``  from the last HEARTBEAT
@@ -75,6 +76,7 @@ COLUMNS: tuple[str, ...] = tuple(
         "yaw_rate_up",
         "hover_thrust",
         "k_d",
+        *_vec("w_hat"),
         "action",
         "armed",
         "custom_mode",

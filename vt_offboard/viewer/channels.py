@@ -134,6 +134,7 @@ JSON_TOPICS: tuple[JsonTopic, ...] = (
             Field("yaw_rate_up_rad_s", ("yaw_rate_up",)),
             Field("hover_thrust", ("hover_thrust",)),
             Field("k_d_per_s", ("k_d",)),
+            Field("w_hat_m_s2", _v("w_hat")),
         ),
     ),
     JsonTopic(
