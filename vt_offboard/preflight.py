@@ -16,6 +16,14 @@ own assumptions:
   assumption (9) leaves (``|g_z − g| < g − u∞_z``: thrust never has to vanish). Past the
   declared ``r_z`` the law still works but Proposition 2's cone is wider: the check reports the
   cone for the route's actual box.
+- with the disturbance observer on, ``g`` also carries ``−ŵ``, which no route sample shows:
+  its bound ``b`` (:func:`~vt_offboard.flight.observer_bounds`, ``|ŵ_i| ≤ b_i`` at every time)
+  is added to the route's need on every axis, so the box checked and the cone reported are
+  those of ``g + ŵ``'s worst case (the paper's (2) and (9) for the estimated system). The
+  bounds of ``ġ`` and ``g̈`` (assumption (2) asks them bounded) are reported the same way: the
+  route's, the drag estimate's rates (``|k̂̇_d| ≤ k_max/τ_d``, ``|k̂̈_d| ≤ 2 k_max/τ_d²``,
+  :class:`~vt_offboard.flight.DragEstimator`) times the reference's velocity and acceleration,
+  and ŵ's ``2b/τ``, ``4b/τ²``.
 
 Pure: a function of the law, the anchor and the limits; the bridge calls it before arming and
 refuses with the reason (exit 2).
@@ -43,7 +51,9 @@ class RouteRejected(ConfigError):
 @dataclass(frozen=True, slots=True)
 class RouteSummary:
     """What the route needs: extents relative to the start (ENU, m), the box of g it needs
-    (m/s²), the cone angle of Proposition 2 for that box (deg), and the samples checked."""
+    (m/s², the observer's bound ``w_bound_m_s2`` (xy, z) included), the cone angle of
+    Proposition 2 for that box (deg), the samples checked, and the largest ``|ġ_i|`` (m/s³) and
+    ``|g̈_i|`` (m/s⁴) ``g(t)`` may take (the route's, the drag estimate's and ŵ's)."""
 
     min_height_m: float
     max_height_m: float
@@ -52,6 +62,9 @@ class RouteSummary:
     r_z_needed: float
     alpha_star_deg: float
     samples: int
+    w_bound_m_s2: tuple[float, float] = (0.0, 0.0)
+    g_dot_max: float = 0.0
+    g_ddot_max: float = 0.0
 
 
 def check_route(
@@ -83,14 +96,31 @@ def check_route(
     rel = np.empty((n, 3))
     acc = np.empty((n, 3))
     vel = np.empty((n, 3))
+    jerk = np.empty((n, 3))
+    snap = np.empty((n, 3))
     t_rel = np.arange(n) / rate_hz
     for i, t in enumerate(t_rel):
         ref = law.reference(a.t0_s + t)
         rel[i] = ref.position - start
         acc[i] = ref.acceleration
         vel[i] = ref.velocity
-    # |g − g e3| = |p̈_d + k_d ṗ_d| per axis, at the worst k_d
-    need = np.max([np.abs(acc + kd * vel) for kd in kds], axis=0)
+        jerk[i] = ref.jerk
+        snap[i] = ref.snap
+    # |g − g e3| ≤ |p̈_d + k_d ṗ_d| + |ŵ| per axis, at the worst k_d and ŵ's bound
+    wb = law.observer_bounds
+    b_axes = np.array([wb.w[0], wb.w[0], wb.w[1]])
+    need = np.max([np.abs(acc + kd * vel) for kd in kds], axis=0) + b_axes
+    # ġ and g̈ (module docstring): the route's at the worst k_d, the drag estimate's rates, ŵ's
+    kdot, kddot = (
+        (cfg.drag_max / cfg.drag_tau_s, 2.0 * cfg.drag_max / cfg.drag_tau_s**2)
+        if cfg.drag_max > 0
+        else (0.0, 0.0)
+    )
+    g_dot = np.max([np.abs(jerk + kd * acc) for kd in kds], axis=0) + kdot * np.abs(vel)
+    g_ddot = np.max([np.abs(snap + kd * jerk) for kd in kds], axis=0)
+    g_ddot = g_ddot + 2.0 * kdot * np.abs(acc) + kddot * np.abs(vel)
+    g_dot_max = float(g_dot.max()) + max(wb.w_dot)
+    g_ddot_max = float(g_ddot.max()) + max(wb.w_ddot)
     if not (np.all(np.isfinite(rel)) and np.all(np.isfinite(need))):
         bad = float(t_rel[~np.all(np.isfinite(rel) & np.isfinite(need), axis=1)][0]) - takeoff
         raise RouteRejected(f"the route is not finite at t = {bad:.2f} s")
@@ -120,10 +150,15 @@ def check_route(
     r_xy_decl, r_z_decl = ctrl.g_box
     r_xy = float(need[:, :2].max())
     r_z = float(need[:, 2].max())
+    with_w = (
+        f" (with the disturbance observer's bound {wb.w[0]:g} m/s², its disturbance_max)"
+        if wb.w[0] > 0
+        else ""
+    )
     if r_xy > r_xy_decl + 1e-9:
         i = int(np.argmax(need[:, :2].max(axis=1)))
         raise RouteRejected(
-            f"the route needs {r_xy:.2f} m/s² of horizontal acceleration (at t = "
+            f"the route needs {r_xy:.2f} m/s² of horizontal acceleration{with_w} (at t = "
             f"{t_rel[i] - takeoff:.2f} s), beyond the law's bound r_xy = {r_xy_decl:g} m/s² on "
             "g(t) (assumption (2)): slow it down or enlarge it"
         )
@@ -131,8 +166,9 @@ def check_route(
     z_max = _Z_MARGIN * (g0 - u_z)
     if r_z > z_max:
         i = int(np.argmax(need[:, 2]))
+        with_wz = with_w.replace(f"{wb.w[0]:g}", f"{wb.w[1]:g}")
         raise RouteRejected(
-            f"the route needs {r_z:.2f} m/s² of vertical acceleration (at t = "
+            f"the route needs {r_z:.2f} m/s² of vertical acceleration{with_wz} (at t = "
             f"{t_rel[i] - takeoff:.2f} s): assumption (9) allows {z_max:.2f} m/s²"
         )
     u_xy = ctrl.law.u_inf[0]
@@ -147,4 +183,7 @@ def check_route(
         r_z,
         alpha,
         n,
+        wb.w,
+        g_dot_max,
+        g_ddot_max,
     )

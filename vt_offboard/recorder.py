@@ -70,6 +70,9 @@ class FlightReport:
     hover_thrust: float = math.nan
     #: the drag per unit mass in use at the end (1/s): the setting, or its in-flight estimate
     drag_per_mass: float = math.nan
+    #: the largest ``|ŵ_x|, |ŵ_y|, |ŵ_z|`` of the flown cycles (m/s², ENU; zeros with the
+    #: observer off): how near it came to its bound ``disturbance_max``
+    w_hat_max_m_s2: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     log_path: str = ""
     tlog_path: str = ""
     #: ``flight.mcap`` (Foxglove) beside the log; "" when not written (no log, no foxglove-sdk)
@@ -138,6 +141,7 @@ class FlightRecorder:
         #: the live figures: the last tracking error (m) and the sum of squares on the route
         self.error_now_m = math.nan
         self._sq_sum, self._sq_n = 0.0, 0
+        self._w_max = [0.0, 0.0, 0.0]
 
     def log_dir(self) -> Path | None:
         """The flight's log directory, picked, claimed and checked (writable, room for the whole
@@ -206,6 +210,12 @@ class FlightRecorder:
             if cyc.t_traj_s >= 0:
                 self._sq_sum += sq
                 self._sq_n += 1
+            wm, (w0, w1, w2) = self._w_max, cyc.w_hat
+            # (conditional expressions, not max(): a builtin call costs more than the comparison)
+            w0, w1, w2 = abs(w0), abs(w1), abs(w2)
+            wm[0] = w0 if w0 > wm[0] else wm[0]
+            wm[1] = w1 if w1 > wm[1] else wm[1]
+            wm[2] = w2 if w2 > wm[2] else wm[2]
         reason = decision.reason
         if reason != self._last_reason:  # a change: rare (the reason is a constant while flying)
             self._last_reason = reason
@@ -268,6 +278,7 @@ class FlightRecorder:
         over its last 5 s), what the logs lost; then the flight log closed (``r`` is stored in its
         metadata first, with the link counters already in ``r``)."""
         r.cycles, r.fallback_cycles = self.cycles, self.fallback_cycles
+        r.w_hat_max_m_s2 = list(self._w_max)
         if r.flight_time_s > 0:
             r.output_rate_hz = r.cycles / r.flight_time_s
         if self.latencies_s:

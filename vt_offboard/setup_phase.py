@@ -189,13 +189,14 @@ class SetUpMixin(HandOverMixin):
         )
         log.info(
             "route checked (%d samples): %.2f..%.2f m up, %.2f m out, g(t) needs r = (%.2f, %.2f)"
-            " m/s², cone α⋆ %.1f°",
+            " m/s² (ŵ's bound (%g, %g) included), cone α⋆ %.1f°",
             r.samples,
             r.min_height_m,
             r.max_height_m,
             r.max_horizontal_m,
             r.r_xy_needed,
             r.r_z_needed,
+            *r.w_bound_m_s2,
             r.alpha_star_deg,
         )
 
@@ -205,6 +206,8 @@ class SetUpMixin(HandOverMixin):
             "autopilot": kind,
             **log_settings(self.cfg),
             "xi_eps": self.ctrl.v_theta.eps,  # ξ's bound, for the Foxglove views (issue 21)
+            # what the pre-flight check found: g + ŵ's box and its cone α⋆ (the replay's)
+            "route": None if self.route is None else asdict(self.route),
             **self.meta,
         }
         self.report.log_path = self.recorder.open(meta)

@@ -158,7 +158,7 @@ def test_a_route_below_the_ground_margin_is_refused() -> None:
 
 
 def test_a_circle_too_tight_for_the_laws_bound_on_g_is_refused() -> None:
-    # r (2π/P)² = 3 (2π/4)² = 7.40 m/s² > r_xy = 4 m/s² (the flight preset's box)
+    # r (2π/P)² = 3 (2π/4)² = 7.40 m/s² > r_xy = 5.5 m/s² (the flight preset's box)
     with pytest.raises(RouteRejected, match=r"horizontal acceleration"):
         check_route(
             _anchored(circle(radius_m=3.0, period_s=4.0)),
@@ -284,28 +284,29 @@ def _climb(speed_m_s: float):  # type: ignore[no-untyped-def]
 
 def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> None:
     """r_z = max |z̈ + k_d ż| by finite differences of the route itself; past the declared
-    r_z = 2 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
-    a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5, r_xy = 4)."""
-    law = _climb(1.0)
+    r_z = 4.5 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
+    a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5,
+    r_xy = 5.5)."""
+    law = _climb(1.3)
     r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     t = np.arange(r.samples) / 100.0
     z = np.array([law.reference(x).position[2] for x in t])
     vz = np.gradient(z, t)
     az = np.gradient(vz, t)
     assert r.r_z_needed == pytest.approx(np.abs(az + vz)[2:-2].max(), rel=0.02)
-    assert r.r_z_needed > 2.0  # beyond the declared box: the cone is the route's
+    assert r.r_z_needed > 4.5  # beyond the declared box: the cone is the route's
     a = G - r.r_z_needed - 2.25
-    b = 4.0 + 4.5
+    b = 5.5 + 4.5
     assert r.alpha_star_deg == pytest.approx(math.degrees(math.acos(a / math.hypot(a, b, b))))
 
 
 def test_the_paper_route_keeps_the_flight_presets_cone() -> None:
-    """Inside the declared box the cone is the preset's: α⋆ = arccos(5.56 / √(5.56² + 2 · 8.5²))
-    = 65.2° (vt_offboard/control/presets.py, worked by hand)."""
+    """Inside the declared box the cone is the preset's: α⋆ = arccos(3.06 / √(3.06² + 2 · 10²))
+    = 77.8° (vt_offboard/control/presets.py, worked by hand)."""
     r = check_route(
         _anchored(paper_trajectory(), drag=1.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
     )
-    assert r.alpha_star_deg == pytest.approx(65.2, abs=0.05)
+    assert r.alpha_star_deg == pytest.approx(77.8, abs=0.05)
 
 
 def test_a_climb_beyond_assumption_9_is_refused() -> None:
@@ -330,11 +331,11 @@ def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
         check_route(_anchored(route), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
 
 
-def test_a_circle_needing_between_4_and_5_m_s2_is_refused() -> None:
-    """r (2π/P)² = 1 × (2π/2.96)² = 4.5 m/s² > r_xy = 4 (the bound, not a metre more)."""
-    with pytest.raises(RouteRejected, match=r"needs 4\.[0-9]{2} m/s² of horizontal"):
+def test_a_circle_needing_between_5_5_and_6_5_m_s2_is_refused() -> None:
+    """r (2π/P)² = 1 × (2π/2.56)² = 6.02 m/s² > r_xy = 5.5 (the bound, not a metre more)."""
+    with pytest.raises(RouteRejected, match=r"needs 6\.[0-9]{2} m/s² of horizontal"):
         check_route(
-            _anchored(circle(radius_m=1.0, period_s=2.96)),
+            _anchored(circle(radius_m=1.0, period_s=2.56)),
             (0.0, 0.0, 0.0),
             20.0,
             100.0,
@@ -354,3 +355,31 @@ def test_the_vertical_refusal_names_when_the_need_peaks() -> None:
     t_peak = t[2:-2][np.argmax(need[2:-2])] - 5.0  # route clock: after the 5 s transfer
     said = float(str(err.value).split("(at t = ")[1].split(" s)")[0])
     assert said == pytest.approx(t_peak, abs=0.03)
+
+
+def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
+    """With the disturbance observer on, ``g`` carries ``−ŵ``, ``|ŵ_i| ≤ b_i`` (b = (1.5, 3),
+    the flight preset's): a circle of 1 m at P = 3.2 s needs 1 × (2π/3.2)² = 3.86 m/s², inside
+    r_xy = 5.5 alone, but 3.86 + 1.5 = 5.36 with ŵ (still in), and one at P = 2.9 s needs
+    4.69 + 1.5 = 6.19 > 5.5: refused, naming the observer. Vertically, a hover needs the
+    transfer's |z̈| (1 m in 5 s, no drag here) plus b_z = 3 (in r_z = 4.5: the preset's cone)."""
+
+    def law(period_s: float, bw: float) -> FlightLaw:
+        cfg = FlightConfig(disturbance_bw=bw)
+        f = FlightLaw(_flight_controller(), circle(radius_m=1.0, period_s=period_s), cfg)
+        f.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+        return f
+
+    off = check_route(law(3.2, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    on = check_route(law(3.2, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    assert off.r_xy_needed == pytest.approx((2 * math.pi / 3.2) ** 2, rel=1e-3)
+    assert on.r_xy_needed == pytest.approx(off.r_xy_needed + 1.5, rel=1e-9)
+    assert on.r_z_needed == pytest.approx(off.r_z_needed + 3.0, rel=1e-9)
+    assert on.w_bound_m_s2 == (1.5, 3.0) and off.w_bound_m_s2 == (0.0, 0.0)
+    assert on.r_z_needed < 4.5 and on.alpha_star_deg == pytest.approx(77.8, abs=0.05)
+    # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s) on top of the route's ġ, g̈
+    assert on.g_dot_max == pytest.approx(off.g_dot_max + 30.0, rel=1e-9)
+    assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 300.0, rel=1e-9)
+    check_route(law(2.9, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())  # alone: in
+    with pytest.raises(RouteRejected, match=r"needs 6\.1[0-9] m/s² .*observer's bound 1\.5"):
+        check_route(law(2.9, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())

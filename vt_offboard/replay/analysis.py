@@ -374,7 +374,14 @@ def metrics(data: FlightData, rep: Replay, ctrl: VectorThrustController) -> dict
         m["tracking_rms_norm_m"] = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
     tilt = np.degrees(np.arccos(np.clip(rep.n[:, 2], -1, 1)))
     m["max_tilt_deg"] = float(tilt.max()) if len(tilt) else math.nan
-    m["alpha_star_deg"] = math.degrees(ctrl.alpha_star)
+    # Proposition 2's cone: the one the flight's pre-flight check reported (the box of g + ŵ the
+    # route needed, in a fly log's meta), else the law's declared box's
+    route = data.own.meta.get("route") if data.own is not None else None
+    m["alpha_star_deg"] = (
+        float(route["alpha_star_deg"])
+        if isinstance(route, dict) and "alpha_star_deg" in route
+        else math.degrees(ctrl.alpha_star)
+    )
     m["tilt_beyond_alpha_star_fraction"] = (
         float(np.mean(tilt > m["alpha_star_deg"])) if len(tilt) else 0.0
     )

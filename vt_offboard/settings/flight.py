@@ -47,7 +47,8 @@ class FlightConfig(Checked):
     ``drag_drift_per_s`` how fast it may drift, per √s, ``drag_min_speed_m_s`` the horizontal
     speed of the reference from which it learns); ``disturbance_bw`` (rad/s, 0 = off) the
     bandwidth of :class:`~vt_offboard.flight.DisturbanceObserver`, ``disturbance_tau_s`` its
-    smoothing stages and ``disturbance_max`` (xy, z; m/s²) the bound of its estimate. All of
+    smoothing stages and ``disturbance_max`` (xy, z; m/s²) the bound of its estimate
+    (:func:`~vt_offboard.flight.observer_bounds`: with ``τ``, those of its derivatives). All of
     them 0 (the ``paper`` preset's): the paper's law.
 
     Each field is checked on its own (its bounds, :class:`Checked`), then the relations: the
@@ -134,10 +135,15 @@ class FlightConfig(Checked):
         le=100,
     )
     disturbance_tau_s: float = setting(
-        0.2, "the disturbance estimate's smoothing stages", "s", gt=0, le=10
+        0.2, "the disturbance estimate's smoothing stages", "s", ge=0.01, le=10
     )
     disturbance_max: tuple[float, float] = setting(
-        (3.0, 3.0), "the disturbance estimate's bound (xy, z)", "m/s²", ge=0, le=100
+        (1.5, 3.0),
+        "the disturbance estimate's bound b (xy, z): |ŵ_i| ≤ b_i, |ŵ̇_i| ≤ 2 b_i/τ, |ŵ̈_i| ≤ "
+        "4 b_i/τ² at every time, added to the route's need of g(t)'s box (assumption (2))",
+        "m/s²",
+        ge=0,
+        le=100,
     )
 
     def __post_init__(self) -> None:
