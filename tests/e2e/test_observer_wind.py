@@ -33,6 +33,7 @@ from vt_offboard.config import build_controller
 from vt_offboard.control.presets import FLIGHT
 from vt_offboard.errors import FlightAborted
 from vt_offboard.flightlog import FlightLog, read_flight_log
+from vt_offboard.replay.report import analyse
 from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.trajectory import Setpoint
 
@@ -96,6 +97,15 @@ def test_a_wind_beyond_the_bound_saturates_the_estimate_and_leaves_an_offset(
     print(f"wind 2 m/s: ŵ_x {w[late, 0].mean():.3f} m/s², offset {offset:.3f} m downwind")
     assert 0.3 <= offset <= 0.9
     assert max(bridge.report.w_hat_max_m_s2) <= B_Z
+    # the pre-flight check's summary in the log: the hover needs ŵ's 1.5 horizontally (nothing
+    # of its own), inside r_xy = 5.5: the preset's cone, 77.8° (worked by hand in presets.py),
+    # which the replay reports as the flight's α⋆
+    route = log.meta["route"]
+    assert route["w_bound_m_s2"] == [B_XY, B_Z]
+    assert route["r_xy_needed"] == pytest.approx(B_XY, abs=1e-9)
+    assert route["alpha_star_deg"] == pytest.approx(77.8, abs=0.05)
+    _, _, m = analyse(Path(bridge.report.log_path), None)
+    assert m["alpha_star_deg"] == route["alpha_star_deg"]
 
 
 def test_a_wind_the_law_cannot_hold_aborts_to_land_with_the_bound_kept(tmp_path: Path) -> None:
