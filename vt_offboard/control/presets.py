@@ -26,12 +26,15 @@ rate, EKF2's estimate, linear drag 1 /s):
   1.1 m/s² vertically at most, so 5.1 and 4.1 with ŵ). Assumption (9):
   ``u∞_z = 2.25 < g − r_z = 5.31``. Proposition 2's cone (g = 9.80665):
   ``α⋆ = arccos(3.06 / √(3.06² + 2 · 10²)) = 77.8°`` (the worst case of g in that box with u at
-  its bound; the flights tilt far less). ``b`` is well above what ŵ takes on the stock vehicles
-  (≤ 0.6 m/s² on the mock and on PX4 SIH's hover and paper route), so it changes no flight
-  there; ``b_z = 3`` leaves room for a hover thrust 30 % off (SIH made 30 % heavier: 0.3 g
-  ≈ 2.9 m/s²) until the hover-thrust filter has learnt it; ``b_xy = 1.5`` is a 3 m/s wind on a
-  drag of 0.5 /s. (The earlier box, (4, 2) with ``b = (3, 3)``, held neither: ŵ alone could
-  take more than ``r_z`` and, with the waypoint route, than ``r_xy``.)
+  its bound; the flights tilt far less). ``b`` is above what ŵ takes on every vehicle flown
+  (largest ``|ŵ|``, hover and paper route: the mock 0.53 / 0.32 / 0.51 m/s² in x / y / z, PX4
+  SIH 0.49 / 0.44 / 0.53, SIH 30 % heavier 0.43 / 0.42 / 1.61, ArduCopter SITL 0.07 / 0.12 /
+  1.60, ArduCopter's in the take-off transfer and 0.9 m/s² at most on the route itself), so
+  the clamp changes no flight there (the mock's lockstep commands are bit-identical with the
+  earlier (3, 3)); ``b_z = 3`` leaves room for a hover thrust 30 % off (0.3 g ≈
+  2.9 m/s²); ``b_xy = 1.5`` is a 3 m/s wind on a drag of 0.5 /s. (The earlier box, (4, 2)
+  with ``b = (3, 3)``, held neither: ŵ alone could take more than ``r_z`` and, with the
+  waypoint route, than ``r_xy``.)
 - The drag is estimated in flight (``drag_max = 2``), from ``k_d = 0.5`` /s, a multirotor's
   usual rotor drag: one preset for vehicles whose drag differs (PX4 SIH's ``SIH_KDV /
   SIH_MASS`` = 1 /s; ArduCopter SITL's quadrotor 0.29 /s; SIH made 30 % heavier with
