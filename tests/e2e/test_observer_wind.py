@@ -1,5 +1,5 @@
 """The disturbance observer's bound under a disturbance beyond it (issue 23 item 4): the mock's
-wind, in lockstep, with the ``flight`` preset (its observer bound ``b = (1.5, 3)`` m/s²).
+wind, in lockstep, with the ``flight`` preset (its observer bound ``b = (1.5, 2)`` m/s²).
 
 The mock's vehicle (PX4 SIH-like: 1 kg, linear drag 1 N per m/s, estimator errors, the rate
 loop) in a mean wind from the west pushes east by ``k_d × wind`` (2 m/s² at 2 m/s, 8 at 8 m/s),
@@ -39,7 +39,7 @@ from vt_offboard.trajectory import Setpoint
 
 pytestmark = pytest.mark.e2e
 
-B_XY, B_Z, TAU = 1.5, 3.0, 0.2  # the flight preset's observer (written out: the test's own)
+B_XY, B_Z, TAU = 1.5, 2.0, 0.2  # the flight preset's observer (written out: the test's own)
 LAW_COLUMNS = ("p", "v", "n", "omega", "g", "g_dot", "g_ddot", "omega_cl", "tau", "w_hat")
 
 
@@ -98,12 +98,12 @@ def test_a_wind_beyond_the_bound_saturates_the_estimate_and_leaves_an_offset(
     assert 0.3 <= offset <= 0.9
     assert max(bridge.report.w_hat_max_m_s2) <= B_Z
     # the pre-flight check's summary in the log: the hover needs ŵ's 1.5 horizontally (nothing
-    # of its own), inside r_xy = 5.5: the preset's cone, 77.8° (worked by hand in presets.py),
+    # of its own), inside r_xy = 5.5: the preset's cone, 74.0° (worked by hand in presets.py),
     # which the replay reports as the flight's α⋆
     route = log.meta["route"]
     assert route["w_bound_m_s2"] == [B_XY, B_Z]
     assert route["r_xy_needed"] == pytest.approx(B_XY, abs=1e-9)
-    assert route["alpha_star_deg"] == pytest.approx(77.8, abs=0.05)
+    assert route["alpha_star_deg"] == pytest.approx(74.0, abs=0.05)
     _, _, m = analyse(Path(bridge.report.log_path), None)
     assert m["alpha_star_deg"] == route["alpha_star_deg"]
 

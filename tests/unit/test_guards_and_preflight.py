@@ -284,7 +284,7 @@ def _climb(speed_m_s: float):  # type: ignore[no-untyped-def]
 
 def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> None:
     """r_z = max |z̈ + k_d ż| by finite differences of the route itself; past the declared
-    r_z = 4.5 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
+    r_z = 3.5 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
     a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5,
     r_xy = 5.5)."""
     law = _climb(1.3)
@@ -294,19 +294,19 @@ def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> Non
     vz = np.gradient(z, t)
     az = np.gradient(vz, t)
     assert r.r_z_needed == pytest.approx(np.abs(az + vz)[2:-2].max(), rel=0.02)
-    assert r.r_z_needed > 4.5  # beyond the declared box: the cone is the route's
+    assert r.r_z_needed > 3.5  # beyond the declared box: the cone is the route's
     a = G - r.r_z_needed - 2.25
     b = 5.5 + 4.5
     assert r.alpha_star_deg == pytest.approx(math.degrees(math.acos(a / math.hypot(a, b, b))))
 
 
 def test_the_paper_route_keeps_the_flight_presets_cone() -> None:
-    """Inside the declared box the cone is the preset's: α⋆ = arccos(3.06 / √(3.06² + 2 · 10²))
-    = 77.8° (vt_offboard/control/presets.py, worked by hand)."""
+    """Inside the declared box the cone is the preset's: α⋆ = arccos(4.06 / √(4.06² + 2 · 10²))
+    = 74.0° (vt_offboard/control/presets.py, worked by hand)."""
     r = check_route(
         _anchored(paper_trajectory(), drag=1.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
     )
-    assert r.alpha_star_deg == pytest.approx(77.8, abs=0.05)
+    assert r.alpha_star_deg == pytest.approx(74.0, abs=0.05)
 
 
 def test_a_climb_beyond_assumption_9_is_refused() -> None:
@@ -358,11 +358,11 @@ def test_the_vertical_refusal_names_when_the_need_peaks() -> None:
 
 
 def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
-    """With the disturbance observer on, ``g`` carries ``−ŵ``, ``|ŵ_i| ≤ b_i`` (b = (1.5, 3),
+    """With the disturbance observer on, ``g`` carries ``−ŵ``, ``|ŵ_i| ≤ b_i`` (b = (1.5, 2),
     the flight preset's): a circle of 1 m at P = 3.2 s needs 1 × (2π/3.2)² = 3.86 m/s², inside
     r_xy = 5.5 alone, but 3.86 + 1.5 = 5.36 with ŵ (still in), and one at P = 2.9 s needs
     4.69 + 1.5 = 6.19 > 5.5: refused, naming the observer. Vertically, a hover needs the
-    transfer's |z̈| (1 m in 5 s, no drag here) plus b_z = 3 (in r_z = 4.5: the preset's cone)."""
+    transfer's |z̈| (1 m in 5 s, no drag here) plus b_z = 2 (in r_z = 3.5: the preset's cone)."""
 
     def law(period_s: float, bw: float) -> FlightLaw:
         cfg = FlightConfig(disturbance_bw=bw)
@@ -374,12 +374,12 @@ def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
     on = check_route(law(3.2, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     assert off.r_xy_needed == pytest.approx((2 * math.pi / 3.2) ** 2, rel=1e-3)
     assert on.r_xy_needed == pytest.approx(off.r_xy_needed + 1.5, rel=1e-9)
-    assert on.r_z_needed == pytest.approx(off.r_z_needed + 3.0, rel=1e-9)
-    assert on.w_bound_m_s2 == (1.5, 3.0) and off.w_bound_m_s2 == (0.0, 0.0)
-    assert on.r_z_needed < 4.5 and on.alpha_star_deg == pytest.approx(77.8, abs=0.05)
-    # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s) on top of the route's ġ, g̈
-    assert on.g_dot_max == pytest.approx(off.g_dot_max + 30.0, rel=1e-9)
-    assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 300.0, rel=1e-9)
+    assert on.r_z_needed == pytest.approx(off.r_z_needed + 2.0, rel=1e-9)
+    assert on.w_bound_m_s2 == (1.5, 2.0) and off.w_bound_m_s2 == (0.0, 0.0)
+    assert on.r_z_needed < 3.5 and on.alpha_star_deg == pytest.approx(74.0, abs=0.05)
+    # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s: 15, 20 and 150, 200) on top of the route's ġ, g̈
+    assert on.g_dot_max == pytest.approx(off.g_dot_max + 20.0, rel=1e-9)
+    assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 200.0, rel=1e-9)
     check_route(law(2.9, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())  # alone: in
     with pytest.raises(RouteRejected, match=r"needs 6\.1[0-9] m/s² .*observer's bound 1\.5"):
         check_route(law(2.9, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())

@@ -17,24 +17,26 @@ rate, EKF2's estimate, linear drag 1 /s):
 - The saturated PD: ``k_p = 2 /s²``, ``k_v = 2.5 /s`` (with SIH's drag on the error, ζ ≈ 1.2 at
   1.4 rad/s) and saturations of 1 m and 1 m/s on x, y (``u∞_xy = 4.5 m/s²``); on z ``k_p = 2``,
   ``k_v = 2.5``, 0.5 m and 0.5 m/s (``u∞_z = 2.25 m/s²``).
-- ``g_box = (5.5, 4.5)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
-  :mod:`vt_offboard.flight`) stays within 5.5 m/s² horizontally and 4.5 m/s² vertically: the
-  disturbance observer's bound ``b = (1.5, 3)`` m/s² (``FlightConfig.disturbance_max``,
+- ``g_box = (5.5, 3.5)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
+  :mod:`vt_offboard.flight`) stays within 5.5 m/s² horizontally and 3.5 m/s² vertically: the
+  disturbance observer's bound ``b = (1.5, 2)`` m/s² (``FlightConfig.disturbance_max``,
   ``|ŵ_i| ≤ b_i`` at every time, :class:`~vt_offboard.flight.DisturbanceObserver`) plus routes
   up to ~2 m/s with any drag the estimate may take, ``k_d ∈ [0, 2]`` /s (the pre-flight check
   takes the worst end and adds ``b``: the benchmarks' routes need 3.6 m/s² horizontally and
-  1.1 m/s² vertically at most, so 5.1 and 4.1 with ŵ). Assumption (9):
-  ``u∞_z = 2.25 < g − r_z = 5.31``. Proposition 2's cone (g = 9.80665):
-  ``α⋆ = arccos(3.06 / √(3.06² + 2 · 10²)) = 77.8°`` (the worst case of g in that box with u at
+  1.1 m/s² vertically at most, so 5.1 and 3.1 with ŵ). Assumption (9):
+  ``u∞_z = 2.25 < g − r_z = 6.31``. Proposition 2's cone (g = 9.80665):
+  ``α⋆ = arccos(4.06 / √(4.06² + 2 · 10²)) = 74.0°`` (the worst case of g in that box with u at
   its bound; the flights tilt far less). ``b`` is above what ŵ takes on every vehicle flown
   (largest ``|ŵ|``, hover and paper route: the mock 0.53 / 0.32 / 0.51 m/s² in x / y / z, PX4
   SIH 0.49 / 0.44 / 0.53, SIH 30 % heavier 0.43 / 0.42 / 1.61, ArduCopter SITL 0.07 / 0.12 /
   1.60, ArduCopter's in the take-off transfer and 0.9 m/s² at most on the route itself), so
   the clamp changes no flight there (the mock's lockstep commands are bit-identical with the
-  earlier (3, 3)); ``b_z = 3`` leaves room for a hover thrust 30 % off (0.3 g ≈
-  2.9 m/s²); ``b_xy = 1.5`` is a 3 m/s wind on a drag of 0.5 /s. (The earlier box, (4, 2)
-  with ``b = (3, 3)``, held neither: ŵ alone could take more than ``r_z`` and, with the
-  waypoint route, than ``r_xy``.)
+  earlier (3, 3)); ``b_z = 2`` is 25 % over the largest vertical ŵ measured, ``b_xy = 1.5`` three
+  times the largest horizontal one (and a 3 m/s wind on a drag of 0.5 /s). A larger ``b_z`` costs
+  the route its vertical room: (9)'s margin, ``0.9 (g − u∞_z) = 6.8`` m/s², less ``b_z``, is what
+  the route's ``|z̈_d + k_d ż_d|`` may take (a 1 m take-off in 2 s at ``k_d = 2`` needs 3.9).
+  (The earlier box, (4, 2) with ``b = (3, 3)``, held neither: ŵ alone could take more than
+  ``r_z`` and, with the waypoint route, than ``r_xy``.)
 - The drag is estimated in flight (``drag_max = 2``), from ``k_d = 0.5`` /s, a multirotor's
   usual rotor drag: one preset for vehicles whose drag differs (PX4 SIH's ``SIH_KDV /
   SIH_MASS`` = 1 /s; ArduCopter SITL's quadrotor 0.29 /s; SIH made 30 % heavier with
@@ -73,7 +75,7 @@ FLIGHT: dict[str, Any] = {
     "k_theta": 5.0,
     "v_omega": 10.0,
     "k_omega": 2.0,
-    "g_box": [5.5, 4.5],
+    "g_box": [5.5, 3.5],
 }
 
 PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}
