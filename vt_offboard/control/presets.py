@@ -26,17 +26,19 @@ rate, EKF2's estimate, linear drag 1 /s):
   1.1 m/s² vertically at most, so 5.1 and 3.1 with ŵ). Assumption (9):
   ``u∞_z = 2.25 < g − r_z = 6.31``. Proposition 2's cone (g = 9.80665):
   ``α⋆ = arccos(4.06 / √(4.06² + 2 · 10²)) = 74.0°`` (the worst case of g in that box with u at
-  its bound; the flights tilt far less). ``b`` is above what ŵ takes on every vehicle flown
-  (largest ``|ŵ|``, hover and paper route: the mock 0.53 / 0.32 / 0.51 m/s² in x / y / z, PX4
-  SIH 0.49 / 0.44 / 0.53, SIH 30 % heavier 0.43 / 0.42 / 1.61, ArduCopter SITL 0.07 / 0.12 /
-  1.60, ArduCopter's in the take-off transfer and 0.9 m/s² at most on the route itself), so
-  the clamp changes no flight there (the mock's lockstep commands are bit-identical with the
-  earlier (3, 3)); ``b_z = 2`` is 25 % over the largest vertical ŵ measured, ``b_xy = 1.5`` three
-  times the largest horizontal one (and a 3 m/s wind on a drag of 0.5 /s). A larger ``b_z`` costs
-  the route its vertical room: (9)'s margin, ``0.9 (g − u∞_z) = 6.8`` m/s², less ``b_z``, is what
-  the route's ``|z̈_d + k_d ż_d|`` may take (a 1 m take-off in 2 s at ``k_d = 2`` needs 3.9).
-  (The earlier box, (4, 2) with ``b = (3, 3)``, held neither: ŵ alone could take more than
-  ``r_z`` and, with the waypoint route, than ``r_xy``.)
+  its bound; the flights tilt far less). ``b`` was chosen from the largest ``|ŵ|`` flown with
+  the earlier bound (3, 3), hover and paper route: the mock 0.53 / 0.32 / 0.51 m/s² in x / y /
+  z, PX4 SIH 0.49 / 0.44 / 0.53, SIH 30 % heavier 0.43 / 0.42 / 1.61, ArduCopter SITL 0.07 /
+  0.12 / 1.60 (ArduCopter's vertical peak in the take-off transfer, 0.9 on the route itself).
+  ``b_xy = 1.5`` is three times the largest horizontal one (and a 3 m/s wind on a drag of
+  0.5 /s); ``b_z = 2`` is 25 % over the largest vertical one. Flown again with (1.5, 2): the
+  mock's lockstep commands are bit-identical; on ArduCopter the clamp acts in the take-off
+  transfer only (ŵ_z's peak 1.2–1.45 instead of 1.4–1.6) and the route's figures stay within
+  their spread. A larger ``b_z`` costs the route its vertical room: (9)'s margin,
+  ``0.9 (g − u∞_z) = 6.8`` m/s², less ``b_z``, is what the route's ``|z̈_d + k_d ż_d|`` may take
+  (a 1 m take-off in 2 s at ``k_d = 2`` needs 3.9). (The earlier box, (4, 2) with ``b = (3, 3)``,
+  held neither: ŵ alone could take more than ``r_z`` and, with the waypoint route, than
+  ``r_xy``.)
 - The drag is estimated in flight (``drag_max = 2``), from ``k_d = 0.5`` /s, a multirotor's
   usual rotor drag: one preset for vehicles whose drag differs (PX4 SIH's ``SIH_KDV /
   SIH_MASS`` = 1 /s; ArduCopter SITL's quadrotor 0.29 /s; SIH made 30 % heavier with
