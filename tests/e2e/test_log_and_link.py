@@ -200,8 +200,8 @@ class _ModuleWith:
         (["--log", "{tmp}/a-file"], None, r"log directory .*a-file is a file, not a directory"),
         (["--log", "/proc/no-such/log"], None, r"log directory /proc/no-such/log: cannot create"),
         # 10 MB free; the default flight (20 s + 5 s take-off + 120 s set-up and landing) needs
-        # 1.5 × 100 Hz × 145 s × 2524 B = 54.9 MB + 16.8 MB spare
-        (["--log", "{tmp}/small"], 10_000_000, r"needs about 72 MB, only 10 MB free"),
+        # 1.5 × 100 Hz × 145 s × 2572 B = 55.9 MB + 16.8 MB spare
+        (["--log", "{tmp}/small"], 10_000_000, r"needs about 73 MB, only 10 MB free"),
     ],
 )
 def test_log_directory_problems_exit_2_before_anything_is_sent(
