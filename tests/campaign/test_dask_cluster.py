@@ -112,9 +112,22 @@ def dask_cluster(tmp: Path, workers: int = 2) -> Iterator[str]:
         log.close()
 
 
+@contextlib.contextmanager
+def _dashboard_port_taken() -> Iterator[None]:
+    """Port 8787 (dask's default dashboard port) held, as another dask on the machine holds
+    it: a scheduler of ours that still bound it would warn (an error under the test
+    settings). Already taken by someone else: it is held all the same."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
+        with contextlib.suppress(OSError):
+            s.bind(("0.0.0.0", 8787))
+            s.listen()
+        yield
+
+
 def test_cluster_campaign_equals_the_local_one(tmp_path: Path, small_spec_text: str) -> None:
     spec = parse_spec(small_spec_text)
-    with dask_cluster(tmp_path) as address:
+    with _dashboard_port_taken(), dask_cluster(tmp_path) as address:
         remote = run_campaign(spec, tmp_path / "remote", scheduler=address, progress=False)
         assert remote.computed == tuple(range(len(spec.chunks())))
         # the pinned interface, through the same cluster (in this process: the same argv
@@ -122,7 +135,8 @@ def test_cluster_campaign_equals_the_local_one(tmp_path: Path, small_spec_text: 
         out = tmp_path / "pinned"
         argv = ["campaign", "--preset", "robustness", "--out", str(out), "--runs", "6"]
         assert main([*argv, "--scheduler", address, "--no-progress"]) == 0
-    local = run_campaign(spec, tmp_path / "local", workers=2, progress=False)
+    with _dashboard_port_taken():  # the embedded local cluster's scheduler too
+        local = run_campaign(spec, tmp_path / "local", workers=2, progress=False)
     assert local.computed == remote.computed
     assert_tables_equal(read_results(tmp_path / "remote"), read_results(tmp_path / "local"))
 

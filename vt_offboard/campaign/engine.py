@@ -191,6 +191,9 @@ def local_cluster(workers: int | None = None) -> Any:
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
+            # without a dashboard the scheduler still serves /health and /metrics, on :8787
+            # unless told: a free local port, so another dask on the machine is no clash
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
             silence_logs=logging.WARNING,
         )
 
