@@ -192,6 +192,8 @@ class SaturatedPD:
         if self.beta_B is not None:
             if self.lyapunov != "B":
                 raise ConfigError("beta_B is only used by Lyapunov version B")
+            if len(self.beta_B) != 2:
+                raise ConfigError(f"beta_B is (β_xy, β_z), got {self.beta_B!r}")
             for beta, gains, axis in zip(self.beta_B, (self.xy, self.z), ("xy", "z"), strict=True):
                 if not 0.0 < beta < gains.beta_B_max:
                     raise ConfigError(
