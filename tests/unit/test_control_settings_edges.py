@@ -65,3 +65,5 @@ def test_beta_b_is_for_version_b_and_two_numbers_inside_the_bound() -> None:
     assert SaturatedPD(lyapunov="B", beta_B=(below, below)).betas == (below, below)
     with pytest.raises(ConfigError, match="version-B β_z must lie in"):
         SaturatedPD(lyapunov="B", beta_B=(0.1, AxisGains().beta_B_max))
+    with pytest.raises(ConfigError, match="version-B β_xy must lie in"):
+        SaturatedPD(lyapunov="B", beta_B=(0.0, 0.1))
