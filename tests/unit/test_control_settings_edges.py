@@ -51,14 +51,11 @@ def test_the_barrier_takes_eps_up_to_2_and_alpha_from_1() -> None:
         BarrierVTheta(alpha=math.inf)
 
 
-def test_beta_b_is_for_version_b_and_two_numbers_inside_the_bound() -> None:
+def test_beta_b_is_for_version_b_and_inside_the_bound() -> None:
     """Version B's ``β`` per axis group lies in ``(0, k_v / (1 + k_v²/(4 k_p)))``: with the
     default gains (all 0.5) the bound is 0.5 / (1 + 0.25/2) = 4/9."""
     with pytest.raises(ConfigError, match=r"^beta_B is only used by Lyapunov version B$"):
         SaturatedPD(lyapunov="A", beta_B=(0.1, 0.1))
-    for bad in [(0.1,), (0.1, 0.1, 0.1)]:
-        with pytest.raises(ConfigError, match=r"^beta_B is \(β_xy, β_z\)"):
-            SaturatedPD(lyapunov="B", beta_B=bad)
     bound = 4.0 / 9.0
     assert AxisGains().beta_B_max == pytest.approx(bound, rel=1e-15)
     below = math.nextafter(bound, 0.0)
@@ -67,3 +64,9 @@ def test_beta_b_is_for_version_b_and_two_numbers_inside_the_bound() -> None:
         SaturatedPD(lyapunov="B", beta_B=(0.1, AxisGains().beta_B_max))
     with pytest.raises(ConfigError, match="version-B β_xy must lie in"):
         SaturatedPD(lyapunov="B", beta_B=(0.0, 0.1))
+
+
+@pytest.mark.parametrize("bad", [(0.1,), (0.1, 0.1, 0.1)])
+def test_beta_b_of_the_wrong_length_is_named(bad: tuple[float, ...]) -> None:
+    with pytest.raises(ConfigError, match=r"^beta_B is \(β_xy, β_z\)"):
+        SaturatedPD(lyapunov="B", beta_B=bad)
