@@ -142,7 +142,7 @@ def as3(name: str, x: ArrayLike) -> Vec:
         return tuple(x.tolist())
     try:
         arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:  # an int beyond any float overflows
         raise InvalidStateError(f"{name} must be a 3-vector of numbers: {exc}") from exc
     if arr.shape != (3,):
         raise InvalidStateError(f"{name} must have shape (3,), got {arr.shape}")
@@ -150,9 +150,10 @@ def as3(name: str, x: ArrayLike) -> Vec:
 
 
 def validated(*args: ArrayLike) -> LawInput:
-    """The seven inputs of ``VectorThrustController.evaluate`` as float 3-vectors, checked
-    (:func:`checked_values` as a :class:`LawInput`)."""
-    return new_input(checked_values(*args))
+    """The seven inputs of ``VectorThrustController.evaluate`` as float 3-tuples, checked
+    (:func:`checked_values` as a :class:`LawInput`; its fast path lets a list or an int
+    through, which the kernel takes as they are, but a :class:`LawInput` is floats)."""
+    return new_input([tuple(map(float, x)) for x in checked_values(*args)])
 
 
 def checked_values(*args: ArrayLike) -> list[Any]:
@@ -189,7 +190,7 @@ def checked_values(*args: ArrayLike) -> list[Any]:
         )  # fmt: skip
         if type(total) is not float:
             raise TypeError  # ints, numpy scalars or worse: the careful path converts them
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond any float
         vals = [as3(name, x) for name, x in zip(INPUTS, args, strict=True)]
         total = sum(sum(x) for x in vals)
     finite = math.isfinite(total)

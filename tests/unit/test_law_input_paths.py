@@ -1,0 +1,82 @@
+"""The law's input paths and boundary errors, by hand (issue 23 item 6: mutants that survived).
+
+Hand-worked states: at ``p = v = 0`` the saturated PD gives ``u = 0``, so ``T^cl = nᵀ g`` (19)
+and ``n_cl = g / ‖g‖`` (14). Elsewhere ``u`` is the law's own, and ``g = −u`` puts the state
+exactly where ``‖g + u‖ = 0`` (no thrust direction, (13)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vt_offboard.config import build_controller
+from vt_offboard.control import LawInput
+from vt_offboard.errors import InvalidStateError
+
+G = 9.81
+ZERO = (0.0, 0.0, 0.0)
+UP = (0.0, 0.0, 1.0)
+
+
+def test_law_input_checked_converts_each_field_in_its_place() -> None:
+    """Lists, ints and arrays become float 3-tuples, each field where it was given."""
+    x = LawInput.checked(
+        [1, 2, 3],
+        np.array([4.0, 5.0, 6.0]),
+        (0, 0, 1),
+        [7.0, 8.0, 9.0],
+        np.array([0, 0, 10]),
+        (11, 12, 13),
+        [14, 15, 16],
+    )
+    assert x == LawInput(
+        (1.0, 2.0, 3.0),
+        (4.0, 5.0, 6.0),
+        (0.0, 0.0, 1.0),
+        (7.0, 8.0, 9.0),
+        (0.0, 0.0, 10.0),
+        (11.0, 12.0, 13.0),
+        (14.0, 15.0, 16.0),
+    )
+    assert all(type(c) is float for field in x for c in field)
+    with pytest.raises(InvalidStateError, match="n must be a unit vector"):
+        LawInput.checked(ZERO, ZERO, (0.0, 0.0, 2.0), ZERO, (0.0, 0.0, G), ZERO, ZERO)
+
+
+def test_a_float_array_beside_an_int_list_is_read_as_it_is() -> None:
+    """An int list sends every input through the careful conversion, where a (3,) float64
+    array is read without numpy's conversion: at hover, T^cl = nᵀ g = 9.81 exactly (19)."""
+    ctrl = build_controller(g=G)
+    out = ctrl.evaluate(np.zeros(3), [0, 0, 0], np.array(UP), ZERO, (0.0, 0.0, G), ZERO, ZERO)
+    assert out.thrust == G
+    assert out.n_cl == UP
+
+
+def test_no_thrust_direction_is_named_whatever_component_of_u_vanishes() -> None:
+    """g = −u(p, v) with every component of u non-zero and distinct (the state of
+    test_kernel_scalar has u_y = u_z = 0): ‖g + u‖ = 0 exactly, named as such."""
+    ctrl = build_controller(g=G)
+    p, v = (0.3, -0.2, 0.1), (0.1, 0.4, 0.5)
+    u = ctrl.law.jet(p, v).u
+    assert len({abs(c) for c in u}) == 3 and min(abs(c) for c in u) > 0.05
+    g = (-u[0], -u[1], -u[2])
+    with pytest.raises(InvalidStateError, match=r"^‖g \+ u‖ is zero: g\(t\) is outside"):
+        ctrl.evaluate(p, v, UP, ZERO, g, ZERO, ZERO)
+
+
+def test_xi_at_eps_with_a_small_g_is_named_as_xi_not_as_no_thrust() -> None:
+    """ξ = ε exactly (the barrier divides by zero there) with ‖g + u‖ = 0.5 < 1: g = 0.5 e3,
+    p = v = 0 (u = 0), n = e1, so n_cl = e3 and ξ = 1 − nᵀn_cl = 1 = ε (22)."""
+    ctrl = build_controller(v_theta="barrier", eps=1.0, g=G)
+    with pytest.raises(InvalidStateError, match=r"ξ = 1 − nᵀn_cl = 1 ≥ ε = 1 \(22\)"):
+        ctrl.evaluate(ZERO, ZERO, (1.0, 0.0, 0.0), ZERO, (0.0, 0.0, 0.5), ZERO, ZERO)
+
+
+@pytest.mark.parametrize("x", [[10**400, 0, 0], [10**400, 0, 0.0]])
+def test_an_int_beyond_any_float_is_a_clear_error(x: list[float]) -> None:
+    """10⁴⁰⁰ has no float: refused as input (not numpy's or float's OverflowError), whether
+    the other components are ints (the careful path) or floats (the fast path's sum)."""
+    ctrl = build_controller(g=G)
+    with pytest.raises(InvalidStateError, match=r"^p must be a 3-vector of numbers"):
+        ctrl.evaluate(x, ZERO, UP, ZERO, (0.0, 0.0, G), ZERO, ZERO)
