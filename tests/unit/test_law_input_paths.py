@@ -7,11 +7,13 @@ exactly where ``‖g + u‖ = 0`` (no thrust direction, (13)).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from vt_offboard.config import build_controller
-from vt_offboard.control import LawInput
+from vt_offboard.control import LawInput, paper_controller
 from vt_offboard.errors import InvalidStateError
 
 G = 9.81
@@ -80,3 +82,14 @@ def test_an_int_beyond_any_float_is_a_clear_error(x: list[float]) -> None:
     ctrl = build_controller(g=G)
     with pytest.raises(InvalidStateError, match=r"^p must be a 3-vector of numbers"):
         ctrl.evaluate(x, ZERO, UP, ZERO, (0.0, 0.0, G), ZERO, ZERO)
+
+
+def test_paper_controller_honours_its_version_and_gravity() -> None:
+    """Version B by hand at p = (1, 0, 0), v = (0.5, 0, 0), gains 0.5 (σ(x) = 0.5 x/√(0.25 + x²)):
+    β = half of k_v/(1 + k_v²/(4 k_p)) = 2/9, V = H1 + β σ(1) σ(0.5) + v²/2 with
+    H1 = 0.25 (√1.25 − 0.5): 0.1545085 + (2/9)(0.4472136)(0.3535534) + 0.125 = 0.3146449.
+    Gravity g = 1: Proposition 2's α⋆ = arccos(a/√(a² + 2 b²)) with a = g − r_z − u∞_z = 0.5
+    and b = r_xy + u∞_xy = 3: arccos(0.5/√18.25) = 83.2786°."""
+    jet = paper_controller(lyapunov="B").law.jet((1.0, 0.0, 0.0), (0.5, 0.0, 0.0))
+    assert pytest.approx(0.3146449, abs=1e-7) == jet.V
+    assert math.degrees(paper_controller(g=1.0).alpha_star) == pytest.approx(83.27863, abs=1e-5)
