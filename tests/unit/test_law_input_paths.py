@@ -46,11 +46,13 @@ def test_law_input_checked_converts_each_field_in_its_place() -> None:
         LawInput.checked(ZERO, ZERO, (0.0, 0.0, 2.0), ZERO, (0.0, 0.0, G), ZERO, ZERO)
 
 
-def test_a_float_array_beside_an_int_list_is_read_as_it_is() -> None:
-    """An int list sends every input through the careful conversion, where a (3,) float64
-    array is read without numpy's conversion: at hover, T^cl = nᵀ g = 9.81 exactly (19)."""
+def test_a_float_array_beside_a_numpy_scalar_is_read_as_it_is() -> None:
+    """A numpy scalar component sends every input through the careful conversion, where a
+    (3,) float64 array is read without numpy's conversion: at hover, T^cl = nᵀ g = 9.81
+    exactly (19)."""
     ctrl = build_controller(g=G)
-    out = ctrl.evaluate(np.zeros(3), [0, 0, 0], np.array(UP), ZERO, (0.0, 0.0, G), ZERO, ZERO)
+    v = [np.float32(0.0), 0, 0]
+    out = ctrl.evaluate(np.zeros(3), v, np.array(UP), ZERO, (0.0, 0.0, G), ZERO, ZERO)
     assert out.thrust == G
     assert out.n_cl == UP
 
