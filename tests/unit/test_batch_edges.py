@@ -1,0 +1,75 @@
+"""``evaluate_batch``'s and ``evaluate``'s refusals, by hand (issue 23 item 6: mutants that
+survived): each names the input or the quantity at fault, and a masked batch stays quiet.
+
+Hand-worked: at ``p = v = 0`` the saturated PD gives ``u = 0``, so with ``g = 9.81 e3`` the
+closed-loop axis is ``n_cl = e3`` and ``T^cl = nᵀ g`` (19); ``n = e1`` then has ``ξ = 1`` (22).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from vt_offboard.config import build_controller
+from vt_offboard.control import LawInput
+from vt_offboard.errors import InvalidStateError
+
+G = 9.81
+ZERO = (0.0, 0.0, 0.0)
+ON_ITS_SIDE = LawInput(ZERO, ZERO, (1.0, 0.0, 0.0), ZERO, (0.0, 0.0, G), ZERO, ZERO)  # ξ = 1
+
+
+def _rows(count: int) -> list[np.ndarray]:
+    """``count`` hover states as the seven (N, 3) inputs."""
+    z = np.zeros((count, 3))
+    up = np.tile([0.0, 0.0, 1.0], (count, 1))
+    g = np.tile([0.0, 0.0, G], (count, 1))
+    return [z, z.copy(), up, z.copy(), g, z.copy(), z.copy()]
+
+
+def test_beyond_eps_both_single_paths_name_xi() -> None:
+    """ξ = 1 > ε = 0.5, not on the edge (no division by zero): the ξ check of (22) itself."""
+    ctrl = build_controller(v_theta="barrier", eps=0.5, g=G)
+    for call in (lambda: ctrl.evaluate(*ON_ITS_SIDE), lambda: ctrl.evaluate_unchecked(ON_ITS_SIDE)):
+        with pytest.raises(InvalidStateError, match=r"ξ = 1 − nᵀn_cl = 1 ≥ ε = 0.5 \(22\)"):
+            call()
+
+
+@pytest.mark.parametrize(("index", "name"), [(0, "p"), (1, "v"), (6, "g_ddot")])
+def test_a_batch_input_of_the_wrong_shape_is_named(index: int, name: str) -> None:
+    ctrl = build_controller(g=G)
+    for bad in (np.zeros((2, 4)), np.zeros(3)):
+        rows = _rows(2)
+        rows[index] = bad
+        with pytest.raises(InvalidStateError, match=rf"^{name} must have shape \(N, 3\), got"):
+            ctrl.evaluate_batch(*rows)
+    rows = _rows(2)
+    rows[index] = [["a", "b", "c"], ["d", "e", "f"]]
+    with pytest.raises(InvalidStateError, match=rf"^{name} must be an \(N, 3\) array of numbers"):
+        ctrl.evaluate_batch(*rows)
+
+
+def test_batch_inputs_of_different_lengths_are_refused_with_the_lengths() -> None:
+    ctrl = build_controller(g=G)
+    rows = _rows(2)
+    rows[3] = np.zeros((3, 3))
+    with pytest.raises(InvalidStateError, match=r"^batch inputs have different lengths: \[2, 3\]$"):
+        ctrl.evaluate_batch(*rows)
+
+
+def test_a_masked_batch_divides_by_zero_and_overflows_quietly() -> None:
+    """Row 0 hovers (T = 9.81), row 1 sits on the barrier's edge ξ = ε = 1 (its 1/(ε − ξ) divides
+    by zero), row 2 has p_z = 1e200 (p² overflows): no RuntimeWarning reaches the caller, the
+    edge row is masked, the others valid."""
+    ctrl = build_controller(v_theta="barrier", eps=1.0, g=G)
+    rows = _rows(3)
+    rows[2][1] = (1.0, 0.0, 0.0)
+    rows[0][2] = (0.0, 0.0, 1e200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = ctrl.evaluate_batch(*rows, invalid="mask")
+    assert out.valid.tolist() == [True, False, True]
+    assert out.thrust[0] == G
+    assert np.isnan(out.thrust[1])
