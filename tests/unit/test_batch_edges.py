@@ -73,3 +73,18 @@ def test_a_masked_batch_divides_by_zero_and_overflows_quietly() -> None:
     assert out.valid.tolist() == [True, False, True]
     assert out.thrust[0] == G
     assert np.isnan(out.thrust[1])
+
+
+def test_xi_exactly_at_eps_is_refused_where_the_barrier_does_not_divide_by_zero() -> None:
+    """α = 1.5, ε = 0.375: in floats ε^α − ε · ε^(α−1) = 2.8e-17, not 0, so V_θ(ε) comes out
+    finite (about 1e16) instead of dividing by zero; the state is still outside (22). Hand-worked
+    ξ = ε exactly: g = 8 e3 (so 1/‖g‖ = 0.125 and n_cl = e3 exactly), p = v = 0, n_z = 0.625:
+    ξ = 1 − 0.625 = 0.375."""
+    assert 0.375**1.5 - 0.375 * 0.375**0.5 != 0.0  # the premise, in this machine's floats
+    ctrl = build_controller(v_theta="barrier", eps=0.375, alpha=1.5, g=G)
+    n = ((1.0 - 0.625**2) ** 0.5, 0.0, 0.625)
+    x = LawInput(ZERO, ZERO, n, ZERO, (0.0, 0.0, 8.0), ZERO, ZERO)
+    with pytest.raises(InvalidStateError, match=r"ξ = 1 − nᵀn_cl = 0.375 ≥ ε = 0.375 \(22\)"):
+        ctrl.evaluate(*x)
+    with pytest.raises(InvalidStateError, match=r"≥ ε = 0.375 \(22\)"):
+        ctrl.evaluate_unchecked(x)
