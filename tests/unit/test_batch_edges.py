@@ -7,14 +7,16 @@ closed-loop axis is ``n_cl = e3`` and ``T^cl = nᵀ g`` (19); ``n = e1`` then ha
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 import pytest
 
 from vt_offboard.config import build_controller
-from vt_offboard.control import LawInput
-from vt_offboard.errors import InvalidStateError
+from vt_offboard.control import LawInput, LinearVTheta, SaturatedPD, VectorThrustController
+from vt_offboard.control.law_core import law_params, law_scalar
+from vt_offboard.errors import ConfigError, InvalidStateError
 
 G = 9.81
 ZERO = (0.0, 0.0, 0.0)
@@ -88,3 +90,27 @@ def test_xi_exactly_at_eps_is_refused_where_the_barrier_does_not_divide_by_zero(
         ctrl.evaluate(*x)
     with pytest.raises(InvalidStateError, match=r"≥ ε = 0.375 \(22\)"):
         ctrl.evaluate_unchecked(x)
+
+
+def test_the_kernel_marks_xi_exactly_at_eps_invalid() -> None:
+    """The state of the test above through the kernel itself (law_core.law_scalar, no controller check
+    after it): ``valid`` False and NaN outputs at ξ = ε, even where V_θ(ε) is finite."""
+    ctrl = build_controller(v_theta="barrier", eps=0.375, alpha=1.5, g=G)
+    n = ((1.0 - 0.625**2) ** 0.5, 0.0, 0.625)
+    comps = (*ZERO, *ZERO, *n, *ZERO, 0.0, 0.0, 8.0, *ZERO, *ZERO)
+    r = law_scalar(*comps, law_params(ctrl))
+    assert not r.valid
+    assert all(math.isnan(c) for c in r[:-1])
+
+
+def test_laws_the_kernel_does_not_cover_are_named_with_their_type() -> None:
+    class OtherPD(SaturatedPD):
+        pass
+
+    class OtherLinear(LinearVTheta):
+        pass
+
+    with pytest.raises(ConfigError, match=r"saturated PD only, not <class '.*OtherPD'>$"):
+        law_params(VectorThrustController(law=OtherPD()))
+    with pytest.raises(ConfigError, match=r"linear and barrier V_θ, not <class '.*OtherLinear'>$"):
+        law_params(VectorThrustController(v_theta=OtherLinear()))
