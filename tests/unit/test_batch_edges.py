@@ -93,8 +93,9 @@ def test_xi_exactly_at_eps_is_refused_where_the_barrier_does_not_divide_by_zero(
 
 
 def test_the_kernel_marks_xi_exactly_at_eps_invalid() -> None:
-    """The state of the test above through the kernel itself (law_core.law_scalar, no controller check
-    after it): ``valid`` False and NaN outputs at ξ = ε, even where V_θ(ε) is finite."""
+    """The state of the test above through the kernel itself (law_core.law_scalar, no check of
+    the controller after it): ``valid`` False and NaN outputs at ξ = ε, even where V_θ(ε) is
+    finite."""
     ctrl = build_controller(v_theta="barrier", eps=0.375, alpha=1.5, g=G)
     n = ((1.0 - 0.625**2) ** 0.5, 0.0, 0.625)
     comps = (*ZERO, *ZERO, *n, *ZERO, 0.0, 0.0, 8.0, *ZERO, *ZERO)
@@ -114,3 +115,32 @@ def test_laws_the_kernel_does_not_cover_are_named_with_their_type() -> None:
         law_params(VectorThrustController(law=OtherPD()))
     with pytest.raises(ConfigError, match=r"linear and barrier V_θ, not <class '.*OtherLinear'>$"):
         law_params(VectorThrustController(v_theta=OtherLinear()))
+
+
+def test_the_batch_g_check_takes_every_component_and_any_g_above_zero() -> None:
+    """Rows with g along y (n along it: ξ = 0, T = nᵀ g = 9.81) and a small g = 0.5 e3
+    (T = 0.5) are states, not refused; a row with g = 0 is refused by its index, as a bad input
+    rather than an admissible-set fault."""
+    ctrl = build_controller(g=G)
+    rows = _rows(3)
+    rows[2][1], rows[4][1] = (0.0, 1.0, 0.0), (0.0, G, 0.0)
+    rows[4][2] = (0.0, 0.0, 0.5)
+    out = ctrl.evaluate_batch(*rows)
+    assert out.thrust.tolist() == [G, G, 0.5]
+    assert out.xi.tolist() == [0.0, 0.0, 0.0]
+    rows[4][1] = ZERO
+    with pytest.raises(InvalidStateError, match=r"^state 1 is invalid \(non-finite input"):
+        ctrl.evaluate_batch(*rows)
+
+
+def test_a_masked_row_leaves_the_valid_rows_their_own_values() -> None:
+    """Row 0 tilted, n = (0.6, 0, 0.8) at p = v = 0: T = 0.8 · 9.81 = 7.848 and ξ = 0.2 by hand;
+    row 1 has a NaN (masked). Row 0 keeps its numbers, not the masked rows' stand-in's."""
+    ctrl = build_controller(g=G)
+    rows = _rows(2)
+    rows[2][0] = (0.6, 0.0, 0.8)
+    rows[0][1] = (math.nan, 0.0, 0.0)
+    out = ctrl.evaluate_batch(*rows, invalid="mask")
+    assert out.valid.tolist() == [True, False]
+    assert out.thrust[0] == pytest.approx(7.848, abs=1e-12)
+    assert out.xi[0] == pytest.approx(0.2, abs=1e-15)
