@@ -13,7 +13,13 @@ import math
 
 import pytest
 
-from vt_offboard.control import AxisGains, BarrierVTheta, LinearVTheta, SaturatedPD
+from vt_offboard.control import (
+    AxisGains,
+    BarrierVTheta,
+    LinearVTheta,
+    SaturatedPD,
+    VectorThrustController,
+)
 from vt_offboard.errors import ConfigError
 
 #: The float just above 2 (binary-exact edges, no tolerance involved).
@@ -70,3 +76,22 @@ def test_beta_b_is_for_version_b_and_inside_the_bound() -> None:
 def test_beta_b_of_the_wrong_length_is_named(bad: tuple[float, ...]) -> None:
     with pytest.raises(ConfigError, match=r"^beta_B is \(β_xy, β_z\)"):
         SaturatedPD(lyapunov="B", beta_B=bad)
+
+
+@pytest.mark.parametrize("name", ["k_theta", "v_omega", "k_omega", "g"])
+def test_the_controller_gains_must_be_finite_numbers_above_zero(name: str) -> None:
+    """k_θ, v_ω, k_ω of (25), (31), (32) and g: 0, −1, inf and a string are refused by name;
+    0.75 is accepted (for g: the paper's law has u∞_z = 0.5 < g − r_z = 0.75, assumption (9))."""
+    for bad in (0.0, -1.0, math.inf, "1"):
+        with pytest.raises(ConfigError, match=rf"^{name} must be a finite number > 0, got"):
+            VectorThrustController(**{name: bad})
+    assert getattr(VectorThrustController(**{name: 0.75}), name) == 0.75
+
+
+def test_the_gravity_box_radii_are_finite_and_not_negative() -> None:
+    """(2): r = (r_xy, r_z) with r ≥ 0; 0 and 0.5 are radii, −1 and inf are not."""
+    for box in [(0.0, 0.0), (0.5, 0.5)]:
+        assert VectorThrustController(g_box=box).g_box == box
+    for box in [(-1.0, 0.0), (0.0, -1.0), (math.inf, 0.0), (0.0, math.inf)]:
+        with pytest.raises(ConfigError, match=r"^gravity box radii \(r_xy, r_z\) must be finite"):
+            VectorThrustController(g_box=box)
