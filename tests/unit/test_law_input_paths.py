@@ -69,12 +69,18 @@ def test_no_thrust_direction_is_named_whatever_component_of_u_vanishes() -> None
         ctrl.evaluate(p, v, UP, ZERO, g, ZERO, ZERO)
 
 
-def test_xi_at_eps_with_a_small_g_is_named_as_xi_not_as_no_thrust() -> None:
-    """ξ = ε exactly (the barrier divides by zero there) with ‖g + u‖ = 0.5 < 1: g = 0.5 e3,
-    p = v = 0 (u = 0), n = e1, so n_cl = e3 and ξ = 1 − nᵀn_cl = 1 = ε (22)."""
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_xi_at_eps_with_a_small_g_is_named_as_xi_not_as_no_thrust(axis: int) -> None:
+    """ξ = ε exactly (the barrier divides by zero there) with ‖g + u‖ = 0.5 < 1, g along each
+    axis in turn: g = 0.5 e_i, p = v = 0 (u = 0), n ⟂ e_i, so n_cl = e_i and ξ = 1 − nᵀn_cl
+    = 1 = ε (22)."""
     ctrl = build_controller(v_theta="barrier", eps=1.0, g=G)
+    g = [0.0, 0.0, 0.0]
+    g[axis] = 0.5
+    n = [0.0, 0.0, 0.0]
+    n[(axis + 1) % 3] = 1.0
     with pytest.raises(InvalidStateError, match=r"ξ = 1 − nᵀn_cl = 1 ≥ ε = 1 \(22\)"):
-        ctrl.evaluate(ZERO, ZERO, (1.0, 0.0, 0.0), ZERO, (0.0, 0.0, 0.5), ZERO, ZERO)
+        ctrl.evaluate(ZERO, ZERO, n, ZERO, g, ZERO, ZERO)
 
 
 @pytest.mark.parametrize("x", [[10**400, 0, 0], [10**400, 0, 0.0]])
