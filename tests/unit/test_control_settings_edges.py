@@ -95,3 +95,14 @@ def test_the_gravity_box_radii_are_finite_and_not_negative() -> None:
     for box in [(-1.0, 0.0), (0.0, -1.0), (math.inf, 0.0), (0.0, math.inf)]:
         with pytest.raises(ConfigError, match=r"^gravity box radii \(r_xy, r_z\) must be finite"):
             VectorThrustController(g_box=box)
+
+
+def test_assumptions_2_and_9_on_their_edges() -> None:
+    """(2): r_z < g, so r_z = g = 8 is refused. (9): u∞_z < g − r_z; the paper's law has
+    u∞_z = 0.5 · 0.5 + 0.5 · 0.5 = 0.5, so with g = 8 (binary-exact) r_z = 7.5 leaves exactly
+    0.5 (refused) and r_z = 7.4375 leaves 0.5625 (accepted)."""
+    with pytest.raises(ConfigError, match=r"^assumption \(2\) needs r_z < g, got r_z = 8.0 ≥ g"):
+        VectorThrustController(g=8.0, g_box=(0.0, 8.0))
+    with pytest.raises(ConfigError, match=r"^assumption \(9\) needs u∞_z < g − r_z .* = 0.5;"):
+        VectorThrustController(g=8.0, g_box=(0.0, 7.5))
+    assert VectorThrustController(g=8.0, g_box=(0.0, 7.4375)).g_box == (0.0, 7.4375)
