@@ -11,8 +11,8 @@ gust sines, :func:`step_start`/:func:`after_law` the statistics and stop rules o
 and units: the paper's z-up frame, SI; the state is ``x = (p, v, n, ω)``, indexed by
 :mod:`vt_offboard.model`'s ``X_`` names.
 
-numba's cache of a compiled caller (:mod:`vt_offboard.campaign.loop`) is keyed on the caller's
-file only: after editing this module, touch ``loop.py`` (or delete its cache files).
+Its compiled caller (:mod:`vt_offboard.campaign.loop`) inlines these; the cache of compiled
+code follows every file of the package (:mod:`vt_offboard._jit`), so an edit here recompiles it.
 """
 
 from __future__ import annotations
@@ -130,6 +130,8 @@ jitable_as(model.clip01, _clip01_compiled)
 jitable_as(model.rate_factor, _rate_factor_compiled)
 #: ``ẋ`` of the vehicle model, one run (:func:`vt_offboard.model.rhs`, compiled).
 rhs = jit(model.rhs)
+#: The thrust that holds a run on the reference (:func:`vt_offboard.model.hover_g`, compiled).
+hover_g = jit(model.hover_g)
 
 
 @jit
@@ -192,7 +194,8 @@ def step_start(
     x: State, q: int, k: int, t: float, g: Vec3, st: LoopSettings, acc: NDArray[np.float64]
 ) -> int:
     """The statistics at the step's start and the stop checks (convergence, divergence,
-    the horizon): the run's new status (``RUNNING`` to fly on)."""
+    the horizon; ``g`` the run's :func:`hover_g`): the run's new status (``RUNNING`` to fly
+    on)."""
     pp = x[X_P] * x[X_P] + x[X_P + 1] * x[X_P + 1] + x[X_P + 2] * x[X_P + 2]
     ww = x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2]
     near = pp <= st.near2
@@ -209,7 +212,7 @@ def step_start(
         return RUNNING
     vv = x[X_V] * x[X_V] + x[X_V + 1] * x[X_V + 1] + x[X_V + 2] * x[X_V + 2]
     gn = 1.0 / math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-    xi_star = 1.0 - gn * (x[X_N] * g[0] + x[X_N + 1] * g[1] + x[X_N + 2] * g[2])  # 1 − nᵀn⋆ (15)
+    xi_star = 1.0 - gn * (x[X_N] * g[0] + x[X_N + 1] * g[1] + x[X_N + 2] * g[2])  # 1 − nᵀn⋆
     finite = True
     for i in range(X_DIM):
         if not math.isfinite(x[i]):

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vt_offboard.control import LawOutput, VectorThrustController
+from vt_offboard.errors import required
 from vt_offboard.flight.drag import DragEstimator
 from vt_offboard.flight.hover import HoverThrustKF
 from vt_offboard.flight.observer import DisturbanceObserver
@@ -237,8 +238,7 @@ class FlightLaw:
 
         One state on floats throughout (float 3-tuples in the :class:`Cycle`): a small numpy
         array costs more to make than the arithmetic done with it."""
-        anchor = self._anchor
-        assert anchor is not None, "start() first"
+        anchor = required(self._anchor, "the route's anchor (start() first)")
         cfg = self.cfg
         t_rel = elapsed_s(t_s, anchor.t0_s)
         r_p, r_v, r_a, r_j, r_s = self._reference_after(t_rel, anchor)
@@ -248,11 +248,18 @@ class FlightLaw:
         g0 = self.ctrl.g
         # (conditional expressions, not min/max: a builtin call costs more than the comparison;
         # the same results, NaN included)
+        # The filters' clock never runs back: a sample that arrives after a timer cycle has
+        # already been computed past its instant (late telemetry: the bridge's clock model ran
+        # ahead) advances them by nothing, and the next step by the time from the latest instant
+        # they reached; had it been set back, the interval between would be integrated twice
+        # (ArduCopter SITL at -s 4, one late sample in 8: the observer and the drag estimate
+        # biased along the velocity, 7 cm of RMS on the paper route instead of 3).
         t_prev = self._t_prev
         d = 0.0 if t_prev is None else elapsed_s(t_s, t_prev)
         dt_raw = 0.0 if d < 0.0 else d
         dt = 0.05 if dt_raw > 0.05 else dt_raw
-        self._t_prev = t_s
+        if d >= 0.0 or t_prev is None:
+            self._t_prev = t_s
         drag = self._drag
         kd = cfg.drag_per_mass if drag is None else drag.value()[0]
         dob = self._dob
