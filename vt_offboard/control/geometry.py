@@ -1,9 +1,9 @@
-"""The 3-vector types shared by every term of the law, and their inner product.
+"""The 3-vector types shared by every term of the law.
 
 A vector is a 3-tuple of components. A component is either a Python ``float`` (one state: plain
 float arithmetic is several times faster than numpy on 3-element arrays) or a numpy array of shape
-(N,) (N states at once). ``dot`` is written with ``+ *`` only, so the same code serves both; that
-is how the single and the vectorised evaluation give the same numbers.
+(N,) (N states at once). The law's arithmetic is written with ``+ - * / **`` only, so the same
+code serves both; that is how the single and the vectorised evaluation give the same numbers.
 """
 
 from __future__ import annotations
@@ -14,8 +14,3 @@ from typing import Any, TypeAlias
 Scalar: TypeAlias = Any
 #: A 3-vector as components (x, y, z).
 Vec: TypeAlias = tuple[Scalar, Scalar, Scalar]
-
-
-def dot(a: Vec, b: Vec) -> Scalar:
-    """aᵀ b."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
