@@ -1,18 +1,19 @@
 """The disturbance observer's bound under a disturbance beyond it (issue 23 item 4): the mock's
-wind, in lockstep, with the ``flight`` preset (its observer bound ``b = (1.5, 2)`` m/s²).
+wind, in lockstep, with the ``flight`` preset (its observer bound ``b = (3, 2)`` m/s²).
 
 The mock's vehicle (PX4 SIH-like: 1 kg, linear drag 1 N per m/s, estimator errors, the rate
-loop) in a mean wind from the west pushes east by ``k_d × wind`` (2 m/s² at 2 m/s, 8 at 8 m/s),
+loop) in a mean wind from the west pushes east by ``k_d × wind`` (4.3 m/s² at 4 m/s, 8.5 at
+8 m/s),
 beyond ``b_xy``. What must hold, read from the flight log (``w_hat``, the law's columns):
 
 - ``|ŵ_i| ≤ b_i`` on every cycle, and the finite differences of ``ŵ`` between cycles within
   ``2b/τ`` (a mean of ``ŵ̇`` over the interval), so ``g(t)`` stays in the box the pre-flight
   check accepted (assumption (2)); ŵ pinned at ``+b_xy`` east once the push exceeds it;
 - the rest of the push falls on the law: at 2 m/s the push is 2.13 m/s² (what an observer
-  bounded at 10 m/s² found, in the same mock, measured), so ~0.6 m/s² is left beyond ``b_xy``;
-  the PD alone would hold it at ``2 p/√(1 + p²) = 0.63``, p = 0.33 m, and (25)'s velocity →
-  tilt term (``V_θ' = 40``) softens the position gain at a steady offset (0.62 m measured):
-  the flight completes with an offset of 0.3–0.9 m downwind, never non-finite;
+  bounded at 10 m/s² found, in the same mock, measured), so at 4 m/s ~4.3, and ~1.3 m/s² is
+  left beyond ``b_xy`` for the saturated PD (and (25)'s velocity → tilt term, ``V_θ' = 40``) to
+  hold at a steady offset (0.63 m measured): the flight completes with an offset of 0.3–0.9 m
+  downwind, never non-finite;
 - at 8 m/s the PD cannot hold it (its position term gives at most ``k_p σ_p`` = 2 m/s²): the
   offset grows until the supervisor's tracking-error guard (3 m) aborts to land, with every
   flown cycle finite and ŵ still within its bound.
@@ -39,7 +40,7 @@ from vt_offboard.trajectory import Setpoint
 
 pytestmark = pytest.mark.e2e
 
-B_XY, B_Z, TAU = 1.5, 2.0, 0.2  # the flight preset's observer (written out: the test's own)
+B_XY, B_Z, TAU = 3.0, 2.0, 0.2  # the flight preset's observer (written out: the test's own)
 LAW_COLUMNS = ("p", "v", "n", "omega", "g", "g_dot", "g_ddot", "omega_cl", "tau", "w_hat")
 
 
@@ -84,7 +85,7 @@ def _check_bound(log: FlightLog) -> np.ndarray:
 def test_a_wind_beyond_the_bound_saturates_the_estimate_and_leaves_an_offset(
     tmp_path: Path,
 ) -> None:
-    bridge, log, raised = _fly(tmp_path, 2.0)
+    bridge, log, raised = _fly(tmp_path, 4.0)
     assert raised is None and bridge.report.outcome == "completed", bridge.report.reason
     w = _check_bound(log)
     t = log.columns["t_traj_s"][log.columns["action"] == 0.0]
@@ -94,16 +95,16 @@ def test_a_wind_beyond_the_bound_saturates_the_estimate_and_leaves_an_offset(
     assert np.mean(w[late, 0]) >= 0.97 * B_XY and np.min(w[late, 0]) >= 0.9 * B_XY
     p_x = log.vec("p")[log.columns["action"] == 0.0][late, 0]
     offset = float(np.mean(p_x))
-    print(f"wind 2 m/s: ŵ_x {w[late, 0].mean():.3f} m/s², offset {offset:.3f} m downwind")
+    print(f"wind 4 m/s: ŵ_x {w[late, 0].mean():.3f} m/s², offset {offset:.3f} m downwind")
     assert 0.3 <= offset <= 0.9
-    assert max(bridge.report.w_hat_max_m_s2) <= B_Z
-    # the pre-flight check's summary in the log: the hover needs ŵ's 1.5 horizontally (nothing
-    # of its own), inside r_xy = 5.5: the preset's cone, 74.0° (worked by hand in presets.py),
+    assert np.all(np.array(bridge.report.w_hat_max_m_s2) <= np.array([B_XY, B_XY, B_Z]) + 1e-12)
+    # the pre-flight check's summary in the log: the hover needs ŵ's 3 horizontally (nothing
+    # of its own), inside r_xy = 7: the preset's cone, 76.0° (worked by hand in presets.py),
     # which the replay reports as the flight's α⋆
     route = log.meta["route"]
     assert route["w_bound_m_s2"] == [B_XY, B_Z]
     assert route["r_xy_needed"] == pytest.approx(B_XY, abs=1e-9)
-    assert route["alpha_star_deg"] == pytest.approx(74.0, abs=0.05)
+    assert route["alpha_star_deg"] == pytest.approx(76.0, abs=0.05)
     _, _, m = analyse(Path(bridge.report.log_path), None)
     assert m["alpha_star_deg"] == route["alpha_star_deg"]
 

@@ -113,8 +113,8 @@ def test_the_paper_route_passes_and_the_summary_matches_a_hand_check() -> None:
 def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_bounds() -> None:
     """``drag_max`` = 2: the estimate may feed forward any ``k_d`` in [0, 2], so the box the route
     needs is the larger of ``|p̈|`` and ``|p̈ + 2 ṗ|`` per axis (independently, by finite
-    differences of the route); with ``drag_max`` = 4 the paper's route needs more than the
-    flight preset's ``r_xy`` = 4 m/s² and is refused before anything moves."""
+    differences of the route); with ``drag_max`` = 8 the paper's route needs more than the
+    flight preset's ``r_xy`` = 7 m/s² and is refused before anything moves."""
     law = FlightLaw(
         _flight_controller(),
         paper_trajectory(),
@@ -130,7 +130,7 @@ def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_boun
     assert r.r_xy_needed == pytest.approx(need[:, :2].max(), rel=0.02)
     assert r.r_xy_needed > 1.5 * np.abs(acc + 1.0 * vel)[2:-2, :2].max()  # not the prior's
     wide = FlightLaw(
-        _flight_controller(), paper_trajectory(), FlightConfig(drag_per_mass=1.0, drag_max=4.0)
+        _flight_controller(), paper_trajectory(), FlightConfig(drag_per_mass=1.0, drag_max=8.0)
     )
     wide.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     with pytest.raises(RouteRejected, match="horizontal acceleration"):
@@ -158,7 +158,7 @@ def test_a_route_below_the_ground_margin_is_refused() -> None:
 
 
 def test_a_circle_too_tight_for_the_laws_bound_on_g_is_refused() -> None:
-    # r (2π/P)² = 3 (2π/4)² = 7.40 m/s² > r_xy = 5.5 m/s² (the flight preset's box)
+    # r (2π/P)² = 3 (2π/4)² = 7.40 m/s² > r_xy = 7 m/s² (the flight preset's box)
     with pytest.raises(RouteRejected, match=r"horizontal acceleration"):
         check_route(
             _anchored(circle(radius_m=3.0, period_s=4.0)),
@@ -286,7 +286,7 @@ def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> Non
     """r_z = max |z̈ + k_d ż| by finite differences of the route itself; past the declared
     r_z = 3.5 it widens Proposition 2's cone: α⋆ = arccos(a / √(a² + 2 b²)) with
     a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5,
-    r_xy = 5.5)."""
+    r_xy = 7)."""
     law = _climb(1.3)
     r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     t = np.arange(r.samples) / 100.0
@@ -296,17 +296,17 @@ def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> Non
     assert r.r_z_needed == pytest.approx(np.abs(az + vz)[2:-2].max(), rel=0.02)
     assert r.r_z_needed > 3.5  # beyond the declared box: the cone is the route's
     a = G - r.r_z_needed - 2.25
-    b = 5.5 + 4.5
+    b = 7.0 + 4.5
     assert r.alpha_star_deg == pytest.approx(math.degrees(math.acos(a / math.hypot(a, b, b))))
 
 
 def test_the_paper_route_keeps_the_flight_presets_cone() -> None:
-    """Inside the declared box the cone is the preset's: α⋆ = arccos(4.06 / √(4.06² + 2 · 10²))
-    = 74.0° (vt_offboard/control/presets.py, worked by hand)."""
+    """Inside the declared box the cone is the preset's: α⋆ = arccos(4.06 / √(4.06² + 2 · 11.5²))
+    = 76.0° (vt_offboard/control/presets.py, worked by hand)."""
     r = check_route(
         _anchored(paper_trajectory(), drag=1.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
     )
-    assert r.alpha_star_deg == pytest.approx(74.0, abs=0.05)
+    assert r.alpha_star_deg == pytest.approx(76.0, abs=0.05)
 
 
 def test_a_climb_beyond_assumption_9_is_refused() -> None:
@@ -331,11 +331,11 @@ def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
         check_route(_anchored(route), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
 
 
-def test_a_circle_needing_between_5_5_and_6_5_m_s2_is_refused() -> None:
-    """r (2π/P)² = 1 × (2π/2.56)² = 6.02 m/s² > r_xy = 5.5 (the bound, not a metre more)."""
-    with pytest.raises(RouteRejected, match=r"needs 6\.[0-9]{2} m/s² of horizontal"):
+def test_a_circle_needing_between_7_and_8_m_s2_is_refused() -> None:
+    """r (2π/P)² = 1 × (2π/2.3)² = 7.46 m/s² > r_xy = 7 (the bound, not a metre more)."""
+    with pytest.raises(RouteRejected, match=r"needs 7\.4[0-9] m/s² of horizontal"):
         check_route(
-            _anchored(circle(radius_m=1.0, period_s=2.56)),
+            _anchored(circle(radius_m=1.0, period_s=2.3)),
             (0.0, 0.0, 0.0),
             20.0,
             100.0,
@@ -358,10 +358,10 @@ def test_the_vertical_refusal_names_when_the_need_peaks() -> None:
 
 
 def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
-    """With the disturbance observer on, ``g`` carries ``−ŵ``, ``|ŵ_i| ≤ b_i`` (b = (1.5, 2),
+    """With the disturbance observer on, ``g`` carries ``−ŵ``, ``|ŵ_i| ≤ b_i`` (b = (3, 2),
     the flight preset's): a circle of 1 m at P = 3.2 s needs 1 × (2π/3.2)² = 3.86 m/s², inside
-    r_xy = 5.5 alone, but 3.86 + 1.5 = 5.36 with ŵ (still in), and one at P = 2.9 s needs
-    4.69 + 1.5 = 6.19 > 5.5: refused, naming the observer. Vertically, a hover needs the
+    r_xy = 7 alone, but 3.86 + 3 = 6.86 with ŵ (still in), and one at P = 2.9 s needs
+    4.69 + 3 = 7.69 > 7: refused, naming the observer. Vertically, a hover needs the
     transfer's |z̈| (1 m in 5 s, no drag here) plus b_z = 2 (in r_z = 3.5: the preset's cone)."""
 
     def law(period_s: float, bw: float) -> FlightLaw:
@@ -373,13 +373,13 @@ def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
     off = check_route(law(3.2, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     on = check_route(law(3.2, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     assert off.r_xy_needed == pytest.approx((2 * math.pi / 3.2) ** 2, rel=1e-3)
-    assert on.r_xy_needed == pytest.approx(off.r_xy_needed + 1.5, rel=1e-9)
+    assert on.r_xy_needed == pytest.approx(off.r_xy_needed + 3.0, rel=1e-9)
     assert on.r_z_needed == pytest.approx(off.r_z_needed + 2.0, rel=1e-9)
-    assert on.w_bound_m_s2 == (1.5, 2.0) and off.w_bound_m_s2 == (0.0, 0.0)
-    assert on.r_z_needed < 3.5 and on.alpha_star_deg == pytest.approx(74.0, abs=0.05)
-    # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s: 15, 20 and 150, 200) on top of the route's ġ, g̈
-    assert on.g_dot_max == pytest.approx(off.g_dot_max + 20.0, rel=1e-9)
-    assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 200.0, rel=1e-9)
+    assert on.w_bound_m_s2 == (3.0, 2.0) and off.w_bound_m_s2 == (0.0, 0.0)
+    assert on.r_z_needed < 3.5 and on.alpha_star_deg == pytest.approx(76.0, abs=0.05)
+    # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s: 30, 20 and 300, 200) on top of the route's ġ, g̈
+    assert on.g_dot_max == pytest.approx(off.g_dot_max + 30.0, rel=1e-9)
+    assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 300.0, rel=1e-9)
     check_route(law(2.9, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())  # alone: in
-    with pytest.raises(RouteRejected, match=r"needs 6\.1[0-9] m/s² .*observer's bound 1\.5"):
+    with pytest.raises(RouteRejected, match=r"needs 7\.6[0-9] m/s² .*observer's bound 3 "):
         check_route(law(2.9, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())

@@ -32,9 +32,9 @@ def test_fly_and_demo_default_to_the_flight_preset_with_its_extensions(command: 
     assert ctrl.k_theta == 5.0
     # assumption (9): u∞_z = 2 · 0.5 + 2.5 · 0.5 = 2.25 < g − r_z = 9.80665 − 3.5
     assert ctrl.law.u_inf == (4.5, 2.25)
-    a, b = 9.80665 - 3.5 - 2.25, 5.5 + 4.5  # Proposition 2, by hand
+    a, b = 9.80665 - 3.5 - 2.25, 7.0 + 4.5  # Proposition 2, by hand
     assert ctrl.alpha_star == pytest.approx(math.acos(a / math.sqrt(a * a + 2 * b * b)))
-    assert math.degrees(ctrl.alpha_star) == pytest.approx(74.0, abs=0.05)
+    assert math.degrees(ctrl.alpha_star) == pytest.approx(76.0, abs=0.05)
     if command == "fly":
         fc = _fly_config(_parser().parse_args([command])).flight
         assert (fc.drag_per_mass, fc.drag_max, fc.disturbance_bw) == (0.5, 2.0, 4.5)

@@ -17,21 +17,23 @@ rate, EKF2's estimate, linear drag 1 /s):
 - The saturated PD: ``k_p = 2 /s²``, ``k_v = 2.5 /s`` (with SIH's drag on the error, ζ ≈ 1.2 at
   1.4 rad/s) and saturations of 1 m and 1 m/s on x, y (``u∞_xy = 4.5 m/s²``); on z ``k_p = 2``,
   ``k_v = 2.5``, 0.5 m and 0.5 m/s (``u∞_z = 2.25 m/s²``).
-- ``g_box = (5.5, 3.5)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
-  :mod:`vt_offboard.flight`) stays within 5.5 m/s² horizontally and 3.5 m/s² vertically: the
-  disturbance observer's bound ``b = (1.5, 2)`` m/s² (``FlightConfig.disturbance_max``,
+- ``g_box = (7, 3.5)``: ``g(t) = g e3 + p̈_d + k_d ṗ_d − ŵ`` (the flight extensions of
+  :mod:`vt_offboard.flight`) stays within 7 m/s² horizontally and 3.5 m/s² vertically: the
+  disturbance observer's bound ``b = (3, 2)`` m/s² (``FlightConfig.disturbance_max``,
   ``|ŵ_i| ≤ b_i`` at every time, :class:`~vt_offboard.flight.DisturbanceObserver`) plus routes
   up to ~2 m/s with any drag the estimate may take, ``k_d ∈ [0, 2]`` /s (the pre-flight check
   takes the worst end and adds ``b``: the benchmarks' routes need 3.6 m/s² horizontally and
-  1.1 m/s² vertically at most, so 5.1 and 3.1 with ŵ). Assumption (9):
+  1.1 m/s² vertically at most, so 6.6 and 3.1 with ŵ). Assumption (9):
   ``u∞_z = 2.25 < g − r_z = 6.31``. Proposition 2's cone (g = 9.80665):
-  ``α⋆ = arccos(4.06 / √(4.06² + 2 · 10²)) = 74.0°`` (the worst case of g in that box with u at
+  ``α⋆ = arccos(4.06 / √(4.06² + 2 · 11.5²)) = 76.0°`` (the worst case of g in that box with u at
   its bound; the flights tilt far less). ``b`` was chosen from the largest ``|ŵ|`` flown with
   the earlier bound (3, 3), hover and paper route: the mock 0.53 / 0.32 / 0.51 m/s² in x / y /
   z, PX4 SIH 0.49 / 0.44 / 0.53, SIH 30 % heavier 0.43 / 0.42 / 1.61, ArduCopter SITL 0.07 /
   0.12 / 1.60 (ArduCopter's vertical peak in the take-off transfer, 0.9 on the route itself).
-  ``b_xy = 1.5`` is three times the largest horizontal one (and a 3 m/s wind on a drag of
-  0.5 /s); ``b_z = 2`` is 25 % over the largest vertical one. Flown again with (1.5, 2): the
+  ``b_xy = 3`` is six times the largest horizontal ŵ (and a 6 m/s wind on a drag of 0.5 /s):
+  with ``b_xy = 1.5`` the clamp on the observer's integrator ``z1``, which overshoots ŵ at a
+  route's corners, cost the PX4 waypoint route 3–7 cm (docs/benchmarks.md); ``b_z = 2`` is
+  25 % over the largest vertical one. Flown with (1.5, 2): the
   mock's lockstep commands are bit-identical; on ArduCopter the clamp acts in the take-off
   transfer only (ŵ_z's peak 1.2–1.45 instead of 1.4–1.6) and the route's figures stay within
   their spread. A larger ``b_z`` costs the route its vertical room: (9)'s margin,
@@ -77,7 +79,7 @@ FLIGHT: dict[str, Any] = {
     "k_theta": 5.0,
     "v_omega": 10.0,
     "k_omega": 2.0,
-    "g_box": [5.5, 3.5],
+    "g_box": [7.0, 3.5],
 }
 
 PRESETS: dict[str, dict[str, Any]] = {"paper": PAPER, "flight": FLIGHT}

@@ -137,7 +137,7 @@ class FlightConfig(Checked):
         0.2, "the disturbance estimate's smoothing stages", "s", ge=0.01, le=10
     )
     disturbance_max: tuple[float, float] = setting(
-        (1.5, 2.0),
+        (3.0, 2.0),
         "the disturbance estimate's bound b (xy, z): |ŵ_i| ≤ b_i, |ŵ̇_i| ≤ 2 b_i/τ, |ŵ̈_i| ≤ "
         "4 b_i/τ² at every time, added to the route's need of g(t)'s box (assumption (2))",
         "m/s²",
