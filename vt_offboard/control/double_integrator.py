@@ -313,16 +313,17 @@ def axis_jet(p: Scalar, v: Scalar, k: AxisConstants) -> tuple[Scalar, ...]:
     """
     # one division per variable: 1/r and 1/r² = (1/r)² stand in for the divisions by r, q
     # and q r (divisions are the slow part); ** 0.5 serves floats and arrays
+    sp2, sv2 = k[1], k[2]  # σ_p², σ_v² (both versions)
+    qp = sp2 + p * p
+    rp = qp**0.5
+    irp = 1.0 / rp
+    iqp = irp * irp
+    qv = sv2 + v * v
+    rv = qv**0.5
+    irv = 1.0 / rv
+    iqv = irv * irv
     if not k[0]:  # version A
-        _, sp2, sv2, sp, kp_sp, kp_sp3, kv_sv, kv_sv3, kv2, c, beta, half_beta = k
-        qp = sp2 + p * p
-        rp = qp**0.5
-        irp = 1.0 / rp
-        iqp = irp * irp
-        qv = sv2 + v * v
-        rv = qv**0.5
-        irv = 1.0 / rv
-        iqv = irv * irv
+        _, _, _, sp, kp_sp, kp_sp3, kv_sv, kv_sv3, kv2, c, beta, half_beta = k
         h1 = kp_sp * p * irp
         h1d = kp_sp3 * (iqp * irp)  # k_p σ'(p) = k_p σ_p³ / (σ_p² + p²)^(3/2)
         h1dd = -3.0 * p * h1d * iqp  # k_p σ''(p)
@@ -336,15 +337,7 @@ def axis_jet(p: Scalar, v: Scalar, k: AxisConstants) -> tuple[Scalar, ...]:
         gv_p = beta * h1d * h2d
         gv_v = beta * h1 * h2dd + 1.0 + beta * (kv2 - h2d * h2d - h2 * h2dd)
         return (-h1 - h2, V, Vp, Vv, -h1d, -h2d, -h1dd, -h2dd, gv_p, gv_v)
-    _, sp2, sv2, sp, sp3, sv, sv3, kp_sp, kp, kv, beta, _ = k
-    qp = sp2 + p * p
-    rp = qp**0.5
-    irp = 1.0 / rp
-    iqp = irp * irp
-    qv = sv2 + v * v
-    rv = qv**0.5
-    irv = 1.0 / rv
-    iqv = irv * irv
+    _, _, _, sp, sp3, sv, sv3, kp_sp, kp, kv, beta, _ = k
     s_p = sp * p * irp  # σ(p; σ_p)
     s_pd = sp3 * (iqp * irp)
     s_pdd = -3.0 * p * s_pd * iqp
