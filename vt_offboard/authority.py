@@ -150,12 +150,24 @@ class SetpointEcho:
     controller's, or the autopilot's own after a mode change — are being followed. The rule is
     armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches), so one
     that reports something else never trips it; while we send attitude commands (the fallback,
-    the hand-over) nothing is compared."""
+    the hand-over) nothing is compared.
+
+    ArduCopter reports its own rate target, which its input shaping (``ATC_RATE_FF_ENAB``,
+    ``ATC_ACCEL_R/P/Y_MAX``) slews per axis towards our latest command, at most
+    ``ATC_ACCEL_*_MAX · dt`` per 400 Hz step: it equals our command bit for bit once reached,
+    and lies between the previous command and the new one while a larger step is slewed
+    (measured on ArduCopter 4.7-dev SITL: pitch 0.1742 reported between our 0.0782 and 0.1809,
+    the other two axes at the new command exactly; 0.0782 + 2 × 19.2 rad/s² × 2.5 ms, the
+    default 110000 cdeg/s²). A report inside the box of two consecutive commands of ours, on
+    every axis, is therefore ours too; and, where a step had not been slewed through before the
+    next command came (the target then moves from between the first two towards the third),
+    inside the box of three. Only exact echoes arm the rule."""
 
     MIN_MATCHES = 3
     WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
     MISMATCHES = 2  # ... of which this many matched none of ours: another controller
     KEEP_S = 1.0
+    SLEW_SPAN = 3  # consecutive commands of ours a slewed report may lie between (above)
 
     def __init__(self) -> None:
         self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
@@ -193,17 +205,31 @@ class SetpointEcho:
             return False
         self._last_report_wall = wall_s
         close = self._close
+        recent = [r for w, r in self._sent if wall_s - w <= self.KEEP_S]
         match = any(
             close(r[0], rates_frd[0]) and close(r[1], rates_frd[1]) and close(r[2], rates_frd[2])
-            for w, r in self._sent
-            if wall_s - w <= self.KEEP_S
+            for r in recent
         )
         if self.matches < self.MIN_MATCHES:
             # not judged yet: an autopilot reports its own target until it follows ours
             # (ArduCopter on the ground after arming: rates ~1e-5, thrust 0, for seconds), and
-            # those reports are not another controller's
+            # those reports are not another controller's; a slewed report does not arm it
             self.matches += match
             return False
         self.matches += match
-        self._recent.append(match)
+        ours = match or any(
+            self._within(rates_frd, recent[i : i + self.SLEW_SPAN]) for i in range(len(recent) - 1)
+        )
+        self._recent.append(ours)
         return sum(not m for m in self._recent) >= self.MISMATCHES
+
+    @staticmethod
+    def _within(got: tuple[float, float, float], cmds: list[tuple[float, float, float]]) -> bool:
+        """``got`` within the box of consecutive commands ``cmds`` on every axis (float32
+        margin): the autopilot's target slewed from one of them towards the next."""
+        for axis, v in enumerate(got):
+            lo = min(c[axis] for c in cmds)
+            hi = max(c[axis] for c in cmds)
+            if not (lo - 1e-6 * max(1.0, abs(lo)) <= v <= hi + 1e-6 * max(1.0, abs(hi))):
+                return False
+        return True

@@ -7,7 +7,10 @@ GUID_OPTIONS verdicts need: the boot's default first, then the fix, which persis
 2. ``hover``: ``--fix-guid-options --trajectory hover --duration 10``;
 3. ``paper``: ``--trajectory paper --duration 20``;
 4. ``pilot``: the paper's route again, which the ground station takes over mid-route with BRAKE
-   (:func:`pilot_brakes_mid_route`).
+   (:func:`pilot_brakes_mid_route`);
+5. ``soft``: the paper's route on a vehicle with softer input shaping: the ground station sets
+   ATC_ACCEL_R_MAX and ATC_ACCEL_P_MAX to :data:`SOFT_ACCEL_CDSS` first (a large frame's
+   tuning), so ArduCopter's reported rate target lags our larger steps for a few of its steps.
 
 The ground station reads GUID_OPTIONS (PARAM_VALUE) at boot and after runs 1 and 2. Then
 ArduCopter is stopped (SIGTERM) and its dataflash log read. The tests' (``test_arducopter.py``);
@@ -20,6 +23,8 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from tests.ardupilot.flights import INSTANCE, SPEED, Flight, fly, wait_armed_guided
 from tests.ardupilot.gcs import BRAKE, LAND, GroundStation
 from tests.ardupilot.records import Dataflash, read_dataflashes
@@ -28,6 +33,10 @@ from tests.ardupilot.sitl import start_arducopter
 HOVER = ("--trajectory", "hover", "--duration", "10")
 PAPER = ("--trajectory", "paper", "--duration", "20")
 HOVER_S, PAPER_S = 10.0, 20.0
+#: ATC_ACCEL_R_MAX / ATC_ACCEL_P_MAX of the ``soft`` run (cdeg/s²; the default is 110000,
+#: ArduPilot's documented "Slow" 72000): 6.28 rad/s², 15.7 mrad/s per 400 Hz step
+SOFT_ACCEL_CDSS = 36000.0
+SOFT_PARAMS = ("ATC_ACCEL_R_MAX", "ATC_ACCEL_P_MAX")
 #: when the pilot acts: ArduPilot seconds after arming (fly's 5 s transfer, then 5 s of route)
 PILOT_AT_S = 10.0
 
@@ -39,6 +48,8 @@ class Campaign:
     flights: dict[str, Flight] = field(default_factory=dict)
     #: GUID_OPTIONS as ArduCopter's PARAM_VALUE gave it: (value, param_type), by when read
     guid_options: dict[str, tuple[float, int]] = field(default_factory=dict)
+    #: the ``soft`` run's parameters as ArduCopter's PARAM_VALUE gave them back
+    soft_params: dict[str, float] = field(default_factory=dict)
     dataflash: Dataflash | None = None
     console: str = ""
 
@@ -73,7 +84,7 @@ def pilot_brakes_mid_route(gcs: GroundStation, proc: subprocess.Popen[bytes], f:
 
 
 def fly_campaign(workdir: Path, instance: int = INSTANCE, speed: float = SPEED) -> Campaign:
-    """One ArduCopter boot in ``workdir``, the four runs in their order, ArduCopter stopped
+    """One ArduCopter boot in ``workdir``, the five runs in their order, ArduCopter stopped
     (SIGTERM) and its dataflash log read."""
     c = Campaign()
     with start_arducopter(workdir / "sitl", instance, speed) as sitl:
@@ -88,6 +99,10 @@ def fly_campaign(workdir: Path, instance: int = INSTANCE, speed: float = SPEED) 
         c.flights["pilot"] = fly(
             sitl, "pilot", PAPER, workdir / "pilot", pilot=pilot_brakes_mid_route
         )
+        for name in SOFT_PARAMS:
+            got = gcs.param_set(name, SOFT_ACCEL_CDSS, mavlink.MAV_PARAM_TYPE_REAL32)
+            c.soft_params[name] = float(got.param_value)
+        c.flights["soft"] = fly(sitl, "soft", PAPER, workdir / "soft")
         sitl.stop()
         c.console = sitl.console_text()
         c.dataflash = read_dataflashes(sitl.dataflash_logs())

@@ -12,10 +12,11 @@ ArduCopter did and said, never from our code about itself:
   on ArduPilot's clock mapped by the ``time_boot_ms`` its messages carried).
 
 One ArduCopter boot (instance 3, ``-s 4``: ArduPilot's time is exact there, README; fly at
-``--rate-hz 50`` of ArduPilot's time, as the README's ``-s 4`` check) serves four runs of fly
+``--rate-hz 50`` of ArduPilot's time, as the README's ``-s 4`` check) serves five runs of fly
 (:mod:`tests.ardupilot.campaign`), each judged on its own stretch of the one log: a run refused
 for GUID_OPTIONS 0 (the boot's default), the hover with ``--fix-guid-options``, the paper's route,
-and the paper's route that a pilot takes over (BRAKE from the ground station mid-route). Sharing
+the paper's route that a pilot takes over (BRAKE from the ground station mid-route), and the paper's
+route on softer input shaping (ATC_ACCEL_R/P_MAX lowered by the ground station). Sharing
 the boot is honest because each verdict reads only its own flight's time, and the order is the
 one the GUID_OPTIONS test needs (the default first, then the fix, which persists). Between runs
 the vehicle is on the ground and disarmed (ArduCopter's own LAND after our hand-over; a flight
@@ -43,7 +44,14 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.ardupilot.campaign import HOVER_S, PAPER_S, Campaign, fly_campaign
+from tests.ardupilot.campaign import (
+    HOVER_S,
+    PAPER_S,
+    SOFT_ACCEL_CDSS,
+    SOFT_PARAMS,
+    Campaign,
+    fly_campaign,
+)
 from tests.ardupilot.flights import (
     EXIT_OK,
     EXIT_REFUSED,
@@ -73,6 +81,7 @@ HOVER_ROUTE_M, HOVER_LAST_5S_M, HOVER_EST_VS_TRUTH_M = 0.20, 0.05, 0.03
 PAPER_M = 0.15
 HOVER_THRUST_REL = 0.05
 MAV_CMD_DO_SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
+ATTITUDE_IGNORE = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 
 
 @pytest.fixture(scope="module")
@@ -331,3 +340,48 @@ def test_hover_thrust_estimate_matches_ardupilots_own_throttle_in_the_steady_hov
         f"MOT_THST_HOVER {df.param('MOT_THST_HOVER', w1)}); truth VD RMS {vd_rms * 100:.1f} cm/s"
     )
     assert estimate == pytest.approx(tho, rel=HOVER_THRUST_REL)
+
+
+# -- 6. softer input shaping: a slewed report is not another controller -----------------------
+def _mid_slew_reports(f: Flight) -> tuple[int, int]:
+    """From our tlog: ArduCopter's ATTITUDE_TARGET reports after its first exact echo of a
+    rates command of ours (float32, bit for bit) that equal none we had sent (its target on
+    the way between two of ours), and all such reports."""
+    sent: set[tuple[float, float, float]] = set()
+    echoing, odd, total = False, 0, 0
+    for x in f.tlog:
+        if x.type not in ("SET_ATTITUDE_TARGET", "ATTITUDE_TARGET"):
+            continue
+        m = x.msg
+        rates = (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+        if x.type == "SET_ATTITUDE_TARGET":
+            if x.src_system == OURS and m.type_mask & ATTITUDE_IGNORE:
+                sent.add(rates)
+        elif x.src_system == 1:
+            echoing = echoing or rates in sent
+            if echoing:
+                total += 1
+                odd += rates not in sent
+    return odd, total
+
+
+def test_softer_input_shaping_is_not_taken_for_another_controller(campaign: Campaign) -> None:
+    """With ATC_ACCEL_R_MAX and ATC_ACCEL_P_MAX at 36000 cdeg/s² (set by the ground station,
+    PARAM_VALUE and the log's PARM agree), ArduCopter's reported rate target lags our larger
+    steps (the bridge's rule had required an exact echo: one such flight of two was then ended
+    as "taken over" at 3.4 s, ArduCopter SITL, 2026-12-24). ``fly`` completes the paper's route
+    (exit 0) and ArduCopter's log shows GUIDED then our own LAND; the reports between two of
+    our commands are counted from our tlog and printed."""
+    f, df = campaign.flight("soft"), _df(campaign)
+    assert campaign.soft_params == dict.fromkeys(SOFT_PARAMS, SOFT_ACCEL_CDSS)
+    t_arm = armed_at(df, f)
+    for name in SOFT_PARAMS:
+        assert df.param(name, t_arm + 1.0) == SOFT_ACCEL_CDSS, name
+    odd, total = _mid_slew_reports(f)
+    print(f"soft: {odd} of {total} ATTITUDE_TARGET reports between our commands")
+    _completed(f)
+    modes = df.modes(f.t_start_s, f.t_end_s)
+    assert [m for _, m in modes][-2:] == [GUIDED, LAND], _describe_log(df, f)
+    mavc = df.msg("MAVC", f.t_start_s, f.t_end_s)
+    lands = (mavc["Cmd"] == MAV_CMD_DO_SET_MODE) & (mavc["P2"] == LAND)
+    assert lands.any() and set(mavc["SS"][lands]) == {OURS}, _describe_log(df, f)

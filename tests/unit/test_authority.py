@@ -195,3 +195,133 @@ def test_the_echo_is_not_judged_on_what_came_before_it_was_armed() -> None:
         echo.sent(t, _rates(r))
         t += 0.1
         assert not echo.report(t, 0, (_f32(r[0]), 0.0, 0.0), 0.5)
+
+
+def _slewing_autopilot(
+    commands: list[tuple[float, tuple[float, float, float]]],
+    accel_radss: tuple[float, float, float],
+    until_s: float,
+    report_period_s: float = 0.1003,
+    loop_hz: float = 400.0,
+) -> list[tuple[float, tuple[float, float, float]]]:
+    """ArduCopter's input shaping, written from its rule (``AC_AttitudeControl::
+    input_shaping_ang_vel``): each ``1/loop_hz`` step, per axis, the target moves towards the
+    newest command received by at most ``accel · dt``; reported as float32 every
+    ``report_period_s`` (10 Hz, a period no command's shares, so the reports sample every phase
+    of a slew). ``commands``: (time received, rates), in order. Returns (report time, rates)."""
+    dt = 1.0 / loop_hz
+    target = [0.0, 0.0, 0.0]
+    out: list[tuple[float, tuple[float, float, float]]] = []
+    k, step, next_report = 0, 0, report_period_s
+    while (t := step * dt) < until_s:
+        while k + 1 < len(commands) and commands[k + 1][0] <= t:
+            k += 1
+        want = commands[k][1]
+        for i in range(3):
+            d = accel_radss[i] * dt
+            target[i] = _f32(target[i] + max(-d, min(d, want[i] - target[i])))
+        if t >= next_report:
+            out.append((t + 0.002, (target[0], target[1], target[2])))  # 2 ms to reach us
+            next_report += report_period_s
+        step += 1
+    return out
+
+
+def _ours(t_s: float, pitch_step: float = 0.0) -> tuple[float, float, float]:
+    """A route's rate commands (rad/s) at ``t_s``, pitch ``pitch_step`` off its course."""
+    return (
+        _f32(0.05 * math.sin(1.3 * t_s)),
+        _f32(0.1 * math.cos(0.9 * t_s) + pitch_step),
+        _f32(0.002 + 0.001 * t_s),
+    )
+
+
+def _route(outliers: bool) -> list[tuple[float, tuple[float, float, float]]]:
+    """50 Hz commands for 20 s, every fourth a step of 0.06 rad/s in pitch; with ``outliers``
+    that step comes 5 ms before a command of 0.045 (the bridge's pattern on ArduCopter when a
+    sample came late, its tlogs: a cycle on the old sample, then the fresh one)."""
+    sent: list[tuple[float, tuple[float, float, float]]] = []
+    for k in range(1000):
+        t = k * 0.02
+        if k % 4 != 3:
+            sent.append((t, _ours(t)))
+        elif outliers:
+            sent += [(t - 0.005, _ours(t - 0.005, 0.06)), (t, _ours(t, 0.045))]
+        else:
+            sent.append((t, _ours(t, 0.06)))
+    return sent
+
+
+def _feed(
+    echo: SetpointEcho,
+    sent: list[tuple[float, tuple[float, float, float]]],
+    reports: list[tuple[float, tuple[float, float, float]]],
+) -> list[float]:
+    """Both streams to ``echo`` in time order; the report times it tripped on."""
+    events = [(t, 0, r) for t, r in sent] + [(t, 1, r) for t, r in reports]
+    tripped = []
+    for t, kind, r in sorted(events, key=lambda e: (e[0], e[1])):
+        if kind == 0:
+            echo.sent(t, _rates(r))
+        elif echo.report(t, 0, r, 0.5):
+            tripped.append(t)
+    return tripped
+
+
+def _mid_slew(
+    reports: list[tuple[float, tuple[float, float, float]]],
+    sent: list[tuple[float, tuple[float, float, float]]],
+) -> int:
+    """Reports equal to no command (the shaper was between commands)."""
+    ours = {c for _, c in sent}
+    return sum(r not in ours for _, r in reports)
+
+
+def test_an_autopilot_slewing_its_target_to_our_commands_is_following_ours() -> None:
+    """ArduCopter at ATC_ACCEL_R/P_MAX 36000 cdeg/s² (6.28 rad/s², 15.7 mrad/s a step), yaw
+    27000: a pitch step of 0.06 rad/s takes 4 of its steps, so some reports sit between two
+    commands of ours. 20 s of reports: none is another controller's."""
+    sent = _route(outliers=False)
+    reports = _slewing_autopilot(sent, (6.283, 6.283, 4.712), 20.0)
+    assert _mid_slew(reports, sent) >= 10  # the case is exercised
+    assert _feed(SetpointEcho(), sent, reports) == []
+    # the rule as it was (exact echoes only) would have taken this for another controller
+    strict = SetpointEcho()
+    strict._within = lambda *_: False  # type: ignore[method-assign]
+    assert _feed(strict, sent, reports) != []
+
+
+def test_a_step_not_slewed_through_before_the_next_command_is_still_ours() -> None:
+    """A softer vehicle (2 rad/s²: 5 mrad/s a step): the outlier's step is 2 steps in when the
+    next command comes, so the target climbs on from between the first two towards the third,
+    inside the box of three commands but of no two (a rule of pairs trips)."""
+    sent = _route(outliers=True)
+    reports = _slewing_autopilot(sent, (2.0, 2.0, 2.0), 20.0)
+    assert _mid_slew(reports, sent) >= 10
+    assert _feed(SetpointEcho(), sent, reports) == []
+    pairs = SetpointEcho()
+    pairs.SLEW_SPAN = 2
+    assert _feed(pairs, sent, reports) != []
+
+
+def test_another_controller_is_seen_through_the_slew() -> None:
+    """From 5 s on a second controller interleaves its rates (a hover: zeros) with ours, 7 ms
+    after each: the autopilot slews to whichever came last, so its reports are theirs, ours,
+    or on the way between; the rule trips within a second of them starting."""
+    sent = _route(outliers=True)[:600]
+    theirs = [(5.0 + k * 0.02 + 0.007, (0.0, 0.0, 0.0)) for k in range(250)]
+    received = sorted(sent + theirs, key=lambda c: c[0])
+    reports = _slewing_autopilot(received, (6.283, 6.283, 4.712), 10.0)
+    tripped = _feed(SetpointEcho(), sent, reports)
+    assert tripped and 5.0 < tripped[0] <= 6.0, tripped[:3]
+
+
+def test_a_slewed_report_is_ours_only_inside_the_box_of_two_consecutive_commands() -> None:
+    """The measured case (ArduCopter SITL tlog): commands ... (-0.0078, 0.0782, 0.0016) then
+    (-0.0067, 0.1809, 0.0016); reported (-0.0067, 0.1742, 0.0016)."""
+    a, b = (-0.00775430, 0.07823097, 0.00155608), (-0.00668509, 0.18090643, 0.00155177)
+    assert SetpointEcho._within((-0.00668509, 0.17418569, 0.00155177), [a, b])
+    assert not SetpointEcho._within((-0.00668509, 0.1812, 0.00155177), [a, b])  # beyond b
+    assert not SetpointEcho._within((-0.00668509, 0.0780, 0.00155177), [a, b])  # before a
+    assert not SetpointEcho._within((-0.0090, 0.17418569, 0.00155177), [a, b])  # roll outside
+    assert not SetpointEcho._within((-0.00668509, 0.17418569, math.nan), [a, b])
