@@ -95,7 +95,8 @@ def cycle_instant(telem: Telemetry, new_att: bool, wall: float) -> float:
     """The autopilot time a cycle is computed for: a cycle on a new attitude sample at the
     sample's instant (the reference, the position brought forward and the stale check all at its
     time); a cycle on the timer, when samples stop, at the autopilot's time now (``wall``, local),
-    so that staleness shows."""
+    so that staleness shows (the pilot then holds the law's last command while the sample is
+    fresh: :class:`vt_offboard.pilot.Pilot`)."""
     return telem.est.t_att_s if new_att else telem.clock.now(wall)
 
 

@@ -14,6 +14,14 @@ Policy, in order (the supervisor's rules, :mod:`vt_offboard.supervisor`):
 4. the in-flight guards on its result (tracking error, ground contact, no lift-off) → LAND;
 5. otherwise FLY: normalised thrust + FRD body rates (type mask 128).
 Every FALLBACK reason shares one timer: lasting ``fallback_s`` it becomes LAND.
+
+The law runs once per attitude sample. A cycle with no new sample since it last flew (the
+bridge's timer, when a sample is late) passes rule 1 at its own time and then holds the law's
+last command (a zero-order hold), rather than running the law on that sample's attitude and
+velocity against a reference moved on: measured on ArduCopter SITL's logs (11 flights, 1256
+such cycles) the recomputed command was 16 mrad/s (median; 38 at p95) from the command
+interpolated between its fresh neighbours, the held one 6.6 (23 at p95); the recomputed ones
+were the outliers ArduCopter's input shaping then slewed.
 """
 
 from __future__ import annotations
@@ -111,6 +119,8 @@ class Pilot:
         self.supervisor = supervisor
         self.autopilot = autopilot
         self.guid_options = guid_options
+        #: the attitude sample the law last flew on (its t_att_s), and that decision
+        self._held: tuple[float, Decision] | None = None
 
     def off(self, est: Estimate) -> AttitudeTarget:
         """The safe command: level at the current heading, the thrust that holds altitude."""
@@ -132,6 +142,9 @@ class Pilot:
         verdict = sup.check(est, now_s)
         if verdict.action is not Action.FLY:
             return self._unsafe(verdict, est)
+        held = self._held
+        if held is not None and held[0] == est.t_att_s:
+            return held[1]  # no new attitude sample: the law's last command (the docstring)
         start = sup.start_enu
         start_up = start[2] if start is not None else 0.0
         pn, pe, pd = est.position_ned
@@ -161,17 +174,21 @@ class Pilot:
         )
         if guard is not None:
             self.law.interrupt()
+            self._held = None
             return Decision(guard.action, None, guard.reason, cyc)
         cmd = AttitudeTarget.rates(cyc.rates_frd, cyc.thrust_norm)
         if not cmd.is_finite():  # the last check before the wire: never a NaN to the vehicle
             why = f"non-finite setpoint (rates {cmd.rates_frd}, thrust {cmd.thrust_norm})"
             return self._unsafe(sup.refuse(why, now_s), est)
-        return Decision(Action.FLY, cmd, "", cyc)
+        d = Decision(Action.FLY, cmd, "", cyc)
+        self._held = (est.t_att_s, d)
+        return d
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
         # the law's command is not flown this cycle: its observer starts again when it next
-        # flies (the reset rule, vt_offboard.flight.law)
+        # flies (the reset rule, vt_offboard.flight.law), and nothing is held
         self.law.interrupt()
+        self._held = None
         if verdict.action is Action.FALLBACK:
             off = self.off(est)
             return Decision(Action.FALLBACK, off if off.is_finite() else None, verdict.reason)

@@ -1,5 +1,6 @@
 """Every pass of the bridge's receive loop: what is sent (the pre-stream, the law's decision, the
-hand-over's safe setpoint, nothing), when (on each attitude sample, at least at the loop rate),
+hand-over's safe setpoint, nothing), when (on each attitude sample, at least at the loop rate:
+a timer cycle between samples re-sends the law's last command, :class:`vt_offboard.pilot.Pilot`),
 and the last check before the wire; the live status line's snapshot once a second.
 
 A part of :class:`vt_offboard.bridge.Bridge` (its state is the bridge's, declared below).

@@ -261,7 +261,8 @@ def test_the_law_gets_the_accelerometer_only_while_fresh_and_knows_when_airborne
     accel = (0.0, 0.0, -9.5)
 
     def one(now: float, t_imu: float, landed: int, height: float = 0.0) -> tuple[Any, Any]:
-        e = _est(now, (0.0, 0.0, -height))
+        # each call a new attitude sample (the same one twice is held, not run again)
+        e = _est(now, (0.0, 0.0, -height), t_att=now - 1e-4 * len(seen))
         e.t_imu_s, e.accel_frd = t_imu, accel
         p.decide(e, now, landed)
         imu, airborne = seen[-1]
@@ -306,3 +307,31 @@ def test_a_fallback_holds_level_at_the_current_heading_and_never_sends_nan() -> 
     assert d.command.q_wxyz == pytest.approx(q) and d.command.thrust_norm == HOVER
     d = _pilot().decide(_est(1.0, t_pos=0.0, q=(math.nan, 0.0, 0.0, 0.0)), 1.0, IN_AIR)
     assert d.action is Action.FALLBACK and d.command is None
+
+
+def test_a_cycle_without_a_new_attitude_sample_holds_the_laws_last_command(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The bridge's timer cycle on a late sample: the supervisor judges it at its own time,
+    the law does not run again on the old sample (the same command goes out, the law is not
+    stepped); once the sample is stale it is the fallback, and a new sample runs the law."""
+    p = _pilot()
+    steps: list[float] = []
+    step = p.law.step
+
+    def spy(*a: Any, **k: Any) -> Any:
+        steps.append(a[0])
+        return step(*a, **k)
+
+    monkeypatch.setattr(p.law, "step", spy)
+    e = _est(10.0, (0.25, 0.5, -1.0))  # off the reference: a command that is not zero
+    first = p.decide(e, 10.0, IN_AIR)
+    assert first.action is Action.FLY and first.command is not None
+    assert first.command.rates_frd != pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    again = p.decide(e, 10.03, IN_AIR)  # the timer, 30 ms on, the same sample
+    assert again.action is Action.FLY and again.command == first.command
+    assert steps == [10.0]
+    stale = p.decide(e, 10.0 + 0.25, IN_AIR)  # older than the supervisor's 0.2 s
+    assert stale.action is Action.FALLBACK and "stale" in stale.reason, stale.reason
+    assert p.decide(_est(10.26, (0.25, 0.5, -1.0)), 10.26, IN_AIR).action is Action.FLY
+    assert steps == [10.0, 10.26]
