@@ -14,6 +14,8 @@ import sys
 import time
 from tempfile import TemporaryDirectory
 
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
+
 from vt_offboard.bridge import Bridge
 from vt_offboard.config import FlightSettings, FlyCommand, LawSettings, LinkSettings
 
@@ -68,4 +70,5 @@ def main(duration_s: float = 10.0, rate_hz: float = 250.0) -> None:
 
 
 if __name__ == "__main__":
+    parser(__doc__).parse_args()
     main()

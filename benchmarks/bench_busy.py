@@ -27,6 +27,7 @@ from pathlib import Path
 from tempfile import TemporaryDirectory
 
 import numpy as np
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from sitl_mock.process import MockProcess
 from vt_offboard import bridge as bridge_mod
@@ -124,7 +125,9 @@ def main() -> None:
         minutes, busy, gc_paused, rt = float(sys.argv[2]), *(a == "1" for a in sys.argv[3:6])
         print(fly(minutes, busy, gc_paused, rt), flush=True)
         return
-    minutes = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    cli = parser(__doc__)
+    cli.add_argument("minutes", nargs="?", type=float, default=10.0, help="each run's length (min)")
+    minutes = cli.parse_args().minutes
     print(f"{minutes:g} min each, the paper route at 100 Hz, the mock free-running at 1x")
     for busy, gc_paused, rt in RUNS:
         name = (

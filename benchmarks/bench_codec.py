@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.mavlink.codec import decode_datagram, encode
@@ -136,4 +137,5 @@ def _link_figures(cycle: list[bytes], msg: Any) -> None:
 
 
 if __name__ == "__main__":
+    parser(__doc__).parse_args()
     main()

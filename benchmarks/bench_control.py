@@ -26,6 +26,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from vt_offboard.config import FlightSettings
 from vt_offboard.control import LinearVTheta, SaturatedPD, paper_controller
@@ -296,4 +297,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    parser(__doc__).parse_args()
     main()

@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import asyncio
 import json
-import sys
 import threading
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 from typing import Any
+
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
@@ -78,7 +79,9 @@ def fly(seconds: float, out: Path, live: LiveView | None) -> Any:
 
 
 def main() -> None:
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    cli = parser(__doc__)
+    cli.add_argument("seconds", nargs="?", type=float, default=60.0, help="flight length (s)")
+    seconds = cli.parse_args().seconds
     with TemporaryDirectory() as tmp:
         base = fly(seconds, Path(tmp) / "base", None)
         view = LiveView("127.0.0.1:0")

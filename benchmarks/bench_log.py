@@ -25,13 +25,13 @@ scheduler's own delays dominate the maximum; ``--nice``: the whole benchmark at 
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 from typing import Any
 
 import numpy as np
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
@@ -178,11 +178,15 @@ def main(minutes: float = 10.0, rate_hz: float = 100.0, log: bool = True) -> Non
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    if "--nice" in sys.argv:  # before any thread starts: the mock's and the writer's inherit it
+    cli = parser(__doc__)
+    cli.add_argument("minutes", nargs="?", type=float, default=10.0, help="flight length (min)")
+    cli.add_argument("--nice", action="store_true", help="run at nice -10 (if permitted)")
+    cli.add_argument("--no-log", action="store_true", help="no flight log: the loop's baseline")
+    opts = cli.parse_args()
+    if opts.nice:  # before any thread starts: the mock's and the writer's inherit it
         try:
             os.nice(-10)
             print(f"nice {os.nice(0)} (the whole benchmark: mock, bridge, writer)")
         except OSError as exc:
             print(f"--nice not permitted here ({exc.strerror}): normal priority")
-    main(float(args[0]) if args else 10.0, log="--no-log" not in sys.argv)
+    main(opts.minutes, log=not opts.no_log)

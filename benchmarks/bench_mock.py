@@ -37,6 +37,8 @@ import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
+
 from sitl_mock import _jit
 from sitl_mock.autopilot import Autopilot
 from sitl_mock.endpoint import MockConfig, MockEndpoint
@@ -265,4 +267,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    parser(__doc__).parse_args()
     main()

@@ -12,6 +12,7 @@ from pathlib import Path
 from tempfile import TemporaryDirectory
 
 import numpy as np
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from vt_offboard.control import paper_controller
 from vt_offboard.flightlog import write_flight_log
@@ -41,4 +42,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    parser(__doc__).parse_args()
     main()

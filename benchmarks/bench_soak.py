@@ -17,14 +17,13 @@ the first and the last five minutes side by side: memory flat, rate steady, no l
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
-from typing import Any
 
 import numpy as np
+from _cli import parser  # benchmarks/_cli.py: run as a script, its folder is on the path
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.mock import SitlMock
@@ -155,11 +154,9 @@ def main(minutes: float = 30.0, signed: bool = True) -> None:
         )
 
 
-def _args(argv: list[str]) -> tuple[float, bool]:
-    pos: list[Any] = [a for a in argv if not a.startswith("--")]
-    return (float(pos[0]) if pos else 30.0), "--unsigned" not in argv
-
-
 if __name__ == "__main__":
-    m, s = _args(sys.argv[1:])
-    main(m, signed=s)
+    cli = parser(__doc__)
+    cli.add_argument("minutes", nargs="?", type=float, default=30.0, help="soak length (min)")
+    cli.add_argument("--unsigned", action="store_true", help="MAVLink 2 without signing")
+    opts = cli.parse_args()
+    main(opts.minutes, signed=not opts.unsigned)

@@ -1,0 +1,13 @@
+"""The benchmarks' command lines: ``--help`` prints the benchmark's own docstring."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def parser(doc: str | None) -> argparse.ArgumentParser:
+    """An argument parser whose description is ``doc`` (a benchmark's module docstring), laid
+    out as written."""
+    return argparse.ArgumentParser(
+        description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
