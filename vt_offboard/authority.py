@@ -167,7 +167,8 @@ class SetpointEcho:
     WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
     MISMATCHES = 2  # ... of which this many matched none of ours: another controller
     KEEP_S = 1.0
-    SLEW_SPAN = 3  # consecutive commands of ours a slewed report may lie between (above)
+    SLEW_SPAN = 3  # consecutive commands of ours a slewed report may lie between (above) ...
+    SLEW_LOOKBACK = 8  # ... among our newest (a report's delay: a few commands on any link)
 
     def __init__(self) -> None:
         self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
@@ -217,8 +218,12 @@ class SetpointEcho:
             self.matches += match
             return False
         self.matches += match
+        # a slew is towards one of our newest commands: only those are looked between (over
+        # the whole second, a hover's commands straddle zero on every axis somewhere, 0.8 % of
+        # triples on ArduCopter SITL, and another controller's zeros would pass as ours)
+        last = recent[-self.SLEW_LOOKBACK :]
         ours = match or any(
-            self._within(rates_frd, recent[i : i + self.SLEW_SPAN]) for i in range(len(recent) - 1)
+            self._within(rates_frd, last[i : i + self.SLEW_SPAN]) for i in range(len(last) - 1)
         )
         self._recent.append(ours)
         return sum(not m for m in self._recent) >= self.MISMATCHES

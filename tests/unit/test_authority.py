@@ -325,3 +325,26 @@ def test_a_slewed_report_is_ours_only_inside_the_box_of_two_consecutive_commands
     assert not SetpointEcho._within((-0.00668509, 0.0780, 0.00155177), [a, b])  # before a
     assert not SetpointEcho._within((-0.0090, 0.17418569, 0.00155177), [a, b])  # roll outside
     assert not SetpointEcho._within((-0.00668509, 0.17418569, math.nan), [a, b])
+
+
+def test_only_our_newest_commands_are_looked_between() -> None:
+    """A hover: earlier in the second our commands straddled zero on every axis; the newest
+    do not. Another controller's zeros now are not a slew of ours (a slew goes to the newest
+    command), so two of them trip the rule; looked between over the whole second they would
+    pass as ours."""
+    echo = SetpointEcho()
+    t = 0.0
+    for k in range(15):  # armed: the autopilot echoes us (compared from SETTLE_S on)
+        r = (_f32(0.002 + k * 1e-4), _f32(0.002), _f32(0.002))
+        echo.sent(t, _rates(r))
+        assert not echo.report(t + 0.005, 0, r, 0.5)
+        t += 0.02
+    assert echo.matches >= SetpointEcho.MIN_MATCHES
+    for sign in (-1.0, 1.0, -1.0):  # 60 ms straddling zero on all three axes
+        echo.sent(t, _rates((sign * 0.001, sign * 0.001, sign * 0.001)))
+        t += 0.02
+    for k in range(SetpointEcho.SLEW_LOOKBACK):  # then the newest: all above zero
+        echo.sent(t, _rates((_f32(0.002 + k * 1e-4), _f32(0.002), _f32(0.002))))
+        t += 0.02
+    assert not echo.report(t, 0, (0.0, 0.0, 0.0), 0.5)  # one stranger: not yet
+    assert echo.report(t + 0.1, 0, (0.0, 0.0, 0.0), 0.5)
