@@ -29,6 +29,7 @@ from sitl_mock.modes import Behaviour
 from tests.e2e.conftest import mock_config
 from vt_offboard.cli import main
 from vt_offboard.flightlog import read_flight_log
+from vt_offboard.settings.flight import FlightSettings
 
 pytestmark = pytest.mark.e2e
 PX4_OFFBOARD = 6 << 16
@@ -65,15 +66,21 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
             _wait(lambda: mock.sim_time_s > t_armed + 8.0, "8 s of flight")
             _wait(lambda: len(list(chunks.glob("chunk-*.npy"))) >= 3, "three chunks")
             assert mock.autopilot.mode.behaviour is Behaviour.OFFBOARD
-            rows_on_disk = len(read_flight_log(log_dir))  # what the kill must not lose
+            # what the kill must not lose, counted with numpy, not with the log's reader (a
+            # chunk file appears whole or not at all: written aside, then renamed)
+            rows_on_disk = sum(np.load(f).shape[0] for f in chunks.glob("chunk-*.npy"))
             t_kill = mock.sim_time_s
             os.kill(proc.pid, signal.SIGKILL)
             assert proc.wait(timeout=30) == -signal.SIGKILL
+            _wait(lambda: mock.autopilot.mode.behaviour is not Behaviour.OFFBOARD, "failsafe")
+            # the last setpoint, read once the failsafe acted: a setpoint the bridge sent just
+            # before it died may still have been in the mock's socket when the kill returned
+            # (it is taken at the instant of the sample it answers, which can lie one sample
+            # period after the last one read here); a second later of the mock's time it is in
             with mock.lock:
                 sp = mock.autopilot.setpoint
                 assert sp is not None
                 t_last_sp = sp.t_s
-            _wait(lambda: mock.autopilot.mode.behaviour is not Behaviour.OFFBOARD, "failsafe")
             _wait(lambda: not mock.autopilot.armed, "landed and disarmed", 120.0)
         except AssertionError as exc:
             raise AssertionError(f"{exc}; fly said: {(tmp_path / 'fly.err').read_text()}") from exc
@@ -93,24 +100,41 @@ def test_kill_9_mid_flight_the_mock_fails_safe_and_the_log_replays(tmp_path: Pat
     armed = [r["armed"] for r in rows]
     assert armed[first_land] == "1"  # (and it disarmed after landing: waited for above)
     gap = t[first_land] - t_last_sp
-    # (the rule is t - t_sp > COM_OF_LOSS_T, met at the first step past it: one 2.5 ms physics
-    # step of slack below for floating point, one 20 ms truth row above)
-    assert loss_t - 0.0025 <= gap <= loss_t + 0.05, f"left OFFBOARD {gap:.4f} s after the last sp"
+    # The mock's rule (Autopilot._rules): t − t_sp > COM_OF_LOSS_T, checked after each 2.5 ms
+    # physics step (400 Hz), t_sp a step's time: the mode changes on the step at loss_t + 2.5 ms
+    # (or at loss_t exactly, where the running sum t_s += dt rounds above loss_t). The truth
+    # log writes every 8th step (50 Hz), the row after the change at most 7 steps later, its
+    # t_s to 4 decimals (the 2.5 ms grid exactly). So gap ∈ [loss_t, loss_t + 8 steps = 20 ms]
+    # (measured 1.02 s at loss_t = 1 s); 1e-9 is float64 rounding of two times since boot
+    # (was [loss_t − 2.5 ms, loss_t + 50 ms]: a failsafe a whole 20 ms truth row late passed).
+    assert loss_t - 1e-9 <= gap <= loss_t + 0.02 + 1e-9, f"left OFFBOARD {gap:.4f} s after sp"
     z = [float(r["z_ned"]) for r in rows]  # NED
+    # the paper route flies at 1 m (offset (0, 0, 1)) and was held by its last setpoint for
+    # the 1 s of loss (measured z = −1.008 m); half its height tells "airborne" from "on the
+    # ground" with the whole margin either side
     assert z[first_land] < -0.5, "it was flying when the failsafe took over"
-    assert rows[-1]["on_ground"] == "1" and z[-1] > -0.05, "on the ground at the end"
+    # the mock's ground contact sets z = 0 exactly (sitl_mock.dynamics: sitting on the ground)
+    assert rows[-1]["on_ground"] == "1" and z[-1] == 0.0, "on the ground at the end"
     # the flight log up to the kill: whole chunks, read back, replayed
     lg = read_flight_log(log_dir)
     assert lg.meta["complete"] is False
     assert any("did not close its log" in note for note in lg.meta["log_notes"])
     t_rows = lg.columns["t_s"]
     # everything on disk before the kill, whole and in order (the writer flushes a chunk a
-    # second of wall time: the rows after the last flush die with the process)
-    # (it starts after arming: the truth's first armed row is at most one 20 ms row late; the
+    # second of wall time: the rows after the last flush die with the process). How many rows
+    # a wall second holds depends on the machine (lockstep runs as fast as it can), so the
+    # floor is what numpy counted in the chunk files before the kill (was max(that, 300):
+    # 300 rows is 3 s of the loop, a speed of the machine, not of the flight; 2745 measured)
+    # (it starts after arming, which happens on a physics step at or before the first logged
+    # sample; the truth's first armed row is at most 7 steps (17.5 ms) after that step; the
     # test's own t_armed, polled, can be later than the first logged row)
     t_arm_truth = t[armed.index("1")]
-    assert len(lg) >= max(rows_on_disk, 300) and t_rows[0] > t_arm_truth - 0.02
+    assert len(lg) >= rows_on_disk > 0 and t_rows[0] >= t_arm_truth - 0.0175 - 1e-9
     assert t_rows[-1] <= t_kill and np.all(np.diff(t_rows) > 0)
+    # whole: in lockstep one row per attitude sample, asked at the loop's 100 Hz (rate_hz's
+    # default) = 4 physics steps, so consecutive rows are 10 ms apart to float64 rounding; a
+    # chunk lost in the middle (up to 1000 rows) would leave a gap of seconds
+    np.testing.assert_allclose(np.diff(t_rows), 1.0 / FlightSettings().rate_hz, rtol=0, atol=1e-9)
     out = tmp_path / "replay"
     assert main(["replay", str(log_dir), "--out", str(out), "--no-plots"]) == 0
     m = json.loads((out / "metrics.json").read_text())

@@ -50,7 +50,10 @@ def _flight(tmp: Path, slow: bool) -> tuple[np.ndarray, np.ndarray]:
         handlers["SET_ATTITUDE_TARGET"] = setpoint
         _, rep = fly(mock, tmp, duration_s=1.0, flight=FlightConfig(takeoff_s=2.0))
     assert rep.outcome == "completed", rep.reason
-    assert taken[0] > 150, f"only {taken[0]} setpoints reached the mock"
+    # the slow handler must have taken the whole flight's setpoints: lockstep answers every
+    # sample of the 2 s transfer and the 1 s route, asked at the loop's 100 Hz (rate_hz's
+    # default), 300 (406 measured, the pre-stream and the hand-over's too; was > 150)
+    assert taken[0] >= 300, f"only {taken[0]} setpoints reached the mock"
     log = read_flight_log(Path(rep.log_path))
     # the flight's own time: before the first setpoint the mock's clock runs free
     return np.asarray(log.columns["t_s"]) - log.meta["anchor"]["t0_s"], log.vec("p")
@@ -64,6 +67,10 @@ def test_a_slow_simulator_at_the_hand_over_changes_nothing_in_lockstep(tmp_path:
     )
     assert t_slow.shape == t_fast.shape, f"{t_slow.size} rows against {t_fast.size}"
     # the same flight: its intervals are taken to the microsecond (flight.elapsed_s), the rest
-    # is float64 rounding of times since boot that differ by the free-running start
+    # is float64 rounding of times since boot that differ by the free-running start (≤ 1e-13 s
+    # for times < 1000 s; 4e-16 measured). 1e-9 is far above that rounding and far below the
+    # smallest real difference, a row one sample (1 ms, the telemetry's grain) off; the
+    # positions are the mock's float32 telemetry of the same states, equal when the flights are
+    # (a sample off by one step moves them by |v| · 2.5 ms, ~1e-3 m on the route)
     np.testing.assert_allclose(t_slow, t_fast, rtol=0, atol=1e-9)
     np.testing.assert_allclose(p_slow, p_fast, rtol=0, atol=1e-9)
