@@ -32,12 +32,17 @@ def test_replay_with_the_flown_trajectory_reproduces_the_logged_reference(tmp_pa
     log = read_flight_log(Path(report.log_path))
     c = log.columns
     law_rows = np.isfinite(c["T"])
-    assert law_rows.sum() > 200  # transfer, ramp and route, at 50 Hz
+    # transfer (2 s) and route (4 s, the ramp in it), one law row per 100 Hz sample in lockstep
+    # (rate_hz's default): 600 (measured; was > 200, "at 50 Hz")
+    assert law_rows.sum() == round((flight.takeoff_s + 4.0) * 100)
 
     # fly() builds its law with g = 9.80665 and writes no controller metadata: replay that law
     law = build_controller(g=9.80665)
     _, rep, _ = analyse(Path(report.log_path), law, trajectory=paper_trajectory())
-    # the replay evaluates at the log's own cycles: the same rows, the same clock
+    # the replay evaluates at the log's own cycles: the same rows, the same clock. Tolerances
+    # below: the same float64 formulas on the same logged inputs, so rounding at most (0 or
+    # 2e-15 measured); 1e-9 is 10⁶ below what a different reference would make (a clock off by
+    # one 10 ms sample moves p_ref by |ṗ_d| · 0.01 ≈ 1e-2 m, g by |g̈| · 0.01)
     assert len(rep.t_s) == len(c["t_s"])
     np.testing.assert_allclose(rep.t_s, c["t_traj_s"], rtol=0, atol=1e-9)
     on = law_rows
@@ -55,6 +60,8 @@ def test_replay_with_the_flown_trajectory_reproduces_the_logged_reference(tmp_pa
     Rz = np.array([[c30, -s30, 0.0], [s30, c30, 0.0], [0.0, 0.0, 1.0]])
     bare = paper_trajectory().sample(np.maximum(c["t_traj_s"][on], 0.0)).position @ Rz.T
     bare += np.asarray(a["origin_enu"])
+    # at the transfer's first row the flown reference is the start on the ground, the bare
+    # route p_d(0) 1 m above it (its offset): ≥ 1 m apart (1.95 m at most, measured); half
     assert np.max(np.linalg.norm(bare - log.vec("p_ref")[on], axis=1)) > 0.5
     # the replayed law at the rebuilt reference is the flown law (the position it used is logged)
     np.testing.assert_allclose(rep.law.thrust[on], c["T"][on], rtol=0, atol=1e-9)

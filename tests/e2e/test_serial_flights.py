@@ -19,17 +19,22 @@ from pymavlink.dialects.v20 import common as M  # noqa: N812 (pymavlink's usual 
 from sitl_mock.mock import SitlMock
 from sitl_mock.modes import Behaviour, Flavour
 from sitl_mock.process import MockProcess
+from sitl_mock.radio import DEFAULT_FIFO_BYTES
 from sitl_mock.streams import EKF_STATUS_REPORT
 from tests.e2e.conftest import mock_config
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
 from vt_offboard.config import build_controller
 from vt_offboard.flightlog import read_flight_log
+from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.trajectory import Setpoint
 
 pytestmark = pytest.mark.e2e
 
 PTY_BUFFER_BYTES = 4096  # Linux's pty input queue: what can wait before the bridge opens it
+#: the loop's rate where the link carries it (rate_hz's default, 100 Hz): in lockstep one
+#: attitude sample, one answer, per 1/RATE_HZ; and the default take-off transfer (5 s)
+RATE_HZ, TAKEOFF_S = FlightSettings().rate_hz, FlightSettings().takeoff_s
 
 
 def test_fly_hover_over_a_921600_serial_link_completes(tmp_path: Path) -> None:
@@ -60,11 +65,16 @@ def test_fly_hover_over_a_921600_serial_link_completes(tmp_path: Path) -> None:
     log = read_flight_log(tmp_path / "log" / "flight.npz")
     assert log.meta["report"]["outcome"] == "completed"
     counters = log.meta["link_counters"]
-    assert counters["rx"] > 1000
+    # the 10 s of transfer and hover's 100 Hz attitude samples alone are 1000 frames (10814
+    # measured, every stream)
+    assert counters["rx"] > (TAKEOFF_S + 5.0) * RATE_HZ
     # every frame whole, however the reads cut them; one bad frame at most where the bridge
     # opened the tty mid-stream (pyserial flushes what waited, the rest of a frame follows)
     assert counters.get("rx_bad", 0) <= 1
-    assert stats["lockstep_answers"] > 200  # it flew in lockstep: the serial path answered
+    # it flew in lockstep, the serial path answering every sample of the transfer and the
+    # hover: (5 + 5) s at 100 Hz (921600 baud carries the full rate; 1103 measured, the
+    # pre-stream's too; was > 200)
+    assert stats["lockstep_answers"] >= (TAKEOFF_S + 5.0) * RATE_HZ
     assert stats["radio_down_frames_dropped"] == 0  # 92160 B/s carries everything asked
 
 
@@ -73,7 +83,7 @@ def test_at_57600_baud_the_budget_flies_within_the_radio_rate(tmp_path: Path) ->
     within 60 % of 5760 B/s each way (vt_offboard.mavlink.budget), the hover completes, and the
     radio model's own counts (the mock's) show no more carried than the link's rate."""
     rate_bytes_s = 57600 / 10
-    fifo = 1024
+    fifo = DEFAULT_FIFO_BYTES  # the mock's radio FIFO (--radio-fifo-bytes's default)
     with MockProcess(
         ["--serial", "pty", "--baud", "57600", "--lockstep", "--ideal", "--speedup", "4"]
     ) as mock:
@@ -89,19 +99,25 @@ def test_at_57600_baud_the_budget_flies_within_the_radio_rate(tmp_path: Path) ->
     assert rep.outcome == "completed", rep.reason
     plan = bridge.link_plan
     assert plan is not None and plan.capacity_bytes_s == rate_bytes_s
-    assert 20.0 <= bridge.rate_hz < 100.0  # slowed from --rate-hz 100 to what fits
+    # slowed from --rate-hz 100 to what fits, not below rate_hz's floor of 20 Hz (26 Hz
+    # measured, pinned exactly for this link by the last test of this file)
+    assert 20.0 <= bridge.rate_hz < 100.0
     assert plan.uplink_bytes_s <= 0.6 * rate_bytes_s
     assert plan.downlink_bytes_s <= 0.6 * rate_bytes_s
     st = mock.stats
     assert st, f"the mock wrote no figures at exit (killed: {mock.killed}): {mock.output[-500:]}"
     rx = bridge.report.link_counters["rx_bytes"]
     sim_s = st["sim_s"]
-    assert sim_s > 5.0
+    # the mock ran at least the flight: the 5 s transfer and the 4 s hover (was > 5.0; 80 s
+    # measured: the process's whole life, before the bridge came and after it left)
+    assert sim_s >= TAKEOFF_S + 4.0
     # the bridge read no more than the radio can carry in the simulated time it ran
     assert rx <= rate_bytes_s * sim_s + fifo + PTY_BUFFER_BYTES
     assert st["radio_down_bytes_per_s"] <= rate_bytes_s + fifo / sim_s
     # the uplink: the bridge's setpoints and commands, paced the same way, within its share
-    # over the whole run (set-up commands included: a few hundred bytes over seconds)
+    # over the whole run (set-up commands included: a few hundred bytes over seconds). Weak:
+    # averaged over the mock's whole life (80 s against a 9 s flight), 199 B/s measured
+    # against the plan's 1347 B/s while streaming; the plan itself is checked above
     assert st["radio_up_bytes_per_s"] <= 0.6 * rate_bytes_s + fifo / sim_s
     assert st["radio_up_frames"] > 0
 
@@ -115,7 +131,7 @@ def test_at_57600_baud_the_ardupilot_estimator_gate_lands(tmp_path: Path) -> Non
     The bound, in the mock's simulated time (lockstep): the first invalid report comes within
     one period of the stream as planned, the gate waits 1 s from it (``estimate_loss_s``), and
     the radio adds at most a FIFO's worth of queue (1024 B at 5760 B/s, 0.18 s) and the loop
-    pass."""
+    pass (one period of the planned loop rate)."""
     fail_s = 12.0
     cfg = replace(
         mock_config(4.0, Flavour.ARDUPILOT, ekf_fail_at_s=fail_s), serial="pty", baud=57600
@@ -144,7 +160,11 @@ def test_at_57600_baud_the_ardupilot_estimator_gate_lands(tmp_path: Path) -> Non
     assert rep.outcome == "health", rep.reason
     assert rep.reason.endswith("invalid for 1.0 s (EKF_STATUS_REPORT)"), rep.reason
     assert mode is Behaviour.LAND
-    assert fail_s + 1.0 <= rep.handover_t_s <= fail_s + 1.0 / ekf_hz + 1.0 + 0.18 + 0.05
+    # (was + 0.05 for the loop pass, rate_hz's 20 Hz floor; the planned rate's period is
+    # what a pass takes: 32 Hz measured. 13.86 s measured against [13.0, 14.21])
+    queue_s = DEFAULT_FIFO_BYTES / (57600 / 10)  # 0.18 s
+    latest_s = fail_s + 1.0 / ekf_hz + 1.0 + queue_s + 1.0 / bridge.rate_hz
+    assert fail_s + 1.0 <= rep.handover_t_s <= latest_s
 
 
 def test_at_57600_baud_px4_streams_within_its_data_rate_and_its_defaults_are_stopped(
@@ -179,6 +199,7 @@ def test_at_57600_baud_px4_streams_within_its_data_rate_and_its_defaults_are_sto
     plan = bridge.link_plan
     assert plan is not None and plan.autopilot == "px4" and plan.downlink_share == 0.5
     assert plan.downlink_bytes_s <= 0.5 * 5760
+    # the plan's figure for this link (the budget's arithmetic: tests/unit/test_link_budget.py)
     assert bridge.rate_hz == plan.setpoint_rate_hz == 26.0
     assert stopped == dict.fromkeys(unasked)
     assert sample_period == grid.ticks_of(1.0 / 26.0)
