@@ -19,12 +19,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.e2e.tlog_frames import OUR_SYSTEM
+from tests.peers.tlog import read_tlog
 from vt_offboard import flightlog
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
 from vt_offboard.config import build_controller
+from vt_offboard.flight import FlightConfig
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.mavlink.link import Link, UdpIn
+from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.trajectory import Setpoint, paper_trajectory
 
 from .conftest import SitlMock, fly, mock_config, replace
@@ -32,6 +36,9 @@ from .conftest import SitlMock, fly, mock_config, replace
 pytestmark = pytest.mark.e2e
 SPEED = 4.0
 ROOT = Path(__file__).resolve().parents[2]
+#: the loop's rate (rate_hz's default, 100 Hz): in lockstep one cycle, one log row, per
+#: attitude sample, asked at this rate
+RATE_HZ = FlightSettings().rate_hz
 
 
 def _wait_for(what: str, cond: Callable[[], bool], timeout_s: float = 60.0) -> None:
@@ -94,7 +101,10 @@ def test_a_second_fly_on_a_bound_port_fails_at_once_and_the_first_flies_on(
     assert not th.is_alive()
     err = capsys.readouterr().err
     assert rc == 4
-    assert elapsed < 2.0, f"took {elapsed:.2f} s"  # "at once": no wait for any timeout
+    # "at once": the only wait on this path would be for the first HEARTBEAT (10 s,
+    # --heartbeat-wait-s's default); a refused bind takes milliseconds. A wall-clock bound (the
+    # claim is about wall time), 5× below the wait it rules out
+    assert elapsed < 2.0, f"took {elapsed:.2f} s"
     assert f"port {port} already in use by another process (another vt-offboard?)" in err
     assert "Traceback" not in err
     assert not (tmp_path / "second").exists(), "the second fly created no log directory"
@@ -149,9 +159,16 @@ def test_a_flight_never_overwrites_a_previous_one(
     new = tmp_path / "log-2"
     assert f"log: {new / 'flight.npz'}" in out
     lg = read_flight_log(new / "flight.npz")
-    assert np.isfinite(lg.columns["T"]).sum() > 100
+    # the law's rows: the take-off transfer and the 1 s hover, one per 100 Hz sample in
+    # lockstep, 600 (measured; was > 100)
+    law_rows = int(np.isfinite(lg.columns["T"]).sum())
+    assert law_rows == round((FlightConfig().takeoff_s + 1.0) * RATE_HZ)
     assert lg.meta["log_notes"] == []
-    assert (new / "flight.tlog").stat().st_size > 10_000
+    # the new flight's tlog, read by pymavlink: every setpoint of those cycles went out and is
+    # in it (was: more than 10 kB, a size without a derivation; 385 kB measured)
+    frames = read_tlog(new / "flight.tlog")
+    ours = [f for f in frames if f.src_system == OUR_SYSTEM and f.type == "SET_ATTITUDE_TARGET"]
+    assert len(ours) >= law_rows
     assert not (new / "flight.chunks").exists()
 
 
@@ -222,7 +239,10 @@ def test_log_directory_problems_exit_2_before_anything_is_sent(
         host, port = mock.address
         argv = ["fly", "--connect", f"udpout:{host}:{port}", "--arm", "--lockstep"]
         rc = main(argv + [a.replace("{tmp}", str(tmp_path)) for a in extra])
-        time.sleep(0.2)  # anything sent would have arrived by now
+        # anything sent would have arrived by now: the mock reads its socket between physics
+        # steps (2.5 ms of its time, < 1 ms of wall at 4×). A wall wait for a negative: on a
+        # stalled machine it could miss a datagram (a false pass), never fail an honest run
+        time.sleep(0.2)
         received = sum(mock.endpoint.received.values())
         armed = mock.autopilot.armed
     err = capsys.readouterr().err
@@ -244,19 +264,38 @@ def test_a_slow_disk_does_not_stall_the_loop(
     two loaded cores alone make gaps of up to 0.3 s), and every row reaches the log."""
     real_replace = os.replace
 
+    renames: list[tuple[float, float]] = []  # (start, end), the monotonic clock
+
     def slow_replace(a: object, b: object) -> None:
+        start = time.monotonic()
         time.sleep(2.0)
         real_replace(a, b)  # type: ignore[arg-type]
+        renames.append((start, time.monotonic()))
 
     monkeypatch.setattr(flightlog.writer, "os", _ModuleWith(os, replace=slow_replace))
     with SitlMock(mock_config(SPEED)) as mock:
-        t0 = time.monotonic()
+        # in lockstep the flight takes as little wall time as the machine allows (once seen:
+        # no 2 s rename both began and ended while the loop ran): the mock takes 3 ms of wall
+        # on each setpoint, so the 3500 of the transfer and route last ≥ 10.5 s of wall on any
+        # machine, several renames
+        handlers = mock.endpoint._handlers
+        real_setpoint = handlers["SET_ATTITUDE_TARGET"]
+
+        def slow_setpoint(msg: object) -> None:
+            time.sleep(0.003)
+            real_setpoint(msg)
+
+        handlers["SET_ATTITUDE_TARGET"] = slow_setpoint
         _, rep = fly(mock, tmp_path, duration_s=30.0)
-        wall = time.monotonic() - t0
-    assert wall > 6.0, "the flight must outlast the old 5 s checkpoint for this test to bite"
     assert rep.outcome == "completed"
     lg = read_flight_log(tmp_path / "flight.npz")
-    gaps = np.diff(lg.columns["wall_s"])
+    wall = lg.columns["wall_s"]  # the loop's rows, on the same monotonic clock
+    # for the test to bite, the loop ran through at least one whole slow rename (was: the
+    # whole run's wall time > 6 s, which the renames after the loop alone could make)
+    assert any(wall[0] <= a and b <= wall[-1] for a, b in renames), "no rename while flying"
+    gaps = np.diff(wall)
+    # a loop that waited for a rename would show a gap of its 2 s; two loaded cores alone make
+    # gaps of up to 0.3 s (measured). A wall-clock bound (the claim is about wall time), halfway
     assert gaps.max() < 1.0, f"the loop stalled {gaps.max():.3f} s"
     assert len(lg) == rep.cycles
     assert lg.meta["log_writer"]["dropped_rows"] == 0
@@ -311,11 +350,20 @@ def test_kill_9_mid_flight_leaves_a_log_that_replays(tmp_path: Path) -> None:
                 proc.wait(timeout=10)
     assert not (log_dir / "flight.npz").exists()
     lg = read_flight_log(log_dir)
-    assert len(lg) >= 200
-    assert np.all(np.diff(lg.columns["t_s"]) > 0)
-    assert np.isfinite(lg.columns["T"]).sum() > 100
+    # every row of the chunk files, counted with numpy, not the log's reader (was ≥ 200: how
+    # many rows three chunks hold depends on the machine's speed, a chunk being a wall second
+    # or 1000 rows; 3000 measured)
+    files = sorted((log_dir / "flight.chunks").glob("chunk-*.npy"))
+    assert len(files) >= 3
+    assert len(lg) == sum(np.load(f).shape[0] for f in files)
+    # whole: one row per 100 Hz sample in lockstep, 10 ms apart to float64 rounding
+    np.testing.assert_allclose(np.diff(lg.columns["t_s"]), 1.0 / RATE_HZ, rtol=0, atol=1e-9)
+    # killed on the way (the transfer or the route) on the ideal mock: every row is the law's
+    # (was: more than 100 of them)
+    assert np.isfinite(lg.columns["T"]).all()
     assert "did not close its log" in lg.meta["log_notes"][0]
-    assert lg.meta["controller"]["g"] == pytest.approx(9.80665)
+    # JSON keeps a float64 exactly (its shortest repr): no tolerance
+    assert lg.meta["controller"]["g"] == 9.80665
     out = tmp_path / "replay"
     assert main(["replay", str(log_dir), "--no-plots", "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
