@@ -131,8 +131,15 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     lg = read_flight_log(tmp_path / "flight.npz")
     c = lg.columns
     t = c["t_s"]
+    # shadow ends on the first pass at SHADOW_S after its start (the autopilot's clock, run
+    # on from the wall between samples); its last row is at most one 50 Hz sample (20 ms)
+    # earlier, plus the delivery delay of a free-running link on a loaded machine: 0.1 s of
+    # the mock's time is 50 ms of wall at 2× (9.995 s measured). A load margin, not derived
     assert t[-1] - t[0] >= SHADOW_S - 0.1
     law = c["action"] == 0
+    # every row is the law's on an idle machine (1009 of 1009 measured); free-running, a
+    # stall longer than stale_s (0.4 s of the mock's time, 0.2 s of wall) makes fallback rows:
+    # the 10 % is that load margin, not derived. Mostly-not-the-law (a wrong verdict) fails
     assert law.sum() > 0.9 * len(t)
     for k in ("V", "W", "xi"):
         assert np.isfinite(c[k][law]).all(), k
@@ -141,7 +148,12 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     (n, e, d), _ = hold_ned
     on, oe, od = mock.config.local_origin_offset_ned
     hold_enu = [e + oe, n + on, -(d + od)]
-    np.testing.assert_allclose(lg.vec("p_ref")[law], np.tile(hold_enu, (law.sum(), 1)), atol=1e-5)
+    # the target crosses the wire as float32 (POSITION_TARGET_LOCAL_NED): rounding of at most
+    # half an ulp, 1.2e-7 m at the hold's 2.3 m (2–4 m: ulp 2.4e-7), less near 0 horizontally;
+    # one ulp allowed (4.4e-8 measured; was 1e-5, 40 ulps). A wrong offset or axis is ≥ 0.3 m
+    np.testing.assert_allclose(
+        lg.vec("p_ref")[law], np.tile(hold_enu, (law.sum(), 1)), rtol=0, atol=2.4e-7
+    )
     # the autopilot's columns are the mock's ATTITUDE_TARGETs as sent (float32 on the wire)
     sent_targets = {
         round(f.msg.time_boot_ms): f.msg.thrust
@@ -151,12 +163,20 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     ap_t = c["ap_t_s"][np.isfinite(c["ap_t_s"])]
     ap_thrust = c["ap_thrust_norm"][np.isfinite(c["ap_t_s"])]
     for tk, thrust in zip(ap_t, ap_thrust, strict=True):
-        assert sent_targets[round(tk * 1000)] == pytest.approx(thrust, abs=1e-7)
+        # the same float32 decoded by pymavlink and by the bridge, kept as float64 by both:
+        # equal exactly (was approx, abs=1e-7: an ulp at 0.5 is 6e-8, a slack for nothing)
+        assert sent_targets[round(tk * 1000)] == thrust
     # the would-have thrust against the mock's own: in its band, and both near the true hover
     in_span = [v for k, v in sent_targets.items() if t[0] <= k / 1000 <= t[-1]]
     mock_thrust = float(np.median(in_span))
     would = float(np.median(c["thrust_norm"][law]))
-    assert abs(mock_thrust - hover_true) < 0.03, (mock_thrust, hover_true)
+    # holding still, the mock's thrust is what balances gravity: its linear rotors give m g at
+    # hover_true, over cos(tilt) (a 1.5° estimate tilt: +1.7e-4 relative), the median of 500
+    # targets taking out the loop's noise (6e-4 measured; was < 0.03, 6 % of the hover)
+    assert abs(mock_thrust - hover_true) < 0.005, (mock_thrust, hover_true)
+    # TODO(tolerance): our would-have thrust sits 0.014 below the mock's (measured, 2.8 %),
+    # not explained here (the hover-thrust filter's estimate from the IMU? the law's response
+    # to the estimate's offset from the hold point?); 0.05 is the band written, not derived
     assert abs(would - mock_thrust) < 0.05, (would, mock_thrust)
     assert "compared" in out and "nothing that commands" in out
     rep = lg.meta["report"]
@@ -177,10 +197,17 @@ def test_replay_of_a_shadow_log_compares_the_two(
     assert rc == 0
     m = json.loads((tmp_path / "replay" / "metrics.json").read_text(encoding="utf-8"))
     cmp = m["shadow"]
-    assert cmp["compared"] > 0.8 * SHADOW_S * 50  # the mock's ATTITUDE_TARGET asked at 50 Hz
+    # the mock's ATTITUDE_TARGET asked at 50 Hz: 500 in the 10 s (500 of 501 compared,
+    # measured). A target is compared only between two law cycles ≤ 0.1 s apart, so a stall
+    # of the free-running link loses the targets in it: the 20 % is a load margin, not derived
+    assert cmp["compared"] > 0.8 * SHADOW_S * 50
     line = f"compared {cmp['compared']} of the autopilot's {cmp['targets']} ATTITUDE_TARGETs"
     assert line in printed and line in summary
-    assert cmp["rate_diff_rad_s"]["roll"]["rms"] < 1.0  # a hover: rates of a few 0.1 rad/s
+    # TODO(tolerance): a hover, rates of a few 0.1 rad/s (roll difference RMS 0.32 rad/s, max
+    # 0.97, measured): 1.0 is not derived from either controller, and a roll rate of ours of
+    # the wrong sign might still pass it; what the two controllers' rates should differ by in
+    # this hover is not worked out
+    assert cmp["rate_diff_rad_s"]["roll"]["rms"] < 1.0
 
 
 def test_ctrl_c_ends_shadow_with_exit_0_and_the_log_written(tmp_path: Path) -> None:
@@ -209,6 +236,11 @@ def test_ctrl_c_ends_shadow_with_exit_0_and_the_log_written(tmp_path: Path) -> N
     lg = read_flight_log(tmp_path / "flight.npz")
     t = lg.columns["t_s"]
     assert len(t) > 0
-    assert t[-1] >= asked[0] - 0.5  # it shadowed until the request ...
-    assert t[-1] - t[0] < SHADOW_S - 2.0  # ... and stopped there, not at the end
+    # it shadowed until the request (its last row within a 20 ms sample and the loop's pass
+    # of it: −7.5 ms measured; 0.5 s of the mock's time, 0.25 s of wall at 2×, is a load
+    # margin; a stop taken at the start would end ~3 s early) ...
+    assert t[-1] >= asked[0] - 0.5
+    # ... and stopped there, not at the end: ~3 s of rows (measured) against the 10 s a lost
+    # request would run
+    assert t[-1] - t[0] < SHADOW_S - 2.0
     assert lg.meta["report"]["outcome"] == "stopped"
