@@ -29,6 +29,7 @@ from vt_offboard.errors import LinkTimeout
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.mavlink.link import Link, UdpIn, UdpOut
 from vt_offboard.mavlink.signing import LinkSecurity, timestamp_now
+from vt_offboard.settings.flight import FlightSettings
 from vt_offboard.trajectory import paper_trajectory
 
 pytestmark = pytest.mark.e2e
@@ -37,6 +38,10 @@ KEY = bytes(range(7, 39))
 WRONG_KEY = bytes(range(40, 72))
 INJECTED = 10_000
 PX4_POSCTL = 3 << 16
+#: the loop's rate (rate_hz's default, 100 Hz) and the default take-off transfer (5 s): in
+#: lockstep one attitude sample (ATTITUDE_QUATERNION and LOCAL_POSITION_NED are both asked
+#: at the loop's rate on UDP: vt_offboard.mavlink.budget) and one setpoint per 1/RATE_HZ
+RATE_HZ, TAKEOFF_S = FlightSettings().rate_hz, FlightSettings().takeoff_s
 
 
 def _key_file(tmp: Path, key: bytes = KEY) -> Path:
@@ -57,20 +62,32 @@ def _codec(system_id: int, component_id: int, key: bytes | None = None, **sig: A
 
 def test_a_signed_flight_completes_and_every_frame_is_signed(tmp_path: Path) -> None:
     with SitlMock(mock_config(SPEED, signing_key=KEY)) as mock:
-        _, rep = fly(mock, tmp_path, duration_s=3.0, security=LinkSecurity(signing_key=KEY))
+        _, rep = fly(
+            mock, tmp_path / "signed", duration_s=3.0, security=LinkSecurity(signing_key=KEY)
+        )
         c_mock = dict(mock.endpoint.link.counters)
         got_setpoints = mock.endpoint.received["SET_ATTITUDE_TARGET"]
+    with SitlMock(mock_config(SPEED)) as mock:
+        _, plain = fly(mock, tmp_path / "plain", duration_s=3.0)
     assert rep.outcome == "completed", rep.reason
-    assert rep.rms_error_m < 0.03
-    # the mock's check accepted everything we sent, and refused nothing
-    assert got_setpoints > 250
+    # signing changes the frames, not what they carry: in lockstep the signed flight is the
+    # unsigned one, the same tracking to rounding (was rms < 0.03 m, 1.2 cm measured: a
+    # bound of the law's on the ideal mock, loose to what signing could do to the setpoints)
+    assert rep.rms_error_m == pytest.approx(plain.rms_error_m, rel=1e-9)
+    # the mock's check accepted everything we sent, and refused nothing: every setpoint of
+    # the 5 s transfer and the 3 s route, one per 100 Hz sample (906 measured, with the
+    # pre-stream's; was > 250)
+    assert got_setpoints >= (TAKEOFF_S + 3.0) * RATE_HZ
     assert c_mock.get("rx_unsigned", 0) == c_mock.get("rx_bad_signature", 0) == 0
     assert c_mock.get("rx_replayed", 0) == 0
     # ours accepted every frame of the mock's as signed with the key
+    # (the flight's two 100 Hz streams alone are 1600 frames; 4159 measured, every stream;
+    # was > 1000)
     c = rep.link_counters
-    assert c["rx_signed"] == c["rx"] > 1000
+    assert c["rx_signed"] == c["rx"] >= 2 * (TAKEOFF_S + 3.0) * RATE_HZ
     assert c.get("rx_unsigned", 0) == c.get("rx_bad_signature", 0) == c.get("rx_replayed", 0) == 0
-    assert read_flight_log(tmp_path / "flight.npz").meta["link_counters"]["rx_signed"] > 1000
+    log_counters = read_flight_log(tmp_path / "signed" / "flight.npz").meta["link_counters"]
+    assert log_counters["rx_signed"] == c["rx_signed"]
 
 
 def test_an_unsigned_bridge_cannot_command_a_signing_mock(tmp_path: Path) -> None:
@@ -79,6 +96,7 @@ def test_an_unsigned_bridge_cannot_command_a_signing_mock(tmp_path: Path) -> Non
         with pytest.raises(LinkTimeout, match="no autopilot HEARTBEAT"):
             fly(mock, tmp_path, duration_s=2.0, discover_timeout_s=2.0)
         assert not mock.autopilot.armed
+        # our 1 Hz HEARTBEAT over the 2 s discovery wait: at its start and a second later
         assert mock.endpoint.link.refused["HEARTBEAT"] >= 2
         assert sum(mock.endpoint.received.values()) == 0
         assert not mock.endpoint.link.peers
@@ -125,7 +143,8 @@ def test_the_cli_flies_signed_against_a_signing_mock_process(tmp_path: Path) -> 
         )
     assert rc == 0
     counters = read_flight_log(tmp_path / "log" / "flight.npz").meta["link_counters"]
-    assert counters["rx_signed"] == counters["rx"] > 500
+    # the 5 s transfer and 2 s route's two 100 Hz streams alone (3942 measured; was > 500)
+    assert counters["rx_signed"] == counters["rx"] >= 2 * (TAKEOFF_S + 2.0) * RATE_HZ
 
 
 def test_setup_signing_hands_the_key_to_an_ardupilot_mock(
@@ -336,7 +355,10 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
     assert seen["sent"] == [INJECTED, INJECTED]
     # the mock: every injected datagram refused by signing, none reached a handler
     assert refused_by_mock() == INJECTED
-    assert refused["COMMAND_LONG"] >= 1600 and refused["SET_MODE"] == 2000
+    # by construction (_attacks_on_the_mock): every 5th datagram of each of the four kinds is
+    # forged, 2000 each, all refused; the fifth kind, replays of our own frames, adds more
+    # COMMAND_LONGs and setpoints (2229 and 3722 measured; COMMAND_LONG was ≥ 1600)
+    assert refused["COMMAND_LONG"] >= 2000 and refused["SET_MODE"] == 2000
     assert refused["PARAM_SET"] == 2000 and refused["SET_ATTITUDE_TARGET"] >= 2000
     assert seen["modes"] == {Behaviour.OFFBOARD} and seen["armed"] == {True}
     assert loss_t_after == loss_t
@@ -348,4 +370,8 @@ def test_ten_thousand_injected_commands_change_nothing_on_either_side(tmp_path: 
     assert bridge.session.telem.foreign == 0
     assert dict(bridge.session.telem.rejected) == seen["rejected_before"]
     assert rep.outcome == "interrupted", rep.reason
+    # the law on the ideal mock, lockstep (1.2 cm on the unattacked 3 s route above, 1.4 cm
+    # measured here): the route's length depends on when the attack ends, so a bound rather
+    # than the unattacked figure; a setpoint stream disturbed by the attack would show first
+    # in fallback cycles, which must be none
     assert rep.rms_error_m < 0.03 and rep.fallback_cycles == 0
