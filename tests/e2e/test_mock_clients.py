@@ -1,4 +1,11 @@
-"""Real MAVLink clients fly the mock: pymavlink (udpin, as PX4 SITL users connect) and MAVSDK."""
+"""Real MAVLink clients fly the mock: pymavlink (udpin, as PX4 SITL users connect) and MAVSDK.
+
+Free-running on purpose (a client that does not answer samples leaves the mock free): the
+clients stream their setpoints for wall seconds, so how high the climb goes depends on the
+real-time factor the mock reaches. The heights asked for hold down to 1× (worked below from the
+mock's default vehicle: 1 kg, linear drag 1 N per m/s, so at 15 % over the hover thrust
+``v̇ = 0.15 g − v``, ``z(t) = 1.47 (t − 1 + e^−t)`` m, then at the hover thrust ``v̇ = −v``).
+"""
 
 from __future__ import annotations
 
@@ -59,9 +66,12 @@ def test_pymavlink_client_flies_offboard_hover_and_lands() -> None:
             stream(0.6, hover * 1.15)  # climb
             stream(1.0, hover)  # hover
             lp = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=2)
+            # reported z includes the local origin's −0.3 m (local_origin_offset_ned): a truth
+            # height > 0.2 m. Climbed 0.6 s, held 1 s of wall: 3.5 m at 4×, 0.63 m at 1×
+            # (module docstring); the estimate's 0.3 m position walk is inside that margin
             assert lp.z < -0.5, "the vehicle took off"
             truth = mock.truth()
-            assert -truth.position_ned[2] > 0.2
+            assert -truth.position_ned[2] > 0.2  # the same height, in the mock's truth
             conn.mav.command_long_send(1, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
             assert conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=3).result == 0
             deadline = time.monotonic() + 30
@@ -103,7 +113,9 @@ def test_mavsdk_connects_arms_flies_offboard_rates_and_lands() -> None:
             assert math.isfinite(pv.position.down_m)
             break
         async for att in drone.telemetry.attitude_euler():
-            assert abs(att.roll_deg) < 3.0  # level, to the estimate's 1.5° offset + its walk
+            # level on the ground, to the estimate's errors (sitl_mock.estimator's defaults):
+            # the fixed 1.5° tilt offset plus 3σ of its 0.5° tilt walk
+            assert abs(att.roll_deg) < 3.0
             break
         await drone.action.arm()
         hover = mock.config.vehicle.hover_thrust
@@ -117,6 +129,9 @@ def test_mavsdk_connects_arms_flies_offboard_rates_and_lands() -> None:
         await drone.offboard.set_attitude_rate(offboard.AttitudeRate(0.0, 0.0, 0.0, hover))
         await asyncio.sleep(0.5)
         async for pv in drone.telemetry.position_velocity_ned():
+            # as above: a truth height > 0.2 m under the local origin's −0.3 m; climbed 0.8 s
+            # (after the 0.5 s armed on the ground), held 0.5 s of wall: 3.2 m at 3×, 0.69 m
+            # at 1×
             assert pv.position.down_m < -0.5
             break
         assert mock.autopilot.mode.name == "OFFBOARD"

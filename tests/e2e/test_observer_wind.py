@@ -71,11 +71,17 @@ def _fly(tmp: Path, wind_east_m_s: float) -> tuple[Bridge, FlightLog, BaseExcept
 def _check_bound(log: FlightLog) -> np.ndarray:
     """ŵ on the law's cycles, checked against b and 2b/τ; every law column finite there."""
     flown = log.columns["action"] == 0.0
+    # at least 1 s of the 100 Hz loop to judge the bound over: the 4 m/s flight flies 2500
+    # law cycles, the 8 m/s one ~200 before its abort (198 measured)
     assert flown.sum() > 100
     for name in LAW_COLUMNS:
         assert np.all(np.isfinite(log.vec(name)[flown])), name
     w, t = log.vec("w_hat")[flown], log.columns["t_s"][flown]
     b = np.array([B_XY, B_XY, B_Z])
+    # the bounds of observer_bounds (|ŵ| ≤ b, |ŵ̇| ≤ 2b/τ); the slack is float64 rounding: of
+    # ŵ near b (ulp(3) = 4e-16), and of a difference of ŵ against one of times since boot
+    # (< 100 s: ulp 1.4e-14, times 2b/τ = 30 1/s); a breach of the bound by the wind's excess
+    # (1.3 m/s² at 4 m/s) is 10⁹ times larger
     assert np.all(np.abs(w) <= b + 1e-12)
     dt = np.diff(t)
     assert np.all(np.abs(np.diff(w, axis=0)) <= (2 * b / TAU) * dt[:, None] + 1e-9)
@@ -96,14 +102,23 @@ def test_a_wind_beyond_the_bound_saturates_the_estimate_and_leaves_an_offset(
     p_x = log.vec("p")[log.columns["action"] == 0.0][late, 0]
     offset = float(np.mean(p_x))
     print(f"wind 4 m/s: ŵ_x {w[late, 0].mean():.3f} m/s², offset {offset:.3f} m downwind")
+    # the excess e = push − b_xy held by the saturated PD alone at rest (v = 0): its position
+    # term k_p σ_p x / √(σ_p² + x²) = e gives x = σ_p r / √(1 − r²), r = e / (k_p σ_p), with
+    # the flight preset's k_p = 2, σ_p = 1. The push: the drag k_d × wind = 4.0 m/s², give or
+    # take g tan 1.5° = 0.26 m/s² of the estimate's tilt offset (sitl_mock.estimator), so
+    # r ∈ [0.37, 0.63] and x ∈ [0.40, 0.81] m (0.63 measured); the band adds 0.1 m each way.
+    # An observer not saturating (x ~ 0) or an excess not held (x growing, as at 8 m/s) fails
     assert 0.3 <= offset <= 0.9
+    # (the same bound as in _check_bound, in the report's own figure: rounding only)
     assert np.all(np.array(bridge.report.w_hat_max_m_s2) <= np.array([B_XY, B_XY, B_Z]) + 1e-12)
     # the pre-flight check's summary in the log: the hover needs ŵ's 3 horizontally (nothing
     # of its own), inside r_xy = 7: the preset's cone, 76.0° (worked by hand in presets.py),
     # which the replay reports as the flight's α⋆
     route = log.meta["route"]
     assert route["w_bound_m_s2"] == [B_XY, B_Z]
+    # (the hover's own need is exactly 0: 3 + 0, to rounding)
     assert route["r_xy_needed"] == pytest.approx(B_XY, abs=1e-9)
+    # presets.py's hand-worked value is given to 0.1°: half its last digit (75.994 computed)
     assert route["alpha_star_deg"] == pytest.approx(76.0, abs=0.05)
     _, _, m = analyse(Path(bridge.report.log_path), None)
     assert m["alpha_star_deg"] == route["alpha_star_deg"]
@@ -114,4 +129,7 @@ def test_a_wind_the_law_cannot_hold_aborts_to_land_with_the_bound_kept(tmp_path:
     assert isinstance(raised, FlightAborted)
     assert "tracking error" in bridge.report.reason, bridge.report.reason
     w = _check_bound(log)
-    assert w[:, 0].max() >= 0.95 * B_XY  # (ŵ lags z1 by ~2τ: the abort comes within 2 s)
+    # (ŵ lags z1 by ~2τ: the abort comes within 2 s, ŵ_x at 2.97 then, measured)
+    # TODO(tolerance): 0.95 is not derived: how close ŵ_x comes to b_xy before the abort
+    # depends on when the tracking-error guard fires against ŵ's 2τ lag, not worked out here
+    assert w[:, 0].max() >= 0.95 * B_XY

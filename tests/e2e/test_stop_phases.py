@@ -103,6 +103,9 @@ def test_a_stop_at_each_phase_up_to_the_take_off(
             boot_mode = mock.autopilot.mode.name
         rc = _fly(mock, tmp_path)
         if then != "land":
+            # a wall wait for a negative (nothing more arrives, the mock does not arm): the mock
+            # reads its socket between physics steps, < 1 ms of wall at 4×; on a stalled
+            # machine it could miss a late datagram (a false pass), never fail an honest run
             time.sleep(0.2)
         with mock.lock:
             ap = mock.autopilot
@@ -127,7 +130,9 @@ def test_a_stop_at_each_phase_up_to_the_take_off(
 
 
 def _on_route_cycle(monkeypatch: Any, n: int, action: Callable[[], None]) -> None:
-    """``action()`` at the ``n``-th law cycle (in lockstep, a fixed instant of the flight)."""
+    """``action()`` at the ``n``-th law cycle (in lockstep, a fixed instant of the flight: one
+    cycle per 100 Hz sample, so cycle 700 is 7 s after the first, 2 s into the route after the
+    5 s take-off transfer)."""
     real = bridge_mod.Bridge._cycle
     count = {"n": 0}
 
@@ -180,6 +185,8 @@ def test_three_stops_within_2_s_force_the_exit_and_the_autopilot_fails_safe(
         # when fly returned is not asked: the mock runs free at 4x, so on a busy machine its
         # failsafe may already have acted while fly wrote its log. "Nothing commanded on the way
         # out" is what the mock received from the third request on: no command at all.
+        # a deadline, not a bound: COM_OF_LOSS_T (1 s of the mock's time) is 0.25 s of wall at
+        # 4×; 30 s only ends the wait on a machine that has stopped
         end = time.monotonic() + 30.0
         while time.monotonic() < end:
             with mock.lock:
