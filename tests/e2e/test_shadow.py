@@ -170,13 +170,16 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     in_span = [v for k, v in sent_targets.items() if t[0] <= k / 1000 <= t[-1]]
     mock_thrust = float(np.median(in_span))
     would = float(np.median(c["thrust_norm"][law]))
-    # holding still, the mock's thrust is what balances gravity: its linear rotors give m g at
-    # hover_true, over cos(tilt) (a 1.5° estimate tilt: +1.7e-4 relative), the median of 500
-    # targets taking out the loop's noise (6e-4 measured; was < 0.03, 6 % of the hover)
+    # holding, the mock's thrust is what balances gravity: its linear rotors give m g at
+    # hover_true, over cos(tilt) (a 1.5° estimate tilt: +1.7e-4 relative); the median of 500
+    # targets takes out the loop's noise and the vertical accelerations of its settling after
+    # the climb (6e-4 measured; was < 0.03, 6 % of the hover)
     assert abs(mock_thrust - hover_true) < 0.005, (mock_thrust, hover_true)
-    # TODO(tolerance): our would-have thrust sits 0.014 below the mock's (measured, 2.8 %),
-    # not explained here (the hover-thrust filter's estimate from the IMU? the law's response
-    # to the estimate's offset from the hold point?); 0.05 is the band written, not derived
+    # ours sits 0.014 below the mock's (measured): the mock is still settling above its hold
+    # point after the climb (the law's p_z median +17.5 cm over the 10 s), and the law's
+    # position term pushes down, k_p σ_p (σ_p² + p²)^(−1/2) p = 0.33 m/s² of gains_z (2, 0.5),
+    # with ŵ_z's 0.07 m/s²: 0.4 m/s² ≈ 0.02 of thrust. The bound is that term's saturation,
+    # k_p σ_p = 1 m/s² ≈ 0.05 of thrust: beyond it, something other than a position error
     assert abs(would - mock_thrust) < 0.05, (would, mock_thrust)
     assert "compared" in out and "nothing that commands" in out
     rep = lg.meta["report"]
@@ -204,9 +207,10 @@ def test_replay_of_a_shadow_log_compares_the_two(
     line = f"compared {cmp['compared']} of the autopilot's {cmp['targets']} ATTITUDE_TARGETs"
     assert line in printed and line in summary
     # TODO(tolerance): a hover, rates of a few 0.1 rad/s (roll difference RMS 0.32 rad/s, max
-    # 0.97, measured): 1.0 is not derived from either controller, and a roll rate of ours of
-    # the wrong sign might still pass it; what the two controllers' rates should differ by in
-    # this hover is not worked out
+    # 0.97, measured): the two controllers correct different errors (ours 12 cm from the hold
+    # point horizontally, median, while the mock settles on its own estimate), but what their
+    # rates should differ by is not worked out: 1.0 is not derived, and a roll rate of ours of
+    # the wrong sign might still pass it
     assert cmp["rate_diff_rad_s"]["roll"]["rms"] < 1.0
 
 
