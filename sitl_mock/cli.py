@@ -32,6 +32,7 @@ from sitl_mock.declare import (
 )
 from sitl_mock.mock import SitlMock
 from sitl_mock.modes import Flavour
+from sitl_mock.radio import DEFAULT_FIFO_BYTES
 from sitl_mock.vehicle import VehicleConfigError, VehicleParams
 
 #: the longest run, the latest fault times (s): far beyond any test, and no overflow later
@@ -82,7 +83,7 @@ class MockSettings(Checked):
     )
     baud: int = setting(57600, "the serial link's rate (8N1)", "bit/s", ge=300, le=4_000_000)
     radio_fifo_bytes: int = setting(
-        1024,
+        DEFAULT_FIFO_BYTES,
         "the radio's buffer each way: a frame that does not fit is dropped (as a SiK radio)",
         "B",
         ge=1,

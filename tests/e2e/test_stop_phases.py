@@ -3,7 +3,9 @@
 
 The signal is raised in the main thread at the moment the bridge enters the phase (a wrapper
 around the step that begins it), so the phase is certain; the mock runs in lockstep, so the
-flight's instants are the same on any machine. ``main()`` installs the CLI's own handlers.
+flight's instants are the same on any machine (but for the three stops' test, which needs the
+mock free-running: its failsafe must act while `fly` is forced out). ``main()`` installs the
+CLI's own handlers.
 
 - before arming (discovery, parameters, the position wait, the pre-stream, the mode command):
   exit 0, the mock never armed and never left the mode it booted in (or is in OFFBOARD,
