@@ -30,12 +30,18 @@ def test_hold_holds_the_estimate_so_an_estimate_error_moves_the_truth() -> None:
     _run(ap, 12.0)  # up, and Hold at the point captured from the estimate (= the truth so far)
     assert ap.mode.name == "AUTO.LOITER"
     north0 = ap.state.position_ned[0]
-    assert north0 == pytest.approx(0.0, abs=0.05)
+    # nothing has pushed north yet (a vertical take-off, no wind, the estimate = the truth):
+    # 0 up to rounding
+    assert north0 == pytest.approx(0.0, abs=1e-9)
     offset_north_m[0] = 0.5  # the estimate jumps 0.5 m north of the truth
     _run(ap, 12.0)
-    # the hold brings the estimate back to the hold point: the truth ends 0.5 m south
-    assert ap.state.position_ned[0] == pytest.approx(north0 - 0.5, abs=0.05)
-    assert estimate(ap.state).position_ned[0] == pytest.approx(north0, abs=0.05)
+    # the hold brings the estimate back to the hold point: the truth ends 0.5 m south. The
+    # cascade (position P 0.95, velocity PI 1.8 / 0.4) overshoots the 0.5 m step by 5 % and
+    # settles slowly: 6.4 mm left after 12 s (deterministic: no noise in this run). 0.02 m,
+    # 4 % of the step, is 3× that; a hold on the truth instead would be 0.5 m off.
+    assert ap.state.position_ned[0] == pytest.approx(north0 - 0.5, abs=0.02)
+    # (the estimate is the truth + 0.5 m here: the same check seen from the estimate)
+    assert estimate(ap.state).position_ned[0] == pytest.approx(north0, abs=0.02)
 
 
 def test_without_an_estimate_the_truth_is_flown() -> None:
@@ -44,4 +50,7 @@ def test_without_an_estimate_the_truth_is_flown() -> None:
     assert ap.arm(True) == 0
     assert ap.takeoff(3.0) == 0
     _run(ap, 12.0)
-    assert -ap.state.position_ned[2] == pytest.approx(3.0, abs=0.15)
+    # Takeoff hands over to Hold once within 0.1 m of the altitude (Autopilot._control:
+    # −z ≥ alt − 0.1) and Hold keeps the height it was caught at: 2.9005 m, settled to 0.5 mm
+    # after 12 s. 0.12 m is that acceptance plus 2 cm.
+    assert -ap.state.position_ned[2] == pytest.approx(3.0, abs=0.12)
