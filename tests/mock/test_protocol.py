@@ -42,6 +42,8 @@ def test_heartbeat_px4_identity_and_custom_mode(px4) -> None:  # type: ignore[no
     beats = c.of_type("HEARTBEAT")
     wait_sim(mock, 3.0)
     n = len(c.of_type("HEARTBEAT")) - len(beats)
+    # 1 Hz: 3 in any 3 s of simulated time; the window is counted by arrival (the client's
+    # clock), so a beat at either edge may fall in or out: 3 ± 1
     assert 2 <= n <= 4, f"{n} heartbeats in 3 simulated seconds"
 
 
@@ -119,7 +121,10 @@ def test_failsafe_after_the_offboard_loss_timeout(action: int, expected: str) ->
             while mock.autopilot.mode.name == "OFFBOARD":
                 time.sleep(0.002)
             left_after = mock.autopilot.mode_since_s - t_last
-            assert 1.0 < left_after < 1.0 + 0.01, (
+            # COM_OF_LOSS_T = 1 s: the rule (t − t_last > 1 s) fires on the first physics step
+            # past it, at most one 2.5 ms step late (1.0 + 4e-16 or 1.0025 in practice); 1e-9
+            # for the rounding of simulated time
+            assert 1.0 < left_after < 1.0 + 0.0025 + 1e-9, (
                 f"left OFFBOARD {left_after:.3f} s after the last setpoint"
             )
             assert mock.autopilot.mode.name == expected
@@ -138,7 +143,9 @@ def test_auto_disarm_when_armed_on_the_ground_without_takeoff(px4) -> None:  # t
     t_arm = mock.autopilot.armed_since_s
     while mock.autopilot.armed:
         time.sleep(0.01)
-    assert mock.autopilot.armed_since_s - t_arm == pytest.approx(10.0, abs=0.01)
+    # COM_DISARM_PRFLT = 10 s, checked on every 2.5 ms physics step (t − t_arm ≥ 10 s): 10.0
+    # or 10.0025 s, as the rounding of simulated time lands; 1e-9 for that rounding
+    assert mock.autopilot.armed_since_s - t_arm == pytest.approx(10.0, abs=0.0025 + 1e-9)
     c.wait_for("STATUSTEXT", lambda m: "disarmed" in m.text.lower())
 
 
@@ -164,7 +171,10 @@ def test_land_mode_lands_then_disarms(px4) -> None:  # type: ignore[no-untyped-d
     assert c.arm() == M.MAV_RESULT_ACCEPTED
     assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == M.MAV_RESULT_ACCEPTED
     wait_sim(mock, 5.0)
-    assert mock.truth().position_ned[2] == pytest.approx(-2.0, abs=0.3)
+    # Takeoff hands over to Hold within 0.1 m of the altitude (Autopilot._control) and Hold
+    # keeps that height: 1.896 m after 5 s (the hold still settling by 4 mm); 0.12 is the
+    # acceptance plus 2 cm
+    assert mock.truth().position_ned[2] == pytest.approx(-2.0, abs=0.12)
     assert mock.autopilot.mode.name == "AUTO.LOITER"
     assert c.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
     c.wait_for("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING)
@@ -188,11 +198,17 @@ def test_hold_keeps_position_in_the_air(px4) -> None:  # type: ignore[no-untyped
     a = mock.truth().position_ned
     wait_sim(mock, 3.0)
     b = mock.truth().position_ned
-    assert math.dist(a, b) < 0.05
-    assert b[2] == pytest.approx(-3.0, abs=0.15)
+    # The ideal vehicle, no wind: only the cascade's slow settling moves it (its slowest pole
+    # 0.46 /s, position P 1 on velocity PI 4 / 2): 0.6 mm in these 3 s, later than 8 s after the
+    # take-off (the command's ACK adds simulated time, so less). 1 cm is 15× that; a hold that
+    # drifts by 3 mm/s fails.
+    assert math.dist(a, b) < 0.01
+    # held at the height Takeoff handed over at, within 0.1 m of 3 m (2.8999 m): 0.1 + 2 cm
+    assert b[2] == pytest.approx(-3.0, abs=0.12)
 
 
 def _rate(c: Client, mock: SitlMock, kind: str, sim_s: float = 2.0) -> float:
+    """Messages per simulated second of ``kind`` over ``sim_s``, from their own stamps."""
     t0 = time.monotonic()
     wait_sim(mock, sim_s)
     msgs = c.of_type(kind, since=t0)
@@ -214,14 +230,22 @@ def test_stream_rates_before_and_after_set_message_interval(
     px4, kind: str, msg_id: int, default_hz: float
 ) -> None:  # type: ignore[no-untyped-def]
     mock, c = px4
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.05)
+    # The mock sends on the 5 ms grain of its 400 Hz steps (sitl_mock.clock.StepGrid): a
+    # period is rounded to a whole number of 5 ms, up to 2.5 ms off, so 30 Hz is flown at
+    # 1 / 35 ms = 28.57 Hz (−4.8 %); 100, 50 and 20 Hz are exact. The rate is measured from the
+    # messages' stamps (simulated time), a lost datagram costs 1/(n − 1) ≤ 1.8 %. rel 0.08 is
+    # the worst 30 Hz rounding (7.5 %); a period one 5 ms grain off at any rate here fails
+    # (≥ 9 %, at 20 Hz).
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.08)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0) == M.MAV_RESULT_ACCEPTED
-    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.05)
+    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.08)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0) == M.MAV_RESULT_ACCEPTED  # default
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.05)
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.08)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1) == M.MAV_RESULT_ACCEPTED  # off
     t0 = time.monotonic()
     wait_sim(mock, 0.5)
+    # none after the ACK (one socket, in order); the 0.1 s of the client's clock only leaves out
+    # what was already in flight
     assert len(c.of_type(kind, since=t0 + 0.1)) == 0
 
 
@@ -271,11 +295,12 @@ def test_parameters_list_read_set(px4) -> None:  # type: ignore[no-untyped-def]
     t0 = time.monotonic()
     c.conn.mav.param_request_read_send(1, 1, b"MPC_THR_HOVER", -1)
     pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "MPC_THR_HOVER", since=t0)
-    assert pv.param_value == pytest.approx(mock.config.vehicle.hover_thrust, rel=1e-6)
+    # PARAM_VALUE's float32 rounds to nearest: within 2⁻²⁴ relative
+    assert pv.param_value == pytest.approx(mock.config.vehicle.hover_thrust, rel=2**-24)
     t0 = time.monotonic()
     c.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 2.5, M.MAV_PARAM_TYPE_REAL32)
     pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T", since=t0)
-    assert pv.param_value == pytest.approx(2.5)
+    assert pv.param_value == pytest.approx(2.5)  # exact in float32
     t0 = time.monotonic()
     c.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 1e6, M.MAV_PARAM_TYPE_REAL32)
     c.wait_for("STATUSTEXT", lambda m: "COM_OF_LOSS_T" in m.text, since=t0)
@@ -290,12 +315,22 @@ def test_statustext_on_mode_change(px4) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_mode_change_is_visible_in_a_heartbeat_at_once(px4) -> None:  # type: ignore[no-untyped-def]
-    _, c = px4
+    mock, c = px4
     t0 = time.monotonic()
     assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
-    c.wait_for(
-        "HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, since=t0, timeout=0.5
+    hb = c.wait_for(
+        "HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, since=t0, timeout=5
     )
+    # "At once" in simulated time, not the client's: the heartbeat goes out on the step after
+    # the change, before that step's ATTITUDE, so every ATTITUDE that arrived before it (one
+    # socket, in order) is stamped at the change or earlier. Left to the 1 Hz schedule it would
+    # follow up to 100 later ATTITUDEs (a 0.5 s wall-clock deadline could not tell: at 5× the
+    # next scheduled heartbeat comes within 0.2 s).
+    received = [m for _, m in list(c.msgs)]
+    before = received[: next(i for i, m in enumerate(received) if m is hb)]
+    stamps = [m.time_boot_ms for m in before if m.get_type() == "ATTITUDE"]
+    # the change's time in whole ms (time_boot_ms floors); 1e-6 for float rounding
+    assert stamps and max(stamps) <= mock.autopilot.mode_since_s * 1000 + 1e-6
 
 
 def test_rate_setpoint_type_mask_128_is_flown_as_body_rates(px4) -> None:  # type: ignore[no-untyped-def]
@@ -308,6 +343,11 @@ def test_rate_setpoint_type_mask_128_is_flown_as_body_rates(px4) -> None:  # typ
     c.sp_rates = (0.0, 0.0, 0.5)  # yaw right at 0.5 rad/s
     wait_sim(mock, 1.0)
     att = c.wait_for("ATTITUDE", since=time.monotonic())
+    # The stiff ideal yaw loop (PI 6 /s, 0.5 /s², :meth:`RateGains.ideal`): the error of a step
+    # is 1.0145 e^(−5.92 t) − 0.0145 e^(−0.085 t) of it, so 1 s on the yaw rate sits 1.45 %
+    # (0.0067 rad/s) above 0.5, decaying over 12 s. 0.05 covers that plus the fast mode of a
+    # setpoint reaching the mock late: up to 0.6 s of simulated time (the client streams at
+    # 50 Hz of its own clock, 0.1 s simulated at 5×). A wrong sign or scale fails.
     assert att.yawspeed == pytest.approx(0.5, abs=0.05)
 
 
@@ -325,6 +365,9 @@ def test_attitude_setpoint_is_honoured_when_attitude_is_not_ignored(px4) -> None
         c.conn.mav.set_attitude_target_send(0, 1, 1, 7, q, 0, 0, 0, 0.55)
         time.sleep(0.01)
     att = c.wait_for("ATTITUDE", since=time.monotonic())
+    # the attitude P (6.5 /s) leaves 0.2 e^(−6.5 t): 0.02 after 0.35 s of simulated time; the
+    # loop above sends for 0.6 s of the client's clock (3 s simulated, 4e-5 rad left), so this
+    # holds unless load slows the mock's clock more than 8×
     assert att.roll == pytest.approx(roll, abs=0.02)
 
 
@@ -335,15 +378,25 @@ def test_ardupilot_thrust_is_a_climb_rate_unless_guid_options_bit3(ardupilot) ->
     c.start_setpoints()
     assert c.arm() == M.MAV_RESULT_ACCEPTED
     wait_sim(mock, 4.0)
+    # The vertical velocity PI (4 /s, 2 /s²) has a slow pole at 2 − √2 = 0.59 /s: 4 s after
+    # the climb starts it is 1.529 m/s (its overshoot decaying); 0.1 allows the start to be
+    # 1.2 s of simulated time later
     assert -mock.truth().velocity_ned[2] == pytest.approx(1.5, abs=0.1)
     c.sp_thrust = 0.5  # hold altitude
     wait_sim(mock, 3.0)
-    assert mock.truth().velocity_ned[2] == pytest.approx(0.0, abs=0.05)
+    # the same slow pole 3 s after the 1.5 m/s step to 0: 0.046 m/s down-going left, 0.049
+    # with the 0.1 s the new setpoint takes to be sent (+3 mm/s per 0.1 s later; in-process
+    # flights of this script; 0.047–0.048 over UDP). 0.08 allows it to reach the mock 0.9 s of
+    # simulated time late (was 0.05: failed at 0.2 s late, a loaded machine)
+    assert mock.truth().velocity_ned[2] == pytest.approx(0.0, abs=0.08)
     c.conn.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8.0, M.MAV_PARAM_TYPE_INT32)  # by value
     c.wait_for("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS")
     c.sp_thrust = mock.config.vehicle.hover_thrust * 1.2  # thrust as thrust: accelerates up
     v0 = mock.truth().velocity_ned[2]
     wait_sim(mock, 1.0)
+    # 1.2 × hover: 0.2 g = 1.96 m/s² up, 1.85–1.90 m/s in 1 s (the new setpoint ~0.1 s
+    # later); 1.0 allows it to reach the mock 0.45 s late; 0.588 read as a climb rate instead
+    # (0.44 m/s) fails
     assert mock.truth().velocity_ned[2] < v0 - 1.0
 
 
@@ -359,6 +412,10 @@ def test_ardupilot_guided_timeout_levels_and_holds_altitude(ardupilot) -> None: 
     assert mock.autopilot.mode.name == "GUIDED"
     c.wait_for("STATUSTEXT", lambda m: "timeout" in m.text.lower())
     wait_sim(mock, 2.0)
+    # GUID_TIMEOUT = 3 s after the last setpoint, then a velocity hold: the vertical PI's slow
+    # pole (0.59 /s) leaves 0.06 m/s of the 1.5 m/s climb 2.5 s later (in-process, and
+    # 0.060–0.062 over UDP); the last setpoint cannot reach the mock later than the stop, only
+    # earlier (less left). A timeout that keeps climbing, or levels without holding, fails.
     assert abs(mock.truth().velocity_ned[2]) < 0.1
 
 
@@ -367,6 +424,8 @@ def test_reboot_restarts_the_clock(px4) -> None:  # type: ignore[no-untyped-def]
     wait_sim(mock, 1.0)
     assert c.command(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == M.MAV_RESULT_ACCEPTED
     t0 = time.monotonic()
+    # before the reboot the clock was past 2 s (EKF start-up, then 1 s); after it restarts at 0.
+    # The check is wait_for's condition (a TimeoutError if no such sample); the assert repeats it.
     att = c.wait_for("ATTITUDE", lambda m: m.time_boot_ms < 500, since=t0, timeout=3)
     assert att.time_boot_ms < 500
 
