@@ -26,8 +26,9 @@ def test_wind_pushes_through_linear_drag() -> None:
     for _ in range(400):
         q.step(0.0025, (0.0, 0.0, 0.0, 0.0), wind_ned=(0.0, 2.0, 0.0))
     s = q.state()
-    # dv_e/dt = k (w − v)/m: v_e(t) = w (1 − e^(−k t/m)) after 1 s
-    assert s.velocity_ned[1] == pytest.approx(2.0 * (1 - math.exp(-0.5 * 1.0)), rel=1e-6)
+    # dv_e/dt = k (w − v)/m: v_e(t) = w (1 − e^(−k t/m)) after 1 s. RK4 with λh = k dt/m =
+    # 1.25e-3 errs by (λh)⁵/120 per step: 400 steps, 1e-14 relative (1.7e-14 seen) plus rounding
+    assert s.velocity_ned[1] == pytest.approx(2.0 * (1 - math.exp(-0.5 * 1.0)), rel=1e-12)
 
 
 def test_wind_without_drag_is_refused() -> None:
@@ -42,11 +43,14 @@ def test_sensor_noise_reaches_the_telemetry_not_the_physics() -> None:
         try:
             wait_ready(mock)
             t0 = time.monotonic()
-            wait_sim(mock, 1.0)
+            wait_sim(mock, 4.0)
             zs = [m.z for m in c.of_type("LOCAL_POSITION_NED", since=t0)]
             mean = sum(zs) / len(zs)
             sd = math.sqrt(sum((z - mean) ** 2 for z in zs) / (len(zs) - 1))
-            assert sd == pytest.approx(0.05, rel=0.35)
+            # white noise on a still vehicle: the sample std of n normals has relative σ
+            # 1/√(2(n − 1)); 4σ of it (n ≈ 114 at 28.6 Hz over 4 s: 0.27; over the 1 s this
+            # waited before, 29 samples gave 0.53 and rel 0.35 was 2.6σ). A σ off by √2 fails.
+            assert sd == pytest.approx(0.05, rel=4 / math.sqrt(2 * (len(zs) - 1)))
             assert mock.truth().position_ned == (0.0, 0.0, 0.0)
         finally:
             c.close()
@@ -60,15 +64,22 @@ def test_latency_delays_the_telemetry() -> None:
             c.conn.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
             c.conn.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 5.0)  # takeoff to 5 m
             wait_sim(mock, 1.2)  # climbing at ~2 m/s
-            with mock.lock:
-                truth_z, t_now = mock.truth().position_ned[2], mock.sim_time_s
+            with mock.lock:  # the truth's height and climb at one simulated instant
+                truth, t_now = mock.truth(), mock.sim_time_s
+            truth_z, climb = truth.position_ned[2], -truth.velocity_ned[2]
             lp = c.wait_for(
                 "LOCAL_POSITION_NED", lambda m: m.time_boot_ms / 1000 >= t_now - 0.01, timeout=2
             )
             reported = lp.z - mock.config.local_origin_offset_ned[2]
-            climb = -mock.truth().velocity_ned[2]
             assert climb > 0.5
-            assert reported - truth_z == pytest.approx(0.2 * climb, rel=0.5), (
+            # reported − truth_z = the climb over [t_lp − 0.2, t_now], t_lp ∈ [t_now − 0.01,
+            # t_now + 0.025) (the first sample of the 35 ms stream stamped from t_now − 0.01):
+            # a window of 0.175–0.21 s, ×0.875–1.05. The take-off is past its 3.3 m/s peak here
+            # (1.0–1.4 s in), slowing toward the hold: the window's mean climb exceeds the climb
+            # at t_now by 0–12 % (in-process): ratios 0.875–1.18. rel 0.25 keeps a latency of
+            # 0.1 s or 0.3 s out (was 0.5, with the climb read later on the client's clock:
+            # a loaded client saw it slow further, and half the latency passed).
+            assert reported - truth_z == pytest.approx(0.2 * climb, rel=0.25), (
                 "reported lags by 0.2 s"
             )
         finally:
@@ -82,7 +93,8 @@ def test_truth_log_is_written(tmp_path: Path) -> None:
     with path.open() as fh:
         rows = list(csv.reader(fh))
     assert rows[0][:4] == ["t_s", "x_ned", "y_ned", "z_ned"]
-    assert len(rows) > 30
+    # the header and a row every 8th step (50 Hz) over ≥ 1 s of simulated time (51–52 seen)
+    assert len(rows) >= 1 + 50
 
 
 def test_cli_help_and_a_short_run(tmp_path: Path) -> None:
