@@ -27,13 +27,15 @@ def test_the_rigid_body_state_falls_freely_where_its_names_say() -> None:
     quad.step(dt, (0.0, 0.0, 0.0, 0.0))
     s = quad.state()
     assert s.position_ned[:2] == (1.0, -2.0)
+    # RK4 is exact for a constant acceleration and rotation-free: the tolerances below are
+    # rounding (0 seen), far below any other buffer place's value
     assert math.isclose(s.position_ned[2], -50.0 + 0.5 * GRAVITY * dt * dt, rel_tol=1e-12)
     assert s.velocity_ned[:2] == (0.0, 0.0)
     assert math.isclose(s.velocity_ned[2], GRAVITY * dt, rel_tol=1e-12)
     assert all(math.isclose(a, b, abs_tol=1e-12) for a, b in zip(s.q_wxyz, q0, strict=True))
     assert s.rates_frd == (0.0, 0.0, 0.0)
     assert s.rotor_speed == (0.0, 0.0, 0.0, 0.0)
-    assert all(abs(a) < 1e-9 for a in s.accel_frd), s.accel_frd
+    assert all(abs(a) < 1e-9 for a in s.accel_frd), s.accel_frd  # 0 against g = 9.8: rounding
     assert not s.on_ground
     assert dynamics.N_STATE == dynamics.ROTOR_STATE + 4 == dynamics.ACCEL
     assert dynamics.N_BUFFER == dynamics.ACCEL + 3
@@ -47,8 +49,10 @@ def test_a_spin_keeps_its_rates_and_turns_the_attitude_about_body_z() -> None:
     quad.set_rates((0.0, 0.0, 0.5))
     quad.step(0.01, (0.0, 0.0, 0.0, 0.0))
     s = quad.state()
-    assert math.isclose(s.rates_frd[2], 0.5, rel_tol=1e-12)
-    assert math.isclose(dynamics.euler_from_q(s.q_wxyz)[2], 0.5 * 0.01, rel_tol=1e-9)
+    assert math.isclose(s.rates_frd[2], 0.5, rel_tol=1e-12)  # torque-free: exact
+    # RK4's truncation of the half-angle turn, 2 (½ r dt)⁵/120 = 1.6e-15 rad (seen): 3e-13
+    # relative; rel 1e-11 is far below a wrong place's value
+    assert math.isclose(dynamics.euler_from_q(s.q_wxyz)[2], 0.5 * 0.01, rel_tol=1e-11)
 
 
 def test_the_rate_gains_sit_where_the_rate_loop_reads_them() -> None:
@@ -76,7 +80,7 @@ def test_the_rate_gains_sit_where_the_rate_loop_reads_them() -> None:
     assert g[rate_loop.G_RATE_LIMIT] == params.max_rate_rad_s
     assert len(g) == rate_loop.G_RATE_LIMIT + 1
     alpha = 1.0 - math.exp(-2.0 * math.pi * gains.gyro_cutoff_hz * 0.0025)
-    assert math.isclose(g[rate_loop.G_ALPHA_GYRO], alpha, rel_tol=1e-15)
+    assert math.isclose(g[rate_loop.G_ALPHA_GYRO], alpha, rel_tol=1e-15)  # the same formula
     # the state: the filters start on the first sample, then the gyro's place holds it
     assert len(rc._st) == rate_loop.N_ST
     rc.update(0.0025, (0.0, 0.0, 0.0), 0.5, (0.4, -0.2, 0.1))
@@ -109,7 +113,7 @@ def test_the_estimator_buffer_holds_its_configuration_where_named() -> None:
     assert b[estimator.B_RATES_NOISE] == cfg.rates_noise_rad_s
     assert b[estimator.B_ACCEL_NOISE] == cfg.accel_noise_m_s2
     tilt = math.hypot(b[estimator.B_TILT0], b[estimator.B_TILT0 + 1])
-    assert math.isclose(tilt, math.radians(2.0), rel_tol=1e-12)
+    assert math.isclose(tilt, math.radians(2.0), rel_tol=1e-12)  # hypot(r cos φ, r sin φ) = r
     # made, the slow processes have been stepped once: their values are tick 1's sample
     nxt = estimator.B_SLOW_NEXT
     assert b[nxt + estimator.SLOW_YAW] == est._yaw_walk.x
@@ -119,9 +123,11 @@ def test_the_estimator_buffer_holds_its_configuration_where_named() -> None:
     # the heading error is the yaw walk's, the velocity error the velocity walk's, the tilt
     # error the start-up tilt plus the tilt walk
     yaw_x, vel_x, tilt_x = est._yaw_walk.x, [v.x for v in est._vel_walk], est._tilt_walk[0].x
+    # 1e-12 of a tick short of tick 1, each is off by 1e-12 of its change over a tick (≤ 3e-12
+    # relative seen); a wrong place reads another process, off by the whole value
     _, e_v, e_a = est.errors(0.2 * (1.0 - 1e-12))
-    assert math.isclose(e_a[2], yaw_x, rel_tol=1e-6, abs_tol=1e-12)
+    assert math.isclose(e_a[2], yaw_x, rel_tol=1e-9, abs_tol=1e-12)
     for got, want in zip(e_v, vel_x, strict=True):
-        assert math.isclose(got, want, rel_tol=1e-6, abs_tol=1e-12)
+        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-12)
     tilt0 = b[estimator.B_TILT0]
-    assert math.isclose(e_a[0], tilt0 + tilt_x, rel_tol=1e-6, abs_tol=1e-12)
+    assert math.isclose(e_a[0], tilt0 + tilt_x, rel_tol=1e-9, abs_tol=1e-12)
