@@ -31,6 +31,10 @@ needs_numba = pytest.mark.skipif(not _jit.COMPILED, reason="the compiled path is
 
 
 def _close(a: Any, b: Any, tol: float = 1e-12) -> None:
+    """Equal to ``tol`` (relative and absolute). numba compiles the same IEEE operations
+    (no fastmath), so the two paths differ only where a libm call (exp, sin, atan2, …) rounds
+    its last bit differently: 1.1e-16 seen over every kernel below; a changed operation
+    differs by far more than 1e-12."""
     a, b = list(a), list(b)
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
@@ -185,6 +189,8 @@ def test_a_scripted_flight_is_the_same_on_both_paths() -> None:
     assert pure["compiled"] is False and fast["compiled"] is True
     assert len(pure["rows"]) == len(fast["rows"]) == 16
     climbed = -pure["rows"][-1][2]
+    # a sanity band, not the claim: Takeoff flown on the SIH-like estimate (its 0.3 m height
+    # walk) ends at 3.07 m of truth here
     assert 2.5 < climbed < 3.5, "the take-off to 3 m happened (an independent sanity check)"
     for a, b in zip(pure["rows"], fast["rows"], strict=True):
         # closed loop over 5 s: rounding differences (≤ 1e-15 per step) stay far below 1e-9
@@ -210,6 +216,8 @@ def test_the_pure_path_runs_without_numba() -> None:
     )
     assert out.returncode == 0, out.stderr
     # one RK4 step of u' = (1 − u) / 0.05 from 0: 1 − (1 − h + h²/2 − h³/6 + h⁴/24), h = dt/τ
+    # (RK4 of a linear ODE is exactly that polynomial; the rest is rounding and the
+    # 17 digits of print)
     h = 0.0025 / 0.05
     assert float(out.stdout) == pytest.approx(h - h**2 / 2 + h**3 / 6 - h**4 / 24, rel=1e-12)
 

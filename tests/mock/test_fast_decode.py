@@ -156,7 +156,9 @@ def test_mutated_frames_decode_as_pymavlink_or_go_to_it() -> None:
             taken += 1
             assert good, data.hex()
             _same(got, ref[0])
-    assert taken > 500 and left > 1500  # both branches were exercised
+    # both branches were exercised: seeded, 617 taken and 2383 left of 3000 (one in five is
+    # sent well-formed); the bounds only ask for hundreds of each
+    assert taken > 500 and left > 1500
 
 
 def _pair(key: bytes | None) -> tuple[Link, Link]:

@@ -79,7 +79,9 @@ def test_ekf_failure_and_gps_fix_hand_worked() -> None:
     s = _decode(M.MAVLINK_MSG_ID_SYS_STATUS, faults, Flavour.PX4, 5.0)
     assert not s.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
     r = _decode(EKF_STATUS_REPORT, faults, Flavour.ARDUPILOT, 4.0)
-    assert (r.flags, r.pos_horiz_variance) == (GOOD, pytest.approx(0.1))  # EKF3: none at rest
+    # EKF3: none at rest; 0.1 through the message's float32 (1.5e-8 relative, approx's default
+    # rel 1e-6 is above that and far below the 1.0 of a failure)
+    assert (r.flags, r.pos_horiz_variance) == (GOOD, pytest.approx(0.1))
     r = _decode(EKF_STATUS_REPORT, faults, Flavour.ARDUPILOT, 6.0)
     assert (r.flags, r.pos_horiz_variance) == (0x1 | 0x4 | 0x20 | CONST_POS, 1.0)
     s = _decode(M.MAVLINK_MSG_ID_SYS_STATUS, faults, Flavour.ARDUPILOT, 6.0)

@@ -21,8 +21,11 @@ def test_turnaround_is_answer_to_next_sample(monkeypatch: pytest.MonkeyPatch) ->
     ls.sample_sent(110, offboard=True)  # 10.0045: 0.5 ms after the answer
     assert ls.take(110, 110, counters) == Take.APPLY  # 10.010
     ls.sample_sent(120, offboard=True)  # 10.0112: 1.2 ms
+    # differences of the scripted wall times near 10 s: float64 rounding (ulp 1.8e-15 s; 8e-16
+    # seen), against intervals of 0.5 ms and more
     assert list(ls.turnaround_s) == pytest.approx([0.0005, 0.0012], abs=1e-9)
     assert list(ls.answer_latency_s) == pytest.approx([0.004, 0.0055], abs=1e-9)
+    # the same in ms (7.6e-13 seen): a wrong percentile is 0.7 ms off
     assert ls.turnaround_percentile_ms(0.0) == pytest.approx(0.5, abs=1e-6)
     assert ls.turnaround_percentile_ms(0.99) == pytest.approx(1.2, abs=1e-6)
 
