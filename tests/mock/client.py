@@ -57,6 +57,10 @@ class Client:
     def wait_for(
         self, kind: str, cond: Any = None, timeout: float = 5.0, since: float = 0.0
     ) -> Any:
+        """The first ``kind`` message (received since ``since``) that meets ``cond``; raises
+        TimeoutError after ``timeout`` s of the client's clock. The timeout guards a hang, it
+        is not a check of speed: what a test claims about timing it checks in simulated time
+        (the messages' stamps, the mock's clock)."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             for m in self.of_type(kind, since):

@@ -37,6 +37,7 @@ def wait_sim(mock: SitlMock, seconds: float) -> None:
 
 def wait_ready(mock: SitlMock) -> None:
     """Past the simulated estimator start-up (position estimate available)."""
+    # a guard against a hang: the start-up is MOCK_EKF_INIT_S = 1 s simulated, 0.2 s at 5×
     deadline = time.monotonic() + 30.0
     while not mock.autopilot.position_valid:
         if time.monotonic() > deadline:

@@ -61,7 +61,9 @@ def test_disarmed_may_select_offboard_without_setpoints_but_not_arm(px4) -> None
     mock, c = px4
     assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
     t0 = time.monotonic()
-    hb = c.wait_for("HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, timeout=1.0)
+    # (a hang guard on the client's clock, as every wait_for timeout; the mode-change heartbeat
+    # goes out on the next step. wait_for raises rather than return None: the assert repeats it)
+    hb = c.wait_for("HEARTBEAT", lambda m: _main_sub(m.custom_mode)[0] == OFFBOARD, timeout=5)
     assert hb is not None
     assert c.arm() == M.MAV_RESULT_TEMPORARILY_REJECTED
     c.wait_for(
@@ -77,7 +79,7 @@ def test_arming_in_offboard_with_setpoint_stream_is_accepted(px4) -> None:  # ty
     assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
     _prestream(c, mock)
     assert c.arm() == M.MAV_RESULT_ACCEPTED
-    hb = c.wait_for("HEARTBEAT", lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=1.0)
+    hb = c.wait_for("HEARTBEAT", lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=5)
     assert hb.system_status == M.MAV_STATE_ACTIVE
 
 
@@ -471,7 +473,7 @@ def test_random_bytes_and_corrupt_frames_are_ignored(px4) -> None:  # type: igno
 
 def test_commands_for_another_system_are_ignored(px4) -> None:  # type: ignore[no-untyped-def]
     mock, c = px4
-    with pytest.raises(TimeoutError):
+    with pytest.raises(TimeoutError):  # no ACK in 1 s of the client's clock: 5 s simulated
         c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0, target=42, timeout=1.0)
     assert not mock.autopilot.armed
     assert c.set_mode_px4(OFFBOARD) == M.MAV_RESULT_ACCEPTED
