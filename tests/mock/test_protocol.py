@@ -368,7 +368,7 @@ def test_attitude_setpoint_is_honoured_when_attitude_is_not_ignored(px4) -> None
         time.sleep(0.01)
     att = c.wait_for("ATTITUDE", since=time.monotonic())
     # the attitude P (6.5 /s) leaves 0.2 e^(−6.5 t): 0.02 after 0.35 s of simulated time; the
-    # loop above sends for 0.6 s of the client's clock (3 s simulated, 4e-5 rad left), so this
+    # loop above sends for 0.6 s of the client's clock (3 s simulated; 4e-5 rad seen), so this
     # holds unless load slows the mock's clock more than 8×
     assert att.roll == pytest.approx(roll, abs=0.02)
 
@@ -381,8 +381,8 @@ def test_ardupilot_thrust_is_a_climb_rate_unless_guid_options_bit3(ardupilot) ->
     assert c.arm() == M.MAV_RESULT_ACCEPTED
     wait_sim(mock, 4.0)
     # The vertical velocity PI (4 /s, 2 /s²) has a slow pole at 2 − √2 = 0.59 /s: 4 s after
-    # the climb starts it is 1.529 m/s (its overshoot decaying); 0.1 allows the start to be
-    # 1.2 s of simulated time later
+    # the arming it climbs at 1.529 m/s (in-process; 1.528–1.529 over UDP), its overshoot
+    # decaying; 0.1 is 3× that, and the descent rate's scale (0.9 m/s) fails
     assert -mock.truth().velocity_ned[2] == pytest.approx(1.5, abs=0.1)
     c.sp_thrust = 0.5  # hold altitude
     wait_sim(mock, 3.0)

@@ -114,7 +114,7 @@ def test_the_controllers_frames_cross_the_uplink_at_the_rate(
     link, fd = pty_link
     gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     os.write(fd, bytes(gcs.heartbeat_encode(6, 8, 0, 0, 4).pack(gcs)))
-    end = time.monotonic() + 2.0
+    end = time.monotonic() + 2.0  # a hang guard: the bytes are already written
     while not link.wait(0.05) and time.monotonic() < end:
         pass  # the bytes are in the tty: wait() sees them
     assert link.read() is None  # read off the tty, but not yet across the radio
