@@ -44,13 +44,21 @@ def test_sensor_noise_reaches_the_telemetry_not_the_physics() -> None:
             wait_ready(mock)
             t0 = time.monotonic()
             wait_sim(mock, 4.0)
-            zs = [m.z for m in c.of_type("LOCAL_POSITION_NED", since=t0)]
-            mean = sum(zs) / len(zs)
-            sd = math.sqrt(sum((z - mean) ** 2 for z in zs) / (len(zs) - 1))
-            # white noise on a still vehicle: the sample std of n normals has relative σ
-            # 1/√(2(n − 1)); 4σ of it (n ≈ 114 at 28.6 Hz over 4 s: 0.27; over the 1 s this
-            # waited before, 29 samples gave 0.53 and rel 0.35 was 2.6σ). A σ off by √2 fails.
-            assert sd == pytest.approx(0.05, rel=4 / math.sqrt(2 * (len(zs) - 1)))
+            msgs = c.of_type("LOCAL_POSITION_NED", since=t0)
+            # white noise, drawn per axis, on a still vehicle: the three axes pooled, each about
+            # its own mean
+            dev2, n = 0.0, 0
+            for axis in ("x", "y", "z"):
+                xs = [getattr(m, axis) for m in msgs]
+                mean = sum(xs) / len(xs)
+                dev2 += sum((x - mean) ** 2 for x in xs)
+                n += len(xs)
+            dof = n - 3
+            sd = math.sqrt(dev2 / dof)
+            # The sample std of normals with dof degrees of freedom has relative σ 1/√(2 dof);
+            # 4σ of it: 0.15 for 3 × ~114 samples (28.6 Hz over 4 s). (The 1 s of z alone this
+            # used, 29 samples, had 4σ = 0.53: its rel 0.35 was 2.6σ.) A σ off by √2 fails.
+            assert sd == pytest.approx(0.05, rel=4 / math.sqrt(2 * dof))
             assert mock.truth().position_ned == (0.0, 0.0, 0.0)
         finally:
             c.close()
