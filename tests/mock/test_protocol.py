@@ -235,9 +235,9 @@ def test_stream_rates_before_and_after_set_message_interval(
     # The mock sends on the 5 ms grain of its 400 Hz steps (sitl_mock.clock.StepGrid): a
     # period is rounded to a whole number of 5 ms, up to 2.5 ms off, so 30 Hz is flown at
     # 1 / 35 ms = 28.57 Hz (−4.8 %); 100, 50 and 20 Hz are exact. The rate is measured from the
-    # messages' stamps (simulated time), a lost datagram costs 1/(n − 1) ≤ 1.8 %. rel 0.08 is
-    # the worst 30 Hz rounding (7.5 %); a period one 5 ms grain off at any rate here fails
-    # (≥ 9 %, at 20 Hz).
+    # messages' stamps (simulated time), a lost datagram costs 1/(n − 1) (2.6 % at 20 Hz, 1.8 %
+    # at 30 Hz). rel 0.08 is the worst 30 Hz rounding (7.5 %); a period one 5 ms grain off at
+    # any rate here fails (≥ 9 %, at 20 Hz).
     assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.08)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0) == M.MAV_RESULT_ACCEPTED
     assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.08)
@@ -346,8 +346,8 @@ def test_rate_setpoint_type_mask_128_is_flown_as_body_rates(px4) -> None:  # typ
     wait_sim(mock, 1.0)
     att = c.wait_for("ATTITUDE", since=time.monotonic())
     # The stiff ideal yaw loop (PI 6 /s, 0.5 /s², :meth:`RateGains.ideal`): the error of a step
-    # is 1.0145 e^(−5.92 t) − 0.0145 e^(−0.085 t) of it, so 1 s on the yaw rate sits 1.45 %
-    # (0.0067 rad/s) above 0.5, decaying over 12 s. 0.05 covers that plus the fast mode of a
+    # is 1.0145 e^(−5.92 t) − 0.0145 e^(−0.085 t) of it, so 1 s on the yaw rate sits 1.3 %
+    # (0.0067 rad/s, seen) above 0.5, decaying over 12 s. 0.05 covers that plus the fast mode of a
     # setpoint reaching the mock late: up to 0.6 s of simulated time (the client streams at
     # 50 Hz of its own clock, 0.1 s simulated at 5×). A wrong sign or scale fails.
     assert att.yawspeed == pytest.approx(0.5, abs=0.05)
@@ -388,7 +388,7 @@ def test_ardupilot_thrust_is_a_climb_rate_unless_guid_options_bit3(ardupilot) ->
     wait_sim(mock, 3.0)
     # the same slow pole 3 s after the 1.5 m/s step to 0: 0.046 m/s down-going left, 0.049
     # with the 0.1 s the new setpoint takes to be sent (+3 mm/s per 0.1 s later; in-process
-    # flights of this script; 0.047–0.048 over UDP). 0.08 allows it to reach the mock 0.9 s of
+    # runs of this sequence; 0.047–0.048 over UDP). 0.08 allows it to reach the mock 0.9 s of
     # simulated time late (was 0.05: failed at 0.2 s late, a loaded machine)
     assert mock.truth().velocity_ned[2] == pytest.approx(0.0, abs=0.08)
     c.conn.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8.0, M.MAV_PARAM_TYPE_INT32)  # by value
