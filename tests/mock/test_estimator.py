@@ -78,7 +78,7 @@ def test_error_statistics_are_the_configured_ones() -> None:
     # between 8 Hz ticks (a mid-tick sample has variance (1 + e^(−0.125/3)) / 2 of σ²)
     assert std(evx) == pytest.approx(cfg.velocity_walk_m_s, rel=0.09)
     # The tilt error wanders about the fixed start-up offset of 1.5°: the median of
-    # |offset + 2-D walk (0.5° per axis)| (a Rice distribution) sits 0.08–0.09° above the offset
+    # |offset + 2-D walk (0.5° per axis)| (a Rice distribution) sits ~0.09° above the offset
     # and spreads by 0.045° from record to record (τ = 5 s; 300 seeds: +0.094 ± 0.045°), so
     # 0.3° is that bias plus 4.5σ.
     median_tilt = sorted(tilt)[len(tilt) // 2]
