@@ -156,7 +156,8 @@ def test_ekf_fail_at_clears_the_position_flags_and_positions_keep_coming() -> No
             assert failed and all(m.flags & HORIZ == 0 for m in failed)
             assert all(m.flags & CONST_POS for m in failed)
             positions = c.of_type("LOCAL_POSITION_NED")
-            assert any(m.time_boot_ms >= 7000 for m in positions)  # as a real EKF's keep coming
+            # as a real EKF's keep coming: a second past the failure (waited to 8 s simulated)
+            assert any(m.time_boot_ms >= 7000 for m in positions)
         finally:
             c.close()
 

@@ -79,7 +79,7 @@ def test_latency_delays_the_telemetry() -> None:
                 "LOCAL_POSITION_NED", lambda m: m.time_boot_ms / 1000 >= t_now - 0.01, timeout=2
             )
             reported = lp.z - mock.config.local_origin_offset_ned[2]
-            assert climb > 0.5
+            assert climb > 0.5  # the precondition: climbing (2.9 m/s), not yet holding
             # reported − truth_z = the climb over [t_lp − 0.2, t_now], t_lp ∈ [t_now − 0.01,
             # t_now + 0.025) (the first sample of the 35 ms stream stamped from t_now − 0.01):
             # a window of 0.175–0.21 s, ×0.875–1.05. The take-off is past its 3.3 m/s peak here
