@@ -16,9 +16,10 @@ Policy, in order (the supervisor's rules, :mod:`vt_offboard.supervisor`):
 Every FALLBACK reason shares one timer: lasting ``fallback_s`` it becomes LAND.
 
 The law runs once per attitude sample. A cycle with no new sample since it last flew (the
-bridge's timer, when a sample is late) passes rule 1 at its own time and then holds the law's
-last command (a zero-order hold), rather than running the law on that sample's attitude and
-velocity against a reference moved on: measured on ArduCopter SITL's logs (11 flights, 1256
+bridge's timer, when a sample is late) passes rules 1–2 at its own time and then holds the
+law's last command (a zero-order hold, marked ``held``; the guards, rule 4, run again on the
+next sample, at most ``stale_s`` later), rather than running the law on that sample's attitude
+and velocity against a reference moved on: measured on ArduCopter SITL's logs (11 flights, 1256
 such cycles) the recomputed command was 16 mrad/s (median; 38 at p95) from the command
 interpolated between its fresh neighbours, the held one 6.6 (23 at p95); the recomputed ones
 were the outliers ArduCopter's input shaping then slewed.
@@ -92,13 +93,15 @@ class AttitudeTarget(NamedTuple):
 
 
 class Decision(NamedTuple):
-    """One cycle's outcome: the action, the command to send (None for LAND: hand over), why, and
-    the law's evaluation when it ran (for the log)."""
+    """One cycle's outcome: the action, the command to send (None for LAND: hand over), why, the
+    law's evaluation when it ran (for the log), and whether it is the law's last decision held
+    on a cycle without a new attitude sample (its ``cycle`` then that earlier evaluation's)."""
 
     action: Action
     command: AttitudeTarget | None
     reason: str = ""
     cycle: Cycle | None = None
+    held: bool = False
 
 
 class Pilot:
@@ -119,7 +122,7 @@ class Pilot:
         self.supervisor = supervisor
         self.autopilot = autopilot
         self.guid_options = guid_options
-        #: the attitude sample the law last flew on (its t_att_s), and that decision
+        #: the attitude sample the law last flew on (its t_att_s), and that decision as held
         self._held: tuple[float, Decision] | None = None
 
     def off(self, est: Estimate) -> AttitudeTarget:
@@ -181,7 +184,7 @@ class Pilot:
             why = f"non-finite setpoint (rates {cmd.rates_frd}, thrust {cmd.thrust_norm})"
             return self._unsafe(sup.refuse(why, now_s), est)
         d = Decision(Action.FLY, cmd, "", cyc)
-        self._held = (est.t_att_s, d)
+        self._held = (est.t_att_s, d._replace(held=True))
         return d
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:

@@ -61,6 +61,8 @@ class FlightReport:
     autopilot: str = ""
     cycles: int = 0
     fallback_cycles: int = 0
+    #: cycles that re-sent the law's last command, no new attitude sample (``Decision.held``)
+    held_cycles: int = 0
     flight_time_s: float = 0.0
     output_rate_hz: float = 0.0
     latency_p50_ms: float = math.nan
@@ -138,6 +140,7 @@ class FlightRecorder:
         self._err_t_s = array.array("d")
         self.cycles = 0
         self.fallback_cycles = 0
+        self.held_cycles = 0
         #: the live figures: the last tracking error (m) and the sum of squares on the route
         self.error_now_m = math.nan
         self._sq_sum, self._sq_n = 0.0, 0
@@ -195,6 +198,12 @@ class FlightRecorder:
         last HEARTBEAT (or None), ``t_traj_s`` the time on the route; ``extra`` the values of the
         log's extra columns (:meth:`open`)."""
         self.cycles += 1
+        if decision.held:
+            # the law's last decision sent again: its row is already in the log, at its own
+            # time (a second row would pair the old evaluation with this cycle's time), and its
+            # error and latency are already counted
+            self.held_cycles += 1
+            return
         if decision.action is Action.FALLBACK:
             self.fallback_cycles += 1
             if self.fallback_cycles == 1 or self.fallback_cycles % 50 == 0:
@@ -278,6 +287,7 @@ class FlightRecorder:
         over its last 5 s), what the logs lost; then the flight log closed (``r`` is stored in its
         metadata first, with the link counters already in ``r``)."""
         r.cycles, r.fallback_cycles = self.cycles, self.fallback_cycles
+        r.held_cycles = self.held_cycles
         r.w_hat_max_m_s2 = list(self._w_max)
         if r.flight_time_s > 0:
             r.output_rate_hz = r.cycles / r.flight_time_s

@@ -335,3 +335,27 @@ def test_a_cycle_without_a_new_attitude_sample_holds_the_laws_last_command(
     assert stale.action is Action.FALLBACK and "stale" in stale.reason, stale.reason
     assert p.decide(_est(10.26, (0.25, 0.5, -1.0)), 10.26, IN_AIR).action is Action.FLY
     assert steps == [10.0, 10.26]
+
+
+def test_a_fallback_ends_the_hold(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One attitude sample throughout: flown (its position 0.15 s old), then the position goes
+    stale (0.25 s > 0.2) on a timer cycle: the fallback, the law interrupted; then a position
+    arrives, still on that attitude sample: the law runs again, it does not re-send the command
+    held from before the fallback."""
+    p = _pilot()
+    steps: list[float] = []
+    step = p.law.step
+
+    def spy(*a: Any, **k: Any) -> Any:
+        steps.append(a[0])
+        return step(*a, **k)
+
+    monkeypatch.setattr(p.law, "step", spy)
+    pos = (0.25, 0.5, -1.0)
+    first = p.decide(_est(10.0, pos, t_att=10.0, t_pos=9.85), 10.0, IN_AIR)
+    assert first.action is Action.FLY and not first.held
+    fell = p.decide(_est(10.1, pos, t_att=10.0, t_pos=9.85), 10.1, IN_AIR)
+    assert fell.action is Action.FALLBACK and "stale" in fell.reason, fell.reason
+    fresh = p.decide(_est(10.12, pos, t_att=10.0, t_pos=10.12), 10.12, IN_AIR)
+    assert fresh.action is Action.FLY and not fresh.held
+    assert steps == [10.0, 10.12]

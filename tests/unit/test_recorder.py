@@ -160,3 +160,25 @@ def test_every_column_of_a_row_is_its_named_source(tmp_path: Path) -> None:
     law_cols = [k for k in law_cols if not k.endswith(("_ned", "speed")) and k[0] != "q"]
     assert all(np.isnan(lg.columns[k][1]) for k in law_cols)  # the fallback: no law
     assert lg.columns["action"][1] == 1.0 and np.isnan(lg.columns["armed"][1])
+
+
+def test_a_held_cycle_is_counted_but_writes_no_row_and_no_error(tmp_path: Path) -> None:
+    """A timer cycle that re-sent the law's last command (``Decision.held``): one more cycle
+    and one held cycle in the report; the log keeps one row per law evaluation (at its own
+    time), and the tracking error and latency count each evaluation once."""
+    pilot = _pilot()
+    rec = FlightRecorder(tmp_path / "log", rate_hz=100.0, flight_s=60.0)
+    rec.open({"source": "test"})
+    e = _est(0.5, (0.3, 0.0, -1.0))  # 0.3 m off the setpoint
+    first = pilot.decide(e, 0.5, IN_AIR)
+    rec.record(0.5, 100.502, 100.5, e, first, _Hb(), 0.5)
+    held = pilot.decide(e, 0.52, IN_AIR)  # the same sample, 20 ms on
+    assert held.held and not first.held and held.command == first.command
+    rec.record(0.52, 100.52, 100.52, e, held, _Hb(), 0.52)
+    r = FlightReport(flight_time_s=1.0)
+    rec.finish(r, {})
+    assert (r.cycles, r.held_cycles) == (2, 1)
+    assert r.rms_error_m == pytest.approx(0.3, rel=1e-12)
+    assert r.latency_p50_ms == pytest.approx(2.0, abs=1e-6)  # the held cycle's 0 not counted
+    lg = read_flight_log(Path(r.log_path))
+    assert len(lg) == 1 and lg.columns["t_s"].tolist() == [0.5]

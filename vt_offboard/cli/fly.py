@@ -61,7 +61,7 @@ def _print_report(rep: Any) -> None:
         return
     print(
         f"  cycles {rep.cycles} ({rep.output_rate_hz:.0f} Hz), "
-        f"fallback cycles {rep.fallback_cycles}, "
+        f"fallback cycles {rep.fallback_cycles}, held {rep.held_cycles}, "
         f"latency p50 {rep.latency_p50_ms:.2f} ms / p99 {rep.latency_p99_ms:.2f} ms"
     )
     if math.isfinite(rep.rms_error_m):
