@@ -146,7 +146,8 @@ class SetpointEcho:
     the float32 of one of our recent rates commands (measured on PX4 SIH: 372 of 372 samples,
     0.1–10.5 ms after we sent; its thrust and attitude fields are stale in rates mode, and its
     type_mask is always 0, so only the rates are compared). A report whose rates match none of
-    the rates commands we sent in the last second means somebody else's setpoints — another
+    the rates commands we sent in the last second (nor, with ``slew``, lie between our newest:
+    below) means somebody else's setpoints — another
     controller's, or the autopilot's own after a mode change — are being followed. The rule is
     armed only once the autopilot has shown that it echoes (``MIN_MATCHES`` matches), so one
     that reports something else never trips it; while we send attitude commands (the fallback,
@@ -161,7 +162,9 @@ class SetpointEcho:
     default 110000 cdeg/s²). A report inside the box of two consecutive commands of ours, on
     every axis, is therefore ours too; and, where a step had not been slewed through before the
     next command came (the target then moves from between the first two towards the third),
-    inside the box of three. Only exact echoes arm the rule."""
+    inside the box of three. Only exact echoes arm the rule. ``slew`` (the bridge sets it for
+    ArduPilot) turns this on; an autopilot that echoes bit for bit keeps the exact rule, which
+    sees another controller sooner."""
 
     MIN_MATCHES = 3
     WINDOW = 10  # the last reports looked at (1 s at the 10 Hz asked for) ...
@@ -170,7 +173,9 @@ class SetpointEcho:
     SLEW_SPAN = 3  # consecutive commands of ours a slewed report may lie between (above) ...
     SLEW_LOOKBACK = 8  # ... among our newest (a report's delay: a few commands on any link)
 
-    def __init__(self) -> None:
+    def __init__(self, slew: bool = False) -> None:
+        #: reports between our newest commands count as ours (ArduCopter's input shaping)
+        self.slew = slew
         self._sent: collections.deque[tuple[float, tuple[float, float, float]]] = collections.deque(
             maxlen=512
         )
@@ -222,8 +227,11 @@ class SetpointEcho:
         # the whole second, a hover's commands straddle zero on every axis somewhere, 0.8 % of
         # triples on ArduCopter SITL, and another controller's zeros would pass as ours)
         last = recent[-self.SLEW_LOOKBACK :]
-        ours = match or any(
-            self._within(rates_frd, last[i : i + self.SLEW_SPAN]) for i in range(len(last) - 1)
+        ours = match or (
+            self.slew
+            and any(
+                self._within(rates_frd, last[i : i + self.SLEW_SPAN]) for i in range(len(last) - 1)
+            )
         )
         self._recent.append(ours)
         return sum(not m for m in self._recent) >= self.MISMATCHES

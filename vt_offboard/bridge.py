@@ -238,6 +238,7 @@ class Bridge(SetUpMixin, StreamingMixin):
         fc = FlightConfig(**{**asdict(fc), "hover_thrust": clamp_hover(hover, fc.hover_bounds)})
         self.law = FlightLaw(self.ctrl, self.traj, fc)
         self.pilot = Pilot(self.law, self.supervisor, kind)
+        self._echo.slew = kind == "ardupilot"  # its report is its slewed target (SetpointEcho)
         self._wait_position(s)
         self._wait_ready(s)
         self._stop_unasked_streams(s)

@@ -203,18 +203,20 @@ def _slewing_autopilot(
     until_s: float,
     report_period_s: float = 0.1003,
     loop_hz: float = 400.0,
+    delay_s: float = 0.0,
 ) -> list[tuple[float, tuple[float, float, float]]]:
     """ArduCopter's input shaping, written from its rule (``AC_AttitudeControl::
     input_shaping_ang_vel``): each ``1/loop_hz`` step, per axis, the target moves towards the
     newest command received by at most ``accel · dt``; reported as float32 every
     ``report_period_s`` (10 Hz, a period no command's shares, so the reports sample every phase
-    of a slew). ``commands``: (time received, rates), in order. Returns (report time, rates)."""
+    of a slew). ``commands``: (time sent, rates), in order, received ``delay_s`` later, and each
+    report reaches us 2 ms after it is made. Returns (report time, rates)."""
     dt = 1.0 / loop_hz
     target = [0.0, 0.0, 0.0]
     out: list[tuple[float, tuple[float, float, float]]] = []
     k, step, next_report = 0, 0, report_period_s
     while (t := step * dt) < until_s:
-        while k + 1 < len(commands) and commands[k + 1][0] <= t:
+        while k + 1 < len(commands) and commands[k + 1][0] + delay_s <= t:
             k += 1
         want = commands[k][1]
         for i in range(3):
@@ -228,11 +230,12 @@ def _slewing_autopilot(
 
 
 def _ours(t_s: float, pitch_step: float = 0.0) -> tuple[float, float, float]:
-    """A route's rate commands (rad/s) at ``t_s``, pitch ``pitch_step`` off its course."""
+    """A route's rate commands (rad/s) at ``t_s``, pitch ``pitch_step`` off its course; each
+    axis crosses zero (so a controller's zeros can lie between two of them)."""
     return (
         _f32(0.05 * math.sin(1.3 * t_s)),
         _f32(0.1 * math.cos(0.9 * t_s) + pitch_step),
-        _f32(0.002 + 0.001 * t_s),
+        _f32(0.002 * math.sin(0.7 * t_s)),
     )
 
 
@@ -280,15 +283,14 @@ def _mid_slew(
 def test_an_autopilot_slewing_its_target_to_our_commands_is_following_ours() -> None:
     """ArduCopter at ATC_ACCEL_R/P_MAX 36000 cdeg/s² (6.28 rad/s², 15.7 mrad/s a step), yaw
     27000: a pitch step of 0.06 rad/s takes 4 of its steps, so some reports sit between two
-    commands of ours. 20 s of reports: none is another controller's."""
+    commands of ours; our commands reach it 8 ms after we sent them (the newest are still on
+    the way when it reports). 20 s of reports: none is another controller's."""
     sent = _route(outliers=False)
-    reports = _slewing_autopilot(sent, (6.283, 6.283, 4.712), 20.0)
+    reports = _slewing_autopilot(sent, (6.283, 6.283, 4.712), 20.0, delay_s=0.008)
     assert _mid_slew(reports, sent) >= 10  # the case is exercised
-    assert _feed(SetpointEcho(), sent, reports) == []
-    # the rule as it was (exact echoes only) would have taken this for another controller
-    strict = SetpointEcho()
-    strict._within = lambda *_: False  # type: ignore[method-assign]
-    assert _feed(strict, sent, reports) != []
+    assert _feed(SetpointEcho(slew=True), sent, reports) == []
+    # the exact rule (PX4's, and the bridge's before) takes this for another controller
+    assert _feed(SetpointEcho(), sent, reports) != []
 
 
 def test_a_step_not_slewed_through_before_the_next_command_is_still_ours() -> None:
@@ -298,8 +300,8 @@ def test_a_step_not_slewed_through_before_the_next_command_is_still_ours() -> No
     sent = _route(outliers=True)
     reports = _slewing_autopilot(sent, (2.0, 2.0, 2.0), 20.0)
     assert _mid_slew(reports, sent) >= 10
-    assert _feed(SetpointEcho(), sent, reports) == []
-    pairs = SetpointEcho()
+    assert _feed(SetpointEcho(slew=True), sent, reports) == []
+    pairs = SetpointEcho(slew=True)
     pairs.SLEW_SPAN = 2
     assert _feed(pairs, sent, reports) != []
 
@@ -312,7 +314,7 @@ def test_another_controller_is_seen_through_the_slew() -> None:
     theirs = [(5.0 + k * 0.02 + 0.007, (0.0, 0.0, 0.0)) for k in range(250)]
     received = sorted(sent + theirs, key=lambda c: c[0])
     reports = _slewing_autopilot(received, (6.283, 6.283, 4.712), 10.0)
-    tripped = _feed(SetpointEcho(), sent, reports)
+    tripped = _feed(SetpointEcho(slew=True), sent, reports)
     assert tripped and 5.0 < tripped[0] <= 6.0, tripped[:3]
 
 
@@ -332,7 +334,7 @@ def test_only_our_newest_commands_are_looked_between() -> None:
     do not. Another controller's zeros now are not a slew of ours (a slew goes to the newest
     command), so two of them trip the rule; looked between over the whole second they would
     pass as ours."""
-    echo = SetpointEcho()
+    echo = SetpointEcho(slew=True)
     t = 0.0
     for k in range(15):  # armed: the autopilot echoes us (compared from SETTLE_S on)
         r = (_f32(0.002 + k * 1e-4), _f32(0.002), _f32(0.002))
@@ -348,3 +350,19 @@ def test_only_our_newest_commands_are_looked_between() -> None:
         t += 0.02
     assert not echo.report(t, 0, (0.0, 0.0, 0.0), 0.5)  # one stranger: not yet
     assert echo.report(t + 0.1, 0, (0.0, 0.0, 0.0), 0.5)
+
+
+def test_a_report_between_our_commands_is_ours_only_where_the_autopilot_slews() -> None:
+    """The same report between two commands of ours: ArduPilot's slewed target (``slew``), but
+    for an autopilot that echoes bit for bit (PX4, the mock) somebody else's."""
+    for slew, tripped in ((True, False), (False, True)):
+        echo = SetpointEcho(slew=slew)
+        t = 0.0
+        for k in range(15):  # armed on exact echoes
+            r = (_f32(0.01 * k), 0.0, 0.0)
+            echo.sent(t, _rates(r))
+            echo.report(t + 0.005, 0, r, 0.5)
+            t += 0.02
+        between = (_f32(0.01 * 13.5), 0.0, 0.0)
+        results = [echo.report(t + 0.01 * i, 0, between, 0.5) for i in range(1, 3)]
+        assert results[-1] is tripped, (slew, results)
