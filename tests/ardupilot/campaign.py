@@ -34,8 +34,9 @@ HOVER = ("--trajectory", "hover", "--duration", "10")
 PAPER = ("--trajectory", "paper", "--duration", "20")
 HOVER_S, PAPER_S = 10.0, 20.0
 #: ATC_ACCEL_R_MAX / ATC_ACCEL_P_MAX of the ``soft`` run (cdeg/s²; the default is 110000,
-#: ArduPilot's documented "Slow" 72000): 6.28 rad/s², 15.7 mrad/s per 400 Hz step
-SOFT_ACCEL_CDSS = 36000.0
+#: ArduPilot's documented "Slow" 72000): 3.14 rad/s², 7.9 mrad/s per 400 Hz step, so that
+#: every flight has reports between our commands (2-20 of ~225 in 6 flights; 0-2 at 110000)
+SOFT_ACCEL_CDSS = 18000.0
 SOFT_PARAMS = ("ATC_ACCEL_R_MAX", "ATC_ACCEL_P_MAX")
 #: when the pilot acts: ArduPilot seconds after arming (fly's 5 s transfer, then 5 s of route)
 PILOT_AT_S = 10.0

@@ -366,13 +366,13 @@ def _mid_slew_reports(f: Flight) -> tuple[int, int]:
 
 
 def test_softer_input_shaping_is_not_taken_for_another_controller(campaign: Campaign) -> None:
-    """With ATC_ACCEL_R_MAX and ATC_ACCEL_P_MAX at 36000 cdeg/s² (set by the ground station,
+    """With ATC_ACCEL_R_MAX and ATC_ACCEL_P_MAX at 18000 cdeg/s² (set by the ground station,
     PARAM_VALUE and the log's PARM agree), ArduCopter's reported rate target lags our larger
-    steps (the bridge's rule had required an exact echo: one such flight of five was then
-    ended as "taken over" at 3.4 s, ArduCopter SITL, 2026-12-24; the rule itself is pinned by
-    tests/unit/test_authority.py's model of the shaper, this is its check on the real one).
-    ``fly`` completes the paper's route (exit 0) and ArduCopter's log shows GUIDED then our own
-    LAND; the reports between two of our commands are counted from our tlog and printed."""
+    steps: some of its reports (counted from our tlog) lie between two of our commands, which
+    an exact-echo rule takes for another controller (at 36000, one flight of five was ended so,
+    ArduCopter SITL, 2026-12-24; the rule itself is pinned by tests/unit/test_authority.py's
+    model of the shaper, this is its check on the real one). ``fly`` completes the paper's
+    route (exit 0) and ArduCopter's log shows GUIDED then our own LAND."""
     f, df = campaign.flight("soft"), _df(campaign)
     assert campaign.soft_params == dict.fromkeys(SOFT_PARAMS, SOFT_ACCEL_CDSS)
     t_arm = armed_at(df, f)
@@ -380,6 +380,7 @@ def test_softer_input_shaping_is_not_taken_for_another_controller(campaign: Camp
         assert df.param(name, t_arm + 1.0) == SOFT_ACCEL_CDSS, name
     odd, total = _mid_slew_reports(f)
     print(f"soft: {odd} of {total} ATTITUDE_TARGET reports between our commands")
+    assert odd >= 1, "no report between our commands: the slew was not exercised"
     _completed(f)
     modes = df.modes(f.t_start_s, f.t_end_s)
     assert [m for _, m in modes][-2:] == [GUIDED, LAND], _describe_log(df, f)
