@@ -1,4 +1,7 @@
-"""The benchmarks' command lines: ``--help`` prints the benchmark's own docstring."""
+"""The benchmarks' command lines: ``--help`` prints the benchmark's own docstring.
+
+Each benchmark is run as a script (``python benchmarks/bench_x.py``, as docs/benchmarks.md
+says), so this folder is on its path and ``from _cli import parser`` finds this module."""
 
 from __future__ import annotations
 

@@ -32,7 +32,6 @@ ArduCopter instances ``--instance`` and the next (6 and 7 by default: 3–5 are 
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
@@ -45,6 +44,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from _cli import parser  # noqa: E402  benchmarks/_cli.py: run as a script, its folder is on the path
 
 from benchmarks.compare import HEADER, Result, failure_text, flight_row, print_summary  # noqa: E402
 from tests.ardupilot.flights import (  # noqa: E402
@@ -131,7 +132,7 @@ def _fly(
 
 def main() -> int:
     """Fly every route ``--repeats`` times with each controller, interleaved; print the tables."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--speed", type=float, default=SPEED, help="ArduCopter's -s (default 4)")
     ap.add_argument("--repeats", type=int, default=5, help="flights per controller and route")
     ap.add_argument("--routes", default="hover,paper")

@@ -23,7 +23,6 @@ Usage: ``python benchmarks/bench_campaign.py [--runs N] [--flight-only]``.
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import subprocess
@@ -35,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+from _cli import parser
 
 from vt_offboard import _jit
 from vt_offboard.campaign.engine import local_cluster, run_campaign
@@ -266,7 +266,7 @@ def scaling(total: int) -> None:
 
 def main() -> None:
     """Print every figure."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--runs", type=int, default=200_000, help="runs of the scaling campaign")
     ap.add_argument("--sample", type=int, default=4000, help="runs per group of the preset cost")
     ap.add_argument(

@@ -13,7 +13,6 @@ the tracking RMS. Quiet and loaded rows of one mode are measured in the same run
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import subprocess
@@ -21,6 +20,8 @@ import sys
 import time
 from collections.abc import Iterator
 from tempfile import TemporaryDirectory
+
+from _cli import parser
 
 from sitl_mock.process import MockProcess
 from vt_offboard.bridge import Bridge
@@ -74,7 +75,7 @@ def fly_once(duration_s: float, lockstep: bool) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--duration", type=float, default=10.0, help="time on the route (s)")
     a = ap.parse_args()
     raised, what = raise_priority()  # probe whether SCHED_FIFO is permitted here

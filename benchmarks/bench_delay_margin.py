@@ -24,7 +24,6 @@ sample-and-hold); the loop's total delay there adds the rate loop's own (~70 ms)
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import tempfile
@@ -34,6 +33,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _cli import parser
 
 from sitl_mock.endpoint import MockConfig
 from sitl_mock.estimator import EstimatorConfig
@@ -114,7 +115,7 @@ def fly_once(
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--rates", default="100,50,25")
     ap.add_argument("--latencies-ms", default="0,50,60,70,80,90,100")
     ap.add_argument("--gains-xy", help="k_p,k_v,σ_p,σ_v over the flight preset's (2,2.5,1,1)")

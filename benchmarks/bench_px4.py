@@ -45,6 +45,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from _cli import parser  # noqa: E402  benchmarks/_cli.py: run as a script, its folder is on the path
+
 from benchmarks.compare import HEADER, Result, failure_text, flight_row, print_summary  # noqa: E402
 from tests.px4.flights import (  # noqa: E402
     Route,
@@ -96,7 +98,7 @@ def _fly(
 
 def main() -> int:
     """Fly every route ``--repeats`` times with each controller, interleaved; print the tables."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--speed", type=float, default=2.0, help="PX4_SIM_SPEED_FACTOR")
     ap.add_argument("--routes", default="hover,paper,waypoints,lissajous")
     ap.add_argument("--repeats", type=int, default=5, help="flights per controller and route")

@@ -20,7 +20,6 @@ radio, the bytes each way and the frames it dropped.
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import subprocess
@@ -33,6 +32,8 @@ import numpy as np
 from pyulog import ULog
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _cli import parser
 
 from tests.px4.flights import Flight, ulog_figures
 from tests.px4.pty_radio import PtyRadio
@@ -141,7 +142,7 @@ def _print(rows: list[dict[str, Any]]) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__)
     ap.add_argument("--runs-57600", type=int, default=5)
     ap.add_argument("--runs-921600", type=int, default=2)
     ap.add_argument("--keep", type=Path, help="keep the runs' files here")
