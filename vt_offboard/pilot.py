@@ -122,7 +122,7 @@ class Pilot:
         self.supervisor = supervisor
         self.autopilot = autopilot
         self.guid_options = guid_options
-        #: the attitude sample the law last flew on (its t_att_s), and that decision as held
+        #: the attitude sample the law last flew on (its t_att_s), and that decision
         self._held: tuple[float, Decision] | None = None
 
     def off(self, est: Estimate) -> AttitudeTarget:
@@ -147,7 +147,9 @@ class Pilot:
             return self._unsafe(verdict, est)
         held = self._held
         if held is not None and held[0] == est.t_att_s:
-            return held[1]  # no new attitude sample: the law's last command (the docstring)
+            # no new attitude sample: the law's last decision, marked held (the docstring; made
+            # here, not on every cycle the law flies: _replace costs ~1 µs, 3 % of a decision)
+            return held[1]._replace(held=True)
         start = sup.start_enu
         start_up = start[2] if start is not None else 0.0
         pn, pe, pd = est.position_ned
@@ -184,7 +186,7 @@ class Pilot:
             why = f"non-finite setpoint (rates {cmd.rates_frd}, thrust {cmd.thrust_norm})"
             return self._unsafe(sup.refuse(why, now_s), est)
         d = Decision(Action.FLY, cmd, "", cyc)
-        self._held = (est.t_att_s, d._replace(held=True))
+        self._held = (est.t_att_s, d)
         return d
 
     def _unsafe(self, verdict: Verdict, est: Estimate) -> Decision:
