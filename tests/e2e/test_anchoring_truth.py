@@ -47,8 +47,13 @@ EXPECTED_NED = {
     #   (1, 0): (0.8660, 0.5); (2, 1): (1.7321 + 0.5, 1 − 0.8660); (0, 1): (0.5, −0.8660)
     30.0: [(C30, 0.5, -1.0), (2 * C30 + 0.5, 1.0 - C30, -1.5), (0.5, -C30, -1.0)],
 }
-PASS_M = 0.1  # tracked to ~1 cm quiet; a sign or heading error is ≥ 0.5 m, the 0.3 m origin
-# offset of the autopilot's local frame (MockConfig.local_origin_offset_ned) 0.3 m
+#: how close (m) the truth must pass each point, and stay at the last one. The ideal mock in
+#: lockstep (the same numbers on any machine) passes them 0.8, 8.4 and 0.5 mm away at every
+#: heading (8.4 mm: the middle point, a corner the route turns at) and holds the last within
+#: 6.1 mm; 3 cm is 3.5 times the worst. A sign error is ≥ 0.5 m, the autopilot's local origin
+#: taken for the start 0.3 m (MockConfig.local_origin_offset_ned), a heading off by 1° already
+#: 3.9 cm at the 2.24 m point
+PASS_M = 0.03
 SPEEDUP = 4.0  # mock_config() flies in lockstep: the numbers do not depend on the load
 
 
@@ -79,6 +84,7 @@ def test_ground_truth_passes_hand_worked_ned_waypoints(tmp_path: Path, heading_d
     t0 = read_flight_log(Path(rep.log_path)).meta["anchor"]["t0_s"]  # autopilot (mock) time
     t, pos, q = _truth(truth_log)
     start = pos[0]
+    # the truth log writes the start's exact zeros (repr of a float64): 1e-6 m is only slack
     assert np.allclose(start, 0.0, atol=1e-6), f"the mock starts at its NED origin: {start}"
     rel = pos - start
     hits = []
@@ -92,10 +98,13 @@ def test_ground_truth_passes_hand_worked_ned_waypoints(tmp_path: Path, heading_d
     last = np.array(EXPECTED_NED[heading_deg][-1])
     t_end = t0 + FlightConfig().takeoff_s + route.duration_s + 2.0  # + the ramp's 2 s of lag
     held = (t > t_end + 0.5) & (t < t_end + 1.8)  # the hand-over (land) at t_end + 2
-    assert held.sum() > 50
+    # 1.3 s of the truth log's 50 Hz rows (TRUTH_RATE_HZ): 65, or 64 if both ends fall on a row
+    assert held.sum() >= 64, held.sum()
     assert np.max(np.linalg.norm(rel[held] - last, axis=1)) < PASS_M
     # the heading is held (yaw "hold"): ψ from the truth quaternion, ZYX, by the textbook formula
     w, x, y, z = q[held].T
     psi = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     dpsi = (psi - heading_deg + 180.0) % 360.0 - 180.0
-    assert np.max(np.abs(dpsi)) < 2.0, f"heading drifted: {dpsi.min():.2f}..{dpsi.max():.2f}°"
+    # held to 7e-4° at every start heading (lockstep, the ideal mock): 0.1° is 140 times that;
+    # a heading taken from another frame or a yaw command of the wrong sign is degrees off
+    assert np.max(np.abs(dpsi)) < 0.1, f"heading drifted: {dpsi.min():.4f}..{dpsi.max():.4f}°"

@@ -23,6 +23,8 @@ def test_demo_flies_and_plots(tmp_path: Path) -> None:
     # demo under load is tests/load's)
     rc = main(["demo", "--lockstep", "--duration", "4", "--out", str(tmp_path)])
     assert rc == 0
+    # 1000 bytes: more than an empty file or a bare header: a floor for "written", not a
+    # measure of the content (the flight log's is read below)
     for name in ("flight.npz", "flight.tlog", "fig2.png", "lyapunov.png", "tracking.png"):
         assert (tmp_path / name).stat().st_size > 1000, name
     log = read_flight_log(tmp_path / "flight.npz")
@@ -50,11 +52,16 @@ def test_fly_from_a_toml_file_with_a_waypoint_route(tmp_path: Path) -> None:
     law = log.columns["action"] == 0  # the law's rows (the hand-over's come after them)
     pos, ref = log.vec("pos")[law], log.vec("p_ref")[law]
     # the route is anchored at the start (x along the heading): its last waypoint is (1.5, 1, 1)
+    # from the first reference (the start, on the ground); a rotation keeps the distance, so
+    # only rounding is left (2e-12 m here: the float32 start from the wire, float64 after);
+    # a waypoint file misread (a column or a row lost) is centimetres to metres off
     assert np.linalg.norm(ref[-1] - ref[0]) == pytest.approx(
         np.linalg.norm([1.5, 1.0, 1.0]), abs=1e-6
     )
+    # lockstep, the ideal mock: 7.3 mm from the last waypoint at the law's last row (still
+    # converging after the route's end); 2 cm is 2.7 times that
     final = np.linalg.norm(pos[-1] - ref[-1])
-    assert final < 0.05, f"{final * 100:.1f} cm from the last waypoint"
+    assert final < 0.02, f"{final * 100:.1f} cm from the last waypoint"
 
 
 def test_a_toml_file_with_an_unknown_key_is_a_configuration_error(tmp_path: Path) -> None:
@@ -92,6 +99,9 @@ def test_the_tlog_opens_in_pymavlink(tmp_path: Path) -> None:
     while (m := mlog.recv_match()) is not None:
         kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
     mlog.close()
+    # a 2 s route after the 5 s transfer at 100 Hz: ~700 of each (free-running, so not an
+    # exact count); 100 says the stream was recorded both ways. HEARTBEATs: the autopilot's at
+    # 1 Hz and ours over the ~7 s of the flight, more than 2
     assert kinds.get("SET_ATTITUDE_TARGET", 0) > 100
     assert kinds.get("ATTITUDE_QUATERNION", 0) > 100
     assert kinds.get("HEARTBEAT", 0) > 2
