@@ -35,9 +35,22 @@ from vt_offboard.trajectory import paper_trajectory
 pytestmark = pytest.mark.e2e
 PX4_HOLD_MODE = (PX4_MAIN_AUTO << 16) | (PX4_SUB_LOITER << 24)
 OURS = ("SET_ATTITUDE_TARGET", "COMMAND_LONG", "SET_MODE", "PARAM_SET")
-#: one loop period at the default 100 Hz, the slack for a setpoint already on its way (s)
+#: one loop period at the default 100 Hz (s of the mock's simulated time)
 PERIOD_S = 0.01
 SET_ATTITUDE_TARGET = 82  # its MAVLink message id
+
+
+def _silent_after(frames: list[Any], hb_wall_s: float) -> None:
+    """Nothing of ours in the tlog after the HEARTBEAT stamped ``hb_wall_s`` but one setpoint.
+
+    The link stamps each frame as it reads or sends it, and the pass that reads a HEARTBEAT
+    acts on it before it sends (Session.spin dispatches, then the pass decides), except when a
+    reply or a spent budget ends a pass: the rest of what was read is held for the next pass
+    (:meth:`Session.spin`), so the pass that ends there may still send one setpoint (a pass sends
+    at most one) after the held HEARTBEAT's stamp. A count, not a wall-clock slack: in lockstep
+    a loop period of wall time holds any number of cycles."""
+    late = sent_after(frames, hb_wall_s, OURS)
+    assert [f.type for f in late] in ([], ["SET_ATTITUDE_TARGET"]), [f.type for f in late]
 
 
 def _at_sim_time(mock: SitlMock, t_after_arm_s: float, action: Any) -> threading.Thread:
@@ -82,7 +95,7 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
 ) -> None:
     """An RC switch to HOLD 8 s after arming (on the route): exit 7, the mock stays in HOLD (no
     LAND, no OFFBOARD again), and the tlog holds nothing of ours after the first HEARTBEAT in
-    HOLD but what was already on its way (one loop period)."""
+    HOLD but what was already on its way (one setpoint: _silent_after)."""
     switched: list[float] = []
     with SitlMock(mock_config(4.0)) as mock:
 
@@ -107,7 +120,9 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
     assert switched, "the pilot's switch never happened"
     assert rc == EXIT_TAKEN_OVER
     assert mode == "AUTO.LOITER" and armed  # the pilot's HOLD stands
-    assert mode_since == pytest.approx(switched[0])  # and no mode came after it
+    # and no mode came after it: both are the mock's clock read at the switch (the same float);
+    # approx's 1e-6 relative (12 µs at 12 s) is far under a physics step (2.5 ms)
+    assert mode_since == pytest.approx(switched[0])
     err = capsys.readouterr().err
     assert "taken over" in err and "Traceback" not in err
     frames = read_tlog(tmp_path / "flight.tlog")
@@ -115,8 +130,7 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
     hold = first_heartbeat(
         frames, lambda m: (m.custom_mode >> 16) & 0xFF == PX4_MAIN_AUTO, flying.wall_s
     )
-    late = sent_after(frames, hold.wall_s + PERIOD_S, OURS)
-    assert late == [], [f.type for f in late]
+    _silent_after(frames, hold.wall_s)
     log = read_flight_log(tmp_path / "flight.npz")
     rep = log.meta["report"]
     assert rep["outcome"] == "taken_over"
@@ -129,7 +143,7 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
 
 def test_a_disarm_in_flight_ends_the_run_commanding_nothing(tmp_path: Path) -> None:
     """A kill switch (forced disarm) on the route: TakenOver, the mock stays disarmed, nothing
-    of ours in the tlog after the first disarmed HEARTBEAT (one period of slack)."""
+    of ours in the tlog after the first disarmed HEARTBEAT (but one setpoint: _silent_after)."""
     with SitlMock(mock_config(4.0)) as mock:
         _at_sim_time(mock, 7.0, lambda ap: ap.arm(False, force=True))
         bridge = _bridge(mock, tmp_path)
@@ -142,7 +156,7 @@ def test_a_disarm_in_flight_ends_the_run_commanding_nothing(tmp_path: Path) -> N
     frames = read_tlog(tmp_path / "flight.tlog")
     flying = first_heartbeat(frames, offboard_armed)
     disarmed = first_heartbeat(frames, lambda m: not m.base_mode & 128, flying.wall_s)
-    assert sent_after(frames, disarmed.wall_s + PERIOD_S, OURS) == []
+    _silent_after(frames, disarmed.wall_s)
 
 
 def test_a_second_controller_is_noticed_and_the_bridge_yields(tmp_path: Path) -> None:
@@ -182,9 +196,14 @@ def test_a_second_controller_is_noticed_and_the_bridge_yields(tmp_path: Path) ->
         flown_s = bridge.report.flight_time_s
         # the intruder has stopped: what the mock receives now would be ours
         n = _received_after(mock, "SET_ATTITUDE_TARGET")
+        # 0.5 s of wall time at 2x: 100 setpoints at our 100 Hz, were we still streaming
         time.sleep(0.5)
         assert _received_after(mock, "SET_ATTITUDE_TARGET") == n  # silent once it yielded
-    assert 6.0 < flown_s < 20.0  # it flew until the intruder came, and not to the end
+    # it flew until the intruder came (6 s after arming; the flight's clock starts at arming,
+    # a few ms later), and yielded within the echo's window (SetpointEcho: 2 of the last 10
+    # ATTITUDE_TARGET reports at 10 Hz, 1 s) and one report period more; the intruder sends 4
+    # times as often as we do, so the mock follows it in most reports
+    assert 6.0 < flown_s < 6.0 + 1.0 + 0.1, flown_s
     frames = read_tlog(tmp_path / "flight.tlog")
     flying = first_heartbeat(frames, offboard_armed)
     # no command of any kind once the flight was on (no LAND over the other controller)
@@ -261,7 +280,9 @@ def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) 
     values = np.array([[*m.q, m.body_roll_rate, m.body_pitch_rate, m.thrust] for m in sat])
     assert np.isfinite(values).all()
     log = read_flight_log(tmp_path / "flight.npz")
-    assert (log.columns["action"] == 1).sum() >= 20  # the poisoned cycles fell back
+    # each of the 20 poisoned cycles fell back (1: FALLBACK); no other reason to fall back is
+    # bounded here, hence at least
+    assert (log.columns["action"] == 1).sum() >= 20
 
 
 def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path: Path) -> None:
@@ -305,12 +326,19 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
         stop.set()
         th.join(5)
     assert rep.outcome == "completed", rep.reason
-    assert min(dropped) > 100  # the relay did drop, both ways
+    # the relay did drop, both ways: 35 % of ~1700 setpoints up and of the thousands of
+    # telemetry frames down is hundreds each way; 100 only says "dropped", not how many
+    assert min(dropped) > 100
     names = [m for _, m in modes]
     k = names.index("OFFBOARD")
     assert names[k : k + 2] == ["OFFBOARD", "AUTO.LAND"], modes
     t0, t1 = modes[k][0], modes[k + 1][0]
     sent = [t for t, msg_id in relay.up_log if msg_id == SET_ATTITUDE_TARGET and t0 <= t <= t1]
+    # a setpoint on each sample that arrives, and when one is lost the timer's cycle 1.2
+    # periods after the last (vt_offboard.attach.next_cycle_due): at least one per period. The
+    # 10 % below it, and the longest gap's 3 periods against the 1.2 of a lost sample, are room
+    # for a pass the machine's load delays (free-running), not derived; 3 periods is still a
+    # thirtieth of the offboard-loss failsafe's COM_OF_LOSS_T (1 s, the mock's default)
     assert len(sent) > 0.9 * (t1 - t0) / PERIOD_S, f"{len(sent)} setpoints in {t1 - t0:.1f} s"
     gaps = np.diff([t0, *sent, t1])
     assert gaps.max() <= 3 * PERIOD_S, f"a {gaps.max() * 1e3:.0f} ms silence (simulated time)"
@@ -359,9 +387,15 @@ def test_when_every_hand_over_is_refused_the_level_setpoint_streams_until_the_pi
             ap = mock.autopilot
             sp, armed, disarmed_at = ap.setpoint, ap.armed, ap.armed_since_s
     assert switched
-    assert armed and disarmed_at < switched[0] - 5.0  # armed once, never disarmed since
+    # armed once, before the flight, never disarmed since: the switch came after the 5 s
+    # transfer, the 3 s route and 2 s of the level stream, so the arming ≥ 10 s before it (a
+    # re-arm at any time after the take-off began is later than that)
+    assert armed and disarmed_at < switched[0] - 10.0, (disarmed_at, switched)
     assert sp is not None and not sp.type_mask & 128  # the last one: attitude, not rates
-    assert sp.t_s >= switched[0] - 0.05  # streamed right up to the pilot's switch
+    # streamed right up to the pilot's switch: the mode still OFFBOARD (both hand-overs
+    # refused), lockstep holds, every 10 ms sample is answered before the mock's time passes
+    # it, and a setpoint takes the sample's time: the last ≥ the switch − 2 periods
+    assert sp.t_s >= switched[0] - 2 * PERIOD_S, (sp.t_s, switched)
     assert bridge.report.handover_refusals, "the refusals were not reported"
     assert any("refuses every hand-over" in r.message for r in caplog.records)
 
@@ -395,7 +429,8 @@ def test_take_over_knowingly_the_first_controller_yields(tmp_path: Path) -> None
         th = threading.Thread(target=run_first, daemon=True)
         th.start()
         end = time.monotonic() + 60
-        while first.recorder.cycles < 800 and time.monotonic() < end:  # on the route
+        # on the route: 800 cycles, the 5 s transfer and 3 s of the circle at 100 Hz
+        while first.recorder.cycles < 800 and time.monotonic() < end:
             time.sleep(0.01)
         second = Bridge(
             FlyConfig(connect=f"udpout:{host}:{port}", arm=False, log_dir=tmp_path / "second",
