@@ -47,8 +47,9 @@ def test_stale_telemetry_never_feeds_the_law_and_falls_back_within_0_2s(tmp_path
         mute_at: list[float] = []
 
         def mute() -> None:
-            mute_at.append(mock.sim_time_s)
-            mock.endpoint.mute(5.0)  # streams stop, heartbeats go on
+            with mock.lock:  # the instant the streams stop, exactly (no step between)
+                mute_at.append(mock.sim_time_s)
+                mock.endpoint.mute(5.0)  # streams stop, heartbeats go on
 
         _after(mock, 8.0, mute)
         with pytest.raises(FlightAborted, match="stale"):
@@ -57,12 +58,20 @@ def test_stale_telemetry_never_feeds_the_law_and_falls_back_within_0_2s(tmp_path
         c = log.columns
         t_mute = mute_at[0]
         law_rows = c["action"] == 0
-        # the last sample of fresh data came at most one stream period before the mute
+        # the last sample came at the mute or before (the samples at 100 Hz: within 10 ms of
+        # it), and the law may fly on it while it is at most stale_s (0.2 s, LimitsSettings) old:
+        # no law row after t_mute + 0.2 (1 ms: rounding of the millisecond clock only)
         assert c["t_s"][law_rows].max() <= t_mute + 0.2 + 1e-3, (
             "a setpoint was computed from stale data"
         )
-        first_fallback = c["t_s"][c["action"] == 1].min()
-        assert first_fallback - t_mute <= 0.2 + 0.02
+        # the first fallback after it: on the first timer cycle (every 10 ms of the bridge's
+        # clock once samples stop) past stale_s after the last sample, so in (t_mute + 0.2 −
+        # 0.01, t_mute + 0.2 + 0.01]; the second 10 ms above is room for a pass the load delays
+        # (free-running, on purpose), not derived. Below: a staleness limit shorter than stale_s
+        t_fallback = c["t_s"][(c["action"] == 1) & (c["t_s"] > t_mute)]
+        assert t_fallback.size, "no fallback after the mute"
+        first_fallback = t_fallback.min()
+        assert 0.2 - 0.01 < first_fallback - t_mute <= 0.2 + 0.02, first_fallback - t_mute
         assert mock.autopilot.mode.name == "AUTO.LAND", (
             "after the fallback the bridge hands over to Land"
         )
@@ -88,6 +97,8 @@ def test_offboard_refused_gives_a_clear_error_and_nothing_is_sent_after(tmp_path
         assert "not available" in str(exc.value)
         time.sleep(0.1)  # what was already on the wire lands
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
+        # 0.5 s of wall time is 100 setpoints at the loop's 100 Hz (2x): a bridge that streams
+        # on shows at once; only one that sends rarer than 2 Hz could hide in it
         time.sleep(0.5)
         assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n
         assert not ap.armed
@@ -124,10 +135,13 @@ def test_heartbeat_lost_stops_safely(tmp_path: Path) -> None:
         t0 = time.monotonic()
         with pytest.raises(LinkTimeout, match="link lost"):
             fly(mock, tmp_path, duration_s=20.0)
+        # a deadline against a hang, not a measure: 8 s of the mock's time at 2x, set-up, and
+        # the bridge's heartbeat timeout, which runs on the local clock (nothing from the vehicle
+        # to time it by) take ~8 s of wall time here
         assert time.monotonic() - t0 < 30
         time.sleep(0.1)  # what was already on the wire lands
         n = mock.endpoint.received["SET_ATTITUDE_TARGET"]
-        time.sleep(0.3)
+        time.sleep(0.3)  # 60 setpoints at the loop's 100 Hz (2x): streaming on would show
         assert mock.endpoint.received["SET_ATTITUDE_TARGET"] == n, (
             "the bridge still streams after the loss"
         )
@@ -178,9 +192,14 @@ def test_malformed_and_foreign_packets_are_ignored(tmp_path: Path) -> None:
             th.join()
             link.close()
         assert rep.outcome == "completed"
-        assert rep.rms_error_m < 0.03
+        # the paper route free-running: 9.0 mm RMS unloaded (test_bridge_flights' real-time
+        # flight); 3 cm is room for the load and the polluter's thread, not derived. A foreign
+        # attitude taken for ours (upside down) aborts on the tilt cone, it does not pass here
+        assert rep.rms_error_m < 0.03, rep.rms_error_m
         assert rep.link_counters.get("rx_bad", 0) > 0
         assert bridge.session is not None and bridge.session.telem is not None
+        # one foreign frame every 5 ms of wall time over a ~7 s flight: over 1000; 100 says
+        # they came and were counted as foreign
         assert bridge.session.telem.foreign > 100
 
 
@@ -207,4 +226,6 @@ def test_ctrl_c_lands_then_exits_0(tmp_path: Path) -> None:
         assert mock.autopilot.mode.name == "AUTO.LAND"
         log = read_flight_log(tmp_path / "flight.npz")
         assert log.meta["report"]["outcome"] == "interrupted"
+        # it flew before the Ctrl-C: ~7 s of law cycles at 100 Hz (T is NaN where the law did
+        # not run); 100 is a floor for "flew", not a measure
         assert np.isfinite(log.columns["T"]).sum() > 100
