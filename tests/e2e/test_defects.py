@@ -60,6 +60,7 @@ def test_law_refusals_land_after_fallback_s_and_exit_6(
     c = log.columns
     t, action = c["t_s"], c["action"]
     t0 = log.meta["anchor"]["t0_s"]
+    # 1 ms: the rounding of t − t0 on the millisecond clock; a cycle is 10 ms
     assert not np.any((action == 0) & (t - t0 > refuse_after_s + 1e-3)), "a refused state flew"
     i_land = int(np.argmax(action == 2))
     assert action[i_land] == 2, "no land row in the log"
@@ -67,7 +68,9 @@ def test_law_refusals_land_after_fallback_s_and_exit_6(
     while i0 > 0 and action[i0 - 1] == 1:
         i0 -= 1
     assert i0 < i_land
-    assert t[i0] - t0 <= refuse_after_s + 0.2  # it began with the refusals
+    # it began with the refusals: on the first cycle past refuse_after_s, one 10 ms period at
+    # most later (lockstep: a cycle on every sample; 1e-6 s for the rounding)
+    assert t[i0] - t0 <= refuse_after_s + 0.01 + 1e-6, t[i0] - t0
     # the land comes on the first cycle at or after --fallback-s of fallback, not before
     assert t[i_land] - t[i0] >= 0.5
     assert t[i_land - 1] - t[i0] < 0.5
@@ -150,7 +153,8 @@ def test_ardupilot_with_guid_options_8_flies_and_falls_back_at_hover_thrust(
 
     monkeypatch.setattr(FlightLaw, "step", refusing)
     heavy = VehicleParams.ideal(max_thrust_per_rotor_n=7.0)  # hover thrust 9.80665 / 28 = 0.350
-    assert heavy.hover_thrust == pytest.approx(0.350, abs=1e-3)
+    # by hand: 1 kg × g over 4 rotors × 7 N (to rounding only)
+    assert heavy.hover_thrust == pytest.approx(9.80665 / 28, rel=1e-12)
     with SitlMock(mock_config(SPEED, Flavour.ARDUPILOT, vehicle=heavy)) as mock:
         assert mock.config.lockstep
         with mock.lock:
@@ -159,10 +163,19 @@ def test_ardupilot_with_guid_options_8_flies_and_falls_back_at_hover_thrust(
         assert rep.outcome == "completed"
         with mock.lock:
             assert mock.autopilot.params["GUID_OPTIONS"] == 8, "it was never changed"
-    assert rep.fallback_cycles > 5
+    # the refusal window (2.0, 2.3) s of the route: 0.3 s of 10 ms cycles in lockstep, 30 of
+    # them, 29 where both ends fall on a sample
+    assert 29 <= rep.fallback_cycles <= 30, rep.fallback_cycles
     thrusts = _level_setpoint_thrusts(tmp_path / "flight.tlog")
-    assert len(thrusts) >= 5
-    assert max(abs(t - 0.350) for t in thrusts) < 0.05, f"fallback thrusts {thrusts[:5]}…"
+    assert len(thrusts) >= 29  # those, and the hand-over's level setpoints after the route
+    # the hover thrust, the vehicle's: MOT_THST_HOVER is reported exact (hover_param_exact)
+    # and the in-flight estimate (FlightConfig.estimate_hover) moves it by 1.3e-5 on the
+    # ideal vehicle here (float32 on the wire: 3e-8); 0.005 (1.4 %) is that with room. ArduPilot's
+    # climb-rate 0.5 is 0.15 off, the law's own thrust on the route (its accelerations of
+    # ~1 m/s², a tenth of g) ~0.035
+    hover = heavy.hover_thrust
+    worst = max(abs(t - hover) for t in thrusts)
+    assert worst < 0.005, f"fallback thrusts {thrusts[:5]}… ({worst:.2e} from {hover})"
 
 
 def test_ardupilot_fix_guid_options_sets_bit_3_by_value(tmp_path: Path) -> None:
@@ -227,10 +240,12 @@ def test_udpin_pinned_to_the_autopilot_ignores_another_sender(tmp_path: Path) ->
             finally:
                 stop.set()
                 th.join(timeout=5.0)
+            # the 5 s transfer and the 3 s route at 100 Hz: ~800; 100 says the flight streamed
             assert mock.endpoint.received["SET_ATTITUDE_TARGET"] > 100
     finally:
         link.close()
         rogue.close()
     assert rep.outcome == "completed", rep.reason
     assert got[0] == 0, f"{got[0]} bytes of ours went to the rogue sender"
+    # three datagrams every 10 ms of wall time while it flew: hundreds; 10 says "counted"
     assert rep.link_counters.get("rx_foreign_addr", 0) > 10

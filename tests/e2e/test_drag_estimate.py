@@ -67,7 +67,7 @@ def _fly(tmp: Path, drag_per_mass: float, drag_max: float) -> tuple[float, float
 
 def test_the_estimated_drag_tracks_a_vehicle_the_preset_does_not_know(tmp_path: Path) -> None:
     """Fixed at PX4 SIH's 1 /s (the preset's until the estimate) against the preset's estimate:
-    the estimate ends within 0.1 /s of the vehicle's 0.3 (the mock's estimator errors bias a
+    the estimate ends within 0.03 /s of the vehicle's 0.3 (the mock's estimator errors bias a
     regression on its velocity a little), never leaves its bounds, and the route's error is at
     most half the fixed drag's (the measured figures are printed)."""
     fixed_rms, fixed_kd, fixed_col = _fly(tmp_path / "fixed", 1.0, 0.0)
@@ -79,6 +79,11 @@ def test_the_estimated_drag_tracks_a_vehicle_the_preset_does_not_know(tmp_path: 
         f"{est_rms * 100:.1f} cm (k_d {est_kd:.3f} /s; the vehicle's {KD_TRUE})"
     )
     assert fixed_kd == 1.0 and np.all(fixed_col == 1.0)  # off: the setting, untouched
-    assert est_kd == pytest.approx(KD_TRUE, abs=0.1)
-    assert np.all((est_col >= 0.0) & (est_col <= PRESET["drag_max"]))
+    # lockstep, the mock's seeded estimator errors (restarted at engagement: the same on any
+    # machine): k_d ends at 0.297 /s. 0.03 /s (10 % of the vehicle's) is 10 times that bias; a
+    # regression off by a factor (the mass, the thrust model's scale) or left at its start is
+    # ≥ 0.1 /s off
+    assert est_kd == pytest.approx(KD_TRUE, abs=0.03)
+    assert np.all((est_col >= 0.0) & (est_col <= PRESET["drag_max"]))  # the clamp, exactly
+    # issue 23's goal for the route (ours ≤ half): 12.1 against 34.8 cm here (0.35)
     assert est_rms <= 0.5 * fixed_rms

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.mock import SitlMock
 from tests.e2e.conftest import fly_counting_misses, mock_config
+from vt_offboard.flight import FlightConfig
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.mavlink.link import Link
 
@@ -53,13 +54,20 @@ def test_a_flood_of_foreign_messages_leaves_the_cycle_at_its_rate(
     assert flooding_at_the_end, "the flight outlasted the flood: the flood starved the loop"
     assert bridge.session is not None
     assert bridge.session.link.counters["rx_pass_budget"] > 0  # the budget cut passes short
-    assert flood["handed"] >= 50 * rep.cycles, (flood["handed"], rep.cycles)
+    # every pass receives at least once (Session.spin: its receive, or its drain after held
+    # messages), and each receive brings PER_RECV: at least PER_RECV per cycle (~2450 here: a
+    # lockstep pass spins several times while the mock steps)
+    assert flood["handed"] >= PER_RECV * rep.cycles, (flood["handed"], rep.cycles)
     # the mock's word: every attitude sample it sent in lockstep until the hand-over was
     # answered, none timed out
     assert misses == 0
     assert answers >= rep.cycles
-    # and the cycles, by the mock's own timestamps, came at the loop's rate on the route
+    # and the cycles, by the mock's own timestamps, came at the loop's rate: lockstep answers
+    # every sample, one law cycle each, 1/RATE_HZ apart, over the 5 s transfer and the 4 s
+    # route: 450 (one fewer where the end falls on a sample); the flight's end is its clock's,
+    # so a loop that skipped samples has fewer. The longest gap: one period exactly; a sample
+    # skipped makes it two, 1.5 is between
     c = read_flight_log(tmp_path / "flight.npz").columns
     t = c["t_s"][c["action"] == 0]
-    assert t.size >= 0.9 * RATE_HZ * 4.0, t.size
+    assert t.size >= (FlightConfig().takeoff_s + 4.0) * RATE_HZ - 1, t.size
     assert float(np.max(np.diff(t))) <= 1.5 / RATE_HZ, np.max(np.diff(t))
