@@ -20,7 +20,8 @@ from vt_offboard.bridge import Bridge
 
 def wait_for(cond: Callable[[], bool], what: str, timeout_s: float = 30.0) -> None:
     """Poll ``cond`` every 2 ms until it holds; AssertionError naming ``what`` after
-    ``timeout_s`` of wall time."""
+    ``timeout_s`` of wall time (a deadline against a hang, never a measure: the waits here are
+    for events of the flight, whose numbers are the lockstep mock's)."""
     end = time.monotonic() + timeout_s
     while not cond():
         assert time.monotonic() < end, f"timed out waiting for {what}"
@@ -43,6 +44,7 @@ def fly_under_attack(
         try:
             wait_for(lambda: bridge.phase == "flying", "the flight", 60.0)
             attack()
+            # 1000 cycles: the 5 s transfer and 5 s of the route at the default 100 Hz
             wait_for(lambda: bridge.recorder.cycles >= 1000, "5 s of the route", 120.0)
         except AssertionError as exc:
             failures.append(str(exc))

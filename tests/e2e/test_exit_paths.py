@@ -73,7 +73,7 @@ def test_a_signal_mid_flight_lands_first_then_exits_0(tmp_path: Path, sig: signa
         )
         out = ""
         try:
-            _wait_for(
+            _wait_for(  # flying: armed, and half-way up to the hover's 1 m
                 lambda: (
                     proc.poll() is not None
                     or (mock.autopilot.armed and -mock.truth().position_ned[2] > 0.5)
@@ -110,15 +110,26 @@ def test_an_exception_in_the_loop_lands_then_propagates(
         return real_step(self, *a, **kw)
 
     monkeypatch.setattr(FlightLaw, "step", buggy_step)
-    with SitlMock(mock_config(4.0)) as mock:
+    truth_csv = tmp_path / "truth.csv"
+    with SitlMock(mock_config(4.0, truth_log=truth_csv)) as mock:
         with pytest.raises(RuntimeError, match="a bug"):
             fly(mock, tmp_path, duration_s=20.0)
         assert mock.autopilot.mode.name == "AUTO.LAND"
-        assert -mock.truth().position_ned[2] > 0.3  # it was flying when it was handed over
+    # it was flying when it was handed over: the mock's truth log (a row every 20 ms) at its
+    # first row in AUTO.LAND (PX4 main 4, sub 6), not the truth once fly has raised (the mock,
+    # no longer held by lockstep, lands meanwhile, as far as the wall time the logs take lets
+    # it). 4 s into the 5 s transfer (C⁴, rest to rest) the vehicle is most of the way up to
+    # the route's height (about 1 m); on the ground, 0: 0.3 m tells the two apart
+    truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1, usecols=(3, 15))
+    land = truth[truth[:, 1] == (4 << 16) | (6 << 24)]
+    assert len(land) > 0, "never handed over to AUTO.LAND"
+    assert -land[0, 0] > 0.3, -land[0, 0]
 
 
 def test_a_tracking_error_beyond_the_limit_aborts_to_land(tmp_path: Path) -> None:
     with SitlMock(mock_config(4.0)) as mock:
+        # 2 mm: below what the ideal mock's flight reaches on the paper route (9 mm RMS), so the
+        # limit is crossed on the route and nowhere else is the abort's reason
         with pytest.raises(FlightAborted, match="tracking error"):
             fly(mock, tmp_path, duration_s=20.0, limits=SafetyLimits(max_error_m=0.002))
         assert mock.autopilot.mode.name == "AUTO.LAND"
@@ -204,12 +215,14 @@ def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
     # the loss is said, with the storage's reason
     assert "warning: tlog:" in out, out[-3000:]
     assert "File too large" in out, out[-3000:]
-    # the vehicle really flew (the mock's truth, NED): up by more than a metre, then handed over
+    # the vehicle really flew (the mock's truth, NED): up to the hover's 1 m (1.0047 m at the
+    # highest: the law's overshoot; 0.9 m says "up there" without resting on it), then handed
+    # over. Was > 1.0, which only the 4.7 mm overshoot passed
     truth = np.loadtxt(truth_csv, delimiter=",", skiprows=1)
-    assert -truth[:, 3].min() > 1.0
+    assert -truth[:, 3].min() > 0.9, -truth[:, 3].min()
     # the .tlog holds every frame up to the refusal, readable by pymavlink
     tlog = tmp_path / "log" / "flight.tlog"
-    assert 0 < tlog.stat().st_size <= _FILE_LIMIT_B
+    assert 0 < tlog.stat().st_size <= _FILE_LIMIT_B  # the limit is the storage's, exactly
     from pymavlink import mavutil
 
     reader = mavutil.mavlink_connection(str(tlog), dialect="common")
@@ -221,5 +234,6 @@ def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
             n += 1
     finally:
         reader.close()
+    # 256 kB at ~1 kB per cycle of frames: hundreds of frames; 100 says "readable", more
     assert n > 100
     assert {"HEARTBEAT", "ATTITUDE_QUATERNION", "SET_ATTITUDE_TARGET"} <= kinds

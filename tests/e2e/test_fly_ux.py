@@ -68,7 +68,8 @@ def test_fly_logs_by_default_and_plots(
     assert len(logs) == 1, logs
     day, clock = logs[0].parent.parent.name, logs[0].parent.name
     assert len(day) == 10 and day[4] == "-" and len(clock) == 8 and clock[2] == "-"
-    assert (logs[0].parent / "fig2.png").stat().st_size > 10_000  # a picture, not a stub
+    # a picture, not a stub: a floor for "drew something", not a measure of the figure
+    assert (logs[0].parent / "fig2.png").stat().st_size > 10_000
     assert str(logs[0]) in out or str(logs[0].relative_to(tmp_path)) in out
 
 
@@ -95,7 +96,10 @@ def test_the_status_line_shows_the_flight(
     err = capsys.readouterr().err
     assert rc == 0
     lines = [ln for ln in err.splitlines() if ln.startswith("[")]
-    assert len(lines) >= 2, err[-2000:]
+    # a snapshot every wall second, a line for every 5th (cli.fly._StatusLine) from the first;
+    # the 5 s transfer and the 8 s route at 1x take at least 13 s of wall time (the mock never
+    # runs faster than asked; it slows under load): snapshots 1, 6 and 11 at least, 3 lines
+    assert len(lines) >= 3, err[-2000:]
     assert any(ln.startswith("[flying] OFFBOARD armed") and "route" in ln for ln in lines), lines
 
 

@@ -175,6 +175,8 @@ def test_every_row_of_a_flight_reaches_a_subscribed_viewer(tmp_path: Path) -> No
         view.close()  # publishes what is queued, then stops the server: the client returns
         client.join(timeout=60.0)
     lg = read_flight_log(Path(report.log_path))
+    # the 2 s transfer and 3 s route at 100 Hz: 500 rows and the hand-over's; 200 is a floor
+    # for "a flight", the equality is the point
     assert view.published_rows + view.dropped_rows == len(lg) > 200
     assert view.errors == 0
     for topic in WANTED:

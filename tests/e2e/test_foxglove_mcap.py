@@ -107,13 +107,17 @@ def test_the_mcap_holds_our_channels_with_foxglove_schemas(flown: Flown) -> None
 
 def test_one_message_per_row_on_every_per_cycle_channel(flown: Flown) -> None:
     n = len(flown.log)
-    assert n > 200  # transfer, ramp and route at 50 Hz
+    # the 2 s transfer and 3 s of the route at the default 100 Hz (lockstep: a row per sample,
+    # 10 ms apart), then the hand-over's rows: at least 500
+    assert n >= 500, n
     for topic in (*PER_CYCLE_JSON, "/tf"):
         assert flown.counts[topic] == n, topic
-    # the scene every 0.2 s of the autopilot's time (a cycle each 20 ms: 0.20..0.22 s apart)
+    # the scene on the first row, then on the first row at least 0.2 s of the autopilot's time
+    # after the last (SCENE_PERIOD_S; rows 10 ms apart: 0.20..0.21 s), and once more for the
+    # last piece (flush): span / 0.21 + 1 ..span / 0.2 + 2 (26 in 5.0 s here)
     t = flown.log.columns["t_s"]
     span = float(t[-1] - t[0])
-    assert span / 0.22 <= flown.counts["/scene"] <= span / 0.2 + 2
+    assert span / 0.21 + 1 <= flown.counts["/scene"] <= span / 0.2 + 2, flown.counts["/scene"]
 
 
 def _rows_at(lg: FlightLog, fractions: tuple[float, ...]) -> list[int]:
@@ -144,6 +148,9 @@ def test_values_at_given_times_are_the_logs_columns(flown: Flown) -> None:
         # vehicle's nose (the FRD x axis of the MAVLink quaternion, expressed in ENU)
         r = m.rotation
         R_enu_flu = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
+        # 1e-12: the pose's rotation and n are float64 functions of the same float32 sample
+        # (no float32 step between them: they differ by rounding, ~1e-16); an axis or a sign
+        # mixed up is off by the tilt's sine, not 1e-12
         if k in law_rows:
             np.testing.assert_allclose(R_enu_flu[:, 2], lg.vec("n")[k], atol=1e-12)
         q_ned_frd = [c["qx"][k], c["qy"][k], c["qz"][k], c["qw"][k]]
@@ -161,6 +168,7 @@ def test_values_at_given_times_are_the_logs_columns(flown: Flown) -> None:
         assert cmd["rate_cmd_frd_rad_s"] == [c[f"rate_cmd_{a}"][k] for a in "xyz"]
         err = by_time["/law/error"][ns]
         assert err["p_m"] == [c[f"p_{a}"][k] for a in "xyz"]
+        # the same norm summed in another order than numpy's: a few ulp apart (1e-15 ≈ 4.5 ulp)
         assert err["norm_m"] == pytest.approx(float(np.linalg.norm(lg.vec("p")[k])), rel=1e-15)
         ref = by_time["/law/reference"][ns]
         assert ref["p_ref_enu_m"] == [c[f"p_ref_{a}"][k] for a in "xyz"]
@@ -198,12 +206,19 @@ def test_the_scene_draws_the_flown_path_the_reference_and_the_fence(flown: Flown
         assert ids == sorted(ids)
         got = [pieces[kind][0][1][0]] + [p for _, pts in pieces[kind] for p in pts[1:]]
         np.testing.assert_array_equal(np.array(got), want, err_msg=kind)
-    # the geofence: the log's limits around its centre, the start the supervisor armed it at
+    # the geofence: the log's limits around its centre, the start the supervisor armed it at.
+    # Resent with the vehicle on the first row, then every 1.0 s (STATIC_PERIOD_S) on the first
+    # row at or past it (rows 10 ms apart: 1.00..1.01 s): 1 + int(span / 1.01) at least (5 in
+    # 5.0 s), at most span / 1.0 + 1
     t = c["t_s"]
-    assert len(fences) >= int((t[-1] - t[0]) / 1.1) and vehicles == len(fences)
+    span = float(t[-1] - t[0])
+    assert 1 + int(span / 1.01) <= len(fences) <= span / 1.0 + 1, len(fences)
+    assert vehicles == len(fences)
     box = np.array(fences[-1])
     lim = flown.log.meta["limits"]
     centre = np.array(flown.log.meta["fence_center_enu"])
+    # 1e-12 m: the box's corners are the centre ± the limits in float64, nothing else (a
+    # rounding of ~1e-15 m on a 15 m half-width); a limit mixed up with another is metres off
     np.testing.assert_allclose(
         box.min(axis=0),
         centre - [lim["fence_xy_m"], lim["fence_xy_m"], lim["fence_down_m"]],
@@ -218,7 +233,11 @@ def test_the_scene_draws_the_flown_path_the_reference_and_the_fence(flown: Flown
     )
     assert len(box) == 24  # 12 edges
     first = np.array([c["y_ned"][0], c["x_ned"][0], -c["z_ned"][0]])
-    assert np.linalg.norm(centre - first) < 0.05  # the start: where the first cycle stood
+    # the start: where the first cycle stood. The ideal mock reports its truth and the vehicle
+    # stands still on the ground from the fence's arming to the first cycle: the same float32
+    # position (0.0 m apart here); 1e-6 m is slack only. A fence centred on the autopilot's local
+    # origin instead is 0.3 m off (MockConfig.local_origin_offset_ned)
+    assert np.linalg.norm(centre - first) < 1e-6, centre - first
 
 
 def _same(a: Any, b: Any, where: str = "") -> None:
