@@ -51,8 +51,9 @@ EXPECTED_NED = {
 #: lockstep (the same numbers on any machine) passes them 0.8, 8.4 and 0.5 mm away at every
 #: heading (8.4 mm: the middle point, a corner the route turns at) and holds the last within
 #: 6.1 mm; 3 cm is 3.5 times the worst. A sign error is ≥ 0.5 m, the autopilot's local origin
-#: taken for the start 0.3 m (MockConfig.local_origin_offset_ned), a heading off by 1° already
-#: 3.9 cm at the 2.24 m point
+#: taken for the start 0.3 m (MockConfig.local_origin_offset_ned), an anchor yaw 2° off 6.0 cm
+#: at the 2.24 m point (planted: 0.1 m passed it; 1° off is 2.9 cm, which the held heading's
+#: bound below catches)
 PASS_M = 0.03
 SPEEDUP = 4.0  # mock_config() flies in lockstep: the numbers do not depend on the load
 
@@ -105,6 +106,6 @@ def test_ground_truth_passes_hand_worked_ned_waypoints(tmp_path: Path, heading_d
     w, x, y, z = q[held].T
     psi = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     dpsi = (psi - heading_deg + 180.0) % 360.0 - 180.0
-    # held to 7e-4° at every start heading (lockstep, the ideal mock): 0.1° is 140 times that;
-    # a heading taken from another frame or a yaw command of the wrong sign is degrees off
+    # held to 7e-4° at every start heading (lockstep, the ideal mock): 0.1° is 140 times that.
+    # An anchor yaw 2° off holds 1.998° off (planted: the old bound, 2°, passed it)
     assert np.max(np.abs(dpsi)) < 0.1, f"heading drifted: {dpsi.min():.4f}..{dpsi.max():.4f}°"

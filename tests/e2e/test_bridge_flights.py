@@ -43,10 +43,9 @@ def _route_rms(log_path: str, after_s: float = 0.0) -> float:
 
 
 def _V_decreases_once_converged(log_path: str, floor: float, settled: float) -> None:
-    """V_x falls over the route to the floor set by the loop's residual errors (the ideal mock:
-    no telemetry noise; what is left is the discrete 100 Hz loop and the inner rate loop's lag),
-    and stays there: no 2.5 s window of the route doubles the one before it above ``floor``,
-    and the second half's median is below ``settled``."""
+    """V_x falls over the route to a floor (the ideal mock has no telemetry noise: its floor is
+    far under a noisy vehicle's few 1e-3) and stays there: no 2.5 s window of the route doubles
+    the one before it above ``floor``, and the second half's median is below ``settled``."""
     log = read_flight_log(Path(log_path))
     t, V = log.columns["t_traj_s"], log.columns["V"]
     edges = np.arange(0.0, t.max() + 1e-9, 2.5)
@@ -62,9 +61,10 @@ def _V_decreases_once_converged(log_path: str, floor: float, settled: float) -> 
     [
         # lockstep: the numbers do not depend on the machine's load (misses == 0 below says
         # every sample was answered). The ideal mock flies the paper route to 9.06 mm RMS;
-        # 1.2 cm is 1.3 times that (a reference 10 ms late at the route's 1.57 m/s peak is
-        # 1.6 cm there). V_x's 2.5 s window means: 3.0e-3, 3.6e-3 on the ramp, then 3.3e-4 down to
-        # 0.8..1.2e-4: 1e-3 is 8 times the settled floor and below the ramp's
+        # 1.2 cm is 1.3 times that. Planted: the rate command scaled by 0.8 flies 1.80 cm, the
+        # thrust by 1.02 1.22 cm; the old 2 cm passed both. V_x's 2.5 s window means: 3.0e-3,
+        # 3.6e-3 on the ramp, then 3.3e-4 down to 0.8..1.2e-4: 1e-3 is 8 times the settled
+        # floor and below the ramp's
         (True, 4.0, 0.012, 1e-3, 1e-3),
         # free-running in real time, on purpose: the timing path (clock model, staleness) flies
         # too. Unloaded it flies as lockstep does (9.04 mm, V_x settled at 1.4..2.1e-4); the
