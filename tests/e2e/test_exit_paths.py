@@ -128,8 +128,8 @@ def test_an_exception_in_the_loop_lands_then_propagates(
 
 def test_a_tracking_error_beyond_the_limit_aborts_to_land(tmp_path: Path) -> None:
     with SitlMock(mock_config(4.0)) as mock:
-        # 2 mm: below what the ideal mock's flight reaches on the paper route (9 mm RMS), so the
-        # limit is crossed on the route and nowhere else is the abort's reason
+        # 2 mm: under the ideal flight's own error on the paper route (9 mm RMS), so the limit
+        # is crossed there; nothing else aborts an ideal flight
         with pytest.raises(FlightAborted, match="tracking error"):
             fly(mock, tmp_path, duration_s=20.0, limits=SafetyLimits(max_error_m=0.002))
         assert mock.autopilot.mode.name == "AUTO.LAND"
@@ -234,6 +234,6 @@ def test_a_disk_that_refuses_writes_mid_flight_costs_the_log_not_the_vehicle(
             n += 1
     finally:
         reader.close()
-    # 256 kB at ~1 kB per cycle of frames: hundreds of frames; 100 says "readable", more
+    # 256 kB at ~1 kB per cycle: the frames of some 250 cycles; 100 frames says "readable"
     assert n > 100
     assert {"HEARTBEAT", "ATTITUDE_QUATERNION", "SET_ATTITUDE_TARGET"} <= kinds
