@@ -16,7 +16,7 @@ from collections.abc import Callable
 from vt_offboard.attach import cycle_instant, next_cycle_due
 from vt_offboard.authority import Stream
 from vt_offboard.errors import required
-from vt_offboard.flight import FlightLaw
+from vt_offboard.flight import FlightLaw, elapsed_s
 from vt_offboard.handover import HandOverMixin
 from vt_offboard.pilot import AttitudeTarget, Decision, Pilot
 from vt_offboard.recorder import FlightRecorder
@@ -102,6 +102,12 @@ class StreamingMixin(HandOverMixin):
             )
         )
 
+    def _route_t_s(self, now: float) -> float:
+        """The route's clock at autopilot time ``now`` (s; negative in the transfer): the law's
+        own (``elapsed_s``, rounded to the µs), so the log's rows and the report's agree on
+        where the route begins."""
+        return elapsed_s(now, self._t_fly0 or now) - self.law_takeoff_s
+
     def _send_prestream(self) -> None:
         """Pre-stream: idle on the ground, the safe command aloft (:meth:`Pilot.prestream`)."""
         s = required(self.session, "the session")
@@ -117,7 +123,7 @@ class StreamingMixin(HandOverMixin):
         e = telem.est
         cmd = pilot.off(e)
         self._send(cmd)
-        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        t_traj = self._route_t_s(now)
         d = Decision(Action.HANDOVER, cmd, "hand-over")
         self.recorder.record(now, time.monotonic(), recv_wall, e, d, telem.heartbeat, t_traj)
 
@@ -162,5 +168,5 @@ class StreamingMixin(HandOverMixin):
             # the hand-over starts on this pass: its safe setpoint is the next thing sent
             self._next_out_ap = -math.inf
         sent = time.monotonic()
-        t_traj = now - (self._t_fly0 or now) - self.law_takeoff_s
+        t_traj = self._route_t_s(now)
         self.recorder.record(now, sent, recv_wall, e, d, telem.heartbeat, t_traj)

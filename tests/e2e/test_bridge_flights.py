@@ -29,16 +29,14 @@ def _until_sim(mock: SitlMock, t_s: float, timeout_s: float = 30.0) -> None:
 def _route_rms(log_path: str, after_s: float = 0.0) -> float:
     """The tracking error's RMS over the log's rows from ``after_s`` on the route (m).
 
-    1 µs of slack at ``after_s``: the log's ``t_traj_s`` column is the plain difference
-    ``now − t0 − takeoff_s`` (vt_offboard.streaming), while the law's own route clock, which the
-    report selects its rows by, rounds ``t − t0`` to the microsecond (``flight.law.elapsed_s``):
-    the route's first row reads 0.0 there and, for some anchor times t0, a rounding below 0 in
-    the log (seen under load, where t0 fell on another sample than usual: 1500 rows against the
-    report's 1501, the RMS 1e-3 apart)."""
+    The log's ``t_traj_s`` column is the law's own route clock (``t − t0`` rounded to the
+    microsecond, ``flight.law.elapsed_s``), which the report selects its rows by: no slack.
+    (It was once the plain difference ``now − t0 − takeoff_s``, which for some anchor times t0
+    put the route's first row a rounding below 0: 1500 rows against the report's 1501.)"""
     log = read_flight_log(Path(log_path))
     t = log.columns["t_traj_s"]
     p = log.vec("p")
-    keep = (t >= after_s - 1e-6) & np.isfinite(p[:, 0])
+    keep = (t >= after_s) & np.isfinite(p[:, 0])
     return float(np.sqrt(np.mean(np.sum(p[keep] ** 2, axis=1))))
 
 
