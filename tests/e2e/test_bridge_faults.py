@@ -26,14 +26,25 @@ pytestmark = pytest.mark.e2e
 SPEED = 2.0  # free-running on purpose (timing): at 4x a loaded machine stalls the shared GIL
 
 
+#: the wall time a flight may take to arm and reach the action's instant (hang guard only)
+AFTER_DEADLINE_S = 120.0
+
+
 def _after(mock: SitlMock, sim_s: float, action) -> threading.Thread:  # type: ignore[no-untyped-def]
-    """Run ``action`` once the mock's clock has advanced ``sim_s`` beyond the flight's start."""
+    """Run ``action`` once the mock's clock has advanced ``sim_s`` beyond the flight's start;
+    never, if that has not come within :data:`AFTER_DEADLINE_S` of wall time (a hang guard: the
+    test then fails on what the action should have caused)."""
 
     def run() -> None:
+        end = time.monotonic() + AFTER_DEADLINE_S
         while not mock.autopilot.armed:
+            if time.monotonic() > end:
+                return
             time.sleep(0.01)
         t0 = mock.sim_time_s
         while mock.sim_time_s < t0 + sim_s:
+            if time.monotonic() > end:
+                return
             time.sleep(0.005)
         action()
 
