@@ -183,7 +183,9 @@ def test_shadow_beside_the_mock_holding_commands_nothing_and_logs_both_commands(
     assert abs(would - mock_thrust) < 0.05, (would, mock_thrust)
     assert "compared" in out and "nothing that commands" in out
     rep = lg.meta["report"]
-    assert rep["outcome"] == "completed" and rep["cycles"] == len(t)
+    # a row per decision the law made; a cycle on the timer with no new sample (free-running:
+    # a sample late) holds the last decision and writes no row (Pilot.decide, the recorder)
+    assert rep["outcome"] == "completed" and rep["cycles"] == len(t) + rep["held_cycles"]
 
 
 def test_replay_of_a_shadow_log_compares_the_two(
