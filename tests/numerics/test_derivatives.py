@@ -7,6 +7,8 @@ corners, near the barrier).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -53,6 +55,13 @@ TRAJECTORIES = {
 }
 
 
+def _fresh(name: str) -> SaturatedPD:
+    """A new instance of ``LAWS[name]``: a law caches its axis constants at its first jet, so
+    each test computes them itself (a planted change in them reaches every test that checks
+    them; mutation testing picks the tests to run by the functions each one calls)."""
+    return dataclasses.replace(LAWS[name])
+
+
 def _states(seed: int, count: int = 12) -> list[tuple[np.ndarray, np.ndarray]]:
     rng = np.random.default_rng(seed)
     out = [
@@ -71,7 +80,7 @@ def _vec(x: object) -> np.ndarray:
 
 @pytest.mark.parametrize("name", LAWS)
 def test_eq8_law_first_derivatives_match_numerical(name: str) -> None:
-    law = LAWS[name]
+    law = _fresh(name)
     rng = np.random.default_rng(1)
     for p, v in _states(2):
         jet = law.jet(tuple(p), tuple(v))
@@ -84,7 +93,7 @@ def test_eq8_law_first_derivatives_match_numerical(name: str) -> None:
 
 @pytest.mark.parametrize("name", LAWS)
 def test_eq8_law_second_derivative_matches_numerical(name: str) -> None:
-    law = LAWS[name]
+    law = _fresh(name)
     rng = np.random.default_rng(3)
     for p, v in _states(4):
         dp, dv = rng.normal(size=3), rng.normal(size=3)
@@ -95,7 +104,7 @@ def test_eq8_law_second_derivative_matches_numerical(name: str) -> None:
 
 @pytest.mark.parametrize("name", LAWS)
 def test_eq12_lyapunov_gradient_and_hessian_match_numerical(name: str) -> None:
-    law = LAWS[name]
+    law = _fresh(name)
     rng = np.random.default_rng(5)
     for p, v in _states(6):
         jet = law.jet(tuple(p), tuple(v))
@@ -113,7 +122,7 @@ def test_eq12_lyapunov_gradient_and_hessian_match_numerical(name: str) -> None:
 
 @pytest.mark.parametrize("name", LAWS)
 def test_eq12_lyapunov_pair_is_positive_definite_and_u_bounded(name: str) -> None:
-    law = LAWS[name]
+    law = _fresh(name)
     u_xy, u_z = law.u_inf
     for p, v in _states(7, count=60):
         jet = law.jet(tuple(p), tuple(v))

@@ -72,6 +72,12 @@ def test_beta_b_is_for_version_b_and_inside_the_bound() -> None:
         SaturatedPD(lyapunov="B", beta_B=(0.0, 0.1))
 
 
+def test_an_unknown_lyapunov_version_is_named() -> None:
+    """Only the two pairs of equations.md exist; the error names the version given."""
+    with pytest.raises(ConfigError, match=r"^Lyapunov version must be 'A' or 'B', got 'C'$"):
+        SaturatedPD(lyapunov="C")  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize("bad", [(0.1,), (0.1, 0.1, 0.1)])
 def test_beta_b_of_the_wrong_length_is_named(bad: tuple[float, ...]) -> None:
     with pytest.raises(ConfigError, match=r"^beta_B is \(β_xy, β_z\)"):

@@ -16,9 +16,11 @@ import pytest
 from tests.helpers import assert_close
 from tests.numerics import reference_law as ref
 from vt_offboard.config import build_controller
+from vt_offboard.control import kernel_scalar
 from vt_offboard.control.barrier import BarrierVTheta
 from vt_offboard.control.double_integrator import AxisGains, SaturatedPD
 from vt_offboard.control.kernel_scalar import ScalarLawOutput, law_params, law_scalar
+from vt_offboard.control.law_core import outside
 from vt_offboard.control.presets import PRESETS
 from vt_offboard.control.vector_thrust import LawInput, VectorThrustController
 from vt_offboard.errors import ConfigError, InvalidStateError
@@ -225,3 +227,14 @@ def test_laws_the_kernel_does_not_cover_are_refused() -> None:
     )
     with pytest.raises(ConfigError, match="linear and barrier"):
         law_params(ctrl)
+
+
+def test_the_compiled_form_of_outside_is_22_on_floats() -> None:
+    """The compiled code's admissible-set test (registered for ``outside``, run only by numba):
+    ``ξ ≥ ε`` (22) or a NaN ``ξ`` is outside, on both sides of the edge (binary-exact)."""
+    eps = 0.375
+    below = math.nextafter(eps, 0.0)
+    cases = [(0.0, False), (below, False), (eps, True), (1.0, True), (math.nan, True)]
+    for xi, want in cases:
+        assert kernel_scalar._outside_compiled(xi, eps) is want, xi
+        assert outside(xi, eps) is want, xi  # the plain form, the same answer
