@@ -14,6 +14,7 @@ import pytest
 
 from vt_offboard.config import build_controller
 from vt_offboard.control import LawInput, paper_controller
+from vt_offboard.control.law_types import as3
 from vt_offboard.errors import InvalidStateError
 
 G = 9.81
@@ -101,3 +102,61 @@ def test_paper_controller_honours_its_version_and_gravity() -> None:
     jet = paper_controller(lyapunov="B").law.jet((1.0, 0.0, 0.0), (0.5, 0.0, 0.0))
     assert pytest.approx(0.3146449, abs=1e-7) == jet.V
     assert math.degrees(paper_controller(g=1.0).alpha_star) == pytest.approx(83.27863, abs=1e-5)
+
+
+@pytest.mark.parametrize("field", range(7))
+@pytest.mark.parametrize("shape", [(4,), (2,), (3, 1), (1, 3)])
+def test_a_float_array_of_the_wrong_shape_is_named(field: int, shape: tuple[int, ...]) -> None:
+    """A float64 array that is not (3,), in any of the seven places: refused with the field and
+    its shape named (the fast path for (3,) float arrays must not take it)."""
+    ctrl = build_controller(g=G)
+    x: list[object] = [ZERO, ZERO, UP, ZERO, (0.0, 0.0, G), ZERO, ZERO]
+    x[field] = np.full(shape, 0.5)
+    name = LawInput._fields[field]
+    with pytest.raises(InvalidStateError, match=rf"^{name} must have shape \(3,\), got"):
+        ctrl.evaluate(*x)
+    with pytest.raises(InvalidStateError, match=rf"^{name} must have shape \(3,\), got"):
+        as3(name, x[field])  # type: ignore[arg-type]
+
+
+def test_as3_gives_three_floats_from_any_numeric_array() -> None:
+    """Ints, float32 and float64 arrays become three Python floats, by hand."""
+    for arr in (np.array([1, 2, 3]), np.array([1.0, 2.0, 3.0], np.float32), np.arange(1.0, 4.0)):
+        got = as3("p", arr)
+        assert got == (1.0, 2.0, 3.0)
+        assert all(type(c) is float for c in got), arr.dtype
+
+
+def _state(**fields: tuple[float, float, float]) -> list[tuple[float, float, float]]:
+    """A valid hover input (float 3-tuples), with some fields replaced."""
+    x = dict(zip(LawInput._fields, (ZERO, ZERO, UP, ZERO, (0.0, 0.0, G), ZERO, ZERO), strict=True))
+    x.update(fields)
+    return list(x.values())
+
+
+def test_every_non_finite_field_is_named_and_g_zero_is_said() -> None:
+    ctrl = build_controller(g=G)
+    nan = (math.nan, 0.0, 0.0)
+    with pytest.raises(InvalidStateError, match=r"^non-finite input to the law: p, g, g_ddot$"):
+        ctrl.evaluate(*_state(p=nan, g=(0.0, math.inf, G), g_ddot=nan))
+    with pytest.raises(InvalidStateError, match=r"^g\(t\) is zero: no reference gravity$"):
+        ctrl.evaluate(*_state(g=ZERO))
+
+
+#: The 21 components in the law's input order, as (field, index).
+_COMPONENTS = [(name, i) for name in LawInput._fields for i in range(3)]
+
+
+@pytest.mark.parametrize("k", range(1, 21))
+def test_two_components_near_the_float_maximum_are_refused(k: int) -> None:
+    """``p_x`` and any later component at −1e308 (finite, but their sum is −inf and the law's
+    own ``p²`` overflows): refused as an overflow, never evaluated (hand-worked: −2e308 is beyond
+    the largest float, 1.8e308), whichever component it is."""
+    x = [list(c) for c in _state()]
+    x[0][0] = -1e308
+    name, i = _COMPONENTS[k]
+    field = LawInput._fields.index(name)
+    x[field][i] = -1e308
+    ctrl = build_controller(g=G)
+    with pytest.raises(InvalidStateError, match=r"^non-finite input to the law: overflow$"):
+        ctrl.evaluate(*(tuple(c) for c in x))
