@@ -13,8 +13,11 @@ import warnings
 import numpy as np
 import pytest
 
+from tests.helpers import assert_close
+from tests.numerics import reference_law as ref
+from vt_offboard import _jit
 from vt_offboard.config import build_controller
-from vt_offboard.control import LawInput, LinearVTheta, SaturatedPD, VectorThrustController
+from vt_offboard.control import LawInput, LinearVTheta, SaturatedPD, VectorThrustController, batch
 from vt_offboard.control.law_core import law_params, law_scalar
 from vt_offboard.errors import ConfigError, InvalidStateError
 
@@ -144,3 +147,53 @@ def test_a_masked_row_leaves_the_valid_rows_their_own_values() -> None:
     assert out.valid.tolist() == [True, False]
     assert out.thrust[0] == pytest.approx(7.848, abs=1e-12)
     assert out.xi[0] == pytest.approx(0.2, abs=1e-15)
+
+
+@pytest.fixture
+def compiled_wrapper(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``_batch_compiled`` taken for any batch size: numba imported (``VT_PURE=1`` leaves the
+    kernels plain Python, the same rows, slowly) and ``ENABLED`` set, so the wrapper's own
+    logic (row status, masking, the errors) runs with or without compilation."""
+    pytest.importorskip("numba")
+    monkeypatch.setattr(_jit, "ENABLED", True)
+
+
+def _mixed_rows() -> list[np.ndarray]:
+    """Four rows: a hover, a NaN ω, n = e1 (ξ = 1, outside ε = 0.5) and a tracking state."""
+    rows = _rows(4)
+    rows[3][1] = (math.nan, 0.0, 0.0)  # ω of row 1
+    rows[2][2] = (1.0, 0.0, 0.0)  # n of row 2: on its side
+    rows[0][3] = (0.3, -0.2, 0.1)  # p, v and ω of row 3
+    rows[1][3] = (0.1, 0.2, -0.1)
+    rows[3][3] = (0.05, -0.02, 0.0)
+    return rows
+
+
+def test_the_compiled_wrapper_masks_and_names_rows(compiled_wrapper: None) -> None:
+    """(22), (19), (14) by hand on the hover row; the tracking row against the independent
+    reference law; the bad row and the outside row NaN and not valid, or each named."""
+    ctrl = build_controller(v_theta="barrier", eps=0.5, g=G)
+    rows = _mixed_rows()
+    rows[4] = np.broadcast_to(np.array([0.0, 0.0, G]), (4, 3))  # read-only: copied, not refused
+    out = batch._batch_compiled(ctrl._lp, ctrl.evaluate, rows, 4, "mask")
+    assert out is not None
+    assert out.valid.tolist() == [True, False, False, True]
+    assert out.thrust[0] == G and out.n_cl[0].tolist() == [0.0, 0.0, 1.0] and out.xi[0] == 0.0
+    assert all(np.isnan(out.thrust[1:3])) and np.isnan(out.tau[1:3]).all()
+    want = ref.reference(ctrl, *(np.asarray(r[3]) for r in rows[:6]))
+    assert_close(out.thrust[3], want.thrust, 1e-12, 1e-12, "T^cl (19)")
+    assert_close(out.omega_cl[3], want.omega_cl, 1e-10, 1e-12, "ω^cl (25)")
+    assert_close(out.V[3], want.V, 1e-10, 1e-12, "V (32)")
+    with pytest.raises(InvalidStateError, match=r"^state 1 is invalid \(non-finite input"):
+        batch._batch_compiled(ctrl._lp, ctrl.evaluate, rows, 4, "raise")
+    rows[3][1] = (0.0, 0.0, 0.0)
+    with pytest.raises(InvalidStateError, match=r"ξ = 1 − nᵀn_cl = 1 ≥ ε = 0.5 \(22\)"):
+        batch._batch_compiled(ctrl._lp, ctrl.evaluate, rows, 4, "raise")
+
+
+def test_the_compiled_wrapper_declines_what_it_does_not_cover(compiled_wrapper: None) -> None:
+    """No compiled path for a law the kernel does not cover (``lp`` None), nor without numba."""
+    ctrl = build_controller(g=G)
+    assert batch._batch_compiled(None, ctrl.evaluate, _rows(2), 2, "raise") is None
+    _jit.ENABLED = False  # restored by the fixture's monkeypatch
+    assert batch._batch_compiled(ctrl._lp, ctrl.evaluate, _rows(2), 2, "raise") is None
