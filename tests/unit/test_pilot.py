@@ -359,3 +359,39 @@ def test_a_fallback_ends_the_hold(monkeypatch: pytest.MonkeyPatch) -> None:
     fresh = p.decide(_est(10.12, pos, t_att=10.0, t_pos=10.12), 10.12, IN_AIR)
     assert fresh.action is Action.FLY and not fresh.held
     assert steps == [10.0, 10.12]
+
+
+def test_a_guards_land_is_not_held_the_next_cycle_on_its_sample_is_judged_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Sample A flies (0.56 m off the reference 1 m up), sample B is 2.5 m east of it: the
+    tracking-error guard lands. A timer cycle on sample B, no new attitude: the hold is for
+    a flown command only, so the law runs on B again and the guard lands again; A's command,
+    flown before the guard, is not sent."""
+    p = _pilot(SafetyLimits(max_error_m=2.0))
+    steps: list[float] = []
+    step = p.law.step
+
+    def spy(*a: Any, **k: Any) -> Any:
+        steps.append(a[0])
+        return step(*a, **k)
+
+    monkeypatch.setattr(p.law, "step", spy)
+    a = p.decide(_est(10.0, (0.25, 0.5, -1.0)), 10.0, IN_AIR)
+    assert a.action is Action.FLY and a.command is not None
+    b = _est(10.02, (0.0, 2.5, -1.0))
+    landed = p.decide(b, 10.02, IN_AIR)
+    assert landed.action is Action.LAND and "tracking error 2.50 m" in landed.reason
+    again = p.decide(b, 10.05, IN_AIR)  # the timer, the same sample B
+    assert again.action is Action.LAND and again.command is None and not again.held
+    assert "tracking error 2.50 m" in again.reason
+    assert steps == [10.0, 10.02, 10.05]
+
+
+def test_a_nan_attitude_that_passed_the_supervisor_is_refused_by_the_law() -> None:
+    """The telemetry rejects a non-finite quaternion; should one reach the pilot, the tilt test
+    sees no tilt in it (NaN compares false) and the law refuses the state: a fallback at the
+    supervisor's hover thrust, no command with NaN in it, no exception."""
+    d = _pilot().decide(_est(1.0, q=(math.nan,) * 4), 1.0, IN_AIR)
+    assert d.action is Action.FALLBACK and d.reason.startswith("law refused the state")
+    assert d.command is None  # level at a NaN heading is not finite: nothing is sent

@@ -128,6 +128,46 @@ def test_a_tilt_exactly_on_the_cone_flies() -> None:
     assert v.action is Action.FLY
 
 
+def test_a_tilt_a_hair_beyond_the_cone_lands() -> None:
+    """45° + 1e-8° about north: e3ᵀn is 1.2e-10 below cos 45°, inside the 1e-9 margin of the
+    fast test, which must only ever skip the exact test for tilts surely inside the cone."""
+    half = math.radians(45.0 + 1e-8) / 2
+    q = (math.cos(half), math.sin(half), 0.0, 0.0)
+    v = Supervisor(SafetyLimits(tilt_max_deg=45.0)).check(_est(0.0, q=q), 0.0)
+    assert v.action is Action.LAND and v.reason == "tilt 45.0° beyond the 45° cone"
+
+
+def test_upside_down_with_squares_that_round_above_one_lands() -> None:
+    """A unit quaternion (its norm 1.0 in floats) upside down: qx² + qy² rounds to 1 + 2⁻⁵²,
+    so 1 − 2(qx² + qy²) = −1 − 4e-16, outside acos's domain; the tilt is 180°."""
+    q = (0.0, 0.99900878741479, 0.04451339874724151, 0.0)
+    assert math.hypot(*q) == 1.0 and 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) < -1.0
+    v = Supervisor(SafetyLimits(tilt_max_deg=90.0)).check(_est(0.0, q=q), 0.0)
+    assert v.action is Action.LAND and v.reason == "tilt 180.0° beyond the 90° cone"
+
+
+@pytest.mark.parametrize(
+    ("missing", "reason"),
+    [
+        # rates (ATTITUDE) without a quaternion yet: still no attitude
+        ({"t_att": -math.inf}, "no attitude yet"),
+        ({"t_rates": -math.inf}, "stale body rates (inf s old > 0.2 s)"),
+        ({"t_pos": -math.inf}, "no position estimate"),
+    ],
+)
+def test_a_sample_never_received_falls_back_though_the_others_are_fresh(
+    missing: dict[str, float], reason: str
+) -> None:
+    v = Supervisor(SafetyLimits(stale_s=0.2)).check(_est(100.0, **missing), 100.0)
+    assert v.action is Action.FALLBACK and v.reason == reason
+
+
+def test_a_nan_time_is_not_fresh() -> None:
+    """Every age NaN: not fresh (the module's rule), so a fallback, never a FLY."""
+    v = Supervisor(SafetyLimits(stale_s=0.2)).check(_est(100.0), math.nan)
+    assert v.action is Action.FALLBACK and "stale" in v.reason and "nan s old" in v.reason
+
+
 # -- check: the geofence around a start far from the origin ----------------------------------------
 #: the start, NED (m): 40 north, 30 east, 5 up; ENU (30, 40, 5)
 START_NED = (40.0, 30.0, -5.0)
@@ -222,3 +262,4 @@ def test_no_lift_off_lands_only_after_more_than_3_s() -> None:
     assert sup.guard(0.0, 0.0, 0.0, 1.0, True, 0.0) is None  # exactly 3 s later
     v = sup.guard(0.0, 0.0, 0.0, 1.0, True, 0.125)
     assert v is not None and v.action is Action.LAND and "no lift-off" in v.reason
+    assert "3 s after the route rose above 0.5 m" in v.reason  # twice the 0.25 m margin
