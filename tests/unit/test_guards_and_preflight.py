@@ -234,7 +234,8 @@ def test_a_route_that_is_not_finite_is_refused_with_the_time() -> None:
 
 
 def test_half_a_metre_below_the_start_is_below_the_start() -> None:
-    with pytest.raises(RouteRejected, match=r"0\.50 m below the start"):
+    # the lowest point is where the 5 s transfer ends: route time 0
+    with pytest.raises(RouteRejected, match=r"goes 0\.50 m below the start at t = 0\.00 s "):
         check_route(
             _anchored(Setpoint((0.0, 0.0, -0.5))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
         )
@@ -327,8 +328,14 @@ def test_an_unanchored_law_is_a_programming_error() -> None:
 def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
     """1 m, down to 0.1 m, back to 1 m: the lowest point (0.10 m) is the one named."""
     route = WaypointRoute([[0, 0, 1.0], [0, 0, 0.1], [0, 0, 1.0]], speed_m_s=0.3)
-    with pytest.raises(RouteRejected, match=r"the route is 0\.10 m above the start at t = "):
-        check_route(_anchored(route), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    law = _anchored(route)
+    with pytest.raises(RouteRejected, match=r"the route is 0\.10 m above the start at t = ") as e:
+        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    # the time named is the route's (after the 5 s transfer) at the lowest sample
+    t = np.arange(5.0, 25.0, 0.01)
+    z = np.array([law.reference(x).position[2] for x in t])
+    said = float(str(e.value).split("at t = ")[1].split(" s,")[0])
+    assert said == pytest.approx(t[np.argmin(z)] - 5.0, abs=0.011)
 
 
 def test_a_circle_needing_between_7_and_8_m_s2_is_refused() -> None:
@@ -383,3 +390,96 @@ def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
     check_route(law(2.9, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())  # alone: in
     with pytest.raises(RouteRejected, match=r"needs 7\.6[0-9] m/s² .*observer's bound 3 "):
         check_route(law(2.9, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+
+
+@pytest.mark.parametrize(("drag_max", "tau_s"), [(0.8, 0.25), (2.0, 10.0), (0.0, 0.25)])
+def test_the_drag_estimates_rates_bound_g_dot_and_g_ddot(drag_max: float, tau_s: float) -> None:
+    """With the drag estimated in [0, k_max] (τ_d its stages), the summary's bounds are the
+    module docstring's: max |ġ_i| ≤ max over k ∈ {0, k_max} of |p⃛ + k p̈| + (k_max/τ_d) |ṗ|,
+    max |g̈_i| ≤ max |p⁗ + k p⃛| + 2 (k_max/τ_d) |p̈| + (2 k_max/τ_d²) |ṗ|, here with p's
+    derivatives by finite differences of the route's positions (a 1 m circle, P = 6 s, after
+    its 5 s transfer). τ_d = 0.25 s: the estimate's rates dominate; 10 s: the route's terms.
+    k_max = 0: the drag is the setting (0.5 /s), no estimate, no rates: the route's alone."""
+    cfg = FlightConfig(drag_per_mass=0.5, drag_max=drag_max, drag_tau_s=tau_s)
+    ends = (0.0, drag_max) if drag_max > 0 else (0.5, 0.5)
+    law = FlightLaw(_flight_controller(), circle(radius_m=1.0, period_s=6.0), cfg)
+    law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    t = np.arange(r.samples) / 100.0
+    p = np.array([law.reference(x).position for x in t])
+    v = np.gradient(p, t, axis=0)
+    a = np.gradient(v, t, axis=0)
+    j = np.gradient(a, t, axis=0)
+    s = np.gradient(j, t, axis=0)
+    kdot, kddot = drag_max / tau_s, 2.0 * drag_max / tau_s**2
+    g_dot = np.maximum(*(np.abs(j + k * a) for k in ends)) + kdot * np.abs(v)
+    g_ddot = np.maximum(*(np.abs(s + k * j) for k in ends))
+    g_ddot = g_ddot + 2.0 * kdot * np.abs(a) + kddot * np.abs(v)
+    assert r.g_dot_max == pytest.approx(g_dot[4:-4].max(), rel=2e-3)
+    assert r.g_ddot_max == pytest.approx(g_ddot[4:-4].max(), rel=2e-3)
+
+
+def test_the_observers_horizontal_bound_is_added_on_x_and_y_its_vertical_on_z() -> None:
+    """A hover 1 m east and 1 m up (the route's y is west for a vehicle facing north): the
+    transfer moves along ENU x and z only, so y needs nothing of its own. With the observer
+    (b = (3, 2) m/s²) each horizontal axis needs b_xy = 3 more, z needs b_z = 2 more:
+    r_xy = max |ẍ| + 3 (finite differences), not b_z on x (r_xy = max(|ẍ| + 2, 3))."""
+
+    def law(bw: float) -> FlightLaw:
+        f = FlightLaw(
+            _flight_controller(), Setpoint((0.0, -1.0, 1.0)), FlightConfig(disturbance_bw=bw)
+        )
+        f.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+        return f
+
+    on = check_route(law(4.5), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+    off = law(0.0)
+    t = np.arange(on.samples) / 100.0
+    p = np.array([off.reference(x).position for x in t])
+    acc = np.gradient(np.gradient(p, t, axis=0), t, axis=0)[2:-2]
+    assert np.abs(acc[:, 1]).max() < 1e-9 and np.abs(acc[:, 0]).max() > 0.1
+    assert on.r_xy_needed == pytest.approx(np.abs(acc[:, 0]).max() + 3.0, rel=2e-3)
+    assert on.r_z_needed == pytest.approx(np.abs(acc[:, 2]).max() + 2.0, rel=2e-3)
+
+
+def test_the_refusals_name_the_observer_only_when_it_is_on_and_its_own_bound() -> None:
+    """Without the observer the horizontal refusal says nothing of it; with it on, the vertical
+    refusal names b_z = 2 m/s² (not b_xy = 3): a 1.7 m/s climb needs 8.0 alone."""
+    with pytest.raises(RouteRejected, match=r"of horizontal acceleration \(at t = ") as e:
+        check_route(
+            _anchored(circle(radius_m=1.0, period_s=2.3)),
+            (0.0, 0.0, 0.0),
+            20.0,
+            100.0,
+            SafetyLimits(),
+        )
+    assert "observer" not in str(e.value)
+    law = FlightLaw(
+        _flight_controller(),
+        WaypointRoute([[0, 0, 1.0], [0, 0, 6.0]], speed_m_s=1.7),
+        FlightConfig(drag_per_mass=1.0, disturbance_bw=4.5),
+    )
+    law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(RouteRejected, match="observer's bound 2 m/s², its disturbance_max"):
+        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+
+
+def test_the_horizontal_refusal_names_when_the_need_peaks() -> None:
+    """3 m east in a 2 s transfer with drag 1 /s: |p̈ + k_d ṗ| peaks once, while accelerating
+    (the drag adds to it then, takes from it when braking); the time named is that peak's on
+    the route's clock (negative: in the transfer), by finite differences of the route."""
+    law = FlightLaw(
+        _flight_controller(),
+        Setpoint((0.0, -3.0, 1.0)),
+        FlightConfig(drag_per_mass=1.0, takeoff_s=2.0),
+    )
+    law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(RouteRejected, match="horizontal acceleration") as err:
+        check_route(law, (0.0, 0.0, 0.0), 5.0, 100.0, SafetyLimits())
+    t = np.arange(701) / 100.0
+    p = np.array([law.reference(x).position for x in t])
+    v = np.gradient(p, t, axis=0)
+    need = np.abs(np.gradient(v, t, axis=0) + v)[2:-2, :2].max(axis=1)
+    assert need.max() > 7.0
+    said = float(str(err.value).split("(at t = ")[1].split(" s)")[0])
+    assert said == pytest.approx(t[2:-2][np.argmax(need)] - 2.0, abs=0.03)
