@@ -183,14 +183,12 @@ class Supervisor:
         age_att = now_s - est.t_att_s
         age_rates = now_s - est.t_rates_s
         age_pos = now_s - est.t_pos_s
+        ages = {"attitude": age_att, "body rates": age_rates, "position": age_pos}
+        for which, age in ages.items():  # a NaN age first: max() would drop one not first
+            if not math.isfinite(age):
+                return f"stale {which} ({age:.3f} s old > {self.limits.stale_s:g} s)"
         worst = max(age_att, age_rates, age_pos)
-        if not math.isfinite(worst) or worst > self.limits.stale_s:
-            which = (
-                "attitude"
-                if age_att == worst
-                else "body rates"
-                if age_rates == worst
-                else "position"
-            )
+        if worst > self.limits.stale_s:
+            which = next(k for k, a in ages.items() if a == worst)
             return f"stale {which} ({worst:.3f} s old > {self.limits.stale_s:g} s)"
         return None

@@ -168,6 +168,21 @@ def test_a_nan_time_is_not_fresh() -> None:
     assert v.action is Action.FALLBACK and "stale" in v.reason and "nan s old" in v.reason
 
 
+@pytest.mark.parametrize(
+    ("field", "reason"),
+    [
+        ("t_att", "no attitude yet"),
+        ("t_rates", "stale body rates (nan s old > 0.2 s)"),
+        ("t_pos", "no position estimate"),
+    ],
+)
+def test_one_nan_time_among_fresh_ones_falls_back_and_is_named(field: str, reason: str) -> None:
+    """One sample's time NaN, the others fresh: a fallback naming that sample (for the body
+    rates, max() of the ages dropped a NaN that was not first, and the verdict was FLY)."""
+    v = Supervisor(SafetyLimits(stale_s=0.2)).check(_est(100.0, **{field: math.nan}), 100.0)
+    assert v.action is Action.FALLBACK and v.reason == reason
+
+
 # -- check: the geofence around a start far from the origin ----------------------------------------
 #: the start, NED (m): 40 north, 30 east, 5 up; ENU (30, 40, 5)
 START_NED = (40.0, 30.0, -5.0)
