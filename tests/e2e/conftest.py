@@ -14,6 +14,8 @@ from sitl_mock.mock import SitlMock
 from sitl_mock.modes import Flavour
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.config import build_controller
+from vt_offboard.control import VectorThrustController
+from vt_offboard.control.presets import FLIGHT
 from vt_offboard.flight import FlightConfig
 from vt_offboard.realtime import raise_priority
 from vt_offboard.trajectory import Trajectory, paper_trajectory
@@ -44,7 +46,15 @@ def mock_config(
     )
 
 
-def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) -> tuple[Bridge, Any]:
+def flight_bridge(
+    mock: SitlMock,
+    tmp: Path,
+    traj: Trajectory | None = None,
+    ctrl: VectorThrustController | None = None,
+    **kw: Any,
+) -> Bridge:
+    """A bridge to ``mock`` over UDP, armed, logging to ``tmp``: ``traj`` (the paper's route)
+    flown by ``ctrl`` (the paper's gains, for the ideal mock); ``kw``: FlyConfig's fields."""
     host, port = mock.address
     flight = kw.pop("flight", FlightConfig())
     cfg = FlyConfig(
@@ -56,7 +66,17 @@ def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) ->
         lockstep=kw.pop("lockstep", mock.config.lockstep),
         **kw,
     )
-    bridge = Bridge(cfg, build_controller(g=9.80665), traj or paper_trajectory())
+    return Bridge(cfg, ctrl or build_controller(g=9.80665), traj or paper_trajectory())
+
+
+def flight_preset_controller() -> VectorThrustController:
+    """The ``flight`` preset's law (its gains and gravity box), for the honest mock."""
+    return build_controller(g=9.80665, **{**FLIGHT, "g_box": tuple(FLIGHT["g_box"])})
+
+
+def fly(mock: SitlMock, tmp: Path, traj: Trajectory | None = None, **kw: Any) -> tuple[Bridge, Any]:
+    """:func:`flight_bridge`, flown: the bridge and its report."""
+    bridge = flight_bridge(mock, tmp, traj, **kw)
     return bridge, bridge.run()
 
 

@@ -21,10 +21,8 @@ import pytest
 
 from sitl_mock.mock import SitlMock
 from sitl_mock.vehicle import VehicleParams
-from tests.e2e.conftest import mock_config
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
-from vt_offboard.control.presets import EXTENSIONS, FLIGHT
+from tests.e2e.conftest import flight_bridge, flight_preset_controller, mock_config
+from vt_offboard.control.presets import EXTENSIONS
 from vt_offboard.flight import FlightConfig
 from vt_offboard.flightlog import read_flight_log
 from vt_offboard.trajectory import paper_trajectory
@@ -43,18 +41,16 @@ def _fly(tmp: Path, drag_per_mass: float, drag_max: float) -> tuple[float, float
         drag_per_mass=drag_per_mass, drag_max=drag_max, disturbance_bw=PRESET["disturbance_bw"]
     )
     with SitlMock(mock_config(4.0, ideal=False, vehicle=vehicle)) as mock:
-        host, port = mock.address
-        cfg = FlyConfig(
-            connect=f"udpout:{host}:{port}",
-            arm=True,
-            log_dir=tmp,
+        # the flight preset's gains (the e2e helper's default is the paper's, for the ideal mock)
+        rep = flight_bridge(
+            mock,
+            tmp,
+            paper_trajectory(),
+            flight_preset_controller(),
             duration_s=20.0,
             flight=flight,
             lockstep=True,
-        )
-        # the flight preset's gains (the e2e helper's are the paper's, for the ideal mock)
-        ctrl = build_controller(g=9.80665, **{**FLIGHT, "g_box": tuple(FLIGHT["g_box"])})
-        rep = Bridge(cfg, ctrl, paper_trajectory()).run()
+        ).run()
         assert rep.outcome == "completed", rep.reason
         assert rep.fallback_cycles == 0
     log = read_flight_log(Path(rep.log_path))

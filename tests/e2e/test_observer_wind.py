@@ -28,10 +28,8 @@ import pytest
 
 from sitl_mock.environment import WindConfig
 from sitl_mock.mock import SitlMock
-from tests.e2e.conftest import mock_config
-from vt_offboard.bridge import Bridge, FlyConfig
-from vt_offboard.config import build_controller
-from vt_offboard.control.presets import FLIGHT
+from tests.e2e.conftest import flight_bridge, flight_preset_controller, mock_config
+from vt_offboard.bridge import Bridge
 from vt_offboard.errors import FlightAborted
 from vt_offboard.flightlog import FlightLog, read_flight_log
 from vt_offboard.replay.report import analyse
@@ -50,17 +48,15 @@ def _fly(tmp: Path, wind_east_m_s: float) -> tuple[Bridge, FlightLog, BaseExcept
     wind = WindConfig(mean_ned=(0.0, wind_east_m_s, 0.0))
     raised: BaseException | None = None
     with SitlMock(mock_config(4.0, ideal=False, wind=wind)) as mock:
-        host, port = mock.address
-        cfg = FlyConfig(
-            connect=f"udpout:{host}:{port}",
-            arm=True,
-            log_dir=tmp,
+        bridge = flight_bridge(
+            mock,
+            tmp,
+            Setpoint((0.0, 0.0, 1.0)),
+            flight_preset_controller(),
             duration_s=20.0,
             flight=fc,
             lockstep=True,
         )
-        ctrl = build_controller(g=9.80665, **{**FLIGHT, "g_box": tuple(FLIGHT["g_box"])})
-        bridge = Bridge(cfg, ctrl, Setpoint((0.0, 0.0, 1.0)))
         try:
             bridge.run()
         except FlightAborted as exc:

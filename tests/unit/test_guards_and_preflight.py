@@ -28,6 +28,15 @@ def _flight_controller():  # type: ignore[no-untyped-def]
     return build_controller(**{**FLIGHT, "g_box": tuple(FLIGHT["g_box"]), "g": G})
 
 
+def _by_differences(law: FlightLaw, t: np.ndarray, order: int) -> list[np.ndarray]:
+    """The route's position at times ``t`` and its derivatives up to ``order``, by finite
+    differences (``np.gradient``): the independent side of the summary's checks."""
+    out = [np.array([law.reference(x).position for x in t])]
+    for _ in range(order):
+        out.append(np.gradient(out[-1], t, axis=0))
+    return out
+
+
 def _anchored(traj, drag: float = 0.0):  # type: ignore[no-untyped-def]
     law = FlightLaw(_flight_controller(), traj, FlightConfig(drag_per_mass=drag))
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
@@ -103,9 +112,7 @@ def test_the_paper_route_passes_and_the_summary_matches_a_hand_check() -> None:
     assert 1.5 < r.max_horizontal_m <= 2.0 + 1e-9  # |x| ≤ 2 m (the paper's p_d)
     # independent: max over the same samples of |p̈ + k_d ṗ| in x, y, by finite differences
     t = np.arange(r.samples) / 100.0
-    pos = np.array([law.reference(x).position for x in t])
-    vel = np.gradient(pos, t, axis=0)
-    acc = np.gradient(vel, t, axis=0)
+    _, vel, acc = _by_differences(law, t, 2)
     r_xy = np.abs((acc + 1.0 * vel)[2:-2, :2]).max()
     assert r.r_xy_needed == pytest.approx(r_xy, rel=0.02)
 
@@ -123,9 +130,7 @@ def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_boun
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     t = np.arange(r.samples) / 100.0
-    pos = np.array([law.reference(x).position for x in t])
-    vel = np.gradient(pos, t, axis=0)
-    acc = np.gradient(vel, t, axis=0)
+    _, vel, acc = _by_differences(law, t, 2)
     need = np.maximum(np.abs(acc), np.abs(acc + 2.0 * vel))[2:-2]
     assert r.r_xy_needed == pytest.approx(need[:, :2].max(), rel=0.02)
     assert r.r_xy_needed > 1.5 * np.abs(acc + 1.0 * vel)[2:-2, :2].max()  # not the prior's
@@ -406,11 +411,7 @@ def test_the_drag_estimates_rates_bound_g_dot_and_g_ddot(drag_max: float, tau_s:
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
     t = np.arange(r.samples) / 100.0
-    p = np.array([law.reference(x).position for x in t])
-    v = np.gradient(p, t, axis=0)
-    a = np.gradient(v, t, axis=0)
-    j = np.gradient(a, t, axis=0)
-    s = np.gradient(j, t, axis=0)
+    _, v, a, j, s = _by_differences(law, t, 4)
     kdot, kddot = drag_max / tau_s, 2.0 * drag_max / tau_s**2
     g_dot = np.maximum(*(np.abs(j + k * a) for k in ends)) + kdot * np.abs(v)
     g_ddot = np.maximum(*(np.abs(s + k * j) for k in ends))
@@ -477,9 +478,8 @@ def test_the_horizontal_refusal_names_when_the_need_peaks() -> None:
     with pytest.raises(RouteRejected, match="horizontal acceleration") as err:
         check_route(law, (0.0, 0.0, 0.0), 5.0, 100.0, SafetyLimits())
     t = np.arange(701) / 100.0
-    p = np.array([law.reference(x).position for x in t])
-    v = np.gradient(p, t, axis=0)
-    need = np.abs(np.gradient(v, t, axis=0) + v)[2:-2, :2].max(axis=1)
+    _, v, a = _by_differences(law, t, 2)
+    need = np.abs(a + v)[2:-2, :2].max(axis=1)
     assert need.max() > 7.0
     said = float(str(err.value).split("(at t = ")[1].split(" s)")[0])
     assert said == pytest.approx(t[2:-2][np.argmax(need)] - 2.0, abs=0.03)

@@ -309,13 +309,8 @@ def test_a_fallback_holds_level_at_the_current_heading_and_never_sends_nan() -> 
     assert d.action is Action.FALLBACK and d.command is None
 
 
-def test_a_cycle_without_a_new_attitude_sample_holds_the_laws_last_command(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """The bridge's timer cycle on a late sample: the supervisor judges it at its own time,
-    the law does not run again on the old sample (the same command goes out, the law is not
-    stepped); once the sample is stale it is the fallback, and a new sample runs the law."""
-    p = _pilot()
+def _law_steps(p: Pilot, monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The times the pilot's law is stepped at, recorded as it runs (the law itself runs)."""
     steps: list[float] = []
     step = p.law.step
 
@@ -324,6 +319,17 @@ def test_a_cycle_without_a_new_attitude_sample_holds_the_laws_last_command(
         return step(*a, **k)
 
     monkeypatch.setattr(p.law, "step", spy)
+    return steps
+
+
+def test_a_cycle_without_a_new_attitude_sample_holds_the_laws_last_command(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The bridge's timer cycle on a late sample: the supervisor judges it at its own time,
+    the law does not run again on the old sample (the same command goes out, the law is not
+    stepped); once the sample is stale it is the fallback, and a new sample runs the law."""
+    p = _pilot()
+    steps = _law_steps(p, monkeypatch)
     e = _est(10.0, (0.25, 0.5, -1.0))  # off the reference: a command that is not zero
     first = p.decide(e, 10.0, IN_AIR)
     assert first.action is Action.FLY and first.command is not None
@@ -343,14 +349,7 @@ def test_a_fallback_ends_the_hold(monkeypatch: pytest.MonkeyPatch) -> None:
     arrives, still on that attitude sample: the law runs again, it does not re-send the command
     held from before the fallback."""
     p = _pilot()
-    steps: list[float] = []
-    step = p.law.step
-
-    def spy(*a: Any, **k: Any) -> Any:
-        steps.append(a[0])
-        return step(*a, **k)
-
-    monkeypatch.setattr(p.law, "step", spy)
+    steps = _law_steps(p, monkeypatch)
     pos = (0.25, 0.5, -1.0)
     first = p.decide(_est(10.0, pos, t_att=10.0, t_pos=9.85), 10.0, IN_AIR)
     assert first.action is Action.FLY and not first.held
@@ -369,14 +368,7 @@ def test_a_guards_land_is_not_held_the_next_cycle_on_its_sample_is_judged_again(
     a flown command only, so the law runs on B again and the guard lands again; A's command,
     flown before the guard, is not sent."""
     p = _pilot(SafetyLimits(max_error_m=2.0))
-    steps: list[float] = []
-    step = p.law.step
-
-    def spy(*a: Any, **k: Any) -> Any:
-        steps.append(a[0])
-        return step(*a, **k)
-
-    monkeypatch.setattr(p.law, "step", spy)
+    steps = _law_steps(p, monkeypatch)
     a = p.decide(_est(10.0, (0.25, 0.5, -1.0)), 10.0, IN_AIR)
     assert a.action is Action.FLY and a.command is not None
     b = _est(10.02, (0.0, 2.5, -1.0))
