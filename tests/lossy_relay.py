@@ -100,6 +100,8 @@ class LossyRelay:
         """Relay until :meth:`close` (or forever when run as a program)."""
         a, b = self._a, self._b
         while True:
+            # the sockets are closed only once this loop has returned (by :meth:`close`, or by
+            # the thread itself on its way out): never under a select() still waiting on them
             ready, _, _ = select.select([a, b, self._stop_r], [], [])
             if self._stop_r in ready:
                 return
@@ -128,18 +130,38 @@ class LossyRelay:
                         self.counts.down_no_client += 1
 
     def start(self) -> Self:
-        """Relay on a daemon thread; returns self."""
-        self._thread = threading.Thread(target=self.run, name="lossy-relay", daemon=True)
+        """Relay on a daemon thread; returns self. Once only: two threads would share the
+        sockets, the draws and the counts (``with relay.start():`` started two, and the one
+        left running then selected on the sockets the other closed)."""
+        if self._thread is not None:
+            raise RuntimeError("the lossy relay is already relaying (start() or `with` once)")
+        self._thread = threading.Thread(
+            target=self._run_then_close, name="lossy-relay", daemon=True
+        )
         self._thread.start()
         return self
 
-    def close(self, timeout_s: float = 5.0) -> None:
-        """Stop the thread (within ``timeout_s``) and close the sockets."""
-        self._stop_w.send(b"x")
-        if self._thread is not None:
-            self._thread.join(timeout_s)
+    def _run_then_close(self) -> None:
+        try:
+            self.run()
+        finally:
+            self._close_sockets()
+
+    def _close_sockets(self) -> None:
         for s in (self._a, self._b, self._stop_r, self._stop_w):
             s.close()
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Stop relaying: the thread's last pass ends within ``timeout_s`` and closes the
+        sockets (never closed under a select() still waiting on them); a thread still running
+        then is an error, named."""
+        self._stop_w.send(b"x")
+        if self._thread is None:
+            self._close_sockets()
+            return
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            raise RuntimeError(f"the lossy relay's thread did not stop within {timeout_s} s")
 
     def __enter__(self) -> Self:
         return self.start()

@@ -319,7 +319,7 @@ def test_the_hand_over_over_a_link_losing_35_percent_never_goes_silent(tmp_path:
         th = threading.Thread(target=watch, daemon=True)
         th.start()
         relay = LossyRelay(mock.address, 0.35, 0.35, seed=35, clock=lambda: mock.sim_time_s)
-        with relay.start():
+        with relay:
             host, port = relay.client_side
             cfg = FlyConfig(
                 connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp_path, duration_s=12.0

@@ -87,3 +87,14 @@ def test_loss_is_near_p_each_way_and_the_same_for_the_same_seed() -> None:
 def test_a_loss_outside_0_1_is_refused() -> None:
     with pytest.raises(ValueError, match="probability"):
         LossyRelay(("127.0.0.1", 9), 1.5, 0.0, seed=0)
+
+
+def test_a_relay_starts_once_and_closes_its_sockets_after_its_thread() -> None:
+    """A second start is refused (two threads would share sockets, draws and counts: one CI
+    run's ``with relay.start():`` did that, and the thread left running selected on sockets the
+    other had closed); after close the thread has stopped and the sockets are closed."""
+    relay = LossyRelay(("127.0.0.1", 9), 0.0, 0.0, seed=0)
+    with relay, pytest.raises(RuntimeError, match="already relaying"):
+        relay.start()
+    assert relay._thread is not None and not relay._thread.is_alive()
+    assert relay._a.fileno() == relay._b.fileno() == -1
