@@ -43,6 +43,14 @@ from vt_offboard.supervisor import Supervisor
 
 log = logging.getLogger("vt_offboard.bridge")
 
+#: wall time (s) the autopilot's clock may stand still while we pre-stream before the link is
+#: taken for stopped (and before a first sample, this plus twice ``prestream_s``); far beyond
+#: a lockstep step
+PRESTREAM_STALL_S = 5.0
+#: wall time (s) the pre-stream may take at most, however slowly the clock advances (the
+#: default 1 s of it at a hundredth of real time)
+PRESTREAM_WALL_MAX_S = 120.0
+
 
 class SetUpMixin(HandOverMixin):
     """The set-up's steps, in the order :meth:`Bridge._fly` takes them, on the bridge's state."""
@@ -248,19 +256,35 @@ class SetUpMixin(HandOverMixin):
 
     def _prestream(self, s: Session) -> None:
         """Stream idle/level setpoints for ``prestream_s`` of the autopilot's time, counted from
-        the first sample answered (a wall-clock bound guards a clock that stands still)."""
+        the first sample answered. No sample answered in ``PRESTREAM_STALL_S`` + 2 ×
+        ``prestream_s``, or a clock that stands still for ``PRESTREAM_STALL_S`` of wall time, is
+        a link that has stopped (LinkTimeout); a clock that advances slowly is a loaded lockstep
+        simulator, waited for (a fixed wall-clock budget failed a lockstep flight under a
+        datagram flood at a load average of 8), up to ``PRESTREAM_WALL_MAX_S``."""
         telem = s.telemetry()
         self.phase = "prestream"
         self._streaming = True
         self._prestream_t0 = None
-        wall_end = time.monotonic() + 5.0 + 2.0 * self.cfg.prestream_s
-        while time.monotonic() < wall_end:
+        start = time.monotonic()
+        stall_end = start + PRESTREAM_STALL_S
+        latest = -math.inf
+        while True:
             s.spin(0.005)
+            wall = time.monotonic()
             t0 = self._prestream_t0
-            now = telem.clock.now(time.monotonic())
+            now = telem.clock.now(wall)
             if t0 is not None and elapsed_s(now, t0) >= self.cfg.prestream_s:
                 return
-        raise LinkTimeout("the autopilot's clock did not advance while pre-streaming setpoints")
+            if now > latest:
+                latest, stall_end = now, wall + PRESTREAM_STALL_S
+            no_sample = t0 is None and wall - start >= PRESTREAM_STALL_S + 2 * self.cfg.prestream_s
+            if no_sample or wall >= stall_end or wall - start >= PRESTREAM_WALL_MAX_S:
+                done = elapsed_s(now, t0) if t0 is not None else 0.0
+                raise LinkTimeout(
+                    "the autopilot's clock did not advance while pre-streaming setpoints "
+                    f"({done:.3f} of {self.cfg.prestream_s} s of its time in "
+                    f"{wall - start:.1f} s of wall time)"
+                )
 
     def _slow_redundant_streams(self, s: Session) -> None:
         """Ask for :meth:`Telemetry.redundant_streams` at ``REDUNDANT_STREAM_HZ``: after the
