@@ -333,7 +333,9 @@ class SetUpMixin(HandOverMixin):
         e = telem.est
         now = telem.clock.now(time.monotonic())
         anchor = law.start(now, e.position_ned, e.q_wxyz)
-        self.supervisor.arm_fence(e.position_ned)
+        self.supervisor.arm_fence(
+            e.position_ned, airborne=s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+        )
         self._t_fly0 = now
         self.recorder.note_anchor(anchor, self.supervisor.start_enu)
         self.phase = "flying"

@@ -74,9 +74,13 @@ class Supervisor:
         # the exact test (acos, in degrees) runs only near or beyond it
         self._n_up_surely_inside = math.cos(math.radians(limits.tilt_max_deg)) + 1e-9
 
-    def arm_fence(self, position_ned: ArrayLike) -> None:
-        """Centre the geofence on the start position."""
+    def arm_fence(self, position_ned: ArrayLike, airborne: bool = False) -> None:
+        """Centre the geofence on the start position. ``airborne``: the flight starts with the
+        vehicle in the air (a ``--take-over`` aloft: the autopilot's landed state IN_AIR), so it
+        has lifted off already: the lift-off guard is for a take-off from the ground, and would
+        otherwise demand a climb of the ground margin above a start that is no ground."""
         self.start_enu = ned_to_enu_floats(position_ned)
+        self._was_airborne = airborne
 
     def check(self, est: Estimate, now_s: float) -> Verdict:
         """The verdict for this cycle."""

@@ -278,3 +278,17 @@ def test_no_lift_off_lands_only_after_more_than_3_s() -> None:
     v = sup.guard(0.0, 0.0, 0.0, 1.0, True, 0.125)
     assert v is not None and v.action is Action.LAND and "no lift-off" in v.reason
     assert "3 s after the route rose above 0.5 m" in v.reason  # twice the 0.25 m margin
+
+
+def test_a_flight_started_in_the_air_has_lifted_off_already() -> None:
+    """A take-over aloft (landed state IN_AIR at the start): the vehicle at the start's height,
+    the route 1 m up, for more than 3 s: no "no lift-off" (it demands a climb of the margin
+    above a start that is no ground); the same from the ground lands (the test above)."""
+    aloft, ground = Supervisor(MARGIN), Supervisor(MARGIN)
+    aloft.arm_fence(START_NED, airborne=True)
+    ground.arm_fence(START_NED)
+    for sup in (aloft, ground):
+        assert sup.guard(0.0, 0.0, 0.0, 1.0, False, -3.0) is None
+    assert aloft.guard(0.0, 0.0, 0.0, 1.0, False, 0.125) is None
+    v = ground.guard(0.0, 0.0, 0.0, 1.0, False, 0.125)
+    assert v is not None and "no lift-off" in v.reason
