@@ -216,9 +216,12 @@ def test_a_second_controller_is_noticed_and_the_bridge_yields(tmp_path: Path) ->
 
 def test_fly_refuses_a_vehicle_armed_in_offboard_under_another_controller(tmp_path: Path) -> None:
     """One controller at a time: a first bridge flies; a second `fly` to the same vehicle is
-    refused (exit 5) with the reason, and never sends a setpoint; `--take-over` is named."""
-    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
-        first = _bridge(mock, tmp_path / "first", duration_s=12.0)
+    refused (exit 5) with the reason, and never sends a setpoint; `--take-over` is named.
+    Free-running (two clients, one mock) at 1x and at the priority ``--realtime`` gives, where
+    permitted: the first must complete, and at 2x and normal priority a machine loaded 8 times
+    over once starved it."""
+    with realtime_priority(), SitlMock(mock_config(1.0, lockstep=False)) as mock:
+        first = _bridge(mock, tmp_path / "first", duration_s=6.0)
         th = threading.Thread(target=lambda: _swallow(first.run), daemon=True)
         th.start()
         end = time.monotonic() + 60
