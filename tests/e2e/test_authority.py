@@ -415,7 +415,10 @@ def test_take_over_knowingly_the_first_controller_yields(tmp_path: Path) -> None
     apart by the rates: the first flies a circle so that its commands are its own.)"""
     from vt_offboard.trajectory import Setpoint, circle
 
-    with SitlMock(mock_config(2.0, lockstep=False)) as mock:
+    # at 1x and the --realtime priority where permitted: at 2x and normal priority a machine
+    # loaded 8 times over once made the second's take-off guard fire (fixed at its cause since:
+    # a start in the air has lifted off), and the load is no part of what is tested
+    with realtime_priority(), SitlMock(mock_config(1.0, lockstep=False)) as mock:
         host, port = mock.address
         first = Bridge(
             FlyConfig(connect=f"udpout:{host}:{port}", arm=True, log_dir=tmp_path / "first",
