@@ -176,8 +176,21 @@ def floats3(v: Any) -> Vec3:
     elif type(v) is np.ndarray and v.dtype is _F64 and v.shape == (3,):
         a, b, c = v.tolist()
         return (a, b, c)
-    a, b, c = v
-    return (float(a), float(b), float(c))
+    a, b, c = _checked_vector(v, 3)
+    return (a, b, c)
+
+
+def _checked_vector(v: Any, n: int) -> list[float]:
+    """``v`` as ``n`` Python floats, or ValueError naming its shape (off the per-cycle path:
+    a (3, k) array would otherwise unpack into rows, and a (3, 1) one pass unnoticed)."""
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"a {n}-vector of numbers was expected, got {v!r}") from exc
+    if arr.shape != (n,):
+        raise ValueError(f"a {n}-vector was expected, got an array of shape {arr.shape}")
+    out: list[float] = arr.tolist()
+    return out
 
 
 def ned_to_enu_floats(v_ned: ArrayLike) -> Vec3:
@@ -200,7 +213,7 @@ def paper_attitude_floats(
     elif type(q) is np.ndarray and q.dtype is _F64 and q.shape == (4,):
         w, x, y, z = q.tolist()
     else:
-        w, x, y, z = (float(c) for c in q)
+        w, x, y, z = _checked_vector(q, 4)
     k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w * k, x * k, y * k, z * k
     r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)

@@ -370,6 +370,22 @@ def test_floats3_makes_three_python_floats_of_anything(v: object) -> None:
     assert out == (1.0, 2.0, 3.0) and all(type(c) is float for c in out)
 
 
+@pytest.mark.parametrize(
+    "v", [np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(4), [1.0, 2.0], [1.0, "x", 2.0]]
+)
+def test_floats3_refuses_what_is_no_3_vector_by_its_shape(v: object) -> None:
+    """A (3, k) array once unpacked into its rows (and (3, 1) passed unnoticed)."""
+    with pytest.raises(ValueError, match="3-vector"):
+        floats3(v)
+
+
+def test_paper_attitude_floats_refuses_a_quaternion_of_another_shape() -> None:
+    with pytest.raises(ValueError, match=r"4-vector.*\(4, 1\)"):
+        paper_attitude_floats(np.ones((4, 1)), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"3-vector.*\(3, 2\)"):
+        paper_attitude_floats((1.0, 0.0, 0.0, 0.0), np.zeros((3, 2)))
+
+
 def test_an_integer_quaternion_tuple_is_read_as_floats() -> None:
     """(1, 0, 0, 0) as ints is the identity: n = e3, heading north (ENU yaw π/2)."""
     n, omega, _, _, yaw = paper_attitude_floats((1, 0, 0, 0), (0.0, 0.0, 0.0))
