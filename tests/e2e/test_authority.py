@@ -23,7 +23,7 @@ import pytest
 from sitl_mock.mock import SitlMock
 from sitl_mock.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_MODES, PX4_SUB_LOITER
 from tests.e2e.conftest import mock_config, realtime_priority
-from tests.e2e.tlog_frames import first_heartbeat, offboard_armed, sent_after
+from tests.e2e.tlog_frames import OUR_SYSTEM, first_heartbeat, offboard_armed, sent_after
 from tests.peers.tlog import read_tlog
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import EXIT_REFUSED, EXIT_TAKEN_OVER, main
@@ -136,7 +136,7 @@ def test_a_pilot_switching_to_hold_mid_route_stands_and_the_bridge_goes_silent(
     assert rep["outcome"] == "taken_over"
     assert rep["taken_over"]["mode"] == "HOLD"
     # every command the mock received is one the tlog shows before the pilot's HOLD
-    before = [f for f in frames if f.type == "COMMAND_LONG" and f.src_system == 245]
+    before = [f for f in frames if f.type == "COMMAND_LONG" and f.src_system == OUR_SYSTEM]
     assert commands_at_end == len(before)
     assert all(f.wall_s <= hold.wall_s for f in before)
 
@@ -282,7 +282,7 @@ def test_a_planted_nan_never_reaches_the_wire(tmp_path: Path, monkeypatch: Any) 
     assert rep.outcome == "completed"
     assert refused == 0
     frames = read_tlog(tmp_path / "flight.tlog")
-    sat = [f.msg for f in frames if f.src_system == 245 and f.type == "SET_ATTITUDE_TARGET"]
+    sat = [f.msg for f in frames if f.src_system == OUR_SYSTEM and f.type == "SET_ATTITUDE_TARGET"]
     values = np.array([[*m.q, m.body_roll_rate, m.body_pitch_rate, m.thrust] for m in sat])
     assert np.isfinite(values).all()
     log = read_flight_log(tmp_path / "flight.npz")

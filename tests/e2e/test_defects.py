@@ -20,6 +20,7 @@ from sitl_mock.mock import SitlMock
 from sitl_mock.modes import Flavour
 from sitl_mock.vehicle import VehicleParams
 from tests.e2e.conftest import fly, mock_config, replace
+from tests.e2e.tlog_frames import OUR_SYSTEM
 from tests.mock.client import Client
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
@@ -129,7 +130,9 @@ def _level_setpoint_thrusts(tlog: Path) -> list[float]:
     out = []
     try:
         while (m := conn.recv_match(type="SET_ATTITUDE_TARGET")) is not None:
-            if m.get_srcSystem() == 245 and m.type_mask == 7:  # rates ignored: attitude + thrust
+            if (
+                m.get_srcSystem() == OUR_SYSTEM and m.type_mask == 7
+            ):  # rates ignored: attitude + thrust
                 out.append(float(m.thrust))
     finally:
         conn.close()

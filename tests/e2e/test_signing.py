@@ -22,6 +22,7 @@ from sitl_mock.modes import Behaviour, Flavour
 from sitl_mock.process import MockProcess
 from tests.e2e.attacks import fly_under_attack, still_flying, wait_for
 from tests.e2e.conftest import fly, mock_config, replace
+from tests.e2e.tlog_frames import OUR_SYSTEM
 from vt_offboard.bridge import Bridge, FlyConfig
 from vt_offboard.cli import main
 from vt_offboard.config import build_controller
@@ -229,9 +230,9 @@ def _attacks_on_the_mock(recorded: list[bytes]) -> list[bytes]:
     session)."""
     old = timestamp_now() - 120 * 100_000
     codecs = [
-        _codec(245, 191),
+        _codec(OUR_SYSTEM, 191),
         _codec(255, 190),
-        _codec(245, 191, WRONG_KEY),
+        _codec(OUR_SYSTEM, 191, WRONG_KEY),
         _codec(255, 190, KEY, link_id=9, timestamp=old),
     ]
     out: list[bytes] = []

@@ -9,8 +9,10 @@ import math
 from typing import Any
 
 from tests.peers.tlog import TlogFrame
+from vt_offboard.fly_config import FlyConfig
 
-OUR_SYSTEM = 245  # FlyConfig.system_id's default
+#: the system id the bridge sends as unless told otherwise (its setting's default, declared once)
+OUR_SYSTEM = FlyConfig().system_id
 
 
 def sent_after(frames: list[TlogFrame], t_wall: float, kinds: tuple[str, ...]) -> list[TlogFrame]:
