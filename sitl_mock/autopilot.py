@@ -381,6 +381,9 @@ class Autopilot:
             q_sp, thrust = self._pos.update(dt_s, s, target, (0.0, 0.0, 0.0), self._hold_yaw)
             if -s.position_ned[2] >= alt - 0.1:
                 self._enter(PX4_MODES[(PX4_MAIN_AUTO, PX4_SUB_LOITER)])
+                # as PX4's Loiter after a take-off: it keeps the take-off's point as its hold
+                # (handed over within 0.1 m of it, it then climbs the rest)
+                self._hold_pos = target
         else:
             q_sp, thrust = self._pos.update(
                 dt_s, s, self._hold_pos, (0.0, 0.0, 0.0), self._hold_yaw

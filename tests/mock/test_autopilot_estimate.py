@@ -50,7 +50,8 @@ def test_without_an_estimate_the_truth_is_flown() -> None:
     assert ap.arm(True) == 0
     assert ap.takeoff(3.0) == 0
     _run(ap, 12.0)
-    # Takeoff hands over to Hold once within 0.1 m of the altitude (Autopilot._control:
-    # −z ≥ alt − 0.1) and Hold keeps the height it was caught at: 2.9005 m, settled to 0.5 mm
-    # after 12 s. 0.12 m is that acceptance plus 2 cm.
-    assert -ap.state.position_ned[2] == pytest.approx(3.0, abs=0.12)
+    # Takeoff hands over to Hold within 0.1 m of the altitude (Autopilot._control: −z ≥
+    # alt − 0.1), and Hold keeps the take-off's point, as PX4's Loiter does: 2.99974 m after
+    # 12 s (the cascade's slowest pole, 0.46 /s, leaves 0.26 mm of the last 0.1 m). 5 mm is
+    # 20× that; a Hold at the height it was caught at (2.90 m) fails by 20×.
+    assert -ap.state.position_ned[2] == pytest.approx(3.0, abs=0.005)

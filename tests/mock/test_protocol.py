@@ -174,9 +174,10 @@ def test_land_mode_lands_then_disarms(px4) -> None:  # type: ignore[no-untyped-d
     assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == M.MAV_RESULT_ACCEPTED
     wait_sim(mock, 5.0)
     # Takeoff hands over to Hold within 0.1 m of the altitude (Autopilot._control) and Hold
-    # keeps that height: 1.896 m after 5 s (the hold still settling by 4 mm); 0.12 is the
-    # acceptance plus 2 cm
-    assert mock.truth().position_ned[2] == pytest.approx(-2.0, abs=0.12)
+    # keeps the take-off's point, as PX4's Loiter: 1.9928 m after 5 s (the last 0.1 m still
+    # settling on the cascade's slowest pole); 2 cm is 3× the 7 mm left, and a Hold at the
+    # height it was caught at (1.90 m) fails
+    assert mock.truth().position_ned[2] == pytest.approx(-2.0, abs=0.02)
     assert mock.autopilot.mode.name == "AUTO.LOITER"
     assert c.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
     c.wait_for("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING)
@@ -200,13 +201,14 @@ def test_hold_keeps_position_in_the_air(px4) -> None:  # type: ignore[no-untyped
     a = mock.truth().position_ned
     wait_sim(mock, 3.0)
     b = mock.truth().position_ned
-    # The ideal vehicle, no wind: only the cascade's slow settling moves it (its slowest pole
-    # 0.46 /s, position P 1 on velocity PI 4 / 2): 0.6 mm in these 3 s, later than 8 s after the
-    # take-off (the command's ACK adds simulated time, so less). 1 cm is 15× that; a hold that
-    # drifts by 3 mm/s fails.
-    assert math.dist(a, b) < 0.01
-    # held at the height Takeoff handed over at, within 0.1 m of 3 m (2.8999 m): 0.1 + 2 cm
-    assert b[2] == pytest.approx(-3.0, abs=0.12)
+    # The ideal vehicle, no wind: only the cascade's slow settling of the take-off's last
+    # 0.1 m moves it (its slowest pole 0.46 /s, position P 1 on velocity PI 4 / 2): 1.4 mm up
+    # in these 3 s, later than 8 s after the take-off. 5 mm is 3.5× that; a hold that drifts
+    # by 2 mm/s fails.
+    assert math.dist(a, b) < 0.005
+    # held at the take-off's point, as PX4's Loiter: 2.99952 m; 5 mm is 10× what is left, and
+    # a Hold at the height Takeoff handed over at (2.90 m) fails
+    assert b[2] == pytest.approx(-3.0, abs=0.005)
 
 
 def _rate(c: Client, mock: SitlMock, kind: str, sim_s: float = 2.0) -> float:
