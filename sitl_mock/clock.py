@@ -3,8 +3,11 @@ clock, and the lockstep state.
 
 Simulated time is ``ticks / physics_hz`` exactly (never a running sum of ``dt``), so that
 ``time_boot_ms`` and ``time_usec`` are exact integer functions of the step count. Telemetry is
-scheduled on the steps that fall on a whole millisecond (every 2nd at 400 Hz): a sample's
-``time_boot_ms`` is then its exact time and its ``time_usec`` agrees with it. The wall clock only
+sent on the steps that fall on a whole millisecond (every 2nd at 400 Hz, a 5 ms grain): a
+sample's ``time_boot_ms`` is then its exact time and its ``time_usec`` agrees with it. A stream's
+period is no whole number of grains (30 Hz is 40/3 steps): it is kept exactly, and each message
+goes on the first grain at or after its exact due time (:class:`sitl_mock.streams.StreamTable`),
+so the average rate is the one asked. The wall clock only
 paces a free-running mock (:class:`ClockStats`) and times lockstep answers; no message carries it.
 """
 
@@ -14,6 +17,11 @@ import collections
 import math
 import time
 from dataclasses import dataclass, field
+from fractions import Fraction
+
+#: the largest denominator of a stream's period in steps: an asked rate or interval with up to
+#: six decimals is kept exactly, and the due times stay machine-sized integers
+PERIOD_DENOMINATOR_MAX = 1_000_000
 
 
 class StepGrid:
@@ -27,10 +35,22 @@ class StepGrid:
         #: physics steps per whole-millisecond grain (2 at 400 Hz, 1 at 1 kHz)
         self.grain = self.hz // math.gcd(self.hz, 1000)
 
-    def ticks_of(self, seconds: float) -> int:
-        """A period in physics steps: a whole number of whole-millisecond grains (≥ 1 grain)."""
-        g = self.grain
-        return max(1, round(seconds * self.hz / g)) * g
+    def period_of_hz(self, rate_hz: float) -> Fraction:
+        """A stream's period at ``rate_hz`` (> 0) in physics steps, exactly (30 Hz at 400 Hz:
+        40/3); at least one grain (a faster stream, or an infinite rate, goes on every grain)."""
+        if rate_hz == math.inf:
+            return Fraction(self.grain)
+        return self._at_least_a_grain(Fraction(self.hz) / Fraction(rate_hz))
+
+    def period_of_us(self, interval_us: float) -> Fraction:
+        """A stream's period of ``interval_us`` (> 0, finite; MAV_CMD_SET_MESSAGE_INTERVAL's) in
+        physics steps: in whole microseconds, as PX4 keeps a stream's interval (the command's
+        float32 param carries 1e6 / 26 as 38461.54), then exactly (38461 µs at 400 Hz:
+        38461/2500 steps); at least one grain."""
+        return self._at_least_a_grain(Fraction(round(interval_us) * self.hz, 1_000_000))
+
+    def _at_least_a_grain(self, steps: Fraction) -> Fraction:
+        return max(Fraction(self.grain), steps.limit_denominator(PERIOD_DENOMINATOR_MAX))
 
     def grain_after(self, tick: int) -> int:
         """The first whole-millisecond step after ``tick``."""

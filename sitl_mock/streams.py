@@ -1,7 +1,8 @@
 """The mock's stream table: what is sent, how often (:class:`StreamTable`).
 
-Periods are whole numbers of physics steps on whole-millisecond grains (:class:`StepGrid`), so a
-sample's ``time_boot_ms`` is its exact simulated time. On a step several streams are due, the
+A stream's period and next due time are kept exactly; it is sent on the first whole-millisecond
+grain at or after its due time (:class:`StepGrid`), so a sample's ``time_boot_ms`` is its exact
+simulated time and the average rate is the one asked. On a step several streams are due, the
 ATTITUDE_QUATERNION sample goes last: it is the sample a lockstep controller answers, so
 everything of the same instant is already on the wire. Each message is packed by its encoder
 (:mod:`sitl_mock.encoders`); the health it reports is :mod:`sitl_mock.health`'s. Both modules'
@@ -11,6 +12,7 @@ names are re-exported here (``from sitl_mock.streams import Telemetry, HealthFau
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -177,8 +179,16 @@ def default_rates_hz(flavour: Flavour) -> dict[int, float]:
 
 
 class StreamTable:
-    """Which message is due on which physics step: a period (steps; None: off) and the next due
-    step per stream, in :data:`DEFAULT_RATES_HZ` order."""
+    """Which message is due on which physics step, per stream in :data:`DEFAULT_RATES_HZ` order:
+    its period (physics steps, exact; None: off), its exact next due time and the step it goes
+    on (the first whole-millisecond grain at or after the due time, :class:`StepGrid`).
+
+    Each message moves the due time on by the exact period, not to the step it went on, so the
+    grain's rounding does not add up: 30 Hz (40/3 steps at 400 Hz) goes 35, 35, 30 ms apart, at
+    30 Hz on average. PX4 does the same (``MavlinkStream::update`` moves its last-sent time on by
+    the interval, not to the time of sending). Whole-grain periods (100, 50, 20 Hz at 400 Hz) go
+    exactly every period. A stream found more than a period behind (steps not walked) goes once
+    then and once on the next grain, and every period from there: what it missed is not sent."""
 
     def __init__(
         self,
@@ -189,62 +199,94 @@ class StreamTable:
         self.grid = grid
         #: the streams and their rates unasked (:func:`default_rates_hz`)
         self.defaults_hz = defaults_hz
-        self.period: dict[int, int | None] = {
-            k: grid.ticks_of(1.0 / v) if v > 0 else None for k, v in defaults_hz.items()
+        self.period: dict[int, Fraction | None] = {
+            k: grid.period_of_hz(v) if v > 0 else None for k, v in defaults_hz.items()
         }
         for k, v in rates_hz.items():
-            self.period[k] = grid.ticks_of(1.0 / v) if v > 0 else None
+            self.period[k] = grid.period_of_hz(v) if v > 0 else None
+        #: the step each stream goes on next (a grain: what :meth:`due` compares)
         self.next_tick: dict[int, int] = dict.fromkeys(self.period, 0)
+        #: each stream's exact next due time, in steps × its period's denominator (integers, so
+        #: the due times never round)
+        self._due: dict[int, int] = dict.fromkeys(self.period, 0)
         #: the first step anything is due (before it, :meth:`due` has nothing: the endpoint
         #: skips the call on a quiet step)
         self.soonest = 0
-        #: the streams that are on and their periods, in ``period``'s order (what :meth:`due`
-        #: walks; made again by :meth:`_refresh`, which every change of ``period`` calls)
-        self._active: dict[int, int] = {k: p for k, p in self.period.items() if p is not None}
+        #: the streams that are on, in ``period``'s order, each with its period's numerator,
+        #: denominator and a grain in the denominator's units (what :meth:`due` walks; made
+        #: again by :meth:`_refresh`, which every change of ``period`` calls)
+        self._active: dict[int, tuple[int, int, int]] = {}
+        self._refresh()
 
     def _refresh(self) -> None:
-        """The first step anything is due (a quiet step costs one comparison)."""
-        self._active = {k: p for k, p in self.period.items() if p is not None}
+        """The streams that are on and the first step anything is due (a quiet step costs one
+        comparison)."""
+        g = self.grid.grain
+        self._active = {
+            k: (p.numerator, p.denominator, p.denominator * g)
+            for k, p in self.period.items()
+            if p is not None
+        }
         due = [self.next_tick[k] for k in self._active]
         self.soonest = min(due) if due else 1 << 62
+
+    def _go_on_grain(self, mid: int, due: int, den: int) -> None:
+        """Stream ``mid`` is next due at ``due`` / ``den`` steps: it goes on the first grain at
+        or after that."""
+        g = self.grid.grain
+        self._due[mid] = due
+        self.next_tick[mid] = -(-due // (den * g)) * g
 
     def reset(self) -> None:
         """A boot: every stream is due at once."""
         self.next_tick = dict.fromkeys(self.period, 0)
+        self._due = dict.fromkeys(self.period, 0)
         self.soonest = 0
 
     def rephase(self, t0: int, tick: int) -> None:
-        """Put every stream in phase with step ``t0``: next due on ``t0 + k period`` after
-        ``tick`` (lockstep engagement)."""
+        """Put every stream in phase with step ``t0``: next due at ``t0 + k period`` after
+        ``tick`` (lockstep engagement), on the first grain at or after it."""
         for mid, period in self.period.items():
             if period is not None:
-                k = max(0, -(-(tick + 1 - t0) // period))
-                self.next_tick[mid] = t0 + k * period
+                num, den = period.numerator, period.denominator
+                k = max(0, -(-(tick + 1 - t0) * den // num))
+                self._go_on_grain(mid, t0 * den + k * num, den)
         self._refresh()
 
     def heartbeat_sent(self, tick: int) -> None:
         """A heartbeat went out at ``tick`` (a mode change): the next is a period later."""
-        period = self.period[HEARTBEAT]
-        self.next_tick[HEARTBEAT] = self.grid.grain_after(tick + (period or self.grid.hz) - 1)
+        period = self.period[HEARTBEAT] or Fraction(self.grid.hz)
+        num, den = period.numerator, period.denominator
+        self._go_on_grain(HEARTBEAT, tick * den + num, den)
         self._refresh()
 
     def due(self, tick: int, muted: bool) -> tuple[list[int], bool]:
-        """The streams due at ``tick`` (their next step moves on) and whether the attitude
+        """The streams due at ``tick`` (their due time moves on) and whether the attitude
         sample is among them; muted, only the heartbeat is sent."""
         if tick < self.soonest:
             return [], False
         out: list[int] = []
         sample = False
         next_tick = self.next_tick
+        exact = self._due
+        g = self.grid.grain
         after = self.grid.grain_after(tick)
         soonest = 1 << 62  # :meth:`_refresh`, in the same pass
-        for msg_id, period in self._active.items():
+        for msg_id, (num, den, span) in self._active.items():
             nt = next_tick[msg_id]
             if tick < nt:
                 if nt < soonest:  # noqa: PLR1730 (a comparison, not a call, per stream)
                     soonest = nt
                 continue
-            nt = next_tick[msg_id] = max(nt + period, after)
+            # the exact due time moves on by the exact period, but not to this grain or before
+            # it: a stream behind does not burst with what it missed
+            d = exact[msg_id] + num
+            floor = after * den
+            if d < floor:  # noqa: PLR1730
+                d = floor
+            exact[msg_id] = d
+            # the first grain at or after it (:meth:`_go_on_grain`, inline on the hot path)
+            nt = next_tick[msg_id] = -(-d // span) * g
             if nt < soonest:  # noqa: PLR1730
                 soonest = nt
             if muted and msg_id != HEARTBEAT:
@@ -263,15 +305,19 @@ class StreamTable:
         mid = int(msg_id_f)
         if mid not in self.defaults_hz:
             return UNSUPPORTED, f"Message {mid} cannot be streamed"
+        period: Fraction | None
         if interval_us == -1:
-            self.period[mid] = None
+            period = None
         elif interval_us == 0:
             hz = self.defaults_hz[mid]
-            self.period[mid] = self.grid.ticks_of(1.0 / hz) if hz > 0 else None
+            period = self.grid.period_of_hz(hz) if hz > 0 else None
         elif interval_us > 0:
-            self.period[mid] = self.grid.ticks_of(interval_us * 1e-6)
+            period = self.grid.period_of_us(interval_us)
         else:
             return DENIED, ""
-        self.next_tick[mid] = self.grid.grain_after(tick)
+        self.period[mid] = period
+        den = period.denominator if period is not None else 1
+        # at once (the next grain), then every period from there
+        self._go_on_grain(mid, self.grid.grain_after(tick) * den, den)
         self._refresh()
         return ACCEPTED, ""

@@ -11,6 +11,7 @@ sent ahead while lockstep held the clock, plus what the pty held before the brid
 from __future__ import annotations
 
 from dataclasses import replace
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -202,4 +203,7 @@ def test_at_57600_baud_px4_streams_within_its_data_rate_and_its_defaults_are_sto
     # the plan's figure for this link (the budget's arithmetic: tests/unit/test_link_budget.py)
     assert bridge.rate_hz == plan.setpoint_rate_hz == 26.0
     assert stopped == dict.fromkeys(unasked)
-    assert sample_period == grid.ticks_of(1.0 / 26.0)
+    # the 26 Hz asked, 1e6 / 26 µs (38461.54 as the command's float32 param), kept in whole µs
+    # as PX4 keeps an interval: 38461 µs, 400 × 38461 / 1e6 steps at 400 Hz, not rounded to the
+    # 5 ms grain's 40 ms (16 steps)
+    assert grid.hz == 400 and sample_period == Fraction(400 * 38_461, 1_000_000)

@@ -118,7 +118,7 @@ def test_sih_like_defaults_over_udp_report_an_estimate_and_mpc_thr_hover_half() 
                 math.dist((m.x, m.y, m.z), ofs)  # the vehicle sits at the true origin
                 for m in c.of_type("LOCAL_POSITION_NED", since=t0)
             ]
-            assert len(err) > 10  # 28–29 at 28.6 Hz (35 ms on the 5 ms grain) in 1 s
+            assert len(err) > 10  # 29–31 at 30 Hz (35, 35, 30 ms on the 5 ms grain) in 1 s
             # Not the truth: every sample carries a fix's noise (3 cm xy, 6 cm z, σ) on top of
             # the walk, so a 3-D error under 1 mm has odds below (1 mm / 3 cm)³ per sample.
             assert min(err) > 1e-3, "the reported position is not the truth"

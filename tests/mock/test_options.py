@@ -56,7 +56,7 @@ def test_sensor_noise_reaches_the_telemetry_not_the_physics() -> None:
             dof = n - 3
             sd = math.sqrt(dev2 / dof)
             # The sample std of normals with dof degrees of freedom has relative σ 1/√(2 dof);
-            # 4σ of it: 0.15 for 3 × ~114 samples (28.6 Hz over 4 s). (The 1 s of z alone this
+            # 4σ of it: 0.15 for 3 × ~120 samples (30 Hz over 4 s). (The 1 s of z alone this
             # used, 29 samples, had 4σ = 0.53: its rel 0.35 was 2.6σ.) A σ off by √2 fails.
             assert sd == pytest.approx(0.05, rel=4 / math.sqrt(2 * dof))
             assert mock.truth().position_ned == (0.0, 0.0, 0.0)
@@ -81,7 +81,8 @@ def test_latency_delays_the_telemetry() -> None:
             reported = lp.z - mock.config.local_origin_offset_ned[2]
             assert climb > 0.5  # the precondition: climbing (2.9 m/s), not yet holding
             # reported − truth_z = the climb over [t_lp − 0.2, t_now], t_lp ∈ [t_now − 0.01,
-            # t_now + 0.025) (the first sample of the 35 ms stream stamped from t_now − 0.01):
+            # t_now + 0.025) (the first sample stamped from t_now − 0.01 of the 30 Hz stream,
+            # 30 or 35 ms apart on the 5 ms grain):
             # a window of 0.175–0.21 s, ×0.875–1.05. The take-off is past its 3.3 m/s peak here
             # (1.0–1.4 s in), slowing toward the hold: the window's mean climb exceeds the climb
             # at t_now by 0–12 % (in-process): ratios 0.875–1.18. rel 0.25 keeps a latency of

@@ -232,17 +232,18 @@ def test_stream_rates_before_and_after_set_message_interval(
     px4, kind: str, msg_id: int, default_hz: float
 ) -> None:  # type: ignore[no-untyped-def]
     mock, c = px4
-    # The mock sends on the 5 ms grain of its 400 Hz steps (sitl_mock.clock.StepGrid): a
-    # period is rounded to a whole number of 5 ms, up to 2.5 ms off, so 30 Hz is flown at
-    # 1 / 35 ms = 28.57 Hz (−4.8 %); 100, 50 and 20 Hz are exact. The rate is measured from the
-    # messages' stamps (simulated time), a lost datagram costs 1/(n − 1) (2.6 % at 20 Hz, 1.8 %
-    # at 30 Hz). rel 0.08 is the worst 30 Hz rounding (7.5 %); a period one 5 ms grain off at
-    # any rate here fails (≥ 9 %, at 20 Hz).
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.08)
+    # The mock sends on the 5 ms grain of its 400 Hz steps (sitl_mock.clock.StepGrid), each
+    # message on the first grain at or after its exact due time: 100, 50 and 20 Hz go every 10,
+    # 20, 50 ms; 30 Hz (33.3 ms) 35, 35, 30 ms apart, 30 Hz on average. The rate is measured from
+    # the messages' stamps (simulated time) over 2 s: the grain delays each end's stamp by
+    # under 5 ms, 0.25 % of the span; a lost datagram costs 1/(n − 1) (2.6 % at 20 Hz, 1.7 %
+    # at 30 Hz). rel 0.04 is one lost datagram with that; the 35 ms a period rounded to whole
+    # grains gave 30 Hz (28.57 Hz, −4.8 %) fails, as does any period one grain off (≥ 9 %).
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.04)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0) == M.MAV_RESULT_ACCEPTED
-    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.08)
+    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.04)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0) == M.MAV_RESULT_ACCEPTED  # default
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.08)
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.04)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1) == M.MAV_RESULT_ACCEPTED  # off
     t0 = time.monotonic()
     wait_sim(mock, 0.5)
