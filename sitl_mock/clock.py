@@ -44,10 +44,10 @@ class StepGrid:
 
     def period_of_us(self, interval_us: float) -> Fraction:
         """A stream's period of ``interval_us`` (> 0, finite; MAV_CMD_SET_MESSAGE_INTERVAL's) in
-        physics steps: in whole microseconds, as PX4 keeps a stream's interval (the command's
-        float32 param carries 1e6 / 26 as 38461.54), then exactly (38461 µs at 400 Hz:
-        38461/2500 steps); at least one grain."""
-        return self._at_least_a_grain(Fraction(round(interval_us) * self.hz, 1_000_000))
+        physics steps: in whole microseconds, truncated as PX4 keeps a stream's interval (an
+        ``int``; the command's float32 param carries 1e6 / 26 as 38461.54), then exactly
+        (38461 µs at 400 Hz: 38461/2500 steps); at least one grain."""
+        return self._at_least_a_grain(Fraction(int(interval_us) * self.hz, 1_000_000))
 
     def _at_least_a_grain(self, steps: Fraction) -> Fraction:
         return max(Fraction(self.grain), steps.limit_denominator(PERIOD_DENOMINATOR_MAX))

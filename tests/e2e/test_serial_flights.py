@@ -204,6 +204,6 @@ def test_at_57600_baud_px4_streams_within_its_data_rate_and_its_defaults_are_sto
     assert bridge.rate_hz == plan.setpoint_rate_hz == 26.0
     assert stopped == dict.fromkeys(unasked)
     # the 26 Hz asked, 1e6 / 26 µs (38461.54 as the command's float32 param), kept in whole µs
-    # as PX4 keeps an interval: 38461 µs, 400 × 38461 / 1e6 steps at 400 Hz, not rounded to the
-    # 5 ms grain's 40 ms (16 steps)
+    # (truncated) as PX4 keeps an interval: 38461 µs, 400 × 38461 / 1e6 steps at 400 Hz, not
+    # rounded to the 5 ms grain's 40 ms (16 steps)
     assert grid.hz == 400 and sample_period == Fraction(400 * 38_461, 1_000_000)
