@@ -7,7 +7,10 @@ step."""
 from __future__ import annotations
 
 import itertools
+import math
+from fractions import Fraction
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -108,3 +111,13 @@ def test_heartbeat_a_period_after_a_mode_change_and_reset_sends_all_at_once() ->
     assert _walk(table, range(102, 900), HEARTBEAT) == [1255]
     table.reset()  # a boot: step 0 again, every stream at once
     assert sorted(table.due(0, muted=False)[0]) == sorted([HEARTBEAT, LPOS])
+
+
+def test_periods_in_steps_exactly_and_at_least_a_grain() -> None:
+    # by hand at 400 Hz: 400 / 30 steps; 1e6 / 26 µs as COMMAND_LONG's float32 carries it,
+    # 38461.539, in whole µs (PX4's int): 38461 µs × 400 / 1e6 = 38461 / 2500 steps
+    assert GRID.period_of_hz(30.0) == Fraction(40, 3)
+    assert GRID.period_of_us(float(np.float32(1e6 / 26))) == Fraction(38_461, 2_500)
+    # faster than the grain, or infinitely fast: every grain (2 steps, 5 ms)
+    assert GRID.period_of_hz(1000.0) == GRID.period_of_hz(math.inf) == 2
+    assert GRID.period_of_us(0.1) == 2
