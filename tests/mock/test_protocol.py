@@ -239,13 +239,15 @@ def test_stream_rates_before_and_after_set_message_interval(
     # 20, 50 ms; 30 Hz (33.3 ms) 35, 35, 30 ms apart, 30 Hz on average. The rate is measured from
     # the messages' stamps (simulated time) over 2 s: the grain delays each end's stamp by
     # under 5 ms, 0.25 % of the span; a lost datagram costs 1/(n − 1) (2.6 % at 20 Hz, 1.7 %
-    # at 30 Hz). rel 0.04 is one lost datagram with that; the 35 ms a period rounded to whole
-    # grains gave 30 Hz (28.57 Hz, −4.8 %) fails, as does any period one grain off (≥ 9 %).
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.04)
+    # at 30 Hz). rel 0.06 is two lost datagrams with that (a loopback socket loses some when
+    # the reader is starved on a loaded machine); any period one grain off fails (≥ 9 %). The
+    # exact schedule, and that 30 Hz is not the 35 ms (28.57 Hz) of a period rounded to whole
+    # grains, is pinned without sockets in tests/mock/test_stream_table.py.
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.06)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 20.0) == M.MAV_RESULT_ACCEPTED
-    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.04)
+    assert _rate(c, mock, kind) == pytest.approx(20.0, rel=0.06)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 0) == M.MAV_RESULT_ACCEPTED  # default
-    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.04)
+    assert _rate(c, mock, kind) == pytest.approx(default_hz, rel=0.06)
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1) == M.MAV_RESULT_ACCEPTED  # off
     t0 = time.monotonic()
     wait_sim(mock, 0.5)
