@@ -6,7 +6,8 @@ repeat 1 of every route (ours and PX4's side by side, on two instances at once),
 and so on, so a change of the machine's load falls on both controllers alike.
 
 - ``ours``: ``vt-offboard fly`` (the ``flight`` preset; SET_ATTITUDE_TARGET with normalised
-  thrust and body rates), through its Bridge in a subprocess;
+  thrust and body rates), through its Bridge in a subprocess, with its flight log on, as a user
+  flies (``--log`` into the flight's working directory; ``--no-flight-log``: ``--no-log``);
 - ``PX4``: PX4's own cascade, SET_POSITION_TARGET_LOCAL_NED with the position, velocity and
   acceleration of the same reference (same anchor, transfer and ramp), yaw held; by default also
   the drag feed-forward (``--px4-drag-ff``): SIH_KDV / SIH_MASS (1 1/s, SIH's drag, which the
@@ -23,8 +24,17 @@ controller flying on the estimate can reach against the truth. Per route and con
 median and the spread (min–max) over the flights that flew. A flight that fails is a row saying
 so and why; it is never flown again (its ULog stays in ``--keep DIR``).
 
+What the flight log costs (measured 2026-12-25, SIH at 2x, ours with the log and ours with
+``--no-log`` flown in pairs at once on instances 0 and 3, alternated, RMS against the estimate,
+median (min–max)): the paper's route 8.5 (5.8–12.8) cm with the log, 7.6 (5.7–11.4) cm without
+(22 pairs; with the log 1.05 ± 0.38 cm more, mean ± standard error, higher in 15 of 22: within
+the spread of repeats, yet paired it shows); hover 6.9 (5.6–8.2) vs 6.8 (5.6–8.3) cm (8 pairs,
++0.07 ± 0.36 cm). Against the truth no difference shows (EKF2's own error, 13–63 cm, dominates).
+No stall: no loop stall, no fallback cycle, no row dropped, the same latency and setpoint gaps
+(:mod:`tests.px4.fly_bridge`). These figures include that cost, as a user's flights do.
+
     .venv/bin/python benchmarks/bench_px4.py [--speed 2] [--repeats 5] [--no-px4-drag-ff]
-        [--routes hover,paper,waypoints,lissajous] [--keep DIR]
+        [--routes hover,paper,waypoints,lissajous] [--keep DIR] [--no-flight-log]
 
 PX4 instances from 0 and from 3 (two at a time, or one with ``--jobs 1``); each in its own
 working directory, stopped by its pid. PX4, our bridge and this process at nice −10 where
@@ -70,7 +80,14 @@ LABELS = {"ours": "ours", "PX4": "PX4's own"}
 
 
 def _fly(
-    who: str, route: Route, workdir: Path, instance: int, speed: float, repeat: int, drag_ff: float
+    who: str,
+    route: Route,
+    workdir: Path,
+    instance: int,
+    speed: float,
+    repeat: int,
+    drag_ff: float,
+    flight_log: bool,
 ) -> Result:
     """One flight on a fresh PX4, measured from its ULog; any failure is the result (no re-fly)."""
     wd = workdir / f"{route.name}-{repeat}-{who}"
@@ -81,7 +98,7 @@ def _fly(
         px4 = start_px4(wd, instance=instance, speed=speed, tries=3, nice=NICE)
         try:
             if who == "ours":
-                flight = fly_ours(px4, route, wd, nice=NICE)
+                flight = fly_ours(px4, route, wd, nice=NICE, flight_log=flight_log)
                 h = float(flight.report.get("hover_thrust", float("nan")))
                 note = f"hover thrust {h:.4f} ({(h / PHYSICAL_HOVER - 1) * 100:+.1f} %)"
             else:
@@ -111,6 +128,13 @@ def main() -> int:
     ap.add_argument(
         "--jobs", type=int, default=2, choices=(1, 2), help="flights at once (2: ours and PX4's)"
     )
+    ap.add_argument(
+        "--flight-log",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="our bridge writes its flight log, as a user's flight does (into the flight's "
+        "working directory); --no-flight-log: --no-log",
+    )
     ap.add_argument("--keep", metavar="DIR", help="keep the PX4 working directories and ULogs here")
     args = ap.parse_args()
     if args.repeats < 1:
@@ -136,6 +160,7 @@ def main() -> int:
             f"PX4 v1.16 SIH at {args.speed:g}x, a fresh instance per flight, {args.repeats} "
             f"repeats, interleaved; PX4's own controller: p, v, a"
             + (f" + drag feed-forward {drag_ff:g} 1/s x v_ref" if drag_ff else " (no drag ff)")
+            + ("; ours with its flight log" if args.flight_log else "; ours with --no-log")
         )
         print(HEADER, flush=True)
         for rep in range(1, args.repeats + 1):
@@ -145,7 +170,17 @@ def main() -> int:
                 route = table[name]
                 with ThreadPoolExecutor(max_workers=args.jobs) as pool:
                     jobs = [
-                        pool.submit(_fly, who, route, workdir, inst[who], args.speed, rep, drag_ff)
+                        pool.submit(
+                            _fly,
+                            who,
+                            route,
+                            workdir,
+                            inst[who],
+                            args.speed,
+                            rep,
+                            drag_ff,
+                            args.flight_log,
+                        )
                         for who in LABELS
                     ]
                     for job in jobs:

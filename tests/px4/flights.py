@@ -134,10 +134,15 @@ def fly_ours(
     extra: tuple[str, ...] = (),
     timeout_s: float = 240.0,
     nice: int = 0,
+    flight_log: bool = True,
 ) -> Flight:
     """``vt-offboard fly --arm --wait-landed`` along ``route`` (its Bridge, in a subprocess:
-    :mod:`tests.px4.fly_bridge`, at ``nice`` where permitted); stops PX4 to close its ULog."""
+    :mod:`tests.px4.fly_bridge`, at ``nice`` where permitted); stops PX4 to close its ULog.
+
+    ``flight_log``: as a user flies, with our flight log (``--log``) in
+    ``workdir/ours-ROUTE-log`` (the report's ``log_path``); False: ``--no-log``."""
     out = workdir / f"ours-{route.name}.json"
+    log = ("--log", str(workdir / f"ours-{route.name}-log")) if flight_log else ("--no-log",)
     cmd = [
         *realtime_prefix(nice),
         sys.executable,
@@ -158,6 +163,7 @@ def fly_ours(
         # of wall time, a scheduling hiccup on a loaded machine; 0.4 s keeps 0.2 s of wall time
         "--stale-s",
         f"{0.2 * px4.speed:g}",
+        *log,
         *route.args,
         *extra,
     ]

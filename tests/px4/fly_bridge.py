@@ -2,8 +2,14 @@
 Bridge API in its own process, writing what the ULog analysis needs as JSON.
 
 The options are exactly ``vt-offboard fly``'s (parsed by its own parser, the same settings →
-objects path as the CLI), without ``--log``: the flight log's periodic save runs on the control
-loop and stalls it for ~0.1–0.8 s under load, which PX4 then sees as missing setpoints. The JSON
+objects path as the CLI), ``--log DIR`` and ``--no-log`` among them; as with ``vt-offboard fly``,
+neither means a new ``logs/DATE/TIME/`` under the current directory, so
+:func:`tests.px4.flights.fly_ours` passes one of the two. The flight log is written off the
+control loop (:mod:`vt_offboard.flightlog.writer`'s thread) and does not stall it: in PX4 v1.16
+SIH at 2x, 30 flights with the log and 30 without, flown in pairs at once (2026-12-25), had no
+loop stall, no fallback cycle and no row dropped (``dropped_rows`` 0), the same loop latency
+(p99 2.9 vs 3.0 ms on the paper route) and the same longest gap between the rate setpoints PX4
+received (median 36 vs 32 ms); the tracking figures are in :mod:`benchmarks.bench_px4`. The JSON
 holds the anchor (where and when the route started, in PX4's local frame and clock), the
 settings that rebuild the reference, and the bridge's report.
 """
