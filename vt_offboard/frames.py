@@ -169,7 +169,7 @@ _F64 = np.dtype(np.float64)
 
 def floats3(v: Any) -> Vec3:
     """A 3-vector as three Python floats (the per-cycle path: no numpy arithmetic after)."""
-    if type(v) is tuple:
+    if type(v) is tuple and len(v) == 3:
         a, b, c = v
         if type(a) is float and type(b) is float and type(c) is float:
             return (a, b, c)  # (three floats: a Vec3 already)
@@ -181,15 +181,18 @@ def floats3(v: Any) -> Vec3:
 
 
 def _checked_vector(v: Any, n: int) -> list[float]:
-    """``v`` as ``n`` Python floats, or ValueError naming its shape (off the per-cycle path:
-    a (3, k) array would otherwise unpack into rows, and a (3, 1) one pass unnoticed)."""
+    """``v`` as ``n`` Python floats, or ValueError naming what it is (off the per-cycle path:
+    a (3, k) array would otherwise unpack into rows, a (3, 1) one pass unnoticed, and a None
+    become NaN)."""
     try:
-        arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError) as exc:
+        arr = np.asarray(v)
+    except (TypeError, ValueError) as exc:  # ragged
         raise ValueError(f"a {n}-vector of numbers was expected, got {v!r}") from exc
     if arr.shape != (n,):
         raise ValueError(f"a {n}-vector was expected, got an array of shape {arr.shape}")
-    out: list[float] = arr.tolist()
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"a {n}-vector of numbers was expected, got {v!r}")
+    out: list[float] = arr.astype(float).tolist()
     return out
 
 
@@ -206,10 +209,10 @@ def paper_attitude_floats(
 
     Scalar arithmetic: this runs on every control cycle, where small numpy calls dominate."""
     q: Any = q_wxyz
-    if type(q) is tuple:
+    if type(q) is tuple and len(q) == 4:
         w, x, y, z = q
         if not (type(w) is float and type(x) is float and type(y) is float and type(z) is float):
-            w, x, y, z = float(w), float(x), float(y), float(z)
+            w, x, y, z = _checked_vector(q, 4)
     elif type(q) is np.ndarray and q.dtype is _F64 and q.shape == (4,):
         w, x, y, z = q.tolist()
     else:

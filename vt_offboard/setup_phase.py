@@ -333,9 +333,7 @@ class SetUpMixin(HandOverMixin):
         e = telem.est
         now = telem.clock.now(time.monotonic())
         anchor = law.start(now, e.position_ned, e.q_wxyz)
-        self.supervisor.arm_fence(
-            e.position_ned, airborne=s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
-        )
+        self.supervisor.arm_fence(e.position_ned, s.landed_state)
         self._t_fly0 = now
         self.recorder.note_anchor(anchor, self.supervisor.start_enu)
         self.phase = "flying"

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from numpy.typing import ArrayLike
+from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.frames import Vec3, ned_to_enu_floats
 from vt_offboard.mavlink.telemetry import Estimate
@@ -53,6 +54,16 @@ class Verdict:
 _FLY = Verdict(Action.FLY)
 
 
+#: MAV_LANDED_STATEs that say the vehicle is in the air (2 IN_AIR, 3 TAKEOFF, 4 LANDING)
+_ALOFT = frozenset(
+    (
+        mavlink.MAV_LANDED_STATE_IN_AIR,
+        mavlink.MAV_LANDED_STATE_TAKEOFF,
+        mavlink.MAV_LANDED_STATE_LANDING,
+    )
+)
+
+
 class Supervisor:
     """Applies :class:`SafetyLimits` to an estimate at an autopilot time.
 
@@ -74,13 +85,21 @@ class Supervisor:
         # the exact test (acos, in degrees) runs only near or beyond it
         self._n_up_surely_inside = math.cos(math.radians(limits.tilt_max_deg)) + 1e-9
 
-    def arm_fence(self, position_ned: ArrayLike, airborne: bool = False) -> None:
-        """Centre the geofence on the start position. ``airborne``: the flight starts with the
-        vehicle in the air (a ``--take-over`` aloft: the autopilot's landed state IN_AIR), so it
-        has lifted off already: the lift-off guard is for a take-off from the ground, and would
-        otherwise demand a climb of the ground margin above a start that is no ground."""
+    def arm_fence(self, position_ned: ArrayLike, landed_state: int = 0) -> None:
+        """Centre the geofence on the start position (NED, m, the autopilot's local frame).
+
+        A flight that starts in the air (a ``--take-over`` aloft) has lifted off already: the
+        lift-off guard is for a take-off from the ground, and would otherwise demand a climb of
+        the ground margin above a start that is no ground. In the air takes two independent
+        signs: the autopilot's ``landed_state`` not on the ground (IN_AIR, TAKEOFF, LANDING), and
+        the start more than ``ground_margin_m`` above the local frame's origin (the EKF's, where
+        the vehicle stood at power-up). The landed state alone is not enough: PX4's land
+        detector leaves "landed" as soon as the thrust is above idle in a mode without climb-rate
+        control (OFFBOARD on rates), and ArduCopter as soon as GUIDED commands thrust, both with
+        the vehicle still on the ground; trusting it would switch the guard off there."""
         self.start_enu = ned_to_enu_floats(position_ned)
-        self._was_airborne = airborne
+        aloft_reported = landed_state in _ALOFT
+        self._was_airborne = aloft_reported and self.start_enu[2] > self.limits.ground_margin_m
 
     def check(self, est: Estimate, now_s: float) -> Verdict:
         """The verdict for this cycle."""

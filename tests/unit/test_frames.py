@@ -371,10 +371,23 @@ def test_floats3_makes_three_python_floats_of_anything(v: object) -> None:
 
 
 @pytest.mark.parametrize(
-    "v", [np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(4), [1.0, 2.0], [1.0, "x", 2.0]]
+    "v",
+    [
+        np.zeros((3, 2)),
+        np.zeros((3, 1)),
+        np.zeros(4),
+        [1.0, 2.0],
+        (1.0, 2.0),
+        (1.0, 2.0, 3.0, 4.0),
+        [1.0, "x", 2.0],
+        [None, None, None],
+        (None, 0.0, 0.0),
+        [[1.0], 2.0, 3.0],
+    ],
 )
 def test_floats3_refuses_what_is_no_3_vector_by_its_shape(v: object) -> None:
-    """A (3, k) array once unpacked into its rows (and (3, 1) passed unnoticed)."""
+    """A (3, k) array once unpacked into its rows (and (3, 1) passed unnoticed); a None is no
+    number (np.asarray(..., dtype=float) would make it NaN)."""
     with pytest.raises(ValueError, match="3-vector"):
         floats3(v)
 
@@ -384,6 +397,10 @@ def test_paper_attitude_floats_refuses_a_quaternion_of_another_shape() -> None:
         paper_attitude_floats(np.ones((4, 1)), (0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match=r"3-vector.*\(3, 2\)"):
         paper_attitude_floats((1.0, 0.0, 0.0, 0.0), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="4-vector of numbers"):
+        paper_attitude_floats((1.0, None, 0.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"4-vector.*\(3,\)"):
+        paper_attitude_floats((1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 def test_an_integer_quaternion_tuple_is_read_as_floats() -> None:

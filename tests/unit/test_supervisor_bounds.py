@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 
 from vt_offboard.errors import ConfigError
 from vt_offboard.mavlink.telemetry import Estimate
@@ -280,15 +281,37 @@ def test_no_lift_off_lands_only_after_more_than_3_s() -> None:
     assert "3 s after the route rose above 0.5 m" in v.reason  # twice the 0.25 m margin
 
 
-def test_a_flight_started_in_the_air_has_lifted_off_already() -> None:
-    """A take-over aloft (landed state IN_AIR at the start): the vehicle at the start's height,
-    the route 1 m up, for more than 3 s: no "no lift-off" (it demands a climb of the margin
-    above a start that is no ground); the same from the ground lands (the test above)."""
-    aloft, ground = Supervisor(MARGIN), Supervisor(MARGIN)
-    aloft.arm_fence(START_NED, airborne=True)
-    ground.arm_fence(START_NED)
-    for sup in (aloft, ground):
-        assert sup.guard(0.0, 0.0, 0.0, 1.0, False, -3.0) is None
-    assert aloft.guard(0.0, 0.0, 0.0, 1.0, False, 0.125) is None
-    v = ground.guard(0.0, 0.0, 0.0, 1.0, False, 0.125)
-    assert v is not None and "no lift-off" in v.reason
+@pytest.mark.parametrize(
+    ("landed_state", "start_ned", "lands"),
+    [
+        # a take-over aloft: the autopilot says in the air and the start is 5 m above the
+        # local origin; so too while it takes off or lands
+        (mavlink.MAV_LANDED_STATE_IN_AIR, START_NED, False),
+        (mavlink.MAV_LANDED_STATE_TAKEOFF, START_NED, False),
+        (mavlink.MAV_LANDED_STATE_LANDING, START_NED, False),
+        # IN_AIR on the ground (PX4's land detector once thrust is above idle in OFFBOARD on
+        # rates, ArduCopter once GUIDED commands thrust): at the origin's height, the guard stays
+        (mavlink.MAV_LANDED_STATE_IN_AIR, (0.0, 0.0, 0.0), True),
+        # 0.25 m up is not above the 0.25 m margin
+        (mavlink.MAV_LANDED_STATE_IN_AIR, (0.0, 0.0, -0.25), True),
+        # high but the autopilot says on the ground (a roof above the EKF origin), or says
+        # nothing (0, unknown): the guard stays
+        (mavlink.MAV_LANDED_STATE_ON_GROUND, START_NED, True),
+        (mavlink.MAV_LANDED_STATE_UNDEFINED, START_NED, True),
+    ],
+)
+def test_a_flight_started_in_the_air_has_lifted_off_already(
+    landed_state: int, start_ned: tuple[float, float, float], lands: bool
+) -> None:
+    """In the air takes both signs: the landed state aloft and the start above the ground
+    margin over the local origin. Then the vehicle at the start's height with the route 1 m up
+    for more than 3 s is no "no lift-off" (it demanded a climb of the margin above a start that
+    is no ground); otherwise it lands as from the ground (the test above)."""
+    sup = Supervisor(MARGIN)
+    sup.arm_fence(start_ned, landed_state)
+    assert sup.guard(0.0, 0.0, 0.0, 1.0, False, -3.0) is None
+    v = sup.guard(0.0, 0.0, 0.0, 1.0, False, 0.125)
+    if lands:
+        assert v is not None and "no lift-off" in v.reason
+    else:
+        assert v is None

@@ -201,9 +201,7 @@ class Shadow:
             law.anchor = Anchor((0.0, 0.0, 0.0), yaw, t0 - law.cfg.takeoff_s)
         else:
             self.recorder.note_anchor(law.start(t0, e.position_ned, e.q_wxyz))
-        self.supervisor.arm_fence(
-            e.position_ned, airborne=s.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
-        )
+        self.supervisor.arm_fence(e.position_ned, s.landed_state)
         self._t_start = t0
         log.info("shadow started at autopilot time %.3f s", t0)
 
