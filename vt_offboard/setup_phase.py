@@ -18,7 +18,13 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from vt_offboard.attach import ESTIMATOR_STATUS_ID, estimate_streams, log_settings, wait_estimate
+from vt_offboard.attach import (
+    ESTIMATOR_STATUS_ID,
+    REBOOTED,
+    estimate_streams,
+    log_settings,
+    wait_estimate,
+)
 from vt_offboard.authority import Control, Event
 from vt_offboard.control import VectorThrustController
 from vt_offboard.errors import (
@@ -256,15 +262,17 @@ class SetUpMixin(HandOverMixin):
 
     def _prestream(self, s: Session) -> None:
         """Stream idle/level setpoints for ``prestream_s`` of the autopilot's time, counted from
-        the first sample answered. No sample answered in ``PRESTREAM_STALL_S`` + 2 ×
-        ``prestream_s``, or a clock that stands still for ``PRESTREAM_STALL_S`` of wall time, is
-        a link that has stopped (LinkTimeout); a clock that advances slowly is a loaded lockstep
-        simulator, waited for (a fixed wall-clock budget failed a lockstep flight under a
-        datagram flood at a load average of 8), up to ``PRESTREAM_WALL_MAX_S``."""
+        the first sample answered. A link that has stopped is a LinkTimeout naming how: no
+        sample answered in ``PRESTREAM_STALL_S`` + 2 × ``prestream_s``, a clock that stands
+        still for ``PRESTREAM_STALL_S`` of wall time, an autopilot that rebooted. A clock that
+        advances slowly is a loaded lockstep simulator, waited for (a fixed wall-clock budget
+        failed a lockstep flight under a datagram flood at a load average of 8), up to
+        ``PRESTREAM_WALL_MAX_S``."""
         telem = s.telemetry()
         self.phase = "prestream"
         self._streaming = True
         self._prestream_t0 = None
+        reboots = telem.reboots
         start = time.monotonic()
         stall_end = start + PRESTREAM_STALL_S
         latest = -math.inf
@@ -275,16 +283,28 @@ class SetUpMixin(HandOverMixin):
             now = telem.clock.now(wall)
             if t0 is not None and elapsed_s(now, t0) >= self.cfg.prestream_s:
                 return
-            if now > latest:
+            if math.isfinite(now) and now != latest:  # any change: a clock set back moves too
                 latest, stall_end = now, wall + PRESTREAM_STALL_S
-            no_sample = t0 is None and wall - start >= PRESTREAM_STALL_S + 2 * self.cfg.prestream_s
-            if no_sample or wall >= stall_end or wall - start >= PRESTREAM_WALL_MAX_S:
-                done = elapsed_s(now, t0) if t0 is not None else 0.0
-                raise LinkTimeout(
-                    "the autopilot's clock did not advance while pre-streaming setpoints "
-                    f"({done:.3f} of {self.cfg.prestream_s} s of its time in "
-                    f"{wall - start:.1f} s of wall time)"
-                )
+            why = ""
+            if telem.reboots != reboots:
+                why = f"{REBOOTED} while pre-streaming setpoints"
+            elif t0 is None:
+                if wall - start >= PRESTREAM_STALL_S + 2 * self.cfg.prestream_s:
+                    why = f"no attitude sample to answer in {wall - start:.1f} s of pre-streaming"
+            else:
+                done = f"{elapsed_s(now, t0):.3f} of {self.cfg.prestream_s} s of its time"
+                if wall >= stall_end:
+                    why = (
+                        f"the autopilot's clock stood still for {PRESTREAM_STALL_S:g} s while "
+                        f"pre-streaming setpoints ({done} in {wall - start:.1f} s of wall time)"
+                    )
+                elif wall - start >= PRESTREAM_WALL_MAX_S:
+                    why = (
+                        f"the pre-stream took {PRESTREAM_WALL_MAX_S:g} s of wall time for {done}: "
+                        "the autopilot's clock runs too slowly"
+                    )
+            if why:
+                raise LinkTimeout(why)
 
     def _slow_redundant_streams(self, s: Session) -> None:
         """Ask for :meth:`Telemetry.redundant_streams` at ``REDUNDANT_STREAM_HZ``: after the
