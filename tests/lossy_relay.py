@@ -84,6 +84,7 @@ class LossyRelay:
             raise
         self._stop_r, self._stop_w = socket.socketpair()
         self._thread: threading.Thread | None = None
+        self._closing = False
 
     @property
     def client_side(self) -> Address:
@@ -155,6 +156,9 @@ class LossyRelay:
         """Stop relaying: the thread's last pass ends within ``timeout_s`` and closes the
         sockets (never closed under a select() still waiting on them); a thread still running
         then is an error, named."""
+        if self._closing:
+            return  # closed already (``with`` and an explicit close): nothing left to stop
+        self._closing = True
         self._stop_w.send(b"x")
         if self._thread is None:
             self._close_sockets()

@@ -98,3 +98,4 @@ def test_a_relay_starts_once_and_closes_its_sockets_after_its_thread() -> None:
         relay.start()
     assert relay._thread is not None and not relay._thread.is_alive()
     assert relay._a.fileno() == relay._b.fileno() == -1
+    relay.close()  # a second close (after ``with``) is no error
