@@ -187,8 +187,9 @@ class StreamTable:
     grain's rounding does not add up: 30 Hz (40/3 steps at 400 Hz) goes 35, 35, 30 ms apart, at
     30 Hz on average. PX4 does the same (``MavlinkStream::update`` moves its last-sent time on by
     the interval, not to the time of sending). Whole-grain periods (100, 50, 20 Hz at 400 Hz) go
-    exactly every period. A stream found more than a period behind (steps not walked) goes once
-    then and once on the next grain, and every period from there: what it missed is not sent."""
+    exactly every period. A stream found behind by more than the grain and half a period (steps
+    not walked) goes once then and a period later, as PX4's resets its last-sent time to now
+    beyond 1.5 intervals: what it missed is not sent."""
 
     def __init__(
         self,
@@ -270,7 +271,6 @@ class StreamTable:
         next_tick = self.next_tick
         exact = self._due
         g = self.grid.grain
-        after = self.grid.grain_after(tick)
         soonest = 1 << 62  # :meth:`_refresh`, in the same pass
         for msg_id, (num, den, span) in self._active.items():
             nt = next_tick[msg_id]
@@ -278,12 +278,17 @@ class StreamTable:
                 if nt < soonest:  # noqa: PLR1730 (a comparison, not a call, per stream)
                     soonest = nt
                 continue
-            # the exact due time moves on by the exact period, but not to this grain or before
-            # it: a stream behind does not burst with what it missed
-            d = exact[msg_id] + num
-            floor = after * den
-            if d < floor:  # noqa: PLR1730
-                d = floor
+            # the exact due time moves on by the exact period; a stream found behind by more
+            # than the grain's rounding and half a period starts again from now, as PX4's
+            # (MavlinkStream::update: dt ≥ 1.5 intervals since the last) and sends nothing
+            # of what it missed. Never at this step or before it: a due time after it goes on
+            # a later grain (a floor at the next grain itself would move a due time between
+            # the grains onto it, and lose that much phase each time: 160 Hz flew 133)
+            last = exact[msg_id]
+            now = tick * den
+            d = now + num if 2 * (now - last - span) >= num else last + num
+            if d <= now:
+                d = now + 1
             exact[msg_id] = d
             # the first grain at or after it (:meth:`_go_on_grain`, inline on the hot path)
             nt = next_tick[msg_id] = -(-d // span) * g

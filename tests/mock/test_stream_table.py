@@ -68,19 +68,30 @@ def test_set_message_interval_off_the_grain_keeps_its_rate() -> None:
     assert abs(len(sent) - 80 * 10) <= 1
 
 
+def test_a_stream_faster_than_two_grains_keeps_its_rate() -> None:
+    """160 Hz: 6.25 ms, one and a quarter grains. Due at 0, 6.25, 12.5, 18.75, 25 ms → sent at
+    0, 10, 15, 20, 25 ms: the grain delays a message by up to 3.75 ms, over half its period, and
+    that is no stream behind (PX4's reset beyond 1.5 intervals would halve the rate here, on a
+    grain PX4 does not have): 160 per second on average."""
+    table = StreamTable(GRID, {}, {LPOS: 160.0})
+    sent = _walk(table, range(10 * 400))
+    assert sent[:5] == [0, 10, 15, 20, 25]
+    assert abs(len(sent) - 160 * 10) <= 1
+
+
 def test_a_stream_behind_does_not_burst() -> None:
     table = StreamTable(GRID, {}, {LPOS: 30.0})
     assert _walk(table, range(41)) == [0, 35, 70, 100]  # due next at 133.3 ms (step 53.3)
     # Steps 41..799 not walked: at step 800 (2000 ms) the stream is 56 periods behind. It goes
-    # then, and (the floor of its next due time: the next grain) at step 802 (2005 ms); from
-    # there every exact period: due 2005 + 33.3 = 2038.3 → 2040, 2071.7 → 2075, 2105 → 2105.
+    # then and starts again from there (PX4's rule beyond 1.5 intervals): due 2000 + 33.3 =
+    # 2033.3 → 2035, 2066.7 → 2070, 2100 → 2100 (not once more on the next grain).
     sent = []
     for tick in range(800, 843):
         due, _ = table.due(tick, muted=False)
         if LPOS in due:
             sent.append(GRID.t_ms(tick))
-    # what it missed (56 messages) is not sent: 5 in these 105 ms
-    assert sent == [2000, 2005, 2040, 2075, 2105]
+    # what it missed (56 messages) is not sent: 4 in these 105 ms
+    assert sent == [2000, 2035, 2070, 2100]
 
 
 def test_rephase_puts_streams_in_phase_with_the_lockstep_step() -> None:
