@@ -17,7 +17,7 @@ from vt_offboard.config import build_controller
 from vt_offboard.control.presets import FLIGHT
 from vt_offboard.errors import ConfigError
 from vt_offboard.flight import FlightConfig, FlightLaw
-from vt_offboard.preflight import RouteRejected, check_route
+from vt_offboard.preflight import RouteRejected, RouteSummary, check_route
 from vt_offboard.supervisor import Action, SafetyLimits, Supervisor
 from vt_offboard.trajectory import Reference, Setpoint, WaypointRoute, circle, paper_trajectory
 
@@ -41,6 +41,14 @@ def _anchored(traj, drag: float = 0.0):  # type: ignore[no-untyped-def]
     law = FlightLaw(_flight_controller(), traj, FlightConfig(drag_per_mass=drag))
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     return law
+
+
+def _check(
+    law: FlightLaw, duration_s: float = 20.0, limits: SafetyLimits | None = None
+) -> RouteSummary:
+    """:func:`check_route` of ``law`` from the origin at 100 Hz (the default limits unless
+    told)."""
+    return check_route(law, (0.0, 0.0, 0.0), duration_s, 100.0, limits or SafetyLimits())
 
 
 # -- guards ---------------------------------------------------------------------------------------
@@ -105,7 +113,7 @@ def test_every_safety_limit_must_be_a_finite_number(field: str, option: str, bad
 # -- the route ------------------------------------------------------------------------------------
 def test_the_paper_route_passes_and_the_summary_matches_a_hand_check() -> None:
     law = _anchored(paper_trajectory(), drag=1.0)
-    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    r = _check(law)
     assert r.samples == (5 + 20) * 100 + 1
     assert r.min_height_m == pytest.approx(0.0, abs=1e-9)  # the transfer starts at the start
     assert r.max_height_m == pytest.approx(1.0, abs=1e-6)  # the route is 1 m up
@@ -128,7 +136,7 @@ def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_boun
         FlightConfig(drag_per_mass=1.0, drag_max=2.0),
     )
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
-    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    r = _check(law)
     t = np.arange(r.samples) / 100.0
     _, vel, acc = _by_differences(law, t, 2)
     need = np.maximum(np.abs(acc), np.abs(acc + 2.0 * vel))[2:-2]
@@ -139,54 +147,38 @@ def test_with_the_drag_estimated_the_route_is_checked_for_every_drag_in_its_boun
     )
     wide.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     with pytest.raises(RouteRejected, match="horizontal acceleration"):
-        check_route(wide, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(wide)
 
 
 def test_a_hover_below_the_start_is_refused() -> None:
     with pytest.raises(RouteRejected, match="below the start"):
-        check_route(
-            _anchored(Setpoint((0.0, 0.0, -5.0))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
-        )
+        _check(_anchored(Setpoint((0.0, 0.0, -5.0))), 10.0)
 
 
 def test_ned_style_waypoints_are_refused() -> None:
     route = WaypointRoute([[0, 0, 1.0], [0, 0, -2.0]], speed_m_s=0.5)
     with pytest.raises(RouteRejected, match="below the start"):
-        check_route(_anchored(route), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+        _check(_anchored(route), 10.0)
 
 
 def test_a_route_below_the_ground_margin_is_refused() -> None:
     with pytest.raises(RouteRejected, match="ground margin"):
-        check_route(
-            _anchored(Setpoint((0.0, 0.0, 0.2))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
-        )
+        _check(_anchored(Setpoint((0.0, 0.0, 0.2))), 10.0)
 
 
 def test_a_circle_too_tight_for_the_laws_bound_on_g_is_refused() -> None:
     # r (2π/P)² = 3 (2π/4)² = 7.40 m/s² > r_xy = 7 m/s² (the flight preset's box)
     with pytest.raises(RouteRejected, match=r"horizontal acceleration"):
-        check_route(
-            _anchored(circle(radius_m=3.0, period_s=4.0)),
-            (0.0, 0.0, 0.0),
-            20.0,
-            100.0,
-            SafetyLimits(),
-        )
+        _check(_anchored(circle(radius_m=3.0, period_s=4.0)))
     # 1 (2π/10)² = 0.39 m/s²: inside
-    r = check_route(
-        _anchored(circle(radius_m=1.0, period_s=10.0)), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
-    )
+    r = _check(_anchored(circle(radius_m=1.0, period_s=10.0)))
     assert r.r_xy_needed < 4.0
 
 
 def test_a_route_beyond_the_geofence_is_refused() -> None:
     with pytest.raises(RouteRejected, match="geofence"):
-        check_route(
-            _anchored(circle(radius_m=20.0, period_s=200.0)),
-            (0.0, 0.0, 0.0),
-            20.0,
-            100.0,
-            SafetyLimits(fence_xy_m=15.0),
+        _check(
+            _anchored(circle(radius_m=20.0, period_s=200.0)), 20.0, SafetyLimits(fence_xy_m=15.0)
         )
 
 
@@ -235,24 +227,20 @@ def test_a_route_that_is_not_finite_is_refused_with_the_time() -> None:
     """Broken from its own time 2 s: the start segment's ramp runs it on σ(t), σ(4 s) =
     4 s × ∫₀¹ smoothstep = 2 s, so the route clock reads 4.00 s when it breaks."""
     with pytest.raises(RouteRejected, match=r"^the route is not finite at t = 4\.00 s$"):
-        check_route(_anchored(_BlowsUp()), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+        _check(_anchored(_BlowsUp()), 10.0)
 
 
 def test_half_a_metre_below_the_start_is_below_the_start() -> None:
     # the lowest point is where the 5 s transfer ends: route time 0
     with pytest.raises(RouteRejected, match=r"goes 0\.50 m below the start at t = 0\.00 s "):
-        check_route(
-            _anchored(Setpoint((0.0, 0.0, -0.5))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
-        )
+        _check(_anchored(Setpoint((0.0, 0.0, -0.5))), 10.0)
 
 
 @pytest.mark.parametrize("height_m", [0.3, 0.301])
 def test_a_route_on_the_ground_margin_passes_whatever_the_transfer_did(height_m: float) -> None:
     """Exactly at the 0.3 m margin is not below it; and the transfer's samples (below the
     margin until its very end: 0.304 m × 0.301 / 0.31 at 4 s) are not held to it."""
-    r = check_route(
-        _anchored(Setpoint((0.0, 0.0, height_m))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
-    )
+    r = _check(_anchored(Setpoint((0.0, 0.0, height_m))), 10.0)
     assert r.min_height_m == pytest.approx(0.0, abs=1e-9)  # the transfer starts at the start
 
 
@@ -267,10 +255,10 @@ def test_the_geofence_edges_are_inside_and_height_is_not_horizontal() -> None:
 
     lim = SafetyLimits(fence_xy_m=15.0, fence_up_m=10.0)
     for sp in ((15.0, 0.0, 1.0), (0.0, -15.0, 1.0), (0.0, 0.0, 10.0)):
-        r = check_route(slow(sp), (0.0, 0.0, 0.0), 10.0, 100.0, lim)
+        r = _check(slow(sp), 10.0, lim)
         assert max(r.max_horizontal_m, r.max_height_m) == pytest.approx(max(map(abs, sp)))
     lim = SafetyLimits(fence_xy_m=10.0, fence_up_m=15.0)
-    r = check_route(slow((0.0, 0.0, 12.0)), (0.0, 0.0, 0.0), 10.0, 100.0, lim)
+    r = _check(slow((0.0, 0.0, 12.0)), 10.0, lim)
     assert r.max_horizontal_m == pytest.approx(0.0, abs=1e-12)
 
 
@@ -278,9 +266,7 @@ def test_leaving_the_geofence_names_where_and_when() -> None:
     """A hold 16 m ahead of a vehicle facing north (the route's x is the start heading: north,
     ENU y): |y| first reaches 16 m where the transfer ends (route time 0)."""
     with pytest.raises(RouteRejected, match=r"at t = 0\.00 s: \+0\.0, \+16\.0, \+1\.0 m"):
-        check_route(
-            _anchored(Setpoint((16.0, 0.0, 1.0))), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits()
-        )
+        _check(_anchored(Setpoint((16.0, 0.0, 1.0))), 10.0)
 
 
 def _climb(speed_m_s: float):  # type: ignore[no-untyped-def]
@@ -294,7 +280,7 @@ def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> Non
     a = g − r_z − u∞_z, b = r_xy + u∞_xy (the flight preset: u∞_z = 2.25, u∞_xy = 4.5,
     r_xy = 7)."""
     law = _climb(1.3)
-    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    r = _check(law)
     t = np.arange(r.samples) / 100.0
     z = np.array([law.reference(x).position[2] for x in t])
     vz = np.gradient(z, t)
@@ -309,9 +295,7 @@ def test_the_vertical_need_matches_finite_differences_and_sets_the_cone() -> Non
 def test_the_paper_route_keeps_the_flight_presets_cone() -> None:
     """Inside the declared box the cone is the preset's: α⋆ = arccos(4.06 / √(4.06² + 2 · 11.5²))
     = 76.0° (vt_offboard/control/presets.py, worked by hand)."""
-    r = check_route(
-        _anchored(paper_trajectory(), drag=1.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits()
-    )
+    r = _check(_anchored(paper_trajectory(), drag=1.0))
     assert r.alpha_star_deg == pytest.approx(76.0, abs=0.05)
 
 
@@ -319,15 +303,15 @@ def test_a_climb_beyond_assumption_9_is_refused() -> None:
     """Assumption (9) with the 0.9 margin: |g_z − g| ≤ 0.9 (g − u∞_z) = 0.9 (9.80665 − 2.25)
     = 6.80 m/s²; a 1.7 m/s climb with drag needs 8.0 (a 1.5 m/s one 6.6: it passes)."""
     with pytest.raises(RouteRejected, match=r"vertical acceleration .* allows 6\.80 m/s²"):
-        check_route(_climb(1.7), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
-    r = check_route(_climb(1.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(_climb(1.7))
+    r = _check(_climb(1.5))
     assert 6.0 < r.r_z_needed < 6.8
 
 
 def test_an_unanchored_law_is_a_programming_error() -> None:
     law = FlightLaw(_flight_controller(), paper_trajectory(), FlightConfig())
     with pytest.raises(RuntimeError, match=r"needs an anchored law \(FlightLaw\.start\)"):
-        check_route(law, (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+        _check(law, 10.0)
 
 
 def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
@@ -335,7 +319,7 @@ def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
     route = WaypointRoute([[0, 0, 1.0], [0, 0, 0.1], [0, 0, 1.0]], speed_m_s=0.3)
     law = _anchored(route)
     with pytest.raises(RouteRejected, match=r"the route is 0\.10 m above the start at t = ") as e:
-        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(law)
     # the time named is the route's (after the 5 s transfer) at the lowest sample
     t = np.arange(5.0, 25.0, 0.01)
     z = np.array([law.reference(x).position[2] for x in t])
@@ -346,20 +330,14 @@ def test_a_dip_below_the_ground_margin_reports_its_lowest_point() -> None:
 def test_a_circle_needing_between_7_and_8_m_s2_is_refused() -> None:
     """r (2π/P)² = 1 × (2π/2.3)² = 7.46 m/s² > r_xy = 7 (the bound, not a metre more)."""
     with pytest.raises(RouteRejected, match=r"needs 7\.4[0-9] m/s² of horizontal"):
-        check_route(
-            _anchored(circle(radius_m=1.0, period_s=2.3)),
-            (0.0, 0.0, 0.0),
-            20.0,
-            100.0,
-            SafetyLimits(),
-        )
+        _check(_anchored(circle(radius_m=1.0, period_s=2.3)))
 
 
 def test_the_vertical_refusal_names_when_the_need_peaks() -> None:
     """The time in the message is where |z̈ + k_d ż| peaks, by finite differences."""
     law = _climb(1.7)
     with pytest.raises(RouteRejected, match="vertical acceleration") as err:
-        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(law)
     t = np.arange(2501) / 100.0
     z = np.array([law.reference(x).position[2] for x in t])
     vz = np.gradient(z, t)
@@ -382,8 +360,8 @@ def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
         f.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
         return f
 
-    off = check_route(law(3.2, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
-    on = check_route(law(3.2, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    off = _check(law(3.2, 0.0))
+    on = _check(law(3.2, 4.5))
     assert off.r_xy_needed == pytest.approx((2 * math.pi / 3.2) ** 2, rel=1e-3)
     assert on.r_xy_needed == pytest.approx(off.r_xy_needed + 3.0, rel=1e-9)
     assert on.r_z_needed == pytest.approx(off.r_z_needed + 2.0, rel=1e-9)
@@ -392,9 +370,9 @@ def test_the_observers_bound_is_part_of_the_box_and_of_the_cone() -> None:
     # ŵ̇, ŵ̈'s bounds 2b/τ, 4b/τ² (τ = 0.2 s: 30, 20 and 300, 200) on top of the route's ġ, g̈
     assert on.g_dot_max == pytest.approx(off.g_dot_max + 30.0, rel=1e-9)
     assert on.g_ddot_max == pytest.approx(off.g_ddot_max + 300.0, rel=1e-9)
-    check_route(law(2.9, 0.0), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())  # alone: in
+    _check(law(2.9, 0.0))  # alone: in
     with pytest.raises(RouteRejected, match=r"needs 7\.6[0-9] m/s² .*observer's bound 3 "):
-        check_route(law(2.9, 4.5), (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(law(2.9, 4.5))
 
 
 @pytest.mark.parametrize(("drag_max", "tau_s"), [(0.8, 0.25), (2.0, 10.0), (0.0, 0.25)])
@@ -409,7 +387,7 @@ def test_the_drag_estimates_rates_bound_g_dot_and_g_ddot(drag_max: float, tau_s:
     ends = (0.0, drag_max) if drag_max > 0 else (0.5, 0.5)
     law = FlightLaw(_flight_controller(), circle(radius_m=1.0, period_s=6.0), cfg)
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
-    r = check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+    r = _check(law)
     t = np.arange(r.samples) / 100.0
     _, v, a, j, s = _by_differences(law, t, 4)
     kdot, kddot = drag_max / tau_s, 2.0 * drag_max / tau_s**2
@@ -433,7 +411,7 @@ def test_the_observers_horizontal_bound_is_added_on_x_and_y_its_vertical_on_z() 
         f.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
         return f
 
-    on = check_route(law(4.5), (0.0, 0.0, 0.0), 10.0, 100.0, SafetyLimits())
+    on = _check(law(4.5), 10.0)
     off = law(0.0)
     t = np.arange(on.samples) / 100.0
     p = np.array([off.reference(x).position for x in t])
@@ -447,13 +425,7 @@ def test_the_refusals_name_the_observer_only_when_it_is_on_and_its_own_bound() -
     """Without the observer the horizontal refusal says nothing of it; with it on, the vertical
     refusal names b_z = 2 m/s² (not b_xy = 3): a 1.7 m/s climb needs 8.0 alone."""
     with pytest.raises(RouteRejected, match=r"of horizontal acceleration \(at t = ") as e:
-        check_route(
-            _anchored(circle(radius_m=1.0, period_s=2.3)),
-            (0.0, 0.0, 0.0),
-            20.0,
-            100.0,
-            SafetyLimits(),
-        )
+        _check(_anchored(circle(radius_m=1.0, period_s=2.3)))
     assert "observer" not in str(e.value)
     law = FlightLaw(
         _flight_controller(),
@@ -462,7 +434,7 @@ def test_the_refusals_name_the_observer_only_when_it_is_on_and_its_own_bound() -
     )
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     with pytest.raises(RouteRejected, match="observer's bound 2 m/s², its disturbance_max"):
-        check_route(law, (0.0, 0.0, 0.0), 20.0, 100.0, SafetyLimits())
+        _check(law)
 
 
 def test_the_horizontal_refusal_names_when_the_need_peaks() -> None:
@@ -476,7 +448,7 @@ def test_the_horizontal_refusal_names_when_the_need_peaks() -> None:
     )
     law.start(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
     with pytest.raises(RouteRejected, match="horizontal acceleration") as err:
-        check_route(law, (0.0, 0.0, 0.0), 5.0, 100.0, SafetyLimits())
+        _check(law, 5.0)
     t = np.arange(701) / 100.0
     _, v, a = _by_differences(law, t, 2)
     need = np.abs(a + v)[2:-2, :2].max(axis=1)
